@@ -1,0 +1,284 @@
+"""The visibility contractor C_V and the non-visibility contractor C_notV (DESIGN.md s. 4).
+
+Both take boxes ``b1``, ``b2`` of shape ``(2, 2)`` or ``(p, 2, 2)`` (``p`` pairs at once) and
+segments ``(m, 2, 2)``, are vectorized over pairs and segments, and are symmetric: ``[x1]`` is
+contracted using ``[x2]``, then ``[x2]`` using the contracted ``[x1]``.
+
+- :func:`contract_visible` (paper Algorithm 1, Algorithm 2 line 7): the pair sees each other,
+  so ``Seg(x1, x2)`` crosses no segment of ``E-``. Per segment, ``x1`` must lie outside the
+  umbra ``U = ∩_v NV(v)`` over the vertices ``v`` of ``[x2]``: ``[x1] \\ U`` is the union of
+  ``[x1]`` cut by the 12 closed complements of the half-planes of the ``NV(v)`` (eq. 22-23);
+  results are intersected over segments.
+- :func:`contract_hidden` (Algorithm 2 line 9): the pair does not see each other, so
+  ``Seg(x1, x2)`` crosses at least one segment of ``E+``: ``x1`` lies in the penumbra
+  ``P = ∪_{b in [x2]} NV(b)``. On each side ``σ`` of the segment's line ``L`` that ``[x2]``
+  reaches, ``[x1] ∩ P`` is covered by the convex pieces
+  ``σ orient(e1, e2, x) <= 0, σ orient(e1, q, x) <= 0, σ orient(e2, q', x) >= 0`` over vertex
+  pairs ``(q, q')``. Only the *silhouette* vertices of ``[x2] ∩ side σ`` seen from ``e1``
+  (for ``q``) and from ``e2`` (for ``q'``) matter: the union of the half-planes through ``e1``
+  over the 4 vertices equals the union over the two extreme ones. That leaves 4 pieces per side,
+  each clipped exactly (:func:`visloc.hc4.contract_polygon`); results are joined by the hull of
+  the union over segments. A segment that ``[x2]`` touches hides ``x1`` from nothing in
+  particular (any ``x1`` is consistent), and the points of ``[x1]`` on the segment are kept.
+
+Pruning (exact, DESIGN.md end of s. 4): a segment that misses the convex hull of
+``[x1] ∪ [x2]`` leaves C_V's result unchanged and contributes nothing to C_notV's union.
+:func:`candidates` finds the segments that may meet it by separating-axis tests (the two box
+axes, the segment's normal and the two bridge edges of the hull); it only ever keeps too many.
+C_notV's result is defined over candidate segments, so pruned and unpruned paths are identical.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .environment import as_segments
+from .geometry import orient_at, orient_coef, segment_boxes, signed, vertices
+from .hc4 import contract_halfplane, contract_polygon
+from .interval import INF, empty_boxes, hull_reduce, intersect, is_empty
+
+__all__ = ["contract_visible", "contract_hidden", "candidates"]
+
+_EMPTY = np.array([[INF, -INF], [INF, -INF]])
+
+
+def _pairs(b1, b2):
+    b1 = np.asarray(b1, dtype=np.float64)
+    b2 = np.asarray(b2, dtype=np.float64)
+    single = b1.ndim == 2
+    b1 = b1.reshape(-1, 2, 2)
+    b2 = b2.reshape(-1, 2, 2)
+    if b1.shape != b2.shape:
+        raise ValueError(f"b1 and b2 must have the same shape (p, 2, 2), got {b1.shape} "
+                         f"and {b2.shape}")
+    return b1, b2, single
+
+
+def _support(boxes, n):
+    """Min and max of ``n · v`` over boxes ``(..., 2, 2)`` for directions ``n`` ``(..., 2)``."""
+    nx, ny = n[..., 0], n[..., 1]
+    xlo, xhi = boxes[..., 0, 0], boxes[..., 0, 1]
+    ylo, yhi = boxes[..., 1, 0], boxes[..., 1, 1]
+    mx = np.where(nx > 0, nx * xhi, nx * xlo) + np.where(ny > 0, ny * yhi, ny * ylo)
+    mn = np.where(nx > 0, nx * xlo, nx * xhi) + np.where(ny > 0, ny * ylo, ny * yhi)
+    return mn, mx
+
+
+def candidates(b1, b2, segments) -> np.ndarray:
+    """Boolean ``(p, m)``: segment ``k`` may meet the convex hull of ``[x1_i] ∪ [x2_i]``.
+
+    False only when a separating axis is found with a margin far above rounding error, so a
+    segment that meets the hull is always kept (the test is conservative, never unsound).
+    """
+    X, Y, _ = _pairs(b1, b2)
+    segs = as_segments(segments)
+    p, m = len(X), len(segs)
+    if p == 0 or m == 0:
+        return np.zeros((p, m), dtype=bool)
+    scale = 1.0 + max(np.abs(X).max(), np.abs(Y).max(), np.abs(segs).max())
+    tol = 1e-9 * scale
+    U = np.stack([np.minimum(X[..., 0], Y[..., 0]), np.maximum(X[..., 1], Y[..., 1])], -1)
+    sb = segment_boxes(segs)
+    keep = ((sb[None, :, 0, 0] <= U[:, None, 0, 1] + tol)
+            & (sb[None, :, 0, 1] >= U[:, None, 0, 0] - tol)
+            & (sb[None, :, 1, 0] <= U[:, None, 1, 1] + tol)
+            & (sb[None, :, 1, 1] >= U[:, None, 1, 0] - tol))
+    pi, si = np.nonzero(keep)
+    if len(pi) == 0:
+        return keep
+    e1, e2 = segs[si, 0], segs[si, 1]
+    Xc, Yc = X[pi], Y[pi]
+
+    def separated(n):
+        """Axis ``n`` (c, 2) separates the segment from both boxes."""
+        t = tol * (np.abs(n[..., 0]) + np.abs(n[..., 1]))
+        a1, b1_ = _support(Xc, n)
+        a2, b2_ = _support(Yc, n)
+        lo = np.minimum(a1, a2)
+        hi = np.maximum(b1_, b2_)
+        s1 = n[..., 0] * e1[..., 0] + n[..., 1] * e1[..., 1]
+        s2 = n[..., 0] * e2[..., 0] + n[..., 1] * e2[..., 1]
+        return (np.maximum(s1, s2) < lo - t) | (np.minimum(s1, s2) > hi + t)
+
+    d = e2 - e1
+    sep = separated(np.stack([-d[:, 1], d[:, 0]], -1))
+    # bridge edges of conv(X ∪ Y): join same-type corners, chosen by the centre offset
+    c = 0.5 * (Yc[..., 1] + Yc[..., 0]) - 0.5 * (Xc[..., 1] + Xc[..., 0])
+    same = (c[:, 0] * c[:, 1]) >= 0
+    for first in (True, False):
+        # same-sign offsets: upper-left and lower-right corners; otherwise the other diagonal
+        cx = np.where(same, 0 if first else 1, 1 if first else 0)
+        cy = np.where(same, 1 if first else 0, 1 if first else 0)
+        r = np.arange(len(pi))
+        P1 = np.stack([Xc[r, 0, cx], Xc[r, 1, cy]], -1)
+        P2 = np.stack([Yc[r, 0, cx], Yc[r, 1, cy]], -1)
+        dd = P2 - P1
+        sep |= separated(np.stack([-dd[:, 1], dd[:, 0]], -1))
+    keep[pi[sep], si[sep]] = False
+    return keep
+
+
+def _reduce_per_pair(p, pi, res, how):
+    """Hull (``how='hull'``) or intersection of candidate results ``res`` grouped by pair.
+
+    ``pi`` is sorted. Pairs without any candidate get the empty box (hull) or are absent
+    (intersection: caller keeps its own box). Returns ``(boxes (p, 2, 2), has (p,))``.
+    """
+    out = empty_boxes(p)
+    has = np.zeros(p, dtype=bool)
+    if len(pi) == 0:
+        return out, has
+    starts = np.flatnonzero(np.r_[True, pi[1:] != pi[:-1]])
+    if how == "hull":
+        lo = np.minimum.reduceat(res[:, :, 0], starts, axis=0)
+        hi = np.maximum.reduceat(res[:, :, 1], starts, axis=0)
+    else:
+        lo = np.maximum.reduceat(res[:, :, 0], starts, axis=0)
+        hi = np.minimum.reduceat(res[:, :, 1], starts, axis=0)
+    out[pi[starts]] = np.stack([lo, hi], -1)
+    has[pi[starts]] = True
+    return out, has
+
+
+# ----------------------------------------------------------------------------------- C_V
+def _visible_side(X, Y, e1, e2) -> np.ndarray:
+    """``[X] \\ U`` hull for one segment per row: ``X, Y`` ``(c, 2, 2)``, ``e1, e2`` ``(c, 2)``.
+
+    With ``ζ = sign orient(e1, e2, v)`` for a vertex ``v`` of ``[Y]``, the closed complements of
+    ``NV(v)``'s half-planes are ``ζ orient(e1, e2, x) >= 0``, ``ζ orient(v, e1, x) <= 0`` and
+    ``ζ orient(v, e2, x) >= 0`` (Algorithm 1, lines 4-6). Where a vertex lies on ``L`` (sign not
+    certain), nothing is removed.
+    """
+    V = vertices(Y)                                          # (c, 4, 2)
+    E1 = e1[:, None, :]
+    E2 = e2[:, None, :]
+    side = orient_at(E1, E2, V)                              # (c, 4, 2)
+    zeta = np.where(side[..., 0] > 0, 1, np.where(side[..., 1] < 0, -1, 0))
+    sure = np.all(zeta != 0, axis=1)
+    L = np.broadcast_to(orient_coef(e1, e2)[:, None], (len(X), 4, 3, 2))
+    coef = np.stack([signed(L, -zeta),                       # ζ o(e1,e2,x) >= 0
+                     signed(orient_coef(V, E1), zeta),       # ζ o(v,e1,x) <= 0
+                     signed(orient_coef(V, E2), -zeta)],     # ζ o(v,e2,x) >= 0
+                    axis=2).reshape(len(X), 12, 3, 2)
+    res = hull_reduce(contract_halfplane(X[:, None], coef), axis=1)
+    return np.where(sure[:, None, None], res, X)
+
+
+def contract_visible(b1, b2, segments, *, prune: bool = True):
+    """C_V: contract ``([x1], [x2])`` knowing ``x1`` sees ``x2`` (no segment is crossed).
+
+    ``b1``, ``b2``: ``(2, 2)`` or ``(p, 2, 2)``; ``segments``: ``(m, 2, 2)`` inner segments.
+    Returns the contracted ``(b1, b2)`` (same shapes); an empty result (``is_empty``) means
+    no pair of points in the boxes sees each other.
+    """
+    X, Y, single = _pairs(b1, b2)
+    segs = as_segments(segments)
+    X, Y = X.copy(), Y.copy()
+    if len(X) and len(segs):
+        mask = candidates(X, Y, segs) if prune else np.ones((len(X), len(segs)), dtype=bool)
+        pi, si = np.nonzero(mask)
+        e1, e2 = segs[si, 0], segs[si, 1]
+        r, has = _reduce_per_pair(len(X), pi, _visible_side(X[pi], Y[pi], e1, e2), "meet")
+        X[has] = intersect(X[has], r[has])
+        ok = ~is_empty(X[pi])
+        pi, e1, e2 = pi[ok], e1[ok], e2[ok]
+        r, has = _reduce_per_pair(len(X), pi, _visible_side(Y[pi], X[pi], e1, e2), "meet")
+        Y[has] = intersect(Y[has], r[has])
+        dead = is_empty(X) | is_empty(Y)
+        X[dead] = _EMPTY
+        Y[dead] = _EMPTY
+    return (X[0], Y[0]) if single else (X, Y)
+
+
+# ------------------------------------------------------------------------------- C_notV
+def _silhouette(B, e):
+    """The two vertices of boxes ``B`` ``(c, 2, 2)`` extreme in angle as seen from ``e`` ``(c, 2)``,
+    and whether ``e`` lies in the closed box (then every direction is covered)."""
+    xlo, xhi = B[:, 0, 0], B[:, 0, 1]
+    ylo, yhi = B[:, 1, 0], B[:, 1, 1]
+    ex, ey = e[:, 0], e[:, 1]
+    left, right = ex < xlo, ex > xhi
+    below, above = ey < ylo, ey > yhi
+    midx = ~(left | right)
+    midy = ~(below | above)
+    inside = midx & midy
+    # corner indices into x (0 lo, 1 hi) and y for the two silhouette vertices
+    anti = (left & below) | (right & above)          # upper-left and lower-right
+    diag = (left & above) | (right & below)          # lower-left and upper-right
+    ax = np.select([anti, diag, left & midy, right & midy, below & midx], [0, 0, 0, 1, 0], 0)
+    ay = np.select([anti, diag, left & midy, right & midy, below & midx], [1, 0, 0, 0, 0], 1)
+    bx = np.select([anti, diag, left & midy, right & midy, below & midx], [1, 1, 0, 1, 1], 1)
+    by = np.select([anti, diag, left & midy, right & midy, below & midx], [0, 1, 1, 1, 0], 1)
+    r = np.arange(len(B))
+    qa = np.stack([B[r, 0, ax], B[r, 1, ay]], -1)
+    qb = np.stack([B[r, 0, bx], B[r, 1, by]], -1)
+    return qa, qb, inside
+
+
+def _hidden_side(X, Y, e1, e2) -> np.ndarray:
+    """Hull of ``[X] ∩ P`` for one segment per row (``P`` the penumbra of ``[Y]``)."""
+    c = len(X)
+    L = orient_coef(e1, e2)                                           # (c, 3, 2)
+    negL = signed(L, -1)
+    on_s = np.stack([L, negL], axis=1)                                # o(x) = 0
+    sb = segment_boxes(np.stack([e1, e2], axis=1))
+    y_on_s = ~is_empty(contract_polygon(intersect(Y, sb), on_s))
+    x_on_s = contract_polygon(intersect(X, sb), on_s)                 # points of X on s
+    zero = np.zeros((c, 3, 2))
+    coefs, live = [], []
+    for sigma in (1, -1):
+        Ys = contract_halfplane(Y, signed(L, -sigma))                 # σ o(y) >= 0
+        live.append(np.repeat(~is_empty(Ys)[:, None], 4, axis=1))
+        Ys = np.where(is_empty(Ys)[:, None, None], Y, Ys)             # dummy, masked below
+        qa, qb, in1 = _silhouette(Ys, e1)
+        ra, rb, in2 = _silhouette(Ys, e2)
+        cL = signed(L, sigma)                                         # σ o(x) <= 0
+        c1 = [np.where(in1[:, None, None], zero, signed(orient_coef(e1, q), sigma))
+              for q in (qa, qb)]                                      # σ o(e1, q, x) <= 0
+        c2 = [np.where(in2[:, None, None], zero, signed(orient_coef(e2, q), -sigma))
+              for q in (ra, rb)]                                      # σ o(e2, q', x) >= 0
+        for a in c1:
+            for b in c2:
+                coefs.append(np.stack([cL, a, b], axis=1))            # (c, 3, 3, 2)
+    coefs = np.stack(coefs, axis=1)                                   # (c, 8, 3, 3, 2)
+    pieces = contract_polygon(X[:, None], coefs)                      # (c, 8, 2, 2)
+    live = np.concatenate(live, axis=1)
+    pieces = np.where(live[..., None, None], pieces, _EMPTY)
+    res = hull_reduce(np.concatenate([pieces, x_on_s[:, None]], axis=1), axis=1)
+    return np.where(y_on_s[:, None, None], X, res)
+
+
+def contract_hidden(b1, b2, segments, *, prune: bool = True):
+    """C_notV: contract ``([x1], [x2])`` knowing ``x1`` does not see ``x2``.
+
+    ``Seg(x1, x2)`` must cross at least one of ``segments`` (outer segments ``(m, 2, 2)``): the
+    result is the hull of the union of the per-segment results. An empty result (no segment
+    can block any pair of points of the boxes) is returned as empty boxes.
+    """
+    X, Y, single = _pairs(b1, b2)
+    segs = as_segments(segments)
+    p = len(X)
+    if p == 0:
+        return (X, Y)
+    mask = candidates(X, Y, segs)
+    if prune:
+        pi, si = np.nonzero(mask)
+    else:
+        pi, si = np.nonzero(np.ones_like(mask))
+    e1, e2 = segs[si, 0], segs[si, 1]
+    res = _hidden_side(X[pi], Y[pi], e1, e2)
+    if not prune:
+        res = np.where(mask[pi, si][:, None, None], res, _EMPTY)
+    X1, _ = _reduce_per_pair(p, pi, res, "hull")
+    X1 = intersect(X1, X)
+    ok = ~is_empty(X1[pi])
+    if not prune:
+        ok &= mask[pi, si]
+    pi, si, e1, e2 = pi[ok], si[ok], e1[ok], e2[ok]
+    res = _hidden_side(Y[pi], X1[pi], e1, e2)
+    Y1, _ = _reduce_per_pair(p, pi, res, "hull")
+    Y1 = intersect(Y1, Y)
+    dead = is_empty(X1) | is_empty(Y1)
+    X1[dead] = _EMPTY
+    Y1[dead] = _EMPTY
+    return (X1[0], Y1[0]) if single else (X1, Y1)

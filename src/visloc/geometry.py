@@ -1,0 +1,64 @@
+"""Plane geometry with guaranteed enclosures: ``det``, ``orient`` and box vertices.
+
+``det(u | v) = u1 v2 - u2 v1`` and ``orient(p, q, x) = det(q - p | x - p)`` (> 0: ``x`` left of
+``p -> q``), DESIGN.md section 3. For fixed points ``p, q``, ``orient(p, q, x)`` is affine in
+``x``: ``orient(p, q, x) = a x_1 + b x_2 + c`` with ``a = -(q_2 - p_2)``, ``b = q_1 - p_1``,
+``c = (q_2 - p_2) p_1 - (q_1 - p_1) p_2``. The coefficients are returned as intervals that
+enclose the exact reals (see :mod:`visloc.hc4` for the ``(..., 3, 2)`` layout).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .interval import imul, interval, isub, sub_down, sub_up
+
+__all__ = ["orient_coef", "orient_at", "signed", "vertices", "segment_boxes"]
+
+
+def _diff(q, p) -> np.ndarray:
+    """Interval enclosing the exact ``q - p`` for float arrays (rounded exactly outward)."""
+    return np.stack([sub_down(q, p), sub_up(q, p)], axis=-1)
+
+
+def orient_coef(p, q) -> np.ndarray:
+    """Interval coefficients ``(..., 3, 2)`` of ``x -> orient(p, q, x)`` for points ``(..., 2)``."""
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    dx = _diff(q[..., 0], p[..., 0])
+    dy = _diff(q[..., 1], p[..., 1])
+    a = -dy[..., ::-1]
+    c = isub(imul(dy, interval(p[..., 0])), imul(dx, interval(p[..., 1])))
+    return np.stack(np.broadcast_arrays(a, dx, c), axis=-2)
+
+
+def orient_at(p, q, x) -> np.ndarray:
+    """Interval enclosing ``orient(p, q, x) = det(q - p | x - p)`` for points ``(..., 2)``."""
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    return isub(imul(_diff(q[..., 0], p[..., 0]), _diff(x[..., 1], p[..., 1])),
+                imul(_diff(q[..., 1], p[..., 1]), _diff(x[..., 0], p[..., 0])))
+
+
+def signed(coef, sign) -> np.ndarray:
+    """Coefficients of ``sign * (a x + b y + c)`` for ``sign`` in {+1, -1} (exact)."""
+    coef = np.asarray(coef, dtype=np.float64)
+    sign = np.asarray(sign)
+    return np.where((sign > 0)[..., None, None], coef, -coef[..., ::-1])
+
+
+def vertices(boxes) -> np.ndarray:
+    """The 4 vertices ``(..., 4, 2)`` of boxes ``(..., 2, 2)``: ll, lr, ur, ul."""
+    boxes = np.asarray(boxes, dtype=np.float64)
+    x = boxes[..., 0, :]
+    y = boxes[..., 1, :]
+    vx = np.stack([x[..., 0], x[..., 1], x[..., 1], x[..., 0]], axis=-1)
+    vy = np.stack([y[..., 0], y[..., 0], y[..., 1], y[..., 1]], axis=-1)
+    return np.stack([vx, vy], axis=-1)
+
+
+def segment_boxes(segments) -> np.ndarray:
+    """Bounding boxes ``(m, 2, 2)`` of segments ``(m, 2, 2)`` (exact: min/max of endpoints)."""
+    segments = np.asarray(segments, dtype=np.float64)
+    return np.stack([segments.min(axis=-2), segments.max(axis=-2)], axis=-1)
