@@ -19,7 +19,7 @@ drawings**. Each uses walls and furniture-sized shapes (what makes visibility in
 - ``E2``: many medium obstacles on a jittered 4 x 4 layout -- 10 rectangles (0.9-1.4 m),
   2 L-shapes, a triangle, 2 thin walls and a thin L-shaped partition (16 obstacles);
 - ``E3``: many small-to-medium obstacles on a jittered 5 x 5 layout with an open centre --
-  16 rectangles (0.5-0.9 m), 3 L-shapes, a triangle and 4 thin walls (24 obstacles).
+  16 rectangles (0.8-1.3 m), 3 L-shapes, a triangle and 4 thin walls (24 obstacles).
 
 Characterizations (``E- ⊆ E ⊆ E+``): the outer characterization of every obstacle is its
 polygon offset outward by 5 cm (mitre joins; one outer segment per obstacle edge, so it is a
@@ -27,9 +27,9 @@ closed polygon enclosing the obstacle). The inner characterization of a thick ob
 polygon offset inward by 5 cm (one inner segment per edge); a thin wall (10 cm thick) gets
 its centre line instead (1 segment for a straight wall, 2 for an L-shaped partition), which
 is where ``|E+| - |E-|`` comes from: 3 per straight wall, 4 per L-shaped partition.
-The simulator keeps robots 10 cm away from every obstacle, hence outside every outer
-polygon (mitre corners of right angles are 5 sqrt(2) ~ 7.1 cm away), as the "not seen"
-lemma requires.
+The simulator keeps robots 10 cm away from every obstacle and also out of the region the
+outer polygons enclose (mitre corners reach 5 sqrt(2) ~ 7.1 cm from a right angle and
+~10.4 cm from the triangles' acute corners), as the "not seen" lemma requires.
 """
 
 from __future__ import annotations
@@ -205,17 +205,17 @@ def _e3() -> Environment:
     b = _Builder()
     cell = 2.0
     layout = {
-        (0, 0): ("r", 0.8, 0.6), (1, 0): ("w", "h", 1.2), (2, 0): ("r", 0.6, 0.9),
-        (3, 0): ("l", 0.9, 0.35, 1), (4, 0): ("r", 0.7, 0.7), (0, 1): ("r", 0.5, 0.9),
-        (1, 1): ("r", 0.9, 0.5), (2, 1): ("w", "v", 1.0), (3, 1): ("r", 0.6, 0.6),
-        (4, 1): ("t",), (0, 2): ("l", 0.9, 0.35, 0), (1, 2): ("r", 0.7, 0.8),
-        (3, 2): ("r", 0.8, 0.5), (4, 2): ("w", "v", 1.2), (0, 3): ("r", 0.6, 0.6),
-        (1, 3): ("w", "h", 1.0), (2, 3): ("r", 0.9, 0.6), (3, 3): ("l", 0.9, 0.35, 3),
-        (4, 3): ("r", 0.5, 0.8), (0, 4): ("r", 0.8, 0.5), (1, 4): ("r", 0.6, 0.7),
-        (2, 4): ("r", 0.7, 0.6), (3, 4): ("r", 0.5, 0.5), (4, 4): ("r", 0.8, 0.8),
+        (0, 0): ("r", 1.2, 0.9), (1, 0): ("w", "h", 1.6), (2, 0): ("r", 0.9, 1.3),
+        (3, 0): ("l", 1.3, 0.45, 1), (4, 0): ("r", 1.1, 1.1), (0, 1): ("r", 0.8, 1.3),
+        (1, 1): ("r", 1.3, 0.8), (2, 1): ("w", "v", 1.5), (3, 1): ("r", 1.0, 1.0),
+        (4, 1): ("t",), (0, 2): ("l", 1.3, 0.45, 0), (1, 2): ("r", 1.1, 1.2),
+        (3, 2): ("r", 1.2, 0.8), (4, 2): ("w", "v", 1.6), (0, 3): ("r", 1.0, 1.0),
+        (1, 3): ("w", "h", 1.5), (2, 3): ("r", 1.3, 0.9), (3, 3): ("l", 1.3, 0.45, 3),
+        (4, 3): ("r", 0.8, 1.2), (0, 4): ("r", 1.2, 0.8), (1, 4): ("r", 0.9, 1.1),
+        (2, 4): ("r", 1.1, 0.9), (3, 4): ("r", 0.8, 0.8), (4, 4): ("r", 1.2, 1.2),
     }
     for (i, j), spec in layout.items():
-        dx, dy = _jitter(i, j, 0.3)
+        dx, dy = _jitter(i, j, 0.15)
         cx, cy = cell * (i + 0.5) + dx, cell * (j + 0.5) + dy
         kind = spec[0]
         if kind == "r":
@@ -223,7 +223,7 @@ def _e3() -> Environment:
         elif kind == "l":
             b.ell(cx, cy, spec[1], spec[2], spec[3])
         elif kind == "t":
-            b.solid([[cx - 0.45, cy - 0.35], [cx + 0.45, cy - 0.35], [cx, cy + 0.4]])
+            b.solid([[cx - 0.6, cy - 0.45], [cx + 0.6, cy - 0.45], [cx, cy + 0.6]])
         else:
             half = spec[2] / 2
             if spec[1] == "h":

@@ -267,11 +267,13 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
                 raise err(f"{where}: vertex {k} {p} repeats vertex {seen[tuple(p)]}")
             seen[tuple(p)] = k
         arr = np.array(pts, dtype=np.float64)
-        if _area2_exact(arr) == 0:
-            raise err(f"{where}: polygon has zero area (degenerate)")
+        if all(_orient_exact(pts[0], pts[1], q) == 0 for q in pts[2:]):
+            raise err(f"{where}: polygon has zero area (all vertices on one line)")
         bad = _self_intersection(arr)
         if bad is not None:
             raise err(f"{where}: polygon is self-intersecting (edges {bad[0]} and {bad[1]} meet)")
+        if _area2_exact(arr) == 0:  # pragma: no cover - a simple polygon has positive area
+            raise err(f"{where}: polygon has zero area (degenerate)")
         outside = np.flatnonzero((arr[:, 0] < bounds[0]) | (arr[:, 0] > bounds[2])
                                  | (arr[:, 1] < bounds[1]) | (arr[:, 1] > bounds[3]))
         if outside.size:
