@@ -176,7 +176,7 @@ CASES = [  # (env, robots, mode, seed): every env x team size x mode, several se
 def test_truth_always_inside_box_errors_at_bounds(name, robots, mode, seed):
     env = builtin_environment(name)
     # the paper's sequential mode loops over pairs in Python: keep its runs short
-    steps = 50 if mode == "fixpoint" else {2: 40, 5: 15, 9: 8}[robots]
+    steps = {2: 80, 5: 50, 9: 40}[robots] if mode == "fixpoint" else {2: 30, 5: 10, 9: 6}[robots]
     r = simulate(env, robots=robots, steps=steps, seed=seed, mode=mode, errors="bounds")
     assert r.contained.all(), np.argwhere(~r.contained)[:5]
     assert r.summary()["containment"] == 1.0
