@@ -33,9 +33,21 @@ from __future__ import annotations
 import numpy as np
 
 from .environment import as_segments
-from .geometry import orient_at, orient_coef, segment_boxes, signed, vertices
+from .geometry import _diff, orient_at, orient_coef, segment_boxes, signed, vertices
 from .hc4 import contract_halfplane, contract_polygon
-from .interval import INF, empty_boxes, hull_reduce, intersect, is_empty
+from .interval import (
+    INF,
+    empty_boxes,
+    hull,
+    hull_reduce,
+    iadd,
+    idiv,
+    imul,
+    intersect,
+    interval,
+    is_empty,
+    isub,
+)
 
 __all__ = ["contract_visible", "contract_hidden", "candidates"]
 
@@ -191,60 +203,83 @@ def contract_visible(b1, b2, segments, *, prune: bool = True):
 
 
 # ------------------------------------------------------------------------------- C_notV
-def _silhouette(B, e):
-    """The two vertices of boxes ``B`` ``(c, 2, 2)`` extreme in angle as seen from ``e`` ``(c, 2)``,
-    and whether ``e`` lies in the closed box (then every direction is covered)."""
-    xlo, xhi = B[:, 0, 0], B[:, 0, 1]
-    ylo, yhi = B[:, 1, 0], B[:, 1, 1]
-    ex, ey = e[:, 0], e[:, 1]
-    left, right = ex < xlo, ex > xhi
-    below, above = ey < ylo, ey > yhi
-    midx = ~(left | right)
-    midy = ~(below | above)
-    inside = midx & midy
-    # corner indices into x (0 lo, 1 hi) and y for the two silhouette vertices
-    anti = (left & below) | (right & above)          # upper-left and lower-right
-    diag = (left & above) | (right & below)          # lower-left and upper-right
-    ax = np.select([anti, diag, left & midy, right & midy, below & midx], [0, 0, 0, 1, 0], 0)
-    ay = np.select([anti, diag, left & midy, right & midy, below & midx], [1, 0, 0, 0, 0], 1)
-    bx = np.select([anti, diag, left & midy, right & midy, below & midx], [1, 1, 0, 1, 1], 1)
-    by = np.select([anti, diag, left & midy, right & midy, below & midx], [0, 1, 1, 1, 0], 1)
-    r = np.arange(len(B))
-    qa = np.stack([B[r, 0, ax], B[r, 1, ay]], -1)
-    qb = np.stack([B[r, 0, bx], B[r, 1, by]], -1)
-    return qa, qb, inside
+def _chord(B, e1, d):
+    """Enclosure ``(t0, t1)`` of ``{t : e1 + t d ∈ B}`` (empty where ``t0 > t1``).
+
+    ``B`` ``(c, 2, 2)`` boxes, ``e1`` ``(c, 2)`` points, ``d`` ``(c, 2, 2)`` intervals enclosing
+    ``e2 - e1``; interval division keeps it sound (a clipped line, Liang-Barsky style).
+    """
+    t0 = np.full(len(B), -INF)
+    t1 = np.full(len(B), INF)
+    for axis in (0, 1):
+        num = isub(B[:, axis], interval(e1[:, axis]))
+        t = idiv(num, d[:, axis])
+        flat = (d[:, axis, 0] == 0) & (d[:, axis, 1] == 0)
+        off = flat & ((num[:, 0] > 0) | (num[:, 1] < 0))     # e1 outside the slab
+        t0 = np.where(flat, np.where(off, INF, t0), np.maximum(t0, t[:, 0]))
+        t1 = np.where(flat, np.where(off, -INF, t1), np.minimum(t1, t[:, 1]))
+    return t0, t1
 
 
 def _hidden_side(X, Y, e1, e2) -> np.ndarray:
-    """Hull of ``[X] ∩ P`` for one segment per row (``P`` the penumbra of ``[Y]``)."""
+    """Hull of ``[X] ∩ P`` for one segment per row (``P`` the penumbra of ``[Y]``).
+
+    With ``Pσ = [Y] ∩ side σ`` (a convex polygon: the box corners on side ``σ`` and the chord
+    ``[Y] ∩ L``), ``x`` on the far side is hidden from some ``b ∈ Pσ`` iff some vertex ``q`` of
+    ``Pσ`` has ``σ o(e1, q, x) <= 0`` and some vertex ``q'`` has ``σ o(e2, q', x) >= 0`` (``Pσ``
+    is convex and the two outer regions of the cone are apart). Within the far side each
+    condition reduces to one extreme vertex: the corner of least angle from ``e1 -> e2`` (for
+    ``q``), of greatest angle seen from ``e2`` (for ``q'``); a chord beyond ``e2`` (resp. before
+    ``e1``) makes the first (resp. second) condition hold outright. Where rounding leaves the
+    extreme uncertain, every candidate corner is kept. Each side thus gives about one convex
+    piece, clipped exactly.
+    """
     c = len(X)
     L = orient_coef(e1, e2)                                           # (c, 3, 2)
-    negL = signed(L, -1)
-    on_s = np.stack([L, negL], axis=1)                                # o(x) = 0
-    sb = segment_boxes(np.stack([e1, e2], axis=1))
-    y_on_s = ~is_empty(contract_polygon(intersect(Y, sb), on_s))
-    x_on_s = contract_polygon(intersect(X, sb), on_s)                 # points of X on s
-    zero = np.zeros((c, 3, 2))
-    coefs, live = [], []
+    d = np.stack([_diff(e2[:, 0], e1[:, 0]), _diff(e2[:, 1], e1[:, 1])], axis=1)
+    degenerate = np.all(e1 == e2, axis=1)
+    ty0, ty1 = _chord(Y, e1, d)
+    chord = ty0 <= ty1
+    y_on_s = (np.maximum(ty0, 0.0) <= np.minimum(ty1, 1.0)) | degenerate
+    tx0, tx1 = _chord(X, e1, d)
+    tx0, tx1 = np.maximum(tx0, 0.0), np.minimum(tx1, 1.0)
+    t = interval(tx0, np.maximum(tx0, tx1))
+    x_on_s = np.stack([iadd(interval(e1[:, k]), imul(t, d[:, k])) for k in (0, 1)], axis=1)
+    x_on_s = intersect(x_on_s, X)
+    x_on_s = np.where((tx0 <= tx1)[:, None, None], x_on_s, _EMPTY)
+
+    V = vertices(Y)                                                   # (c, 4, 2)
+    side = orient_at(e1[:, None], e2[:, None], V)                     # (c, 4, 2)
+    D1 = orient_at(e1[:, None, None], V[:, :, None], V[:, None, :])   # (c, 4, 4, 2)
+    D2 = orient_at(e2[:, None, None], V[:, :, None], V[:, None, :])
+    H1 = orient_coef(e1[:, None], V)                                  # (c, 4, 3, 2)
+    H2 = orient_coef(e2[:, None], V)
+    zero = np.zeros((c, 1, 3, 2))
+    opts1, opts2, live1, live2 = [], [], [], []
     for sigma in (1, -1):
-        Ys = contract_halfplane(Y, signed(L, -sigma))                 # σ o(y) >= 0
-        live.append(np.repeat(~is_empty(Ys)[:, None], 4, axis=1))
-        Ys = np.where(is_empty(Ys)[:, None, None], Y, Ys)             # dummy, masked below
-        qa, qb, in1 = _silhouette(Ys, e1)
-        ra, rb, in2 = _silhouette(Ys, e2)
-        cL = signed(L, sigma)                                         # σ o(x) <= 0
-        c1 = [np.where(in1[:, None, None], zero, signed(orient_coef(e1, q), sigma))
-              for q in (qa, qb)]                                      # σ o(e1, q, x) <= 0
-        c2 = [np.where(in2[:, None, None], zero, signed(orient_coef(e2, q), -sigma))
-              for q in (ra, rb)]                                      # σ o(e2, q', x) >= 0
-        for a in c1:
-            for b in c2:
-                coefs.append(np.stack([cL, a, b], axis=1))            # (c, 3, 3, 2)
-    coefs = np.stack(coefs, axis=1)                                   # (c, 8, 3, 3, 2)
-    pieces = contract_polygon(X[:, None], coefs)                      # (c, 8, 2, 2)
-    live = np.concatenate(live, axis=1)
-    pieces = np.where(live[..., None, None], pieces, _EMPTY)
-    res = hull_reduce(np.concatenate([pieces, x_on_s[:, None]], axis=1), axis=1)
+        ss = side if sigma > 0 else -side[..., ::-1]                  # σ o(q)
+        possible = ss[..., 1] >= 0
+        sure = ss[..., 0] >= 0
+        s1 = D1 if sigma > 0 else -D1[..., ::-1]
+        s2 = D2 if sigma > 0 else -D2[..., ::-1]
+        ext1 = possible & np.all(~sure[:, None, :] | (s1[..., 1] >= 0), axis=2)
+        ext2 = possible & np.all(~sure[:, None, :] | (s2[..., 0] <= 0), axis=2)
+        triv1 = chord & (ty1 > 1)                                     # chord beyond e2
+        triv2 = chord & (ty0 < 0)                                     # chord before e1
+        live1.append(np.concatenate([ext1 & ~triv1[:, None], triv1[:, None]], axis=1))
+        live2.append(np.concatenate([ext2 & ~triv2[:, None], triv2[:, None]], axis=1))
+        opts1.append(np.concatenate([signed(H1, sigma), zero], axis=1))   # σ o(e1,q,x) <= 0
+        opts2.append(np.concatenate([signed(H2, -sigma), zero], axis=1))  # σ o(e2,q',x) >= 0
+    live1, live2 = np.stack(live1, 1), np.stack(live2, 1)             # (c, 2, 5)
+    opts1, opts2 = np.stack(opts1, 1), np.stack(opts2, 1)             # (c, 2, 5, 3, 2)
+    live = live1[:, :, :, None] & live2[:, :, None, :]                # (c, 2, 5, 5)
+    live &= ~(y_on_s | degenerate)[:, None, None, None]
+    ci, si, a, b = np.nonzero(live)
+    cL = np.stack([signed(L, 1), signed(L, -1)], axis=1)              # σ o(x) <= 0
+    coef = np.stack([cL[ci, si], opts1[ci, si, a], opts2[ci, si, b]], axis=1)
+    pieces = contract_polygon(X[ci], coef)                            # (P, 2, 2)
+    res, _ = _reduce_per_pair(c, ci, pieces, "hull")
+    res = hull(res, x_on_s)
     return np.where(y_on_s[:, None, None], X, res)
 
 
