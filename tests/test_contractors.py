@@ -11,6 +11,7 @@ from oracle import exact_visible_hull, inner_hidden_hull, sample_box
 from visloc import candidates, contract_hidden, contract_visible, is_empty
 from visloc.reference import ref_contract_hidden, ref_contract_visible
 
+
 # ------------------------------------------------------------------ exact crossing, fast
 def _orient(p, q, r):
     return ((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
@@ -33,7 +34,8 @@ def crossing_matrix(P1, P2, segs):
     o3, o4 = _orient(E1, E2, A), _orient(E1, E2, B)
     scale = 1.0 + max(np.abs(P1).max(), np.abs(P2).max(), np.abs(segs).max())
     tol = 1e-6 * scale * scale
-    unsure = np.minimum(np.minimum(np.abs(o1), np.abs(o2)), np.minimum(np.abs(o3), np.abs(o4))) < tol
+    least = np.minimum(np.minimum(np.abs(o1), np.abs(o2)), np.minimum(np.abs(o3), np.abs(o4)))
+    unsure = least < tol
     cross = (o1 * o2 <= 0) & (o3 * o4 <= 0) & ~unsure
     for a, b, s in zip(*np.nonzero(unsure), strict=True):
         cross[a, b, s] = _cross_exact(P1[a], P2[b], segs[s, 0], segs[s, 1])
@@ -213,8 +215,8 @@ def tightness_ratios(n=60, seed=11):
 
 def test_tightness_against_polygon_clipping():
     vis, hid = tightness_ratios()
-    print(f"\nC_V   area ratio exact/ours: median {np.median(vis):.9f} worst {vis.min():.9f} (n={len(vis)})")
-    print(f"C_notV area ratio oracle/ours: median {np.median(hid):.9f} worst {hid.min():.9f} (n={len(hid)})")
+    for name, r in (("C_V    exact/ours ", vis), ("C_notV oracle/ours", hid)):
+        print(f"\n{name} area ratio: median {np.median(r):.9f} worst {r.min():.9f} (n={len(r)})")
     assert vis.min() > 1 - 1e-6          # C_V is exact for one segment
     assert np.median(hid) > 0.999        # C_notV: the sampled oracle is an inner bound
     assert hid.min() > 0.98

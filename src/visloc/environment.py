@@ -75,7 +75,8 @@ class Environment:
             self.name == other.name
             and np.array_equal(self.bounds, other.bounds)
             and len(self.obstacles) == len(other.obstacles)
-            and all(np.array_equal(a, b) for a, b in zip(self.obstacles, other.obstacles))
+            and all(np.array_equal(a, b)
+                    for a, b in zip(self.obstacles, other.obstacles, strict=True))
             and np.array_equal(self.inner, other.inner)
             and np.array_equal(self.outer, other.outer)
         )

@@ -15,8 +15,8 @@ contracted ``[x1]``, as the vectorized contractors do.
   its line reached by ``[x2]``, for *all* vertex pairs ``(q, q')`` of the polygon
   ``[x2] ∩ side σ``, the piece ``σ o(e1, e2, x) <= 0, σ o(e1, q, x) <= 0, σ o(e2, q', x) >= 0``
   (for a vertex on the segment's line, its condition is written out: it holds on the whole
-  far side, or only on the line, which adds nothing); the hull of all pieces and segments (Algorithm 2
-  line 9), plus the points of ``[x1]`` on the segment.
+  far side, or only on the line, which adds nothing); the hull of all pieces and segments
+  (Algorithm 2 line 9), plus the points of ``[x1]`` on the segment.
 
 Used by the tests (vectorized == reference up to rounding) and by ``visloc bench``.
 """
