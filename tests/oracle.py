@@ -90,3 +90,26 @@ def inner_hidden_hull(X, Y, e1, e2, k=60):
                           np.stack([np.full(k, x1), y0 + t * (y1 - y0)], 1)])
     shadows = [shadow(p, e1, e2) for p in pts]
     return bounds_of(Xp.intersection(shapely.union_all(shadows)))
+
+
+def _orient(p, q, r):
+    return ((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+            - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+
+
+def crossing_matrix(P1, P2, segs):
+    """``(k1, k2)`` bool: Seg(P1[a], P2[b]) meets some segment; floats with exact fallback."""
+    A = P1[:, None, None, :]
+    B = P2[None, :, None, :]
+    E1 = segs[None, None, :, 0]
+    E2 = segs[None, None, :, 1]
+    o1, o2 = _orient(A, B, E1), _orient(A, B, E2)
+    o3, o4 = _orient(E1, E2, A), _orient(E1, E2, B)
+    scale = 1.0 + max(np.abs(P1).max(), np.abs(P2).max(), np.abs(segs).max())
+    tol = 1e-6 * scale * scale
+    least = np.minimum(np.minimum(np.abs(o1), np.abs(o2)), np.minimum(np.abs(o3), np.abs(o4)))
+    unsure = least < tol
+    cross = (o1 * o2 <= 0) & (o3 * o4 <= 0) & ~unsure
+    for a, b, s in zip(*np.nonzero(unsure), strict=True):
+        cross[a, b, s] = crosses(P1[a], P2[b], segs[s, 0], segs[s, 1])
+    return cross.any(axis=2)

@@ -6,40 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from oracle import exact_visible_hull, inner_hidden_hull, sample_box
+from oracle import crossing_matrix, exact_visible_hull, inner_hidden_hull, sample_box
 
 from visloc import candidates, contract_hidden, contract_visible, is_empty
 from visloc.reference import ref_contract_hidden, ref_contract_visible
-
-
-# ------------------------------------------------------------------ exact crossing, fast
-def _orient(p, q, r):
-    return ((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
-            - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
-
-
-def _cross_exact(a, b, c, d) -> bool:
-    from oracle import crosses
-
-    return crosses(a, b, c, d)
-
-
-def crossing_matrix(P1, P2, segs):
-    """``(k1, k2)`` bool: Seg(P1[a], P2[b]) meets some segment; floats with exact fallback."""
-    A = P1[:, None, None, :]
-    B = P2[None, :, None, :]
-    E1 = segs[None, None, :, 0]
-    E2 = segs[None, None, :, 1]
-    o1, o2 = _orient(A, B, E1), _orient(A, B, E2)
-    o3, o4 = _orient(E1, E2, A), _orient(E1, E2, B)
-    scale = 1.0 + max(np.abs(P1).max(), np.abs(P2).max(), np.abs(segs).max())
-    tol = 1e-6 * scale * scale
-    least = np.minimum(np.minimum(np.abs(o1), np.abs(o2)), np.minimum(np.abs(o3), np.abs(o4)))
-    unsure = least < tol
-    cross = (o1 * o2 <= 0) & (o3 * o4 <= 0) & ~unsure
-    for a, b, s in zip(*np.nonzero(unsure), strict=True):
-        cross[a, b, s] = _cross_exact(P1[a], P2[b], segs[s, 0], segs[s, 1])
-    return cross.any(axis=2)
 
 
 def _inside(boxes, pts):

@@ -176,29 +176,57 @@ def _visible_side(X, Y, e1, e2) -> np.ndarray:
     return np.where(sure[:, None, None], res, X)
 
 
-def contract_visible(b1, b2, segments, *, prune: bool = True):
+def _phase(X, Y, pi, si, segs, side, how, active, keep=None):
+    """Contract ``X`` (all pairs) from ``Y`` over the candidate rows of the ``active`` pairs
+    (rows outside ``keep``, if given, are computed and then counted as empty)."""
+    rows = np.flatnonzero(active[pi])
+    p_, s_ = pi[rows], si[rows]
+    res = side(X[p_], Y[p_], segs[s_, 0], segs[s_, 1])
+    if keep is not None:
+        res = np.where(keep[rows][:, None, None], res, _EMPTY)
+    r, has = _reduce_per_pair(len(X), p_, res, how)
+    out = X.copy()
+    if how == "hull":  # the union over candidate segments; no candidate: empty
+        out[active] = intersect(X[active], r[active])
+    else:              # the intersection over candidate segments; no candidate: unchanged
+        out[has] = intersect(X[has], r[has])
+    return out
+
+
+def _contract_pairs(X, Y, pi, si, segs, side, how, rounds, keep=None):
+    """Alternate the ``[x1]`` and ``[x2]`` phases, repeating for the pairs that changed."""
+    active = np.ones(len(X), dtype=bool)
+    for _ in range(max(1, rounds)):
+        X1 = _phase(X, Y, pi, si, segs, side, how, active, keep)
+        active &= ~is_empty(X1)
+        Y1 = _phase(Y, X1, pi, si, segs, side, how, active, keep)
+        dead = is_empty(X1) | is_empty(Y1)
+        X1[dead] = _EMPTY
+        Y1[dead] = _EMPTY
+        changed = np.any(X1 != X, axis=(1, 2)) | np.any(Y1 != Y, axis=(1, 2))
+        X, Y = X1, Y1
+        active = changed & ~dead
+        if not active.any():
+            break
+    return X, Y
+
+
+def contract_visible(b1, b2, segments, *, prune: bool = True, rounds: int = 8):
     """C_V: contract ``([x1], [x2])`` knowing ``x1`` sees ``x2`` (no segment is crossed).
 
     ``b1``, ``b2``: ``(2, 2)`` or ``(p, 2, 2)``; ``segments``: ``(m, 2, 2)`` inner segments.
-    Returns the contracted ``(b1, b2)`` (same shapes); an empty result (``is_empty``) means
-    no pair of points in the boxes sees each other.
+    ``[x1]`` is contracted by every segment and the results intersected, then ``[x2]`` from the
+    new ``[x1]``; this is repeated for the pairs that changed, at most ``rounds`` times (each
+    segment then sees the boxes the others contracted, which the single pass misses).
+    Returns the contracted ``(b1, b2)`` (same shapes); an empty result (``is_empty``) means no
+    pair of points in the boxes sees each other.
     """
     X, Y, single = _pairs(b1, b2)
     segs = as_segments(segments)
-    X, Y = X.copy(), Y.copy()
     if len(X) and len(segs):
         mask = candidates(X, Y, segs) if prune else np.ones((len(X), len(segs)), dtype=bool)
         pi, si = np.nonzero(mask)
-        e1, e2 = segs[si, 0], segs[si, 1]
-        r, has = _reduce_per_pair(len(X), pi, _visible_side(X[pi], Y[pi], e1, e2), "meet")
-        X[has] = intersect(X[has], r[has])
-        ok = ~is_empty(X[pi])
-        pi, e1, e2 = pi[ok], e1[ok], e2[ok]
-        r, has = _reduce_per_pair(len(X), pi, _visible_side(Y[pi], X[pi], e1, e2), "meet")
-        Y[has] = intersect(Y[has], r[has])
-        dead = is_empty(X) | is_empty(Y)
-        X[dead] = _EMPTY
-        Y[dead] = _EMPTY
+        X, Y = _contract_pairs(X, Y, pi, si, segs, _visible_side, "meet", rounds)
     return (X[0], Y[0]) if single else (X, Y)
 
 
@@ -283,37 +311,23 @@ def _hidden_side(X, Y, e1, e2) -> np.ndarray:
     return np.where(y_on_s[:, None, None], X, res)
 
 
-def contract_hidden(b1, b2, segments, *, prune: bool = True):
+def contract_hidden(b1, b2, segments, *, prune: bool = True, rounds: int = 8):
     """C_notV: contract ``([x1], [x2])`` knowing ``x1`` does not see ``x2``.
 
-    ``Seg(x1, x2)`` must cross at least one of ``segments`` (outer segments ``(m, 2, 2)``): the
-    result is the hull of the union of the per-segment results. An empty result (no segment
-    can block any pair of points of the boxes) is returned as empty boxes.
+    ``Seg(x1, x2)`` must cross at least one of ``segments`` (outer segments ``(m, 2, 2)``):
+    ``[x1]`` becomes the hull of the union of the per-segment results, then ``[x2]`` likewise
+    from the new ``[x1]``, repeated for the pairs that changed (at most ``rounds`` times). The
+    union runs over the segments that may meet the hull of the two (initial) boxes; with
+    ``prune=False`` every segment is computed and the others are discarded afterwards, which
+    must give identical results. An empty result (no segment can block any pair of points of
+    the boxes) is returned as empty boxes.
     """
     X, Y, single = _pairs(b1, b2)
     segs = as_segments(segments)
-    p = len(X)
-    if p == 0:
+    if len(X) == 0:
         return (X, Y)
     mask = candidates(X, Y, segs)
-    if prune:
-        pi, si = np.nonzero(mask)
-    else:
-        pi, si = np.nonzero(np.ones_like(mask))
-    e1, e2 = segs[si, 0], segs[si, 1]
-    res = _hidden_side(X[pi], Y[pi], e1, e2)
-    if not prune:
-        res = np.where(mask[pi, si][:, None, None], res, _EMPTY)
-    X1, _ = _reduce_per_pair(p, pi, res, "hull")
-    X1 = intersect(X1, X)
-    ok = ~is_empty(X1[pi])
-    if not prune:
-        ok &= mask[pi, si]
-    pi, si, e1, e2 = pi[ok], si[ok], e1[ok], e2[ok]
-    res = _hidden_side(Y[pi], X1[pi], e1, e2)
-    Y1, _ = _reduce_per_pair(p, pi, res, "hull")
-    Y1 = intersect(Y1, Y)
-    dead = is_empty(X1) | is_empty(Y1)
-    X1[dead] = _EMPTY
-    Y1[dead] = _EMPTY
-    return (X1[0], Y1[0]) if single else (X1, Y1)
+    pi, si = np.nonzero(mask if prune else np.ones_like(mask))
+    keep = None if prune else mask[pi, si]
+    X, Y = _contract_pairs(X, Y, pi, si, segs, _hidden_side, "hull", rounds, keep)
+    return (X[0], Y[0]) if single else (X, Y)

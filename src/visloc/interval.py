@@ -9,7 +9,8 @@ interval encloses the exact real result. Sums and differences are rounded *exact
 requested direction (an error-free TwoSum tells whether the float result is exact), so exact
 results stay exact (the paper's CSP example contracts to exactly ``[7, 11]``). Products and
 quotients are rounded one ulp outward (``numpy.nextafter``), which encloses the exact result
-under round-to-nearest.
+under any rounding mode. If the FPU is not rounding to nearest (a library such as Codac may
+switch it to upward), sums are widened by one ulp too (:func:`rounds_to_nearest`).
 
 An empty interval has ``lo > hi`` (or a NaN bound); the canonical empty interval is
 ``[+inf, -inf]``, which behaves correctly under :func:`hull` and :func:`intersect`.
@@ -42,6 +43,18 @@ def up(x):
     return np.nextafter(x, INF)
 
 
+_ONE = np.float64(1.0)
+_THREE = np.float64(3.0)
+_TIE_BREAKER = np.float64(2.0**-53 * (1.0 + 2.0**-7))  # 1 + this rounds up only to nearest
+
+
+def rounds_to_nearest() -> bool:
+    """Whether the FPU currently rounds to nearest (some libraries switch it: importing
+    ``codac`` sets round-upward). Sums are rounded exactly only under round-to-nearest;
+    otherwise every sum is widened by one ulp, which is sound under any rounding mode."""
+    return bool((_ONE + _TIE_BREAKER == 1.0 + 2.0**-52) & (_ONE / _THREE == 0.3333333333333333))
+
+
 def _two_sum_err(a, b, s):
     """Exact error ``(a + b) - s`` of the float sum ``s = fl(a + b)`` (Knuth's TwoSum).
 
@@ -58,8 +71,10 @@ def add_down(a, b):
     b = np.asarray(b, dtype=np.float64)
     with np.errstate(invalid="ignore", over="ignore"):
         s = a + b
-    e = _two_sum_err(a, b, s)
     exact_inf = np.isinf(a) | np.isinf(b)  # inf + finite is exact
+    if not rounds_to_nearest():
+        return np.where(exact_inf, s, down(s))
+    e = _two_sum_err(a, b, s)
     return np.where((e < 0) | (np.isnan(e) & ~exact_inf), down(s), s)
 
 
@@ -69,8 +84,10 @@ def add_up(a, b):
     b = np.asarray(b, dtype=np.float64)
     with np.errstate(invalid="ignore", over="ignore"):
         s = a + b
-    e = _two_sum_err(a, b, s)
     exact_inf = np.isinf(a) | np.isinf(b)
+    if not rounds_to_nearest():
+        return np.where(exact_inf, s, up(s))
+    e = _two_sum_err(a, b, s)
     return np.where((e > 0) | (np.isnan(e) & ~exact_inf), up(s), s)
 
 

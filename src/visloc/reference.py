@@ -6,7 +6,8 @@ clipped as a polygon (Sutherland-Hodgman) and its bounding box is widened by a t
 ``MARGIN * (1 + |coordinates|)`` to absorb the floating-point error of the clipping.
 
 Both contract ``[x1]`` from ``[x2]`` over all segments first, then ``[x2]`` from the
-contracted ``[x1]``, as the vectorized contractors do.
+contracted ``[x1]``, and repeat until nothing changes (at most ``rounds`` times), as the
+vectorized contractors do.
 
 - C_V: for each segment, the hull over the 4 vertices ``v`` of ``[x2]`` and the 3 closed
   complements of the half-planes of ``NV(v)`` of ``[x1]`` cut by that complement; the
@@ -168,14 +169,24 @@ def _visible(x: Box, y: Box, segs) -> Box | None:
     return out
 
 
-def ref_contract_visible(b1, b2, segments):
-    """Reference C_V for one pair: boxes ``(2, 2)``, segments ``(m, 2, 2)``."""
+def _rounds(phase, b1, b2, segments, rounds):
+    """``x = phase(x, y)``, ``y = phase(y, x)``, repeated until nothing changes."""
     segs = np.asarray(segments, dtype=float).reshape(-1, 2, 2).tolist()
-    x = _visible(_to_box(b1), _to_box(b2), segs)
-    y = _visible(_to_box(b2), x, segs) if x is not None else None
-    if y is None:
-        x = None
-    return _from_box(x), _from_box(y)
+    x, y = _to_box(b1), _to_box(b2)
+    for _ in range(max(1, rounds)):
+        x1 = phase(x, y, segs)
+        y1 = phase(y, x1, segs) if x1 is not None else None
+        if y1 is None:
+            return _from_box(None), _from_box(None)
+        if (x1, y1) == (x, y):
+            break
+        x, y = x1, y1
+    return _from_box(x1), _from_box(y1)
+
+
+def ref_contract_visible(b1, b2, segments, rounds: int = 8):
+    """Reference C_V for one pair: boxes ``(2, 2)``, segments ``(m, 2, 2)``."""
+    return _rounds(_visible, b1, b2, segments, rounds)
 
 
 # -------------------------------------------------------------------------- C_notV
@@ -235,11 +246,6 @@ def _hidden(x: Box, y: Box, segs) -> Box | None:
     return _meet(out, x)
 
 
-def ref_contract_hidden(b1, b2, segments):
+def ref_contract_hidden(b1, b2, segments, rounds: int = 8):
     """Reference C_notV for one pair: boxes ``(2, 2)``, segments ``(m, 2, 2)``."""
-    segs = np.asarray(segments, dtype=float).reshape(-1, 2, 2).tolist()
-    x = _hidden(_to_box(b1), _to_box(b2), segs)
-    y = _hidden(_to_box(b2), x, segs) if x is not None else None
-    if y is None:
-        x = None
-    return _from_box(x), _from_box(y)
+    return _rounds(_hidden, b1, b2, segments, rounds)
