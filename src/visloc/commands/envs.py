@@ -13,7 +13,7 @@ import importlib
 from visloc.errors import UserError
 
 #: Modules adding ``visloc env <sub-command>`` parsers through ``register_env(subparsers)``.
-ENV_COMMAND_MODULES: list[str] = []
+ENV_COMMAND_MODULES: list[str] = ["visloc.commands.plot"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -1,0 +1,304 @@
+"""Figures and animations (:mod:`visloc.plot`) and the plotting commands; headless, fast."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from visloc import plot
+from visloc.builtins import builtin_environment
+from visloc.cli import main
+from visloc.errors import UserError
+from visloc.simulate import simulate
+
+DPI = 60
+W, H = (round(v * DPI) for v in (8.4, 6.4))  # the map figure size in pixels at DPI
+
+
+@pytest.fixture(scope="module")
+def e1():
+    return builtin_environment("E1")
+
+
+@pytest.fixture(scope="module")
+def run(e1):
+    return simulate(e1, robots=3, steps=7, seed=1)
+
+
+def _pixels(path) -> np.ndarray:
+    with Image.open(path) as im:
+        return np.asarray(im.convert("RGB")).astype(int)
+
+
+def _px(ax, x: float, y: float, height: int) -> tuple[int, int]:
+    """Data (m) -> (row, col) in the saved image (origin top left)."""
+    dx, dy = ax.transData.transform((x, y))
+    return int(round(height - dy)), int(round(dx))
+
+
+def _patch(img: np.ndarray, rc: tuple[int, int], r: int = 2) -> np.ndarray:
+    return img[rc[0] - r:rc[0] + r + 1, rc[1] - r:rc[1] + r + 1].reshape(-1, 3)
+
+
+def _biggest_rectangle(env):
+    rects = [p for p in env.obstacles if len(p) == 4]
+    return max(rects, key=lambda p: np.ptp(p[:, 0]) * np.ptp(p[:, 1]))
+
+
+def _free_point(env) -> tuple[float, float]:
+    """A point at least 0.6 m from every obstacle and the region border."""
+    import shapely
+
+    obst = shapely.union_all([shapely.Polygon(p) for p in env.obstacles])
+    for x in np.linspace(1, 9, 17):
+        for y in np.linspace(1, 9, 17):
+            if obst.distance(shapely.Point(x, y)) > 0.6:
+                return float(x), float(y)
+    raise AssertionError("no free point")
+
+
+# ----------------------------------------------------------------------------- Python API
+
+def test_environment_png_size_and_pixels(e1, tmp_path):
+    fig = plot.plot_environment(e1, dpi=DPI)
+    out = plot.save_figure(fig, tmp_path / "e1.png")
+    img = _pixels(out)
+    assert img.shape == (H, W, 3)
+    ax = fig.axes[0]
+    assert ax.get_title() == "E1 — 5 obstacles, 19 inner / 26 outer segments"
+    assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+    rect = _biggest_rectangle(e1)
+    cx, cy = rect.mean(axis=0)
+    obstacle = _patch(img, _px(ax, cx, cy, H))
+    # grey fill and hatching: neutral, clearly darker than the white background
+    assert np.all(np.ptp(obstacle, axis=1) < 12)
+    assert 110 < obstacle.mean() < 225
+    free = _patch(img, _px(ax, *_free_point(e1), H))
+    assert np.all(free == 255)
+    # the inner segments (solid blue) are drawn: the midpoint of the longest one is blue
+    seg = max(e1.inner, key=lambda s: np.hypot(*(s[1] - s[0])))
+    blue = _patch(img, _px(ax, *seg.mean(axis=0), H), 1)
+    assert np.any((blue[:, 2] > blue[:, 0] + 60) & (blue[:, 2] > 120))
+
+
+def test_state_boxes_robots_sight(e1, tmp_path):
+    x, y = _free_point(e1)
+    truth = np.array([[x, y], [x + 0.3, y + 0.2]])
+    boxes = np.stack([truth - 0.4, truth + 0.4], axis=2)
+    vis = np.ones((2, 2), dtype=bool)
+    fig = plot.plot_state(e1, truth, boxes, vis, step=3, steps=10, dpi=DPI)
+    out = plot.save_figure(fig, tmp_path / "s.png")
+    img = _pixels(out)
+    assert img.shape == (H, W, 3)
+    ax = fig.axes[0]
+    assert "step 3/10" in ax.get_title() and "80 cm" in ax.get_title()
+    # left edge of box 0: vermillion (red well above green, green above blue)
+    edge = _patch(img, _px(ax, boxes[0, 0, 0], y, H), 1)
+    assert np.any((edge[:, 0] > 170) & (edge[:, 0] - edge[:, 1] > 60)
+                  & (edge[:, 1] > edge[:, 2]))
+    # the robot itself: a black dot
+    assert _patch(img, _px(ax, x, y, H), 0).max() < 60
+    # box interior away from everything: a faint warm tint, not white, not dark
+    inner = _patch(img, _px(ax, x - 0.25, y - 0.3, H), 1)
+    assert np.all(inner[:, 0] > 235) and np.all(inner[:, 2] < 250) and inner.min() > 200
+    # outside the box: background
+    assert np.all(_patch(img, _px(ax, x - 0.55, y, H), 1) == 255)
+    # the line of sight between the two robots is drawn (one segment)
+    assert len(ax.collections[-1].get_segments()) == 1
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "box estimate" in labels and "line of sight (pair sees)" in labels
+    assert not any("outside its box" in s for s in labels)
+
+
+def test_state_marks_robot_outside_its_box(e1):
+    truth = np.array([[2.0, 5.0]])
+    boxes = np.array([[[3.0, 3.5], [5.0, 5.5]]])  # does not contain the truth
+    fig = plot.plot_state(e1, truth, boxes)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any("outside its box" in s for s in labels)
+    with pytest.raises(ValueError, match="boxes has 2"):
+        plot.plot_state(e1, truth, np.concatenate([boxes, boxes]))
+
+
+def test_plot_run_at_step_and_formats(run, e1, tmp_path):
+    fig = plot.plot_run(run, at=2)
+    assert "step 2/7" in fig.axes[0].get_title()
+    fig = plot.plot_run(run)  # default: the last step
+    assert "step 7/7" in fig.axes[0].get_title()
+    svg = plot.save_figure(fig, tmp_path / "r.svg")
+    pdf = plot.save_figure(fig, tmp_path / "r.pdf")
+    assert svg.read_bytes().lstrip().startswith(b"<?xml") and svg.stat().st_size > 20_000
+    assert b"<svg" in svg.read_bytes()
+    assert pdf.read_bytes().startswith(b"%PDF") and pdf.stat().st_size > 5_000
+    with pytest.raises(UserError, match="between 0 and 7"):
+        plot.plot_run(run, at=8)
+    with pytest.raises(UserError, match="unknown file type"):
+        plot.save_figure(fig, tmp_path / "r.jpg")
+
+
+def test_plot_run_needs_env_for_non_builtin(run, e1):
+    import dataclasses
+
+    other = dataclasses.replace(run, env="my-office")
+    with pytest.raises(ValueError, match="env="):
+        plot.plot_run(other)
+    assert plot.plot_run(other, env=e1).axes
+
+
+def test_plot_into_user_axes(e1):
+    fig = plot.new_figure((4, 4), 50)
+    ax = fig.add_subplot()
+    assert plot.plot_environment(e1, ax=ax, legend=False, scale_bar=False) is fig
+    assert ax.get_legend() is None and len(fig.axes) == 1
+
+
+def test_widths_figure(run, e1, tmp_path):
+    base = simulate(e1, robots=3, steps=7, seed=1, visibility=False)
+    fig = plot.plot_widths(run, base, dpi=DPI)
+    ax_x, ax_y = fig.axes
+    assert "cm" in ax_x.get_ylabel()
+    n = run.robots
+    assert len(ax_x.get_lines()) == n + 1 + 1 + 1  # robots, mean, baseline, 100 cm line
+    np.testing.assert_allclose(ax_y.get_lines()[n].get_ydata(),
+                               run.widths[:, :, 1].mean(axis=1) * 100)
+    np.testing.assert_allclose(ax_x.get_lines()[n + 1].get_ydata(),
+                               base.widths[:, :, 0].mean(axis=1) * 100)
+    out = plot.save_figure(fig, tmp_path / "w.png")
+    with Image.open(out) as im:
+        assert im.size == (round(9.0 * DPI), round(4.2 * DPI))
+    assert len(plot.plot_widths(run).axes[0].get_lines()) == n + 2
+
+
+@pytest.mark.parametrize("steps, every, expected", [(7, 3, [0, 3, 6, 7]), (4, 1, [0, 1, 2, 3, 4]),
+                                                    (6, 2, [0, 2, 4, 6]), (0, 5, [0])])
+def test_animation_steps(steps, every, expected):
+    assert plot.animation_steps(steps, every) == expected
+
+
+def test_animate_gif_frame_count(run, tmp_path):
+    out = plot.animate_run(run, tmp_path / "a.gif", fps=10, every=3, dpi=30)
+    with Image.open(out) as im:
+        assert im.n_frames == 4  # steps 0, 3, 6 and the last, 7
+        assert im.size == (round(8.4 * 30), round(6.4 * 30))
+        assert im.info["duration"] == 100
+    with pytest.raises(UserError, match="--every"):
+        plot.animate_run(run, tmp_path / "b.gif", every=0)
+
+
+def test_animate_does_not_resimulate(run, tmp_path, monkeypatch):
+    import visloc.simulate
+
+    def boom(*a, **k):
+        raise AssertionError("re-simulated")
+
+    monkeypatch.setattr(visloc.simulate, "simulate", boom)
+    monkeypatch.setattr(visloc.simulate, "iterate", boom)
+    plot.animate_run(run, tmp_path / "a.gif", every=7, dpi=20)
+
+
+def test_mp4_without_ffmpeg_is_a_clear_error(run, tmp_path, monkeypatch):
+    monkeypatch.setattr(plot, "ffmpeg_available", lambda: False)
+    with pytest.raises(UserError, match=r"ffmpeg.*\.gif"):
+        plot.animate_run(run, tmp_path / "a.mp4")
+    assert not (tmp_path / "a.mp4").exists()
+
+
+@pytest.mark.skipif(not plot.ffmpeg_available(), reason="ffmpeg not installed")
+def test_mp4_with_ffmpeg(run, tmp_path):  # pragma: no cover - depends on the machine
+    out = plot.animate_run(run, tmp_path / "a.mp4", every=2, dpi=40)
+    assert out.stat().st_size > 1000
+
+
+def test_import_leaves_pyplot_and_backend_alone():
+    code = ("import sys, matplotlib, visloc.plot as p; "
+            "from visloc.cli import build_parser; build_parser(); "
+            "from visloc.builtins import builtin_environment as b; "
+            "p.plot_environment(b('E1')).canvas.draw(); "
+            "assert 'matplotlib.pyplot' not in sys.modules; "
+            "matplotlib.use('svg'); p.plot_environment(b('E1')).canvas.draw(); "
+            "assert matplotlib.get_backend() == 'svg'; print('ok')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "ok"
+
+
+# ----------------------------------------------------------------------------- CLI
+
+SMALL = ["--env", "E1", "--robots", "3", "--steps", "6", "--seed", "2"]
+
+
+def test_cli_plot_png(tmp_path, capsys):
+    out = tmp_path / "p.png"
+    assert main(["plot", *SMALL, "--at", "4", "--dpi", "50", "--out", str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    with Image.open(out) as im:
+        assert im.size == (round(8.4 * 50), round(6.4 * 50))
+    # overwriting a file the user named is fine
+    assert main(["plot", *SMALL, "--dpi", "20", "--out", str(out)]) == 0
+    with Image.open(out) as im:
+        assert im.size == (round(8.4 * 20), round(6.4 * 20))
+
+
+def test_cli_animate_gif(tmp_path, capsys):
+    out = tmp_path / "a.gif"
+    assert main(["animate", *SMALL, "--every", "4", "--fps", "5", "--dpi", "20",
+                 "--out", str(out)]) == 0
+    assert "3 frames" in capsys.readouterr().out
+    with Image.open(out) as im:
+        assert im.n_frames == 3  # steps 0, 4, 6
+
+
+def test_cli_plot_widths_baseline(tmp_path, capsys):
+    out = tmp_path / "w.pdf"
+    assert main(["plot-widths", *SMALL, "--baseline", "--out", str(out)]) == 0
+    assert out.read_bytes().startswith(b"%PDF")
+
+
+def test_cli_env_show_builtin_and_file(tmp_path, capsys):
+    out = tmp_path / "e2.png"
+    assert main(["env", "show", "E2", "--dpi", "40", "--out", str(out)]) == 0
+    with Image.open(out) as im:
+        assert im.size == (round(8.4 * 40), round(6.4 * 40))
+    f = tmp_path / "e3.json"
+    assert main(["env", "export", "E3", str(f)]) == 0
+    svg = tmp_path / "e3.svg"
+    assert main(["env", "show", str(f), "--out", str(svg)]) == 0
+    assert b"24 obstacles, 89 inner / 101 outer segments" in svg.read_bytes()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["plot", *SMALL, "--at", "7", "--out", "{tmp}/x.png"], "--at 7 is outside the run"),
+    (["plot", *SMALL, "--at", "-1", "--out", "{tmp}/x.png"], "between 0 and 6"),
+    (["plot", *SMALL, "--out", "{tmp}/x.jpg"], "unknown file type '.jpg'"),
+    (["plot", *SMALL, "--out", "{tmp}/x"], "no file extension"),
+    (["plot", *SMALL, "--out", "{tmp}"], "is a directory"),
+    (["plot", *SMALL, "--out", "{tmp}/missing/x.png"], "does not exist"),
+    (["plot", "--env", "E9", "--out", "{tmp}/x.png"], "unknown environment 'E9'"),
+    (["plot", *SMALL, "--robots", "0", "--out", "{tmp}/x.png"], "--robots"),
+    (["animate", *SMALL, "--out", "{tmp}/x.png"], "use one of .gif, .mp4"),
+    (["animate", *SMALL, "--every", "0", "--out", "{tmp}/x.gif"], "--every"),
+    (["animate", *SMALL, "--fps", "0", "--out", "{tmp}/x.gif"], "--fps"),
+    (["plot-widths", *SMALL, "--out", "{tmp}/x.gif"], "unknown file type '.gif'"),
+    (["env", "show", "E4", "--out", "{tmp}/x.png"], "unknown environment 'E4'"),
+    (["env", "show", "{tmp}/bad.json", "--out", "{tmp}/x.png"], "invalid JSON"),
+])
+def test_cli_bad_input(argv, message, tmp_path, capsys):
+    (tmp_path / "bad.json").write_text("{", encoding="utf-8")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1 and ": error: " in err
+    assert not (tmp_path / "x.png").exists() and not (tmp_path / "x.gif").exists()
+
+
+def test_cli_mp4_without_ffmpeg(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(plot, "ffmpeg_available", lambda: False)
+    assert main(["animate", *SMALL, "--out", str(tmp_path / "a.mp4")]) == 2
+    err = capsys.readouterr().err
+    assert "ffmpeg" in err and ".gif" in err and "apt-get install ffmpeg" in err
