@@ -19,6 +19,7 @@ from visloc.errors import UserError
 COMMAND_MODULES = [
     "visloc.commands.run",
     "visloc.commands.envs",
+    "visloc.commands.table",
     "visloc.commands.plot",
 ]
 
