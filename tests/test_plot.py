@@ -124,6 +124,15 @@ def test_state_marks_robot_outside_its_box(e1):
         plot.plot_state(e1, truth, np.concatenate([boxes, boxes]))
 
 
+def test_state_fits_boxes_beyond_the_region(e1):
+    truth = np.array([[0.5, 9.5]])
+    boxes = np.array([[[-2.0, 1.0], [9.0, 11.5]]])
+    ax = plot.plot_state(e1, truth, boxes).axes[0]
+    assert ax.get_xlim()[0] <= -2.0 and ax.get_ylim()[1] >= 11.5
+    ax = plot.plot_state(e1, truth, boxes, fit_boxes=False).axes[0]
+    assert ax.get_xlim()[0] > -1 and ax.get_ylim()[1] < 11
+
+
 def test_plot_run_at_step_and_formats(run, e1, tmp_path):
     fig = plot.plot_run(run, at=2)
     assert "step 2/7" in fig.axes[0].get_title()

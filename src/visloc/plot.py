@@ -266,13 +266,15 @@ def _state_title(env: Environment, n: int, boxes: np.ndarray, step: int | None,
 def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
                visibility: np.ndarray | None = None, *, ax: Axes | None = None,
                step: int | None = None, steps: int | None = None, title: str | None = None,
-               legend: bool = True, scale_bar: bool = True,
+               legend: bool = True, scale_bar: bool = True, fit_boxes: bool = True,
                figsize: tuple[float, float] = _MAP_FIGSIZE, dpi: float = 100) -> Figure:
     """The environment with robots: true positions ``(n, 2)``, boxes ``(n, 2, 2)`` (m) and,
     if ``visibility`` ``(n, n)`` is given, a line of sight for every pair that sees each other.
 
     A robot outside its own box (a broken guarantee) is drawn as a pink cross. The title
-    gives the step (if ``step`` is given) and the team mean box widths.
+    gives the step (if ``step`` is given) and the team mean box widths. ``fit_boxes``: widen
+    the axes so that boxes reaching beyond the region are drawn whole (else they are clipped
+    a little outside the region border).
     """
     truth = np.asarray(truth, dtype=np.float64).reshape(-1, 2)
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
@@ -282,6 +284,11 @@ def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
     handles = _draw_environment(ax, env)
     art = _StateArtists(ax, len(truth))
     art.update(truth, boxes, visibility)
+    finite = boxes[np.all(np.isfinite(boxes), axis=(1, 2))]
+    if fit_boxes and len(finite):
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        ax.set_xlim(min(x0, finite[:, 0, 0].min() - _PAD), max(x1, finite[:, 0, 1].max() + _PAD))
+        ax.set_ylim(min(y0, finite[:, 1, 0].min() - _PAD), max(y1, finite[:, 1, 1].max() + _PAD))
     ax.set_title(_state_title(env, len(truth), boxes, step, steps) if title is None else title,
                  fontsize=10)
     if legend:
@@ -343,7 +350,7 @@ def plot_widths(result: Any, baseline: Any | None = None, *,
     """
     fig = new_figure(figsize, dpi)
     axes = fig.subplots(1, 2, sharey=True)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.13, top=0.80, wspace=0.06)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.13, top=0.80, wspace=0.10)
     w = np.asarray(result.widths) * 100.0
     steps = np.arange(len(w))
     for a, ax in enumerate(axes):
