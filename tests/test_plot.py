@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -214,6 +215,25 @@ def test_mp4_without_ffmpeg_is_a_clear_error(run, tmp_path, monkeypatch):
     with pytest.raises(UserError, match=r"ffmpeg.*\.gif"):
         plot.animate_run(run, tmp_path / "a.mp4")
     assert not (tmp_path / "a.mp4").exists()
+
+
+def test_mp4_goes_through_ffmpeg(run, tmp_path, monkeypatch):
+    """A stand-in ``ffmpeg`` on PATH: it receives raw frames on stdin and writes the file."""
+    if sys.platform == "win32":  # pragma: no cover
+        pytest.skip("shell script stand-in")
+    fake = tmp_path / "bin" / "ffmpeg"
+    fake.parent.mkdir()
+    fake.write_text('#!/bin/sh\necho "$@" > "$FAKE_ARGS"\nn=$(wc -c)\n'
+                    'for last; do :; done\necho "$n" > "$last"\n', encoding="utf-8")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake.parent}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.setenv("FAKE_ARGS", str(tmp_path / "args"))
+    assert plot.ffmpeg_available()
+    out = plot.animate_run(run, tmp_path / "a.mp4", fps=10, every=3, dpi=20)
+    args = (tmp_path / "args").read_text()
+    assert "-framerate 10" in args and "h264" in args and "yuv420p" in args and "rgba" in args
+    width, height = (int(v) for v in args.split("-s ")[1].split()[0].split("x"))
+    assert int(out.read_text()) == 4 * width * height * 4  # 4 RGBA frames
 
 
 @pytest.mark.skipif(not plot.ffmpeg_available(), reason="ffmpeg not installed")
