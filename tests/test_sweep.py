@@ -258,8 +258,7 @@ def test_markdown_has_every_cell_beside_the_paper():
             cells = row.split("|")[2:-1]
             assert len(cells) == 6
             for cell, p in zip(cells, vals[m], strict=True):
-                assert cell.strip().endswith(f"/ {p:.1f}" if m == "iter_ms" and p < 100
-                                             else f"/ {p:.0f}")
+                assert cell.strip().endswith(f"/ {p:.0f}")
                 assert "**" in cell  # visloc's number is there
         assert f"| {env} success |" in md
         assert f"| {env} | {PAPER_MIN_TEAM[env]} | {PAPER_MIN_TEAM[env]} |" in md

@@ -409,7 +409,7 @@ def _dask(tasks: list[Task], scheduler: Any, jobs: int) -> Iterator[Result]:
             client = distributed.Client(cluster)
         else:
             try:
-                client = distributed.Client(scheduler, timeout=30)
+                client = distributed.Client(scheduler, timeout=10)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise UserError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
     else:  # an existing distributed.Client

@@ -206,7 +206,7 @@ class Table:
                     c = self.cells.get((env, n))
                     p = paper_value(env, m, n)
                     vis = _stat_text(c.stats[m], m) if c else "missing"
-                    cells.append(f"{vis} / {_num(p, m)}")
+                    cells.append(f"{vis} / {_num(p, 'paper')}")  # the paper's are integers
                 lines.append(f"| {env} {label} | " + " | ".join(cells) + " |")
             cells = []
             for n in self.robots:
