@@ -30,10 +30,12 @@ C_notV's result is defined over candidate segments, so pruned and unpruned paths
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from .environment import as_segments
-from .geometry import _diff, orient_at, orient_coef, segment_boxes, signed, vertices
+from .geometry import _diff, orient_coef, orient_sign, segment_boxes, signed, vertices
 from .hc4 import contract_halfplane, contract_polygon
 from .interval import (
     INF,
@@ -47,9 +49,11 @@ from .interval import (
     interval,
     is_empty,
     isub,
+    rounds_to_nearest,
 )
 
-__all__ = ["contract_visible", "contract_hidden", "candidates"]
+__all__ = ["contract_visible", "contract_hidden", "candidates", "set_backend", "get_backend",
+           "BACKENDS"]
 
 _EMPTY = np.array([[INF, -INF], [INF, -INF]])
 
@@ -153,7 +157,7 @@ def _reduce_per_pair(p, pi, res, how):
 
 
 # ----------------------------------------------------------------------------------- C_V
-def _visible_side(X, Y, e1, e2) -> np.ndarray:
+def _visible_side_numpy(X, Y, e1, e2) -> np.ndarray:
     """``[X] \\ U`` hull for one segment per row: ``X, Y`` ``(c, 2, 2)``, ``e1, e2`` ``(c, 2)``.
 
     With ``ζ = sign orient(e1, e2, v)`` for a vertex ``v`` of ``[Y]``, the closed complements of
@@ -164,8 +168,7 @@ def _visible_side(X, Y, e1, e2) -> np.ndarray:
     V = vertices(Y)                                          # (c, 4, 2)
     E1 = e1[:, None, :]
     E2 = e2[:, None, :]
-    side = orient_at(E1, E2, V)                              # (c, 4, 2)
-    zeta = np.where(side[..., 0] > 0, 1, np.where(side[..., 1] < 0, -1, 0))
+    zeta = orient_sign(E1, E2, V)                            # (c, 4): sign of o(e1,e2,v)
     sure = np.all(zeta != 0, axis=1)
     L = np.broadcast_to(orient_coef(e1, e2)[:, None], (len(X), 4, 3, 2))
     coef = np.stack([signed(L, -zeta),                       # ζ o(e1,e2,x) >= 0
@@ -176,15 +179,90 @@ def _visible_side(X, Y, e1, e2) -> np.ndarray:
     return np.where(sure[:, None, None], res, X)
 
 
+# ------------------------------------------------------------------------------- backends
+def _load_kernels():
+    if os.environ.get("VISLOC_BACKEND", "").lower() == "numpy":
+        return None
+    try:
+        from . import _kernels
+    except ImportError:  # Numba is optional (visloc[fast])
+        return None
+    return _kernels
+
+
+_KERNELS = _load_kernels()
+BACKENDS = ("numba", "numpy") if _KERNELS is not None else ("numpy",)
+_backend = BACKENDS[0]
+
+
+def set_backend(name: str) -> None:
+    """Choose how per-segment rows are computed: ``"numba"`` (compiled kernels, the default
+    when Numba is installed) or ``"numpy"`` (vectorized NumPy). Both give identical boxes;
+    the environment variable ``VISLOC_BACKEND=numpy`` selects NumPy at import."""
+    global _backend
+    if name not in BACKENDS:
+        raise ValueError(f"backend: expected one of {BACKENDS}, got {name!r}")
+    _backend = name
+
+
+def get_backend() -> str:
+    """The backend in use (see :func:`set_backend`)."""
+    return _backend
+
+
+def _rows(X, Y, e1, e2):
+    return (np.ascontiguousarray(X, dtype=np.float64), np.ascontiguousarray(Y, dtype=np.float64),
+            np.ascontiguousarray(e1, dtype=np.float64), np.ascontiguousarray(e2, dtype=np.float64))
+
+
+def _visible_side(X, Y, e1, e2) -> np.ndarray:
+    if len(X) == 0:
+        return np.zeros((0, 2, 2))
+    if _backend == "numba":
+        return _KERNELS.visible_rows(*_rows(X, Y, e1, e2), rounds_to_nearest())
+    return _visible_side_numpy(X, Y, e1, e2)
+
+
+def _hidden_side(X, Y, e1, e2) -> np.ndarray:
+    if len(X) == 0:
+        return np.zeros((0, 2, 2))
+    if _backend == "numba":
+        return _KERNELS.hidden_rows(*_rows(X, Y, e1, e2), rounds_to_nearest())
+    return _hidden_side_numpy(X, Y, e1, e2)
+
+
+def _hull_staged(X, Y, p_, s_, segs, side):
+    """Hull over candidate rows, likely blockers first: a union with a member equal to ``[x]``
+    is ``[x]``, so once a segment crossing the line between the box centres gives back the
+    whole box, the pair's other segments need not be computed (same result, less work)."""
+    e1, e2 = segs[s_, 0], segs[s_, 1]
+    c1 = 0.5 * (X[p_, :, 0] + X[p_, :, 1])
+    c2 = 0.5 * (Y[p_, :, 0] + Y[p_, :, 1])
+    first = ((orient_sign(c1, c2, e1) * orient_sign(c1, c2, e2) <= 0)
+             & (orient_sign(e1, e2, c1) * orient_sign(e1, e2, c2) <= 0))
+    f = np.flatnonzero(first)
+    res1 = side(X[p_[f]], Y[p_[f]], e1[f], e2[f])
+    whole = np.zeros(len(X), dtype=bool)
+    whole[p_[f][np.all(res1 == X[p_[f]], axis=(1, 2))]] = True
+    g = np.flatnonzero(~first & ~whole[p_])
+    res2 = side(X[p_[g]], Y[p_[g]], e1[g], e2[g])
+    r1, has1 = _reduce_per_pair(len(X), p_[f], res1, "hull")
+    r2, has2 = _reduce_per_pair(len(X), p_[g], res2, "hull")
+    return hull(r1, r2), has1 | has2
+
+
 def _phase(X, Y, pi, si, segs, side, how, active, keep=None):
     """Contract ``X`` (all pairs) from ``Y`` over the candidate rows of the ``active`` pairs
     (rows outside ``keep``, if given, are computed and then counted as empty)."""
     rows = np.flatnonzero(active[pi])
     p_, s_ = pi[rows], si[rows]
-    res = side(X[p_], Y[p_], segs[s_, 0], segs[s_, 1])
-    if keep is not None:
-        res = np.where(keep[rows][:, None, None], res, _EMPTY)
-    r, has = _reduce_per_pair(len(X), p_, res, how)
+    if how == "hull" and keep is None:
+        r, has = _hull_staged(X, Y, p_, s_, segs, side)
+    else:
+        res = side(X[p_], Y[p_], segs[s_, 0], segs[s_, 1])
+        if keep is not None:
+            res = np.where(keep[rows][:, None, None], res, _EMPTY)
+        r, has = _reduce_per_pair(len(X), p_, res, how)
     out = X.copy()
     if how == "hull":  # the union over candidate segments; no candidate: empty
         out[active] = intersect(X[active], r[active])
@@ -249,7 +327,7 @@ def _chord(B, e1, d):
     return t0, t1
 
 
-def _hidden_side(X, Y, e1, e2) -> np.ndarray:
+def _hidden_side_numpy(X, Y, e1, e2) -> np.ndarray:
     """Hull of ``[X] ∩ P`` for one segment per row (``P`` the penumbra of ``[Y]``).
 
     With ``Pσ = [Y] ∩ side σ`` (a convex polygon: the box corners on side ``σ`` and the chord
@@ -277,34 +355,32 @@ def _hidden_side(X, Y, e1, e2) -> np.ndarray:
     x_on_s = np.where((tx0 <= tx1)[:, None, None], x_on_s, _EMPTY)
 
     V = vertices(Y)                                                   # (c, 4, 2)
-    side = orient_at(e1[:, None], e2[:, None], V)                     # (c, 4, 2)
-    D1 = orient_at(e1[:, None, None], V[:, :, None], V[:, None, :])   # (c, 4, 4, 2)
-    D2 = orient_at(e2[:, None, None], V[:, :, None], V[:, None, :])
-    H1 = orient_coef(e1[:, None], V)                                  # (c, 4, 3, 2)
-    H2 = orient_coef(e2[:, None], V)
-    zero = np.zeros((c, 1, 3, 2))
-    opts1, opts2, live1, live2 = [], [], [], []
+    side = orient_sign(e1[:, None], e2[:, None], V)                   # (c, 4)
+    S1 = orient_sign(e1[:, None, None], V[:, :, None], V[:, None, :])  # (c, 4, 4)
+    S2 = orient_sign(e2[:, None, None], V[:, :, None], V[:, None, :])
+    triv1 = chord & (ty1 > 1)                                         # chord beyond e2
+    triv2 = chord & (ty0 < 0)                                         # chord before e1
+    live = []
     for sigma in (1, -1):
-        ss = side if sigma > 0 else -side[..., ::-1]                  # σ o(q)
-        possible = ss[..., 1] >= 0
-        sure = ss[..., 0] >= 0
-        s1 = D1 if sigma > 0 else -D1[..., ::-1]
-        s2 = D2 if sigma > 0 else -D2[..., ::-1]
-        ext1 = possible & np.all(~sure[:, None, :] | (s1[..., 1] >= 0), axis=2)
-        ext2 = possible & np.all(~sure[:, None, :] | (s2[..., 0] <= 0), axis=2)
-        triv1 = chord & (ty1 > 1)                                     # chord beyond e2
-        triv2 = chord & (ty0 < 0)                                     # chord before e1
-        live1.append(np.concatenate([ext1 & ~triv1[:, None], triv1[:, None]], axis=1))
-        live2.append(np.concatenate([ext2 & ~triv2[:, None], triv2[:, None]], axis=1))
-        opts1.append(np.concatenate([signed(H1, sigma), zero], axis=1))   # σ o(e1,q,x) <= 0
-        opts2.append(np.concatenate([signed(H2, -sigma), zero], axis=1))  # σ o(e2,q',x) >= 0
-    live1, live2 = np.stack(live1, 1), np.stack(live2, 1)             # (c, 2, 5)
-    opts1, opts2 = np.stack(opts1, 1), np.stack(opts2, 1)             # (c, 2, 5, 3, 2)
-    live = live1[:, :, :, None] & live2[:, :, None, :]                # (c, 2, 5, 5)
-    live &= ~(y_on_s | degenerate)[:, None, None, None]
+        possible = side != -sigma                                     # maybe on side σ
+        sure = side == sigma                                          # surely on side σ
+        ext1 = possible & np.all(~sure[:, None, :] | (sigma * S1 != -1), axis=2)
+        ext2 = possible & np.all(~sure[:, None, :] | (sigma * S2 != 1), axis=2)
+        l1 = np.concatenate([ext1 & ~triv1[:, None], triv1[:, None]], axis=1)    # (c, 5)
+        l2 = np.concatenate([ext2 & ~triv2[:, None], triv2[:, None]], axis=1)
+        live.append(l1[:, :, None] & l2[:, None, :])
+    live = np.stack(live, axis=1) & ~(y_on_s | degenerate)[:, None, None, None]  # (c,2,5,5)
     ci, si, a, b = np.nonzero(live)
-    cL = np.stack([signed(L, 1), signed(L, -1)], axis=1)              # σ o(x) <= 0
-    coef = np.stack([cL[ci, si], opts1[ci, si, a], opts2[ci, si, b]], axis=1)
+    sigma = np.where(si == 0, 1, -1)
+    E1, E2, Vc = e1[ci], e2[ci], V[ci]
+    trivial = np.zeros((len(ci), 3, 2))
+    q1 = Vc[np.arange(len(ci)), np.minimum(a, 3)]
+    q2 = Vc[np.arange(len(ci)), np.minimum(b, 3)]
+    coef = np.stack([
+        signed(L[ci], sigma),                                                     # σ o(x) <= 0
+        np.where((a == 4)[:, None, None], trivial, signed(orient_coef(E1, q1), sigma)),
+        np.where((b == 4)[:, None, None], trivial, signed(orient_coef(E2, q2), -sigma)),
+    ], axis=1)
     pieces = contract_polygon(X[ci], coef)                            # (P, 2, 2)
     res, _ = _reduce_per_pair(c, ci, pieces, "hull")
     res = hull(res, x_on_s)

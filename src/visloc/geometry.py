@@ -13,7 +13,7 @@ import numpy as np
 
 from .interval import imul, interval, isub, sub_down, sub_up
 
-__all__ = ["orient_coef", "orient_at", "signed", "vertices", "segment_boxes"]
+__all__ = ["orient_coef", "orient_at", "orient_sign", "signed", "vertices", "segment_boxes"]
 
 
 def _diff(q, p) -> np.ndarray:
@@ -62,3 +62,22 @@ def segment_boxes(segments) -> np.ndarray:
     """Bounding boxes ``(m, 2, 2)`` of segments ``(m, 2, 2)`` (exact: min/max of endpoints)."""
     segments = np.asarray(segments, dtype=np.float64)
     return np.stack([segments.min(axis=-2), segments.max(axis=-2)], axis=-1)
+
+
+# Shewchuk's static error bound for orient2d, (3 + 16 eps) eps, doubled so that it also holds
+# when the FPU rounds in a fixed direction (errors then reach one ulp, not half an ulp).
+_ORIENT_ERRBOUND = 2.0 * (3.0 + 16.0 * 2.0**-53) * 2.0**-53
+_TINY = 1e-290  # below this, products may underflow: the sign is then reported uncertain
+
+
+def orient_sign(p, q, r) -> np.ndarray:
+    """Certified sign of ``orient(p, q, r)``: ``+1``, ``-1``, or ``0`` where the float value
+    is within its rounding error bound of zero (zero or too close to tell), int8 array."""
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    r = np.asarray(r, dtype=np.float64)
+    t1 = (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+    t2 = (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+    det = t1 - t2
+    bound = _ORIENT_ERRBOUND * (np.abs(t1) + np.abs(t2)) + _TINY
+    return (np.sign(det) * (np.abs(det) > bound)).astype(np.int8)

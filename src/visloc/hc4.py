@@ -49,12 +49,37 @@ def _solve_le(alo, ahi, r, lo, hi):
     """
     pos = alo > 0
     neg = ahi < 0
+    rpos = r >= 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        ub = up(np.where(r >= 0, r / np.where(pos, alo, 1.0), r / np.where(pos, ahi, 1.0)))
-        lb = down(np.where(r >= 0, r / np.where(neg, ahi, -1.0), r / np.where(neg, alo, -1.0)))
-    hi = np.where(pos, np.minimum(hi, ub), hi)
-    lo = np.where(neg, np.maximum(lo, lb), lo)
-    return lo, hi
+        ub = up(r / np.where(rpos, alo, ahi))
+        lb = down(r / np.where(rpos, ahi, alo))
+    return np.where(neg, np.maximum(lo, lb), lo), np.where(pos, np.minimum(hi, ub), hi)
+
+
+def _halfplane(xlo, xhi, ylo, yhi, alo, ahi, blo, bhi, clo):
+    """One HC4 pass of ``a x + b y + c <= 0`` on bounds arrays; returns the four new bounds
+    (empty where a lower bound exceeds its upper bound)."""
+    rx = -add_down(_min_product(blo, bhi, ylo, yhi), clo)
+    xlo, xhi = _solve_le(alo, ahi, rx, xlo, xhi)
+    ry = -add_down(_min_product(alo, ahi, xlo, xhi), clo)
+    ylo, yhi = _solve_le(blo, bhi, ry, ylo, yhi)
+    # where both coefficients may vanish, only the forward test can see infeasibility
+    flat = (alo <= 0) & (ahi >= 0) & (blo <= 0) & (bhi >= 0)
+    if np.any(flat):
+        fmin = add_down(add_down(_min_product(alo, ahi, xlo, xhi),
+                                 _min_product(blo, bhi, ylo, yhi)), clo)
+        bad = flat & (fmin > 0)
+        xlo = np.where(bad, INF, xlo)
+        xhi = np.where(bad, -INF, xhi)
+    return xlo, xhi, ylo, yhi
+
+
+def _pack(xlo, xhi, ylo, yhi) -> np.ndarray:
+    out = np.stack([np.stack([xlo, xhi], -1), np.stack([ylo, yhi], -1)], -2)
+    bad = (xlo > xhi) | (ylo > yhi) | np.isnan(xlo) | np.isnan(ylo)
+    if np.any(bad):
+        out = np.where(bad[..., None, None], np.array([[INF, -INF], [INF, -INF]]), out)
+    return out
 
 
 def contract_halfplane(boxes, coef) -> np.ndarray:
@@ -67,25 +92,10 @@ def contract_halfplane(boxes, coef) -> np.ndarray:
     """
     boxes = np.asarray(boxes, dtype=np.float64)
     coef = np.asarray(coef, dtype=np.float64)
-    xlo, xhi = boxes[..., 0, 0], boxes[..., 0, 1]
-    ylo, yhi = boxes[..., 1, 0], boxes[..., 1, 1]
-    alo, ahi = coef[..., 0, 0], coef[..., 0, 1]
-    blo, bhi = coef[..., 1, 0], coef[..., 1, 1]
-    clo = coef[..., 2, 0]
-
-    # forward: the constraint is infeasible on the whole box when min(a x + b y + c) > 0
-    fmin = add_down(add_down(_min_product(alo, ahi, xlo, xhi), _min_product(blo, bhi, ylo, yhi)),
-                    clo)
-    rx = -add_down(_min_product(blo, bhi, ylo, yhi), clo)
-    xlo, xhi = _solve_le(alo, ahi, rx, xlo, xhi)
-    ry = -add_down(_min_product(alo, ahi, xlo, xhi), clo)
-    ylo, yhi = _solve_le(blo, bhi, ry, ylo, yhi)
-
-    out = np.stack([np.stack([xlo, xhi], -1), np.stack([ylo, yhi], -1)], -2)
-    bad = (fmin > 0) | (xlo > xhi) | (ylo > yhi)
-    if np.any(bad):
-        out = np.where(bad[..., None, None], np.array([[INF, -INF], [INF, -INF]]), out)
-    return out
+    b = np.broadcast_arrays(boxes[..., 0, 0], boxes[..., 0, 1], boxes[..., 1, 0],
+                            boxes[..., 1, 1], coef[..., 0, 0], coef[..., 0, 1],
+                            coef[..., 1, 0], coef[..., 1, 1], coef[..., 2, 0])
+    return _pack(*_halfplane(*b))
 
 
 def _scaled_sum(lam, ci, mu, cj):
@@ -114,11 +124,9 @@ def eliminations(coef) -> np.ndarray:
         li, hi_ = ci[..., var, 0], ci[..., var, 1]
         lj, hj = cj[..., var, 0], cj[..., var, 1]
         ok = ((li > 0) & (hj < 0)) | ((hi_ < 0) & (lj > 0))
-        lam = np.where(ok, np.abs(0.5 * (lj + hj)), 0.0)
-        mu = np.where(ok, np.abs(0.5 * (li + hi_)), 0.0)
-        comb = np.stack([_scaled_sum(lam, ci[..., t, :], mu, cj[..., t, :]) for t in range(3)],
-                        axis=-2)
-        out.append(comb)
+        lam = np.where(ok, np.abs(0.5 * (lj + hj)), 0.0)[..., None]
+        mu = np.where(ok, np.abs(0.5 * (li + hi_)), 0.0)[..., None]
+        out.append(_scaled_sum(lam, ci, mu, cj))
     return np.concatenate(out, axis=-3)
 
 
@@ -132,7 +140,13 @@ def contract_polygon(boxes, coef) -> np.ndarray:
     """
     coef = np.asarray(coef, dtype=np.float64)
     allc = np.concatenate([eliminations(coef), coef], axis=-3)
-    out = np.asarray(boxes, dtype=np.float64)
+    boxes = np.asarray(boxes, dtype=np.float64)
+    shape = np.broadcast_shapes(boxes.shape[:-2], allc.shape[:-3])
+    boxes = np.broadcast_to(boxes, (*shape, 2, 2))
+    allc = np.broadcast_to(allc, (*shape, *allc.shape[-3:]))
+    bounds = (boxes[..., 0, 0], boxes[..., 0, 1], boxes[..., 1, 0], boxes[..., 1, 1])
     for t in range(allc.shape[-3]):  # a fixed, small number of constraints (k + k(k-1))
-        out = contract_halfplane(out, allc[..., t, :, :])
-    return out
+        c = allc[..., t, :, :]
+        bounds = _halfplane(*bounds, c[..., 0, 0], c[..., 0, 1], c[..., 1, 0], c[..., 1, 1],
+                            c[..., 2, 0])
+    return _pack(*bounds)

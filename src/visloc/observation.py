@@ -43,18 +43,21 @@ class Occlusion:
 
     ``holds``: no inner segment is crossed (:func:`contract_visible`);
     ``fails``: some outer segment is crossed (:func:`contract_hidden`).
+    ``rounds``: how often each contractor repeats its two phases per call (default 1: the
+    tracker's fixpoint sweeps repeat the contractions anyway; the paper makes one pass).
     """
 
-    def __init__(self, inner, outer, *, prune: bool = True) -> None:
+    def __init__(self, inner, outer, *, prune: bool = True, rounds: int = 1) -> None:
         self.inner = as_segments(inner, "inner")
         self.outer = as_segments(outer, "outer")
         self.prune = prune
+        self.rounds = rounds
 
     def holds(self, b1, b2):
-        return contract_visible(b1, b2, self.inner, prune=self.prune)
+        return contract_visible(b1, b2, self.inner, prune=self.prune, rounds=self.rounds)
 
     def fails(self, b1, b2):
-        return contract_hidden(b1, b2, self.outer, prune=self.prune)
+        return contract_hidden(b1, b2, self.outer, prune=self.prune, rounds=self.rounds)
 
 
 class VisibilityModel:
@@ -66,9 +69,9 @@ class VisibilityModel:
         self.conditions = list(conditions)
 
     @classmethod
-    def occlusion(cls, inner, outer, *, prune: bool = True) -> VisibilityModel:
+    def occlusion(cls, inner, outer, *, prune: bool = True, rounds: int = 1) -> VisibilityModel:
         """The paper's model: visibility is a clear line of sight, nothing else."""
-        return cls([Occlusion(inner, outer, prune=prune)])
+        return cls([Occlusion(inner, outer, prune=prune, rounds=rounds)])
 
     def contract_seen(self, b1, b2):
         """Conjunction: apply every condition's ``holds`` in turn."""

@@ -1,0 +1,396 @@
+"""Compiled (Numba) per-row kernels of the two contractors, one segment per row.
+
+The NumPy code in :mod:`visloc.contractors` is vectorized over rows, but each row needs a few
+hundred tiny interval operations, so at the sizes of a real iteration (about a thousand rows)
+NumPy's per-call overhead dominates (``visloc bench`` shows it). These kernels are a
+line-by-line scalar transcription of :func:`visloc.contractors._visible_side_numpy` and
+:func:`visloc.contractors._hidden_side_numpy`, with the same operations in the same order and
+the same outward rounding (``nextafter``; TwoSum-exact sums under round-to-nearest), so they
+return the same boxes; a test checks that they agree bit for bit.
+
+Imported only when Numba is installed (``pip install visloc[fast]``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_INF = np.inf
+_ERR = 2.0 * (3.0 + 16.0 * 2.0**-53) * 2.0**-53
+_TINY = 1e-290
+
+_opts = dict(cache=True, error_model="numpy", nogil=True)
+
+
+@njit(**_opts)
+def _dn(x):
+    return np.nextafter(x, -_INF)
+
+
+@njit(**_opts)
+def _up(x):
+    return np.nextafter(x, _INF)
+
+
+@njit(**_opts)
+def _add_dn(a, b, nearest):
+    s = a + b
+    if math.isinf(a) or math.isinf(b):
+        return s
+    if not nearest:
+        return _dn(s)
+    bb = s - a
+    e = (a - (s - bb)) + (b - bb)
+    if e < 0 or e != e:
+        return _dn(s)
+    return s
+
+
+@njit(**_opts)
+def _add_up(a, b, nearest):
+    s = a + b
+    if math.isinf(a) or math.isinf(b):
+        return s
+    if not nearest:
+        return _up(s)
+    bb = s - a
+    e = (a - (s - bb)) + (b - bb)
+    if e > 0 or e != e:
+        return _up(s)
+    return s
+
+
+@njit(**_opts)
+def _fmin(a, b):
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a < b else b
+
+
+@njit(**_opts)
+def _nmax(a, b):
+    if a != a or b != b:
+        return np.nan
+    return a if a > b else b
+
+
+@njit(**_opts)
+def _nmin(a, b):
+    if a != a or b != b:
+        return np.nan
+    return a if a < b else b
+
+
+@njit(**_opts)
+def _min_product(alo, ahi, xlo, xhi):
+    p = _fmin(_fmin(alo * xlo, alo * xhi), _fmin(ahi * xlo, ahi * xhi))
+    if p != p:
+        p = 0.0
+    return _dn(p)
+
+
+@njit(**_opts)
+def _solve_le(alo, ahi, r, lo, hi):
+    rpos = r >= 0
+    ub = _up(r / (alo if rpos else ahi))
+    lb = _dn(r / (ahi if rpos else alo))
+    if ahi < 0:
+        lo = _nmax(lo, lb)
+    if alo > 0:
+        hi = _nmin(hi, ub)
+    return lo, hi
+
+
+@njit(**_opts)
+def _halfplane(b, c, nearest):
+    """HC4 of ``c[0] x + c[1] y + c[2] <= 0`` on bounds ``b = [xlo, xhi, ylo, yhi]`` in place;
+    ``c`` is ``(3, 2)``."""
+    alo, ahi, blo, bhi, clo = c[0, 0], c[0, 1], c[1, 0], c[1, 1], c[2, 0]
+    rx = -_add_dn(_min_product(blo, bhi, b[2], b[3]), clo, nearest)
+    b[0], b[1] = _solve_le(alo, ahi, rx, b[0], b[1])
+    ry = -_add_dn(_min_product(alo, ahi, b[0], b[1]), clo, nearest)
+    b[2], b[3] = _solve_le(blo, bhi, ry, b[2], b[3])
+    if alo <= 0 and ahi >= 0 and blo <= 0 and bhi >= 0:
+        fmin = _add_dn(_add_dn(_min_product(alo, ahi, b[0], b[1]),
+                               _min_product(blo, bhi, b[2], b[3]), nearest), clo, nearest)
+        if fmin > 0:
+            b[0] = _INF
+            b[1] = -_INF
+
+
+@njit(**_opts)
+def _bad(b):
+    return (b[0] > b[1]) or (b[2] > b[3]) or (b[0] != b[0]) or (b[2] != b[2])
+
+
+@njit(**_opts)
+def _join(acc, b):
+    """``acc = hull(acc, b)`` for bounds ``[xlo, xhi, ylo, yhi]`` (``b`` skipped if empty)."""
+    if _bad(b):
+        return
+    acc[0] = min(acc[0], b[0])
+    acc[1] = max(acc[1], b[1])
+    acc[2] = min(acc[2], b[2])
+    acc[3] = max(acc[3], b[3])
+
+
+@njit(**_opts)
+def _scaled(lam, ci, mu, cj, out, nearest):
+    for t in range(3):
+        out[t, 0] = _add_dn(_dn(lam * ci[t, 0]), _dn(mu * cj[t, 0]), nearest)
+        out[t, 1] = _add_up(_up(lam * ci[t, 1]), _up(mu * cj[t, 1]), nearest)
+
+
+@njit(**_opts)
+def _polygon(X, cons, nearest):
+    """Exact hull of ``X ∩`` three half-planes ``cons`` ``(3, 3, 2)`` (Fourier-Motzkin pairs
+    first, eliminating y then x, then the three originals), as bounds."""
+    b = np.empty(4)
+    b[0], b[1], b[2], b[3] = X[0, 0], X[0, 1], X[1, 0], X[1, 1]
+    tmp = np.empty((3, 2))
+    for var in (1, 0):
+        for i, j in ((0, 1), (0, 2), (1, 2)):
+            li, hi_, lj, hj = cons[i, var, 0], cons[i, var, 1], cons[j, var, 0], cons[j, var, 1]
+            ok = (li > 0 and hj < 0) or (hi_ < 0 and lj > 0)
+            lam = abs(0.5 * (lj + hj)) if ok else 0.0
+            mu = abs(0.5 * (li + hi_)) if ok else 0.0
+            _scaled(lam, cons[i], mu, cons[j], tmp, nearest)
+            _halfplane(b, tmp, nearest)
+    for t in range(3):
+        _halfplane(b, cons[t], nearest)
+    return b
+
+
+@njit(**_opts)
+def _diff(q, p, nearest):
+    return _add_dn(q, -p, nearest), _add_up(q, -p, nearest)
+
+
+@njit(**_opts)
+def _mul_lo_hi(alo, ahi, blo, bhi):
+    p0, p1, p2, p3 = alo * blo, alo * bhi, ahi * blo, ahi * bhi
+    p0 = 0.0 if p0 != p0 else p0
+    p1 = 0.0 if p1 != p1 else p1
+    p2 = 0.0 if p2 != p2 else p2
+    p3 = 0.0 if p3 != p3 else p3
+    return _dn(min(min(p0, p1), min(p2, p3))), _up(max(max(p0, p1), max(p2, p3)))
+
+
+@njit(**_opts)
+def _orient_coef(px, py, qx, qy, sign, out, nearest):
+    """``out`` ``(3, 2)`` = coefficients of ``sign * orient(p, q, x)`` (see geometry)."""
+    dxl, dxh = _diff(qx, px, nearest)
+    dyl, dyh = _diff(qy, py, nearest)
+    m1l, m1h = _mul_lo_hi(dyl, dyh, px, px)
+    m2l, m2h = _mul_lo_hi(dxl, dxh, py, py)
+    cl = _add_dn(m1l, -m2h, nearest)
+    ch = _add_up(m1h, -m2l, nearest)
+    if sign > 0:
+        out[0, 0], out[0, 1] = -dyh, -dyl
+        out[1, 0], out[1, 1] = dxl, dxh
+        out[2, 0], out[2, 1] = cl, ch
+    else:
+        out[0, 0], out[0, 1] = dyl, dyh
+        out[1, 0], out[1, 1] = -dxh, -dxl
+        out[2, 0], out[2, 1] = -ch, -cl
+
+
+@njit(**_opts)
+def _sign(px, py, qx, qy, rx, ry):
+    t1 = (qx - px) * (ry - py)
+    t2 = (qy - py) * (rx - px)
+    det = t1 - t2
+    if abs(det) > _ERR * (abs(t1) + abs(t2)) + _TINY:
+        return 1 if det > 0 else -1
+    return 0
+
+
+@njit(**_opts)
+def _idiv_lo_hi(alo, ahi, blo, bhi):
+    if blo <= 0 and bhi >= 0:
+        return -_INF, _INF
+    q0, q1, q2, q3 = alo / blo, alo / bhi, ahi / blo, ahi / bhi
+    return _dn(min(min(q0, q1), min(q2, q3))), _up(max(max(q0, q1), max(q2, q3)))
+
+
+@njit(**_opts)
+def _chord(B, ex, ey, d, nearest):
+    t0, t1 = -_INF, _INF
+    for axis in range(2):
+        e = ex if axis == 0 else ey
+        nlo = _add_dn(B[axis, 0], -e, nearest)
+        nhi = _add_up(B[axis, 1], -e, nearest)
+        dlo, dhi = d[axis, 0], d[axis, 1]
+        if dlo == 0 and dhi == 0:
+            if nlo > 0 or nhi < 0:
+                t0, t1 = _INF, -_INF
+        else:
+            tl, th = _idiv_lo_hi(nlo, nhi, dlo, dhi)
+            t0 = _nmax(t0, tl)
+            t1 = _nmin(t1, th)
+    return t0, t1
+
+
+@njit(**_opts)
+def _corners_inside(Xr, px, py, qx, qy, want):
+    """All 4 corners of box ``Xr`` have certified ``sign orient(p, q, corner) == want``."""
+    for i in range(2):
+        for j in range(2):
+            if _sign(px, py, qx, qy, Xr[0, i], Xr[1, j]) != want:
+                return False
+    return True
+
+
+@njit(**_opts)
+def hidden_rows(X, Y, e1, e2, nearest):
+    """Per row: hull of ``[X] ∩ P`` (``P`` the penumbra of ``[Y]`` behind segment ``[e1, e2]``)."""
+    c = X.shape[0]
+    out = np.empty((c, 2, 2))
+    V = np.empty((4, 2))
+    d = np.empty((2, 2))
+    side = np.empty(4, np.int64)
+    S1 = np.empty((4, 4), np.int64)
+    S2 = np.empty((4, 4), np.int64)
+    L = np.empty((3, 2))
+    cons = np.empty((3, 3, 2))
+    acc = np.empty(4)
+    xs = np.empty(4)
+    for r in range(c):
+        ax, ay, bx, by = e1[r, 0], e1[r, 1], e2[r, 0], e2[r, 1]
+        d[0, 0], d[0, 1] = _diff(bx, ax, nearest)
+        d[1, 0], d[1, 1] = _diff(by, ay, nearest)
+        degenerate = ax == bx and ay == by
+        ty0, ty1 = _chord(Y[r], ax, ay, d, nearest)
+        chord = ty0 <= ty1
+        if degenerate or max(ty0, 0.0) <= min(ty1, 1.0):
+            out[r] = X[r]
+            continue
+        acc[0], acc[1], acc[2], acc[3] = _INF, -_INF, _INF, -_INF
+        # points of X on the segment
+        tx0, tx1 = _chord(X[r], ax, ay, d, nearest)
+        tx0, tx1 = max(tx0, 0.0), min(tx1, 1.0)
+        if tx0 <= tx1:
+            for k in range(2):
+                ek = ax if k == 0 else ay
+                ml, mh = _mul_lo_hi(tx0, max(tx0, tx1), d[k, 0], d[k, 1])
+                xs[2 * k] = max(_add_dn(ek, ml, nearest), X[r, k, 0])
+                xs[2 * k + 1] = min(_add_up(ek, mh, nearest), X[r, k, 1])
+            _join(acc, xs)
+        V[0, 0], V[0, 1] = Y[r, 0, 0], Y[r, 1, 0]
+        V[1, 0], V[1, 1] = Y[r, 0, 1], Y[r, 1, 0]
+        V[2, 0], V[2, 1] = Y[r, 0, 1], Y[r, 1, 1]
+        V[3, 0], V[3, 1] = Y[r, 0, 0], Y[r, 1, 1]
+        for k in range(4):
+            side[k] = _sign(ax, ay, bx, by, V[k, 0], V[k, 1])
+            for j in range(4):
+                S1[k, j] = _sign(ax, ay, V[k, 0], V[k, 1], V[j, 0], V[j, 1])
+                S2[k, j] = _sign(bx, by, V[k, 0], V[k, 1], V[j, 0], V[j, 1])
+        triv1 = chord and ty1 > 1
+        triv2 = chord and ty0 < 0
+        _orient_coef(ax, ay, bx, by, 1, L, nearest)
+        whole = False
+        for sigma in (1, -1):
+            if whole:
+                break
+            for a in range(5):
+                if whole:
+                    break
+                if a < 4:
+                    ok1 = side[a] != -sigma and not triv1
+                    for k in range(4):
+                        if side[k] == sigma and sigma * S1[a, k] == -1:
+                            ok1 = False
+                else:
+                    ok1 = triv1
+                if not ok1:
+                    continue
+                for b in range(5):
+                    if b < 4:
+                        ok2 = side[b] != -sigma and not triv2
+                        for k in range(4):
+                            if side[k] == sigma and sigma * S2[b, k] == 1:
+                                ok2 = False
+                    else:
+                        ok2 = triv2
+                    if not ok2:
+                        continue
+                    # shortcut: [X] inside this convex piece, so the hull is [X] itself
+                    if (_corners_inside(X[r], ax, ay, bx, by, -sigma)
+                            and (a == 4 or _corners_inside(X[r], ax, ay, V[a, 0], V[a, 1],
+                                                           -sigma))
+                            and (b == 4 or _corners_inside(X[r], bx, by, V[b, 0], V[b, 1],
+                                                           sigma))):
+                        acc[0], acc[1], acc[2], acc[3] = (X[r, 0, 0], X[r, 0, 1], X[r, 1, 0],
+                                                          X[r, 1, 1])
+                        whole = True
+                        break
+                    for t in range(3):  # σ o(x) <= 0
+                        if sigma > 0:
+                            cons[0, t, 0], cons[0, t, 1] = L[t, 0], L[t, 1]
+                        else:
+                            cons[0, t, 0], cons[0, t, 1] = -L[t, 1], -L[t, 0]
+                    if a < 4:   # σ o(e1, q, x) <= 0
+                        _orient_coef(ax, ay, V[a, 0], V[a, 1], sigma, cons[1], nearest)
+                    else:
+                        cons[1, :, :] = 0.0
+                    if b < 4:   # σ o(e2, q', x) >= 0
+                        _orient_coef(bx, by, V[b, 0], V[b, 1], -sigma, cons[2], nearest)
+                    else:
+                        cons[2, :, :] = 0.0
+                    _join(acc, _polygon(X[r], cons, nearest))
+        if whole:
+            out[r] = X[r]
+        elif acc[0] > acc[1]:
+            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = _INF, -_INF, _INF, -_INF
+        else:
+            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = acc[0], acc[1], acc[2], acc[3]
+    return out
+
+
+@njit(**_opts)
+def visible_rows(X, Y, e1, e2, nearest):
+    """Per row: hull of ``[X]`` minus the umbra of ``[Y]`` behind segment ``[e1, e2]``."""
+    c = X.shape[0]
+    out = np.empty((c, 2, 2))
+    V = np.empty((4, 2))
+    zeta = np.empty(4, np.int64)
+    coef = np.empty((3, 2))
+    b = np.empty(4)
+    acc = np.empty(4)
+    for r in range(c):
+        ax, ay, bx, by = e1[r, 0], e1[r, 1], e2[r, 0], e2[r, 1]
+        V[0, 0], V[0, 1] = Y[r, 0, 0], Y[r, 1, 0]
+        V[1, 0], V[1, 1] = Y[r, 0, 1], Y[r, 1, 0]
+        V[2, 0], V[2, 1] = Y[r, 0, 1], Y[r, 1, 1]
+        V[3, 0], V[3, 1] = Y[r, 0, 0], Y[r, 1, 1]
+        sure = True
+        for k in range(4):
+            zeta[k] = _sign(ax, ay, bx, by, V[k, 0], V[k, 1])
+            if zeta[k] == 0:
+                sure = False
+        if not sure:
+            out[r] = X[r]
+            continue
+        acc[0], acc[1], acc[2], acc[3] = _INF, -_INF, _INF, -_INF
+        for k in range(4):
+            z = zeta[k]
+            for h in range(3):
+                if h == 0:      # ζ o(e1, e2, x) >= 0
+                    _orient_coef(ax, ay, bx, by, -z, coef, nearest)
+                elif h == 1:    # ζ o(v, e1, x) <= 0
+                    _orient_coef(V[k, 0], V[k, 1], ax, ay, z, coef, nearest)
+                else:           # ζ o(v, e2, x) >= 0
+                    _orient_coef(V[k, 0], V[k, 1], bx, by, -z, coef, nearest)
+                b[0], b[1], b[2], b[3] = X[r, 0, 0], X[r, 0, 1], X[r, 1, 0], X[r, 1, 1]
+                _halfplane(b, coef, nearest)
+                _join(acc, b)
+        if acc[0] > acc[1]:
+            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = _INF, -_INF, _INF, -_INF
+        else:
+            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = acc[0], acc[1], acc[2], acc[3]
+    return out
