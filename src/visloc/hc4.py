@@ -50,7 +50,7 @@ def _solve_le(alo, ahi, r, lo, hi):
     pos = alo > 0
     neg = ahi < 0
     rpos = r >= 0
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         ub = up(r / np.where(rpos, alo, ahi))
         lb = down(r / np.where(rpos, ahi, alo))
     return np.where(neg, np.maximum(lo, lb), lo), np.where(pos, np.minimum(hi, ub), hi)
