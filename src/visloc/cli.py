@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "visloc.commands.envs",
     "visloc.commands.table",
     "visloc.commands.plot",
+    "visloc.commands.bench",
 ]
 
 

@@ -1,0 +1,93 @@
+"""visloc bench: captured states are realistic, every method computes the same kind of
+result on the same inputs, the records have the documented keys, bad options are named."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from visloc import builtin_environment, contains, is_empty
+from visloc.bench import (
+    METHODS,
+    bench_cell,
+    capture_states,
+    generated_environment,
+    reference_iteration,
+)
+from visloc.cli import main
+
+
+def test_captured_states_are_warmed_up_runs():
+    env = builtin_environment("E3")
+    states = capture_states(env, 6, count=3, warmup=20)
+    assert len(states) == 3
+    w0 = 1.0
+    for s in states:
+        assert s.boxes.shape == (6, 2, 2) and s.visibility.shape == (6, 6)
+        assert not np.allclose(s.boxes[:, :, 1] - s.boxes[:, :, 0], w0)  # not the initial boxes
+
+
+def test_reference_and_visloc_iterations_are_sound_and_comparable():
+    env = builtin_environment("E1")
+    s = capture_states(env, 4, count=1, warmup=10)[0]
+    ref = reference_iteration(s, env)
+    fix = METHODS["fixpoint"](s, env)
+    pap = METHODS["paper"](s, env)
+    for b in (ref, fix, pap):
+        assert not is_empty(b).any()
+    # the fixpoint is at least as tight as one sequential pass, up to rounding margins
+    assert np.all(fix[:, :, 0] >= ref[:, :, 0] - 1e-6)
+    assert np.all(fix[:, :, 1] <= ref[:, :, 1] + 1e-6)
+    # the paper mode and the reference implement the same sequential pass
+    np.testing.assert_allclose(pap, ref, atol=1e-6)
+
+
+def test_bench_cell_record():
+    env = builtin_environment("E3")
+    r = bench_cell(env, 4, count=2, repeat=1, warmup=5, reference_count=1)
+    for key in ("fixpoint_ms", "paper_mode_ms", "reference_ms", "ratio_reference_fixpoint",
+                "fixpoint_peak_mib", "pairs", "inner", "outer", "backend"):
+        assert key in r
+    assert r["paper_2013_ms"] == 15 and r["pairs"] == 6
+    assert r["fixpoint_ms"] > 0 and r["reference_ms"] > 0
+
+
+def test_generated_environment_counts_and_validity():
+    env = generated_environment(100)
+    assert len(env.outer) == 100 and len(env.inner) == 100
+    # every inner segment inside an obstacle, every obstacle inside its outer square
+    mids = env.inner.mean(axis=1)
+    lo = np.array([p.min(axis=0) for p in env.obstacles])
+    hi = np.array([p.max(axis=0) for p in env.obstacles])
+    inside = ((mids[:, None] > lo[None]) & (mids[:, None] < hi[None])).all(-1).any(1)
+    assert inside.all()
+    outer_lo = env.outer.reshape(-1, 4, 2, 2).min(axis=(1, 2))
+    assert np.all(outer_lo < lo)
+    box = np.array([[0.0, env.bounds[2]], [0.0, env.bounds[3]]])
+    assert contains(box, env.inner.reshape(-1, 2)).all()
+
+
+def test_cli_bench_small(tmp_path, capsys):
+    out = tmp_path / "b.json"
+    code = main(["bench", "--envs", "E1", "--robots", "3", "--states", "2", "--repeat", "1",
+                 "--warmup", "3", "--reference-states", "1", "--scaling",
+                 "--scaling-robots", "3", "--scaling-segments", "40", "--json", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "fixpoint ms" in text and "scaling" in text
+    recs = json.loads(out.read_text())
+    assert len(recs) == 2 and recs[1]["scaling"] and recs[1]["outer"] == 40
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--robots", "4,x"], "--robots"),
+    (["--robots", "1"], "--robots"),
+    (["--repeat", "0"], "--repeat"),
+    (["--envs", "E9"], "E9"),
+])
+def test_cli_bench_bad_options(args, message, capsys):
+    assert main(["bench", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
