@@ -79,3 +79,46 @@ def test_backend_switch():
     assert C.get_backend() in C.BACKENDS
     with pytest.raises(ValueError, match="backend"):
         C.set_backend("fortran")
+
+
+@needs_numba
+@pytest.mark.parametrize("env_name, n", [("E1", 5), ("E3", 8)])
+def test_compiled_paper_pass_equals_the_python_loop(env_name, n):
+    from visloc import Team
+
+    env, boxes, vis = _state(env_name, n, 15)
+    vis = vis.copy()
+    vis[0, 1] = not vis[0, 1]  # an asymmetric (faulty) reading too
+    out = {}
+    for backend in ("numba", "numpy"):
+        C.set_backend(backend)
+        try:
+            team = Team(boxes, env.inner, env.outer, mode="paper")
+            team.predict(np.full(n, 0.2), np.zeros(n))
+            ev = team.update(vis)
+            out[backend] = (team.boxes, [(e.robot, e.pair, e.seen) for e in ev])
+        finally:
+            C.set_backend(C.BACKENDS[0])
+    assert np.array_equal(out["numba"][0], out["numpy"][0])
+    assert out["numba"][1] == out["numpy"][1]
+
+
+@needs_numba
+def test_compiled_paper_pass_reports_inconsistencies_like_the_loop():
+    from visloc import Team
+
+    sq = np.array([[8.0, 8.0], [9.0, 8.0], [9.0, 9.0], [8.0, 9.0]])
+    outer = np.stack([sq, np.roll(sq, -1, axis=0)], axis=1)   # one obstacle, far away
+    boxes = np.array([[[0.5, 1.0], [0.5, 1.0]], [[0.5, 1.0], [1.5, 2.0]]])
+    out = {}
+    for backend in ("numba", "numpy"):
+        C.set_backend(backend)
+        try:
+            team = Team(boxes, outer[:0], outer, mode="paper")
+            team.predict([0.0, 0.0], [0.0, 0.0])
+            ev = team.update(np.eye(2, dtype=bool))  # "not seen": nothing can block them
+            out[backend] = (team.boxes, [(e.step, e.robot, e.pair, e.seen) for e in ev])
+        finally:
+            C.set_backend(C.BACKENDS[0])
+    assert out["numba"][1] == out["numpy"][1] and len(out["numba"][1]) == 2
+    assert np.array_equal(out["numba"][0], out["numpy"][0])

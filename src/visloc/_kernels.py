@@ -247,10 +247,9 @@ def _corners_inside(Xr, px, py, qx, qy, want):
 
 
 @njit(**_opts)
-def hidden_rows(X, Y, e1, e2, nearest):
-    """Per row: hull of ``[X] ∩ P`` (``P`` the penumbra of ``[Y]`` behind segment ``[e1, e2]``)."""
-    c = X.shape[0]
-    out = np.empty((c, 2, 2))
+def _hidden_one(Xr, Yr, ax, ay, bx, by, nearest, outr):
+    """Hull of ``[Xr] ∩ P`` (``P`` the penumbra of ``[Yr]`` behind segment ``[a, b]``) into
+    ``outr`` ``(2, 2)``."""
     V = np.empty((4, 2))
     d = np.empty((2, 2))
     side = np.empty(4, np.int64)
@@ -260,137 +259,287 @@ def hidden_rows(X, Y, e1, e2, nearest):
     cons = np.empty((3, 3, 2))
     acc = np.empty(4)
     xs = np.empty(4)
-    for r in range(c):
-        ax, ay, bx, by = e1[r, 0], e1[r, 1], e2[r, 0], e2[r, 1]
-        d[0, 0], d[0, 1] = _diff(bx, ax, nearest)
-        d[1, 0], d[1, 1] = _diff(by, ay, nearest)
-        degenerate = ax == bx and ay == by
-        ty0, ty1 = _chord(Y[r], ax, ay, d, nearest)
-        chord = ty0 <= ty1
-        if degenerate or max(ty0, 0.0) <= min(ty1, 1.0):
-            out[r] = X[r]
-            continue
-        acc[0], acc[1], acc[2], acc[3] = _INF, -_INF, _INF, -_INF
-        # points of X on the segment
-        tx0, tx1 = _chord(X[r], ax, ay, d, nearest)
-        tx0, tx1 = max(tx0, 0.0), min(tx1, 1.0)
-        if tx0 <= tx1:
-            for k in range(2):
-                ek = ax if k == 0 else ay
-                ml, mh = _mul_lo_hi(tx0, max(tx0, tx1), d[k, 0], d[k, 1])
-                xs[2 * k] = max(_add_dn(ek, ml, nearest), X[r, k, 0])
-                xs[2 * k + 1] = min(_add_up(ek, mh, nearest), X[r, k, 1])
-            _join(acc, xs)
-        V[0, 0], V[0, 1] = Y[r, 0, 0], Y[r, 1, 0]
-        V[1, 0], V[1, 1] = Y[r, 0, 1], Y[r, 1, 0]
-        V[2, 0], V[2, 1] = Y[r, 0, 1], Y[r, 1, 1]
-        V[3, 0], V[3, 1] = Y[r, 0, 0], Y[r, 1, 1]
-        for k in range(4):
-            side[k] = _sign(ax, ay, bx, by, V[k, 0], V[k, 1])
-            for j in range(4):
-                S1[k, j] = _sign(ax, ay, V[k, 0], V[k, 1], V[j, 0], V[j, 1])
-                S2[k, j] = _sign(bx, by, V[k, 0], V[k, 1], V[j, 0], V[j, 1])
-        triv1 = chord and ty1 > 1
-        triv2 = chord and ty0 < 0
-        _orient_coef(ax, ay, bx, by, 1, L, nearest)
-        whole = False
-        for sigma in (1, -1):
+    d[0, 0], d[0, 1] = _diff(bx, ax, nearest)
+    d[1, 0], d[1, 1] = _diff(by, ay, nearest)
+    degenerate = ax == bx and ay == by
+    ty0, ty1 = _chord(Yr, ax, ay, d, nearest)
+    chord = ty0 <= ty1
+    if degenerate or max(ty0, 0.0) <= min(ty1, 1.0):
+        outr[:, :] = Xr
+        return
+    acc[0], acc[1], acc[2], acc[3] = _INF, -_INF, _INF, -_INF
+    # points of X on the segment
+    tx0, tx1 = _chord(Xr, ax, ay, d, nearest)
+    tx0, tx1 = max(tx0, 0.0), min(tx1, 1.0)
+    if tx0 <= tx1:
+        for k in range(2):
+            ek = ax if k == 0 else ay
+            ml, mh = _mul_lo_hi(tx0, max(tx0, tx1), d[k, 0], d[k, 1])
+            xs[2 * k] = max(_add_dn(ek, ml, nearest), Xr[k, 0])
+            xs[2 * k + 1] = min(_add_up(ek, mh, nearest), Xr[k, 1])
+        _join(acc, xs)
+    V[0, 0], V[0, 1] = Yr[0, 0], Yr[1, 0]
+    V[1, 0], V[1, 1] = Yr[0, 1], Yr[1, 0]
+    V[2, 0], V[2, 1] = Yr[0, 1], Yr[1, 1]
+    V[3, 0], V[3, 1] = Yr[0, 0], Yr[1, 1]
+    for k in range(4):
+        side[k] = _sign(ax, ay, bx, by, V[k, 0], V[k, 1])
+        for j in range(4):
+            S1[k, j] = _sign(ax, ay, V[k, 0], V[k, 1], V[j, 0], V[j, 1])
+            S2[k, j] = _sign(bx, by, V[k, 0], V[k, 1], V[j, 0], V[j, 1])
+    triv1 = chord and ty1 > 1
+    triv2 = chord and ty0 < 0
+    _orient_coef(ax, ay, bx, by, 1, L, nearest)
+    whole = False
+    for sigma in (1, -1):
+        if whole:
+            break
+        for a in range(5):
             if whole:
                 break
-            for a in range(5):
-                if whole:
-                    break
-                if a < 4:
-                    ok1 = side[a] != -sigma and not triv1
+            if a < 4:
+                ok1 = side[a] != -sigma and not triv1
+                for k in range(4):
+                    if side[k] == sigma and sigma * S1[a, k] == -1:
+                        ok1 = False
+            else:
+                ok1 = triv1
+            if not ok1:
+                continue
+            for b in range(5):
+                if b < 4:
+                    ok2 = side[b] != -sigma and not triv2
                     for k in range(4):
-                        if side[k] == sigma and sigma * S1[a, k] == -1:
-                            ok1 = False
+                        if side[k] == sigma and sigma * S2[b, k] == 1:
+                            ok2 = False
                 else:
-                    ok1 = triv1
-                if not ok1:
+                    ok2 = triv2
+                if not ok2:
                     continue
-                for b in range(5):
-                    if b < 4:
-                        ok2 = side[b] != -sigma and not triv2
-                        for k in range(4):
-                            if side[k] == sigma and sigma * S2[b, k] == 1:
-                                ok2 = False
+                # shortcut: [X] inside this convex piece, so the hull is [X] itself
+                if (_corners_inside(Xr, ax, ay, bx, by, -sigma)
+                        and (a == 4 or _corners_inside(Xr, ax, ay, V[a, 0], V[a, 1],
+                                                       -sigma))
+                        and (b == 4 or _corners_inside(Xr, bx, by, V[b, 0], V[b, 1],
+                                                       sigma))):
+                    acc[0], acc[1], acc[2], acc[3] = (Xr[0, 0], Xr[0, 1], Xr[1, 0],
+                                                      Xr[1, 1])
+                    whole = True
+                    break
+                for t in range(3):  # σ o(x) <= 0
+                    if sigma > 0:
+                        cons[0, t, 0], cons[0, t, 1] = L[t, 0], L[t, 1]
                     else:
-                        ok2 = triv2
-                    if not ok2:
-                        continue
-                    # shortcut: [X] inside this convex piece, so the hull is [X] itself
-                    if (_corners_inside(X[r], ax, ay, bx, by, -sigma)
-                            and (a == 4 or _corners_inside(X[r], ax, ay, V[a, 0], V[a, 1],
-                                                           -sigma))
-                            and (b == 4 or _corners_inside(X[r], bx, by, V[b, 0], V[b, 1],
-                                                           sigma))):
-                        acc[0], acc[1], acc[2], acc[3] = (X[r, 0, 0], X[r, 0, 1], X[r, 1, 0],
-                                                          X[r, 1, 1])
-                        whole = True
-                        break
-                    for t in range(3):  # σ o(x) <= 0
-                        if sigma > 0:
-                            cons[0, t, 0], cons[0, t, 1] = L[t, 0], L[t, 1]
-                        else:
-                            cons[0, t, 0], cons[0, t, 1] = -L[t, 1], -L[t, 0]
-                    if a < 4:   # σ o(e1, q, x) <= 0
-                        _orient_coef(ax, ay, V[a, 0], V[a, 1], sigma, cons[1], nearest)
-                    else:
-                        cons[1, :, :] = 0.0
-                    if b < 4:   # σ o(e2, q', x) >= 0
-                        _orient_coef(bx, by, V[b, 0], V[b, 1], -sigma, cons[2], nearest)
-                    else:
-                        cons[2, :, :] = 0.0
-                    _join(acc, _polygon(X[r], cons, nearest))
-        if whole:
-            out[r] = X[r]
-        elif acc[0] > acc[1]:
-            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = _INF, -_INF, _INF, -_INF
-        else:
-            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = acc[0], acc[1], acc[2], acc[3]
+                        cons[0, t, 0], cons[0, t, 1] = -L[t, 1], -L[t, 0]
+                if a < 4:   # σ o(e1, q, x) <= 0
+                    _orient_coef(ax, ay, V[a, 0], V[a, 1], sigma, cons[1], nearest)
+                else:
+                    cons[1, :, :] = 0.0
+                if b < 4:   # σ o(e2, q', x) >= 0
+                    _orient_coef(bx, by, V[b, 0], V[b, 1], -sigma, cons[2], nearest)
+                else:
+                    cons[2, :, :] = 0.0
+                _join(acc, _polygon(Xr, cons, nearest))
+    if whole:
+        outr[:, :] = Xr
+    elif acc[0] > acc[1]:
+        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = _INF, -_INF, _INF, -_INF
+    else:
+        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = acc[0], acc[1], acc[2], acc[3]
+
+
+@njit(**_opts)
+def hidden_rows(X, Y, e1, e2, nearest):
+    """Per row: hull of ``[X] ∩ P`` (``P`` the penumbra of ``[Y]`` behind segment ``[e1, e2]``)."""
+    out = np.empty((X.shape[0], 2, 2))
+    for r in range(X.shape[0]):
+        _hidden_one(X[r], Y[r], e1[r, 0], e1[r, 1], e2[r, 0], e2[r, 1], nearest, out[r])
     return out
 
 
 @njit(**_opts)
-def visible_rows(X, Y, e1, e2, nearest):
-    """Per row: hull of ``[X]`` minus the umbra of ``[Y]`` behind segment ``[e1, e2]``."""
-    c = X.shape[0]
-    out = np.empty((c, 2, 2))
+def _visible_one(Xr, Yr, ax, ay, bx, by, nearest, outr):
+    """Hull of ``[Xr]`` minus the umbra of ``[Yr]`` behind segment ``[a, b]``, into ``outr``."""
     V = np.empty((4, 2))
     zeta = np.empty(4, np.int64)
     coef = np.empty((3, 2))
     b = np.empty(4)
     acc = np.empty(4)
-    for r in range(c):
-        ax, ay, bx, by = e1[r, 0], e1[r, 1], e2[r, 0], e2[r, 1]
-        V[0, 0], V[0, 1] = Y[r, 0, 0], Y[r, 1, 0]
-        V[1, 0], V[1, 1] = Y[r, 0, 1], Y[r, 1, 0]
-        V[2, 0], V[2, 1] = Y[r, 0, 1], Y[r, 1, 1]
-        V[3, 0], V[3, 1] = Y[r, 0, 0], Y[r, 1, 1]
-        sure = True
-        for k in range(4):
-            zeta[k] = _sign(ax, ay, bx, by, V[k, 0], V[k, 1])
-            if zeta[k] == 0:
-                sure = False
-        if not sure:
-            out[r] = X[r]
-            continue
-        acc[0], acc[1], acc[2], acc[3] = _INF, -_INF, _INF, -_INF
-        for k in range(4):
-            z = zeta[k]
-            for h in range(3):
-                if h == 0:      # ζ o(e1, e2, x) >= 0
-                    _orient_coef(ax, ay, bx, by, -z, coef, nearest)
-                elif h == 1:    # ζ o(v, e1, x) <= 0
-                    _orient_coef(V[k, 0], V[k, 1], ax, ay, z, coef, nearest)
-                else:           # ζ o(v, e2, x) >= 0
-                    _orient_coef(V[k, 0], V[k, 1], bx, by, -z, coef, nearest)
-                b[0], b[1], b[2], b[3] = X[r, 0, 0], X[r, 0, 1], X[r, 1, 0], X[r, 1, 1]
-                _halfplane(b, coef, nearest)
-                _join(acc, b)
-        if acc[0] > acc[1]:
-            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = _INF, -_INF, _INF, -_INF
-        else:
-            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = acc[0], acc[1], acc[2], acc[3]
+    V[0, 0], V[0, 1] = Yr[0, 0], Yr[1, 0]
+    V[1, 0], V[1, 1] = Yr[0, 1], Yr[1, 0]
+    V[2, 0], V[2, 1] = Yr[0, 1], Yr[1, 1]
+    V[3, 0], V[3, 1] = Yr[0, 0], Yr[1, 1]
+    sure = True
+    for k in range(4):
+        zeta[k] = _sign(ax, ay, bx, by, V[k, 0], V[k, 1])
+        if zeta[k] == 0:
+            sure = False
+    if not sure:
+        outr[:, :] = Xr
+        return
+    acc[0], acc[1], acc[2], acc[3] = _INF, -_INF, _INF, -_INF
+    for k in range(4):
+        z = zeta[k]
+        for h in range(3):
+            if h == 0:      # ζ o(e1, e2, x) >= 0
+                _orient_coef(ax, ay, bx, by, -z, coef, nearest)
+            elif h == 1:    # ζ o(v, e1, x) <= 0
+                _orient_coef(V[k, 0], V[k, 1], ax, ay, z, coef, nearest)
+            else:           # ζ o(v, e2, x) >= 0
+                _orient_coef(V[k, 0], V[k, 1], bx, by, -z, coef, nearest)
+            b[0], b[1], b[2], b[3] = Xr[0, 0], Xr[0, 1], Xr[1, 0], Xr[1, 1]
+            _halfplane(b, coef, nearest)
+            _join(acc, b)
+    if acc[0] > acc[1]:
+        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = _INF, -_INF, _INF, -_INF
+    else:
+        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = acc[0], acc[1], acc[2], acc[3]
+
+
+@njit(**_opts)
+def visible_rows(X, Y, e1, e2, nearest):
+    """Per row: hull of ``[X]`` minus the umbra of ``[Y]`` behind segment ``[e1, e2]``."""
+    out = np.empty((X.shape[0], 2, 2))
+    for r in range(X.shape[0]):
+        _visible_one(X[r], Y[r], e1[r, 0], e1[r, 1], e2[r, 0], e2[r, 1], nearest, out[r])
     return out
+
+
+# ------------------------------------------------------------------ the paper's sequential pass
+@njit(**_opts)
+def _support(B, nx, ny):
+    mx = (nx * B[0, 1] if nx > 0 else nx * B[0, 0]) + (ny * B[1, 1] if ny > 0 else ny * B[1, 0])
+    mn = (nx * B[0, 0] if nx > 0 else nx * B[0, 1]) + (ny * B[1, 0] if ny > 0 else ny * B[1, 1])
+    return mn, mx
+
+
+@njit(**_opts)
+def _separated(X, Y, ax, ay, bx, by, nx, ny, tol):
+    t = tol * (abs(nx) + abs(ny))
+    a1, b1 = _support(X, nx, ny)
+    a2, b2 = _support(Y, nx, ny)
+    lo = min(a1, a2)
+    hi = max(b1, b2)
+    s1 = nx * ax + ny * ay
+    s2 = nx * bx + ny * by
+    return max(s1, s2) < lo - t or min(s1, s2) > hi + t
+
+
+@njit(**_opts)
+def _candidates(X, Y, segs, segmax, keep):
+    """``visloc.contractors.candidates`` for one pair, operation for operation."""
+    scale = 1.0 + max(max(np.abs(X).max(), np.abs(Y).max()), segmax)
+    tol = 1e-9 * scale
+    uxlo, uxhi = min(X[0, 0], Y[0, 0]), max(X[0, 1], Y[0, 1])
+    uylo, uyhi = min(X[1, 0], Y[1, 0]), max(X[1, 1], Y[1, 1])
+    cx = 0.5 * (Y[0, 1] + Y[0, 0]) - 0.5 * (X[0, 1] + X[0, 0])
+    cy = 0.5 * (Y[1, 1] + Y[1, 0]) - 0.5 * (X[1, 1] + X[1, 0])
+    same = (cx * cy) >= 0
+    for k in range(segs.shape[0]):
+        ax, ay, bx, by = segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1]
+        ok = (min(ax, bx) <= uxhi + tol and max(ax, bx) >= uxlo - tol
+              and min(ay, by) <= uyhi + tol and max(ay, by) >= uylo - tol)
+        if ok:
+            sep = _separated(X, Y, ax, ay, bx, by, -(by - ay), bx - ax, tol)
+            for first in (True, False):
+                if same:
+                    ix = 0 if first else 1
+                    iy = 1 if first else 0
+                else:
+                    ix = 1 if first else 0
+                    iy = 1 if first else 0
+                ddx = Y[0, ix] - X[0, ix]
+                ddy = Y[1, iy] - X[1, iy]
+                sep = sep or _separated(X, Y, ax, ay, bx, by, -ddy, ddx, tol)
+            ok = not sep
+        keep[k] = ok
+
+
+@njit(**_opts)
+def _is_empty(B):
+    return not (B[0, 0] <= B[0, 1] and B[1, 0] <= B[1, 1])
+
+
+@njit(**_opts)
+def _phase_one(A, B, segs, keep, visible, nearest, out):
+    """``out`` = ``A`` contracted from ``B`` over the kept segments: intersection of the
+    per-segment results (C_V) or their hull (C_notV; none kept: empty)."""
+    row = np.empty((2, 2))
+    if visible:
+        out[:, :] = A
+        for k in range(segs.shape[0]):
+            if keep[k]:
+                _visible_one(A, B, segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1],
+                             nearest, row)
+                for ax in range(2):
+                    out[ax, 0] = _nmax(out[ax, 0], row[ax, 0])
+                    out[ax, 1] = _nmin(out[ax, 1], row[ax, 1])
+        return
+    acc = np.empty(4)
+    acc[0], acc[1], acc[2], acc[3] = _INF, -_INF, _INF, -_INF
+    flat = np.empty(4)
+    for k in range(segs.shape[0]):
+        if keep[k]:
+            _hidden_one(A, B, segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1],
+                        nearest, row)
+            if (row[0, 0] == A[0, 0] and row[0, 1] == A[0, 1] and row[1, 0] == A[1, 0]
+                    and row[1, 1] == A[1, 1]):
+                acc[0], acc[1], acc[2], acc[3] = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
+                break  # the union already covers [A]
+            flat[0], flat[1], flat[2], flat[3] = row[0, 0], row[0, 1], row[1, 0], row[1, 1]
+            _join(acc, flat)
+    out[0, 0], out[0, 1] = _nmax(A[0, 0], acc[0]), _nmin(A[0, 1], acc[1])
+    out[1, 0], out[1, 1] = _nmax(A[1, 0], acc[2]), _nmin(A[1, 1], acc[3])
+
+
+@njit(**_opts)
+def paper_pass(boxes, predicted, I, J, seen, inner, outer, nearest, frozen, events):
+    """The paper's sequential pass (Algorithm 2) over ordered pairs ``(I[k], J[k])``, in place.
+
+    Each pair is contracted with ``contract_visible`` / ``contract_hidden`` (one round) from the
+    boxes as already contracted; a box emptied is reset to ``predicted`` and frozen, and
+    ``events[e] = (k, robot)`` is recorded. Returns the number of events.
+    """
+    keep_in = np.empty(inner.shape[0], np.bool_)
+    keep_out = np.empty(outer.shape[0], np.bool_)
+    inmax = np.abs(inner).max() if inner.shape[0] else 0.0
+    outmax = np.abs(outer).max() if outer.shape[0] else 0.0
+    X1 = np.empty((2, 2))
+    Y1 = np.empty((2, 2))
+    ne = 0
+    for k in range(I.shape[0]):
+        i, j = I[k], J[k]
+        if frozen[i] or frozen[j]:
+            continue
+        X = boxes[i].copy()
+        Y = boxes[j].copy()
+        if seen[k]:
+            segs, keep = inner, keep_in
+            if segs.shape[0]:
+                _candidates(X, Y, segs, inmax, keep)
+        else:
+            segs, keep = outer, keep_out
+            if segs.shape[0]:
+                _candidates(X, Y, segs, outmax, keep)
+        if segs.shape[0] == 0 and seen[k]:
+            X1[:, :] = X
+            Y1[:, :] = Y
+        elif segs.shape[0] == 0:
+            X1[0, 0], X1[0, 1], X1[1, 0], X1[1, 1] = _INF, -_INF, _INF, -_INF
+            Y1[:, :] = X1
+        else:
+            _phase_one(X, Y, segs, keep, seen[k], nearest, X1)
+            if _is_empty(X1):
+                Y1[:, :] = Y
+            else:
+                _phase_one(Y, X1, segs, keep, seen[k], nearest, Y1)
+        dead = _is_empty(X1) or _is_empty(Y1)
+        for r, box in ((i, X1), (j, Y1)):
+            if dead:
+                events[ne, 0], events[ne, 1] = k, r
+                ne += 1
+                frozen[r] = True
+                boxes[r] = predicted[r]
+            else:
+                boxes[r] = box
+    return ne

@@ -241,11 +241,38 @@ class Team:
         self._boxes = boxes
         return events
 
+    def _compiled_pass(self):
+        """The compiled sequential pass, when it computes exactly what the loop below does:
+        Numba backend, and the paper's model (one occlusion condition, pruned, one round)."""
+        from . import contractors
+        from .observation import Occlusion
+
+        conds = self.model.conditions
+        if (contractors.get_backend() != "numba" or len(conds) != 1
+                or type(conds[0]) is not Occlusion or not conds[0].prune
+                or conds[0].rounds != 1):
+            return None
+        return contractors._KERNELS.paper_pass
+
     def _update_paper(self, I, J, seen) -> list[Inconsistency]:
         predicted = self._boxes.copy()
         boxes = self._boxes
         frozen = np.zeros(self.n, dtype=bool)
         events: list[Inconsistency] = []
+        kernel = self._compiled_pass()
+        if kernel is not None:  # the same pass, compiled (identical boxes; see test_backends)
+            from .interval import rounds_to_nearest
+
+            occ = self.model.conditions[0]
+            ev = np.zeros((2 * len(I), 2), dtype=np.int64)
+            ne = kernel(boxes, predicted, I.astype(np.int64), J.astype(np.int64),
+                        seen.astype(np.bool_), occ.inner, occ.outer, rounds_to_nearest(),
+                        frozen, ev)
+            for k, r in ev[:ne].tolist():
+                events.append(Inconsistency(self.step, int(r), (int(I[k]), int(J[k])),
+                                            bool(seen[k])))
+            self._boxes = boxes
+            return events
         for i, j, s in zip(I.tolist(), J.tolist(), seen.tolist(), strict=True):
             if frozen[i] or frozen[j]:
                 continue
