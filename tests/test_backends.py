@@ -122,3 +122,24 @@ def test_compiled_paper_pass_reports_inconsistencies_like_the_loop():
             C.set_backend(C.BACKENDS[0])
     assert out["numba"][1] == out["numpy"][1] and len(out["numba"][1]) == 2
     assert np.array_equal(out["numba"][0], out["numpy"][0])
+
+
+@needs_numba
+@pytest.mark.parametrize("env_name, n", [("E2", 6), ("E3", 12)])
+def test_compiled_fixpoint_sweeps_equal_numpy(env_name, n):
+    from visloc import Team
+
+    env, boxes, vis = _state(env_name, n, 20)
+    out = {}
+    for backend in ("numba", "numpy"):
+        C.set_backend(backend)
+        try:
+            team = Team(boxes, env.inner, env.outer)
+            for _ in range(3):
+                team.predict(np.full(n, 0.2), np.full(n, 0.5))
+                team.update(vis)
+            out[backend] = (team.boxes, team.sweeps)
+        finally:
+            C.set_backend(C.BACKENDS[0])
+    assert np.array_equal(out["numba"][0], out["numpy"][0])
+    assert out["numba"][1] == out["numpy"][1]

@@ -513,26 +513,8 @@ def paper_pass(boxes, predicted, I, J, seen, inner, outer, nearest, frozen, even
             continue
         X = boxes[i].copy()
         Y = boxes[j].copy()
-        if seen[k]:
-            segs, keep = inner, keep_in
-            if segs.shape[0]:
-                _candidates(X, Y, segs, inmax, keep)
-        else:
-            segs, keep = outer, keep_out
-            if segs.shape[0]:
-                _candidates(X, Y, segs, outmax, keep)
-        if segs.shape[0] == 0 and seen[k]:
-            X1[:, :] = X
-            Y1[:, :] = Y
-        elif segs.shape[0] == 0:
-            X1[0, 0], X1[0, 1], X1[1, 0], X1[1, 1] = _INF, -_INF, _INF, -_INF
-            Y1[:, :] = X1
-        else:
-            _phase_one(X, Y, segs, keep, seen[k], nearest, X1)
-            if _is_empty(X1):
-                Y1[:, :] = Y
-            else:
-                _phase_one(Y, X1, segs, keep, seen[k], nearest, Y1)
+        _contract_one(X, Y, seen[k], inner, outer, inmax, outmax, keep_in, keep_out, nearest,
+                      X1, Y1)
         dead = _is_empty(X1) or _is_empty(Y1)
         for r, box in ((i, X1), (j, Y1)):
             if dead:
@@ -543,3 +525,48 @@ def paper_pass(boxes, predicted, I, J, seen, inner, outer, nearest, frozen, even
             else:
                 boxes[r] = box
     return ne
+
+
+@njit(**_opts)
+def _contract_one(X, Y, seen, inner, outer, inmax, outmax, keep_in, keep_out, nearest, X1, Y1):
+    """One pair, one round: C_V (``seen``) or C_notV, ``[x1]`` then ``[x2]``; both empty when
+    the pair is inconsistent. Exactly ``contract_visible`` / ``contract_hidden`` with
+    ``rounds=1``."""
+    if seen:
+        segs, keep, smax = inner, keep_in, inmax
+    else:
+        segs, keep, smax = outer, keep_out, outmax
+    if segs.shape[0] == 0:
+        if seen:
+            X1[:, :] = X
+            Y1[:, :] = Y
+            return
+        X1[0, 0], X1[0, 1], X1[1, 0], X1[1, 1] = _INF, -_INF, _INF, -_INF
+        Y1[:, :] = X1
+        return
+    _candidates(X, Y, segs, smax, keep)
+    _phase_one(X, Y, segs, keep, seen, nearest, X1)
+    if _is_empty(X1):
+        Y1[:, :] = Y
+    else:
+        _phase_one(Y, X1, segs, keep, seen, nearest, Y1)
+    if _is_empty(X1) or _is_empty(Y1):
+        X1[0, 0], X1[0, 1], X1[1, 0], X1[1, 1] = _INF, -_INF, _INF, -_INF
+        Y1[:, :] = X1
+
+
+@njit(**_opts)
+def contract_pairs(B1, B2, seen, inner, outer, nearest):
+    """Every pair ``k`` contracted from the same boxes ``(B1[k], B2[k])`` (one round), as
+    ``Team`` does per fixpoint sweep; returns ``(R1, R2)`` with canonical empty boxes."""
+    p = B1.shape[0]
+    R1 = np.empty((p, 2, 2))
+    R2 = np.empty((p, 2, 2))
+    keep_in = np.empty(inner.shape[0], np.bool_)
+    keep_out = np.empty(outer.shape[0], np.bool_)
+    inmax = np.abs(inner).max() if inner.shape[0] else 0.0
+    outmax = np.abs(outer).max() if outer.shape[0] else 0.0
+    for k in range(p):
+        _contract_one(B1[k], B2[k], seen[k], inner, outer, inmax, outmax, keep_in, keep_out,
+                      nearest, R1[k], R2[k])
+    return R1, R2

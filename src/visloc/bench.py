@@ -13,7 +13,8 @@ method is timed on the *same* captured states in the same process:
 
 Ratios are measured in the same run, so a busy machine slows all of them alike. Peak memory
 is the peak of Python-tracked allocations (``tracemalloc``, NumPy arrays included) during
-the timed iterations. :func:`generated_environment` builds maps with many segments for the
+one more, untimed, iteration (tracing slows allocations down, so it is kept out of the
+timings). :func:`generated_environment` builds maps with many segments for the
 scaling study (teams up to 100 robots, maps up to 1,000 segments).
 """
 
@@ -113,13 +114,15 @@ def time_method(method: str, states: list[State], env: Environment,
     f = METHODS[method]
     f(states[0], env)  # warm-up (compiled kernels load, caches fill)
     times = []
-    tracemalloc.start()
-    tracemalloc.reset_peak()
     for _ in range(repeat):
         for s in states:
             t0 = time.perf_counter()
             f(s, env)
             times.append(time.perf_counter() - t0)
+    # memory in a separate pass: tracing allocations slows them down several times
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    f(states[0], env)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return float(np.median(times)), float(peak)

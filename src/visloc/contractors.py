@@ -91,14 +91,18 @@ def candidates(b1, b2, segments) -> np.ndarray:
     p, m = len(X), len(segs)
     if p == 0 or m == 0:
         return np.zeros((p, m), dtype=bool)
-    scale = 1.0 + max(np.abs(X).max(), np.abs(Y).max(), np.abs(segs).max())
+    # a margin far above rounding error, per pair (so a pair's result never depends on the
+    # other pairs of the batch)
+    scale = 1.0 + np.maximum(np.maximum(np.abs(X).max(axis=(1, 2)), np.abs(Y).max(axis=(1, 2))),
+                             np.abs(segs).max())
     tol = 1e-9 * scale
     U = np.stack([np.minimum(X[..., 0], Y[..., 0]), np.maximum(X[..., 1], Y[..., 1])], -1)
     sb = segment_boxes(segs)
-    keep = ((sb[None, :, 0, 0] <= U[:, None, 0, 1] + tol)
-            & (sb[None, :, 0, 1] >= U[:, None, 0, 0] - tol)
-            & (sb[None, :, 1, 0] <= U[:, None, 1, 1] + tol)
-            & (sb[None, :, 1, 1] >= U[:, None, 1, 0] - tol))
+    tp = tol[:, None]
+    keep = ((sb[None, :, 0, 0] <= U[:, None, 0, 1] + tp)
+            & (sb[None, :, 0, 1] >= U[:, None, 0, 0] - tp)
+            & (sb[None, :, 1, 0] <= U[:, None, 1, 1] + tp)
+            & (sb[None, :, 1, 1] >= U[:, None, 1, 0] - tp))
     pi, si = np.nonzero(keep)
     if len(pi) == 0:
         return keep
@@ -107,7 +111,7 @@ def candidates(b1, b2, segments) -> np.ndarray:
 
     def separated(n):
         """Axis ``n`` (c, 2) separates the segment from both boxes."""
-        t = tol * (np.abs(n[..., 0]) + np.abs(n[..., 1]))
+        t = tol[pi] * (np.abs(n[..., 0]) + np.abs(n[..., 1]))
         a1, b1_ = _support(Xc, n)
         a2, b2_ = _support(Yc, n)
         lo = np.minimum(a1, a2)

@@ -199,6 +199,14 @@ class Team:
 
     def _contract(self, B1, B2, seen):
         """Contract pair batches ``B1, B2`` ``(p, 2, 2)`` by their readings ``seen`` ``(p,)``."""
+        kernels = self._compiled()
+        if kernels is not None:  # the same contractions, compiled (identical boxes)
+            from .interval import rounds_to_nearest
+
+            occ = self.model.conditions[0]
+            return kernels.contract_pairs(np.ascontiguousarray(B1), np.ascontiguousarray(B2),
+                                          np.ascontiguousarray(seen, dtype=np.bool_),
+                                          occ.inner, occ.outer, rounds_to_nearest())
         R1, R2 = B1.copy(), B2.copy()
         if seen.any():
             R1[seen], R2[seen] = self.model.contract_seen(B1[seen], B2[seen])
@@ -241,9 +249,9 @@ class Team:
         self._boxes = boxes
         return events
 
-    def _compiled_pass(self):
-        """The compiled sequential pass, when it computes exactly what the loop below does:
-        Numba backend, and the paper's model (one occlusion condition, pruned, one round)."""
+    def _compiled(self):
+        """The compiled kernels, when they compute exactly what the NumPy code does: Numba
+        backend, and the paper's model (one occlusion condition, pruned, one round)."""
         from . import contractors
         from .observation import Occlusion
 
@@ -252,20 +260,20 @@ class Team:
                 or type(conds[0]) is not Occlusion or not conds[0].prune
                 or conds[0].rounds != 1):
             return None
-        return contractors._KERNELS.paper_pass
+        return contractors._KERNELS
 
     def _update_paper(self, I, J, seen) -> list[Inconsistency]:
         predicted = self._boxes.copy()
         boxes = self._boxes
         frozen = np.zeros(self.n, dtype=bool)
         events: list[Inconsistency] = []
-        kernel = self._compiled_pass()
-        if kernel is not None:  # the same pass, compiled (identical boxes; see test_backends)
+        kernels = self._compiled()
+        if kernels is not None:  # the same pass, compiled (identical boxes; see test_backends)
             from .interval import rounds_to_nearest
 
             occ = self.model.conditions[0]
             ev = np.zeros((2 * len(I), 2), dtype=np.int64)
-            ne = kernel(boxes, predicted, I.astype(np.int64), J.astype(np.int64),
+            ne = kernels.paper_pass(boxes, predicted, I.astype(np.int64), J.astype(np.int64),
                         seen.astype(np.bool_), occ.inner, occ.outer, rounds_to_nearest(),
                         frozen, ev)
             for k, r in ev[:ne].tolist():
