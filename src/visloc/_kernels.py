@@ -140,6 +140,15 @@ def _join(acc, b):
 
 
 @njit(**_opts)
+def _store(acc, outr):
+    """Bounds ``[xlo, xhi, ylo, yhi]`` into box ``outr`` ``(2, 2)`` (canonical if empty)."""
+    if acc[0] > acc[1]:
+        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = _INF, -_INF, _INF, -_INF
+    else:
+        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = acc[0], acc[1], acc[2], acc[3]
+
+
+@njit(**_opts)
 def _scaled(lam, ci, mu, cj, out, nearest):
     for t in range(3):
         out[t, 0] = _add_dn(_dn(lam * ci[t, 0]), _dn(mu * cj[t, 0]), nearest)
@@ -342,10 +351,8 @@ def _hidden_one(Xr, Yr, ax, ay, bx, by, nearest, outr):
                 _join(acc, _polygon(Xr, cons, nearest))
     if whole:
         outr[:, :] = Xr
-    elif acc[0] > acc[1]:
-        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = _INF, -_INF, _INF, -_INF
     else:
-        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = acc[0], acc[1], acc[2], acc[3]
+        _store(acc, outr)
 
 
 @njit(**_opts)
@@ -390,10 +397,7 @@ def _visible_one(Xr, Yr, ax, ay, bx, by, nearest, outr):
             b[0], b[1], b[2], b[3] = Xr[0, 0], Xr[0, 1], Xr[1, 0], Xr[1, 1]
             _halfplane(b, coef, nearest)
             _join(acc, b)
-    if acc[0] > acc[1]:
-        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = _INF, -_INF, _INF, -_INF
-    else:
-        outr[0, 0], outr[0, 1], outr[1, 0], outr[1, 1] = acc[0], acc[1], acc[2], acc[3]
+    _store(acc, outr)
 
 
 @njit(**_opts)

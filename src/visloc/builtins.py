@@ -169,19 +169,13 @@ def _jitter(i: int, j: int, amp: float) -> tuple[float, float]:
     return (((7 * i + 3 * j) % 5 - 2) * amp / 2, ((3 * i + 5 * j + 1) % 5 - 2) * amp / 2)
 
 
-def _e2() -> Environment:
-    b = _Builder()
-    cell = 2.5
-    # kind per cell (col, row): r = rectangle (w, h), l = L, t = triangle, w = wall, p = partition
-    layout = {
-        (0, 0): ("r", 1.2, 1.0), (1, 0): ("r", 1.3, 0.8), (2, 0): ("w", "h", 1.6),
-        (3, 0): ("r", 1.0, 1.2), (0, 1): ("l", 1.4, 0.5, 0), (1, 1): ("r", 1.0, 1.4),
-        (2, 1): ("r", 1.4, 0.9), (3, 1): ("p",), (0, 2): ("t",), (1, 2): ("w", "v", 1.6),
-        (2, 2): ("r", 0.9, 1.3), (3, 2): ("r", 1.2, 1.1), (0, 3): ("r", 1.3, 0.9),
-        (1, 3): ("r", 1.0, 1.0), (2, 3): ("l", 1.4, 0.5, 2), (3, 3): ("r", 1.1, 1.3),
-    }
+def _place_grid(b: _Builder, layout: dict, cell: float, jitter: float,
+                triangle: tuple[float, float, float]) -> None:
+    """Place one obstacle per grid cell ``(col, row)``: ``r`` rectangle (w, h), ``l`` L-shape
+    (size, arm, rotation), ``t`` triangle (``triangle`` = half base, below, above the centre),
+    ``w`` wall (``h``/``v``, length), ``p`` partition; centres jittered deterministically."""
     for (i, j), spec in layout.items():
-        dx, dy = _jitter(i, j, 0.2)
+        dx, dy = _jitter(i, j, jitter)
         cx, cy = cell * (i + 0.5) + dx, cell * (j + 0.5) + dy
         kind = spec[0]
         if kind == "r":
@@ -189,7 +183,8 @@ def _e2() -> Environment:
         elif kind == "l":
             b.ell(cx, cy, spec[1], spec[2], spec[3])
         elif kind == "t":
-            b.solid([[cx - 0.7, cy - 0.5], [cx + 0.7, cy - 0.5], [cx, cy + 0.6]])
+            hw, below, above = triangle
+            b.solid([[cx - hw, cy - below], [cx + hw, cy - below], [cx, cy + above]])
         elif kind == "w":
             half = spec[2] / 2
             if spec[1] == "h":
@@ -198,12 +193,24 @@ def _e2() -> Environment:
                 b.wall(cx, cy - half, cx, cy + half)
         else:
             b.partition((cx - 0.6, cy - 0.6), (1.3, 0.0), (0.0, 1.3))
+
+
+def _e2() -> Environment:
+    b = _Builder()
+    # kind per cell (col, row): r = rectangle (w, h), l = L, t = triangle, w = wall, p = partition
+    layout = {
+        (0, 0): ("r", 1.2, 1.0), (1, 0): ("r", 1.3, 0.8), (2, 0): ("w", "h", 1.6),
+        (3, 0): ("r", 1.0, 1.2), (0, 1): ("l", 1.4, 0.5, 0), (1, 1): ("r", 1.0, 1.4),
+        (2, 1): ("r", 1.4, 0.9), (3, 1): ("p",), (0, 2): ("t",), (1, 2): ("w", "v", 1.6),
+        (2, 2): ("r", 0.9, 1.3), (3, 2): ("r", 1.2, 1.1), (0, 3): ("r", 1.3, 0.9),
+        (1, 3): ("r", 1.0, 1.0), (2, 3): ("l", 1.4, 0.5, 2), (3, 3): ("r", 1.1, 1.3),
+    }
+    _place_grid(b, layout, cell=2.5, jitter=0.2, triangle=(0.7, 0.5, 0.6))
     return b.build("E2")
 
 
 def _e3() -> Environment:
     b = _Builder()
-    cell = 2.0
     layout = {
         (0, 0): ("r", 1.2, 0.9), (1, 0): ("w", "h", 1.6), (2, 0): ("r", 0.9, 1.3),
         (3, 0): ("l", 1.3, 0.45, 1), (4, 0): ("r", 1.1, 1.1), (0, 1): ("r", 0.8, 1.3),
@@ -214,22 +221,7 @@ def _e3() -> Environment:
         (4, 3): ("r", 0.8, 1.2), (0, 4): ("r", 1.2, 0.8), (1, 4): ("r", 0.9, 1.1),
         (2, 4): ("r", 1.1, 0.9), (3, 4): ("r", 0.8, 0.8), (4, 4): ("r", 1.2, 1.2),
     }
-    for (i, j), spec in layout.items():
-        dx, dy = _jitter(i, j, 0.15)
-        cx, cy = cell * (i + 0.5) + dx, cell * (j + 0.5) + dy
-        kind = spec[0]
-        if kind == "r":
-            b.rect(cx, cy, spec[1], spec[2])
-        elif kind == "l":
-            b.ell(cx, cy, spec[1], spec[2], spec[3])
-        elif kind == "t":
-            b.solid([[cx - 0.6, cy - 0.45], [cx + 0.6, cy - 0.45], [cx, cy + 0.6]])
-        else:
-            half = spec[2] / 2
-            if spec[1] == "h":
-                b.wall(cx - half, cy, cx + half, cy)
-            else:
-                b.wall(cx, cy - half, cx, cy + half)
+    _place_grid(b, layout, cell=2.0, jitter=0.15, triangle=(0.6, 0.45, 0.6))
     return b.build("E3")
 
 
