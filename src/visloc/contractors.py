@@ -14,12 +14,14 @@ contracted using ``[x2]``, then ``[x2]`` using the contracted ``[x1]``.
   ``P = ∪_{b in [x2]} NV(b)``. On each side ``σ`` of the segment's line ``L`` that ``[x2]``
   reaches, ``[x1] ∩ P`` is covered by the convex pieces
   ``σ orient(e1, e2, x) <= 0, σ orient(e1, q, x) <= 0, σ orient(e2, q', x) >= 0`` over vertex
-  pairs ``(q, q')``. Only the *silhouette* vertices of ``[x2] ∩ side σ`` seen from ``e1``
-  (for ``q``) and from ``e2`` (for ``q'``) matter: the union of the half-planes through ``e1``
-  over the 4 vertices equals the union over the two extreme ones. That leaves 4 pieces per side,
-  each clipped exactly (:func:`visloc.hc4.contract_polygon`); results are joined by the hull of
-  the union over segments. A segment that ``[x2]`` touches hides ``x1`` from nothing in
-  particular (any ``x1`` is consistent), and the points of ``[x1]`` on the segment are kept.
+  pairs ``(q, q')`` of the polygon ``[x2] ∩ side σ``. On the far side of ``L`` only one
+  vertex matters for each condition (the one of least angle from ``e1 -> e2`` for ``q``, of
+  greatest angle seen from ``e2`` for ``q'``; a chord of ``[x2]`` along ``L`` can make a
+  condition hold outright), so each side gives about one convex piece, clipped exactly
+  (:func:`visloc.hc4.contract_polygon`): the result is exact for one segment up to the hull.
+  Results are joined by the hull of the union over segments. A segment that ``[x2]``
+  touches blocks every ``x1`` (any ``x1`` is consistent), and the points of ``[x1]`` on the
+  segment are kept.
 
 Pruning (exact, DESIGN.md end of s. 4): a segment that misses the convex hull of
 ``[x1] ∪ [x2]`` leaves C_V's result unchanged and contributes nothing to C_notV's union.
