@@ -63,6 +63,10 @@ _EMPTY = np.array([[INF, -INF], [INF, -INF]])
 def _pairs(b1, b2):
     b1 = np.asarray(b1, dtype=np.float64)
     b2 = np.asarray(b2, dtype=np.float64)
+    for name, b in (("b1", b1), ("b2", b2)):
+        if b.ndim not in (2, 3) or b.shape[-2:] != (2, 2):
+            raise ValueError(f"{name}: expected a box (2, 2) or boxes (p, 2, 2) "
+                             f"([axis, lower/upper]), got shape {b.shape}")
     single = b1.ndim == 2
     b1 = b1.reshape(-1, 2, 2)
     b2 = b2.reshape(-1, 2, 2)
