@@ -239,3 +239,14 @@ def test_pruned_segments_cannot_meet_the_hull():
         hull = MultiPoint(pts).convex_hull
         for k in np.flatnonzero(~keep[i]):
             assert not hull.intersects(LineString(segs[k])), (i, k)
+
+
+@pytest.mark.parametrize("f", [contract_visible, contract_hidden])
+def test_bad_shapes_are_named(f):
+    seg = np.array([[[0.0, 0.0], [1.0, 0.0]]])
+    with pytest.raises(ValueError, match="b1: expected a box"):
+        f(np.zeros((3, 2)), np.zeros((3, 2)), seg)
+    with pytest.raises(ValueError, match="same shape"):
+        f(np.zeros((2, 2, 2)), np.zeros((3, 2, 2)), seg)
+    with pytest.raises(ValueError, match="segments"):
+        f(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((3, 2)))
