@@ -215,6 +215,30 @@ def set_backend(name: str) -> None:
     _backend = name
 
 
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) the Numba kernels now, on tiny inputs, so
+    that the first timed iteration does not pay for it. A no-op on the NumPy backend."""
+    global _warm
+    if _warm or _backend != "numba":
+        return
+    box = np.array([[[0.0, 1.0], [0.0, 1.0]]])
+    far = box + 3.0
+    seg = np.array([[[2.0, -1.0], [2.0, 5.0]]])
+    e1, e2 = seg[:, 0].copy(), seg[:, 1].copy()
+    _KERNELS.hidden_rows(box, far, e1, e2, True)
+    _KERNELS.visible_rows(box, far, e1, e2, True)
+    pairs = np.concatenate([box, far])
+    for seen in (True, False):
+        _KERNELS.contract_pairs(box, far, np.array([seen]), seg, seg, True)
+    _KERNELS.paper_pass(pairs.copy(), pairs.copy(), np.array([0, 1]), np.array([1, 0]),
+                        np.array([True, False]), seg, seg, True, np.zeros(2, np.bool_),
+                        np.zeros((4, 2), np.int64))
+    _warm = True
+
+
 def get_backend() -> str:
     """The backend in use (see :func:`set_backend`)."""
     return _backend

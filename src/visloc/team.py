@@ -124,6 +124,10 @@ class Team:
         self.max_sweeps = int(max_sweeps)
         self.tol = float(tol)
         self._boxes = boxes
+        if self._compiled() is not None:
+            from .contractors import warm_up
+
+            warm_up()  # compile the kernels here, not inside the first timed iteration
         self.step = 0
         self.sweeps = 0  # sweeps used by the last fixpoint update
         self.inconsistencies: list[Inconsistency] = []
