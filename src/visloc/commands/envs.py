@@ -23,8 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                           "drawings).")
     p.set_defaults(func=list_envs)
 
-    env = subparsers.add_parser("env", help="check or export environment files",
-                                description="Environment files: check, export.")
+    env = subparsers.add_parser("env", help="check, export or show environment files",
+                                description="Environment files: check, export, show.")
     env_sub = env.add_subparsers(dest="env_command", metavar="SUBCOMMAND")
     env.set_defaults(func=lambda args: _env_help(env))
 
