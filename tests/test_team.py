@@ -159,3 +159,46 @@ def test_bad_step_inputs_are_named():
         team.update(np.ones((3, 3), dtype=bool))
     with pytest.raises(ValueError, match="visibility"):
         team.update(np.full((2, 2), 2))
+
+
+class _Never:
+    """A condition that always holds (so it never explains a "not seen")."""
+
+    def holds(self, b1, b2):
+        return b1, b2
+
+    def fails(self, b1, b2):
+        from visloc.interval import empty_boxes
+
+        return empty_boxes(len(b1)), empty_boxes(len(b2))
+
+
+class _Maybe:
+    """A condition that may fail anywhere (e.g. an unknown range limit)."""
+
+    def holds(self, b1, b2):
+        return b1, b2
+
+    def fails(self, b1, b2):
+        return b1, b2
+
+
+def test_observation_model_combines_further_conditions():
+    from visloc import Occlusion, VisibilityModel
+
+    pos = np.array([[0.5, 5.0], [9.5, 5.0], [5.0, 9.5]])
+    vis = np.array([[True, False, True], [False, True, True], [True, True, True]])
+    base = Team(boxes_around(pos, 0.5), INNER, OUTER)
+    never = Team(boxes_around(pos, 0.5), model=VisibilityModel([Occlusion(INNER, OUTER),
+                                                                 _Never()]))
+    maybe = Team(boxes_around(pos, 0.5), model=VisibilityModel([Occlusion(INNER, OUTER),
+                                                                 _Maybe()]))
+    for t in (base, never, maybe):
+        t.predict([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    ev_base, ev_never, ev_maybe = base.update(vis), never.update(vis), maybe.update(vis)
+    # a condition that never fails changes nothing
+    assert np.array_equal(never.boxes, base.boxes) and len(ev_never) == len(ev_base)
+    # robots 0 and 1 are 9 m apart in the open: "not seen" contradicts occlusion alone ...
+    assert {e.robot for e in ev_base} == {0, 1}
+    # ... but not a model in which another reason (say, range) may explain it
+    assert ev_maybe == [] and not is_empty(maybe.boxes).any()
