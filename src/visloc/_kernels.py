@@ -140,6 +140,15 @@ def _join(acc, b):
 
 
 @njit(**_opts)
+def _vertices(B, V):
+    """The 4 vertices of box ``B`` into ``V`` ``(4, 2)``: ll, lr, ur, ul (as geometry.vertices)."""
+    V[0, 0], V[0, 1] = B[0, 0], B[1, 0]
+    V[1, 0], V[1, 1] = B[0, 1], B[1, 0]
+    V[2, 0], V[2, 1] = B[0, 1], B[1, 1]
+    V[3, 0], V[3, 1] = B[0, 0], B[1, 1]
+
+
+@njit(**_opts)
 def _store(acc, outr):
     """Bounds ``[xlo, xhi, ylo, yhi]`` into box ``outr`` ``(2, 2)`` (canonical if empty)."""
     if acc[0] > acc[1]:
@@ -287,10 +296,7 @@ def _hidden_one(Xr, Yr, ax, ay, bx, by, nearest, outr):
             xs[2 * k] = max(_add_dn(ek, ml, nearest), Xr[k, 0])
             xs[2 * k + 1] = min(_add_up(ek, mh, nearest), Xr[k, 1])
         _join(acc, xs)
-    V[0, 0], V[0, 1] = Yr[0, 0], Yr[1, 0]
-    V[1, 0], V[1, 1] = Yr[0, 1], Yr[1, 0]
-    V[2, 0], V[2, 1] = Yr[0, 1], Yr[1, 1]
-    V[3, 0], V[3, 1] = Yr[0, 0], Yr[1, 1]
+    _vertices(Yr, V)
     for k in range(4):
         side[k] = _sign(ax, ay, bx, by, V[k, 0], V[k, 1])
         for j in range(4):
@@ -372,10 +378,7 @@ def _visible_one(Xr, Yr, ax, ay, bx, by, nearest, outr):
     coef = np.empty((3, 2))
     b = np.empty(4)
     acc = np.empty(4)
-    V[0, 0], V[0, 1] = Yr[0, 0], Yr[1, 0]
-    V[1, 0], V[1, 1] = Yr[0, 1], Yr[1, 0]
-    V[2, 0], V[2, 1] = Yr[0, 1], Yr[1, 1]
-    V[3, 0], V[3, 1] = Yr[0, 0], Yr[1, 1]
+    _vertices(Yr, V)
     sure = True
     for k in range(4):
         zeta[k] = _sign(ax, ay, bx, by, V[k, 0], V[k, 1])

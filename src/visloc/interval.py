@@ -181,31 +181,29 @@ def _contains_phase(lo, hi, phase):
     return t <= hi + tol
 
 
-def icos(a) -> np.ndarray:
-    """Enclosure of ``{cos t : t in [a]}``: endpoint values widened by the libm error bound,
-    and ``+1`` (``-1``) where the interval contains ``2k pi`` (``(2k+1) pi``)."""
+def _trig(a, f, top: float, bottom: float) -> np.ndarray:
+    """Enclosure of ``{f(t) : t in [a]}`` for ``f`` = cos or sin: endpoint values widened by
+    the libm error bound, ``+1`` where the interval contains ``top + 2k pi``, ``-1`` where it
+    contains ``bottom + 2k pi``."""
     a = np.asarray(a, dtype=np.float64)
     lo_t, hi_t = a[..., 0], a[..., 1]
-    c0, c1 = np.cos(lo_t), np.cos(hi_t)
-    lo = np.minimum(c0, c1) - _TRIG_SLACK
-    hi = np.maximum(c0, c1) + _TRIG_SLACK
+    v0, v1 = f(lo_t), f(hi_t)
+    lo = np.minimum(v0, v1) - _TRIG_SLACK
+    hi = np.maximum(v0, v1) + _TRIG_SLACK
     full = (hi_t - lo_t) >= _TWO_PI
-    hi = np.where(full | _contains_phase(lo_t, hi_t, 0.0), 1.0, hi)
-    lo = np.where(full | _contains_phase(lo_t, hi_t, math.pi), -1.0, lo)
+    hi = np.where(full | _contains_phase(lo_t, hi_t, top), 1.0, hi)
+    lo = np.where(full | _contains_phase(lo_t, hi_t, bottom), -1.0, lo)
     return np.stack([np.maximum(lo, -1.0), np.minimum(hi, 1.0)], axis=-1)
+
+
+def icos(a) -> np.ndarray:
+    """Enclosure of ``{cos t : t in [a]}`` (maximum at ``2k pi``, minimum at ``(2k+1) pi``)."""
+    return _trig(a, np.cos, 0.0, math.pi)
 
 
 def isin(a) -> np.ndarray:
     """Enclosure of ``{sin t : t in [a]}`` (maximum at ``pi/2 + 2k pi``, minimum at ``-pi/2``)."""
-    a = np.asarray(a, dtype=np.float64)
-    lo_t, hi_t = a[..., 0], a[..., 1]
-    s0, s1 = np.sin(lo_t), np.sin(hi_t)
-    lo = np.minimum(s0, s1) - _TRIG_SLACK
-    hi = np.maximum(s0, s1) + _TRIG_SLACK
-    full = (hi_t - lo_t) >= _TWO_PI
-    hi = np.where(full | _contains_phase(lo_t, hi_t, 0.5 * math.pi), 1.0, hi)
-    lo = np.where(full | _contains_phase(lo_t, hi_t, -0.5 * math.pi), -1.0, lo)
-    return np.stack([np.maximum(lo, -1.0), np.minimum(hi, 1.0)], axis=-1)
+    return _trig(a, np.sin, 0.5 * math.pi, -0.5 * math.pi)
 
 
 # --------------------------------------------------------------------------- boxes
