@@ -13,7 +13,7 @@ import numpy as np
 
 from .interval import imul, interval, isub, sub_down, sub_up
 
-__all__ = ["orient_coef", "orient_at", "orient_sign", "signed", "vertices", "segment_boxes"]
+__all__ = ["orient_coef", "orient_sign", "signed", "vertices", "segment_boxes"]
 
 
 def _diff(q, p) -> np.ndarray:
@@ -30,15 +30,6 @@ def orient_coef(p, q) -> np.ndarray:
     a = -dy[..., ::-1]
     c = isub(imul(dy, interval(p[..., 0])), imul(dx, interval(p[..., 1])))
     return np.stack(np.broadcast_arrays(a, dx, c), axis=-2)
-
-
-def orient_at(p, q, x) -> np.ndarray:
-    """Interval enclosing ``orient(p, q, x) = det(q - p | x - p)`` for points ``(..., 2)``."""
-    p = np.asarray(p, dtype=np.float64)
-    q = np.asarray(q, dtype=np.float64)
-    x = np.asarray(x, dtype=np.float64)
-    return isub(imul(_diff(q[..., 0], p[..., 0]), _diff(x[..., 1], p[..., 1])),
-                imul(_diff(q[..., 1], p[..., 1]), _diff(x[..., 0], p[..., 0])))
 
 
 def signed(coef, sign) -> np.ndarray:
