@@ -10,7 +10,7 @@ import codac
 import numpy as np
 
 from visloc import contract_visible, is_empty
-from visloc.interval import rounds_to_nearest
+from visloc.core.interval import rounds_to_nearest
 
 
 def box_or_none(b):

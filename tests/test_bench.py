@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 from visloc import builtin_environment, contains, is_empty
-from visloc.bench import (
+from visloc.cli import main
+from visloc.experiments.bench import (
     METHODS,
     bench_cell,
     capture_states,
     generated_environment,
     reference_iteration,
 )
-from visloc.cli import main
 
 
 def test_captured_states_are_warmed_up_runs():
@@ -48,7 +48,7 @@ def test_bench_cell_record():
     env = builtin_environment("E3")
     r = bench_cell(env, 4, count=2, repeat=1, warmup=5, reference_count=1)
     for key in ("fixpoint_ms", "paper_mode_ms", "reference_ms", "ratio_reference_fixpoint",
-                "fixpoint_peak_mib", "pairs", "inner", "outer", "backend"):
+                "fixpoint_peak_mib", "pairs", "inner", "outer"):
         assert key in r
     assert r["paper_2013_ms"] == 15 and r["pairs"] == 6
     assert r["fixpoint_ms"] > 0 and r["reference_ms"] > 0

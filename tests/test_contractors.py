@@ -7,9 +7,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from oracle import crossing_matrix, exact_visible_hull, inner_hidden_hull, sample_box
+from reference import ref_contract_hidden, ref_contract_visible
 
 from visloc import candidates, contract_hidden, contract_visible, is_empty
-from visloc.reference import ref_contract_hidden, ref_contract_visible
 
 
 def _inside(boxes, pts):
@@ -246,7 +246,7 @@ def test_bad_shapes_are_named(f):
     seg = np.array([[[0.0, 0.0], [1.0, 0.0]]])
     with pytest.raises(ValueError, match="b1: expected a box"):
         f(np.zeros((3, 2)), np.zeros((3, 2)), seg)
-    with pytest.raises(ValueError, match="same shape"):
+    with pytest.raises(ValueError, match="do not broadcast"):
         f(np.zeros((2, 2, 2)), np.zeros((3, 2, 2)), seg)
     with pytest.raises(ValueError, match="segments"):
         f(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((3, 2)))

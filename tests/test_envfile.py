@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Polygon
 
-from visloc.builtins import BUILTIN_NAMES, builtin_environment
 from visloc.cli import main
-from visloc.envfile import (
+from visloc.errors import UserError
+from visloc.maps.builtins import BUILTIN_NAMES, builtin_environment
+from visloc.maps.files import (
     environment_from_dict,
     environment_to_dict,
     load_environment,
     save_environment,
 )
-from visloc.errors import UserError
 
 SQUARE = [[1, 1], [3, 1], [3, 3], [1, 3]]
 

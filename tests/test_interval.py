@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from visloc.hc4 import contract_add
-from visloc.interval import (
+from visloc.core.hc4 import contract_add
+from visloc.core.interval import (
     boxes_around,
     canonical,
     contains,

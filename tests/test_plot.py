@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from visloc import plot
-from visloc.builtins import builtin_environment
 from visloc.cli import main
 from visloc.errors import UserError
-from visloc.simulate import simulate
+from visloc.maps.builtins import builtin_environment
+from visloc.plot import figures as plot
+from visloc.sim import simulate
 
 DPI = 60
 W, H = (round(v * DPI) for v in (8.4, 6.4))  # the map figure size in pixels at DPI
@@ -200,13 +200,13 @@ def test_animate_gif_frame_count(run, tmp_path):
 
 
 def test_animate_does_not_resimulate(run, tmp_path, monkeypatch):
-    import visloc.simulate
+    import visloc.sim.run
 
     def boom(*a, **k):
         raise AssertionError("re-simulated")
 
-    monkeypatch.setattr(visloc.simulate, "simulate", boom)
-    monkeypatch.setattr(visloc.simulate, "iterate", boom)
+    monkeypatch.setattr(visloc.sim.run, "simulate", boom)
+    monkeypatch.setattr(visloc.sim.run, "iterate", boom)
     plot.animate_run(run, tmp_path / "a.gif", every=7, dpi=20)
 
 
@@ -245,7 +245,7 @@ def test_mp4_with_ffmpeg(run, tmp_path):  # pragma: no cover - depends on the ma
 def test_import_leaves_pyplot_and_backend_alone():
     code = ("import sys, matplotlib, visloc.plot as p; "
             "from visloc.cli import build_parser; build_parser(); "
-            "from visloc.builtins import builtin_environment as b; "
+            "from visloc.maps.builtins import builtin_environment as b; "
             "p.plot_environment(b('E1')).canvas.draw(); "
             "assert 'matplotlib.pyplot' not in sys.modules; "
             "matplotlib.use('svg'); p.plot_environment(b('E1')).canvas.draw(); "

@@ -10,9 +10,9 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from visloc.builtins import BUILTIN_NAMES, PAPER_COUNTS, builtin_environment
-from visloc.envfile import segments_intersect_exact
-from visloc.simulate import (
+from visloc.core.geometry import segments_cross_exact as segments_intersect_exact
+from visloc.maps.builtins import BUILTIN_NAMES, PAPER_COUNTS, builtin_environment
+from visloc.sim import (
     Simulator,
     characterization_violations,
     iterate,

@@ -15,7 +15,7 @@ import pytest
 
 from visloc.cli import main
 from visloc.errors import UserError
-from visloc.sweep import (
+from visloc.experiments.sweep import (
     EXTRA_KEYS,
     RUN_KEYS,
     RUNS_FILE,
@@ -26,7 +26,7 @@ from visloc.sweep import (
     record_key,
     run_grid,
 )
-from visloc.table import (
+from visloc.experiments.table import (
     METRICS,
     PAPER_BASELINE,
     PAPER_MIN_TEAM,
@@ -116,7 +116,7 @@ def test_dask_with_an_existing_client(tmp_path):
 
 SLOW_CLI = (
     "import sys, time\n"
-    "import visloc.sweep as s\n"
+    "import visloc.experiments.sweep as s\n"
     "f = s.execute_run\n"
     "def slow(*a):\n"
     "    time.sleep(0.4)\n"

@@ -9,7 +9,7 @@ import pytest
 from oracle import crossing_matrix
 
 from visloc import Team, contains, is_empty, width
-from visloc.interval import boxes_around
+from visloc.core.interval import boxes_around
 
 # four square obstacles in a 10 m x 10 m room; true edges, inner (-5 cm), outer (+5 cm)
 SQUARES = [(2.0, 2.0, 1.5), (6.0, 1.5, 2.0), (2.0, 6.5, 2.0), (6.5, 6.5, 1.2)]
@@ -135,7 +135,7 @@ def test_fixpoint_update_is_a_fixpoint():
 
 @pytest.mark.parametrize("kwargs, message", [
     (dict(boxes=np.zeros((3, 2))), "boxes"),
-    (dict(boxes=np.array([[[1.0, 0.0], [0.0, 1.0]]])), "non-empty"),
+    (dict(boxes=np.array([[[1.0, 0.0], [0.0, 1.0]]])), "inverted or empty"),
     (dict(mode="greedy"), "mode"),
     (dict(distance_error=1.5), "distance_error"),
     (dict(heading_error=-0.1), "heading_error"),
@@ -168,7 +168,7 @@ class _Never:
         return b1, b2
 
     def fails(self, b1, b2):
-        from visloc.interval import empty_boxes
+        from visloc.core.interval import empty_boxes
 
         return empty_boxes(len(b1)), empty_boxes(len(b2))
 

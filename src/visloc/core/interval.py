@@ -1,0 +1,277 @@
+"""Guaranteed interval arithmetic over arrays, with outward rounding.
+
+An interval is a NumPy array of shape ``(..., 2)``: ``[..., 0]`` the lower and ``[..., 1]``
+the upper bound. A box is an array of shape ``(..., 2, 2)``: ``box[..., axis, 0]`` the lower
+and ``box[..., axis, 1]`` the upper bound, axis 0 = x, axis 1 = y (DESIGN.md section 2).
+
+Guarantee: every lower bound is rounded down and every upper bound up, so the computed
+interval encloses the exact real result. Sums and differences are rounded *exactly* in the
+requested direction (an error-free TwoSum tells whether the float result is exact), so exact
+results stay exact (the paper's CSP example contracts to exactly ``[7, 11]``). Products and
+quotients are rounded one ulp outward (``numpy.nextafter``), which encloses the exact result
+under any rounding mode. If the FPU is not rounding to nearest (a library such as Codac may
+switch it to upward), sums are widened by one ulp too (:func:`rounds_to_nearest`).
+
+An empty interval has ``lo > hi`` (or a NaN bound); the canonical empty interval is
+``[+inf, -inf]``, which behaves correctly under :func:`hull` and :func:`intersect`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import vectorize
+
+from visloc.core import rounding as _r
+from visloc.core.rounding import INF, rounds_to_nearest
+
+_UFUNC = dict(cache=True)
+
+__all__ = [
+    "down", "up", "add_down", "add_up", "sub_down", "sub_up",
+    "interval", "iadd", "isub", "ineg", "imul", "idiv", "icos", "isin", "iscale",
+    "width", "is_empty", "hull", "hull_reduce", "intersect", "empty_boxes", "contains",
+    "boxes_around", "canonical",
+]
+
+
+# --------------------------------------------------------------------------- rounding
+# The array forms of the scalar rules of :mod:`visloc.core.rounding` (one implementation).
+@vectorize(["float64(float64)"], **_UFUNC)
+def down(x):
+    """The next float below ``x`` (``-inf`` stays ``-inf``)."""
+    return _r.dn(x)
+
+
+@vectorize(["float64(float64)"], **_UFUNC)
+def up(x):
+    """The next float above ``x`` (``+inf`` stays ``+inf``)."""
+    return _r.up(x)
+
+
+@vectorize(["float64(float64, float64, boolean)"], **_UFUNC)
+def _add_dn(a, b, nearest):
+    return _r.add_dn(a, b, nearest)
+
+
+@vectorize(["float64(float64, float64, boolean)"], **_UFUNC)
+def _add_up(a, b, nearest):
+    return _r.add_up(a, b, nearest)
+
+
+@vectorize(["float64(float64, float64, float64, float64)"], **_UFUNC)
+def _mul_lo(alo, ahi, blo, bhi):
+    return _r.mul_lo_hi(alo, ahi, blo, bhi)[0]
+
+
+@vectorize(["float64(float64, float64, float64, float64)"], **_UFUNC)
+def _mul_hi(alo, ahi, blo, bhi):
+    return _r.mul_lo_hi(alo, ahi, blo, bhi)[1]
+
+
+@vectorize(["float64(float64, float64, float64, float64)"], **_UFUNC)
+def _div_lo(alo, ahi, blo, bhi):
+    return _r.div_lo_hi(alo, ahi, blo, bhi)[0]
+
+
+@vectorize(["float64(float64, float64, float64, float64)"], **_UFUNC)
+def _div_hi(alo, ahi, blo, bhi):
+    return _r.div_lo_hi(alo, ahi, blo, bhi)[1]
+
+
+def add_down(a, b):
+    """``a + b`` rounded toward ``-inf`` (the largest float ``<=`` the exact sum)."""
+    return np.asarray(_add_dn(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64),
+                              rounds_to_nearest()))
+
+
+def add_up(a, b):
+    """``a + b`` rounded toward ``+inf``."""
+    return np.asarray(_add_up(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64),
+                              rounds_to_nearest()))
+
+
+def sub_down(a, b):
+    """``a - b`` rounded toward ``-inf``."""
+    return add_down(a, -np.asarray(b, dtype=np.float64))
+
+
+def sub_up(a, b):
+    """``a - b`` rounded toward ``+inf``."""
+    return add_up(a, -np.asarray(b, dtype=np.float64))
+
+
+# --------------------------------------------------------------------------- intervals
+def interval(lo, hi=None) -> np.ndarray:
+    """Build interval array(s) ``[lo, hi]`` of shape ``(..., 2)`` (``hi`` defaults to ``lo``)."""
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = lo if hi is None else np.asarray(hi, dtype=np.float64)
+    lo, hi = np.broadcast_arrays(lo, hi)
+    return np.stack([lo, hi], axis=-1)
+
+
+def iadd(a, b) -> np.ndarray:
+    """``[a] + [b] = [a_lo + b_lo, a_hi + b_hi]``, rounded outward."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    return np.stack([add_down(a[..., 0], b[..., 0]), add_up(a[..., 1], b[..., 1])], axis=-1)
+
+
+def isub(a, b) -> np.ndarray:
+    """``[a] - [b] = [a_lo - b_hi, a_hi - b_lo]``, rounded outward."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    return np.stack([sub_down(a[..., 0], b[..., 1]), sub_up(a[..., 1], b[..., 0])], axis=-1)
+
+
+def ineg(a) -> np.ndarray:
+    """``-[a] = [-a_hi, -a_lo]`` (exact)."""
+    a = np.asarray(a, dtype=np.float64)
+    return -a[..., ::-1]
+
+
+def imul(a, b) -> np.ndarray:
+    """``[a] * [b]``: min and max of the four endpoint products, one ulp outward."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    args = (a[..., 0], a[..., 1], b[..., 0], b[..., 1])
+    return np.stack(np.broadcast_arrays(_mul_lo(*args), _mul_hi(*args)), axis=-1)
+
+
+def iscale(a, s) -> np.ndarray:
+    """``s * [a]`` for a float ``s`` (array broadcastable to the intervals), one ulp outward."""
+    return imul(a, interval(s))
+
+
+def idiv(a, b) -> np.ndarray:
+    """``[a] / [b]``; the entire line ``[-inf, inf]`` where ``0 ∈ [b]`` (sound hull);
+    ``inf / inf`` endpoints stand for their limit sets (``[1, inf] / [1, inf] = [0, inf]``)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    args = (a[..., 0], a[..., 1], b[..., 0], b[..., 1])
+    return np.stack(np.broadcast_arrays(_div_lo(*args), _div_hi(*args)), axis=-1)
+
+
+# Absolute error allowance for libm's cos/sin on [-1, 1] (glibc: < 1 ulp, i.e. < 2.3e-16).
+_TRIG_SLACK = 4.0 * np.finfo(np.float64).eps
+_TWO_PI = 2.0 * math.pi
+
+
+#: Relative error, in turns, of ``(t - phase) / fl(2 pi)`` computed in floats: fl(2 pi) errs by
+#: < 2**-53 relative, the difference and the quotient by half an ulp each; 8 eps covers all
+#: three with room (and any rounding mode).
+_TURN_ERR = 8.0 * np.finfo(np.float64).eps
+
+
+def _contains_phase(lo, hi, phase):
+    """Whether ``[lo, hi]`` may contain a point ``phase + 2 k pi`` (True where unsure).
+
+    With ``u = (lo - phase) / 2 pi`` and ``v = (hi - phase) / 2 pi`` known to within
+    ``δ = _TURN_ERR (1 + |u|, |v|)`` turns, an integer ``k`` in ``[u, v]`` exists only if
+    ``floor(v + δ) >= ceil(u - δ)``. For huge angles ``δ`` exceeds a turn and every interval
+    counts as containing the extremum: the enclosure widens to ``[-1, 1]``, never misses.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        u = (lo - phase) / _TWO_PI
+        v = (hi - phase) / _TWO_PI
+        delta = _TURN_ERR * (1.0 + np.maximum(np.abs(u), np.abs(v)))
+        return np.floor(v + delta) >= np.ceil(u - delta)
+
+
+def _trig(a, f, top: float, bottom: float) -> np.ndarray:
+    """Enclosure of ``{f(t) : t in [a]}`` for ``f`` = cos or sin: endpoint values widened by
+    the libm error bound, ``+1`` where the interval contains ``top + 2k pi``, ``-1`` where it
+    contains ``bottom + 2k pi``."""
+    a = np.asarray(a, dtype=np.float64)
+    lo_t, hi_t = a[..., 0], a[..., 1]
+    v0, v1 = f(lo_t), f(hi_t)
+    lo = np.minimum(v0, v1) - _TRIG_SLACK
+    hi = np.maximum(v0, v1) + _TRIG_SLACK
+    full = (hi_t - lo_t) >= _TWO_PI
+    hi = np.where(full | _contains_phase(lo_t, hi_t, top), 1.0, hi)
+    lo = np.where(full | _contains_phase(lo_t, hi_t, bottom), -1.0, lo)
+    return np.stack([np.maximum(lo, -1.0), np.minimum(hi, 1.0)], axis=-1)
+
+
+def icos(a) -> np.ndarray:
+    """Enclosure of ``{cos t : t in [a]}`` (maximum at ``2k pi``, minimum at ``(2k+1) pi``)."""
+    return _trig(a, np.cos, 0.0, math.pi)
+
+
+def isin(a) -> np.ndarray:
+    """Enclosure of ``{sin t : t in [a]}`` (maximum at ``pi/2 + 2k pi``, minimum at ``-pi/2``)."""
+    return _trig(a, np.sin, 0.5 * math.pi, -0.5 * math.pi)
+
+
+# --------------------------------------------------------------------------- boxes
+def width(boxes) -> np.ndarray:
+    """``w([a, b]) = b - a`` per axis: shape ``(..., 2)`` for boxes ``(..., 2, 2)``
+    (rounded up; 0 for empty intervals)."""
+    boxes = np.asarray(boxes, dtype=np.float64)
+    w = sub_up(boxes[..., 1], boxes[..., 0])
+    return np.where(boxes[..., 1] >= boxes[..., 0], w, 0.0)
+
+
+def is_empty(boxes) -> np.ndarray:
+    """True where a box (``(..., 2, 2)``) is empty: some axis has ``lo > hi`` or a NaN bound."""
+    boxes = np.asarray(boxes, dtype=np.float64)
+    return ~np.all(boxes[..., 0] <= boxes[..., 1], axis=-1)
+
+
+def canonical(boxes) -> np.ndarray:
+    """Replace every empty box by the canonical empty box ``[+inf, -inf]^2``."""
+    boxes = np.asarray(boxes, dtype=np.float64)
+    empty = is_empty(boxes)
+    if not empty.any():
+        return boxes
+    out = boxes.copy()
+    out[empty, :, 0] = INF
+    out[empty, :, 1] = -INF
+    return out
+
+
+def empty_boxes(shape: int | tuple[int, ...] = ()) -> np.ndarray:
+    """Canonical empty boxes ``[+inf, -inf]^2`` of the given leading shape: ``(*shape, 2, 2)``."""
+    shape = (shape,) if isinstance(shape, int) else tuple(shape)
+    out = np.empty((*shape, 2, 2))
+    out[..., 0] = INF
+    out[..., 1] = -INF
+    return out
+
+
+def hull(a, b) -> np.ndarray:
+    """Smallest box containing ``[a] ∪ [b]`` (empty operands are neutral if canonical)."""
+    a = canonical(a)
+    b = canonical(b)
+    return np.stack([np.minimum(a[..., 0], b[..., 0]), np.maximum(a[..., 1], b[..., 1])], axis=-1)
+
+
+def hull_reduce(boxes, axis: int = 0) -> np.ndarray:
+    """Hull of boxes along a leading ``axis`` (an empty stack gives the empty box)."""
+    boxes = canonical(boxes)
+    axis = axis % (boxes.ndim - 2)
+    lo = boxes[..., 0].min(axis=axis, initial=INF)
+    hi = boxes[..., 1].max(axis=axis, initial=-INF)
+    return np.stack([lo, hi], axis=-1)
+
+
+def intersect(a, b) -> np.ndarray:
+    """``[a] ∩ [b]`` (may be empty; check with :func:`is_empty`)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    return np.stack([np.maximum(a[..., 0], b[..., 0]), np.minimum(a[..., 1], b[..., 1])], axis=-1)
+
+
+def contains(boxes, points) -> np.ndarray:
+    """True where point ``(..., 2)`` lies in the closed box ``(..., 2, 2)``."""
+    boxes = np.asarray(boxes, dtype=np.float64)
+    points = np.asarray(points, dtype=np.float64)
+    return np.all((boxes[..., 0] <= points) & (points <= boxes[..., 1]), axis=-1)
+
+
+def boxes_around(points, half_width) -> np.ndarray:
+    """Boxes ``[p - h, p + h]`` per axis around points ``(..., 2)``, rounded outward."""
+    points = np.asarray(points, dtype=np.float64)
+    h = np.asarray(half_width, dtype=np.float64)
+    return np.stack([sub_down(points, h), add_up(points, h)], axis=-1)

@@ -1,0 +1,172 @@
+"""Outward-rounded scalar arithmetic and the error bounds of the guaranteed core.
+
+Every compiled kernel of :mod:`visloc.core` and the array functions of
+:mod:`visloc.core.interval` are built from these scalar functions (compiled with Numba,
+never with fast-math: ``fastmath`` would let the compiler reassociate and contract
+operations and break the rounding arguments below; a test checks it).
+
+Rounding rules (the exact real result is always enclosed):
+
+- ``a + b`` rounded down/up is *exact* under round-to-nearest: Knuth's TwoSum gives the
+  exact error ``e = (a + b) - fl(a + b)``, and the float sum is moved one ulp only when
+  ``e`` has the wrong sign. If the FPU is not rounding to nearest (importing ``codac`` sets
+  round-upward), every sum is widened by one ulp, which is sound in any rounding mode.
+- a product or quotient is moved one ulp outward (``nextafter``): its rounding error is
+  below one ulp in any rounding mode. ``0 * inf`` counts as ``0`` (interval convention).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "INF", "ORIENT_ERRBOUND", "TINY", "JIT", "rounds_to_nearest", "dn", "up", "add_dn",
+    "add_up", "mul_lo_hi", "min_product", "div_lo_hi", "nan_max", "nan_min",
+]
+
+INF = math.inf
+
+#: Shewchuk's static error bound for the float ``orient2d`` determinant, ``(3 + 16 eps) eps``
+#: with ``eps = 2**-53``, doubled so that it also holds when the FPU rounds in a fixed
+#: direction (each of the three roundings then errs by up to one ulp, not half an ulp).
+ORIENT_ERRBOUND = 2.0 * (3.0 + 16.0 * 2.0**-53) * 2.0**-53
+
+#: Absolute slack of certified signs: products of coordinates below this may have underflowed
+#: (the smallest normal double is 2.2e-308; a product of two values each >= 1e-145 is normal),
+#: so a determinant within it of zero is reported as of uncertain sign.
+TINY = 1e-290
+
+#: Options of every compiled function of the core: cached on disk, no fast-math (see above),
+#: NumPy's error model (division by zero gives inf/nan rather than raising).
+JIT = dict(cache=True, error_model="numpy", nogil=True, fastmath=False)
+
+_ONE = np.float64(1.0)
+_THREE = np.float64(3.0)
+_TIE_BREAKER = np.float64(2.0**-53 * (1.0 + 2.0**-7))  # 1 + this rounds up only to nearest
+
+
+def rounds_to_nearest() -> bool:
+    """Whether the FPU currently rounds to nearest (some libraries switch it: importing
+    ``codac`` sets round-upward). Sums are rounded exactly only under round-to-nearest;
+    otherwise every sum is widened by one ulp."""
+    return bool((_ONE + _TIE_BREAKER == 1.0 + 2.0**-52) & (_ONE / _THREE == 0.3333333333333333))
+
+
+@njit(**JIT)
+def dn(x):
+    """The next float below ``x`` (``-inf`` stays ``-inf``)."""
+    return np.nextafter(x, -INF)
+
+
+@njit(**JIT)
+def up(x):
+    """The next float above ``x`` (``+inf`` stays ``+inf``)."""
+    return np.nextafter(x, INF)
+
+
+@njit(**JIT)
+def add_dn(a, b, nearest):
+    """``a + b`` rounded toward ``-inf``: exact when TwoSum says the float sum is not above
+    the real one (``nearest``: the FPU rounds to nearest; otherwise one ulp down)."""
+    s = a + b
+    if math.isinf(a) or math.isinf(b):
+        return s  # inf + finite is exact (inf - inf is nan: an empty bound, kept as nan)
+    if not nearest:
+        return dn(s)
+    bb = s - a
+    e = (a - (s - bb)) + (b - bb)
+    if e < 0 or e != e:
+        return dn(s)
+    return s
+
+
+@njit(**JIT)
+def add_up(a, b, nearest):
+    """``a + b`` rounded toward ``+inf`` (see :func:`add_dn`)."""
+    s = a + b
+    if math.isinf(a) or math.isinf(b):
+        return s
+    if not nearest:
+        return up(s)
+    bb = s - a
+    e = (a - (s - bb)) + (b - bb)
+    if e > 0 or e != e:
+        return up(s)
+    return s
+
+
+@njit(**JIT)
+def _zero_nan(p):
+    return 0.0 if p != p else p
+
+
+@njit(**JIT)
+def mul_lo_hi(alo, ahi, blo, bhi):
+    """``[a] * [b]``: min and max of the four endpoint products, one ulp outward
+    (``0 * inf = 0``)."""
+    p0 = _zero_nan(alo * blo)
+    p1 = _zero_nan(alo * bhi)
+    p2 = _zero_nan(ahi * blo)
+    p3 = _zero_nan(ahi * bhi)
+    return dn(min(min(p0, p1), min(p2, p3))), up(max(max(p0, p1), max(p2, p3)))
+
+
+@njit(**JIT)
+def _fmin(a, b):
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a < b else b
+
+
+@njit(**JIT)
+def min_product(alo, ahi, xlo, xhi):
+    """Lower bound of ``[a] * [x]`` rounded down (``0 * inf`` counts as 0)."""
+    p = _fmin(_fmin(alo * xlo, alo * xhi), _fmin(ahi * xlo, ahi * xhi))
+    if p != p:
+        p = 0.0
+    return dn(p)
+
+
+@njit(**JIT)
+def _quotient(a, b, lower):
+    """One endpoint quotient ``a / b``; ``±inf / ±inf`` stands for its limit set, ``[0, inf]``
+    (same signs) or ``[-inf, 0]`` (opposite signs): the lower or upper end of it."""
+    if not (math.isinf(a) and math.isinf(b)):
+        return a / b
+    same = (a > 0) == (b > 0)
+    if lower:
+        return 0.0 if same else -INF
+    return INF if same else 0.0
+
+
+@njit(**JIT)
+def div_lo_hi(alo, ahi, blo, bhi):
+    """``[a] / [b]``, one ulp outward; the whole line where ``0 ∈ [b]``."""
+    if blo <= 0 and bhi >= 0:
+        return -INF, INF
+    lo = min(min(_quotient(alo, blo, True), _quotient(alo, bhi, True)),
+             min(_quotient(ahi, blo, True), _quotient(ahi, bhi, True)))
+    hi = max(max(_quotient(alo, blo, False), _quotient(alo, bhi, False)),
+             max(_quotient(ahi, blo, False), _quotient(ahi, bhi, False)))
+    return dn(lo), up(hi)
+
+
+@njit(**JIT)
+def nan_max(a, b):
+    """``max`` that propagates NaN."""
+    if a != a or b != b:
+        return np.nan
+    return a if a > b else b
+
+
+@njit(**JIT)
+def nan_min(a, b):
+    """``min`` that propagates NaN."""
+    if a != a or b != b:
+        return np.nan
+    return a if a < b else b

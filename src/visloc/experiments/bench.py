@@ -1,0 +1,210 @@
+"""Benchmarks: the time of one estimator iteration, side by side with the reference.
+
+One *iteration* is what the paper times: the prediction of every box plus all the
+contractions of one update (``Team.predict`` + ``Team.update``). Iterations are timed on
+realistic states: a simulated run is warmed up (boxes have shrunk or grown as they do in a
+real run), then the boxes, readings and visibility of the next steps are captured, and every
+method is timed on the *same* captured states in the same process:
+
+- ``fixpoint``: visloc's default update (vectorized sweeps to a fixpoint);
+- ``paper``: visloc's implementation of the paper's sequential pass over ordered pairs;
+- ``reference``: the same sequential pass with the plain scalar contractors written straight
+  from the math, the test suite's independent oracle (``tests/reference.py`` of a source
+  checkout; :func:`load_reference` finds it, and without it the method is unavailable).
+
+Ratios are measured in the same run, so a busy machine slows all of them alike. Peak memory
+is the peak of Python-tracked allocations (``tracemalloc``, NumPy arrays included) during
+one more, untimed, iteration (tracing slows allocations down, so it is kept out of the
+timings). :func:`generated_environment` builds maps with many segments for the
+scaling study (teams up to 100 robots, maps up to 1,000 segments).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tracemalloc
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from visloc.errors import UserError
+from visloc.estimate.team import Team
+from visloc.maps.environment import Environment
+
+__all__ = ["State", "capture_states", "load_reference", "reference_iteration", "time_method",
+           "bench_cell",
+           "generated_environment", "PAPER_MS"]
+
+#: The paper's iteration times (ms, Table I; Core 2 6420 at 2.13 GHz).
+PAPER_MS = {
+    "E1": {4: 3, 8: 28, 12: 92, 16: 204, 20: 351, 24: 589},
+    "E2": {4: 11, 8: 65, 12: 191, 16: 443, 20: 745, 24: 1160},
+    "E3": {4: 15, 8: 116, 12: 313, 16: 646, 20: 1058, 24: 1727},
+}
+
+
+@dataclass(frozen=True)
+class State:
+    """Inputs of one iteration: boxes before it, the readings and the true visibility."""
+
+    boxes: np.ndarray       #: (n, 2, 2)
+    distances: np.ndarray   #: (n,)
+    headings: np.ndarray    #: (n,)
+    visibility: np.ndarray  #: (n, n)
+
+
+def capture_states(env: Environment, robots: int, count: int = 5, warmup: int = 100,
+                   seed: int = 0) -> list[State]:
+    """Simulate ``warmup`` steps (fixpoint tracker), then capture the next ``count`` steps."""
+    from visloc.sim import Simulator
+
+    sim = Simulator(env, robots=robots, seed=seed)
+    team = Team(sim.initial_boxes(), env.inner, env.outer)
+    states = []
+    for k in range(warmup + count):
+        m = sim.step()
+        vis = sim.visibility()
+        if k >= warmup:
+            states.append(State(team.boxes, m.distances, m.headings, vis))
+        team.predict(m.distances, m.headings)
+        team.update(vis)
+    return states
+
+
+def load_reference():
+    """The scalar reference module of the test tree (``tests/reference.py`` beside ``src/`` in
+    a source checkout), or ``None`` when visloc is installed without its tests."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[3] / "tests" / "reference.py"
+    if not path.is_file():
+        return None
+    spec = importlib.util.spec_from_file_location("visloc_test_reference", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def reference_iteration(state: State, env: Environment) -> np.ndarray:
+    """One iteration with the reference contractors: prediction (visloc's interval motion
+    model), then the paper's sequential pass over the ordered pairs (``rounds=1``)."""
+    ref = load_reference()
+    if ref is None:
+        raise UserError("the reference implementation lives in the test tree of a source "
+                        "checkout (tests/reference.py), which this installation does not have;"
+                        " use --no-reference")
+    ref_contract_visible, ref_contract_hidden = ref.ref_contract_visible, ref.ref_contract_hidden
+    team = Team(state.boxes, env.inner, env.outer)
+    team.predict(state.distances, state.headings)
+    boxes = team.boxes
+    n = len(boxes)
+    for i in range(n):
+        for j in range(n):
+            if i == j:
+                continue
+            if state.visibility[i, j]:
+                r1, r2 = ref_contract_visible(boxes[i], boxes[j], env.inner, rounds=1)
+            else:
+                r1, r2 = ref_contract_hidden(boxes[i], boxes[j], env.outer, rounds=1)
+            if np.isfinite(r1).all() and np.isfinite(r2).all():
+                boxes[i], boxes[j] = r1, r2
+    return boxes
+
+
+def _visloc_iteration(mode: str) -> Callable[[State, Environment], np.ndarray]:
+    def run(state: State, env: Environment) -> np.ndarray:
+        team = Team(state.boxes, env.inner, env.outer, mode=mode)
+        team.predict(state.distances, state.headings)
+        team.update(state.visibility)
+        return team.boxes
+    return run
+
+
+METHODS: dict[str, Callable[[State, Environment], np.ndarray]] = {
+    "fixpoint": _visloc_iteration("fixpoint"),
+    "paper": _visloc_iteration("paper"),
+    "reference": reference_iteration,
+}
+
+
+def time_method(method: str, states: list[State], env: Environment,
+                repeat: int = 1) -> tuple[float, float]:
+    """Median seconds of one iteration over ``states`` x ``repeat`` and peak memory (bytes)."""
+    f = METHODS[method]
+    f(states[0], env)  # warm-up (compiled kernels load, caches fill)
+    times = []
+    for _ in range(repeat):
+        for s in states:
+            t0 = time.perf_counter()
+            f(s, env)
+            times.append(time.perf_counter() - t0)
+    # memory in a separate pass: tracing allocations slows them down several times
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    f(states[0], env)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return float(np.median(times)), float(peak)
+
+
+def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoint", "paper",
+               "reference"), count: int = 5, repeat: int = 3, warmup: int = 100,
+               seed: int = 0, reference_count: int | None = None) -> dict:
+    """Time every method on the same captured states of one (environment, team) cell.
+
+    Returns a plain record: ``env, robots, pairs, inner, outer``, per method ``<key>_ms`` and
+    ``<key>_peak_mib`` with key ``fixpoint``, ``paper_mode`` or ``reference``,
+    ``ratio_reference_fixpoint`` / ``ratio_reference_paper_mode`` when both were timed,
+    ``paper_2013_ms`` (the paper's Table I value, if any).
+    """
+    states = capture_states(env, robots, count=count, warmup=warmup, seed=seed)
+    rec: dict = {"env": env.name, "robots": robots, "pairs": robots * (robots - 1) // 2,
+                 "inner": len(env.inner), "outer": len(env.outer),
+                 "paper_2013_ms": PAPER_MS.get(env.name, {}).get(robots)}
+    for m in methods:
+        st = states[:reference_count] if (m == "reference" and reference_count) else states
+        sec, peak = time_method(m, st, env, repeat=1 if m == "reference" else repeat)
+        key = _KEYS[m]
+        rec[f"{key}_ms"] = sec * 1e3
+        rec[f"{key}_peak_mib"] = peak / 2**20
+    for key in ("fixpoint", "paper_mode"):
+        if f"{key}_ms" in rec and "reference_ms" in rec:
+            rec[f"ratio_reference_{key}"] = rec["reference_ms"] / rec[f"{key}_ms"]
+    return rec
+
+
+_KEYS = {"fixpoint": "fixpoint", "paper": "paper_mode", "reference": "reference"}
+
+
+def generated_environment(segments: int = 1000, seed: int = 0, obstacle: float = 0.6,
+                          density: float = 0.24) -> Environment:
+    """A square map with ``segments`` outer (and as many inner) segments, for scaling studies.
+
+    ``segments / 4`` square obstacles of side ``obstacle`` (m), one per cell of a jittered grid,
+    covering about ``density`` of each cell (E3-like clutter); the region grows with the
+    number of obstacles. Inner and outer characterizations: the squares shrunk and grown by
+    5 cm.
+    """
+    k = max(1, segments // 4)
+    side = math.ceil(math.sqrt(k))
+    cell = obstacle / math.sqrt(density)
+    size = side * cell
+    rng = np.random.default_rng(seed)
+    squares = []
+    for idx in range(k):
+        gx, gy = divmod(idx, side)
+        jitter = rng.uniform(0.15, 0.85, 2) * (cell - obstacle)
+        squares.append((gx * cell + jitter[0], gy * cell + jitter[1]))
+
+    def ring(x, y, s):
+        p = np.array([[x, y], [x + s, y], [x + s, y + s], [x, y + s]])
+        return p, np.stack([p, np.roll(p, -1, axis=0)], axis=1)
+
+    obstacles = [ring(x, y, obstacle)[0] for x, y in squares]
+    inner = np.concatenate([ring(x + 0.05, y + 0.05, obstacle - 0.1)[1] for x, y in squares])
+    outer = np.concatenate([ring(x - 0.05, y - 0.05, obstacle + 0.1)[1] for x, y in squares])
+    return Environment(f"G{4 * k}", np.array([0.0, 0.0, size, size]), tuple(obstacles),
+                       inner, outer)

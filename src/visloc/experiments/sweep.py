@@ -1,0 +1,518 @@
+"""Experiment sweeps: a grid of runs (maps x team sizes x seeds x settings), resumable.
+
+A :class:`Grid` names the runs; :func:`run_grid` executes the ones not done yet -- serially,
+on a local process pool, or on a Dask ``distributed`` cluster -- and, with ``out``, appends
+one JSON line per finished run to ``out/runs.jsonl`` (plus its per-step mean widths in
+``out/widths/<run-id>.npy``), so an interrupted sweep keeps its work and a rerun with the
+same ``out`` resumes it::
+
+    from visloc.experiments.sweep import Grid, run_grid
+    from visloc.experiments.table import make_table
+
+    grid = Grid(envs=["E1", "E3"], robots=[4, 8], seeds=3, steps=300)
+    records = run_grid(grid, out="my-sweep", jobs=2)    # list of plain dicts
+    table = make_table(records)
+    print(table.to_markdown())
+
+Run identity: a run is ``(env, robots, seed, steps, mode, errors)``; the no-visibility
+baseline has ``mode == "odometry"`` (as in ``visloc run --json``). The same identity always
+gives the same numbers (seeded simulation), whichever executor ran it; only the timing keys
+(``iteration_ms``, ``wall_s``) differ.
+
+Baseline: with ``Grid.baseline`` (default on), each env and seed also gets one
+odometry-only run with ``baseline_robots`` robots (default: the smallest team of the grid).
+Without visibility the robots do not interact, so the team-averaged widths hardly depend on
+the team size; the smallest team is the cheapest.
+
+Records: the ``visloc run --json`` keys (``env robots steps seed mode avg_width_x_cm
+avg_width_y_cm final_width_x_cm final_width_y_cm iteration_ms containment empty_boxes
+version``) followed by ``run_id``, ``errors``, ``baseline`` and ``wall_s`` (seconds for the
+whole run in its worker).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import uuid
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from visloc.errors import UserError
+from visloc.maps.environment import Environment
+
+__all__ = [
+    "Grid", "RunSpec", "SweepWarning", "RUN_KEYS", "EXTRA_KEYS", "TIMING_KEYS", "run_grid",
+    "execute_run", "load_records", "record_key", "load_mean_widths", "RUNS_FILE", "WIDTHS_DIR",
+]
+
+#: Keys of a ``visloc run --json`` record, in order (every sweep record starts with them).
+RUN_KEYS: tuple[str, ...] = (
+    "env", "robots", "steps", "seed", "mode", "avg_width_x_cm", "avg_width_y_cm",
+    "final_width_x_cm", "final_width_y_cm", "iteration_ms", "containment", "empty_boxes",
+    "version",
+)
+#: Keys a sweep adds after :data:`RUN_KEYS`.
+EXTRA_KEYS: tuple[str, ...] = ("run_id", "errors", "baseline", "wall_s")
+#: Keys that depend on the machine and its load, not on the run (ignore when comparing).
+TIMING_KEYS: tuple[str, ...] = ("iteration_ms", "wall_s")
+
+RUNS_FILE = "runs.jsonl"
+WIDTHS_DIR = "widths"
+_LOCK_FILE = ".visloc-table.lock"
+_MODES = ("fixpoint", "paper")
+_ERRORS = ("uniform", "bounds")
+
+
+class SweepWarning(UserWarning):
+    """Something in an existing ``runs.jsonl`` was ignored (e.g. a line cut by a kill)."""
+
+
+# ----------------------------------------------------------------------------- grid
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep. ``mode == "odometry"`` is the no-visibility baseline."""
+
+    env: str  #: environment name (``Environment.name``)
+    robots: int
+    seed: int
+    steps: int
+    mode: str  #: ``fixpoint``, ``paper`` or ``odometry``
+    errors: str = "uniform"
+
+    @property
+    def baseline(self) -> bool:
+        """True for an odometry-only run (no visibility update)."""
+        return self.mode == "odometry"
+
+    @property
+    def key(self) -> tuple:
+        """The identity ``(env, robots, seed, steps, mode, errors)``."""
+        return (self.env, self.robots, self.seed, self.steps, self.mode, self.errors)
+
+    @property
+    def run_id(self) -> str:
+        """A file-name-safe id, e.g. ``E1_n8_s0_k1500_fixpoint`` (``_bounds`` appended)."""
+        name = "".join(c if c.isalnum() or c in "-." else "-" for c in self.env)
+        rid = f"{name}_n{self.robots}_s{self.seed}_k{self.steps}_{self.mode}"
+        return rid if self.errors == "uniform" else f"{rid}_{self.errors}"
+
+    @property
+    def cost(self) -> float:
+        """A rough relative cost (pairs x steps), used to start the longest runs first."""
+        pairs = 1 if self.baseline else self.robots * (self.robots - 1)
+        return float(pairs * max(self.steps, 1))
+
+
+def _int_tuple(name: str, values: Any, minimum: int) -> tuple[int, ...]:
+    if isinstance(values, int | np.integer):
+        values = [values]
+    out = []
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, int | np.integer):
+            raise UserError(f"{name}: expected integers, got {v!r}")
+        if v < minimum:
+            raise UserError(f"{name}: every value must be >= {minimum}, got {v}")
+        out.append(int(v))
+    if not out:
+        raise UserError(f"{name}: needs at least one value")
+    return tuple(sorted(set(out)))
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The runs of a sweep: every ``envs x robots x seeds`` combination, plus baselines.
+
+    ``envs``: built-in names (``E1``...) or environment-file paths (or
+    :class:`~visloc.maps.environment.Environment` objects). ``robots``: team sizes (>= 2; sorted,
+    duplicates dropped). ``seeds``: a count ``N`` (seeds ``0..N-1``) or explicit seeds.
+    ``steps`` (>= 1), ``mode`` (``fixpoint`` | ``paper``), ``errors`` (``uniform`` |
+    ``bounds``) as in :func:`visloc.sim.simulate`. ``baseline``: add one odometry-only
+    run per env and seed with ``baseline_robots`` robots (default ``min(robots)``).
+    Invalid values raise :class:`~visloc.errors.UserError` naming the field.
+    """
+
+    envs: Sequence[str | Environment] = ("E1", "E2", "E3")
+    robots: Sequence[int] = (4, 8, 12, 16, 20, 24)
+    seeds: int | Sequence[int] = 5
+    steps: int = 1500
+    mode: str = "fixpoint"
+    errors: str = "uniform"
+    baseline: bool = True
+    baseline_robots: int | None = None
+    seed_list: tuple[int, ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        envs = (self.envs,) if isinstance(self.envs, str | Environment) else tuple(self.envs)
+        if not envs:
+            raise UserError("envs: needs at least one environment")
+        object.__setattr__(self, "envs", envs)
+        object.__setattr__(self, "robots", _int_tuple("robots", self.robots, 2))
+        if isinstance(self.seeds, int | np.integer) and not isinstance(self.seeds, bool):
+            if self.seeds < 1:
+                raise UserError(f"seeds: the number of seeds must be >= 1, got {self.seeds}")
+            seeds = tuple(range(int(self.seeds)))
+        else:
+            seeds = _int_tuple("seeds", self.seeds, 0)
+        object.__setattr__(self, "seed_list", seeds)
+        if isinstance(self.steps, bool) or not isinstance(self.steps, int | np.integer) \
+                or self.steps < 1:
+            raise UserError(f"steps: must be an integer >= 1, got {self.steps!r}")
+        object.__setattr__(self, "steps", int(self.steps))
+        if self.mode not in _MODES:
+            raise UserError(f"mode: must be one of {', '.join(_MODES)}, got {self.mode!r}")
+        if self.errors not in _ERRORS:
+            raise UserError(f"errors: must be one of {', '.join(_ERRORS)}, got {self.errors!r}")
+        if self.baseline_robots is not None:
+            _int_tuple("baseline_robots", self.baseline_robots, 1)
+
+    @property
+    def baseline_team(self) -> int:
+        """Team size of the baseline runs."""
+        return int(self.baseline_robots) if self.baseline_robots else min(self.robots)
+
+    def resolve(self) -> dict[str, Environment]:
+        """The environments by name, in grid order (raises UserError for an unknown one)."""
+        from visloc.maps.files import resolve_environment
+
+        out: dict[str, Environment] = {}
+        for spec in self.envs:
+            try:
+                env = resolve_environment(spec)
+            except UserError as exc:
+                raise UserError(f"envs: {exc}") from None
+            if env.name in out:
+                raise UserError(f"envs: two environments are named {env.name!r}")
+            out[env.name] = env
+        return out
+
+    def specs(self, env_names: Sequence[str] | None = None) -> list[RunSpec]:
+        """All runs, grid first (env, robots, seed order), then the baselines."""
+        names = list(env_names) if env_names is not None else list(self.resolve())
+        runs = [RunSpec(e, n, s, self.steps, self.mode, self.errors)
+                for e in names for n in self.robots for s in self.seed_list]
+        if self.baseline:
+            runs += [RunSpec(e, self.baseline_team, s, self.steps, "odometry", self.errors)
+                     for e in names for s in self.seed_list]
+        return runs
+
+
+def record_key(rec: dict[str, Any]) -> tuple:
+    """The run identity of a record (``errors`` defaults to ``uniform`` if absent)."""
+    return (rec["env"], int(rec["robots"]), rec["seed"], int(rec["steps"]), rec["mode"],
+            rec.get("errors", "uniform"))
+
+
+# ----------------------------------------------------------------------------- one run
+
+
+def execute_run(spec: RunSpec, env: Environment | str) -> tuple[dict[str, Any], np.ndarray]:
+    """Simulate one run; return its record and its per-step mean widths ``(steps+1, 2)`` cm.
+
+    ``env`` is a built-in name or an :class:`Environment` (pickled to the worker). Called in
+    worker processes; deterministic for a given ``spec``.
+    """
+    from visloc.maps.files import resolve_environment
+    from visloc.sim import simulate
+
+    environment = resolve_environment(env)
+    t0 = time.perf_counter()
+    result = simulate(environment, robots=spec.robots, steps=spec.steps, seed=spec.seed,
+                      mode="fixpoint" if spec.baseline else spec.mode,
+                      visibility=not spec.baseline, errors=spec.errors, record=False,
+                      progress=False)
+    wall = time.perf_counter() - t0
+    rec = result.summary()
+    rec["env"] = spec.env
+    rec.update(run_id=spec.run_id, errors=spec.errors, baseline=spec.baseline, wall_s=wall)
+    widths = np.ascontiguousarray(result.widths.mean(axis=1) * 100.0)
+    return rec, widths
+
+
+def _task(args: tuple[RunSpec, Environment | str]) -> tuple[dict[str, Any], np.ndarray]:
+    spec, env = args
+    try:
+        return execute_run(spec, env)
+    except Exception as exc:  # name the run; keep the original type's message
+        raise RuntimeError(f"run {spec.run_id} failed: {type(exc).__name__}: {exc}") from exc
+
+
+# ----------------------------------------------------------------------------- storage
+
+
+def load_records(out: str | os.PathLike, warn: Callable[[str], None] | None = None
+                 ) -> list[dict[str, Any]]:
+    """The valid records of ``out/runs.jsonl`` in file order ([] if there is none).
+
+    Lines that are not a JSON object with the run keys (e.g. the last line of a sweep killed
+    mid-write) are skipped with a message to ``warn`` (default: a :class:`SweepWarning`).
+    """
+    path = Path(out) / RUNS_FILE
+    if not path.exists():
+        return []
+    report = warn or (lambda m: warnings.warn(m, SweepWarning, stacklevel=3))
+    records = []
+    data = path.read_bytes()
+    lines = data.split(b"\n")
+    for no, raw in enumerate(lines, 1):
+        if not raw.strip():
+            continue
+        last = no == len(lines)  # no newline after it
+        try:
+            rec = json.loads(raw)
+            if not isinstance(rec, dict) or any(k not in rec for k in RUN_KEYS):
+                raise ValueError("missing run keys")
+            record_key(rec)
+        except (ValueError, TypeError, KeyError):
+            why = ("cut off (a sweep killed mid-write?)" if last
+                   else "not a complete run record (a sweep killed mid-write?)")
+            report(f"{path}: line {no} is {why}; ignored")
+            continue
+        records.append(rec)
+    return records
+
+
+def load_mean_widths(out: str | os.PathLike, record: dict[str, Any]) -> np.ndarray | None:
+    """The saved per-step mean widths ``(steps+1, 2)`` in cm of a record, or None."""
+    rid = record.get("run_id") or RunSpec(*record_key(record)).run_id
+    path = Path(out) / WIDTHS_DIR / f"{rid}.npy"
+    try:
+        return np.load(path)
+    except (OSError, ValueError):
+        return None
+
+
+class _Store:
+    """Appends records to ``runs.jsonl`` (one write + fsync each) and saves widths atomically.
+
+    Holds an exclusive lock on the directory so two sweeps cannot interleave in it.
+    """
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.path = out / RUNS_FILE
+        self.widths = out / WIDTHS_DIR
+        self._lock_fd: int | None = None
+        self._fd: int | None = None
+
+    def open(self) -> None:
+        """Create the directories and take the lock."""
+        self.widths.mkdir(parents=True, exist_ok=True)
+        self._lock_fd = os.open(self.out / _LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            fcntl = None
+        if fcntl is not None:
+            try:
+                fcntl.flock(self._lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(self._lock_fd)
+                self._lock_fd = None
+                raise UserError(f"--out {self.out}: another sweep is writing there") from None
+
+    def open_append(self) -> None:
+        """Open ``runs.jsonl`` for appending (after reading it: this may add a newline)."""
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        size = os.fstat(self._fd).st_size
+        if size:
+            with open(self.path, "rb") as f:
+                f.seek(size - 1)
+                if f.read(1) != b"\n":  # a cut-off (or unterminated) last line: isolate it
+                    os.write(self._fd, b"\n")
+
+    def append(self, rec: dict[str, Any], widths: np.ndarray) -> None:
+        tmp = self.widths / f".{rec['run_id']}.{os.getpid()}.{uuid.uuid4().hex[:6]}.tmp"
+        with open(tmp, "wb") as f:
+            np.save(f, widths)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.widths / f"{rec['run_id']}.npy")
+        line = (json.dumps(rec) + "\n").encode()
+        assert self._fd is not None
+        os.write(self._fd, line)
+        os.fsync(self._fd)
+
+    def close(self) -> None:
+        for fd in (self._fd, self._lock_fd):
+            if fd is not None:
+                os.close(fd)
+        self._fd = self._lock_fd = None
+
+
+def check_out_dir(out: str | os.PathLike) -> Path:
+    """``out`` as a Path, created if missing; UserError if it is a file or not creatable."""
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise UserError(f"--out {path}: exists and is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {path}: cannot create: {exc.strerror or exc}") from None
+    return path
+
+
+# ----------------------------------------------------------------------------- executors
+
+Task = tuple[RunSpec, Environment | str]
+Result = tuple[dict[str, Any], np.ndarray]
+
+
+def _serial(tasks: list[Task]) -> Iterator[Result]:
+    for t in tasks:
+        yield _task(t)
+
+
+def _worker_init() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
+
+
+def _processes(tasks: list[Task], jobs: int) -> Iterator[Result]:
+    import multiprocessing as mp
+
+    methods = mp.get_all_start_methods()
+    ctx = mp.get_context("forkserver" if "forkserver" in methods else "spawn")
+    pool = ctx.Pool(processes=min(jobs, len(tasks)), initializer=_worker_init)
+    try:
+        yield from pool.imap_unordered(_task, tasks, chunksize=1)
+        pool.close()
+    finally:
+        pool.terminate()
+        pool.join()
+
+
+def _dask(tasks: list[Task], scheduler: Any, jobs: int) -> Iterator[Result]:
+    try:
+        import distributed
+    except ImportError:
+        raise UserError("--scheduler needs Dask distributed, an optional dependency: "
+                        "pip install 'visloc[dask]'") from None
+    cluster = None
+    own_client = True
+    if isinstance(scheduler, str):
+        if scheduler == "local":
+            import logging
+
+            cluster = distributed.LocalCluster(
+                n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=None, silence_logs=logging.ERROR)
+            client = distributed.Client(cluster)
+        else:
+            try:
+                client = distributed.Client(scheduler, timeout=10)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise UserError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+    else:  # an existing distributed.Client
+        client, own_client = scheduler, False
+    tag = uuid.uuid4().hex[:8]
+    try:
+        futures = [client.submit(_task, t, key=f"visloc-{t[0].run_id}-{tag}", pure=False)
+                   for t in tasks]
+        for fut in distributed.as_completed(futures):
+            yield fut.result()
+    finally:
+        if own_client:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def default_jobs() -> int:
+    """The number of usable cores."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover
+        return os.cpu_count() or 1
+
+
+# ----------------------------------------------------------------------------- driver
+
+
+def run_grid(grid: Grid, out: str | os.PathLike | None = None, jobs: int | None = None,
+             scheduler: Any = None, progress: bool | None = None,
+             log: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Run every run of ``grid`` not already in ``out``; return the grid's records.
+
+    ``out``: a directory for ``runs.jsonl`` and ``widths/`` (None: keep nothing on disk).
+    Runs already recorded there (same identity, see :func:`record_key`) are not redone;
+    other records in the file (other settings) are left alone and not returned.
+    ``jobs``: worker processes (default: all cores; 1 runs serially in this process).
+    ``scheduler``: None for local execution, ``"local"`` for a loopback
+    ``distributed.LocalCluster`` with ``jobs`` workers, a scheduler address
+    (``tcp://host:8786``) or a ``distributed.Client``. ``progress``: a bar over runs on
+    stderr (None: only if stderr is a terminal). ``log``: receives warnings (prefixed
+    ``"warning: "``) and the final one-line summary (default: warnings as
+    :class:`SweepWarning`, no summary).
+
+    Returns one record per run of the grid, in grid order (baselines last).
+    """
+    from visloc.progress import ProgressBar
+
+    if jobs is None:
+        jobs = default_jobs()
+    if isinstance(jobs, bool) or not isinstance(jobs, int | np.integer) or jobs < 1:
+        raise UserError(f"--jobs must be an integer >= 1, got {jobs!r}")
+    envs = grid.resolve()
+    specs = grid.specs(list(envs))
+    store = None
+    done: dict[tuple, dict[str, Any]] = {}
+    if out is not None:
+        outdir = check_out_dir(out)
+        store = _Store(outdir)
+        store.open()
+        try:
+            warn = (lambda m: log(f"warning: {m}")) if log is not None else None
+            for rec in load_records(outdir, warn=warn):
+                done.setdefault(record_key(rec), rec)
+            store.open_append()
+        except BaseException:
+            store.close()
+            raise
+    wanted = {s.key for s in specs}
+    resumed = sum(1 for k in done if k in wanted)
+    todo = sorted((s for s in specs if s.key not in done), key=lambda s: -s.cost)
+    from visloc.maps.builtins import BUILTIN_NAMES
+
+    tasks: list[Task] = [(s, s.env if s.env in BUILTIN_NAMES else envs[s.env]) for s in todo]
+    t0 = time.perf_counter()
+    if not tasks:
+        results: Iterable[Result] = iter(())
+    elif scheduler is not None:
+        results = _dask(tasks, scheduler, int(jobs))
+    elif jobs == 1 or len(tasks) == 1:
+        results = _serial(tasks)
+    else:
+        results = _processes(tasks, int(jobs))
+    bar = ProgressBar(total=len(tasks), desc="visloc table", enabled=progress)
+    try:
+        for rec, widths in results:
+            if store is not None:
+                store.append(rec, widths)
+            done[record_key(rec)] = rec
+            bar.update()
+    except RuntimeError as exc:
+        raise UserError(str(exc)) from None
+    finally:
+        bar.close()
+        close = getattr(results, "close", None)
+        if close is not None:
+            close()
+        if store is not None:
+            store.close()
+    elapsed = time.perf_counter() - t0
+    if log is not None:
+        where = f" in {out}" if out is not None else ""
+        log(f"{len(specs)} runs: {len(tasks)} run now, {resumed} already done{where}; "
+            f"{elapsed:.1f} s")
+    return [done[s.key] for s in specs]
+

@@ -1,0 +1,72 @@
+"""The environment model: true obstacles, their inner/outer characterizations, the region.
+
+The map is bracketed by two sets of segments, ``E- ⊆ E ⊆ E+`` (paper Section II-B):
+``inner`` (E-) lies inside the true obstacles, ``outer`` (E+) encloses them. The true
+obstacle polygons are used only by a simulator to decide the real visibility; the estimator
+sees ``inner`` and ``outer`` only.
+
+Shapes (plain NumPy, as everywhere in visloc):
+
+- ``bounds``: ``(4,)`` float array ``[xmin, ymin, xmax, ymax]`` (metres), the rectangular
+  region the robots move in;
+- ``obstacles``: tuple of ``(k_i, 2)`` float arrays, one simple polygon each (vertices in
+  order, not repeated at the end);
+- ``inner``, ``outer``: ``(m, 2, 2)`` float arrays of segments, ``seg[k, 0]`` = e1 and
+  ``seg[k, 1]`` = e2 as (x, y).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from visloc.core.boxes import as_segments
+
+
+@dataclass(frozen=True, eq=False)
+class Environment:
+    """A map: region, true obstacles, inner segments ``E-`` and outer segments ``E+``."""
+
+    name: str
+    bounds: np.ndarray
+    obstacles: tuple[np.ndarray, ...] = field(default_factory=tuple)
+    inner: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    outer: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+
+    def __post_init__(self) -> None:
+        bounds = np.asarray(self.bounds, dtype=np.float64)
+        if bounds.shape != (4,) or not np.all(np.isfinite(bounds)):
+            raise ValueError(f"{self.name}: bounds must be 4 finite numbers "
+                             f"[xmin, ymin, xmax, ymax], got {self.bounds!r}")
+        if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
+            raise ValueError(f"{self.name}: bounds need xmin < xmax and ymin < ymax, "
+                             f"got {bounds.tolist()}")
+        object.__setattr__(self, "bounds", bounds)
+        obstacles = tuple(np.asarray(p, dtype=np.float64) for p in self.obstacles)
+        object.__setattr__(self, "obstacles", obstacles)
+        object.__setattr__(self, "inner", as_segments(self.inner, f"{self.name}: inner"))
+        object.__setattr__(self, "outer", as_segments(self.outer, f"{self.name}: outer"))
+
+    @property
+    def obstacle_edges(self) -> np.ndarray:
+        """All edges of the true obstacle polygons, as segments ``(k, 2, 2)``."""
+        edges = [np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in self.obstacles]
+        return np.concatenate(edges) if edges else np.zeros((0, 2, 2))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Environment):
+            return NotImplemented
+        return (
+            self.name == other.name
+            and np.array_equal(self.bounds, other.bounds)
+            and len(self.obstacles) == len(other.obstacles)
+            and all(np.array_equal(a, b)
+                    for a, b in zip(self.obstacles, other.obstacles, strict=True))
+            and np.array_equal(self.inner, other.inner)
+            and np.array_equal(self.outer, other.outer)
+        )
+
+    def __repr__(self) -> str:
+        return (f"Environment({self.name!r}, obstacles={len(self.obstacles)}, "
+                f"inner={len(self.inner)}, outer={len(self.outer)})")

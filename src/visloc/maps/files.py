@@ -1,0 +1,423 @@
+"""Environment files (JSON): read, validate, derive characterizations, write.
+
+Format (all coordinates in metres)::
+
+    {
+      "name": "office",                      # optional, default: the file's stem
+      "bounds": [0, 0, 10, 10],              # [xmin, ymin, xmax, ymax], the robots' region
+      "obstacles": [[[1, 1], [3, 1], [3, 2], [1, 2]], ...],   # simple polygons, not closed
+      "inner": [[[1.05, 1.05], [2.95, 1.05]], ...],           # optional segments (E-)
+      "outer": [[[0.95, 0.95], [3.05, 0.95]], ...],           # optional segments (E+)
+      "inner_margin": 0.05,                  # optional, used only when "inner" is absent
+      "outer_margin": 0.05                   # optional, used only when "outer" is absent
+    }
+
+Absent ``outer`` is derived from each obstacle by a mitre offset of ``outer_margin`` (shapely
+``buffer(margin, join_style="mitre")``: exact edge offsets for convex polygons, robust for
+non-convex ones; every ring of the result becomes segments). Absent ``inner`` is derived by
+the inward offset ``buffer(-inner_margin)``; an obstacle too thin for it gets no inner
+segments (allowed: an obstacle may have an empty inner characterization).
+
+Validation (each failure is a :class:`visloc.errors.UserError` naming the file and item):
+JSON syntax (line/column), unknown or missing fields, wrong types or shapes, non-finite
+numbers, polygons with < 3 vertices, repeated vertices, zero area or self-intersections
+(decided exactly with rational arithmetic), obstacles outside ``bounds``, inner segments
+not inside an obstacle (``E- ⊆ E``), obstacles not enclosed by the outer segments
+(``E ⊆`` the bounded faces of ``E+``).
+
+Why shapely (a runtime dependency): mitre offsets of non-convex polygons and the
+enclosure test (polygonize the arrangement of the outer segments) are easy to get subtly
+wrong by hand; shapely (GEOS) does both robustly and is a NumPy-only binary wheel.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from visloc.core.geometry import orient_exact, segments_cross_exact
+from visloc.errors import UserError
+from visloc.maps.builtins import BUILTIN_NAMES, builtin_environment
+from visloc.maps.environment import Environment
+
+__all__ = [
+    "DEFAULT_MARGIN", "load_environment", "environment_from_dict", "environment_to_dict",
+    "save_environment", "resolve_environment", "derive_inner", "derive_outer",
+    "outer_region", "validate_environment",
+]
+
+#: Default offset (m) for derived inner / outer characterizations.
+DEFAULT_MARGIN = 0.05
+
+_FIELDS = {"name", "bounds", "obstacles", "inner", "outer", "inner_margin", "outer_margin"}
+
+
+# ----------------------------------------------------------------------------- exact geometry
+
+def _self_intersection(poly: np.ndarray) -> tuple[int, int] | None:
+    """First pair of edges ``(i, j)`` of the closed polygon that meet illegally, else ``None``.
+
+    Edge ``i`` joins vertices ``i`` and ``i + 1``. Adjacent edges may share only their common
+    vertex (a collinear fold-back is illegal); non-adjacent edges may not meet at all.
+    All predicates are exact (rational arithmetic).
+    """
+    k = len(poly)
+    pts = [(float(x), float(y)) for x, y in poly]
+
+    def folds(prev, shared, nxt) -> bool:
+        # edges prev->shared and shared->nxt overlap iff collinear and nxt turns back
+        sx, sy = Fraction(shared[0]), Fraction(shared[1])
+        dot = ((Fraction(prev[0]) - sx) * (Fraction(nxt[0]) - sx)
+               + (Fraction(prev[1]) - sy) * (Fraction(nxt[1]) - sy))
+        return orient_exact(prev, shared, nxt) == 0 and dot > 0
+
+    for i in range(k):
+        a, b = pts[i], pts[(i + 1) % k]
+        for j in range(i + 1, k):
+            c, d = pts[j], pts[(j + 1) % k]
+            if j == i + 1:
+                if folds(a, b, d):
+                    return (i, j)
+            elif i == 0 and j == k - 1:
+                if folds(c, a, b):
+                    return (i, j)
+            elif segments_cross_exact(a, b, c, d):
+                return (i, j)
+    return None
+
+
+def _area2_exact(poly: np.ndarray) -> Fraction:
+    """Twice the signed area, exactly."""
+    pts = [(Fraction(float(x)), Fraction(float(y))) for x, y in poly]
+    return sum((pts[i][0] * pts[(i + 1) % len(pts)][1] - pts[(i + 1) % len(pts)][0] * pts[i][1]
+                for i in range(len(pts))), Fraction(0))
+
+
+# ----------------------------------------------------------------------------- derivation
+
+def _rings_to_segments(geom) -> list[np.ndarray]:
+    """All rings (exterior and holes) of a shapely (Multi)Polygon as ``(k, 2, 2)`` segments."""
+    out = []
+    for poly in getattr(geom, "geoms", [geom]):
+        if poly.is_empty or poly.geom_type != "Polygon":
+            continue
+        for ring in [poly.exterior, *poly.interiors]:
+            c = np.asarray(ring.coords, dtype=np.float64)[:-1]
+            if len(c) >= 3:
+                out.append(np.stack([c, np.roll(c, -1, axis=0)], axis=1))
+    return out
+
+
+def derive_outer(obstacles, margin: float = DEFAULT_MARGIN) -> np.ndarray:
+    """Outer segments: each polygon's boundary offset outward by ``margin`` (mitre joins)."""
+    from shapely.geometry import Polygon
+
+    segs: list[np.ndarray] = []
+    for p in obstacles:
+        segs += _rings_to_segments(Polygon(p).buffer(margin, join_style="mitre"))
+    return np.concatenate(segs) if segs else np.zeros((0, 2, 2))
+
+
+def derive_inner(obstacles, margin: float = DEFAULT_MARGIN) -> np.ndarray:
+    """Inner segments: each polygon shrunk inward by ``margin``; none when too thin."""
+    from shapely.geometry import Polygon
+
+    segs: list[np.ndarray] = []
+    for p in obstacles:
+        shrunk = Polygon(p).buffer(-margin, join_style="mitre")
+        if not shrunk.is_empty:
+            segs += _rings_to_segments(shrunk)
+    return np.concatenate(segs) if segs else np.zeros((0, 2, 2))
+
+
+def outer_region(outer: np.ndarray):
+    """The union of the bounded faces of the arrangement of the outer segments (shapely).
+
+    A point outside this region that sees into an obstacle enclosed by it must cross an outer
+    segment: this is the region robots must avoid for the "not seen" lemma to hold.
+    """
+    import shapely
+    from shapely.geometry import MultiLineString
+
+    if len(outer) == 0:
+        return shapely.Polygon()
+    lines = shapely.union_all(MultiLineString([s.tolist() for s in outer]))
+    faces = shapely.get_parts(shapely.polygonize(shapely.get_parts(lines)))
+    return shapely.union_all(faces) if len(faces) else shapely.Polygon()
+
+
+# ----------------------------------------------------------------------------- parsing
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _point(v: Any, where: str, err) -> list[float]:
+    if not (isinstance(v, list) and len(v) == 2 and all(_is_number(c) for c in v)):
+        raise err(f"{where}: expected a point [x, y] of two numbers, got {_short(v)}")
+    if not all(math.isfinite(c) for c in v):
+        raise err(f"{where}: coordinates must be finite numbers, got {_short(v)}")
+    return [float(v[0]), float(v[1])]
+
+
+def _short(v: Any, n: int = 60) -> str:
+    s = json.dumps(v) if not isinstance(v, float) or math.isfinite(v) else repr(v)
+    return s if len(s) <= n else s[: n - 3] + "..."
+
+
+def _segments(v: Any, field: str, err) -> np.ndarray:
+    if not isinstance(v, list):
+        raise err(f"{field}: expected a list of segments [[x1, y1], [x2, y2]], got {_short(v)}")
+    out = []
+    for k, s in enumerate(v):
+        where = f"{field}[{k}]"
+        if not (isinstance(s, list) and len(s) == 2):
+            raise err(f"{where}: expected a segment [[x1, y1], [x2, y2]], got {_short(s)}")
+        a, b = _point(s[0], f"{where}[0]", err), _point(s[1], f"{where}[1]", err)
+        if a == b:
+            raise err(f"{where}: zero-length segment {_short(s)}")
+        out.append([a, b])
+    return np.array(out, dtype=np.float64).reshape(-1, 2, 2)
+
+
+def _margin(v: Any, field: str, err) -> float:
+    if not _is_number(v) or not math.isfinite(v) or v <= 0:
+        raise err(f"{field}: expected a positive number (metres), got {_short(v)}")
+    return float(v)
+
+
+def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float | None = None,
+                          outer_margin: float | None = None) -> Environment:
+    """Build and validate an :class:`Environment` from parsed JSON ``data``.
+
+    ``source`` prefixes every error message (usually the file name). Margins given here
+    override the file's ``inner_margin`` / ``outer_margin``.
+    """
+    def err(msg: str) -> UserError:
+        return UserError(f"{source}: {msg}")
+
+    if not isinstance(data, dict):
+        raise err("expected a JSON object with 'bounds' and 'obstacles', "
+                  f"got {type(data).__name__}")
+    unknown = sorted(set(data) - _FIELDS)
+    if unknown:
+        raise err(f"unknown field {unknown[0]!r} (allowed: {', '.join(sorted(_FIELDS))})")
+    for key in ("bounds", "obstacles"):
+        if key not in data:
+            raise err(f"missing required field {key!r}")
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name.strip():
+        raise err(f"name: expected a non-empty string, got {_short(name)}")
+
+    b = data["bounds"]
+    if not (isinstance(b, list) and len(b) == 4 and all(_is_number(c) for c in b)):
+        raise err(f"bounds: expected [xmin, ymin, xmax, ymax] (4 numbers), got {_short(b)}")
+    if not all(math.isfinite(c) for c in b):
+        raise err(f"bounds: values must be finite numbers, got {_short(b)}")
+    bounds = np.array(b, dtype=np.float64)
+    if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
+        raise err(f"bounds: need xmin < xmax and ymin < ymax, got {_short(b)}")
+
+    obs_raw = data["obstacles"]
+    if not isinstance(obs_raw, list):
+        raise err(f"obstacles: expected a list of polygons, got {_short(obs_raw)}")
+    obstacles = []
+    for i, poly in enumerate(obs_raw):
+        where = f"obstacles[{i}]"
+        if not isinstance(poly, list):
+            raise err(f"{where}: expected a polygon (list of [x, y] vertices), got {_short(poly)}")
+        pts = [_point(v, f"{where}[{k}]", err) for k, v in enumerate(poly)]
+        if len(pts) < 3:
+            raise err(f"{where}: a polygon needs at least 3 vertices, got {len(pts)}")
+        if len(pts) > 3 and pts[0] == pts[-1]:
+            raise err(f"{where}: last vertex repeats the first; list each vertex once "
+                      "(polygons are closed implicitly)")
+        seen: dict[tuple[float, float], int] = {}
+        for k, p in enumerate(pts):
+            if tuple(p) in seen:
+                raise err(f"{where}: vertex {k} {p} repeats vertex {seen[tuple(p)]}")
+            seen[tuple(p)] = k
+        arr = np.array(pts, dtype=np.float64)
+        if all(orient_exact(pts[0], pts[1], q) == 0 for q in pts[2:]):
+            raise err(f"{where}: polygon has zero area (all vertices on one line)")
+        bad = _self_intersection(arr)
+        if bad is not None:
+            raise err(f"{where}: polygon is self-intersecting (edges {bad[0]} and {bad[1]} meet)")
+        if _area2_exact(arr) == 0:  # pragma: no cover - a simple polygon has positive area
+            raise err(f"{where}: polygon has zero area (degenerate)")
+        outside = np.flatnonzero((arr[:, 0] < bounds[0]) | (arr[:, 0] > bounds[2])
+                                 | (arr[:, 1] < bounds[1]) | (arr[:, 1] > bounds[3]))
+        if outside.size:
+            k = int(outside[0])
+            raise err(f"{where}: vertex {k} {pts[k]} is outside bounds {bounds.tolist()}")
+        obstacles.append(arr)
+
+    im = inner_margin if inner_margin is not None else (
+        _margin(data["inner_margin"], "inner_margin", err) if "inner_margin" in data
+        else DEFAULT_MARGIN)
+    om = outer_margin if outer_margin is not None else (
+        _margin(data["outer_margin"], "outer_margin", err) if "outer_margin" in data
+        else DEFAULT_MARGIN)
+    inner = (_segments(data["inner"], "inner", err) if "inner" in data
+             else derive_inner(obstacles, im))
+    outer = (_segments(data["outer"], "outer", err) if "outer" in data
+             else derive_outer(obstacles, om))
+    env = Environment(name=name, bounds=bounds, obstacles=tuple(obstacles), inner=inner,
+                      outer=outer)
+    validate_environment(env, source)
+    return env
+
+
+def _segment_in_polygon(seg: np.ndarray, poly: np.ndarray) -> bool:
+    """Closed segment ``seg`` lies inside the closed simple polygon ``poly`` (exact test).
+
+    Cut the segment at every parameter where it touches the boundary; the segment is inside
+    iff both endpoints and the midpoint of every piece are in the closed polygon.
+    """
+    a, b = (Fraction(seg[0, 0]), Fraction(seg[0, 1])), (Fraction(seg[1, 0]), Fraction(seg[1, 1]))
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    ts = {Fraction(0), Fraction(1)}
+    k = len(poly)
+    pts = [(Fraction(x), Fraction(y)) for x, y in poly.tolist()]
+    for i in range(k):
+        c, d = pts[i], pts[(i + 1) % k]
+        ex, ey = d[0] - c[0], d[1] - c[1]
+        den = dx * ey - dy * ex
+        if den != 0:
+            t = ((c[0] - a[0]) * ey - (c[1] - a[1]) * ex) / den
+            u = ((c[0] - a[0]) * dy - (c[1] - a[1]) * dx) / den
+            if 0 <= t <= 1 and 0 <= u <= 1:
+                ts.add(t)
+        else:  # parallel: the edge's endpoints projected on the segment (if collinear)
+            for q in (c, d):
+                if (q[0] - a[0]) * dy - (q[1] - a[1]) * dx == 0:
+                    t = ((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / (dx * dx + dy * dy)
+                    if 0 <= t <= 1:
+                        ts.add(t)
+    tl = sorted(ts)
+    probes = list(tl) + [(t0 + t1) / 2 for t0, t1 in zip(tl, tl[1:], strict=False)]
+    return all(_point_in_closed_polygon((a[0] + t * dx, a[1] + t * dy), pts) for t in probes)
+
+
+def _point_in_closed_polygon(p, pts) -> bool:
+    """Exact point-in-closed-polygon (boundary counts as inside), even-odd rule."""
+    x, y = p
+    inside = False
+    k = len(pts)
+    for i in range(k):
+        (x1, y1), (x2, y2) = pts[i], pts[(i + 1) % k]
+        # on the edge?
+        if ((x2 - x1) * (y - y1) - (y2 - y1) * (x - x1) == 0
+                and min(x1, x2) <= x <= max(x1, x2) and min(y1, y2) <= y <= max(y1, y2)):
+            return True
+        if (y1 > y) != (y2 > y):
+            xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
+            if x < xc:
+                inside = not inside
+    return inside
+
+
+def validate_environment(env: Environment, source: str | None = None) -> None:
+    """Check ``E- ⊆ E`` and ``E ⊆ E+`` (the guarantee's premises); raise ``UserError``.
+
+    - every inner segment lies inside some obstacle (closed polygon, exact test);
+    - every obstacle is covered by the bounded faces of the outer segments' arrangement.
+    """
+    import shapely
+    from shapely.geometry import Polygon
+
+    src = source or env.name
+    boxes = [(p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max()) for p in env.obstacles]
+    for k, seg in enumerate(env.inner):
+        lo, hi = seg.min(axis=0), seg.max(axis=0)
+        ok = any(bx[0] <= lo[0] and bx[1] <= lo[1] and hi[0] <= bx[2] and hi[1] <= bx[3]
+                 and _segment_in_polygon(seg, p)
+                 for p, bx in zip(env.obstacles, boxes, strict=True))
+        if not ok:
+            raise UserError(f"{src}: inner[{k}] {seg.tolist()} is not inside any obstacle "
+                            "(inner segments must lie in the obstacles, E- ⊆ E)")
+    region = outer_region(env.outer)
+    shapely.prepare(region)
+    for i, p in enumerate(env.obstacles):
+        if not region.covers(Polygon(p)):
+            raise UserError(f"{src}: obstacles[{i}] is not enclosed by the outer segments "
+                            "(each obstacle must lie inside closed outer polygons, E ⊆ E+)")
+
+
+def load_environment(path: str | os.PathLike, inner_margin: float | None = None,
+                     outer_margin: float | None = None) -> Environment:
+    """Read and validate an environment file; errors name the file and the item."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise UserError(f"{p}: is a directory, expected a JSON environment file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{p}: cannot read: {exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{p}: invalid JSON at line {exc.lineno} column {exc.colno}: "
+                        f"{exc.msg}") from None
+    return environment_from_dict(data, source=str(p), inner_margin=inner_margin,
+                                 outer_margin=outer_margin)
+
+
+def environment_to_dict(env: Environment) -> dict[str, Any]:
+    """The file representation of ``env`` (inner and outer written explicitly)."""
+    return {
+        "name": env.name,
+        "bounds": env.bounds.tolist(),
+        "obstacles": [p.tolist() for p in env.obstacles],
+        "inner": env.inner.tolist(),
+        "outer": env.outer.tolist(),
+    }
+
+
+def _dumps(data: dict[str, Any]) -> str:
+    """JSON with one polygon / segment per line (floats round-trip exactly)."""
+    lines = ["{"]
+    items = list(data.items())
+    for n, (key, value) in enumerate(items):
+        comma = "," if n < len(items) - 1 else ""
+        if isinstance(value, list) and value and isinstance(value[0], list):
+            inner = ",\n".join(f"    {json.dumps(v)}" for v in value)
+            lines.append(f"  {json.dumps(key)}: [\n{inner}\n  ]{comma}")
+        else:
+            lines.append(f"  {json.dumps(key)}: {json.dumps(value)}{comma}")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def save_environment(env: Environment, path: str | os.PathLike, force: bool = False) -> Path:
+    """Write ``env`` to ``path`` as JSON; refuses to overwrite an existing file unless ``force``."""
+    p = Path(path)
+    text = _dumps(environment_to_dict(env))
+    try:
+        with open(p, "w" if force else "x", encoding="utf-8") as fh:
+            fh.write(text)
+    except FileExistsError:
+        raise UserError(f"{p}: file exists; not overwriting it (use --force)") from None
+    except OSError as exc:
+        raise UserError(f"{p}: cannot write: {exc.strerror or exc}") from None
+    return p
+
+
+def resolve_environment(spec: str | Environment) -> Environment:
+    """A built-in name (``E1``, ``E2``, ``E3``) or the path of an environment file."""
+    if isinstance(spec, Environment):
+        return spec
+    if str(spec).upper() in BUILTIN_NAMES:
+        return builtin_environment(str(spec))
+    if os.path.exists(spec):
+        return load_environment(spec)
+    raise UserError(f"unknown environment {spec!r}: not a built-in "
+                    f"({', '.join(BUILTIN_NAMES)}) and no such file")

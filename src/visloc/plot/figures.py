@@ -1,0 +1,456 @@
+"""Figures and animations of environments and runs (headless, matplotlib Agg).
+
+Every function returns a :class:`matplotlib.figure.Figure` drawn on an Agg canvas (no pyplot,
+no GUI, and the user's interactive backend is left alone), or draws into an ``ax`` you pass:
+
+- :func:`plot_environment` -- the map alone: true obstacles (filled, hatched), inner segments
+  ``E-`` (solid) and outer segments ``E+`` (dashed), the region border, a 1 m scale bar;
+- :func:`plot_state` -- the map plus robots: true positions, their boxes and the lines of
+  sight of the pairs that see each other;
+- :func:`plot_run` -- :func:`plot_state` at one step of a recorded
+  :class:`~visloc.sim.RunResult`;
+- :func:`plot_widths` -- box widths over time (per robot thin, team mean thick, cm), beside
+  an optional odometry-only baseline run;
+- :func:`animate_run` -- a GIF (Pillow) or MP4 (ffmpeg) of a recorded run, one frame per
+  ``every`` steps.
+
+Styles are chosen to survive greyscale printing: obstacles light grey with hatching, ``E-``
+solid mid-dark blue, ``E+`` dashed black, boxes solid vermillion outlines with a faint fill,
+lines of sight dotted green, robots black dots (Okabe-Ito colour-blind-safe colours, with
+distinct lightness and line styles).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection, PatchCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch, Polygon, Rectangle
+
+from visloc.errors import UserError
+from visloc.maps.environment import Environment
+
+__all__ = [
+    "STYLE", "FIGURE_EXTENSIONS", "ANIMATION_EXTENSIONS", "new_figure", "plot_environment",
+    "plot_state", "plot_run", "plot_widths", "animate_run", "animation_steps",
+    "ffmpeg_available", "check_output_path", "save_figure", "environment_title",
+]
+
+#: File extensions :func:`save_figure` writes.
+FIGURE_EXTENSIONS: tuple[str, ...] = (".png", ".svg", ".pdf")
+#: File extensions :func:`animate_run` writes (``.mp4`` needs ffmpeg).
+ANIMATION_EXTENSIONS: tuple[str, ...] = (".gif", ".mp4")
+
+#: Drawing styles (Okabe-Ito colours; lightness and line style differ so greyscale works).
+STYLE: dict[str, dict[str, Any]] = {
+    "obstacle": dict(facecolor="#c8c8c8", edgecolor="#8a8a8a", hatch="////", linewidth=0.5),
+    "inner": dict(color="#0072B2", linestyle="solid", linewidth=1.5),
+    "outer": dict(color="#000000", linestyle=(0, (4.0, 2.0)), linewidth=1.0),
+    "region": dict(color="#000000", linestyle="solid", linewidth=1.2),
+    "box": dict(edgecolor="#D55E00", facecolor=(0.835, 0.369, 0.0, 0.10), linewidth=1.4),
+    "sight": dict(color="#009E73", linestyle=(0, (1.0, 1.5)), linewidth=0.9, alpha=0.9),
+    "robot": dict(marker="o", markersize=5.0, markerfacecolor="#000000",
+                  markeredgecolor="#ffffff", markeredgewidth=0.8, linestyle="none"),
+    "lost": dict(marker="X", markersize=8.0, markerfacecolor="#CC79A7",
+                 markeredgecolor="#000000", markeredgewidth=0.8, linestyle="none"),
+}
+
+_MAP_FIGSIZE = (8.4, 6.4)  # inches; map axes on the left, legend and scale bar on the right
+_MAP_RECT = (0.08, 0.08, 0.60, 0.84)  # axes position (left, bottom, width, height), figure fraction
+_PAD = 0.25  # metres of margin around the region
+
+
+# ----------------------------------------------------------------------------- files
+
+def new_figure(figsize: tuple[float, float] = _MAP_FIGSIZE, dpi: float = 100) -> Figure:
+    """A :class:`~matplotlib.figure.Figure` on its own Agg canvas (no pyplot, no GUI)."""
+    fig = Figure(figsize=figsize, dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def check_output_path(path: str | os.PathLike, extensions: Sequence[str],
+                      option: str = "--out") -> Path:
+    """Validate an output path: known extension, not a directory, existing parent directory.
+
+    Overwrites are allowed (the user named the file). Raises :class:`UserError`.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"{option} {p}: is a directory; give a file name such as "
+                        f"{p / ('figure' + extensions[0])}")
+    ext = p.suffix.lower()
+    if ext not in extensions:
+        kind = f"unknown file type {ext!r}" if ext else "no file extension"
+        raise UserError(f"{option} {p}: {kind}; use one of {', '.join(extensions)}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise UserError(f"{option} {p}: directory {parent} does not exist")
+    return p
+
+
+def save_figure(fig: Figure, path: str | os.PathLike, dpi: float | None = None) -> Path:
+    """Write ``fig`` to ``path`` (.png, .svg or .pdf, by extension) and return the path.
+
+    The image keeps the figure's size: a PNG is ``figsize * dpi`` pixels (no tight crop).
+    """
+    p = check_output_path(path, FIGURE_EXTENSIONS)
+    try:
+        fig.savefig(p, dpi=dpi if dpi is not None else fig.dpi, format=p.suffix[1:].lower())
+    except OSError as exc:
+        raise UserError(f"{p}: cannot write: {exc.strerror or exc}") from None
+    return p
+
+
+# ----------------------------------------------------------------------------- environment
+
+def environment_title(env: Environment) -> str:
+    """``"E2 — 16 obstacles, 59 inner / 69 outer segments"``."""
+    return (f"{env.name} — {len(env.obstacles)} obstacles, {len(env.inner)} inner / "
+            f"{len(env.outer)} outer segments")
+
+
+def _map_axes(ax: Axes | None, figsize: tuple[float, float], dpi: float) -> tuple[Figure, Axes]:
+    if ax is not None:
+        return ax.figure, ax
+    fig = new_figure(figsize, dpi)
+    return fig, fig.add_axes(_MAP_RECT)
+
+
+def _scale_bar(ax: Axes, env: Environment) -> None:
+    """A 1 m (or larger, for big maps) scale bar just right of the axes, at the bottom."""
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    span = float(max(env.bounds[2] - env.bounds[0], env.bounds[3] - env.bounds[1]))
+    length = next(v for v in (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, np.inf)
+                  if v >= span / 10)
+    if not np.isfinite(length):
+        length = span / 10
+    bar = AnchoredSizeBar(ax.transData, length, f"{length:g} m", loc="lower left",
+                          bbox_to_anchor=(1.03, 0.0), bbox_transform=ax.transAxes,
+                          pad=0.3, borderpad=0.0, sep=4, frameon=False, size_vertical=0,
+                          label_top=False)
+    bar.size_bar.get_children()[0].set_linewidth(3.0)
+    ax.add_artist(bar)
+
+
+def _draw_environment(ax: Axes, env: Environment) -> list[Any]:
+    """Draw obstacles, E-, E+ and the region border; return legend handles."""
+    b = env.bounds
+    ax.add_patch(Rectangle((b[0], b[1]), b[2] - b[0], b[3] - b[1], fill=False, zorder=1,
+                           **STYLE["region"]))
+    if env.obstacles:
+        ax.add_collection(PatchCollection([Polygon(p, closed=True) for p in env.obstacles],
+                                          zorder=2, match_original=False, **STYLE["obstacle"]))
+    if len(env.inner):
+        ax.add_collection(LineCollection(env.inner, zorder=3, capstyle="round",
+                                         **STYLE["inner"]))
+    if len(env.outer):
+        ax.add_collection(LineCollection(env.outer, zorder=3, **STYLE["outer"]))
+    ax.set_xlim(b[0] - _PAD, b[2] + _PAD)
+    ax.set_ylim(b[1] - _PAD, b[3] + _PAD)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    return [
+        Patch(label="obstacle E (true)", **STYLE["obstacle"]),
+        Line2D([], [], label=f"inner segments E− ({len(env.inner)})", **STYLE["inner"]),
+        Line2D([], [], label=f"outer segments E+ ({len(env.outer)})", **STYLE["outer"]),
+        Line2D([], [], label="region border", **STYLE["region"]),
+    ]
+
+
+def _legend(ax: Axes, handles: list[Any]) -> None:
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.03, 1.0),
+              borderaxespad=0.0, fontsize=8, handlelength=2.6, frameon=False)
+
+
+def plot_environment(env: Environment, ax: Axes | None = None, *, title: str | None = None,
+                     legend: bool = True, scale_bar: bool = True,
+                     figsize: tuple[float, float] = _MAP_FIGSIZE, dpi: float = 100) -> Figure:
+    """The environment alone (see module docstring for styles); returns the Figure.
+
+    ``title`` defaults to :func:`environment_title` (name and segment counts).
+    """
+    fig, ax = _map_axes(ax, figsize, dpi)
+    handles = _draw_environment(ax, env)
+    ax.set_title(environment_title(env) if title is None else title, fontsize=10)
+    if legend:
+        _legend(ax, handles)
+    if scale_bar:
+        _scale_bar(ax, env)
+    return fig
+
+
+# ----------------------------------------------------------------------------- robots
+
+def _contains(boxes: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """``(..., n)`` bool: truth inside its (closed) box."""
+    return np.all((boxes[..., 0] <= truth) & (truth <= boxes[..., 1]), axis=-1)
+
+
+class _StateArtists:
+    """The moving parts of a state figure (boxes, robots, lines of sight), updatable in place."""
+
+    def __init__(self, ax: Axes, n: int):
+        self.ax = ax
+        self.sight = LineCollection(np.zeros((0, 2, 2)), zorder=4, **STYLE["sight"])
+        ax.add_collection(self.sight)
+        self.boxes = [Rectangle((0.0, 0.0), 0.0, 0.0, zorder=5, **STYLE["box"])
+                      for _ in range(n)]
+        for r in self.boxes:
+            ax.add_patch(r)
+        (self.robots,) = ax.plot([], [], zorder=6, **STYLE["robot"])
+        (self.lost,) = ax.plot([], [], zorder=7, **STYLE["lost"])
+
+    def update(self, truth: np.ndarray, boxes: np.ndarray,
+               visibility: np.ndarray | None) -> None:
+        truth = np.asarray(truth, dtype=np.float64).reshape(-1, 2)
+        boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
+        for r, bx in zip(self.boxes, boxes, strict=True):
+            ok = bool(np.all(np.isfinite(bx)) and np.all(bx[:, 1] >= bx[:, 0]))
+            r.set_visible(ok)
+            if ok:
+                r.set_xy((bx[0, 0], bx[1, 0]))
+                r.set_width(bx[0, 1] - bx[0, 0])
+                r.set_height(bx[1, 1] - bx[1, 0])
+        inside = _contains(boxes, truth)
+        self.robots.set_data(truth[inside, 0], truth[inside, 1])
+        self.lost.set_data(truth[~inside, 0], truth[~inside, 1])
+        if visibility is not None and len(truth) > 1:
+            i, j = np.triu_indices(len(truth), 1)
+            seen = np.asarray(visibility, dtype=bool)[i, j]
+            segs = np.stack([truth[i[seen]], truth[j[seen]]], axis=1)
+        else:
+            segs = np.zeros((0, 2, 2))
+        self.sight.set_segments(segs)
+
+    def handles(self, lost: bool = False) -> list[Any]:
+        """Legend handles; the "outside its box" entry only when ``lost``."""
+        out = [
+            Line2D([], [], label="robot (true position)", **STYLE["robot"]),
+            Patch(label="box estimate", **STYLE["box"]),
+            Line2D([], [], label="line of sight (pair sees)", **STYLE["sight"]),
+        ]
+        if lost:
+            out.append(Line2D([], [], label="outside its box (never expected)",
+                              **STYLE["lost"]))
+        return out
+
+
+def mean_widths_cm(boxes: np.ndarray) -> tuple[float, float]:
+    """Team mean box width along x and y, in cm (finite boxes only)."""
+    w = (np.asarray(boxes)[..., 1] - np.asarray(boxes)[..., 0]).reshape(-1, 2) * 100.0
+    w = w[np.all(np.isfinite(w), axis=1)]
+    if not len(w):
+        return float("nan"), float("nan")
+    return float(w[:, 0].mean()), float(w[:, 1].mean())
+
+
+def _state_title(env: Environment, n: int, boxes: np.ndarray, step: int | None,
+                 steps: int | None) -> str:
+    wx, wy = mean_widths_cm(boxes)
+    where = "" if step is None else (f", step {step}" + ("" if steps is None else f"/{steps}"))
+    return (f"{env.name} — {n} robots{where}\n"
+            f"mean box width x {wx:.0f} cm, y {wy:.0f} cm")
+
+
+def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
+               visibility: np.ndarray | None = None, *, ax: Axes | None = None,
+               step: int | None = None, steps: int | None = None, title: str | None = None,
+               legend: bool = True, scale_bar: bool = True, fit_boxes: bool = True,
+               figsize: tuple[float, float] = _MAP_FIGSIZE, dpi: float = 100) -> Figure:
+    """The environment with robots: true positions ``(n, 2)``, boxes ``(n, 2, 2)`` (m) and,
+    if ``visibility`` ``(n, n)`` is given, a line of sight for every pair that sees each other.
+
+    A robot outside its own box (a broken guarantee) is drawn as a pink cross. The title
+    gives the step (if ``step`` is given) and the team mean box widths. ``fit_boxes``: widen
+    the axes so that boxes reaching beyond the region are drawn whole (else they are clipped
+    a little outside the region border).
+    """
+    truth = np.asarray(truth, dtype=np.float64).reshape(-1, 2)
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
+    if len(truth) != len(boxes):
+        raise ValueError(f"truth has {len(truth)} robots but boxes has {len(boxes)}")
+    fig, ax = _map_axes(ax, figsize, dpi)
+    handles = _draw_environment(ax, env)
+    art = _StateArtists(ax, len(truth))
+    art.update(truth, boxes, visibility)
+    finite = boxes[np.all(np.isfinite(boxes), axis=(1, 2))]
+    if fit_boxes and len(finite):
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        ax.set_xlim(min(x0, finite[:, 0, 0].min() - _PAD), max(x1, finite[:, 0, 1].max() + _PAD))
+        ax.set_ylim(min(y0, finite[:, 1, 0].min() - _PAD), max(y1, finite[:, 1, 1].max() + _PAD))
+    ax.set_title(_state_title(env, len(truth), boxes, step, steps) if title is None else title,
+                 fontsize=10)
+    if legend:
+        _legend(ax, handles + art.handles(lost=not _contains(boxes, truth).all()))
+    if scale_bar:
+        _scale_bar(ax, env)
+    return fig
+
+
+def _run_env(result: Any, env: Environment | str | None) -> Environment:
+    from visloc.maps.builtins import BUILTIN_NAMES
+    from visloc.maps.files import resolve_environment
+
+    if env is None:
+        if str(result.env).upper() not in BUILTIN_NAMES:
+            raise ValueError(f"run on environment {result.env!r} (not a built-in): pass its "
+                             "Environment (or file path) as env=...")
+        env = result.env
+    return resolve_environment(env)
+
+
+def _check_recorded(result: Any) -> None:
+    if getattr(result, "boxes", None) is None:
+        raise ValueError("this RunResult has no recorded boxes: simulate(..., record=True)")
+
+
+def _check_step(result: Any, at: int | None) -> int:
+    steps = int(result.steps)
+    k = steps if at is None else int(at)
+    if not 0 <= k <= steps:
+        raise UserError(f"step {at} is outside the run: choose a step between 0 and {steps}")
+    return k
+
+
+def plot_run(result: Any, at: int | None = None, env: Environment | str | None = None,
+             **kwargs: Any) -> Figure:
+    """:func:`plot_state` at step ``at`` (default: the last) of a recorded run.
+
+    ``env``: the run's :class:`Environment` or file path (default: the built-in named
+    ``result.env``; required for a run on another map). Keywords go to :func:`plot_state`.
+    """
+    _check_recorded(result)
+    k = _check_step(result, at)
+    vis = None if result.visibility is None else result.visibility[k]
+    return plot_state(_run_env(result, env), result.truth[k], result.boxes[k], vis, step=k,
+                      steps=int(result.steps), **kwargs)
+
+
+# ----------------------------------------------------------------------------- widths
+
+def plot_widths(result: Any, baseline: Any | None = None, *,
+                figsize: tuple[float, float] = (9.0, 4.2), dpi: float = 100,
+                threshold_cm: float | None = 100.0) -> Figure:
+    """Box width over time, x and y in two panels (cm): each robot thin, team mean thick.
+
+    ``baseline``: an odometry-only run (``simulate(..., visibility=False)``, same seed), drawn
+    as a thick dashed mean. ``threshold_cm``: a dotted reference line (the paper calls
+    tracking successful around 100 cm); ``None`` for none.
+    """
+    fig = new_figure(figsize, dpi)
+    axes = fig.subplots(1, 2, sharey=True)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.13, top=0.80, wspace=0.10)
+    w = np.asarray(result.widths) * 100.0
+    steps = np.arange(len(w))
+    for a, ax in enumerate(axes):
+        for i in range(w.shape[1]):
+            ax.plot(steps, w[:, i, a], color="#56B4E9", linewidth=0.6, alpha=0.7, zorder=2)
+        ax.plot(steps, w[:, :, a].mean(axis=1), color="#0072B2", linewidth=2.4, zorder=4)
+        if baseline is not None:
+            bw = np.asarray(baseline.widths) * 100.0
+            ax.plot(np.arange(len(bw)), bw[:, :, a].mean(axis=1), color="#000000",
+                    linestyle=(0, (5.0, 2.5)), linewidth=2.0, zorder=3)
+        if threshold_cm is not None:
+            ax.axhline(threshold_cm, color="#666666", linestyle=":", linewidth=1.0, zorder=1)
+        ax.set_title(f"{'xy'[a]} width  w([x{a + 1}])", fontsize=10)
+        ax.set_xlabel("step")
+        ax.set_xlim(0, max(1, len(w) - 1))
+        ax.grid(True, color="#e4e4e4", linewidth=0.6, zorder=0)
+    axes[0].set_ylabel("box width (cm)")
+    axes[0].set_ylim(bottom=0)
+    handles = [
+        Line2D([], [], color="#56B4E9", linewidth=0.8, label="each robot"),
+        Line2D([], [], color="#0072B2", linewidth=2.4, label="team mean (with visibility)"),
+    ]
+    if baseline is not None:
+        handles.append(Line2D([], [], color="#000000", linestyle=(0, (5.0, 2.5)),
+                              linewidth=2.0, label="team mean, odometry only"))
+    if threshold_cm is not None:
+        handles.append(Line2D([], [], color="#666666", linestyle=":", linewidth=1.0,
+                              label=f"{threshold_cm:g} cm (paper: success)"))
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.53, 0.93),
+               ncol=len(handles), fontsize=8, frameon=False)
+    fig.suptitle(f"{result.env} — {result.robots} robots, {result.steps} steps, "
+                 f"seed {result.seed}", fontsize=11, y=0.99)
+    return fig
+
+
+# ----------------------------------------------------------------------------- animation
+
+def ffmpeg_available() -> bool:
+    """True when matplotlib can find an ``ffmpeg`` executable (needed for .mp4)."""
+    from matplotlib.animation import FFMpegWriter
+
+    return bool(FFMpegWriter.isAvailable())
+
+
+def animation_steps(steps: int, every: int = 1) -> list[int]:
+    """The steps an animation shows: ``0, every, 2*every, ...`` and always the last one."""
+    if every < 1:
+        raise UserError(f"--every must be at least 1, got {every}")
+    ks = list(range(0, int(steps) + 1, int(every)))
+    if ks[-1] != steps:
+        ks.append(int(steps))
+    return ks
+
+
+def animate_run(result: Any, path: str | os.PathLike, fps: float = 20, every: int = 1,
+                env: Environment | str | None = None, *, dpi: float = 80,
+                figsize: tuple[float, float] = _MAP_FIGSIZE,
+                progress: bool | None = None) -> Path:
+    """Write an animation of a recorded run to ``path`` (.gif with Pillow, .mp4 with ffmpeg).
+
+    One frame per step in :func:`animation_steps` (``steps // every + 1`` frames, plus the
+    last step when ``every`` does not divide ``steps``); each frame shows the step number and
+    the team mean box width. The run is not re-simulated: frames come from
+    ``result.truth``, ``result.boxes`` and ``result.visibility``. ``progress``: a bar on
+    stderr (``None``: only when stderr is a terminal). Returns the path written.
+    """
+    from matplotlib.animation import FFMpegWriter, PillowWriter
+
+    from visloc.progress import progress as _progress
+
+    _check_recorded(result)
+    p = check_output_path(path, ANIMATION_EXTENSIONS)
+    if not fps > 0:
+        raise UserError(f"--fps must be positive, got {fps}")
+    ks = animation_steps(int(result.steps), every)
+    if p.suffix.lower() == ".mp4":
+        if not ffmpeg_available():
+            raise UserError(f"{p}: writing .mp4 needs ffmpeg, which was not found; write a "
+                            ".gif instead, or install ffmpeg (e.g. `apt-get install ffmpeg`, "
+                            "`conda install ffmpeg`) and put it on PATH")
+        writer: Any = FFMpegWriter(fps=fps, codec="h264",
+                                   extra_args=["-pix_fmt", "yuv420p"])
+    else:
+        writer = PillowWriter(fps=fps)
+    e = _run_env(result, env)
+    n = int(result.robots)
+    fig = new_figure(figsize, dpi)
+    ax = fig.add_axes(_MAP_RECT)
+    handles = _draw_environment(ax, e)
+    art = _StateArtists(ax, n)
+    title = ax.set_title("", fontsize=10)
+    _legend(ax, handles + art.handles(lost=not _contains(result.boxes, result.truth).all()))
+    _scale_bar(ax, e)
+    vis = result.visibility
+    try:
+        with writer.saving(fig, str(p), dpi):
+            for k in _progress(ks, total=len(ks), desc=f"frames {p.name}", enabled=progress):
+                art.update(result.truth[k], result.boxes[k], None if vis is None else vis[k])
+                title.set_text(_state_title(e, n, result.boxes[k], k, int(result.steps)))
+                writer.grab_frame()
+    except OSError as exc:
+        raise UserError(f"{p}: cannot write: {exc.strerror or exc}") from None
+    return p
