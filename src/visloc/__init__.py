@@ -14,7 +14,6 @@ Layers, each importing only those above it in this list:
 """
 
 from visloc._version import __version__
-
 from visloc.core import (
     All,
     Condition,
