@@ -12,8 +12,8 @@ from visloc.cli import main
 from visloc.progress import ProgressBar, progress
 
 KEYS = ["env", "robots", "steps", "seed", "mode", "avg_width_x_cm", "avg_width_y_cm",
-        "final_width_x_cm", "final_width_y_cm", "iteration_ms", "containment", "empty_boxes",
-        "version"]
+        "final_width_x_cm", "final_width_y_cm", "success", "iteration_ms", "containment",
+        "empty_boxes", "estimator", "version"]
 
 
 def test_run_json_keys_exactly(tmp_path, capsys):

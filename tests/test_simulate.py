@@ -11,6 +11,7 @@ import shapely
 from shapely.geometry import LineString, Polygon
 
 from visloc.core.geometry import segments_cross_exact as segments_intersect_exact
+from visloc.estimate.config import Estimator
 from visloc.maps.builtins import BUILTIN_NAMES, PAPER_COUNTS, builtin_environment
 from visloc.sim import (
     Simulator,
@@ -223,7 +224,8 @@ def _interval_step_width(d, th, e, h):
 def test_no_visibility_widths_grow_as_odometry_predicts():
     env = builtin_environment("E1")
     steps, n = 120, 3
-    frames = list(iterate(env, robots=n, steps=steps, seed=7, visibility=False))
+    frames = list(iterate(env, robots=n, steps=steps, seed=7, visibility=False,
+                          estimator=Estimator(priors="none")))  # the motion model alone
     widths = np.array([f.boxes[:, :, 1] - f.boxes[:, :, 0] for f in frames])  # (K+1, n, 2)
     assert np.allclose(widths[0], 1.0)
     assert np.all(np.diff(widths, axis=0) >= 0)  # monotone growth

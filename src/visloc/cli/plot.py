@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from visloc.cli.options import add_estimator_options, estimator_from_args
 from visloc.errors import UserError
 
 _FIG_EXTS = ".png, .svg or .pdf"
@@ -21,8 +22,7 @@ def _run_options(p: argparse.ArgumentParser, robots: int = 12, steps: int = 300)
     p.add_argument("--steps", type=int, default=steps,
                    help=f"number of steps K (default: {steps})")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    p.add_argument("--mode", choices=["fixpoint", "paper"], default="fixpoint",
-                   help="update: vectorized fixpoint (default) or the paper's sequential pass")
+    add_estimator_options(p)
     p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
                    help="sensor errors uniform within their bounds (default) or at ±bound")
 
@@ -95,7 +95,8 @@ def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> An
 
     try:
         return simulate(env, robots=args.robots, steps=args.steps, seed=args.seed,
-                        mode=args.mode, visibility=visibility, errors=args.errors,
+                        estimator=estimator_from_args(args), visibility=visibility,
+                        errors=args.errors,
                         record=True, progress=None)
     except ValueError as exc:  # e.g. no room for the robots in a user map
         raise UserError(str(exc)) from None

@@ -7,6 +7,7 @@ import json
 import time
 from pathlib import Path
 
+from visloc.cli.options import add_estimator_options, estimator_from_args
 from visloc.errors import UserError
 
 
@@ -22,13 +23,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--robots", type=int, default=8, help="team size (default: 8)")
     p.add_argument("--steps", type=int, default=1500, help="number of steps K (default: 1500)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    p.add_argument("--mode", choices=["fixpoint", "paper"], default="fixpoint",
-                   help="update: vectorized fixpoint (default) or the paper's sequential pass")
     p.add_argument("--no-visibility", action="store_true",
                    help="odometry and compass only (the paper's baseline; no contraction)")
     p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
                    help="sensor errors uniform within their bounds (default) or at ±bound")
     p.add_argument("--json", metavar="PATH", help="also write the summary as JSON to PATH")
+    add_estimator_options(p)
     p.set_defaults(func=run)
 
 
@@ -57,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--robots must be at least 1, got {args.robots}")
     if args.steps < 0:
         raise UserError(f"--steps must be >= 0, got {args.steps}")
+    estimator = estimator_from_args(args)
     env = resolve_environment(args.env)
     json_path = Path(args.json) if args.json else None
     if json_path is not None and json_path.parent and not json_path.parent.is_dir():
@@ -64,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         result = simulate(env, robots=args.robots, steps=args.steps, seed=args.seed,
-                          mode=args.mode, visibility=not args.no_visibility,
+                          estimator=estimator, visibility=not args.no_visibility,
                           errors=args.errors, record=False, progress=None)
     except ValueError as exc:  # e.g. no room for the robots in a user map
         raise UserError(str(exc)) from None

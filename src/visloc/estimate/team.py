@@ -21,6 +21,7 @@ import numpy as np
 
 from visloc.core.boxes import check_boxes
 from visloc.core.interval import boxes_around, iadd
+from visloc.core.priors import Prior
 from visloc.core.separators import All, Separator
 from visloc.estimate import update
 from visloc.estimate.events import Inconsistency
@@ -43,12 +44,14 @@ class Team:
     distance_error : relative odometry bound ``e`` (default 0.01, ±1 %).
     heading_error : compass bound ``h`` in radians (default 1°).
     max_sweeps, tol : fixpoint stopping rule (sweeps; bound change in metres).
+    prior : a :class:`~visloc.core.priors.Prior` (e.g. ``Region(bounds) & FreeSpace(rings)``)
+        applied after every prediction and inside every update; ``None``: none (the paper).
     """
 
     def __init__(self, boxes, inner=None, outer=None, *, model: Separator | None = None,
                  mode: str = "fixpoint", distance_error: float = 0.01,
                  heading_error: float = math.radians(1.0), max_sweeps: int = 50,
-                 tol: float = 1e-6) -> None:
+                 tol: float = 1e-6, prior: Prior | None = None) -> None:
         boxes = check_boxes(boxes, "boxes", finite=True)
         if boxes.ndim != 3:
             raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
@@ -65,6 +68,9 @@ class Team:
         self.motion = MotionModel(distance_error, heading_error)
         self.max_sweeps = int(max_sweeps)
         self.tol = float(tol)
+        if prior is not None and not isinstance(prior, Prior):
+            raise ValueError(f"prior: expected a visloc.core.priors.Prior, got {prior!r}")
+        self.prior = prior
         self._boxes = boxes
         if model.compiled:
             from visloc.core.warmup import warm_up
@@ -107,6 +113,9 @@ class Team:
         th = check_vector("headings", headings, self.n)
         self._boxes = iadd(self._boxes, self.motion.displacement(d, th))
         self.step += 1
+        if self.prior is not None:
+            self._boxes, events = update.apply_prior(self._boxes, self.prior, self.step)
+            self.inconsistencies.extend(events)
         return self.boxes
 
     # ----------------------------------------------------------------------- update
@@ -132,7 +141,7 @@ class Team:
             # the paper visits every ordered pair (i, j), i != j, with the reading of i about j
             I, J = np.nonzero(~np.eye(self.n, dtype=bool))
             self._boxes, events = update.sequential(self._boxes, I, J, vis[I, J], self.model,
-                                                    step=self.step)
+                                                    step=self.step, prior=self.prior)
         else:
             # unordered pairs; where the two readings differ (a faulty sensor) both are applied
             I, J = np.triu_indices(self.n, 1)
@@ -141,6 +150,6 @@ class Team:
                           np.concatenate([vis[I, J], vis[J, I][asym]]))
             self._boxes, events, self.sweeps = update.fixpoint(
                 self._boxes, I, J, seen, self.model, step=self.step, tol=self.tol,
-                max_sweeps=self.max_sweeps)
+                max_sweeps=self.max_sweeps, prior=self.prior)
         self.inconsistencies.extend(events)
         return events

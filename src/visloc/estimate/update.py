@@ -18,16 +18,19 @@ from __future__ import annotations
 import numpy as np
 
 from visloc.core.interval import is_empty
+from visloc.core.priors import Prior
 from visloc.core.separators import Separator
 from visloc.estimate.events import Inconsistency
 
-__all__ = ["fixpoint", "sequential"]
+__all__ = ["fixpoint", "sequential", "apply_prior"]
 
 
 def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
-             model: Separator, *, step: int, tol: float, max_sweeps: int):
+             model: Separator, *, step: int, tol: float, max_sweeps: int,
+             prior: Prior | None = None):
     """Contract ``boxes`` ``(n, 2, 2)`` by the readings ``seen[k]`` of pairs ``(I[k], J[k])``
-    to a fixpoint. Returns ``(boxes, events, sweeps)``."""
+    to a fixpoint, with ``prior`` applied to the boxes that changed after every sweep.
+    Returns ``(boxes, events, sweeps)``."""
     predicted = boxes.copy()
     boxes = boxes.copy()
     n = len(boxes)
@@ -46,10 +49,19 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
         res = np.concatenate([R1, R2])
         np.maximum.at(new[:, :, 0], idx, res[:, :, 0])
         np.minimum.at(new[:, :, 1], idx, res[:, :, 1])
+        by_prior = np.zeros(n, dtype=bool)
+        if prior is not None:
+            moved = np.flatnonzero(np.any(new != boxes, axis=(1, 2)) & ~is_empty(new))
+            if len(moved):
+                new[moved] = prior.contract(new[moved])
+                by_prior[moved] = is_empty(new[moved])
         dead = np.flatnonzero(is_empty(new))
         if len(dead):
             bad = is_empty(res)
             for r in dead:  # the first pair that emptied r, else the first r is in
+                if by_prior[r]:
+                    events.append(Inconsistency(step, int(r), (int(r), int(r)), False, "prior"))
+                    continue
                 mine = idx == r
                 k = int(np.argmax(mine & bad)) if np.any(mine & bad) else int(np.argmax(mine))
                 s = sel[k % len(sel)]
@@ -63,11 +75,34 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
 
 
 def sequential(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
-               model: Separator, *, step: int):
-    """The paper's sequential pass over ordered pairs. Returns ``(boxes, events)``."""
+               model: Separator, *, step: int, prior: Prior | None = None):
+    """The paper's sequential pass over ordered pairs (then ``prior`` on the boxes that
+    changed). Returns ``(boxes, events)``."""
     predicted = boxes.copy()
     boxes = boxes.copy()
     frozen = np.zeros(len(boxes), dtype=bool)
     hits = model.sequential(boxes, predicted, I, J, seen, frozen)
     events = [Inconsistency(step, r, (int(I[k]), int(J[k])), bool(seen[k])) for k, r in hits]
+    if prior is not None:
+        boxes, more = apply_prior(boxes, prior, step, only=np.any(boxes != predicted, axis=(1, 2))
+                                  & ~frozen, fallback=predicted)
+        events += more
+    return boxes, events
+
+
+def apply_prior(boxes: np.ndarray, prior: Prior, step: int, *, only=None, fallback=None):
+    """``prior`` on ``boxes`` (those selected by ``only``); a box it empties is reported and
+    replaced by ``fallback`` (default: itself, unconstrained). Returns ``(boxes, events)``."""
+    boxes = boxes.copy()
+    sel = np.flatnonzero(np.ones(len(boxes), dtype=bool) if only is None else only)
+    events: list[Inconsistency] = []
+    if len(sel) == 0:
+        return boxes, events
+    out = prior.contract(boxes[sel])
+    dead = is_empty(out)
+    for r in sel[dead]:
+        events.append(Inconsistency(step, int(r), (int(r), int(r)), False, "prior"))
+    keep = fallback if fallback is not None else boxes
+    out[dead] = keep[sel[dead]]
+    boxes[sel] = out
     return boxes, events

@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from visloc.sim.metrics import SUCCESS_FINAL_CM, is_success
+
 __all__ = [
     "PAPER_ROBOTS", "PAPER_TABLE", "PAPER_BASELINE", "PAPER_MIN_TEAM", "PAPER_STEPS",
     "METRICS", "SUCCESS_FINAL_CM", "is_success", "Stat", "Cell", "Table", "make_table",
@@ -68,15 +70,6 @@ PAPER_BASELINE: dict[str, float] = {"avg_x": 588, "avg_y": 595, "final_x": 1075,
                                     "final_y": 1084}
 #: Minimal team for success as stated by the paper.
 PAPER_MIN_TEAM: dict[str, int] = {"E1": 12, "E2": 16, "E3": 8}
-#: Final-width bound (cm, each axis) of the success rule.
-SUCCESS_FINAL_CM = 110.0
-
-
-def is_success(avg_x: float, avg_y: float, final_x: float, final_y: float) -> bool:
-    """The success rule (module docstring): finals <= 110 cm, or average >= final."""
-    if final_x <= SUCCESS_FINAL_CM and final_y <= SUCCESS_FINAL_CM:
-        return True
-    return avg_x + avg_y >= final_x + final_y
 
 
 def paper_value(env: str, metric: str, robots: int) -> float | None:

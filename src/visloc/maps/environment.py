@@ -33,6 +33,10 @@ class Environment:
     obstacles: tuple[np.ndarray, ...] = field(default_factory=tuple)
     inner: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
     outer: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    #: Robots stay outside the closed regions bounded by E+ (the "not seen" contractor already
+    #: assumes it; the simulator enforces it). When False, the free-space prior falls back to
+    #: the rings of E-, which lie inside the true obstacles.
+    robots_outside_outer: bool = True
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -54,6 +58,11 @@ class Environment:
         edges = [np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in self.obstacles]
         return np.concatenate(edges) if edges else np.zeros((0, 2, 2))
 
+    def free_space_rings(self) -> list[np.ndarray]:
+        """The closed rings ``(k, 2)`` whose interiors robots never enter: those of E+ when
+        :attr:`robots_outside_outer`, else those of E- (:func:`closed_rings`)."""
+        return closed_rings(self.outer if self.robots_outside_outer else self.inner)
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Environment):
             return NotImplemented
@@ -65,8 +74,56 @@ class Environment:
                     for a, b in zip(self.obstacles, other.obstacles, strict=True))
             and np.array_equal(self.inner, other.inner)
             and np.array_equal(self.outer, other.outer)
+            and self.robots_outside_outer == other.robots_outside_outer
         )
 
     def __repr__(self) -> str:
         return (f"Environment({self.name!r}, obstacles={len(self.obstacles)}, "
                 f"inner={len(self.inner)}, outer={len(self.outer)})")
+
+
+def closed_rings(segments: np.ndarray) -> list[np.ndarray]:
+    """The closed rings formed by segments joined end to end (endpoints equal exactly).
+
+    Segments are followed from endpoint to endpoint where an endpoint is shared by exactly
+    two segments; a walk that comes back to its start is a ring ``(k, 2)`` (its vertices in
+    order, not repeated). Segments on open chains or at junctions of three or more belong to
+    no ring (they give no free-space prior).
+    """
+    segs = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
+    if len(segs) == 0:
+        return []
+    pts, inv = np.unique(segs.reshape(-1, 2), axis=0, return_inverse=True)
+    ends = inv.reshape(-1, 2)
+    degree = np.bincount(ends.ravel(), minlength=len(pts))
+    incident: dict[int, list[int]] = {}
+    for k, (a, b) in enumerate(ends.tolist()):
+        if a != b:
+            incident.setdefault(a, []).append(k)
+            incident.setdefault(b, []).append(k)
+    used = np.zeros(len(segs), dtype=bool)
+    rings = []
+    for start in range(len(segs)):
+        a, b = ends[start]
+        if used[start] or a == b or degree[a] != 2 or degree[b] != 2:
+            continue
+        ring, seg, here = [int(a)], start, int(b)
+        used[seg] = True
+        ok = False
+        while True:
+            if here == ring[0]:
+                ok = True
+                break
+            if degree[here] != 2:
+                break
+            ring.append(here)
+            nxt = [k for k in incident[here] if k != seg]
+            if len(nxt) != 1 or used[nxt[0]]:
+                break
+            seg = nxt[0]
+            used[seg] = True
+            a, b = ends[seg]
+            here = int(b) if a == here else int(a)
+        if ok and len(ring) >= 3:
+            rings.append(pts[ring])
+    return rings

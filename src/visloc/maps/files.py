@@ -9,8 +9,9 @@ Format (all coordinates in metres)::
       "inner": [[[1.05, 1.05], [2.95, 1.05]], ...],           # optional segments (E-)
       "outer": [[[0.95, 0.95], [3.05, 0.95]], ...],           # optional segments (E+)
       "inner_margin": 0.05,                  # optional, used only when "inner" is absent
-      "outer_margin": 0.05                   # optional, used only when "outer" is absent
-    }
+      "outer_margin": 0.05,                  # optional, used only when "outer" is absent
+      "robots_outside_outer": true           # optional (default true): robots never enter
+    }                                        # the regions bounded by E+ (free-space prior)
 
 Absent ``outer`` is derived from each obstacle by a mitre offset of ``outer_margin`` (shapely
 ``buffer(margin, join_style="mitre")``: exact edge offsets for convex polygons, robust for
@@ -55,7 +56,8 @@ __all__ = [
 #: Default offset (m) for derived inner / outer characterizations.
 DEFAULT_MARGIN = 0.05
 
-_FIELDS = {"name", "bounds", "obstacles", "inner", "outer", "inner_margin", "outer_margin"}
+_FIELDS = {"name", "bounds", "obstacles", "inner", "outer", "inner_margin", "outer_margin",
+           "robots_outside_outer"}
 
 
 # ----------------------------------------------------------------------------- exact geometry
@@ -268,8 +270,11 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
              else derive_inner(obstacles, im))
     outer = (_segments(data["outer"], "outer", err) if "outer" in data
              else derive_outer(obstacles, om))
+    outside = data.get("robots_outside_outer", True)
+    if not isinstance(outside, bool):
+        raise err(f"robots_outside_outer: expected true or false, got {_short(outside)}")
     env = Environment(name=name, bounds=bounds, obstacles=tuple(obstacles), inner=inner,
-                      outer=outer)
+                      outer=outer, robots_outside_outer=outside)
     validate_environment(env, source)
     return env
 
@@ -379,6 +384,7 @@ def environment_to_dict(env: Environment) -> dict[str, Any]:
         "obstacles": [p.tolist() for p in env.obstacles],
         "inner": env.inner.tolist(),
         "outer": env.outer.tolist(),
+        "robots_outside_outer": env.robots_outside_outer,
     }
 
 

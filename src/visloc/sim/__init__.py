@@ -1,17 +1,15 @@
 """The simulator: robots moving in a map, exact true visibility, bounded sensor errors, runs.
 
-:mod:`visloc.sim.run` holds the simulator and the run loop; this package re-exports them.
+:mod:`visloc.sim.simulator` holds the simulator, :mod:`visloc.sim.run` the run loop; this
+package re-exports them.
 """
 
-from visloc.sim.run import (
-    Frame,
+from visloc.sim.run import Frame, RunResult, iterate, simulate
+from visloc.sim.simulator import (
     Measurement,
-    RunResult,
     Simulator,
     characterization_violations,
-    iterate,
     segments_hit_any,
-    simulate,
     true_visibility,
 )
 

@@ -1,0 +1,104 @@
+"""Priors: contractors of one box at a time, from what is known about where robots can be.
+
+A prior is a sound contractor on boxes ``(n, 2, 2)``: it removes only points where no robot
+can be. Priors compose with ``&`` (:class:`AllPriors`: applied in turn).
+
+- :class:`Region`: robots stay inside the map's rectangle ``bounds``: ``[x] ∩ bounds``.
+- :class:`FreeSpace`: robots never enter the interiors of some closed rings (those of E+:
+  the "not seen" contractor already assumes it): the exact hull of ``[x] \\ ∪ int(R)``,
+  compiled (:mod:`visloc.core.freespace`).
+
+An emptied box means the robot cannot be anywhere the prior allows: the data contradict the
+model (the estimator reports it, never hides it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from visloc.core.boxes import check_boxes
+from visloc.core.interval import intersect
+
+__all__ = ["Prior", "Region", "FreeSpace", "AllPriors"]
+
+
+class Prior:
+    """Base of the priors: ``contract(boxes)`` returns the contracted boxes (same shape)."""
+
+    def contract(self, boxes) -> np.ndarray:
+        boxes = check_boxes(boxes, "boxes")
+        flat = boxes.reshape(-1, 2, 2)
+        return self._contract(np.ascontiguousarray(flat)).reshape(boxes.shape)
+
+    def _contract(self, boxes: np.ndarray) -> np.ndarray:  # checked (p, 2, 2)
+        raise NotImplementedError
+
+    def __and__(self, other: Prior) -> AllPriors:
+        return AllPriors([self, other])
+
+
+class Region(Prior):
+    """Robots stay in the closed rectangle ``bounds = [xmin, ymin, xmax, ymax]``."""
+
+    def __init__(self, bounds) -> None:
+        b = np.asarray(bounds, dtype=np.float64)
+        if b.shape != (4,) or not np.isfinite(b).all() or not (b[0] <= b[2] and b[1] <= b[3]):
+            raise ValueError(f"bounds: expected finite [xmin, ymin, xmax, ymax], got {bounds!r}")
+        self.bounds = b
+        self.box = np.array([[b[0], b[2]], [b[1], b[3]]])
+
+    def _contract(self, boxes):
+        out = intersect(boxes, self.box)
+        empty = ~np.all(out[..., 0] <= out[..., 1], axis=-1)
+        out[empty] = [[np.inf, -np.inf], [np.inf, -np.inf]]
+        return out
+
+    def __repr__(self) -> str:
+        return f"Region({self.bounds.tolist()})"
+
+
+class FreeSpace(Prior):
+    """Robots never enter the interiors of the closed ``rings`` (list of ``(k, 2)``)."""
+
+    def __init__(self, rings) -> None:
+        from visloc.core import freespace
+
+        self.rings = [np.ascontiguousarray(r, dtype=np.float64) for r in rings]
+        for i, r in enumerate(self.rings):
+            if r.ndim != 2 or r.shape[1] != 2 or len(r) < 3 or not np.isfinite(r).all():
+                raise ValueError(f"rings[{i}]: expected at least 3 finite [x, y] vertices")
+        self._data = freespace.pack(self.rings)
+
+    def _contract(self, boxes):
+        from visloc.core import freespace
+        from visloc.core.rounding import rounds_to_nearest
+
+        if not self.rings:
+            return boxes.copy()
+        return freespace.contract_free(boxes, *self._data, rounds_to_nearest())
+
+    def __repr__(self) -> str:
+        return f"FreeSpace({len(self.rings)} rings)"
+
+
+class AllPriors(Prior):
+    """Several priors, applied in turn."""
+
+    def __init__(self, priors) -> None:
+        parts: list[Prior] = []
+        for p in priors:
+            parts.extend(p.priors if isinstance(p, AllPriors) else [p])
+        self.priors = parts
+
+    def _contract(self, boxes):
+        for p in self.priors:
+            alive = np.all(boxes[..., 0] <= boxes[..., 1], axis=-1)
+            if not alive.any():
+                break
+            out = boxes.copy()
+            out[alive] = p._contract(np.ascontiguousarray(boxes[alive]))
+            boxes = out
+        return boxes
+
+    def __repr__(self) -> str:
+        return " & ".join(repr(p) for p in self.priors)
