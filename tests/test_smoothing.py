@@ -1,0 +1,74 @@
+"""Fixed-lag smoothing: sound (truth inside every filtered and lagged box), and it propagates
+information backward and forward through the motion model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from visloc import builtin_environment, contains
+from visloc.core.interval import isub
+from visloc.estimate.config import Estimator
+from visloc.estimate.smoothing import Window
+from visloc.sim import Simulator, iterate
+
+
+@pytest.mark.parametrize("name, n, window, errors", [
+    ("E1", 3, 4, "uniform"), ("E2", 6, 8, "bounds"), ("E3", 4, 12, "uniform"),
+    ("E3", 10, 5, "bounds")])
+def test_filter_and_lagged_boxes_contain_the_truth(name, n, window, errors):
+    env = builtin_environment(name)
+    truth = {}
+    team_boxes = []
+    for f in iterate(env, robots=n, steps=80, seed=3, errors=errors,
+                     estimator=Estimator(window=window)):
+        truth[f.step] = f.truth
+        team_boxes.append(f.boxes)
+        assert contains(f.boxes, f.truth).all(), f"step {f.step}"
+        assert not f.events
+
+
+def test_lagged_estimate_is_inside_the_filter_estimate_and_contains_the_truth():
+    env = builtin_environment("E3")
+    sim = Simulator(env, robots=5, seed=2)
+    team = Estimator(window=6).team(env, sim.initial_boxes())
+    filt, truth = {}, {}
+    for _ in range(60):
+        m = sim.step()
+        team.predict(m.distances, m.headings)
+        team.update(sim.visibility())
+        filt[team.step] = team.boxes
+        truth[team.step] = sim.positions.copy()
+    assert len(team.window.smoothed) == 60 - 6
+    tighter = 0
+    for step, boxes in team.window.smoothed:
+        assert contains(boxes, truth[step]).all()
+        assert np.all(boxes[..., 0] >= filt[step][..., 0]) and np.all(
+            boxes[..., 1] <= filt[step][..., 1])
+        tighter += np.any(boxes != filt[step])
+    assert tighter > 0  # the window does add information
+
+
+def test_backward_propagation_through_the_motion_model():
+    """A box known tightly at step 2 tightens step 1 to x2 - Δ2 (outward-rounded)."""
+    w = Window(3)
+    wide = np.array([[[0.0, 10.0], [0.0, 10.0]]])
+    delta = np.array([[[1.0, 1.1], [0.0, 0.1]]])
+    keep = lambda boxes, readings: (boxes, True)  # noqa: E731 - no readings to re-apply
+    w.push(1, wide, delta, None, keep)
+    tight = np.array([[[5.0, 5.2], [5.0, 5.2]]])
+    boxes, ok = w.push(2, tight, delta, None, keep)
+    assert ok and np.array_equal(boxes, tight)
+    expected = isub(tight, delta)  # [3.9, 4.2] x [4.9, 5.2]
+    assert np.array_equal(w.steps[0].boxes, expected)
+
+
+def test_inconsistent_window_is_reported_and_discarded():
+    w = Window(2)
+    delta = np.array([[[0.0, 0.1], [0.0, 0.1]]])
+    keep = lambda boxes, readings: (boxes, True)  # noqa: E731
+    w.push(1, np.array([[[0.0, 1.0], [0.0, 1.0]]]), delta, None, keep)
+    far = np.array([[[5.0, 6.0], [5.0, 6.0]]])  # cannot follow from step 1 by Δ
+    boxes, ok = w.push(2, far, delta, None, keep)
+    assert not ok and np.array_equal(boxes, far)
+    assert np.array_equal(w.steps[0].boxes, [[[0.0, 1.0], [0.0, 1.0]]])
