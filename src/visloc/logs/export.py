@@ -1,0 +1,130 @@
+"""Outputs other tools read: per-step boxes as CSV, box centres as TUM trajectories.
+
+CSV (one row per step and robot, steps ``0..K``)::
+
+    step,robot,x_lo,x_hi,y_lo,y_hi[,inside]
+
+``inside`` (only with truth) is 1 when the true position is in the box, else 0. Numbers are
+written with Python's shortest round-trip ``repr``: reading them back gives the same floats.
+
+TUM (one file per robot, ``robot_<i>.tum``; with truth also ``truth_<i>.tum``)::
+
+    # timestamp tx ty tz qx qy qz qw
+    t x y 0 0 0 0 1
+
+the box centre ``((x_lo + x_hi) / 2, (y_lo + y_hi) / 2)``, ``z = 0`` and the identity rotation
+(the estimator tracks positions only); ``t`` is the step index, or the log's ``time``.
+All files are written atomically (temporary file, then rename).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from visloc.errors import UserError
+from visloc.outputs import check_output, write_text
+
+__all__ = ["write_boxes_csv", "write_tum", "tum_paths", "check_tum_dir", "CSV_COLUMNS"]
+
+CSV_COLUMNS = ("step", "robot", "x_lo", "x_hi", "y_lo", "y_hi")
+
+
+def _check(boxes: np.ndarray, truth: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    b = np.asarray(boxes, dtype=np.float64)
+    if b.ndim != 4 or b.shape[2:] != (2, 2):
+        raise ValueError(f"boxes: expected shape (K + 1, n, 2, 2), got {b.shape}")
+    if truth is not None:
+        truth = np.asarray(truth, dtype=np.float64)
+        if truth.shape != b.shape[:2] + (2,):
+            raise ValueError(f"truth: expected shape {b.shape[:2] + (2,)}, got {truth.shape}")
+    return b, truth
+
+
+def write_boxes_csv(path: str | os.PathLike, boxes, truth=None, force: bool = False,
+                    option: str | None = None) -> Path:
+    """Write boxes ``(K + 1, n, 2, 2)`` (and ``inside`` when ``truth`` ``(K + 1, n, 2)`` is
+    given) as CSV rows ``step,robot,x_lo,x_hi,y_lo,y_hi[,inside]``; an existing file is
+    replaced only with ``force``. ``option`` names the path in errors (e.g. ``"--out"``)."""
+    b, truth = _check(boxes, truth)
+    steps, n = b.shape[:2]
+    flat = b.reshape(-1, 4).tolist()  # x_lo, x_hi, y_lo, y_hi
+    header = ",".join(CSV_COLUMNS)
+    if truth is not None:
+        inside = np.all((b[..., 0] <= truth) & (truth <= b[..., 1]), axis=-1).ravel().tolist()
+        header += ",inside"
+    rows = [header]
+    for r, (xl, xh, yl, yh) in enumerate(flat):
+        k, i = divmod(r, n)
+        row = f"{k},{i},{xl!r},{xh!r},{yl!r},{yh!r}"
+        rows.append(row + (",1" if inside[r] else ",0") if truth is not None else row)
+    return write_text(path, "\n".join(rows) + "\n", option=option, overwrite=force)
+
+
+def tum_paths(directory: str | os.PathLike, robots: int, truth: bool = False) -> list[Path]:
+    """The files :func:`write_tum` writes: ``robot_<i>.tum`` (and ``truth_<i>.tum``), ``i``
+    zero-padded to the same width so that they sort in robot order."""
+    d = Path(directory)
+    w = max(2, len(str(robots - 1)))
+    names = [f"robot_{i:0{w}d}.tum" for i in range(robots)]
+    if truth:
+        names += [f"truth_{i:0{w}d}.tum" for i in range(robots)]
+    return [d / name for name in names]
+
+
+def _tum_text(t: list, xy: np.ndarray) -> str:
+    lines = ["# timestamp tx ty tz qx qy qz qw"]
+    lines += [f"{tk!r} {x!r} {y!r} 0 0 0 0 1" for tk, (x, y) in zip(t, xy.tolist(), strict=True)]
+    return "\n".join(lines) + "\n"
+
+
+def write_tum(directory: str | os.PathLike, boxes, times=None, truth=None,
+              force: bool = False) -> list[Path]:
+    """Write one TUM trajectory per robot (box centres; see the module docstring) in
+    ``directory`` (created if missing), and one per robot for ``truth`` when given.
+
+    ``times`` ``(K + 1,)``: the timestamps of steps ``0..K`` (default: the step index).
+    """
+    b, truth = _check(boxes, truth)
+    steps, n = b.shape[:2]
+    if times is None:
+        t = list(range(steps))
+    else:
+        t = np.asarray(times, dtype=np.float64).tolist()
+        if len(t) != steps:
+            raise ValueError(f"times: expected {steps} timestamps (steps 0..K), got {len(t)}")
+    paths = tum_paths(directory, n, truth is not None)
+    if not force:
+        for p in paths:  # refuse before writing any of them
+            if p.exists():
+                raise UserError(f"{p}: file exists; not overwriting it (use --force)")
+    try:
+        Path(directory).mkdir(exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{directory}: cannot create the directory: "
+                        f"{exc.strerror or exc}") from None
+    centres = 0.5 * (b[..., 0] + b[..., 1])  # (K + 1, n, 2)
+    tracks = [centres[:, i] for i in range(n)]
+    if truth is not None:
+        tracks += [truth[:, i] for i in range(n)]
+    for p, xy in zip(paths, tracks, strict=True):
+        write_text(p, _tum_text(t, xy), overwrite=force)
+    return paths
+
+
+def check_tum_dir(directory: str | os.PathLike, robots: int, truth: bool,
+                  option: str = "--tum", force: bool = False) -> Path:
+    """Check before any work that :func:`write_tum` can write there: ``directory`` is a
+    directory whose files may be written (existing ones only with ``force``), or does not
+    exist and can be created."""
+    d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise UserError(f"{option} {d}: exists and is not a directory")
+    if not d.exists():
+        check_output(d, option)  # its parent exists and is writable
+        return d
+    for p in tum_paths(d, robots, truth):
+        check_output(p, option, overwrite=force)
+    return d

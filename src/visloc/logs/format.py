@@ -1,0 +1,633 @@
+"""The visloc log: recorded readings of a team (and optionally the truth), JSON Lines.
+
+Version 1 (``docs/logs.md`` has a worked example). Line 1 is the header::
+
+    {"format": "visloc-log", "version": 1, "robots": n,
+     "distance_error": e, "heading_error": h,            # |d~/d - 1| <= e, |θ~ - θ| <= h (rad)
+     "initial_boxes": [[[x_lo, x_hi], [y_lo, y_hi]], ...],   # n boxes, each holds its robot
+     "env": "E3" | "maps/office.json",                    # optional; a path is relative to the log
+     "truth": [[x, y], ...],                              # optional: true positions at step 0
+     "time": t0,                                          # optional: time of step 0 (s)
+     "faults": {...},                                     # optional: faults visloc simulate
+     ...}                                                 # injected; other keys: metadata
+
+then line ``k + 1`` is step ``k = 1, 2, ...``: the motion from step ``k - 1`` to ``k``, then the
+readings taken at ``k``::
+
+    {"step": k, "distance": [n numbers >= 0, m], "heading": [n numbers, rad],
+     "visibility": [n strings of n characters], "truth": [[x, y], ...], "time": t}
+
+``visibility[i][j]`` is ``"1"`` (i sees j), ``"0"`` (i does not see j) or ``"."`` (no
+reading); the diagonal is ignored. ``truth`` and ``time`` are optional, but all or nothing:
+on the header and every step line, or nowhere; times must increase.
+
+:func:`read_log` checks every line and raises one :class:`~visloc.errors.UserError`
+``"<file>: line <k>: <field>: <problem>"`` for the first problem (bad JSON, duplicate, missing
+or unknown fields, wrong lengths or characters, steps out of order, non-finite numbers,
+negative distances, an unknown format or version); nothing is skipped. :class:`LogWriter`
+writes a log atomically and validates what it writes with the reader's own checks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from visloc.errors import UserError
+from visloc.outputs import atomic_path, check_output
+
+__all__ = ["FORMAT", "VERSION", "HEADER_FIELDS", "STEP_FIELDS", "Log", "LogWriter", "read_log",
+           "write_log", "readings_to_strings"]
+
+FORMAT = "visloc-log"
+VERSION = 1
+#: Header fields with a meaning; any other header key is free metadata.
+HEADER_FIELDS = ("format", "version", "robots", "distance_error", "heading_error",
+                 "initial_boxes", "env", "truth", "time", "faults")
+#: The fields of a step line (no others are allowed).
+STEP_FIELDS = ("step", "distance", "heading", "visibility", "truth", "time")
+
+#: Reading codes: 1 seen, 0 not seen, -1 no reading.
+SEEN, NOT_SEEN, NO_READING = 1, 0, -1
+_CODE = np.full(256, 2, dtype=np.int8)  # 2: not a reading character
+_CODE[ord("1")], _CODE[ord("0")], _CODE[ord(".")] = SEEN, NOT_SEEN, NO_READING
+_CHAR = np.frombuffer(b".01", dtype=np.uint8)  # indexed by code + 1
+
+
+class _Bad(Exception):
+    """A problem with one field of one line (turned into a UserError with file and line)."""
+
+    def __init__(self, field: str | None, message: str) -> None:
+        super().__init__(message)
+        self.field = field
+        self.message = message
+
+
+def _short(v: Any, n: int = 60) -> str:
+    try:
+        s = json.dumps(v)
+    except (TypeError, ValueError):
+        s = repr(v)
+    return s if len(s) <= n else s[: n - 3] + "..."
+
+
+def _is_number(v: Any) -> bool:
+    return type(v) is float or type(v) is int  # JSON numbers; not bool
+
+
+def _number(v: Any, name: str) -> float:
+    if not _is_number(v):
+        raise _Bad(name, f"expected a number, got {_short(v)}")
+    try:
+        x = float(v)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise _Bad(name, f"expected a finite number, got {_short(v)}")
+    return x
+
+
+def _numbers(v: Any, n: int, name: str, what: str = "numbers") -> np.ndarray:
+    """A list of ``n`` finite JSON numbers as float64 ``(n,)``."""
+    if not isinstance(v, list):
+        raise _Bad(name, f"expected a list of {n} {what} (one per robot), got {_short(v)}")
+    if len(v) != n:
+        raise _Bad(name, f"expected {n} {what} (one per robot), got {len(v)}")
+    if not all(type(x) is float or type(x) is int for x in v):
+        i = next(i for i, x in enumerate(v) if not _is_number(x))
+        raise _Bad(f"{name}[{i}]", f"expected a number, got {_short(v[i])}")
+    try:
+        arr = np.array(v, dtype=np.float64)
+    except OverflowError:  # an integer beyond float range
+        arr = np.array([_number(x, f"{name}[{i}]") for i, x in enumerate(v)])  # raises
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise _Bad(f"{name}[{i}]", f"expected a finite number, got {_short(v[i])}")
+    return arr
+
+
+def _points(v: Any, n: int, name: str) -> np.ndarray:
+    """``n`` points ``[x, y]`` as float64 ``(n, 2)``."""
+    if not isinstance(v, list):
+        raise _Bad(name, f"expected a list of {n} points [x, y] (one per robot), got {_short(v)}")
+    if len(v) != n:
+        raise _Bad(name, f"expected {n} points [x, y] (one per robot), got {len(v)}")
+    out = np.empty((n, 2))
+    for i, p in enumerate(v):
+        if not (isinstance(p, list) and len(p) == 2):
+            raise _Bad(f"{name}[{i}]", f"expected a point [x, y] of two numbers, got {_short(p)}")
+        out[i] = _numbers(p, 2, f"{name}[{i}]", "coordinates")
+    return out
+
+
+def _boxes(v: Any, n: int, name: str) -> np.ndarray:
+    """``n`` boxes ``[[x_lo, x_hi], [y_lo, y_hi]]`` as float64 ``(n, 2, 2)``, ``lo <= hi``."""
+    if not isinstance(v, list):
+        raise _Bad(name, f"expected a list of {n} boxes [[x_lo, x_hi], [y_lo, y_hi]], "
+                         f"got {_short(v)}")
+    if len(v) != n:
+        raise _Bad(name, f"expected {n} boxes (one per robot), got {len(v)}")
+    out = np.empty((n, 2, 2))
+    for i, b in enumerate(v):
+        where = f"{name}[{i}]"
+        if not (isinstance(b, list) and len(b) == 2):
+            raise _Bad(where, f"expected a box [[x_lo, x_hi], [y_lo, y_hi]], got {_short(b)}")
+        for a in range(2):
+            iv = b[a]
+            if not (isinstance(iv, list) and len(iv) == 2):
+                raise _Bad(f"{where}[{a}]", f"expected an interval [lo, hi], got {_short(iv)}")
+            out[i, a] = _numbers(iv, 2, f"{where}[{a}]", "bounds")
+            if out[i, a, 0] > out[i, a, 1]:
+                raise _Bad(f"{where}[{a}]", f"lower bound above upper bound: {_short(iv)}")
+    return out
+
+
+def _visibility(v: Any, n: int, name: str = "visibility") -> np.ndarray:
+    """``n`` strings of ``n`` reading characters as an int8 ``(n, n)`` matrix (diagonal 1)."""
+    if not isinstance(v, list):
+        raise _Bad(name, f"expected a list of {n} strings of {n} characters '1', '0' or '.', "
+                         f"got {_short(v)}")
+    if len(v) != n:
+        raise _Bad(name, f"expected {n} strings (one per robot), got {len(v)}")
+    for i, s in enumerate(v):
+        if not isinstance(s, str):
+            raise _Bad(f"{name}[{i}]", f"expected a string of {n} characters '1', '0' or '.', "
+                                       f"got {_short(s)}")
+        if len(s) != n:
+            raise _Bad(f"{name}[{i}]", f"expected {n} characters (one per robot), "
+                                       f"got {len(s)}: {_short(s)}")
+    text = "".join(v)
+    if text.isascii():
+        codes = _CODE[np.frombuffer(text.encode("ascii"), dtype=np.uint8)]
+        bad = codes == 2
+        k = int(np.argmax(bad)) if bad.any() else -1
+    else:
+        k = next(k for k, c in enumerate(text) if not c.isascii() or c not in "10.")
+    if k >= 0:
+        i, j = divmod(k, n)
+        raise _Bad(f"{name}[{i}][{j}]", f"expected '1' (seen), '0' (not seen) or '.' "
+                                        f"(no reading), got {text[k]!r}")
+    m = codes.reshape(n, n).copy()
+    np.fill_diagonal(m, SEEN)
+    return m
+
+
+def readings_to_strings(readings: np.ndarray) -> list[str]:
+    """The ``visibility`` strings of an ``(n, n)`` bool or int (1 / 0 / -1) reading matrix."""
+    m = np.asarray(readings)
+    if m.ndim != 2 or m.shape[0] != m.shape[1]:
+        raise ValueError(f"visibility: expected an (n, n) matrix, got shape {m.shape}")
+    if m.dtype != bool and not np.isin(m, (SEEN, NOT_SEEN, NO_READING)).all():
+        raise ValueError("visibility: entries must be booleans or 1 (seen), 0 (not seen), "
+                         "-1 (no reading)")
+    n = m.shape[0]
+    raw = _CHAR[m.astype(np.int8) + 1].tobytes().decode("ascii")
+    return [raw[i * n:(i + 1) * n] for i in range(n)]
+
+
+# ----------------------------------------------------------------------------- the log
+
+@dataclass
+class Log:
+    """A recorded run: ``K`` steps of ``n`` robots (see the module docstring).
+
+    ``readings[k - 1]`` is the int8 matrix of step ``k``: 1 seen, 0 not seen, -1 no reading
+    (diagonal 1). ``truth`` ``(K + 1, n, 2)`` and ``times`` ``(K + 1,)`` include step 0.
+    """
+
+    distance_error: float
+    heading_error: float
+    initial_boxes: np.ndarray  #: (n, 2, 2)
+    distances: np.ndarray  #: (K, n) measured distances (m)
+    headings: np.ndarray  #: (K, n) measured headings (rad)
+    readings: np.ndarray  #: (K, n, n) int8: 1 seen, 0 not seen, -1 no reading
+    truth: np.ndarray | None = None  #: (K + 1, n, 2), step 0 first
+    times: np.ndarray | None = None  #: (K + 1,) seconds, step 0 first
+    env: str | None = None  #: a built-in name or a map path relative to the log
+    metadata: dict = field(default_factory=dict)  #: the header's other keys
+    faults: dict | None = None  #: the faults injected by ``visloc simulate`` (settings, counts)
+    path: Path | None = None  #: the file it was read from
+
+    def __post_init__(self) -> None:
+        b = np.asarray(self.initial_boxes, dtype=np.float64)
+        if b.ndim != 3 or b.shape[1:] != (2, 2) or len(b) < 1:
+            raise ValueError(f"initial_boxes: expected shape (n, 2, 2), got {b.shape}")
+        n = len(b)
+        self.initial_boxes = b
+        self.distances = np.asarray(self.distances, dtype=np.float64)
+        if self.distances.size == 0:
+            self.distances = self.distances.reshape(0, n)
+        if self.distances.ndim != 2 or self.distances.shape[1] != n:
+            raise ValueError(f"distances: expected shape (K, {n}), got {self.distances.shape}")
+        k = len(self.distances)
+        self.headings = np.asarray(self.headings, dtype=np.float64)
+        self.readings = np.asarray(self.readings)
+        for name, shape in (("headings", (k, n)), ("readings", (k, n, n))):
+            arr = getattr(self, name)
+            if k == 0 and arr.size == 0:
+                setattr(self, name, arr.reshape(shape))
+            elif arr.shape != shape:
+                raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+        if self.readings.dtype != np.int8:
+            if self.readings.dtype != bool and not np.isin(self.readings, (-1, 0, 1)).all():
+                raise ValueError("readings: entries must be 1 (seen), 0 (not seen) or -1 "
+                                 "(no reading)")
+            self.readings = self.readings.astype(np.int8)
+        elif not np.isin(self.readings, (-1, 0, 1)).all():
+            raise ValueError("readings: entries must be 1 (seen), 0 (not seen) or -1 "
+                             "(no reading)")
+        if self.truth is not None:
+            self.truth = np.asarray(self.truth, dtype=np.float64)
+            if self.truth.shape != (k + 1, n, 2):
+                raise ValueError(f"truth: expected shape {(k + 1, n, 2)} (steps 0..K), "
+                                 f"got {self.truth.shape}")
+        if self.times is not None:
+            self.times = np.asarray(self.times, dtype=np.float64)
+            if self.times.shape != (k + 1,):
+                raise ValueError(f"times: expected shape {(k + 1,)} (steps 0..K), "
+                                 f"got {self.times.shape}")
+
+    @property
+    def robots(self) -> int:
+        return len(self.initial_boxes)
+
+    @property
+    def steps(self) -> int:
+        return len(self.distances)
+
+    @property
+    def missing(self) -> np.ndarray:
+        """``(K,)`` bool: the steps with at least one missing reading (``"."``)."""
+        return (self.readings == NO_READING).any(axis=(1, 2))
+
+    def visibility(self, k: int) -> np.ndarray:
+        """The readings of step ``k`` (1..K) for ``Team.update``: a bool matrix when complete,
+        the int8 matrix (-1 = no reading) when a reading is missing."""
+        m = self.readings[k - 1]
+        return m if (m == NO_READING).any() else m == SEEN
+
+
+# ----------------------------------------------------------------------------- reading
+
+def _dict_no_duplicates(pairs: list[tuple[str, Any]]) -> dict:
+    out: dict = {}
+    for key, value in pairs:
+        if key in out:
+            raise _Bad(key, "duplicate field")
+        out[key] = value
+    return out
+
+
+def _parse_json(text: str) -> Any:
+    try:
+        return json.loads(text, object_pairs_hook=_dict_no_duplicates)
+    except json.JSONDecodeError as exc:
+        raise _Bad(None, f"invalid JSON at column {exc.pos + 1}: {exc.msg}") from None
+
+
+@dataclass
+class _Header:
+    robots: int
+    distance_error: float
+    heading_error: float
+    initial_boxes: np.ndarray
+    env: str | None
+    truth: np.ndarray | None
+    time: float | None
+    metadata: dict
+    faults: dict | None
+
+
+def _faults(v: Any, n: int) -> dict | None:
+    """The header's ``faults``: an object; its ``kidnap``, if any, names a step and a robot."""
+    if v is None:
+        return None
+    if not isinstance(v, dict):
+        raise _Bad("faults", f"expected an object (the faults a simulation injected), "
+                             f"got {_short(v)}")
+    kid = v.get("kidnap")
+    if kid is not None:
+        ok = (isinstance(kid, dict) and type(kid.get("step")) is int and kid["step"] >= 1
+              and type(kid.get("robot")) is int and 0 <= kid["robot"] < n)
+        if not ok:
+            raise _Bad("faults.kidnap", f"expected {{\"step\": k >= 1, \"robot\": 0..{n - 1}, "
+                                        f"...}} or null, got {_short(kid)}")
+    return v
+
+
+def _parse_header(h: Any) -> _Header:
+    if not isinstance(h, dict):
+        raise _Bad(None, f"expected the header object {{\"format\": \"{FORMAT}\", ...}}, "
+                         f"got {_short(h)}")
+    if "format" not in h:
+        raise _Bad("format", f"missing: not a visloc log (the first line must be the header "
+                             f"with \"format\": \"{FORMAT}\")")
+    if h["format"] != FORMAT:
+        raise _Bad("format", f"expected {FORMAT!r}, got {_short(h['format'])}")
+    if "version" not in h:
+        raise _Bad("version", f"missing (this visloc reads version {VERSION})")
+    v = h["version"]
+    if type(v) is not int or v != VERSION:
+        raise _Bad("version", f"unsupported version {_short(v)} (this visloc reads version "
+                              f"{VERSION})")
+    for key in ("robots", "distance_error", "heading_error", "initial_boxes"):
+        if key not in h:
+            raise _Bad(key, "missing (required in the header)")
+    n = h["robots"]
+    if type(n) is not int or n < 1:
+        raise _Bad("robots", f"expected an integer >= 1, got {_short(n)}")
+    e = _number(h["distance_error"], "distance_error")
+    if not 0 <= e < 1:
+        raise _Bad("distance_error", f"expected a relative bound 0 <= e < 1, got {e!r}")
+    he = _number(h["heading_error"], "heading_error")
+    if not 0 <= he < math.pi:
+        raise _Bad("heading_error", f"expected a bound 0 <= h < pi (radians), got {he!r}")
+    boxes = _boxes(h["initial_boxes"], n, "initial_boxes")
+    env = h.get("env")
+    if env is not None and not (isinstance(env, str) and env.strip()):
+        raise _Bad("env", f"expected a built-in name or a map path (a non-empty string), "
+                          f"got {_short(env)}")
+    truth = _points(h["truth"], n, "truth") if "truth" in h else None
+    t0 = _number(h["time"], "time") if "time" in h else None
+    faults = _faults(h.get("faults"), n)
+    meta = {k: val for k, val in h.items() if k not in HEADER_FIELDS}
+    return _Header(n, e, he, boxes, env, truth, t0, meta, faults)
+
+
+@dataclass
+class _Step:
+    distance: np.ndarray
+    heading: np.ndarray
+    readings: np.ndarray
+    truth: np.ndarray | None
+    time: float | None
+
+
+def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None) -> _Step:
+    n = hd.robots
+    if not isinstance(s, dict):
+        raise _Bad(None, f"expected a step object {{\"step\": {k}, ...}}, got {_short(s)}")
+    for key in s:
+        if key not in STEP_FIELDS:
+            raise _Bad(key, f"unknown field (a step line has {', '.join(STEP_FIELDS)})")
+    for key in ("step", "distance", "heading", "visibility"):
+        if key not in s:
+            raise _Bad(key, "missing (required on every step line)")
+    if type(s["step"]) is not int or s["step"] != k:
+        raise _Bad("step", f"expected {k} (steps are numbered 1, 2, ... in order, one per "
+                           f"line), got {_short(s['step'])}")
+    d = _numbers(s["distance"], n, "distance")
+    neg = d < 0
+    if neg.any():
+        i = int(np.argmax(neg))
+        raise _Bad(f"distance[{i}]", f"a measured distance must be >= 0, got {float(d[i])!r}")
+    th = _numbers(s["heading"], n, "heading")
+    m = _visibility(s["visibility"], n)
+    truth = None
+    if "truth" in s:
+        if hd.truth is None:
+            raise _Bad("truth", "unexpected: the header has no 'truth' (the positions at step "
+                                "0); give 'truth' on every line or on none")
+        truth = _points(s["truth"], n, "truth")
+    elif hd.truth is not None:
+        raise _Bad("truth", "missing: the header has 'truth', so every step line needs it")
+    t = None
+    if "time" in s:
+        if hd.time is None:
+            raise _Bad("time", "unexpected: the header has no 'time' (the time of step 0); "
+                               "give 'time' on every line or on none")
+        t = _number(s["time"], "time")
+        if prev_time is not None and not t > prev_time:
+            raise _Bad("time", f"times must increase from line to line, got {t!r} after "
+                               f"{prev_time!r}")
+    elif hd.time is not None:
+        raise _Bad("time", "missing: the header has 'time', so every step line needs it")
+    return _Step(d, th, m, truth, t)
+
+
+def _user_error(path: Path | str, line: int, bad: _Bad) -> UserError:
+    where = f"{path}: line {line}"
+    return UserError(f"{where}: {bad.field}: {bad.message}" if bad.field
+                     else f"{where}: {bad.message}")
+
+
+def read_log(path: str | os.PathLike) -> Log:
+    """Read and validate a visloc log (module docstring); errors name file, line and field."""
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"{p}: is a directory, expected a visloc log file")
+    try:
+        f = open(p, "rb")
+    except FileNotFoundError:
+        raise UserError(f"{p}: no such file") from None
+    except OSError as exc:
+        raise UserError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    hd: _Header | None = None
+    dist: list[np.ndarray] = []
+    head: list[np.ndarray] = []
+    reads: list[np.ndarray] = []
+    truth: list[np.ndarray] = []
+    times: list[float] = []
+    line = 0
+    with f:
+        try:
+            for line, raw in enumerate(f, 1):
+                try:
+                    text = raw.decode("utf-8")
+                except UnicodeDecodeError as exc:
+                    raise _Bad(None, f"not UTF-8 text (byte {exc.start + 1} of the line)") \
+                        from None
+                if not text.strip():
+                    raise _Bad(None, "empty line (every line must be one JSON object)")
+                obj = _parse_json(text.rstrip("\r\n"))
+                if hd is None:
+                    hd = _parse_header(obj)
+                    if hd.truth is not None:
+                        truth.append(hd.truth)
+                    if hd.time is not None:
+                        times.append(hd.time)
+                    continue
+                st = _parse_step(obj, line - 1, hd, times[-1] if times else None)
+                dist.append(st.distance)
+                head.append(st.heading)
+                reads.append(st.readings)
+                if st.truth is not None:
+                    truth.append(st.truth)
+                if st.time is not None:
+                    times.append(st.time)
+        except _Bad as bad:
+            raise _user_error(p, max(line, 1), bad) from None
+        except OSError as exc:
+            raise UserError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if hd is None:
+        raise UserError(f"{p}: line 1: empty file; expected the header "
+                        f"{{\"format\": \"{FORMAT}\", \"version\": {VERSION}, ...}}")
+    n = hd.robots
+    return Log(distance_error=hd.distance_error, heading_error=hd.heading_error,
+               initial_boxes=hd.initial_boxes,
+               distances=np.array(dist).reshape(-1, n), headings=np.array(head).reshape(-1, n),
+               readings=np.array(reads, dtype=np.int8).reshape(-1, n, n),
+               truth=np.array(truth) if hd.truth is not None else None,
+               times=np.array(times) if hd.time is not None else None,
+               env=hd.env, metadata=hd.metadata, faults=hd.faults, path=p)
+
+
+# ----------------------------------------------------------------------------- writing
+
+def _as_list(v: Any) -> Any:
+    return np.asarray(v, dtype=np.float64).tolist()
+
+
+class LogWriter:
+    """Write a log step by step; the file appears (atomically) only when closed normally.
+
+    >>> with LogWriter("run.jsonl", distance_error=0.01, heading_error=0.0175,
+    ...                initial_boxes=boxes) as log:          # doctest: +SKIP
+    ...     log.write_step(distances, headings, visibility)
+
+    Every line is checked with the reader's own checks before it is written (``ValueError``
+    naming the field), so a written log always reads back. An existing file is replaced
+    only with ``force``.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, distance_error: float,
+                 heading_error: float, initial_boxes, env: str | None = None,
+                 truth=None, time: float | None = None, faults: dict | None = None,
+                 metadata: dict | None = None, force: bool = False,
+                 option: str | None = None) -> None:
+        boxes = np.asarray(initial_boxes, dtype=np.float64)
+        header: dict[str, Any] = {
+            "format": FORMAT, "version": VERSION, "robots": len(boxes),
+            "distance_error": float(distance_error), "heading_error": float(heading_error),
+            "initial_boxes": boxes.tolist(),
+        }
+        if env is not None:
+            header["env"] = env
+        if truth is not None:
+            header["truth"] = _as_list(truth)
+        if time is not None:
+            header["time"] = float(time)
+        if faults is not None:
+            header["faults"] = faults
+        for key, value in (metadata or {}).items():
+            if key in HEADER_FIELDS:
+                raise ValueError(f"metadata: {key!r} is a header field, not metadata")
+            header[key] = value
+        self._header = self._check(_parse_header, header)
+        self._text = self._dumps(header)
+        self.path = check_output(path, option or "log", overwrite=force)
+        self.steps = 0
+        self._time = self._header.time
+        self._where = f"{option} {self.path}" if option else str(self.path)
+        self._cm = atomic_path(self.path, overwrite=force)
+        tmp = self._cm.__enter__()
+        try:
+            self._f = open(tmp, "w", encoding="utf-8", newline="\n")
+        except OSError as exc:
+            self.abort()
+            raise UserError(f"{self._where}: cannot write: {exc.strerror or exc}") from None
+        self._write(self._text)
+
+    def _write(self, text: str) -> None:
+        try:
+            self._f.write(text)
+        except OSError as exc:
+            self.abort()
+            raise UserError(f"{self._where}: cannot write: {exc.strerror or exc}") from None
+
+    @staticmethod
+    def _check(fn, *args):
+        try:
+            return fn(*args)
+        except _Bad as bad:
+            raise ValueError(f"{bad.field}: {bad.message}" if bad.field else bad.message) \
+                from None
+
+    @staticmethod
+    def _dumps(obj: dict) -> str:
+        try:
+            return json.dumps(obj, allow_nan=False) + "\n"
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"log line is not plain JSON: {exc}") from None
+
+    def write_step(self, distances, headings, visibility, truth=None,
+                   time: float | None = None) -> None:
+        """Append step ``self.steps + 1``: the motion readings, then the visibility readings
+        (an ``(n, n)`` bool matrix, or int with -1 = no reading)."""
+        k = self.steps + 1
+        step: dict[str, Any] = {"step": k, "distance": _as_list(distances),
+                                "heading": _as_list(headings),
+                                "visibility": readings_to_strings(visibility)}
+        if truth is not None:
+            step["truth"] = _as_list(truth)
+        if time is not None:
+            step["time"] = float(time)
+        st = self._check(_parse_step, step, k, self._header, self._time)
+        self._write(self._dumps(step))
+        self._time = st.time
+        self.steps = k
+
+    def close(self) -> Path:
+        """Finish the file: it replaces ``path`` now (atomically)."""
+        if self._cm is None:
+            return self.path
+        cm, self._cm = self._cm, None
+        try:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+            cm.__exit__(None, None, None)
+        except FileExistsError:
+            raise UserError(f"{self._where}: file exists; not overwriting it (use --force)") \
+                from None
+        except OSError as exc:
+            with contextlib.suppress(Exception):
+                cm.__exit__(type(exc), exc, None)
+            raise UserError(f"{self._where}: cannot write: {exc.strerror or exc}") from None
+        return self.path
+
+    def abort(self) -> None:
+        """Drop the file being written (``path`` is left as it was)."""
+        if self._cm is None:
+            return
+        cm, self._cm = self._cm, None
+        with contextlib.suppress(OSError):
+            self._f.close()
+        stop = GeneratorExit()
+        with contextlib.suppress(GeneratorExit):
+            cm.__exit__(GeneratorExit, stop, None)
+
+    def __enter__(self) -> LogWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def write_log(path: str | os.PathLike, log: Log, force: bool = False,
+              option: str | None = None) -> Path:
+    """Write ``log`` to ``path`` (atomically; an existing file only with ``force``).
+    ``option`` names the path in error messages (e.g. ``"--out"``)."""
+    truth, times = log.truth, log.times
+    with LogWriter(path, distance_error=log.distance_error, heading_error=log.heading_error,
+                   initial_boxes=log.initial_boxes, env=log.env,
+                   truth=None if truth is None else truth[0],
+                   time=None if times is None else times[0], faults=log.faults,
+                   metadata=log.metadata,
+                   force=force, option=option) as w:
+        for k in range(1, log.steps + 1):
+            w.write_step(log.distances[k - 1], log.headings[k - 1], log.readings[k - 1],
+                         truth=None if truth is None else truth[k],
+                         time=None if times is None else times[k])
+    return Path(path)

@@ -1,0 +1,110 @@
+"""Replaying a recorded log through the estimator (``visloc track``).
+
+Step ``k`` of the log is ``team.predict(distance_k, heading_k)`` then
+``team.update(visibility_k)``, exactly the loop of :func:`visloc.sim.run.iterate` with the
+simulator replaced by the log, so a log written by ``visloc simulate`` replays to the very
+boxes of :func:`visloc.sim.simulate` with the same settings. The result is a
+:class:`~visloc.sim.run.RunResult`: its :meth:`~visloc.sim.run.RunResult.summary` is the
+``visloc run --json`` record (``containment`` is ``None`` when the log has no truth).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from visloc.errors import UserError
+from visloc.estimate.config import Estimator
+from visloc.logs.format import Log
+from visloc.maps.builtins import BUILTIN_NAMES, builtin_environment
+from visloc.maps.environment import Environment
+from visloc.maps.files import resolve_environment
+from visloc.progress import progress as _progress
+from visloc.sim.run import RunResult, _contains, resolve_estimator
+
+__all__ = ["track", "log_environment"]
+
+
+def log_environment(log: Log, env: str | Environment | None = None) -> Environment:
+    """The map of a replay: ``env`` if given (a built-in name, a map file or an
+    :class:`Environment`), else the log's ``env`` (a built-in name, or a path relative to
+    the log's directory)."""
+    if env is not None:
+        return resolve_environment(env)
+    where = f"{log.path or '<log>'}: line 1: env"
+    if log.env is None:
+        raise UserError(f"{log.path or '<log>'}: the header has no 'env'; give the map "
+                        f"(e.g. --env E3 or --env map.json)")
+    if log.env.upper() in BUILTIN_NAMES:
+        return builtin_environment(log.env)
+    base = log.path.parent if log.path is not None else Path(".")
+    path = base / log.env
+    if not path.exists():
+        raise UserError(f"{where}: map file {path} does not exist (a path in the log is "
+                        f"relative to the log's directory; or give --env)")
+    return resolve_environment(str(path))
+
+
+def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
+          visibility: bool = True, progress: bool | None = False) -> RunResult:
+    """Replay ``log`` in ``env`` with ``estimator`` (default: :class:`Estimator`()).
+
+    The team starts from the log's initial boxes with its distance / heading error bounds;
+    step ``k``: ``predict`` with the recorded distances and headings, then (if
+    ``visibility``) ``update`` with the recorded readings (a ``"."`` reading is passed as -1,
+    no reading). Boxes of steps ``0..K`` are kept in ``result.boxes``; with truth,
+    ``result.contained[k, i]`` says whether robot ``i``'s true position is in its box. The
+    header's ``faults`` (written by ``visloc simulate``) go to ``result.faults``, so that the
+    summary reports them as ``visloc run`` does.
+    """
+    est = resolve_estimator(estimator, None)
+    n, steps = log.robots, log.steps
+    where = log.path or "<log>"
+    try:
+        team = est.team(env, log.initial_boxes, distance_error=log.distance_error,
+                        heading_error=log.heading_error)
+    except ValueError as exc:
+        raise UserError(f"{where}: line 1: {exc}") from None
+    boxes = np.empty((steps + 1, n, 2, 2))
+    boxes[0] = team.boxes
+    flagged = np.zeros((steps + 1, n), dtype=bool)
+    flagged[0] = _flagged(team, n)
+    secs = np.zeros(steps)
+    events: list = []
+    name = log.path.name if log.path is not None else "log"
+    for k in _progress(range(1, steps + 1), total=steps, desc=f"{name} n={n}",
+                       enabled=progress):
+        vis = log.visibility(k)
+        t0 = time.perf_counter()
+        team.predict(log.distances[k - 1], log.headings[k - 1])
+        if visibility:
+            try:
+                events.extend(team.update(vis))
+            except ValueError as exc:  # readings this estimator cannot use
+                raise UserError(f"{where}: line {k + 1}: visibility: {exc}") from None
+        secs[k - 1] = time.perf_counter() - t0
+        boxes[k] = team.boxes
+        flagged[k] = _flagged(team, n)
+    if log.truth is not None:
+        truth = log.truth
+        contained = _contains(boxes, truth)
+    else:
+        truth = np.zeros((0, n, 2))
+        contained = np.zeros((0, n), dtype=bool)
+    seed = log.metadata.get("seed")
+    errors = log.metadata.get("errors")
+    return RunResult(env=env.name, robots=n, steps=steps,
+                     seed=seed if type(seed) is int else None, mode=est.mode,
+                     use_visibility=visibility,
+                     errors=errors if isinstance(errors, str) else "as recorded", truth=truth,
+                     widths=boxes[..., 1] - boxes[..., 0], contained=contained,
+                     iteration_seconds=secs, events=events, boxes=boxes,
+                     estimator=est.to_dict(), flagged=flagged, faults=dict(log.faults or {}))
+
+
+def _flagged(team, n: int) -> np.ndarray:
+    """The robots the estimator flags as suspect (none if it has no such notion)."""
+    f = getattr(team, "flagged", None)
+    return np.zeros(n, dtype=bool) if f is None else np.asarray(f, dtype=bool)

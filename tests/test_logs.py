@@ -1,0 +1,635 @@
+"""Recorded logs: the format (reader, writer), ``visloc simulate`` / ``visloc track``, CSV, TUM."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from visloc.cli import main
+from visloc.errors import UserError
+from visloc.estimate.config import Estimator
+from visloc.logs import Log, LogWriter, read_log, track, write_boxes_csv, write_log, write_tum
+from visloc.logs.format import readings_to_strings
+from visloc.maps import builtin_environment
+from visloc.sim import simulate
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "logs.md"
+
+
+def read_csv_boxes(path: Path, steps: int, n: int) -> tuple[np.ndarray, list[str]]:
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    rows = [line.split(",") for line in lines[1:]]
+    assert len(rows) == (steps + 1) * n
+    assert [(int(r[0]), int(r[1])) for r in rows] == [(k, i) for k in range(steps + 1)
+                                                       for i in range(n)]
+    vals = np.array([[float(v) for v in r[2:6]] for r in rows]).reshape(steps + 1, n, 2, 2)
+    return vals, header
+
+
+# ----------------------------------------------------------------------------- round trip
+
+@pytest.mark.parametrize("env", ["E1", "E2", "E3"])
+@pytest.mark.parametrize("mode", ["fixpoint", "paper"])
+def test_simulate_then_track_gives_the_boxes_of_a_run(tmp_path, capsys, env, mode):
+    n, steps, seed = 4, 8, 5
+    log, csv, summ = tmp_path / "run.jsonl", tmp_path / "boxes.csv", tmp_path / "s.json"
+    assert main(["simulate", "--env", env, "--robots", str(n), "--steps", str(steps),
+                 "--seed", str(seed), "--out", str(log)]) == 0
+    assert main(["track", str(log), "--mode", mode, "--out", str(csv),
+                 "--json", str(summ)]) == 0
+    est = Estimator.paper() if mode == "paper" else Estimator()
+    ref = simulate(builtin_environment(env), robots=n, steps=steps, seed=seed, estimator=est)
+    boxes, header = read_csv_boxes(csv, steps, n)
+    assert header == ["step", "robot", "x_lo", "x_hi", "y_lo", "y_hi", "inside"]
+    assert boxes.tobytes() == ref.boxes.tobytes()  # bit for bit
+    got, want = json.loads(summ.read_text()), ref.summary()
+    got.pop("iteration_ms"), want.pop("iteration_ms")
+    assert got == want
+    assert got["containment"] == 1.0
+    # and visloc run prints the same figures
+    run_json = tmp_path / "run.json"
+    assert main(["run", "--env", env, "--robots", str(n), "--steps", str(steps), "--seed",
+                 str(seed), "--mode", mode, "--json", str(run_json)]) == 0
+    r = json.loads(run_json.read_text())
+    r.pop("iteration_ms")
+    assert r == got
+
+
+def test_round_trip_with_faults_and_missing_readings(tmp_path, capsys):
+    """Injected faults (flips, missing readings as ".", odometry faults, a kidnap) are in the
+    log; replaying it gives the boxes and the summary of the faulty run."""
+    from visloc.sim.faults import Faults, Kidnap
+
+    log, summ = tmp_path / "f.jsonl", tmp_path / "s.json"
+    flags = ["--flip-rate", "0.05", "--miss-rate", "0.2", "--odometry-fault", "0.05:0.05",
+             "--kidnap", "4:1:1.5"]
+    assert main(["simulate", "--env", "E2", "--robots", "5", "--steps", "10", "--seed", "3",
+                 "--out", str(log), *flags]) == 0
+    lg = read_log(log)
+    assert lg.missing.any() and ".\"" in log.read_text()  # readings written as "."
+    assert lg.faults["kidnap"] == {"step": 4, "robot": 1, "metres": 1.5}
+    assert main(["track", str(log), "--json", str(summ)]) == 0
+    faults = Faults(flip_rate=0.05, miss_rate=0.2, odometry_fault=0.05, odometry_rate=0.05,
+                    kidnap=Kidnap(4, 1, 1.5))
+    ref = simulate(builtin_environment("E2"), robots=5, steps=10, seed=3, faults=faults)
+    res = track(lg, builtin_environment("E2"))
+    assert res.boxes.tobytes() == ref.boxes.tobytes()
+    assert lg.truth.tobytes() == ref.truth.tobytes()
+    got, want = json.loads(summ.read_text()), ref.summary()
+    got.pop("iteration_ms"), want.pop("iteration_ms")
+    assert got == want and got["faults"]["counts"]["kidnaps"] == 1
+
+
+def test_track_api_matches_simulate_and_options(tmp_path, capsys):
+    log = tmp_path / "run.jsonl"
+    assert main(["simulate", "--env", "E1", "--robots", "3", "--steps", "6", "--seed", "2",
+                 "--errors", "bounds", "--out", str(log)]) == 0
+    lg = read_log(log)
+    assert lg.env == "E1" and lg.metadata["seed"] == 2 and lg.metadata["errors"] == "bounds"
+    env = builtin_environment("E1")
+    for est in (Estimator(priors="region", window=2), Estimator(priors="none")):
+        ref = simulate(env, robots=3, steps=6, seed=2, errors="bounds", estimator=est)
+        res = track(lg, env, est)
+        assert res.boxes.tobytes() == ref.boxes.tobytes()
+    ref = simulate(env, robots=3, steps=6, seed=2, errors="bounds", visibility=False)
+    res = track(lg, env, visibility=False)
+    assert res.boxes.tobytes() == ref.boxes.tobytes()
+    assert res.summary()["mode"] == "odometry"
+
+
+def test_log_reads_back_and_rewrites_identically(tmp_path, capsys):
+    a, b = tmp_path / "a.jsonl", tmp_path / "b.jsonl"
+    assert main(["simulate", "--env", "E2", "--robots", "3", "--steps", "5", "--out",
+                 str(a)]) == 0
+    lg = read_log(a)
+    assert lg.robots == 3 and lg.steps == 5 and lg.truth.shape == (6, 3, 2)
+    assert lg.readings.dtype == np.int8 and lg.readings.shape == (5, 3, 3)
+    write_log(b, lg)
+    assert b.read_bytes() == a.read_bytes()
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@st.composite
+def logs(draw) -> Log:
+    n, k = draw(st.integers(1, 4)), draw(st.integers(0, 4))
+    lo = np.array(draw(st.lists(finite, min_size=2 * n, max_size=2 * n))).reshape(n, 2)
+    width = np.array(draw(st.lists(st.floats(0, 1e6), min_size=2 * n, max_size=2 * n)))
+    boxes = np.stack([lo, lo + width.reshape(n, 2)], axis=-1)
+    boxes[..., 1] = np.where(np.isfinite(boxes[..., 1]), boxes[..., 1], boxes[..., 0])
+    dist = draw(st.lists(st.floats(0, 1e300), min_size=k * n, max_size=k * n))
+    head = draw(st.lists(finite, min_size=k * n, max_size=k * n))
+    reads = np.array(draw(st.lists(st.sampled_from([-1, 0, 1]), min_size=k * n * n,
+                                   max_size=k * n * n)), dtype=np.int8).reshape(k, n, n)
+    for m in reads:
+        np.fill_diagonal(m, 1)
+    truth = None
+    if draw(st.booleans()):
+        truth = np.array(draw(st.lists(finite, min_size=(k + 1) * n * 2,
+                                       max_size=(k + 1) * n * 2))).reshape(k + 1, n, 2)
+    times = np.cumsum(draw(st.lists(st.floats(1e-3, 10), min_size=k + 1, max_size=k + 1))) \
+        if draw(st.booleans()) else None
+    meta = draw(st.dictionaries(st.sampled_from(["seed", "robot", "note"]),
+                                st.integers() | st.text(max_size=5)))
+    return Log(draw(st.floats(0, 0.99)), draw(st.floats(0, 3.14)), boxes,
+               np.array(dist).reshape(k, n), np.array(head).reshape(k, n), reads,
+               truth=truth, times=times, env=draw(st.sampled_from([None, "E1", "m/a b.json"])),
+               metadata=meta)
+
+
+@settings(max_examples=40, deadline=None)
+@given(logs())
+def test_write_then_read_gives_the_same_log(tmp_path_factory, log):
+    path = tmp_path_factory.mktemp("w") / "log.jsonl"
+    write_log(path, log)
+    back = read_log(path)
+    for name in ("initial_boxes", "distances", "headings", "readings", "truth", "times"):
+        a, b = getattr(log, name), getattr(back, name)
+        assert (a is None and b is None) or a.tobytes() == b.tobytes(), name
+    assert (back.distance_error, back.heading_error) == (log.distance_error, log.heading_error)
+    assert back.env == log.env and back.metadata == log.metadata
+
+
+# ----------------------------------------------------------------------------- malformed logs
+
+N = 3
+
+
+def tiny_lines() -> list[dict]:
+    """A valid 3-robot, 2-step log in E1 (the docs' worked example without time)."""
+    header = {"format": "visloc-log", "version": 1, "robots": N, "distance_error": 0.01,
+              "heading_error": 0.017453292519943295,
+              "initial_boxes": [[[2.5, 3.5], [4.5, 5.5]], [[5.5, 6.5], [4.5, 5.5]],
+                                [[2.5, 3.5], [2.0, 3.0]]],
+              "env": "E1", "truth": [[3.0, 5.0], [6.0, 5.0], [3.0, 2.5]]}
+    s1 = {"step": 1, "distance": [0.201, 0.199, 0.2], "heading": [1.5708, 3.1416, 0.0],
+          "visibility": ["101", "011", "111"], "truth": [[3.0, 5.2], [5.8, 5.0], [3.2, 2.5]]}
+    s2 = {"step": 2, "distance": [0.2, 0.2005, 0.1998], "heading": [1.5705, 3.1412, 0.0003],
+          "visibility": ["101", "011", "111"], "truth": [[3.0, 5.4], [5.6, 5.0], [3.4, 2.5]]}
+    return [header, s1, s2]
+
+
+def dump(lines: list) -> str:
+    return "".join((json.dumps(x) if not isinstance(x, str) else x) + "\n" for x in lines)
+
+
+def edit(line: int, **changes):
+    """A mutation of tiny_lines(): set fields on line ``line`` (1-based; value None deletes)."""
+    def f(lines):
+        obj = lines[line - 1]
+        for k, v in changes.items():
+            if v is None:
+                obj.pop(k)
+            else:
+                obj[k] = v
+        return dump(lines)
+    return f
+
+
+def raw(line: int, text: str):
+    def f(lines):
+        lines[line - 1] = text
+        return dump(lines)
+    return f
+
+
+def patch(line: int, old: str, new: str):
+    """Replace text in line ``line`` as dumped (for what JSON cannot say: NaN, 1e999, ...)."""
+    def f(lines):
+        text = json.dumps(lines[line - 1])
+        assert old in text
+        lines[line - 1] = text.replace(old, new)
+        return dump(lines)
+    return f
+
+
+def with_time(header, s1, s2):
+    def f(lines):
+        for obj, t in zip(lines, (header, s1, s2), strict=True):
+            if t is not None:
+                obj["time"] = t
+        return dump(lines)
+    return f
+
+
+MALFORMED = [
+    # (id, mutation, line, field or text expected after "line k: ")
+    ("bad-json", raw(3, '{"step": 2, "distance": [0.2, 0.2 0.2]}'), 3, "invalid JSON at column"),
+    ("trailing-garbage", raw(2, json.dumps(tiny_lines()[1]) + " x"), 2, "invalid JSON"),
+    ("header-list", raw(1, "[1, 2]"), 1, "expected the header object"),
+    ("no-format", edit(1, format=None), 1, "format: missing"),
+    ("wrong-format", edit(1, format="rosbag"), 1, "format: expected 'visloc-log'"),
+    ("no-version", edit(1, version=None), 1, "version: missing"),
+    ("version-2", edit(1, version=2), 1, "version: unsupported version 2"),
+    ("version-string", edit(1, version="1"), 1, "version: unsupported version"),
+    ("no-robots", edit(1, robots=None), 1, "robots: missing"),
+    ("robots-0", edit(1, robots=0), 1, "robots: expected an integer >= 1"),
+    ("robots-bool", edit(1, robots=True), 1, "robots: expected an integer >= 1"),
+    ("robots-mismatch", edit(1, robots=4), 1, "initial_boxes: expected 4 boxes"),
+    ("no-distance-error", edit(1, distance_error=None), 1, "distance_error: missing"),
+    ("distance-error-1", edit(1, distance_error=1.0), 1, "distance_error: expected"),
+    ("distance-error-str", edit(1, distance_error="1%"), 1, "distance_error: expected a number"),
+    ("heading-error-neg", edit(1, heading_error=-0.1), 1, "heading_error: expected"),
+    ("heading-error-nan", patch(1, "0.017453292519943295", "NaN"), 1,
+     "heading_error: expected a finite number"),
+    ("boxes-inverted", edit(1, initial_boxes=[[[2.5, 3.5], [4.5, 5.5]], [[6.5, 5.5], [4.5, 5.5]],
+                                              [[2.5, 3.5], [2.0, 3.0]]]),
+     1, "initial_boxes[1][0]: lower bound above upper bound"),
+    ("boxes-shape", edit(1, initial_boxes=[[[2.5, 3.5], [4.5, 5.5]], [[5.5, 6.5]],
+                                           [[2.5, 3.5], [2.0, 3.0]]]), 1, "initial_boxes[1]:"),
+    ("boxes-null", edit(1, initial_boxes=[[[2.5, 3.5], [4.5, 5.5]], [[5.5, 6.5], [4.5, None]],
+                                          [[2.5, 3.5], [2.0, 3.0]]]),
+     1, "initial_boxes[1][1][1]: expected a number"),
+    ("env-number", edit(1, env=3), 1, "env: expected a built-in name or a map path"),
+    ("header-truth-short", edit(1, truth=[[3.0, 5.0]]), 1, "truth: expected 3 points"),
+    ("header-truth-point", edit(1, truth=[[3.0, 5.0], [6.0], [3.0, 2.5]]), 1,
+     "truth[1]: expected a point [x, y]"),
+    ("faults-list", edit(1, faults=[1]), 1, "faults: expected an object"),
+    ("faults-kidnap", edit(1, faults={"kidnap": {"step": 2, "robot": 3}}), 1,
+     "faults.kidnap: expected"),
+    ("dup-field", raw(2, '{"step": 1, "step": 1}'), 2, "step: duplicate field"),
+    ("step-list", raw(2, "[1]"), 2, "expected a step object"),
+    ("unknown-field", edit(2, visibilty=["101", "011", "111"]), 2, "visibilty: unknown field"),
+    ("no-step", edit(2, step=None), 2, "step: missing"),
+    ("step-skip", edit(3, step=3), 3, "step: expected 2"),
+    ("step-float", edit(2, step=1.0), 2, "step: expected 1"),
+    ("step-zero", edit(2, step=0), 2, "step: expected 1"),
+    ("no-distance", edit(2, distance=None), 2, "distance: missing"),
+    ("distance-short", edit(2, distance=[0.2, 0.2]), 2, "distance: expected 3 numbers"),
+    ("distance-str", edit(2, distance=[0.2, "0.2", 0.2]), 2, "distance[1]: expected a number"),
+    ("distance-bool", edit(2, distance=[0.2, 0.2, True]), 2, "distance[2]: expected a number"),
+    ("distance-neg", edit(3, distance=[0.2, -0.001, 0.2]), 3,
+     "distance[1]: a measured distance must be >= 0"),
+    ("distance-inf", patch(2, "0.199", "Infinity"), 2, "distance[1]: expected a finite number"),
+    ("distance-minus-inf", patch(2, "0.199", "-Infinity"), 2,
+     "distance[1]: expected a finite number"),
+    ("distance-overflow", patch(2, "0.199", "1e999"), 2, "distance[1]: expected a finite number"),
+    ("distance-bigint", patch(2, "0.199", "1" + "0" * 400), 2,
+     "distance[1]: expected a finite number"),
+    ("heading-nan", patch(3, "3.1412", "NaN"), 3, "heading[1]: expected a finite number"),
+    ("heading-long", edit(2, heading=[0.0, 0.0, 0.0, 0.0]), 2, "heading: expected 3 numbers"),
+    ("vis-count", edit(2, visibility=["101", "011"]), 2, "visibility: expected 3 strings"),
+    ("vis-length", edit(3, visibility=["101", "0111", "111"]), 3,
+     "visibility[1]: expected 3 characters"),
+    ("vis-char", edit(3, visibility=["101", "011", "1x1"]), 3, "visibility[2][1]: expected '1'"),
+    ("vis-space", edit(3, visibility=["101", "0 1", "111"]), 3, "visibility[1][1]:"),
+    ("vis-unicode", edit(2, visibility=["101", "0é1", "111"]), 2, "visibility[1][1]:"),
+    ("vis-number", edit(2, visibility=["101", 11, "111"]), 2, "visibility[1]: expected a string"),
+    ("vis-bools", edit(2, visibility=[[1, 0, 1], [0, 1, 1], [1, 1, 1]]), 2,
+     "visibility[0]: expected a string"),
+    ("truth-missing", edit(3, truth=None), 3, "truth: missing"),
+    ("truth-unexpected", lambda ls: edit(2, truth=None)(
+        [{k: v for k, v in ls[0].items() if k != "truth"}, *ls[1:]]), 3, "truth: unexpected"),
+    ("truth-nan", patch(2, "[5.8, 5.0]", "[5.8, NaN]"), 2, "truth[1][1]: expected a finite number"),
+    ("time-missing", with_time(0.0, 0.5, None), 3, "time: missing"),
+    ("time-unexpected", with_time(None, 0.5, 1.0), 2, "time: unexpected"),
+    ("time-not-increasing", with_time(0.0, 0.5, 0.5), 3, "time: times must increase"),
+    ("time-string", with_time(0.0, "0.5", 1.0), 2, "time: expected a number"),
+    ("empty-line", lambda ls: dump(ls[:2]) + "\n" + dump(ls[2:]), 3, "empty line"),
+    ("empty-file", lambda ls: "", 1, "empty file"),
+    ("blank-header", lambda ls: "   \n" + dump(ls[1:]), 1, "empty line"),
+]
+
+
+@pytest.mark.parametrize("mutation,line,expected", [m[1:] for m in MALFORMED],
+                         ids=[m[0] for m in MALFORMED])
+def test_malformed_log_one_line_naming_file_line_field(tmp_path, capsys, mutation, line,
+                                                       expected):
+    path = tmp_path / "bad.jsonl"
+    path.write_text(mutation(tiny_lines()), encoding="utf-8")
+    with pytest.raises(UserError) as exc:
+        read_log(path)
+    msg = str(exc.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"{path}: line {line}: "), msg
+    assert expected in msg, msg
+    # the command line says the same in one line, exit code 2
+    assert main(["track", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"visloc track: error: {msg}\n"
+
+
+def test_non_utf8_and_bom_lines(tmp_path):
+    good = dump(tiny_lines()).encode()
+    path = tmp_path / "bad.jsonl"
+    lines = good.split(b"\n")
+    path.write_bytes(b"\n".join([lines[0], b'{"step": 1, "x": "\xff"}', *lines[2:]]))
+    with pytest.raises(UserError, match=re.escape(f"{path}: line 2: not UTF-8 text")):
+        read_log(path)
+    path.write_bytes(b"\xef\xbb\xbf" + good)
+    with pytest.raises(UserError, match=re.escape(f"{path}: line 1: invalid JSON")):
+        read_log(path)
+
+
+def test_missing_file_directory_and_no_env(tmp_path, capsys):
+    assert main(["track", str(tmp_path / "nope.jsonl")]) == 2
+    assert capsys.readouterr().err.strip().endswith("nope.jsonl: no such file")
+    assert main(["track", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    lines = tiny_lines()
+    del lines[0]["env"]
+    path = tmp_path / "noenv.jsonl"
+    path.write_text(dump(lines))
+    assert main(["track", str(path)]) == 2
+    assert "the header has no 'env'" in capsys.readouterr().err
+    assert main(["track", str(path), "--env", "E1"]) == 0
+    lines = tiny_lines()
+    lines[0]["env"] = "maps/missing.json"
+    path.write_text(dump(lines))
+    assert main(["track", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: line 1: env: map file {tmp_path / 'maps' / 'missing.json'} does not exist" \
+        in err
+
+
+def test_crlf_line_endings_are_accepted(tmp_path):
+    path = tmp_path / "crlf.jsonl"
+    path.write_bytes(dump(tiny_lines()).replace("\n", "\r\n").encode())
+    assert read_log(path).steps == 2
+
+
+# ----------------------------------------------------------------------------- readings
+
+def test_readings_matrix_with_missing_and_diagonal_ignored(tmp_path):
+    lines = tiny_lines()
+    lines[1]["visibility"] = ["0.0", "11.", ".0."]
+    lines[2]["visibility"] = [".11", "101", "110"]  # only the diagonal is odd: ignored
+    path = tmp_path / "m.jsonl"
+    path.write_text(dump(lines))
+    lg = read_log(path)
+    assert lg.readings.dtype == np.int8
+    assert lg.readings[0].tolist() == [[1, -1, 0], [1, 1, -1], [-1, 0, 1]]
+    assert lg.readings[1].tolist() == [[1, 1, 1], [1, 1, 1], [1, 1, 1]]
+    assert lg.missing.tolist() == [True, False]
+    v2 = lg.visibility(2)
+    assert v2.dtype == bool and v2.all()
+    assert lg.visibility(1).dtype == np.int8
+    assert readings_to_strings(lg.readings[0]) == ["1.0", "11.", ".01"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 6).flatmap(lambda n: st.lists(
+    st.lists(st.sampled_from("10."), min_size=n, max_size=n).map("".join),
+    min_size=n, max_size=n)))
+def test_visibility_strings_round_trip(strings):
+    """Parsing then writing gives the strings back, except the diagonal (written "1")."""
+    from visloc.logs.format import _visibility
+
+    n = len(strings)
+    m = _visibility(strings, n)
+    code = {"1": 1, "0": 0, ".": -1}
+    want = [[1 if i == j else code[c] for j, c in enumerate(s)] for i, s in enumerate(strings)]
+    assert m.tolist() == want
+    assert _visibility(readings_to_strings(m), n).tolist() == want
+
+
+def test_replay_with_missing_readings(tmp_path):
+    """All readings missing = no update: the boxes of odometry alone (no prior)."""
+    lines = tiny_lines()
+    for s in lines[1:]:
+        s["visibility"] = ["...", "...", "..."]
+    path = tmp_path / "m.jsonl"
+    path.write_text(dump(lines))
+    lg = read_log(path)
+    env = builtin_environment("E1")
+    est = Estimator(priors="none")
+    res = track(lg, env, est)
+    odo = track(lg, env, est, visibility=False)
+    assert res.boxes.tobytes() == odo.boxes.tobytes()
+    # one pair missing: the truth stays inside
+    lines = tiny_lines()
+    lines[1]["visibility"] = ["1.1", ".11", "111"]
+    path.write_text(dump(lines))
+    assert track(read_log(path), env).contained.all()
+
+
+# ----------------------------------------------------------------------------- outputs
+
+def test_csv_and_tum_contents_exactly(tmp_path):
+    boxes = np.array([[[[0.0, 1.0], [2.0, 3.5]], [[-1.5, -0.5], [0.1, 0.30000000000000004]]],
+                      [[[0.25, 1.0], [2.0, 3.0]], [[-1.0, 1.0], [1e-300, 2.0]]]])
+    truth = np.array([[[0.5, 3.0], [-1.0, 0.2]], [[1.5, 2.5], [0.0, 0.0]]])
+    csv = write_boxes_csv(tmp_path / "b.csv", boxes, truth=truth)
+    assert csv.read_text() == (
+        "step,robot,x_lo,x_hi,y_lo,y_hi,inside\n"
+        "0,0,0.0,1.0,2.0,3.5,1\n"
+        "0,1,-1.5,-0.5,0.1,0.30000000000000004,1\n"
+        "1,0,0.25,1.0,2.0,3.0,0\n"
+        "1,1,-1.0,1.0,1e-300,2.0,0\n")
+    write_boxes_csv(tmp_path / "n.csv", boxes)
+    assert (tmp_path / "n.csv").read_text().splitlines()[:2] == [
+        "step,robot,x_lo,x_hi,y_lo,y_hi", "0,0,0.0,1.0,2.0,3.5"]
+    paths = write_tum(tmp_path / "tum", boxes, truth=truth)
+    assert [p.name for p in paths] == ["robot_00.tum", "robot_01.tum", "truth_00.tum",
+                                       "truth_01.tum"]
+    head = "# timestamp tx ty tz qx qy qz qw\n"
+    assert paths[0].read_text() == head + "0 0.5 2.75 0 0 0 0 1\n1 0.625 2.5 0 0 0 0 1\n"
+    assert paths[1].read_text() == head + "0 -1.0 0.2 0 0 0 0 1\n1 0.0 1.0 0 0 0 0 1\n"
+    assert paths[3].read_text() == head + "0 -1.0 0.2 0 0 0 0 1\n1 0.0 0.0 0 0 0 0 1\n"
+    with pytest.raises(UserError, match="robot_00.tum: file exists"):
+        write_tum(tmp_path / "tum", boxes, times=[10.0, 10.5])
+    write_tum(tmp_path / "tum", boxes, times=[10.0, 10.5], force=True)
+    assert paths[0].read_text() == head + "10.0 0.5 2.75 0 0 0 0 1\n10.5 0.625 2.5 0 0 0 0 1\n"
+    assert not paths[2].exists() or paths[2].read_text().startswith(head + "0 ")  # untouched
+
+
+def test_track_outputs_on_a_tiny_log(tmp_path, capsys):
+    lines = tiny_lines()
+    path = tmp_path / "tiny.jsonl"
+    path.write_text(dump(lines))
+    out, tum, js = tmp_path / "b.csv", tmp_path / "tum", tmp_path / "s.json"
+    assert main(["track", str(path), "--out", str(out), "--tum", str(tum), "--json",
+                 str(js)]) == 0
+    text = capsys.readouterr().out
+    assert "containment     100.000 %" in text and "seed none" in text
+    res = track(read_log(path), builtin_environment("E1"))
+    boxes, header = read_csv_boxes(out, 2, N)
+    assert header[-1] == "inside"
+    assert boxes.tobytes() == res.boxes.tobytes()
+    assert all(r.endswith(",1") for r in out.read_text().splitlines()[1:])
+    centres = 0.5 * (res.boxes[..., 0] + res.boxes[..., 1])
+    for i in range(N):
+        rows = (tum / f"robot_{i:02d}.tum").read_text().splitlines()
+        assert rows[0].startswith("#")
+        got = np.array([[float(v) for v in r.split()] for r in rows[1:]])
+        assert got[:, 0].tolist() == [0, 1, 2]
+        assert got[:, 1:3].tobytes() == centres[:, i].tobytes()
+        assert got[:, 3:].tolist() == [[0, 0, 0, 0, 1]] * 3
+        truth = np.array([[float(v) for v in r.split()[1:3]]
+                          for r in (tum / f"truth_{i:02d}.tum").read_text().splitlines()[1:]])
+        assert truth.tolist() == [lines[k]["truth"][i] for k in range(3)]
+    s = json.loads(js.read_text())
+    assert s["seed"] is None and s["containment"] == 1.0 and s["steps"] == 2
+    # outputs exist now: refused without --force, unchanged
+    before = out.read_text()
+    assert main(["track", str(path), "--out", str(out)]) == 2
+    assert "file exists; not overwriting it (use --force)" in capsys.readouterr().err
+    assert out.read_text() == before
+    assert main(["track", str(path), "--tum", str(tum)]) == 2
+    assert "robot_00.tum: file exists" in capsys.readouterr().err
+    assert main(["track", str(path), "--out", str(out), "--tum", str(tum), "--force"]) == 0
+
+
+def test_track_without_truth(tmp_path, capsys):
+    lines = tiny_lines()
+    for obj in lines:
+        obj.pop("truth")
+    path = tmp_path / "nt.jsonl"
+    path.write_text(dump(lines))
+    out, js, tum = tmp_path / "b.csv", tmp_path / "s.json", tmp_path / "tum"
+    assert main(["track", str(path), "--out", str(out), "--json", str(js), "--tum",
+                 str(tum)]) == 0
+    text = capsys.readouterr().out
+    assert "containment" not in text and "errors as recorded" in text
+    assert "average width" in text and "final width" in text
+    assert out.read_text().splitlines()[0] == "step,robot,x_lo,x_hi,y_lo,y_hi"
+    s = json.loads(js.read_text())
+    assert s["containment"] is None and math.isfinite(s["avg_width_x_cm"])
+    assert sorted(p.name for p in tum.iterdir()) == ["robot_00.tum", "robot_01.tum",
+                                                     "robot_02.tum"]
+
+
+def test_output_paths_checked_before_any_work(tmp_path, capsys):
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text("not json\n")
+    cases = [
+        (["--out", str(tmp_path / "nodir" / "b.csv")], "--out", "does not exist"),
+        (["--out", str(tmp_path)], "--out", "is a directory"),
+        (["--json", str(bad / "s.json")], "--json", "is not a directory"),
+        (["--tum", str(bad)], "--tum", "exists and is not a directory"),
+        (["--tum", str(tmp_path / "a" / "b")], "--tum", "does not exist"),
+    ]
+    if Path("/proc").is_dir():
+        cases.append((["--out", "/proc/b.csv"], "--out", "cannot write in /proc"))
+    for opts, option, text in cases:
+        # the log is malformed: an output error first proves the outputs are checked first
+        assert main(["track", str(bad), *opts]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith(f"visloc track: error: {option} ")
+        assert text in err
+    assert main(["simulate", "--robots", "2", "--steps", "1", "--out", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+def test_simulate_never_overwrites_and_writes_atomically(tmp_path, capsys):
+    log = tmp_path / "run.jsonl"
+    log.write_text("mine\n")
+    assert main(["simulate", "--robots", "2", "--steps", "3", "--out", str(log)]) == 2
+    assert "file exists; not overwriting it (use --force)" in capsys.readouterr().err
+    assert log.read_text() == "mine\n"
+    assert main(["simulate", "--robots", "2", "--steps", "3", "--out", str(log),
+                 "--force"]) == 0
+    assert read_log(log).steps == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.jsonl"]  # no temp file left
+    # a writer that fails half way leaves nothing behind
+    new = tmp_path / "new.jsonl"
+    with pytest.raises(ValueError, match="distance: expected 2 numbers"):
+        with LogWriter(new, distance_error=0.01, heading_error=0.01,
+                       initial_boxes=np.zeros((2, 2, 2))) as w:
+            w.write_step([0.1, 0.1], [0.0, 0.0], np.ones((2, 2), bool))
+            w.write_step([0.1], [0.0, 0.0], np.ones((2, 2), bool))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.jsonl"]
+
+
+def test_writer_refuses_what_the_reader_would(tmp_path):
+    kw = dict(distance_error=0.01, heading_error=0.01, initial_boxes=np.zeros((2, 2, 2)))
+    with pytest.raises(ValueError, match="metadata: 'env' is a header field"):
+        LogWriter(tmp_path / "a.jsonl", metadata={"env": "E1"}, **kw)
+    with pytest.raises(ValueError, match=r"distance_error: expected a relative bound"):
+        LogWriter(tmp_path / "a.jsonl", **{**kw, "distance_error": 2.0})
+    with LogWriter(tmp_path / "a.jsonl", **kw) as w:
+        with pytest.raises(ValueError, match=r"distance\[0\]: a measured distance"):
+            w.write_step([-0.1, 0.1], [0.0, 0.0], np.ones((2, 2), bool))
+        with pytest.raises(ValueError, match=r"heading\[1\]: expected a finite number"):
+            w.write_step([0.1, 0.1], [0.0, np.nan], np.ones((2, 2), bool))
+        with pytest.raises(ValueError, match="truth: unexpected"):
+            w.write_step([0.1, 0.1], [0.0, 0.0], np.ones((2, 2), bool), truth=np.zeros((2, 2)))
+        w.write_step([0.1, 0.1], [0.0, 0.0], np.array([[1, -1], [0, 1]]))
+    lg = read_log(tmp_path / "a.jsonl")
+    assert lg.steps == 1 and lg.readings[0].tolist() == [[1, -1], [0, 1]]
+
+
+def test_env_path_is_relative_to_the_log(tmp_path, capsys, monkeypatch):
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "logs").mkdir()
+    assert main(["env", "export", "E1", str(tmp_path / "maps" / "e1.json")]) == 0
+    log = tmp_path / "logs" / "run.jsonl"
+    assert main(["simulate", "--env", str(tmp_path / "maps" / "e1.json"), "--robots", "2",
+                 "--steps", "3", "--out", str(log)]) == 0
+    assert read_log(log).env == "../maps/e1.json"
+    monkeypatch.chdir(tmp_path / "maps")  # somewhere else
+    js = tmp_path / "s.json"
+    assert main(["track", str(log), "--json", str(js)]) == 0
+    ref = simulate(builtin_environment("E1"), robots=2, steps=3, seed=0)
+    got, want = json.loads(js.read_text()), ref.summary()
+    for key in ("avg_width_x_cm", "final_width_y_cm", "containment"):
+        assert got[key] == want[key]
+
+
+def test_log_dataclass_checks_shapes():
+    z = np.zeros((1, 2, 2))
+    Log(0.01, 0.01, z, np.zeros((0, 1)), np.zeros((0, 1)), np.zeros((0, 1, 1)))
+    with pytest.raises(ValueError, match="headings: expected shape"):
+        Log(0.01, 0.01, z, np.zeros((2, 1)), np.zeros((1, 1)), np.zeros((2, 1, 1)))
+    with pytest.raises(ValueError, match="readings: entries must be"):
+        Log(0.01, 0.01, z, np.zeros((1, 1)), np.zeros((1, 1)), np.full((1, 1, 1), 3))
+    with pytest.raises(ValueError, match="truth: expected shape"):
+        Log(0.01, 0.01, z, np.zeros((1, 1)), np.zeros((1, 1)), np.ones((1, 1, 1)),
+            truth=np.zeros((1, 1, 2)))
+
+
+# ----------------------------------------------------------------------------- docs
+
+def docs_block(info: str) -> list[str]:
+    text = DOCS.read_text(encoding="utf-8")
+    blocks = re.findall(rf"```{info}\n(.*?)```", text, flags=re.S)
+    assert blocks, f"no ```{info} block in {DOCS}"
+    return blocks
+
+
+def test_docs_worked_example_parses_and_replays(tmp_path, capsys):
+    path = tmp_path / "example.jsonl"
+    path.write_text(docs_block("jsonl")[0], encoding="utf-8")
+    lg = read_log(path)
+    assert lg.robots == 3 and lg.steps == 2 and lg.env == "E1"
+    assert lg.metadata == {"robot_names": ["ada", "bob", "cy"]}
+    assert lg.times.tolist() == [0.0, 0.5, 1.0]
+    assert lg.readings[0].tolist() == [[1, 0, 1], [0, 1, 1], [1, 1, 1]]
+    # its readings are the true visibility of its truth, and the boxes keep the truth
+    from visloc.sim import true_visibility
+
+    env = builtin_environment("E1")
+    for k in range(3):
+        vis = true_visibility(lg.truth[k], env.obstacle_edges)
+        if k:
+            assert (lg.readings[k - 1] == vis).all()
+    res = track(lg, env)
+    assert res.contained.all() and not res.events
+    # the CSV and TUM excerpts shown in the docs
+    out, tum = tmp_path / "b.csv", tmp_path / "tum"
+    assert main(["track", str(path), "--out", str(out), "--tum", str(tum)]) == 0
+    text = DOCS.read_text(encoding="utf-8")
+    csv_excerpt = re.search(r"```\n(step,robot,.*?)```", text, flags=re.S).group(1)
+    assert out.read_text().startswith(csv_excerpt)
+    tum_excerpt = re.search(r"```\n(# timestamp .*?)```", text, flags=re.S).group(1)
+    assert (tum / "robot_00.tum").read_text().startswith(tum_excerpt)
+
+
+def test_docs_commands_run(tmp_path, capsys, monkeypatch):
+    """The ``$ visloc ...`` examples of docs/logs.md, in order, in one directory."""
+    monkeypatch.chdir(tmp_path)
+    cmds = re.findall(r"^\$ visloc (.*)$", DOCS.read_text(encoding="utf-8"), flags=re.M)
+    assert any(c.startswith("simulate") for c in cmds) and any(c.startswith("track")
+                                                              for c in cmds)
+    for c in cmds:
+        assert main(c.split()) == 0, c
+    assert (tmp_path / "boxes.csv").exists() and (tmp_path / "tum" / "robot_03.tum").exists()
