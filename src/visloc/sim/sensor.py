@@ -1,0 +1,84 @@
+"""The simulated visibility sensor: a clear line of sight, within range, inside the camera's cone.
+
+Robot i reports seeing robot j iff the segment between them meets no obstacle (exact), and,
+when set, ``|x_j − x_i| <= max_range`` (decided exactly: floats, and rational arithmetic
+where the float comparison is too close to tell), and the bearing of ``x_j − x_i`` lies
+within ``θ_i + mount ± fov / 2`` (``θ_i`` robot i's true heading, the direction of its last
+move). The bearing test is computed in floats (``atan2`` of the vector in the camera's frame,
+within an ulp or two of the exact angle); the estimator's cone is widened (seen) or
+narrowed (not seen) by the compass error, so only a bearing within about 1e-15 rad of the
+cone's edge with the compass error exactly at its bound could be misjudged. With a limited
+field of view readings are ordered: i may see j while j does not see i.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+__all__ = ["Sensor"]
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """The sensor's limits: ``max_range`` (metres, ``None``: unlimited), ``fov`` (the full
+    field of view in degrees, ``None``: 360°) and the camera's ``mount`` offset from the
+    heading (degrees)."""
+
+    max_range: float | None = None
+    fov: float | None = None
+    mount: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.max_range is not None and not (self.max_range > 0
+                                               and math.isfinite(self.max_range)):
+            raise ValueError(f"max_range: expected a finite range > 0 metres, got "
+                             f"{self.max_range!r}")
+        if self.fov is not None and not (0 < self.fov <= 360):
+            raise ValueError(f"fov: expected a field of view in (0, 360] degrees, got "
+                             f"{self.fov!r}")
+        if not math.isfinite(self.mount):
+            raise ValueError(f"mount: expected a finite angle in degrees, got {self.mount!r}")
+
+    @property
+    def limited(self) -> bool:
+        return self.max_range is not None or (self.fov is not None and self.fov < 360)
+
+    def readings(self, positions: np.ndarray, headings: np.ndarray,
+                 clear: np.ndarray) -> np.ndarray:
+        """``(n, n)`` bool: ``[i, j]`` robot i sees robot j, from the clear lines of sight
+        ``clear`` ``(n, n)``, the positions ``(n, 2)`` and true headings ``(n,)``."""
+        seen = np.array(clear, dtype=bool, copy=True)
+        if not self.limited:
+            return seen
+        p = np.asarray(positions, dtype=np.float64)
+        d = p[None, :, :] - p[:, None, :]  # d[i, j] = x_j - x_i
+        if self.max_range is not None:
+            seen &= _within(d, self.max_range)
+        if self.fov is not None and self.fov < 360:
+            half = math.radians(self.fov) / 2.0
+            axis = np.asarray(headings, dtype=np.float64) + math.radians(self.mount)
+            c, s = np.cos(axis)[:, None], np.sin(axis)[:, None]
+            along = c * d[..., 0] + s * d[..., 1]
+            across = c * d[..., 1] - s * d[..., 0]
+            bearing = np.arctan2(across, along)
+            zero = (d[..., 0] == 0) & (d[..., 1] == 0)
+            seen &= (np.abs(bearing) <= half) | zero
+        np.fill_diagonal(seen, True)
+        return seen
+
+
+def _within(d: np.ndarray, r: float) -> np.ndarray:
+    """``|d| <= r`` for vectors ``(..., 2)``, exactly."""
+    sq = d[..., 0] ** 2 + d[..., 1] ** 2
+    r2 = r * r
+    out = sq <= r2
+    unsure = np.abs(sq - r2) <= 1e-12 * r2
+    fr = Fraction(r) ** 2
+    for idx in zip(*np.nonzero(unsure), strict=True):
+        dx, dy = Fraction(float(d[idx][0])), Fraction(float(d[idx][1]))
+        out[idx] = dx * dx + dy * dy <= fr
+    return out
