@@ -1,0 +1,151 @@
+"""Checks the commands make before any long work, and the kernel warm-up they share.
+
+- :func:`warm_up_kernels`: compile the kernels before the clock starts, saying so on a
+  terminal the first time (``visloc run: compiling the numerical kernels, once ...``).
+- :func:`check_run_memory`: a run keeps per-step arrays (truth, widths, containment, and
+  with ``record`` every box and visibility matrix); refuse sizes that cannot fit in memory
+  with one line, instead of a ``MemoryError`` from inside NumPy.
+- :func:`check_dpi`, :func:`check_frames_memory`: images that cannot be allocated.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+from visloc.errors import UserError
+
+__all__ = ["warm_up_kernels", "run_bytes", "available_memory", "check_run_memory",
+           "check_dpi", "check_frames_memory", "MAX_DPI", "format_bytes"]
+
+#: Largest ``--dpi`` accepted: a 8.4 x 6.4 in map figure is then 10,080 x 7,680 pixels.
+MAX_DPI = 1200.0
+
+
+def warm_up_kernels(prog: str, rehearse: Callable[[], Any] | None = None,
+                    stream=None) -> float:
+    """Compile or load the kernels now, before any clock starts; return the seconds.
+
+    :func:`visloc.core.warmup.warm_up` does the core's kernels; ``rehearse`` then runs a
+    tiny version of the command's own work (two steps of the same run), which compiles
+    whatever else it uses (the simulator's kernels, a parallel path) exactly. On a terminal
+    one line says so while compiling (``prog: compiling ... done in 41 s``): at once when
+    the disk cache is known to be missing (:func:`~visloc.core.warmup.kernels_cached`), or
+    once the warm-up has taken :data:`~visloc.core.warmup.NOTICE_AFTER` seconds (loading
+    from the cache takes a fraction of that). Warnings of the rehearsal are not shown (the
+    real work repeats them).
+    """
+    import threading
+    import warnings
+
+    from visloc.core.warmup import COMPILE_NOTICE, NOTICE_AFTER, kernels_cached, warm_up
+
+    stream = stream if stream is not None else sys.stderr
+    tty = bool(getattr(stream, "isatty", None) and stream.isatty())
+    lock = threading.Lock()
+    said: list[bool] = []
+
+    def notice() -> None:
+        with lock:
+            if tty and not said:
+                said.append(True)
+                stream.write(f"{prog}: {COMPILE_NOTICE} ...")
+                stream.flush()
+
+    t0 = time.perf_counter()
+    if kernels_cached() is False:
+        notice()
+    timer = threading.Timer(NOTICE_AFTER, notice)
+    timer.daemon = True
+    timer.start()
+    done = False
+    try:
+        warm_up()
+        if rehearse is not None:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                rehearse()
+        done = True
+    finally:
+        timer.cancel()
+        seconds = time.perf_counter() - t0
+        with lock:
+            if said:
+                stream.write(f" done in {seconds:.0f} s\n" if done else "\n")
+                stream.flush()
+            said.append(False)  # no notice after this point
+    return seconds
+
+
+def run_bytes(robots: int, steps: int, record: bool) -> int:
+    """Bytes :func:`visloc.sim.simulate` allocates for its per-step arrays (an upper bound:
+    truth and widths ``(K+1, n, 2)`` float64, containment ``(K+1, n)``, iteration times
+    ``(K,)``; with ``record`` the boxes ``(K+1, n, 2, 2)`` and visibility ``(K+1, n, n)``)."""
+    n, k = int(robots), int(steps) + 1
+    per_step = n * (2 * 8 + 2 * 8 + 1) + 8
+    if record:
+        per_step += n * 4 * 8 + n * n
+    return k * per_step
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux ``MemAvailable``, else the
+    physical memory), or None if unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def format_bytes(n: float) -> str:
+    """``"27.3 GB"``, ``"512 MB"``."""
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n >= size:
+            return f"{n / size:.1f} {unit}"
+    return f"{n / 1e3:.0f} kB"
+
+
+def _check_bytes(need: int, what: str, advice: str) -> None:
+    have = available_memory()
+    if have is not None and need > 0.8 * have:
+        raise UserError(f"{what} needs about {format_bytes(need)} of memory and "
+                        f"{format_bytes(have)} is available; {advice}")
+
+
+def check_run_memory(robots: int, steps: int, record: bool) -> None:
+    """UserError when a run of this size cannot be held in memory (names ``--steps``)."""
+    _check_bytes(run_bytes(robots, steps, record),
+                 f"--steps {steps} with --robots {robots}"
+                 + (" (every box recorded for drawing)" if record else ""),
+                 "use fewer steps or robots")
+
+
+def check_dpi(dpi: float, figsize: tuple[float, float] = (8.4, 6.4)) -> None:
+    """UserError unless ``0 < dpi <= MAX_DPI``."""
+    if not dpi > 0:
+        raise UserError(f"--dpi must be positive, got {dpi:g}")
+    if dpi > MAX_DPI:
+        w, h = (round(s * dpi) for s in figsize)
+        raise UserError(f"--dpi {dpi:g}: a {w:,} x {h:,} pixel image is too large; use at "
+                        f"most {MAX_DPI:g}")
+
+
+def check_frames_memory(frames: int, dpi: float, figsize: tuple[float, float] = (8.4, 6.4),
+                        gif: bool = True) -> None:
+    """UserError when a GIF's frames cannot be held in memory (matplotlib's Pillow writer
+    keeps every RGBA frame until the end; MP4 frames are streamed to ffmpeg)."""
+    if not gif:
+        return
+    w, h = (round(s * dpi) for s in figsize)
+    _check_bytes(frames * w * h * 4, f"a GIF of {frames:,} frames of {w} x {h} pixels",
+                 "use --every to draw fewer frames, fewer --steps, a lower --dpi, or .mp4")

@@ -1,0 +1,153 @@
+"""Output files: checked before any work, written whole or not at all.
+
+Every file visloc writes goes through :func:`atomic_path`: the content is written to a
+temporary file in the same directory, which is renamed onto the final name only once it is
+complete. An interrupted or failed write (Ctrl-C, a full disk, an exception) removes the
+temporary file and leaves any previous file under that name untouched. An existing
+non-regular file (``/dev/stdout``, a named pipe) is written in place: renaming over it would
+replace the device, not write to it.
+
+:func:`check_output` validates a path before a long computation, so that a bad ``--json``
+or ``--out`` fails in a second with one line rather than after the work.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import tempfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager, suppress
+from pathlib import Path
+
+from visloc.errors import UserError
+
+__all__ = ["check_output", "atomic_path", "write_text", "write_bytes"]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _special(p: Path) -> bool:
+    """An existing file that is not a regular file (device, pipe, socket)."""
+    try:
+        mode = p.stat().st_mode
+    except OSError:
+        return False
+    return not stat.S_ISREG(mode) and not stat.S_ISDIR(mode)
+
+
+def check_output(path: str | os.PathLike, option: str = "--out",
+                 extensions: Sequence[str] | None = None, overwrite: bool = True) -> Path:
+    """``path`` as a :class:`Path` if a file can be written there, else a one-line
+    :class:`UserError` naming ``option``: empty name, a directory, a missing parent, a
+    wrong extension, an existing file with ``overwrite=False``, no permission.
+
+    The parent directory is probed by creating (and removing) a temporary file in it.
+    """
+    text = os.fspath(path)
+    if not text.strip():
+        raise UserError(f"{option}: empty file name")
+    p = Path(text)
+    if p.is_dir() or text.endswith(os.sep):
+        raise UserError(f"{option} {text}: is a directory; give a file name")
+    if extensions is not None:
+        ext = p.suffix.lower()
+        if ext not in extensions:
+            kind = f"unknown file type {ext!r}" if ext else "no file extension"
+            raise UserError(f"{option} {p}: {kind}; use one of {', '.join(extensions)}")
+    parent = p.parent
+    if not parent.exists():
+        raise UserError(f"{option} {p}: directory {parent} does not exist")
+    if not parent.is_dir():
+        raise UserError(f"{option} {p}: {parent} is not a directory")
+    if p.exists() and not overwrite:
+        raise UserError(f"{option} {p}: file exists; not overwriting it (use --force)")
+    if _special(p):
+        if not os.access(p, os.W_OK):
+            raise UserError(f"{option} {p}: permission denied")
+        return p
+    if p.exists() and not os.access(p, os.W_OK):
+        raise UserError(f"{option} {p}: permission denied (the file is read-only)")
+    try:
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=".visloc-probe-")
+    except OSError as exc:
+        raise UserError(f"{option} {p}: cannot write in {parent}: "
+                        f"{exc.strerror or exc}") from None
+    os.close(fd)
+    with suppress(OSError):
+        os.unlink(probe)
+    return p
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike, overwrite: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` (same extension) to write to; on success
+    rename it onto ``path``, on any exception (``KeyboardInterrupt`` included) delete it.
+
+    ``overwrite=False``: fail with :class:`FileExistsError` if ``path`` exists by then
+    (the rename is then a hard link, which never replaces a file).
+    The file gets the mode of the file it replaces, or the usual ``0o666 & ~umask``.
+    """
+    p = Path(path)
+    if _special(p):  # /dev/stdout, a fifo: write in place
+        yield p
+        return
+    tmp: str | None = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=f".tmp{p.suffix}")
+        os.close(fd)
+        yield Path(tmp)
+        try:
+            mode = stat.S_IMODE(p.stat().st_mode)
+        except OSError:
+            mode = 0o666 & ~_umask()
+        os.chmod(tmp, mode)
+        if overwrite:
+            os.replace(tmp, p)
+        else:
+            try:
+                os.link(tmp, p)  # atomic and never replaces: FileExistsError if p exists
+            except FileExistsError:
+                raise
+            except OSError:  # no hard links here (e.g. FAT): check, then rename
+                if p.exists():
+                    raise FileExistsError(p) from None
+                os.replace(tmp, p)
+            else:
+                os.unlink(tmp)
+        tmp = None
+    finally:
+        if tmp is not None:
+            with suppress(OSError):
+                os.unlink(tmp)
+
+
+def write_bytes(path: str | os.PathLike, data: bytes, option: str | None = None,
+                overwrite: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (fsynced); errors as one-line ``UserError``s."""
+    p = Path(path)
+    where = f"{option} {p}" if option else str(p)
+    try:
+        with atomic_path(p, overwrite=overwrite) as tmp:
+            with open(tmp, "wb") as f:
+                f.write(data)
+                f.flush()
+                with suppress(OSError):
+                    os.fsync(f.fileno())
+    except FileExistsError:
+        raise UserError(f"{where}: file exists; not overwriting it (use --force)") from None
+    except IsADirectoryError:
+        raise UserError(f"{where}: is a directory; give a file name") from None
+    except OSError as exc:
+        raise UserError(f"{where}: cannot write: {exc.strerror or exc}") from None
+    return p
+
+
+def write_text(path: str | os.PathLike, text: str, option: str | None = None,
+               overwrite: bool = True) -> Path:
+    """:func:`write_bytes` of ``text`` in UTF-8."""
+    return write_bytes(path, text.encode("utf-8"), option=option, overwrite=overwrite)

@@ -1,0 +1,276 @@
+"""What a newcomer's first hour ran into: output files, streams, map checks, wording."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+import threading
+
+import pytest
+
+from visloc.cli import main
+from visloc.errors import UserError
+from visloc.outputs import atomic_path, check_output, write_text
+
+# ----------------------------------------------------------------------------- output files
+
+
+def test_check_output_names_the_problem(tmp_path):
+    (tmp_path / "d").mkdir()
+    cases = {
+        "": "--json: empty file name",
+        str(tmp_path / "d"): f"--json {tmp_path / 'd'}: is a directory; give a file name",
+        str(tmp_path / "no" / "x.json"): f"--json {tmp_path / 'no' / 'x.json'}: directory "
+                                         f"{tmp_path / 'no'} does not exist",
+        "/proc/x.json": "--json /proc/x.json: cannot write in /proc",
+    }
+    for path, message in cases.items():
+        with pytest.raises(UserError) as exc:
+            check_output(path, "--json")
+        assert str(exc.value).startswith(message), str(exc.value)
+    with pytest.raises(UserError, match="unknown file type '.txt'; use one of .png"):
+        check_output(tmp_path / "a.txt", "--out", extensions=(".png",))
+    assert check_output(tmp_path / "a.json", "--json") == tmp_path / "a.json"
+    assert sorted(os.listdir(tmp_path)) == ["d"]  # the probe left nothing behind
+
+
+def test_atomic_path_keeps_the_earlier_file_on_any_failure(tmp_path):
+    p = tmp_path / "out.png"
+    p.write_bytes(b"earlier")
+    os.chmod(p, 0o640)
+    for exc in (KeyboardInterrupt(), OSError("disk full")):
+        with pytest.raises(type(exc)):
+            with atomic_path(p) as tmp:
+                assert tmp.parent == tmp_path and tmp.suffix == ".png" and tmp != p
+                tmp.write_bytes(b"half a fi")
+                raise exc
+        assert p.read_bytes() == b"earlier"
+        assert os.listdir(tmp_path) == ["out.png"]
+    with atomic_path(p) as tmp:
+        tmp.write_bytes(b"new")
+    assert p.read_bytes() == b"new" and (p.stat().st_mode & 0o777) == 0o640  # mode kept
+    with pytest.raises(UserError, match="file exists; not overwriting it"):
+        write_text(p, "x", overwrite=False)
+    assert p.read_bytes() == b"new"
+
+
+def test_special_files_are_written_in_place(tmp_path):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_text()))
+    reader.start()
+    write_text(fifo, "through the pipe\n")
+    reader.join(5)
+    assert got == ["through the pipe\n"] and fifo.is_fifo()  # not replaced by a file
+
+
+def test_bench_json_checked_before_any_work(capsys, monkeypatch):
+    import visloc.experiments.bench as bench
+
+    monkeypatch.setattr(bench, "bench_cell", lambda *a, **k: pytest.fail("benchmarked"))
+    assert main(["bench", "--json", "/nonexistent/b.json"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "visloc bench: error: --json /nonexistent/b.json: directory /nonexistent does not exist")
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["plot", "--dpi", "100000", "--out", "x.png"],
+     "--dpi 100000: a 840,000 x 640,000 pixel image is too large; use at most 1200"),
+    (["plot", "--steps", "100000000", "--out", "x.png"],
+     "--steps 100000000 with --robots 12 (every box recorded for drawing) needs about"),
+    (["animate", "--steps", "100000", "--out", "x.gif"],
+     "a GIF of 100,001 frames of 672 x 512 pixels needs about"),
+    (["env", "show", "E1", "--dpi", "5000", "--out", "x.png"], "--dpi 5000: a 42,000 x"),
+])
+def test_sizes_that_cannot_be_allocated_are_one_line(argv, message, tmp_path, capsys,
+                                                     monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and message in err, err
+    assert os.listdir(tmp_path) == []
+
+
+# ----------------------------------------------------------------------------- streams
+
+def _visloc(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "visloc", *args], capture_output=True,
+                          text=True, timeout=120, **kw)
+
+
+def test_broken_pipe_is_quiet():
+    p = subprocess.run(f"{sys.executable} -m visloc envs | head -1", shell=True,
+                       capture_output=True, text=True, timeout=120,
+                       executable="/bin/bash")
+    assert p.stdout.startswith("name") and p.stderr == ""
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_full_device_is_one_line():
+    with open("/dev/full", "w") as full:
+        p = subprocess.run([sys.executable, "-m", "visloc", "envs"], stdout=full,
+                           stderr=subprocess.PIPE, text=True, timeout=120)
+    assert p.returncode == 2
+    assert p.stderr.strip() == ("visloc envs: error: cannot write to standard output: "
+                                "No space left on device")
+
+
+def test_interrupt_is_recognised_through_wrappers():
+    from visloc.cli.main import is_interrupt
+
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as k:
+            raise SystemError("CPUDispatcher(...) returned a result with an exception set") \
+                from k
+    except SystemError as exc:
+        wrapped = exc
+    assert is_interrupt(wrapped) and is_interrupt(KeyboardInterrupt())
+    assert not is_interrupt(SystemError("other")) and not is_interrupt(None)
+
+
+def test_interrupt_lost_in_a_c_callback_is_still_an_interrupt(monkeypatch, capsys):
+    """A Ctrl-C inside a callback from C is "unraisable": the hook sends SIGINT again a
+    moment later, and if the code it interrupted fails first (Numba: "no compiled object
+    yet"), that failure is reported as the interruption."""
+    import importlib
+    import threading
+    import types
+
+    cli_main = importlib.import_module("visloc.cli.main")  # the module, not the function
+    run_cli = importlib.import_module("visloc.cli.run")
+
+    timers = []
+
+    class FakeTimer:
+        def __init__(self, delay, fn, args=()):
+            timers.append((delay, fn, args))
+            self.daemon = False
+
+        def start(self):
+            pass
+
+    monkeypatch.setattr(threading, "Timer", FakeTimer)
+    other, seen = [], [False]
+    hook = cli_main._unraisable(other.append, seen)
+    hook(types.SimpleNamespace(exc_value=ValueError("x")))
+    assert other and not seen[0] and not timers  # not an interrupt: the usual hook
+    hook(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
+    assert seen[0] and timers == [(0.05, os.kill, (os.getpid(), cli_main.signal.SIGINT))]
+
+    def compile_then_fail(args):
+        sys.unraisablehook(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
+        raise RuntimeError("no compiled object yet")
+
+    monkeypatch.setattr(run_cli, "run", compile_then_fail)
+    assert main(["run", "--steps", "1"]) == 130
+    assert capsys.readouterr().err.strip() == "visloc run: interrupted"
+    assert len(timers) == 2  # the re-sent SIGINT (not started here)
+
+
+# ----------------------------------------------------------------------------- maps
+
+@pytest.mark.parametrize(("content", "message"), [
+    ('{"bounds": [0, 0, 10, 10], "obstacles": [], "bounds": [0, 0, 5, 5]}',
+     "field 'bounds' appears more than once"),
+    ('{"bounds": [0, 0, 1e308, 1e308], "obstacles": []}',
+     "bounds: [0, 0, 1e+308, 1e+308] reaches beyond ±1,000,000 m"),
+    ('{"bounds": [0, 0, 10, 10], "obstacles": [[[1, 1], [2e6, 1], [2, 2]]]}',
+     "obstacles[0][1]: [2000000.0, 1] is beyond ±1,000,000 m"),
+    ('{"bounds": [0, 0, 10, 10], "obstacles": [[[4, 4], [6, 4], [6, 6], [4, 6]]], '
+     '"outer_margin": 100}', "no free space: the regions enclosed by the outer segments"),
+])
+def test_map_file_mistakes(content, message, tmp_path, capsys):
+    f = tmp_path / "m.json"
+    f.write_text(content)
+    assert main(["env", "check", str(f)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"visloc env: error: {f}: ") and message in err, err
+
+
+def test_env_export_names_empty_and_directory(tmp_path, capsys):
+    assert main(["env", "export", "E1", ""]) == 2
+    assert "error: empty file name" in capsys.readouterr().err
+    assert main(["env", "export", "E1", str(tmp_path)]) == 2
+    assert f"{tmp_path}: is a directory" in capsys.readouterr().err
+    assert main(["env", "export", "E1", str(tmp_path / "e1.json")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"wrote E1 to {tmp_path / 'e1.json'} (5 obstacles,")
+
+
+def test_one_obstacle_is_singular(tmp_path, capsys):
+    f = tmp_path / "one.json"
+    f.write_text(json.dumps({"bounds": [0, 0, 4, 4], "obstacles": [[[1, 1], [2, 1], [2, 2]]]}))
+    assert main(["env", "check", str(f)]) == 0
+    assert "'one', 1 obstacle, " in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------------- table
+
+def test_table_removes_stale_plots_and_its_lock(tmp_path, capsys):
+    out = tmp_path / "t"
+    args = ["table", "--envs", "E3", "--robots", "2,3", "--seeds", "1", "--steps", "5",
+            "--jobs", "1", "--out", str(out)]
+    assert main(args) == 0
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert pngs and not (out / ".visloc-table.lock").exists()
+    capsys.readouterr()
+    assert main(args + ["--no-plots"]) == 0
+    line = capsys.readouterr().out.strip()
+    removed = line.split("; removed the earlier sweep's ")[1].split(", ")
+    assert sorted(removed) == pngs
+    assert not list(out.glob("*.png")) and not (out / ".visloc-table.lock").exists()
+
+
+def test_table_titles_fit_one_panel(tmp_path):
+    from matplotlib.figure import Figure
+
+    import visloc.experiments.table as table
+
+    fig = Figure(figsize=(4.2, 3.6), layout="constrained")
+    fig.subplots(1, 1)
+    table._suptitle(fig, "Box widths against team size (1500 steps, mode default) and more")
+    fig.canvas = None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    box = fig._suptitle.get_window_extent(canvas.get_renderer())
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width, (box, fig.bbox.width)
+
+
+# ----------------------------------------------------------------------------- warm-up
+
+def test_compile_notice_on_a_terminal_only(monkeypatch):
+    import visloc.core.warmup as warmup
+    from visloc.cli.checks import warm_up_kernels
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(warmup, "_warm", False)
+    monkeypatch.setattr(warmup, "kernels_cached", lambda: False)  # as on a fresh install
+    tty, pipe = Tty(), io.StringIO()
+    warm_up_kernels("visloc run", stream=tty)
+    assert tty.getvalue().startswith(f"visloc run: {warmup.COMPILE_NOTICE} ... done in ")
+    assert tty.getvalue().endswith(" s\n") and tty.getvalue().count("\n") == 1
+    monkeypatch.setattr(warmup, "_warm", False)
+    warm_up_kernels("visloc run", stream=pipe)
+    assert pipe.getvalue() == ""
+    monkeypatch.setattr(warmup, "kernels_cached", lambda: True)  # cached and quick: silent
+    tty = Tty()
+    warm_up_kernels("visloc run", stream=tty)
+    assert tty.getvalue() == ""
+
+
+def test_kernels_cached_reads_the_index():
+    from visloc.core.warmup import kernels_cached, warm_up
+
+    warm_up()
+    assert kernels_cached() is True  # compiled in this process (or loaded): nothing to do
