@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 
+import numpy as np
 import pytest
 
 import visloc
@@ -13,7 +14,8 @@ from visloc.progress import ProgressBar, progress
 
 KEYS = ["env", "robots", "steps", "seed", "mode", "avg_width_x_cm", "avg_width_y_cm",
         "final_width_x_cm", "final_width_y_cm", "success", "iteration_ms", "containment",
-        "empty_boxes", "estimator", "version"]
+        "empty_boxes", "lost_robot_steps", "unflagged_lost_robot_steps", "events", "estimator",
+        "version"]
 
 
 def test_run_json_keys_exactly(tmp_path, capsys):
@@ -100,3 +102,148 @@ def test_progress_helper():
     buf = io.StringIO()
     list(progress(range(3), enabled=False, stream=buf))
     assert buf.getvalue() == ""
+
+
+# ----------------------------------------------------------------------------- summary
+
+def test_summary_verdict_map_share_and_baseline(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["run", "--env", "E3", "--robots", "8", "--steps", "120",
+                 "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    s = json.loads(out.read_text())
+    lines = {line.split()[0]: line for line in text.splitlines()[1:]}
+    assert s["success"] and lines["verdict"].split()[1] == "tracked:"
+    share = f"{s['final_width_x_cm'] / 1000:.1%} x {s['final_width_y_cm'] / 1000:.1%}"
+    assert f"({share} of the 10 x 10 m map)" in lines["final"]
+    # the odometry-only line equals a real --no-visibility run of the same seed
+    base = tmp_path / "b.json"
+    assert main(["run", "--env", "E3", "--robots", "8", "--steps", "120", "--no-visibility",
+                 "--json", str(base)]) == 0
+    b = json.loads(base.read_text())
+    assert b["mode"] == "odometry" and b["estimator"]["priors"] == "none"
+    assert f"x {b['final_width_x_cm']:8.1f} cm   y {b['final_width_y_cm']:8.1f} cm" in (
+        lines["odometry"])
+    ratio = (b["final_width_x_cm"] + b["final_width_y_cm"]) / (
+        s["final_width_x_cm"] + s["final_width_y_cm"])
+    assert f"{ratio:.1f}x wider" in lines["odometry"] and ratio > 1
+    assert "odometry only" not in capsys.readouterr().out  # not for the baseline itself
+
+
+def test_summary_not_tracked_and_no_baseline_option(capsys):
+    from visloc.cli.run import _verdict, format_summary
+
+    s = {"env": "E2", "robots": 1, "steps": 1, "seed": 0, "mode": "paper",
+         "avg_width_x_cm": 300.0, "avg_width_y_cm": 300.0, "final_width_x_cm": 400.0,
+         "final_width_y_cm": 390.0, "success": False, "iteration_ms": 1.0,
+         "containment": 1.0, "empty_boxes": 0}
+    assert _verdict(s).startswith("not tracked: final widths above 110 cm")
+    assert _verdict({**s, "success": True}).startswith("tracked: the widths do not grow")
+    text = format_summary(s, "uniform", 1.0)
+    assert text.startswith("env E2, 1 robot, 1 step, seed 0")  # singular wording
+    assert main(["run", "--robots", "2", "--steps", "3", "--no-baseline"]) == 0
+    assert "odometry only" not in capsys.readouterr().out
+
+
+def test_summary_sections_are_extensible(monkeypatch):
+    from visloc.cli import run as run_cli
+
+    monkeypatch.setattr(run_cli, "SUMMARY_SECTIONS",
+                        [*run_cli.SUMMARY_SECTIONS, lambda s, ctx: ["  extra           1"]])
+    s = {"env": "E1", "robots": 2, "steps": 2, "seed": 0, "mode": "fixpoint",
+         "avg_width_x_cm": 1.0, "avg_width_y_cm": 1.0, "final_width_x_cm": 1.0,
+         "final_width_y_cm": 1.0, "success": True, "iteration_ms": 1.0, "containment": 1.0,
+         "empty_boxes": 0}
+    assert run_cli.format_summary(s, "uniform", 0.5).endswith("  extra           1")
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["run", "--json", "{tmp}"], "--json {tmp}: is a directory"),
+    (["run", "--json", ""], "--json: empty file name"),
+    (["run", "--json", "/proc/visloc-test.json"], "--json /proc/visloc-test.json: cannot write"),
+    (["run", "--steps", "100000000", "--robots", "100"], "--steps 100000000 with --robots 100"),
+])
+def test_run_rejects_outputs_and_sizes_before_simulating(argv, needle, tmp_path, capsys,
+                                                          monkeypatch):
+    import visloc.sim
+
+    def never(*a, **k):
+        raise AssertionError("simulated before checking the arguments")
+
+    monkeypatch.setattr(visloc.sim, "simulate", never)
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"visloc run: error: {needle.format(tmp=tmp_path)}" or (
+        err.startswith(f"visloc run: error: {needle.format(tmp=tmp_path)}")), err
+    assert "\n" not in err
+
+
+def test_seed_error_names_the_option(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--seed", "-1"])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "visloc run: error: argument --seed: expected an integer >= 0, got -1")
+
+
+def test_json_is_written_whole_and_replaces_atomically(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "r.json"
+    out.write_text("earlier\n")
+    import visloc.outputs as outputs
+
+    real = outputs.os.replace
+
+    def interrupted(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(outputs.os, "replace", interrupted)
+    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out)]) == 130
+    assert out.read_text() == "earlier\n"  # the earlier file is untouched ...
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]  # ... and no temporary
+    monkeypatch.setattr(outputs.os, "replace", real)
+    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["steps"] == 2
+
+
+def test_tiny_map_warns_that_robots_cannot_move(tmp_path, capsys):
+    f = tmp_path / "tiny.json"
+    f.write_text(json.dumps({"bounds": [0, 0, 0.3, 0.3], "obstacles": []}))
+    assert main(["run", "--env", str(f), "--robots", "50", "--steps", "25"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["visloc run: warning: tiny: the robots can never move: 10 cm from the "
+                   "region's border leaves 0.10 x 0.10 m, too small for one 20 cm step"]
+
+
+def test_robots_that_never_move_are_named():
+    import warnings
+
+    from visloc.sim.run import MotionWarning, _warn_never_moved
+
+    class Env:
+        name = "m"
+
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        _warn_never_moved(Env(), np.array([True, False, True, False]), 30)
+        _warn_never_moved(Env(), np.array([True, True]), 30)
+        _warn_never_moved(Env(), np.array([False]), 5)  # too short to tell
+    assert [str(x.message) for x in w] == [
+        "m: robots 1, 3 moved in 30 steps: no room for a step where they are"]
+    assert w[0].category is MotionWarning
+
+
+def test_progress_eta_leaves_out_the_setup_before_the_first_item(monkeypatch):
+    import visloc.progress as prog
+
+    clock = [100.0]
+    monkeypatch.setattr(prog.time, "perf_counter", lambda: clock[0])
+    buf = io.StringIO()
+    bar = ProgressBar(total=11, enabled=True, stream=buf, max_rate=0)
+    clock[0] += 50.0  # 50 s of compilation before the first item
+    bar.update()
+    assert buf.getvalue().rstrip("\x1b[K").endswith("eta    ?")
+    for _ in range(2):  # then 1 s per item
+        clock[0] += 1.0
+        bar.update()
+    assert buf.getvalue().rstrip("\x1b[K").endswith("eta  8.0s")  # 8 items left at 1 s each

@@ -61,7 +61,7 @@ def test_tiny_grid_records_and_files(tmp_path):
     assert len(records) == N_TINY
     assert len({record_key(r) for r in records}) == N_TINY
     for r in records:
-        assert list(r) == [*RUN_KEYS, *EXTRA_KEYS]
+        assert set(RUN_KEYS) <= set(r) and list(r)[-len(EXTRA_KEYS):] == list(EXTRA_KEYS)
         assert r["containment"] == 1.0
         w = np.load(tmp_path / "widths" / f"{r['run_id']}.npy")
         assert w.shape == (6, 2)
@@ -130,7 +130,7 @@ SLOW_CLI = (
 def test_kill_then_resume(tmp_path):
     out = tmp_path / "sweep"
     args = ["table", "--envs", "E1,E3", "--robots", "2,3", "--seeds", "2", "--steps", "5",
-            "--jobs", "1", "--no-plots", "--out", str(out)]
+            "--estimators", "default", "--jobs", "1", "--no-plots", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
     proc = subprocess.Popen([sys.executable, "-c", SLOW_CLI, *args], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -198,7 +198,8 @@ def test_other_settings_are_kept_but_not_used(tmp_path):
 
 def _cli(grid: dict) -> list[str]:
     return ["--envs", ",".join(grid["envs"]), "--robots", ",".join(map(str, grid["robots"])),
-            "--seeds", str(grid["seeds"]), "--steps", str(grid["steps"])]
+            "--seeds", str(grid["seeds"]), "--steps", str(grid["steps"]),
+            "--estimators", "default"]
 
 
 def test_cli_writes_table_csv_and_plots(tmp_path, capsys):
@@ -215,7 +216,7 @@ def test_cli_writes_table_csv_and_plots(tmp_path, capsys):
     assert "/ 588" in md and "/ 1084" in md  # baseline beside the paper's
     csv = (out / "table.csv").read_text().splitlines()
     assert len(csv) == 1 + 4 + 2
-    for png in ("widths_vs_robots.png", "widths_over_time.png"):
+    for png in ("widths_vs_robots_default.png", "widths_over_time_default.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

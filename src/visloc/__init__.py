@@ -11,48 +11,59 @@ Layers, each importing only those above it in this list:
 - :mod:`visloc.estimate`: the team estimator (:class:`Team`);
 - :mod:`visloc.sim`: the simulator; :mod:`visloc.experiments`: sweeps, Table I, benchmark;
 - :mod:`visloc.plot`: figures; :mod:`visloc.cli`: the command line.
+
+The names below are loaded on first use (PEP 562), so that ``import visloc.cli`` (the
+``visloc`` command) does not import NumPy and Numba before its Ctrl-C handling is in place.
 """
 
-from visloc._version import __version__
-from visloc.core import (
-    All,
-    Condition,
-    MaxRange,
-    Occlusion,
-    Separator,
-    VisibilityModel,
-    candidates,
-    contains,
-    contract_hidden,
-    contract_visible,
-    hull,
-    intersect,
-    is_empty,
-    width,
-)
-from visloc.estimate import MODES, Inconsistency, Team
-from visloc.maps import BUILTIN_NAMES, Environment, builtin_environment
+from __future__ import annotations
 
-__all__ = [
-    "__version__",
-    "Environment",
-    "BUILTIN_NAMES",
-    "builtin_environment",
-    "Team",
-    "Inconsistency",
-    "MODES",
-    "Separator",
-    "All",
-    "VisibilityModel",
-    "Occlusion",
-    "MaxRange",
-    "Condition",
-    "contract_visible",
-    "contract_hidden",
-    "candidates",
-    "is_empty",
-    "width",
-    "hull",
-    "intersect",
-    "contains",
-]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from visloc._version import __version__
+
+#: Where each public name lives.
+_EXPORTS = {
+    **dict.fromkeys(["All", "Condition", "MaxRange", "Occlusion", "Separator", "VisibilityModel",
+                     "candidates", "contains", "contract_hidden", "contract_visible", "hull",
+                     "intersect", "is_empty", "width"], "visloc.core"),
+    **dict.fromkeys(["MODES", "Inconsistency", "Team"], "visloc.estimate"),
+    **dict.fromkeys(["BUILTIN_NAMES", "Environment", "builtin_environment"], "visloc.maps"),
+}
+
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'visloc' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs
+    from visloc.core import (  # noqa: F401
+        All,
+        Condition,
+        MaxRange,
+        Occlusion,
+        Separator,
+        VisibilityModel,
+        candidates,
+        contains,
+        contract_hidden,
+        contract_visible,
+        hull,
+        intersect,
+        is_empty,
+        width,
+    )
+    from visloc.estimate import MODES, Inconsistency, Team  # noqa: F401
+    from visloc.maps import BUILTIN_NAMES, Environment, builtin_environment  # noqa: F401

@@ -9,6 +9,10 @@ Usage::
 ``enabled=None`` (the default) shows the bar only when the stream is a terminal, so logs,
 pipes and test runs stay clean; ``True`` / ``False`` force it on / off. The bar redraws at
 most ``max_rate`` times per second (``\\r`` in place) and ends with a newline.
+
+The ETA is measured from the first finished item on, so that set-up before it (compiling
+kernels, starting worker processes) does not inflate the estimate; until a second item
+finishes it reads ``eta ?``.
 """
 
 from __future__ import annotations
@@ -53,12 +57,15 @@ class ProgressBar:
         self.count = 0
         self._min_interval = 1.0 / max_rate if max_rate > 0 else 0.0
         self._start = time.perf_counter()
+        self._first: tuple[float, int] | None = None  # (time, count) at the first update
         self._last_draw = -float("inf")
         self._closed = False
 
     def update(self, n: int = 1) -> None:
         """Advance by ``n`` items and redraw if enough time has passed."""
         self.count += n
+        if self._first is None:
+            self._first = (time.perf_counter(), self.count)
         if not self.enabled:
             return
         now = time.perf_counter()
@@ -73,13 +80,22 @@ class ProgressBar:
             frac = min(1.0, self.count / self.total)
             filled = int(round(frac * self.width))
             bar = "#" * filled + "-" * (self.width - filled)
-            eta = elapsed * (1 - frac) / frac if frac > 0 else 0.0
             line = (f"{prefix}[{bar}] {100 * frac:5.1f}% {self.count}/{self.total} "
-                    f"{_fmt_seconds(elapsed)} eta {_fmt_seconds(eta)}")
+                    f"{_fmt_seconds(elapsed)} eta {self._eta(now)}")
         else:
             line = f"{prefix}{self.count} {_fmt_seconds(elapsed)}"
         self.stream.write("\r" + line + "\x1b[K")
         self.stream.flush()
+
+    def _eta(self, now: float) -> str:
+        """Remaining time at the rate since the first update (set-up before it excluded)."""
+        if self.total is not None and self.count >= self.total:
+            return _fmt_seconds(0.0)
+        if self._first is None or self.count <= self._first[1] or not self.total:
+            return "   ?"
+        t0, n0 = self._first
+        rate = (now - t0) / (self.count - n0)
+        return _fmt_seconds(rate * (self.total - self.count))
 
     def close(self) -> None:
         """Draw the final state and end the line (idempotent)."""

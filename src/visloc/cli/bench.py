@@ -4,13 +4,34 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
+import sys
 
 from visloc.errors import UserError
 
 HEADER = (f"{'env':>5} {'robots':>6} {'pairs':>6} {'in/out':>8} {'fixpoint ms':>12} "
           f"{'paper ms':>9} {'reference ms':>13} {'ref/fix':>8} {'ref/paper':>9} "
           f"{'paper(2013) ms':>14} {'peak MiB':>9}")
+
+
+#: Columns of the scaling study: first and steady iteration (ms) and their fixpoint sweeps,
+#: pair contractions per pair in a steady iteration, candidate segments listed and rows
+#: (one segment's contraction of one box) per contraction, the kernels' time per row (ns,
+#: candidate search included), the simulator's step (ms), the peak resident memory (MiB).
+SCALING_HEADER = (f"{'segments':>8} {'robots':>6} {'pairs':>7} {'first ms':>9} {'sw':>3} "
+                  f"{'steady ms':>9} {'sw':>4} {'contr/pair':>10} {'cand':>5} {'rows':>5} "
+                  f"{'ns/row':>7} {'sim ms':>7} {'peak MiB':>8}")
+
+
+def _scaling_row(r: dict) -> str:
+    return (f"{r['segments']:>8} {r['robots']:>6} {r['pairs']:>7} {r['first_ms']:>9.0f} "
+            f"{r['first_sweeps']:>3} {r['steady_ms']:>9.1f} {r['steady_sweeps']:>4.1f} "
+            f"{r['pair_contractions'] / max(r['pairs'], 1):>10.2f} "
+            f"{r['candidates_per_pair']:>5.1f} {r['rows_per_pair']:>5.1f} "
+            f"{r['row_ns']:>7.0f} {r['sim_ms']:>7.1f} {r['peak_rss_mib']:>8.0f}")
+
+
+def _note(message: str) -> None:
+    print(f"  {message}", file=sys.stderr, flush=True)
 
 
 def _ints(text: str, option: str) -> list[int]:
@@ -30,10 +51,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "captured from a simulated run after warm-up: visloc's fixpoint and paper "
                     "modes and the scalar reference implementation, side by side on the same "
                     "boxes and readings, with the paper's times and the peak memory. "
-                    "--scaling adds teams up to 100 robots on generated maps up to 1,000 "
-                    "segments.")
+                    "--scaling adds the scaling study: teams up to 1,000 robots on generated "
+                    "maps up to 5,000 segments, first and steady iterations timed apart; "
+                    "--segments runs the scaling study alone (with --robots as its team "
+                    "sizes), e.g. --robots 1000 --segments 5000 for one cell.")
     p.add_argument("--envs", default="E1,E2,E3", help="built-ins or files (default: E1,E2,E3)")
-    p.add_argument("--robots", default="4,8,12,16,20,24", help="team sizes (default: the paper's)")
+    p.add_argument("--robots", default=None,
+                   help="team sizes (default: the paper's 4,...,24; with --segments: "
+                        "--scaling-robots)")
     p.add_argument("--repeat", type=int, default=3, help="passes over the captured states")
     p.add_argument("--states", type=int, default=5, help="captured states per cell (default 5)")
     p.add_argument("--warmup", type=int, default=100, help="simulated steps before capture")
@@ -41,10 +66,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="states timed with the (slow) reference implementation (default 2)")
     p.add_argument("--no-reference", action="store_true", help="skip the reference")
     p.add_argument("--scaling", action="store_true",
-                   help="also time teams of 10..100 robots on generated maps of 100..1000 "
-                        "segments (fixpoint mode)")
-    p.add_argument("--scaling-robots", default="10,25,50,100")
-    p.add_argument("--scaling-segments", default="100,250,500,1000")
+                   help="also time teams of --scaling-robots on generated maps of "
+                        "--scaling-segments segments (fixpoint mode, no prior)")
+    p.add_argument("--segments", default=None, metavar="LIST",
+                   help="generated map sizes: run only the scaling study, on these maps")
+    p.add_argument("--scaling-robots", default="10,100,500,1000",
+                   help="team sizes of the scaling study (default 10,100,500,1000)")
+    p.add_argument("--scaling-segments", default="100,1000,5000",
+                   help="map sizes of the scaling study (default 100,1000,5000)")
     p.add_argument("--json", metavar="PATH", help="write all records as JSON to PATH")
     p.set_defaults(func=run)
 
@@ -61,44 +90,51 @@ def _row(r: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from visloc.experiments.bench import bench_cell, generated_environment
+    from visloc.experiments.bench import bench_cell, scaling_cell
     from visloc.maps.files import resolve_environment
+    from visloc.outputs import check_output, write_text
 
     for name in ("repeat", "states", "reference_states"):
         if getattr(args, name) < 1:
             raise UserError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if args.warmup < 0:
         raise UserError(f"--warmup must be >= 0, got {args.warmup}")
-    robots = _ints(args.robots, "--robots")
-    envs = [resolve_environment(e.strip()) for e in args.envs.split(",") if e.strip()]
-    if args.json and Path(args.json).is_dir():
-        raise UserError(f"--json: {args.json} is a directory")
+    only_scaling = args.segments is not None
+    robots = _ints(args.robots or "4,8,12,16,20,24", "--robots")
+    envs = ([] if only_scaling else
+            [resolve_environment(e.strip()) for e in args.envs.split(",") if e.strip()])
+    json_path = check_output(args.json, "--json") if args.json is not None else None
+    if args.scaling or only_scaling:  # checked now, not after the first part of the benchmark
+        if only_scaling:
+            seg_list = _ints(args.segments, "--segments")
+            if min(seg_list) < 4:
+                raise UserError(f"--segments: a generated map has at least 4 segments (one "
+                                f"square), got {args.segments!r}")
+            team_list = (robots if args.robots is not None
+                         else _ints(args.scaling_robots, "--scaling-robots"))
+        else:
+            seg_list = _ints(args.scaling_segments, "--scaling-segments")
+            team_list = _ints(args.scaling_robots, "--scaling-robots")
     methods = ("fixpoint", "paper") if args.no_reference else ("fixpoint", "paper", "reference")
     records = []
-    print(HEADER, flush=True)
+    if envs:
+        print(HEADER, flush=True)
     for env in envs:
         for n in robots:
             r = bench_cell(env, n, methods=methods, count=args.states, repeat=args.repeat,
                            warmup=args.warmup, reference_count=args.reference_states)
             records.append(r)
             print(_row(r), flush=True)
-    if args.scaling:
-        seg_list = _ints(args.scaling_segments, "--scaling-segments")
-        team_list = _ints(args.scaling_robots, "--scaling-robots")
-        print("\nscaling (fixpoint mode, generated maps)", flush=True)
-        print(f"{'segments':>8} {'robots':>6} {'pairs':>6} {'pairs*segs':>11} {'ms':>9} "
-              f"{'ns/(pair*seg)':>13} {'peak MiB':>9}", flush=True)
+    if args.scaling or only_scaling:
+        print(("\n" if envs else "") + "scaling (fixpoint mode, no prior, generated maps; "
+              "first: from the initial boxes; steady: after the warm-up)", flush=True)
+        print(SCALING_HEADER, flush=True)
         for m in seg_list:
-            env = generated_environment(m)
             for n in team_list:
-                r = bench_cell(env, n, methods=("fixpoint",), count=max(2, args.states // 2),
-                               repeat=1, warmup=min(args.warmup, 20))
-                ps = r["pairs"] * r["outer"]
-                r.update(scaling=True, pairs_x_segments=ps)
+                r = scaling_cell(n, m, warmup=min(args.warmup, 20),
+                                 count=max(2, args.states // 2), progress=_note)
                 records.append(r)
-                print(f"{r['outer']:>8} {n:>6} {r['pairs']:>6} {ps:>11} "
-                      f"{r['fixpoint_ms']:>9.1f} {1e6 * r['fixpoint_ms'] / ps:>13.1f} "
-                      f"{r['fixpoint_peak_mib']:>9.1f}", flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps(records, indent=1) + "\n")
+                print(_scaling_row(r), flush=True)
+    if json_path is not None:
+        write_text(json_path, json.dumps(records, indent=1) + "\n", option="--json")
     return 0

@@ -13,7 +13,7 @@ import importlib
 from visloc.errors import UserError
 
 #: Modules adding ``visloc env <sub-command>`` parsers through ``register_env(subparsers)``.
-ENV_COMMAND_MODULES: list[str] = ["visloc.cli.plot"]
+ENV_COMMAND_MODULES: list[str] = ["visloc.cli.plot", "visloc.cli.envinfo"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,6 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     x.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     x.set_defaults(func=export)
 
+    _register_import(env_sub)
+
     for mod in ENV_COMMAND_MODULES:
         importlib.import_module(mod).register_env(env_sub)
 
@@ -53,8 +55,10 @@ def _env_help(parser: argparse.ArgumentParser) -> int:
 
 def _counts(env) -> str:
     w, h = env.bounds[2] - env.bounds[0], env.bounds[3] - env.bounds[1]
-    return (f"{len(env.obstacles)} obstacles, {len(env.inner)} inner / {len(env.outer)} outer "
-            f"segments, region {w:g} x {h:g} m")
+    from visloc.text import plural
+
+    return (f"{plural(len(env.obstacles), 'obstacle')}, {len(env.inner)} inner / "
+            f"{plural(len(env.outer), 'outer segment')}, region {w:g} x {h:g} m")
 
 
 def list_envs(args: argparse.Namespace) -> int:
@@ -87,5 +91,59 @@ def export(args: argparse.Namespace) -> int:
         path = save_environment(env, args.file, force=args.force)
     except UserError:
         raise
+    print(f"wrote {env.name} to {path} ({_counts(env)})")
+    return 0
+
+
+# ----------------------------------------------------------------------------- env import
+
+def _margin(text: str) -> float:
+    """An argparse type: a margin >= 0 metres."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of metres, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a margin >= 0 metres, got {text!r}")
+    return v
+
+
+def _register_import(env_sub: argparse._SubParsersAction) -> None:
+    i = env_sub.add_parser(
+        "import", help="convert an occupancy-grid map (nav2 YAML) to a JSON polygon map",
+        description="Read a ROS map_server / nav2 map (YAML + PGM/PNG image) and write the "
+                    "JSON polygon map: obstacles = the non-free cells (as rectangles), inner "
+                    "segments E- = the boundary of the occupied cells, outer segments E+ = the "
+                    "boundary of the non-free cells (docs/occupancy.md). Refuses to overwrite "
+                    "without --force.")
+    i.add_argument("map", metavar="MAP.yaml")
+    i.add_argument("--out", required=True, metavar="FILE.json", help="the JSON map to write")
+    i.add_argument("--force", action="store_true", help="overwrite FILE.json if it exists")
+    i.add_argument("--inner-margin", type=_margin, default=0.0, metavar="M",
+                   help="shrink E- by M metres, rounded up to whole cells (default 0)")
+    i.add_argument("--outer-margin", type=_margin, default=0.0, metavar="M",
+                   help="grow E+ by M metres, rounded up to whole cells (default 0)")
+    i.add_argument("--name", default=None, help="the map's name (default: the YAML's stem)")
+    i.set_defaults(func=import_map)
+
+
+def import_map(args: argparse.Namespace) -> int:
+    from visloc.maps.files import save_environment, validate_environment
+    from visloc.maps.occupancy import is_map_yaml, load_occupancy_map
+
+    if not is_map_yaml(args.map):
+        raise UserError(f"{args.map}: expected a map YAML file (.yaml or .yml)")
+    env = load_occupancy_map(args.map, inner_margin=args.inner_margin,
+                             outer_margin=args.outer_margin, name=args.name)
+    try:
+        validate_environment(env, args.map)
+    except UserError as exc:
+        raise UserError(f"{exc} -- the polygon format treats every region enclosed by outer "
+                        "segments as solid, and this map's free space is enclosed by non-free "
+                        "cells; use the YAML map itself (--env MAP.yaml), which keeps the "
+                        "grid") from None
+    path = save_environment(env, args.out, force=args.force)
     print(f"wrote {env.name} to {path} ({_counts(env)})")
     return 0

@@ -1,16 +1,28 @@
-"""The ``visloc`` command line: one sub-command per module in :mod:`visloc.commands`.
+"""The ``visloc`` command line: one sub-command per module in :data:`COMMAND_MODULES`.
 
 Each command module defines ``register(subparsers)`` which adds its parser and sets
 ``func`` (called with the parsed ``argparse.Namespace``, returning an exit code).
-Errors meant for the user are raised as :class:`visloc.errors.UserError` and printed as
-one clear line (no traceback), exit code 2.
+
+Exit codes and messages, whatever the command:
+
+- a :class:`visloc.errors.UserError` is printed as one line ``visloc CMD: error: ...``,
+  exit code 2 (argparse's own usage errors too);
+- Ctrl-C prints ``visloc CMD: interrupted``, exit code 130, at any moment: while the
+  command modules are imported, inside a compiled kernel, while a worker pool runs;
+- standard output closed early (``visloc envs | head -1``): quiet, exit code 141 (as a
+  program killed by SIGPIPE); standard output failing otherwise (``> /dev/full``): one
+  line, exit code 2;
+- warnings from visloc (``visloc.*`` categories) are printed as ``visloc CMD: warning: ...``.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+import warnings
 
 from visloc._version import __version__
 from visloc.errors import UserError
@@ -18,8 +30,11 @@ from visloc.errors import UserError
 #: Modules that register sub-commands, in the order they appear in ``visloc --help``.
 COMMAND_MODULES = [
     "visloc.cli.run",
+    "visloc.cli.simulate",
+    "visloc.cli.track",
     "visloc.cli.envs",
     "visloc.cli.table",
+    "visloc.cli.minteam",
     "visloc.cli.plot",
     "visloc.cli.bench",
 ]
@@ -37,20 +52,160 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _OutputError(Exception):
+    """Writing to standard output failed (``original``: the ``OSError``)."""
+
+    def __init__(self, original: OSError):
+        super().__init__(str(original))
+        self.original = original
+
+
+class _Stdout:
+    """``sys.stdout`` during a command: write errors become :class:`_OutputError`, so that
+    they are told apart from the command's own file errors."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except OSError as exc:
+            raise _OutputError(exc) from None
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except OSError as exc:
+            raise _OutputError(exc) from None
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+def is_interrupt(exc: BaseException | None) -> bool:
+    """Is ``exc`` a Ctrl-C, possibly wrapped by the code it interrupted?
+
+    Python's SIGINT handler raises ``KeyboardInterrupt`` at the next bytecode boundary.
+    When that boundary is inside a call from compiled code back into Python (Numba's
+    dispatcher typing its arguments, a C extension's callback), CPython reports it as
+    ``SystemError: ... returned a result with an exception set`` with the
+    ``KeyboardInterrupt`` as its cause; other wrappers chain it as the context. So an
+    interrupt is recognised by walking the chain. (A handler that only sets a flag, checked
+    between steps, would avoid the wrapping, but could not stop a long compilation or a
+    blocking wait on a worker pool until that returns: we keep Python's handler.)
+    """
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _silence_stdout(stream) -> None:
+    """Point the process's standard output at /dev/null, so the interpreter's final flush of
+    what is left in the buffer cannot fail again (a broken pipe, a full device)."""
+    if stream is not sys.__stdout__:
+        return  # a replaced stream (a test's capture): leave the real one alone
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.__stdout__.fileno())
+        os.close(devnull)
+    except (OSError, AttributeError, ValueError):
+        pass
+
+
+def _say(line: str) -> None:
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None,
+                  *, prog: str, fallback) -> None:
+    if getattr(category, "__module__", "").startswith("visloc"):
+        _say(f"{prog}: warning: {message}")
+    else:
+        fallback(message, category, filename, lineno, file, line)
+
+
+def _unraisable(hook, seen: list[bool]):
+    """``sys.unraisablehook`` during a command: a Ctrl-C that lands in a callback from C
+    (LLVM calls back into Python while Numba compiles) cannot propagate and would be
+    printed as "Exception ignored" and lost; send SIGINT again a moment later instead (from
+    a timer thread: raised here, it would be lost the same way), so that it is delivered
+    at the next ordinary line of Python. ``seen`` records it: the interrupted callback may
+    make the code that called it fail first (Numba: "no compiled object yet"), and that
+    failure is then reported as the interruption it is."""
+    def unraisable(info) -> None:
+        if isinstance(info.exc_value, KeyboardInterrupt):
+            import threading
+
+            seen[0] = True
+            again = threading.Timer(0.05, os.kill, args=(os.getpid(), signal.SIGINT))
+            again.daemon = True
+            again.start()
+        else:
+            hook(info)
+    return unraisable
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``visloc`` command line with ``argv`` (default ``sys.argv[1:]``); return the
+    exit code (see the module docstring)."""
+    args = sys.argv[1:] if argv is None else argv
+    first = next((a for a in args if not a.startswith("-")), None)
+    prog = ["visloc" if first is None else f"visloc {first}"]  # refined once parsed
+    stdout, unraisablehook = sys.stdout, sys.unraisablehook
+    lost_interrupt = [False]
+    try:
+        sys.stdout = _Stdout(stdout)
+        sys.unraisablehook = _unraisable(unraisablehook, lost_interrupt)
+        with warnings.catch_warnings():
+            fallback = warnings.showwarning
+            warnings.showwarning = (lambda *a, **k: _show_warning(
+                *a, **k, prog=prog[0], fallback=fallback))
+            code = _main(argv, prog)
+            sys.stdout.flush()
+        return code
+    except BaseException as exc:
+        if is_interrupt(exc) or (lost_interrupt[0] and not isinstance(exc, SystemExit)):
+            # Ignore a second Ctrl-C while saying so; the previous handler comes back after.
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                _say(f"{prog[0]}: interrupted")
+            finally:
+                signal.signal(signal.SIGINT, previous)
+            return 130
+        if isinstance(exc, _OutputError) or isinstance(exc, BrokenPipeError):
+            original = getattr(exc, "original", exc)
+            _silence_stdout(stdout)
+            if isinstance(original, BrokenPipeError):
+                return 141
+            _say(f"{prog[0]}: error: cannot write to standard output: "
+                 f"{original.strerror or original}")
+            return 2
+        raise
+    finally:
+        sys.stdout, sys.unraisablehook = stdout, unraisablehook
+
+
+def _main(argv: list[str] | None, prog: list[str]) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "command", None):
+        prog[0] = f"visloc {args.command}"
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
     try:
         return int(args.func(args) or 0)
     except UserError as exc:
-        print(f"visloc {args.command}: error: {exc}", file=sys.stderr)
+        _say(f"{prog[0]}: error: {exc}")
         return 2
-    except KeyboardInterrupt:
-        print(f"visloc {args.command}: interrupted", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

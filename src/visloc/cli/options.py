@@ -12,19 +12,20 @@ import argparse
 from visloc.errors import UserError
 from visloc.estimate.config import MODES, PRIORS, Estimator
 
-__all__ = ["add_estimator_options", "estimator_from_args", "nonnegative_int"]
+__all__ = ["add_estimator_options", "estimator_from_args", "nonnegative_int", "positive_float",
+           "add_fault_options", "faults_from_args"]
 
 
 def nonnegative_int(option: str):
-    """An argparse type: an integer >= 0, with an error naming ``option``."""
+    """An argparse type: an integer >= 0 (argparse's message names the option:
+    ``argument --seed: expected an integer >= 0, got -1``)."""
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{option}: expected an integer, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
         if v < 0:
-            raise argparse.ArgumentTypeError(f"{option}: expected an integer >= 0, got {v}")
+            raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
         return v
     parse.__name__ = option
     return parse
@@ -42,6 +43,90 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
                         "default: all, or none with --mode paper")
     g.add_argument("--window", type=nonnegative_int("--window"), default=0, metavar="W",
                    help="fixed-lag smoothing over the last W steps (default 0: off)")
+    g.add_argument("--outliers", type=nonnegative_int("--outliers"), default=0, metavar="Q",
+                   help="tolerate up to Q wrong readings per robot and step (q-relaxed "
+                        "intersection; default 0: the paper; fixpoint mode only)")
+    g.add_argument("--max-range", type=positive_float("--max-range"), default=None,
+                   metavar="R", help="visibility limited to R metres: the simulated sensor "
+                                     "sees no farther, and the estimator knows it "
+                                     "(default: unlimited, the paper)")
+
+
+def positive_float(option: str):
+    """An argparse type: a finite number > 0, with an error naming ``option``."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option}: expected a number, got {text!r}") \
+                from None
+        if not (v > 0 and v < float("inf")):
+            raise argparse.ArgumentTypeError(f"{option}: expected a finite number > 0, "
+                                             f"got {text}")
+        return v
+    parse.__name__ = option
+    return parse
+
+
+def _probability(option: str):
+    """An argparse type: a probability in [0, 1], with an error naming ``option``."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option}: expected a number, got {text!r}") \
+                from None
+        if not 0.0 <= v <= 1.0:
+            raise argparse.ArgumentTypeError(f"{option}: expected a probability in [0, 1], "
+                                             f"got {text}")
+        return v
+    parse.__name__ = option
+    return parse
+
+
+def add_fault_options(p: argparse.ArgumentParser) -> None:
+    """Fault injection in a simulated run (:mod:`visloc.sim.faults`; docs/faults.md)."""
+    g = p.add_argument_group("faults (injected in the readings fed to the estimator)")
+    g.add_argument("--flip-rate", type=_probability("--flip-rate"), default=0.0, metavar="P",
+                   help="each pair's visibility reading wrong with probability P (both "
+                        "directions)")
+    g.add_argument("--flips-per-step", type=nonnegative_int("--flips-per-step"), default=0,
+                   metavar="K", help="exactly K random pairs' readings wrong at each step")
+    g.add_argument("--miss-rate", type=_probability("--miss-rate"), default=0.0, metavar="P",
+                   help="each reading (i about j) missing with probability P")
+    g.add_argument("--odometry-fault", default=None, metavar="F[:P]",
+                   help="with probability P per robot and step (default 0.01), a measured "
+                        "distance F metres beyond the declared odometry bound")
+    g.add_argument("--kidnap", default=None, metavar="STEP[:ROBOT[:METRES]]",
+                   help="move ROBOT (default 0) by METRES (default 2) at STEP, unknown to "
+                        "its odometry")
+
+
+def faults_from_args(args: argparse.Namespace):
+    """The :class:`~visloc.sim.faults.Faults` the parsed options describe, or ``None``."""
+    from visloc.sim.faults import Faults, parse_kidnap, parse_odometry_fault
+
+    def fail(option: str, exc: ValueError):
+        reason = str(exc).split(": ", 1)[-1]
+        return UserError(f"{option} {getattr(args, option[2:].replace('-', '_'))}: {reason}")
+
+    fields = dict(flip_rate=args.flip_rate, flips_per_step=args.flips_per_step,
+                  miss_rate=args.miss_rate)
+    if args.odometry_fault is not None:
+        try:
+            fields["odometry_fault"], fields["odometry_rate"] = parse_odometry_fault(
+                args.odometry_fault)
+            Faults(odometry_fault=fields["odometry_fault"],
+                   odometry_rate=fields["odometry_rate"])
+        except ValueError as exc:
+            raise fail("--odometry-fault", exc) from None
+    if args.kidnap is not None:
+        try:
+            fields["kidnap"] = parse_kidnap(args.kidnap)
+        except ValueError as exc:
+            raise fail("--kidnap", exc) from None
+    faults = Faults(**fields)
+    return faults if faults.any else None
 
 
 def estimator_from_args(args: argparse.Namespace) -> Estimator:

@@ -9,8 +9,15 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from visloc.cli.options import add_estimator_options, estimator_from_args
+from visloc.cli.checks import (
+    check_dpi,
+    check_frames_memory,
+    check_run_memory,
+    warm_up_kernels,
+)
+from visloc.cli.options import add_estimator_options, estimator_from_args, nonnegative_int
 from visloc.errors import UserError
+from visloc.text import plural
 
 _FIG_EXTS = ".png, .svg or .pdf"
 
@@ -21,7 +28,8 @@ def _run_options(p: argparse.ArgumentParser, robots: int = 12, steps: int = 300)
     p.add_argument("--robots", type=int, default=robots, help=f"team size (default: {robots})")
     p.add_argument("--steps", type=int, default=steps,
                    help=f"number of steps K (default: {steps})")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
+                   help="random seed, an integer >= 0 (default: 0)")
     add_estimator_options(p)
     p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
                    help="sensor errors uniform within their bounds (default) or at ±bound")
@@ -86,20 +94,24 @@ def _check_common(args: argparse.Namespace) -> None:
         raise UserError(f"--robots must be at least 1, got {args.robots}")
     if args.steps < 0:
         raise UserError(f"--steps must be >= 0, got {args.steps}")
-    if not args.dpi > 0:
-        raise UserError(f"--dpi must be positive, got {args.dpi:g}")
+    check_dpi(args.dpi)
+    check_run_memory(args.robots, args.steps, record=True)
 
 
 def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> Any:
     from visloc.sim import simulate
 
-    try:
-        return simulate(env, robots=args.robots, steps=args.steps, seed=args.seed,
-                        estimator=estimator_from_args(args), visibility=visibility,
-                        errors=args.errors,
-                        record=True, progress=None)
-    except ValueError as exc:  # e.g. no room for the robots in a user map
-        raise UserError(str(exc)) from None
+    def run_for(steps: int, progress: bool | None = None) -> Any:
+        try:
+            return simulate(env, robots=args.robots, steps=steps, seed=args.seed,
+                            estimator=estimator_from_args(args), visibility=visibility,
+                            errors=args.errors, record=True, progress=progress)
+        except ValueError as exc:  # e.g. no room for the robots in a user map
+            raise UserError(str(exc)) from None
+
+    # compile first (two steps of the same run), so that the progress bar's ETA leaves it out
+    warm_up_kernels(f"visloc {args.command}", rehearse=lambda: run_for(min(args.steps, 2), False))
+    return run_for(args.steps)
 
 
 def _save(fig: Any, path: Any, dpi: float) -> None:
@@ -142,16 +154,17 @@ def animate_cmd(args: argparse.Namespace) -> int:
     if args.every < 1:
         raise UserError(f"--every must be at least 1, got {args.every}")
     out = check_output_path(args.out, ANIMATION_EXTENSIONS)
+    frames = len(animation_steps(args.steps, args.every))
+    check_frames_memory(frames, args.dpi, gif=out.suffix.lower() == ".gif")
     if out.suffix.lower() == ".mp4" and not ffmpeg_available():  # fail before simulating
         raise UserError(f"--out {out}: writing .mp4 needs ffmpeg, which was not found; use "
                         "--out with .gif instead, or install ffmpeg (e.g. `apt-get install "
                         "ffmpeg`) and put it on PATH")
     env = resolve_environment(args.env)
     result = _simulate(args, env)
-    frames = len(animation_steps(args.steps, args.every))
     p = animate_run(result, out, fps=args.fps, every=args.every, env=env, dpi=args.dpi,
                     progress=None)
-    print(f"wrote {p} ({frames} frames at {args.fps:g} fps)")
+    print(f"wrote {p} ({plural(frames, 'frame')} at {args.fps:g} fps)")
     return 0
 
 
@@ -172,8 +185,7 @@ def show_cmd(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
     from visloc.plot import FIGURE_EXTENSIONS, check_output_path, plot_environment
 
-    if not args.dpi > 0:
-        raise UserError(f"--dpi must be positive, got {args.dpi:g}")
+    check_dpi(args.dpi)
     out = check_output_path(args.out, FIGURE_EXTENSIONS)
     _save(plot_environment(resolve_environment(args.env)), out, args.dpi)
     return 0

@@ -1,14 +1,42 @@
-"""``visloc run``: one simulated pose-tracking run (the paper's experiment), summarized."""
+"""``visloc run``: one simulated pose-tracking run (the paper's experiment), summarized.
+
+The summary says whether the team tracked (the paper's success rule,
+:func:`visloc.sim.metrics.is_success`) and puts the widths in context: as a share of the
+map's sides, and beside the **odometry-only baseline** of the same run (the widths the
+same odometry and compass readings give without visibility and without priors: the paper's
+baseline, ``visloc run --no-visibility``).
+
+The baseline is computed by default, because it is cheap and it is what the widths mean:
+without visibility the boxes only follow the prediction ``[x] + [d] (cos [θ], sin [θ])``,
+so a second team is stepped in lockstep on the readings of the same run (one interval
+prediction per step: about 0.4 s on the default 1500-step run, half the cost of a second
+simulation) and gives exactly the numbers of ``visloc run --no-visibility`` with the same
+seed (the trajectories depend only on the seed). ``--no-baseline`` skips it.
+
+Extending the summary: :data:`SUMMARY_SECTIONS` lists functions ``(summary, context) ->
+lines``, printed in order after the widths; append to it.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import time
-from pathlib import Path
+from collections.abc import Callable
+from typing import Any
 
-from visloc.cli.options import add_estimator_options, estimator_from_args
+import numpy as np
+
+from visloc.cli.checks import check_run_memory, warm_up_kernels
+from visloc.cli.options import (
+    add_estimator_options,
+    add_fault_options,
+    estimator_from_args,
+    faults_from_args,
+    nonnegative_int,
+)
 from visloc.errors import UserError
+from visloc.text import plural
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,59 +50,195 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="built-in environment or a JSON environment file (default: E3)")
     p.add_argument("--robots", type=int, default=8, help="team size (default: 8)")
     p.add_argument("--steps", type=int, default=1500, help="number of steps K (default: 1500)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
+                   help="random seed, an integer >= 0 (default: 0)")
     p.add_argument("--no-visibility", action="store_true",
-                   help="odometry and compass only (the paper's baseline; no contraction)")
+                   help="odometry and compass only, without priors unless --priors is given "
+                        "(the paper's baseline; no contraction)")
     p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
                    help="sensor errors uniform within their bounds (default) or at ±bound")
     p.add_argument("--json", metavar="PATH", help="also write the summary as JSON to PATH")
+    p.add_argument("--no-baseline", action="store_true",
+                   help="do not compute the odometry-only widths shown for comparison (they "
+                        "cost about a fifth of the run's time)")
     add_estimator_options(p)
+    add_fault_options(p)
     p.set_defaults(func=run)
 
 
-def format_summary(s: dict, errors: str, total_seconds: float) -> str:
-    """The human-readable summary printed by ``visloc run``."""
-    vis = "off (odometry + compass only)" if s["mode"] == "odometry" else "on"
+def _verdict(s: dict) -> str:
+    """The success rule's verdict, with the reason (:func:`visloc.sim.metrics.is_success`)."""
+    from visloc.sim.metrics import SUCCESS_FINAL_CM
+
+    fx, fy = s["final_width_x_cm"], s["final_width_y_cm"]
+    bound = f"{SUCCESS_FINAL_CM:.0f} cm"
+    if s.get("success", False):
+        if fx <= SUCCESS_FINAL_CM and fy <= SUCCESS_FINAL_CM:
+            why = f"both final widths within {bound}"
+        else:
+            why = "the widths do not grow (average >= final)"
+        return f"tracked: {why} (the paper's success rule)"
+    return f"not tracked: final widths above {bound} and growing (the paper's success rule)"
+
+
+def _width_lines(s: dict, ctx: dict) -> list[str]:
     lines = [
-        f"env {s['env']}, {s['robots']} robots, {s['steps']} steps, seed {s['seed']}, "
-        f"mode {s['mode']}, errors {errors}, visibility {vis}",
         f"  average width   x {s['avg_width_x_cm']:8.1f} cm   y {s['avg_width_y_cm']:8.1f} cm"
         "   (robots x steps 0..K)",
-        f"  final width     x {s['final_width_x_cm']:8.1f} cm   y {s['final_width_y_cm']:8.1f} cm",
-        f"  iteration time  {s['iteration_ms']:.2f} ms (prediction + contractions), "
-        f"run {total_seconds:.1f} s",
-        f"  containment     {100 * s['containment']:.3f} % of robot-steps",
-        f"  inconsistencies {s['empty_boxes']}",
     ]
+    final = (f"  final width     x {s['final_width_x_cm']:8.1f} cm   "
+             f"y {s['final_width_y_cm']:8.1f} cm")
+    size = ctx.get("size")
+    if size is not None:
+        w, h = size
+        final += (f"   ({s['final_width_x_cm'] / w:.1%} x {s['final_width_y_cm'] / h:.1%} of "
+                  f"the {w / 100:g} x {h / 100:g} m map)")
+    lines.append(final)
+    base = ctx.get("baseline")
+    if base is not None:
+        bx, by = base["final_width_x_cm"], base["final_width_y_cm"]
+        ratio = (bx + by) / max(s["final_width_x_cm"] + s["final_width_y_cm"], 1e-12)
+        lines.append(f"  odometry only   x {bx:8.1f} cm   y {by:8.1f} cm   (final without "
+                     f"visibility: {ratio:.1f}x wider)")
+    return lines
+
+
+def _time_lines(s: dict, ctx: dict) -> list[str]:
+    line = f"  iteration time  {s['iteration_ms']:.2f} ms (prediction + contractions)"
+    if ctx.get("seconds") is not None:
+        line += f", run {ctx['seconds']:.1f} s"
+    return [line]
+
+
+def _guarantee_lines(s: dict, ctx: dict) -> list[str]:
+    lines = []
+    if s.get("containment") is not None:
+        lines.append(f"  containment     {100 * s['containment']:.3f} % of robot-steps")
+    lines.append(f"  inconsistencies {s['empty_boxes']}")
+    return lines
+
+
+#: The summary's sections after the header and verdict: ``(summary, context) -> lines``.
+#: ``context`` holds ``size`` (the map's sides, cm), ``baseline`` (the odometry-only
+#: summary, or None) and ``seconds`` (the run's wall time, kernel compilation excluded).
+SUMMARY_SECTIONS: list[Callable[[dict, dict], list[str]]] = [
+    _width_lines,
+    _time_lines,
+    _guarantee_lines,
+    lambda s, ctx: _fault_lines(s),
+]
+
+
+def format_summary(s: dict, errors: str, total_seconds: float | None = None,
+                   context: dict | None = None) -> str:
+    """The human-readable summary printed by ``visloc run``: header, verdict, then every
+    section of :data:`SUMMARY_SECTIONS`. ``context``: see :data:`SUMMARY_SECTIONS`."""
+    ctx = dict(context or {})
+    ctx.setdefault("seconds", total_seconds)
+    vis = "off (odometry + compass only)" if s["mode"] == "odometry" else "on"
+    lines = [
+        f"env {s['env']}, {plural(s['robots'], 'robot')}, {plural(s['steps'], 'step')}, "
+        f"seed {s['seed']}, mode {s['mode']}, errors {errors}, visibility {vis}",
+        f"  verdict         {_verdict(s)}",
+    ]
+    for section in SUMMARY_SECTIONS:
+        lines += section(s, ctx)
     return "\n".join(lines)
+
+
+def _fault_lines(s: dict) -> list[str]:
+    """The summary's lines on faults: lost robot-steps, events, kidnap, injected faults."""
+    def steps(v):
+        return "never" if v is None else f"after {v} steps"
+
+    lines = []
+    if s.get("lost_robot_steps") is not None:
+        lines.append(f"  lost            {s['lost_robot_steps']} robot-steps "
+                     f"({s['unflagged_lost_robot_steps']} unflagged)")
+    ev = {k: v for k, v in s.get("events", {}).items() if v}
+    if ev:
+        lines.append("  events          " + ", ".join(f"{k} {v}" for k, v in ev.items()))
+    if "steps_to_flag" in s:
+        lines.append(f"  kidnap          flagged {steps(s['steps_to_flag'])}, contained "
+                     f"{steps(s['steps_to_contain'])}, re-localized "
+                     f"{steps(s['steps_to_relocalize'])}; other robots lost "
+                     f"{s['kidnap_others_lost_robot_steps']} robot-steps")
+    counts = s.get("faults", {}).get("counts", {})
+    if counts:
+        lines.append("  faults          " + ", ".join(f"{k.replace('_', ' ')} {v}"
+                                                       for k, v in counts.items()))
+    return lines
+
+
+class _Baseline:
+    """The odometry-only boxes of the same run, stepped in lockstep on its readings (a
+    :func:`~visloc.sim.simulate` callback): a team without visibility and without priors,
+    given the same odometry and compass as the run's team."""
+
+    def __init__(self, env: Any):
+        from visloc.estimate.config import Estimator
+
+        self.env = env
+        self.estimator = Estimator(priors="none")
+        self.team: Any = None
+        self.widths: list[np.ndarray] = []
+
+    def __call__(self, frame: Any) -> None:
+        if frame.step == 0:
+            self.team = self.estimator.team(self.env, frame.boxes)
+            boxes = frame.boxes
+        else:
+            m = frame.measurement
+            boxes = self.team.predict(m.distances, m.headings)
+        self.widths.append(boxes[:, :, 1] - boxes[:, :, 0])
+
+    def summary(self) -> dict[str, float]:
+        w = np.asarray(self.widths) * 100.0  # (K+1, n, 2) cm
+        return {"avg_width_x_cm": float(w[:, :, 0].mean()),
+                "avg_width_y_cm": float(w[:, :, 1].mean()),
+                "final_width_x_cm": float(w[-1, :, 0].mean()),
+                "final_width_y_cm": float(w[-1, :, 1].mean())}
 
 
 def run(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
+    from visloc.outputs import check_output, write_text
     from visloc.sim import simulate
 
     if args.robots < 1:
         raise UserError(f"--robots must be at least 1, got {args.robots}")
     if args.steps < 0:
         raise UserError(f"--steps must be >= 0, got {args.steps}")
+    if args.no_visibility and args.priors is None:
+        args.priors = "none"  # the paper's baseline: odometry and compass alone
     estimator = estimator_from_args(args)
+    faults = faults_from_args(args)
+    json_path = check_output(args.json, "--json") if args.json is not None else None
     env = resolve_environment(args.env)
-    json_path = Path(args.json) if args.json else None
-    if json_path is not None and json_path.parent and not json_path.parent.is_dir():
-        raise UserError(f"--json {json_path}: directory {json_path.parent} does not exist")
+    check_run_memory(args.robots, args.steps, record=False)
+
+    def run_for(steps: int, callback: Any = None, progress: bool | None = None) -> Any:
+        try:
+            return simulate(env, robots=args.robots, steps=steps, seed=args.seed,
+                            estimator=estimator, visibility=not args.no_visibility,
+                            errors=args.errors, record=False, progress=progress, faults=faults,
+                            callback=callback)
+        except ValueError as exc:  # e.g. no room for the robots in a user map
+            raise UserError(str(exc)) from None
+
+    # Compile before the clock starts (and before the progress bar's ETA): two steps of the
+    # same run compile everything it uses; the compilation is not the run's time.
+    warm_up_kernels("visloc run",
+                    rehearse=lambda: run_for(min(args.steps, 2), _Baseline(env), False))
+    baseline = None if args.no_visibility or args.no_baseline else _Baseline(env)
     t0 = time.perf_counter()
-    try:
-        result = simulate(env, robots=args.robots, steps=args.steps, seed=args.seed,
-                          estimator=estimator, visibility=not args.no_visibility,
-                          errors=args.errors, record=False, progress=None)
-    except ValueError as exc:  # e.g. no room for the robots in a user map
-        raise UserError(str(exc)) from None
+    result = run_for(args.steps, baseline)
     total = time.perf_counter() - t0
     summary = result.summary()
-    print(format_summary(summary, args.errors, total))
+    b = env.bounds
+    context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])),
+               "baseline": baseline.summary() if baseline is not None else None}
+    print(format_summary(summary, args.errors, total, context))
     if json_path is not None:
-        try:
-            json_path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise UserError(f"--json {json_path}: cannot write: {exc.strerror or exc}") from None
+        write_text(json_path, json.dumps(summary, indent=2) + "\n", option="--json")
     return 0

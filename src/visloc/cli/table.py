@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from visloc.cli.checks import warm_up_kernels
 from visloc.errors import UserError
 
 DEFAULT_OUT = "visloc-table"
@@ -21,14 +22,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "with visloc's numbers beside the paper's.")
     p.add_argument("--envs", default="E1,E2,E3", metavar="E1,E2,...",
                    help="comma-separated built-ins or environment files (default: E1,E2,E3)")
-    p.add_argument("--robots", default="4,8,12,16,20,24", metavar="N,N,...",
-                   help="team sizes, each >= 2 (default: 4,8,12,16,20,24)")
+    p.add_argument("--robots", default="2,3,4,8,12,16,20,24", metavar="N,N,...",
+                   help="team sizes, each >= 2 (default: 2,3,4,8,12,16,20,24: the paper's "
+                        "and the small teams visloc's default estimator tracks)")
     p.add_argument("--seeds", default="5", metavar="N",
                    help="number of seeds per cell: seeds 0..N-1 (default: 5)")
     p.add_argument("--steps", default="1500", metavar="K",
                    help="steps per run (default: 1500, as in the paper)")
-    p.add_argument("--mode", choices=["fixpoint", "paper"], default="fixpoint",
-                   help="update: vectorized fixpoint (default) or the paper's sequential pass")
+    p.add_argument("--estimators", default="paper,default", metavar="NAME,NAME",
+                   help="estimators to run, reported side by side: paper (the paper's method: "
+                        "sequential pass, no prior), default (visloc's default: fixpoint and "
+                        "the region and free-space priors), fixpoint (visloc 0.1: fixpoint, no "
+                        "prior); default: paper,default")
     p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
                    help="sensor errors uniform within their bounds (default) or at ±bound")
     p.add_argument("--no-baseline", action="store_true",
@@ -74,8 +79,14 @@ def _int_list(option: str, text: str, minimum: int) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from visloc.estimate.config import ESTIMATOR_NAMES
     from visloc.experiments.sweep import Grid, check_out_dir, default_jobs, run_grid
-    from visloc.experiments.table import make_table, plot_widths_over_time, plot_widths_vs_robots
+    from visloc.experiments.table import (
+        make_table,
+        plot_widths_over_time,
+        plot_widths_vs_robots,
+        report,
+    )
 
     envs = [e.strip() for e in args.envs.split(",") if e.strip()]
     if not envs:
@@ -85,13 +96,23 @@ def run(args: argparse.Namespace) -> int:
     steps = _int("--steps", args.steps, 1)
     jobs = _int("--jobs", args.jobs, 1) if args.jobs is not None else default_jobs()
     out = Path(args.out)
-    grid = Grid(envs=envs, robots=robots, seeds=seeds, steps=steps, mode=args.mode,
-                errors=args.errors, baseline=not args.no_baseline)
+    names = list(dict.fromkeys(e.strip() for e in args.estimators.split(",") if e.strip()))
+    bad = [e for e in names if e not in ESTIMATOR_NAMES]
+    if not names or bad:
+        raise UserError(f"--estimators {args.estimators!r}: expected names among "
+                        f"{', '.join(ESTIMATOR_NAMES)}")
+    grids = {name: Grid(envs=envs, robots=robots, seeds=seeds, steps=steps, mode=name,
+                        errors=args.errors, baseline=not args.no_baseline)
+             for name in names}
+    grid = grids[names[0]]
     try:
         grid.resolve()
     except UserError as exc:
         raise UserError(f"--{exc}") from None  # "envs: ..." -> "--envs: ..."
     check_out_dir(out)
+    # Compile the kernels here, once, before any worker starts (workers then load them from
+    # the disk cache): two steps of the grid's largest run with every estimator.
+    warm_up_kernels("visloc table", rehearse=lambda: _rehearse(grids, args.errors))
 
     messages: list[str] = []
 
@@ -101,28 +122,71 @@ def run(args: argparse.Namespace) -> int:
         else:  # the summary goes into the final line
             messages.append(msg)
 
-    records = run_grid(grid, out=out, jobs=jobs, scheduler=args.scheduler, progress=None,
-                       log=log)
-    table = make_table(records, envs=list(grid.resolve()), robots=grid.robots)
-    _write(out / "table.md", table.to_markdown())
-    _write(out / "table.csv", table.to_csv())
+    tables = {}
     plots = []
-    if not args.no_plots:
-        plot_widths_vs_robots(table, out / "widths_vs_robots.png")
-        plots.append("widths_vs_robots.png")
-        if plot_widths_over_time(records, out, out / "widths_over_time.png"):
-            plots.append("widths_over_time.png")
-    minimal = ", ".join(f"{e} {table.minimal_team(e) or '-'}" for e in table.envs)
+    for name, g in grids.items():
+        records = run_grid(g, out=out, jobs=jobs, scheduler=args.scheduler, progress=None,
+                           log=log)
+        table = make_table(records, envs=list(g.resolve()), robots=g.robots)
+        tables[name] = table
+        if not args.no_plots:
+            plot_widths_vs_robots(table, out / f"widths_vs_robots_{name}.png")
+            plots.append(f"widths_vs_robots_{name}.png")
+            if plot_widths_over_time(records, out, out / f"widths_over_time_{name}.png"):
+                plots.append(f"widths_over_time_{name}.png")
+    _write(out / "table.md", report(tables))
+    _write(out / "table.csv", "".join(
+        t.to_csv() if i == 0 else t.to_csv().split("\n", 1)[1]
+        for i, t in enumerate(tables.values())))
+    minimal = "; ".join(f"{name}: " + ", ".join(f"{e} {t.minimal_team(e) or '-'}"
+                                                 for e in t.envs)
+                        for name, t in tables.items())
+    stale = _remove_stale(out, plots)
     summary = messages[-1] if messages else ""
     print(f"visloc table: {summary}; minimal team {minimal}; wrote {out}/table.md, table.csv"
-          + (", " + ", ".join(plots) if plots else ""))
+          + (", " + ", ".join(plots) if plots else "")
+          + (f"; removed the earlier sweep's {', '.join(stale)}" if stale else ""))
     return 0
 
 
+def _rehearse(grids: dict, errors: str) -> None:
+    """Two steps of the largest team on the first map with each grid's estimator (and the
+    odometry-only baseline): compiles what the sweep's runs use."""
+    from visloc.estimate.config import Estimator, named_estimator
+    from visloc.sim import simulate
+
+    for name, g in grids.items():
+        env = next(iter(g.resolve().values()))
+        simulate(env, robots=max(g.robots), steps=2, estimator=named_estimator(name),
+                 errors=errors, record=False)
+        if g.baseline:
+            simulate(env, robots=min(g.robots), steps=2, estimator=Estimator(priors="none"),
+                     visibility=False, errors=errors, record=False)
+
+
 def _write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except OSError as exc:
-        raise UserError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    """Write ``text`` to ``path`` whole or not at all (a temporary file, then a rename)."""
+    from visloc.outputs import write_text
+
+    write_text(path, text)
+
+
+#: Plots a sweep writes into ``--out`` (one per estimator name); see :func:`_remove_stale`.
+PLOT_PATTERNS = ("widths_vs_robots*.png", "widths_over_time*.png")
+
+
+def _remove_stale(out: Path, written: list[str]) -> list[str]:
+    """Remove the plots of an earlier sweep that this one did not redraw (``--no-plots``, an
+    estimator or a widths plot no longer in the report), so that every plot in ``out``
+    matches ``table.md``; return their names. They are derived files: rerunning without
+    ``--no-plots`` redraws them from ``runs.jsonl`` in seconds."""
+    removed = []
+    for pattern in PLOT_PATTERNS:
+        for f in sorted(out.glob(pattern)):
+            if f.name not in written and f.is_file():
+                try:
+                    f.unlink()
+                except OSError:
+                    continue
+                removed.append(f.name)
+    return removed

@@ -2,7 +2,7 @@
 
 An interval is a NumPy array of shape ``(..., 2)``: ``[..., 0]`` the lower and ``[..., 1]``
 the upper bound. A box is an array of shape ``(..., 2, 2)``: ``box[..., axis, 0]`` the lower
-and ``box[..., axis, 1]`` the upper bound, axis 0 = x, axis 1 = y (DESIGN.md section 2).
+and ``box[..., axis, 1]`` the upper bound, axis 0 = x, axis 1 = y.
 
 Guarantee: every lower bound is rounded down and every upper bound up, so the computed
 interval encloses the exact real result. Sums and differences are rounded *exactly* in the

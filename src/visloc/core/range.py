@@ -12,6 +12,8 @@
 
 Both are applied to ``[x1]`` from ``[x2]``, then to ``[x2]`` from the new ``[x1]``. Square
 roots are correctly rounded (IEEE 754), so one ulp outward after each encloses the reals.
+(The one-ulp steps and sums are those of :mod:`visloc.core.ulp`, bit for bit the functions of
+:mod:`visloc.core.rounding` without a library call; the bounds travel as tuples.)
 """
 
 from __future__ import annotations
@@ -20,7 +22,10 @@ import math
 
 from numba import njit
 
-from visloc.core.rounding import INF, JIT, add_dn, add_up, dn, up
+from visloc.core.rounding import INF, JIT
+from visloc.core.ulp import add_dn, add_up
+from visloc.core.ulp import next_dn as dn
+from visloc.core.ulp import next_up as up
 
 __all__ = ["range_pair"]
 
@@ -43,22 +48,23 @@ def _far_up(c, lo, hi, nearest):
 
 @njit(**JIT)
 def _grow(acc, xlo, xhi, ylo, yhi):
+    """``acc`` (bounds ``(xlo, xhi, ylo, yhi)``) grown to hold a non-empty box."""
     if xlo <= xhi and ylo <= yhi:
-        acc[0] = min(acc[0], xlo)
-        acc[1] = max(acc[1], xhi)
-        acc[2] = min(acc[2], ylo)
-        acc[3] = max(acc[3], yhi)
+        return min(acc[0], xlo), max(acc[1], xhi), min(acc[2], ylo), max(acc[3], yhi)
+    return acc
 
 
 @njit(**JIT)
 def _near(X, Y, r, nearest, out):
     """Hull of ``[X] ∩ ([Y] ⊕ D(r))`` into ``out`` (canonical empty if empty)."""
-    acc = [INF, -INF, INF, -INF]
+    acc = (INF, -INF, INF, -INF)
     # the box grown along x, and along y
-    _grow(acc, max(X[0, 0], add_dn(Y[0, 0], -r, nearest)),
-          min(X[0, 1], add_up(Y[0, 1], r, nearest)), max(X[1, 0], Y[1, 0]), min(X[1, 1], Y[1, 1]))
-    _grow(acc, max(X[0, 0], Y[0, 0]), min(X[0, 1], Y[0, 1]),
-          max(X[1, 0], add_dn(Y[1, 0], -r, nearest)), min(X[1, 1], add_up(Y[1, 1], r, nearest)))
+    acc = _grow(acc, max(X[0, 0], add_dn(Y[0, 0], -r, nearest)),
+                min(X[0, 1], add_up(Y[0, 1], r, nearest)), max(X[1, 0], Y[1, 0]),
+                min(X[1, 1], Y[1, 1]))
+    acc = _grow(acc, max(X[0, 0], Y[0, 0]), min(X[0, 1], Y[0, 1]),
+                max(X[1, 0], add_dn(Y[1, 0], -r, nearest)),
+                min(X[1, 1], add_up(Y[1, 1], r, nearest)))
     r2 = up(r * r)
     for i in range(2):
         cx = Y[0, i]
@@ -70,10 +76,10 @@ def _near(X, Y, r, nearest, out):
                 continue
             hx = up(math.sqrt(max(add_up(r2, -dn(dy * dy), nearest), 0.0)))
             hy = up(math.sqrt(max(add_up(r2, -dn(dx * dx), nearest), 0.0)))
-            _grow(acc, max(X[0, 0], add_dn(cx, -hx, nearest)),
-                  min(X[0, 1], add_up(cx, hx, nearest)),
-                  max(X[1, 0], add_dn(cy, -hy, nearest)),
-                  min(X[1, 1], add_up(cy, hy, nearest)))
+            acc = _grow(acc, max(X[0, 0], add_dn(cx, -hx, nearest)),
+                        min(X[0, 1], add_up(cx, hx, nearest)),
+                        max(X[1, 0], add_dn(cy, -hy, nearest)),
+                        min(X[1, 1], add_up(cy, hy, nearest)))
     _store(acc, out)
 
 
@@ -90,7 +96,7 @@ def _outside(lo, hi, c, s, nearest):
 @njit(**JIT)
 def _far(X, Y, r, nearest, out):
     """Hull of ``{x ∈ [X] : some point of [Y] is farther than r}`` into ``out``."""
-    acc = [INF, -INF, INF, -INF]
+    acc = (INF, -INF, INF, -INF)
     r2 = dn(r * r)
     for i in range(2):
         cx = Y[0, i]
@@ -105,7 +111,7 @@ def _far(X, Y, r, nearest, out):
                 xlo, xhi = _outside(xlo, xhi, cx, dn(math.sqrt(sx2)), nearest)
             if sy2 > 0:
                 ylo, yhi = _outside(ylo, yhi, cy, dn(math.sqrt(sy2)), nearest)
-            _grow(acc, xlo, xhi, ylo, yhi)
+            acc = _grow(acc, xlo, xhi, ylo, yhi)
     _store(acc, out)
 
 

@@ -18,7 +18,8 @@ from visloc.core.priors import FreeSpace, Prior, Region
 from visloc.core.separators import All, MaxRange, Occlusion, Separator
 from visloc.maps.environment import Environment
 
-__all__ = ["Estimator", "PRIORS", "MODES"]
+__all__ = ["Estimator", "PRIORS", "MODES", "ESTIMATOR_NAMES", "named_estimator",
+           "estimator_name"]
 
 #: The priors: none (the paper), the region only, or the region and the free space.
 PRIORS = ("none", "region", "all")
@@ -32,7 +33,8 @@ class Estimator:
     mode : ``"fixpoint"`` (default) or ``"paper"`` (the sequential pass of Algorithm 2).
     priors : ``"all"`` (region and free space, the default), ``"region"`` or ``"none"``.
     window : fixed-lag smoothing over the last ``window`` steps (0: off).
-    outliers : ``q``, the number of wrong readings per robot and step tolerated (0: the paper).
+    outliers : ``q``, the number of wrong readings per robot and step tolerated (0: the paper;
+        fixpoint mode only; docs/faults.md).
     max_range : visibility range in metres (``None``: unlimited, the paper).
     fov : full field of view in degrees (``None``: 360°, the paper).
     max_sweeps, tol : the fixpoint's stopping rule.
@@ -63,6 +65,9 @@ class Estimator:
         if self.fov is not None and not (0 < self.fov <= 360):
             raise ValueError(f"fov: expected a field of view in (0, 360] degrees, got "
                              f"{self.fov!r}")
+        if self.outliers and self.mode == "paper":
+            raise ValueError("outliers: the paper's sequential pass does not tolerate wrong "
+                             "readings; use mode fixpoint")
         if self.max_sweeps < 1:
             raise ValueError(f"max_sweeps: expected >= 1, got {self.max_sweeps}")
 
@@ -103,4 +108,31 @@ class Estimator:
 
         return Team(boxes, model=self.model(env), mode=self.mode,
                     distance_error=distance_error, heading_error=heading_error,
-                    max_sweeps=self.max_sweeps, tol=self.tol, prior=self.prior(env))
+                    max_sweeps=self.max_sweeps, tol=self.tol, prior=self.prior(env),
+                    window=self.window, outliers=self.outliers, region=env.bounds)
+
+
+#: Named estimators of the experiment harness (sweeps, ``visloc table``): ``"paper"`` the
+#: paper's method, ``"default"`` visloc's default, ``"fixpoint"`` visloc 0.1's estimator
+#: (fixpoint sweeps, no prior).
+ESTIMATOR_NAMES = ("paper", "default", "fixpoint")
+
+
+def named_estimator(name: str) -> Estimator:
+    """The estimator of a name of :data:`ESTIMATOR_NAMES`."""
+    if name == "paper":
+        return Estimator.paper()
+    if name == "default":
+        return Estimator()
+    if name == "fixpoint":
+        return Estimator(priors="none")
+    raise ValueError(f"estimator: expected one of {ESTIMATOR_NAMES}, got {name!r}")
+
+
+def estimator_name(settings: dict) -> str | None:
+    """The name of :data:`ESTIMATOR_NAMES` whose settings are ``settings``
+    (:meth:`Estimator.to_dict`), else ``None``."""
+    for name in ESTIMATOR_NAMES:
+        if named_estimator(name).to_dict() == settings:
+            return name
+    return None

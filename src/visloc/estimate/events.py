@@ -1,33 +1,70 @@
-"""What the estimator reports: a reading that contradicts the boxes and the map."""
+"""What the estimator reports: readings that contradict the boxes and the map, and what the
+estimator did about them (:attr:`visloc.estimate.team.Team.events`).
+
+Kinds (:data:`KINDS`):
+
+- ``"inconsistent"``: a robot's box became empty (``cause="reading"``: its pair
+  contractions, relaxed by the tolerated outliers, have no common point; ``cause="prior"``:
+  the priors left nothing). The data contradict the model: a wrong reading beyond the
+  tolerated number, a faulty odometry, a kidnapped robot, a wrong map. The robot is flagged.
+- ``"asymmetric"``: ``i`` sees ``j`` but ``j`` does not see ``i``: one of the two readings is
+  wrong (neither is applied; the pair counts as one of both robots' tolerated outliers).
+- ``"reinitialised"``: a flagged robot's box was reset to global uncertainty (the region,
+  contracted by the priors).
+- ``"cleared"``: a flagged robot stayed consistent long enough, with a box no wider than its
+  trusted team-mates'; its readings are applied to the others again.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Inconsistency"]
+__all__ = ["Event", "Inconsistency", "KINDS"]
+
+#: The kinds of :class:`Event`, in the order summaries list them.
+KINDS = ("inconsistent", "asymmetric", "reinitialised", "cleared")
 
 
 @dataclass(frozen=True)
-class Inconsistency:
-    """A box emptied by contraction at ``step`` for ``robot``, while processing ``pair``.
-
-    The data then contradict the model (wrong map, faulty sensor, error bounds too small).
-    """
+class Event:
+    """One event at ``step`` for ``robot``; ``pair`` and ``seen`` name the reading involved
+    (``pair == (robot, robot)`` and ``seen=False`` when no single reading is involved)."""
 
     step: int
     robot: int
     pair: tuple[int, int]
     seen: bool
     #: ``"reading"`` (a pair contraction emptied the box) or ``"prior"`` (the priors did: the
-    #: robot cannot be anywhere the map allows; ``pair`` is then ``(robot, robot)``).
+    #: robot cannot be anywhere the map allows; ``pair`` is then ``(robot, robot)``), or
+    #: ``"window"`` (the smoothing window was inconsistent; ``robot`` is then ``-1``).
     cause: str = "reading"
+    #: one of :data:`KINDS`
+    kind: str = "inconsistent"
 
     @property
     def reason(self) -> str:
+        s, r = self.step, self.robot
+        if self.kind == "asymmetric":
+            i, j = self.pair
+            what = "sees" if self.seen else "does not see"
+            return (f"step {s}: {i} {what} {j} but not the other way round: one reading is "
+                    f"wrong; neither is applied")
+        if self.kind == "reinitialised":
+            return f"step {s}: robot {r}'s box reset to global uncertainty (region and priors)"
+        if self.kind == "cleared":
+            return (f"step {s}: robot {r} re-localized (consistent, box no wider than its "
+                    f"team-mates'); its readings are applied to the others again")
+        if self.cause == "window":
+            return (f"step {s}: the smoothing window's constraints are inconsistent; its work "
+                    f"for this step was discarded")
         if self.cause == "prior":
-            return (f"step {self.step}: robot {self.robot}'s box became empty under the priors "
-                    f"(region / free space); kept its predicted box")
+            return (f"step {s}: robot {r}'s box became empty under the priors "
+                    f"(region / free space); robot flagged")
         i, j = self.pair
         what = "sees" if self.seen else "does not see"
-        return (f"step {self.step}: robot {self.robot}'s box became empty ({i} {what} {j} "
-                f"contradicts the boxes and the map); kept its predicted box")
+        return (f"step {s}: robot {r}'s box became empty ({i} {what} {j} "
+                f"contradicts the boxes and the map); robot flagged")
+
+
+#: The name used before fault recovery (visloc 0.1): every event is one.
+Inconsistency = Event

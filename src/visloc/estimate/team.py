@@ -11,6 +11,12 @@ observation model (a :class:`~visloc.core.separators.Separator`; the paper's is
 :class:`~visloc.core.separators.Occlusion`), and an update schedule
 (:mod:`visloc.estimate.update`: ``"fixpoint"``, the default, or the paper's sequential
 ``"paper"`` pass). It calls only the model's contractors and never looks inside it.
+
+Faults (the fixpoint update; docs/faults.md): readings may be missing (``-1``); with
+``outliers=q`` up to ``q`` wrong readings per robot and step are tolerated; a robot whose box
+empties anyway is *flagged*, re-initialised to global uncertainty and re-localizes from its
+team-mates' readings while its own readings contract no trusted box; every step of this is
+an :class:`~visloc.estimate.events.Event` in :attr:`Team.events`.
 """
 
 from __future__ import annotations
@@ -20,14 +26,16 @@ import math
 import numpy as np
 
 from visloc.core.boxes import check_boxes
-from visloc.core.interval import boxes_around, iadd
-from visloc.core.priors import Prior
+from visloc.core.interval import boxes_around, iadd, intersect, is_empty, width
+from visloc.core.priors import AllPriors, Prior, Region
 from visloc.core.separators import All, Separator
 from visloc.estimate import update
-from visloc.estimate.events import Inconsistency
+from visloc.estimate.events import Event, Inconsistency
 from visloc.estimate.motion import MotionModel, check_vector
+from visloc.estimate.relocalize import Paving
+from visloc.estimate.smoothing import Window
 
-__all__ = ["Team", "Inconsistency", "MODES"]
+__all__ = ["Team", "Event", "Inconsistency", "MODES"]
 
 MODES = ("fixpoint", "paper")
 
@@ -46,12 +54,26 @@ class Team:
     max_sweeps, tol : fixpoint stopping rule (sweeps; bound change in metres).
     prior : a :class:`~visloc.core.priors.Prior` (e.g. ``Region(bounds) & FreeSpace(rings)``)
         applied after every prediction and inside every update; ``None``: none (the paper).
+    window : fixed-lag smoothing over the last ``window`` steps (0: off;
+        :mod:`visloc.estimate.smoothing`); ``Team.window.smoothed`` holds the lagged boxes.
+    outliers : ``q``, the wrong readings tolerated per robot and step (0: the paper). Sound
+        while, at each step, at most ``q`` of the readings that involve each robot are wrong
+        (:meth:`update`); fixpoint mode only.
+    region : ``[xmin, ymin, xmax, ymax]`` the robots never leave: the global uncertainty a
+        flagged robot is re-initialised to (contracted by ``prior``); default: the
+        ``Region`` of ``prior``, if any; without one a flagged robot keeps its predicted box.
+    clear_after : consecutive consistent steps after which a flagged robot whose box is no
+        wider than every trusted robot's is cleared (trusted again).
+    paving_cells : a re-initialised robot re-localizes on a ``paving_cells`` x
+        ``paving_cells`` grid of cells over the global box (:mod:`visloc.estimate.relocalize`).
     """
 
     def __init__(self, boxes, inner=None, outer=None, *, model: Separator | None = None,
                  mode: str = "fixpoint", distance_error: float = 0.01,
                  heading_error: float = math.radians(1.0), max_sweeps: int = 50,
-                 tol: float = 1e-6, prior: Prior | None = None) -> None:
+                 tol: float = 1e-6, prior: Prior | None = None, window: int = 0,
+                 outliers: int = 0, region=None, clear_after: int = 10,
+                 paving_cells: int = 24) -> None:
         boxes = check_boxes(boxes, "boxes", finite=True)
         if boxes.ndim != 3:
             raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
@@ -71,14 +93,36 @@ class Team:
         if prior is not None and not isinstance(prior, Prior):
             raise ValueError(f"prior: expected a visloc.core.priors.Prior, got {prior!r}")
         self.prior = prior
+        if not isinstance(outliers, (int, np.integer)) or outliers < 0:
+            raise ValueError(f"outliers: expected an integer >= 0, got {outliers!r}")
+        if outliers and mode == "paper":
+            raise ValueError("outliers: the paper's sequential pass does not tolerate wrong "
+                             "readings; use mode 'fixpoint'")
+        if not isinstance(clear_after, (int, np.integer)) or clear_after < 1:
+            raise ValueError(f"clear_after: expected an integer >= 1, got {clear_after!r}")
+        self.outliers = int(outliers)
+        self.clear_after = int(clear_after)
+        self.paving_cells = int(paving_cells)
+        self._reset = _global_box(region, prior)  # (2, 2) or None
+        self.window = Window(window, tol=tol) if window else None
+        self._delta: np.ndarray | None = None  # displacement of the last prediction
         self._boxes = boxes
         if model.compiled:
             from visloc.core.warmup import warm_up
 
             warm_up()  # compile the kernels here, not inside the first timed iteration
+        if self.outliers:
+            from visloc.estimate import robust
+
+            robust.warm_up()
         self.step = 0
         self.sweeps = 0  # sweeps used by the last fixpoint update
-        self.inconsistencies: list[Inconsistency] = []
+        #: every event so far (:mod:`visloc.estimate.events`), in order
+        self.events: list[Event] = []
+        self._flagged = np.zeros(self.n, dtype=bool)
+        self._streak = np.zeros(self.n, dtype=np.int64)  # consistent steps while flagged
+        self._pavings: dict[int, Paving] = {}  # flagged robots' cells (relocalize.Paving)
+        self._fresh = np.zeros(self.n, dtype=bool)  # robots re-initialised in this step
 
     @classmethod
     def around(cls, positions, half_width: float = 0.5, **kwargs) -> Team:
@@ -93,6 +137,21 @@ class Team:
     def boxes(self) -> np.ndarray:
         """Current boxes ``(n, 2, 2)`` (a copy)."""
         return self._boxes.copy()
+
+    @property
+    def flagged(self) -> np.ndarray:
+        """``(n,)`` bool: the robots currently flagged as suspect (a copy)."""
+        return self._flagged.copy()
+
+    @property
+    def inconsistencies(self) -> list[Event]:
+        """:attr:`events` (the name used by visloc 0.1)."""
+        return self.events
+
+    @property
+    def global_box(self) -> np.ndarray | None:
+        """The box a flagged robot is re-initialised to (``None``: no region known)."""
+        return None if self._reset is None else self._reset.copy()
 
     @property
     def distance_error(self) -> float:
@@ -111,45 +170,196 @@ class Team:
         """
         d = check_vector("distances", distances, self.n)
         th = check_vector("headings", headings, self.n)
-        self._boxes = iadd(self._boxes, self.motion.displacement(d, th))
+        self._delta = self.motion.displacement(d, th)
+        self._boxes = iadd(self._boxes, self._delta)
         self.step += 1
+        self._fresh = np.zeros(self.n, dtype=bool)  # re-initialised in this step
+        events = self._move_pavings()
         if self.prior is not None:
-            self._boxes, events = update.apply_prior(self._boxes, self.prior, self.step)
-            self.inconsistencies.extend(events)
+            self._boxes, found = update.apply_prior(self._boxes, self.prior, self.step)
+            events += found
+        if self.mode == "fixpoint":
+            events += self._flag([e.robot for e in events])
+        self.events.extend(events)
         return self.boxes
 
     # ----------------------------------------------------------------------- update
     def _matrix(self, visibility) -> np.ndarray:
+        """The readings as int8: 1 seen, 0 not seen, -1 no reading (diagonal ignored)."""
         vis = np.asarray(visibility)
         if vis.shape != (self.n, self.n):
-            raise ValueError(f"visibility: expected an ({self.n}, {self.n}) boolean matrix, "
+            raise ValueError(f"visibility: expected an ({self.n}, {self.n}) matrix, "
                              f"got shape {vis.shape}")
-        if vis.dtype != bool:
-            if not np.all(np.isin(vis, (0, 1))):
-                raise ValueError("visibility: entries must be booleans (True = i sees j)")
-            vis = vis.astype(bool)
-        return vis
+        if vis.dtype == bool:
+            return vis.astype(np.int8)
+        if not np.all(np.isin(vis, (-1, 0, 1))):
+            raise ValueError("visibility: entries must be booleans (True = i sees j) or "
+                             "integers 1 (seen), 0 (not seen), -1 (no reading)")
+        return vis.astype(np.int8)
 
-    def update(self, visibility) -> list[Inconsistency]:
-        """Contract all boxes with an ``(n, n)`` boolean visibility matrix (``[i, j]``: i sees j).
+    def update(self, visibility) -> list[Event]:
+        """Contract all boxes with an ``(n, n)`` visibility matrix (``[i, j]``: i about j):
+        booleans (True = i sees j) or integers 1 (seen), 0 (not seen), -1 (no reading).
 
-        Returns the inconsistencies found in this update (also appended to
-        ``self.inconsistencies``).
+        A missing reading concludes nothing; a pair is applied with the reading it has (both
+        equal, or one missing). A pair whose two readings differ holds one wrong reading and
+        which one is unknown: it is set aside (an ``"asymmetric"`` event), and it does not use
+        up the tolerated ``outliers``. Returns this update's events (also appended to
+        :attr:`events`).
         """
         vis = self._matrix(visibility)
+        readings = update.pair_readings(vis)
         if self.mode == "paper":
-            # the paper visits every ordered pair (i, j), i != j, with the reading of i about j
-            I, J = np.nonzero(~np.eye(self.n, dtype=bool))
-            self._boxes, events = update.sequential(self._boxes, I, J, vis[I, J], self.model,
-                                                    step=self.step, prior=self.prior)
+            events = self._paper_update(vis)
         else:
-            # unordered pairs; where the two readings differ (a faulty sensor) both are applied
-            I, J = np.triu_indices(self.n, 1)
-            asym = vis[I, J] != vis[J, I]
-            I, J, seen = (np.concatenate([I, I[asym]]), np.concatenate([J, J[asym]]),
-                          np.concatenate([vis[I, J], vis[J, I][asym]]))
-            self._boxes, events, self.sweeps = update.fixpoint(
-                self._boxes, I, J, seen, self.model, step=self.step, tol=self.tol,
-                max_sweeps=self.max_sweeps, prior=self.prior)
-        self.inconsistencies.extend(events)
+            events = self._fixpoint_update(readings)
+        if self.window is not None and self._delta is not None:
+            events += self._smooth(readings)
+        self.events.extend(events)
         return events
+
+    def _paper_update(self, vis: np.ndarray) -> list[Event]:
+        """The paper's sequential pass over every ordered pair with a reading."""
+        I, J = np.nonzero(~np.eye(self.n, dtype=bool) & (vis >= 0))
+        self._boxes, events = update.sequential(self._boxes, I, J, vis[I, J] == 1, self.model,
+                                                step=self.step, prior=self.prior)
+        return events
+
+    def _fixpoint_update(self, readings: update.Readings) -> list[Event]:
+        """The fixpoint with fault recovery (:func:`~visloc.estimate.update.guarded`), then
+        the flagged robots' pavings, then the flags that can be cleared."""
+        events = [Event(self.step, int(i), (int(i), int(j)), bool(s), kind="asymmetric")
+                  for i, j, s in readings.asymmetric]
+        self._boxes, found, self.sweeps, self._flagged = update.guarded(
+            self._boxes, readings, self.model, step=self.step, tol=self.tol,
+            max_sweeps=self.max_sweeps, prior=self.prior, outliers=self.outliers,
+            flagged=self._flagged, reset=self._resets(), fresh=self._fresh)
+        for e in found:
+            if e.kind == "reinitialised":
+                self._restart(e.robot)
+        found += self._relocalize(readings)
+        return events + found + self._clear({e.robot for e in found})
+
+    # ----------------------------------------------------------------------- smoothing
+    def _smooth(self, readings: update.Readings) -> list[Event]:
+        """The fixed-lag window (:mod:`visloc.estimate.smoothing`) after this step's update;
+        an inconsistent window is reported (``robot = -1``, ``cause="window"``)."""
+        self._boxes, ok = self.window.push(self.step, self._boxes, self._delta, readings,
+                                           self._recontract, self.prior)
+        return [] if ok else [Event(self.step, -1, (-1, -1), False, cause="window")]
+
+    def _recontract(self, boxes: np.ndarray, readings: update.Readings):
+        """A window step's readings applied again to ``boxes`` (a flagged robot's readings
+        to its own box only); returns ``(boxes, consistent)``."""
+        f = self._flagged
+        I, J = readings.I, readings.J
+        out, found, _ = update.fixpoint(boxes, I, J, readings.seen, self.model, step=self.step,
+                                        tol=self.tol, max_sweeps=self.max_sweeps,
+                                        prior=self.prior, outliers=self.outliers,
+                                        apply=(f[I] | ~f[J], f[J] | ~f[I]))
+        return out, not found
+
+    # ----------------------------------------------------------------------- faults
+    def _resets(self) -> np.ndarray | None:
+        return None if self._reset is None else np.broadcast_to(self._reset, (self.n, 2, 2))
+
+    def _flag(self, robots) -> list[Event]:
+        """Flag ``robots`` and re-initialise their boxes and pavings (when a region is
+        known); returns the ``"reinitialised"`` events."""
+        out: list[Event] = []
+        for r in sorted(set(robots)):
+            self._flagged[r] = True
+            self._streak[r] = 0
+            if self._reset is not None:
+                self._boxes[r] = self._reset
+                self._restart(r)
+                out.append(Event(self.step, r, (r, r), False, kind="reinitialised"))
+        return out
+
+    def _restart(self, r: int) -> None:
+        """Robot ``r`` was re-initialised: a new paving, and its past boxes in the window
+        forgotten (they were wrong, or may be)."""
+        self._pavings[r] = Paving(self._reset, self.paving_cells, self.prior)
+        self._fresh[r] = True  # this step's readings of r are the suspects: from the next on
+        if self.window is not None:
+            for s in self.window.steps:
+                s.boxes[r] = self._reset
+            if self.window.anchor is not None:
+                self.window.anchor[r] = self._reset
+
+    def _move_pavings(self) -> list[Event]:
+        """Predict the pavings (cell + displacement, priors); box ∩= hull. An emptied
+        paving is an ``"inconsistent"`` event (``cause="prior"``)."""
+        out: list[Event] = []
+        for r, pav in self._pavings.items():
+            pav.predict(self._delta[r], self.prior)
+            h = pav.hull()
+            if is_empty(h):
+                out.append(Event(self.step, r, (r, r), False, "prior"))
+            else:
+                self._boxes[r] = intersect(self._boxes[r], h)
+        return out
+
+    def _relocalize(self, readings: update.Readings) -> list[Event]:
+        """Contract each flagged robot's paving by its readings with its team-mates' boxes;
+        box ∩= hull. A paving left empty is inconsistent: the robot is re-initialised."""
+        out: list[Event] = []
+        I, J = readings.I, readings.J
+        limit = 2 * self._trusted_width()
+        for r, pav in list(self._pavings.items()):
+            if self._fresh[r]:
+                continue
+            mine = (I == r) | (J == r)
+            partners = np.where(I == r, J, I)
+            mine &= ~self._flagged[partners]  # flagged team-mates' boxes teach little
+            h = pav.update(self._boxes[r], self._boxes[partners[mine]], readings.seen[mine],
+                           self.model, self.outliers)
+            cut = intersect(self._boxes[r], h)
+            if is_empty(cut):
+                out.append(Event(self.step, r, (r, r), False))
+                out += self._flag([r])
+                continue
+            self._boxes[r] = cut
+            if np.all(width(cut) <= limit):  # one box does as well from now on
+                del self._pavings[r]
+        return out
+
+    def _trusted_width(self) -> np.ndarray:
+        """The widest trusted box, per axis (``inf`` when every robot is flagged)."""
+        trusted = ~self._flagged
+        return width(self._boxes[trusted]).max(axis=0) if trusted.any() else np.full(2, np.inf)
+
+    def _clear(self, inconsistent: set[int]) -> list[Event]:
+        """Count the consistent steps of flagged robots; clear those consistent for
+        ``clear_after`` steps whose box is no wider, per axis, than every trusted robot's."""
+        bad = np.zeros(self.n, dtype=bool)
+        bad[list(inconsistent)] = True
+        self._streak = np.where(self._flagged & ~bad, self._streak + 1, 0)
+        w = width(self._boxes)
+        limit = self._trusted_width()
+        ok = self._flagged & (self._streak >= self.clear_after) & np.all(w <= limit, axis=1)
+        ok &= ~is_empty(self._boxes)
+        self._flagged[ok] = False
+        self._streak[ok] = 0
+        for r in np.flatnonzero(ok):
+            self._pavings.pop(int(r), None)
+        return [Event(self.step, int(r), (int(r), int(r)), False, kind="cleared")
+                for r in np.flatnonzero(ok)]
+
+
+def _global_box(region, prior: Prior | None) -> np.ndarray | None:
+    """The region box (``region``, else the ``Region`` of ``prior``) contracted by ``prior``,
+    as ``(2, 2)``, or ``None`` when no region is known."""
+    if region is None:
+        parts = prior.priors if isinstance(prior, AllPriors) else [prior]
+        found = [p for p in parts if isinstance(p, Region)]
+        if not found:
+            return None
+        box = found[0].box.copy()
+    else:
+        box = Region(region).box.copy()
+    if prior is not None:
+        contracted = prior.contract(box)
+        if not is_empty(contracted):
+            box = contracted
+    return box

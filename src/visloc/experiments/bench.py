@@ -16,7 +16,10 @@ Ratios are measured in the same run, so a busy machine slows all of them alike. 
 is the peak of Python-tracked allocations (``tracemalloc``, NumPy arrays included) during
 one more, untimed, iteration (tracing slows allocations down, so it is kept out of the
 timings). :func:`generated_environment` builds maps with many segments for the
-scaling study (teams up to 100 robots, maps up to 1,000 segments).
+scaling study, :func:`scaling_cell` times one (team, map) cell of it (up to 1,000 robots on
+5,000 segments): the first iteration from the initial boxes and steady iterations after a
+warm-up, separately, with the simulator's step, the fixpoint's sweeps, the kernels' work
+(candidate segments per pair, rows) and the process's peak resident memory.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from visloc.estimate.team import Team
 from visloc.maps.environment import Environment
 
 __all__ = ["State", "capture_states", "load_reference", "reference_iteration", "time_method",
-           "bench_cell",
+           "bench_cell", "scaling_cell", "peak_rss_mib", "reset_peak_rss",
            "generated_environment", "PAPER_MS"]
 
 #: The paper's iteration times (ms, Table I; Core 2 6420 at 2.13 GHz).
@@ -208,3 +211,124 @@ def generated_environment(segments: int = 1000, seed: int = 0, obstacle: float =
     outer = np.concatenate([ring(x - 0.05, y - 0.05, obstacle + 0.1)[1] for x, y in squares])
     return Environment(f"G{4 * k}", np.array([0.0, 0.0, size, size]), tuple(obstacles),
                        inner, outer)
+
+
+# ----------------------------------------------------------------------------- scaling
+def reset_peak_rss() -> bool:
+    """Reset the process's peak resident memory to its current value (Linux
+    ``/proc/self/clear_refs``); False where that is not possible (the peak is then the
+    process's since it started)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory (MiB) of this process: since the last :func:`reset_peak_rss`
+    (``VmHWM``), or since it started."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+    import sys
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0
+
+
+def _timed_iteration(team: Team, m, vis) -> dict:
+    """``team.predict`` + ``team.update``: wall seconds, kernel seconds, sweeps, work."""
+    from visloc.core import kernels
+
+    before = dict(kernels.STATS)
+    t0 = time.perf_counter()
+    team.predict(m.distances, m.headings)
+    team.update(vis)
+    sec = time.perf_counter() - t0
+    d = {k: kernels.STATS[k] - before[k] for k in before}
+    return {"sec": sec, "kernel_sec": d["seconds"], "sweeps": team.sweeps, "pairs": d["pairs"],
+            "kept": d["kept"], "rows": d["rows"]}
+
+
+def scaling_cell(robots: int, segments: int, *, seed: int = 0, warmup: int = 20,
+                 count: int = 3, first_repeat: int = 1,
+                 progress: Callable[[str], None] | None = None) -> dict:
+    """Time the fixpoint tracker (no prior, as ``fixpoint`` above) with ``robots`` robots on
+    :func:`generated_environment` ``(segments, seed)``.
+
+    The first iteration starts from the simulator's initial boxes (true position ± 0.5 m):
+    timed ``first_repeat`` times from the same boxes and readings (median). Then the run
+    goes on for ``warmup`` steps, and the next ``count`` iterations are the steady ones
+    (median). The simulator's step (motion and true visibility) is timed at every step
+    (median). Returns a plain record: ``scaling`` (True), ``env, robots, segments, inner,
+    outer, pairs``, ``first_ms``,
+    ``first_sweeps``, ``steady_ms``, ``steady_sweeps`` (mean), ``kernel_share`` (steady:
+    the compiled contractions' part of the time), ``pair_contractions`` (per steady
+    iteration), ``candidates_per_pair`` (segments listed per contracted pair), ``rows_per_pair``
+    and ``row_ns`` (steady kernel time per row: a row is one segment's contraction of one
+    box, candidate search included), ``sim_ms``, ``peak_rss_mib`` (the process's peak
+    resident memory during the cell, where it can be reset), ``threads``.
+    """
+    from numba import get_num_threads
+
+    from visloc.core import kernels
+    from visloc.core.warmup import warm_up
+    from visloc.sim import Simulator
+
+    say = progress or (lambda _msg: None)
+    warm_up()
+    kernels.warm_parallel()  # compiled or loaded before anything is timed
+    reset = reset_peak_rss()
+    env = generated_environment(segments, seed=seed)
+    sim = Simulator(env, robots=robots, seed=seed)
+    boxes0 = sim.initial_boxes()
+    sim_times = []
+    t0 = time.perf_counter()
+    m = sim.step()
+    vis = sim.visibility()
+    sim_times.append(time.perf_counter() - t0)
+    firsts = []
+    for _ in range(max(1, first_repeat)):
+        team = Team(boxes0, env.inner, env.outer)
+        firsts.append(_timed_iteration(team, m, vis))
+    say(f"first iteration {1e3 * firsts[-1]['sec']:.0f} ms, {firsts[-1]['sweeps']} sweeps")
+    steady = []
+    for k in range(warmup + count):
+        t0 = time.perf_counter()
+        m = sim.step()
+        vis = sim.visibility()
+        sim_times.append(time.perf_counter() - t0)
+        it = _timed_iteration(team, m, vis)
+        if k >= warmup:
+            steady.append(it)
+        if (k + 1) % 5 == 0 or k + 1 == warmup + count:
+            say(f"step {k + 2}/{warmup + count + 1}: {1e3 * it['sec']:.0f} ms, "
+                f"{it['sweeps']} sweeps")
+    pc = sum(s["pairs"] for s in steady)
+    rows = sum(s["rows"] for s in steady)
+    ksec = sum(s["kernel_sec"] for s in steady)
+    return {
+        "scaling": True, "env": env.name, "robots": robots, "segments": len(env.outer),
+        "inner": len(env.inner), "outer": len(env.outer),
+        "pairs": robots * (robots - 1) // 2, "seed": seed, "warmup": warmup,
+        "first_ms": float(np.median([f["sec"] for f in firsts])) * 1e3,
+        "first_sweeps": firsts[-1]["sweeps"],
+        "first_pair_contractions": firsts[-1]["pairs"],
+        "steady_ms": float(np.median([s["sec"] for s in steady])) * 1e3,
+        "steady_sweeps": float(np.mean([s["sweeps"] for s in steady])),
+        "kernel_share": ksec / max(sum(s["sec"] for s in steady), 1e-12),
+        "pair_contractions": pc / len(steady),
+        "candidates_per_pair": sum(s["kept"] for s in steady) / max(pc, 1),
+        "rows_per_pair": rows / max(pc, 1),
+        "row_ns": 1e9 * ksec / max(rows, 1),
+        "sim_ms": float(np.median(sim_times)) * 1e3,
+        "peak_rss_mib": peak_rss_mib(), "peak_rss_reset": reset,
+        "threads": get_num_threads(),
+    }

@@ -14,8 +14,10 @@ same ``out`` resumes it::
     table = make_table(records)
     print(table.to_markdown())
 
-Run identity: a run is ``(env, robots, seed, steps, mode, errors)``; the no-visibility
-baseline has ``mode == "odometry"`` (as in ``visloc run --json``). The same identity always
+Run identity: a run is ``(env, robots, seed, steps, mode, errors)``, where ``mode`` names
+the estimator (:data:`visloc.estimate.config.ESTIMATOR_NAMES`: ``paper`` the paper's
+method, ``default`` visloc's default, ``fixpoint`` visloc 0.1's); the no-visibility
+baseline has ``mode == "odometry"`` (the motion model alone, no prior). The same identity always
 gives the same numbers (seeded simulation), whichever executor ran it; only the timing keys
 (``iteration_ms``, ``wall_s``) differ.
 
@@ -24,14 +26,14 @@ odometry-only run with ``baseline_robots`` robots (default: the smallest team of
 Without visibility the robots do not interact, so the team-averaged widths hardly depend on
 the team size; the smallest team is the cheapest.
 
-Records: the ``visloc run --json`` keys (``env robots steps seed mode avg_width_x_cm
-avg_width_y_cm final_width_x_cm final_width_y_cm iteration_ms containment empty_boxes
-version``) followed by ``run_id``, ``errors``, ``baseline`` and ``wall_s`` (seconds for the
-whole run in its worker).
+Records: the ``visloc run --json`` keys (at least :data:`RUN_KEYS`; ``mode`` is the
+estimator's name) followed by ``run_id``, ``errors``, ``baseline`` and ``wall_s`` (seconds
+for the whole run in its worker).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -45,14 +47,21 @@ from typing import Any
 import numpy as np
 
 from visloc.errors import UserError
+from visloc.estimate.config import (
+    ESTIMATOR_NAMES,
+    Estimator,
+    estimator_name,
+    named_estimator,
+)
 from visloc.maps.environment import Environment
+from visloc.text import plural
 
 __all__ = [
     "Grid", "RunSpec", "SweepWarning", "RUN_KEYS", "EXTRA_KEYS", "TIMING_KEYS", "run_grid",
     "execute_run", "load_records", "record_key", "load_mean_widths", "RUNS_FILE", "WIDTHS_DIR",
 ]
 
-#: Keys of a ``visloc run --json`` record, in order (every sweep record starts with them).
+#: Keys every sweep record has (from the ``visloc run --json`` record, which may have more).
 RUN_KEYS: tuple[str, ...] = (
     "env", "robots", "steps", "seed", "mode", "avg_width_x_cm", "avg_width_y_cm",
     "final_width_x_cm", "final_width_y_cm", "iteration_ms", "containment", "empty_boxes",
@@ -66,7 +75,7 @@ TIMING_KEYS: tuple[str, ...] = ("iteration_ms", "wall_s")
 RUNS_FILE = "runs.jsonl"
 WIDTHS_DIR = "widths"
 _LOCK_FILE = ".visloc-table.lock"
-_MODES = ("fixpoint", "paper")
+_MODES = ESTIMATOR_NAMES
 _ERRORS = ("uniform", "bounds")
 
 
@@ -85,7 +94,7 @@ class RunSpec:
     robots: int
     seed: int
     steps: int
-    mode: str  #: ``fixpoint``, ``paper`` or ``odometry``
+    mode: str  #: an estimator name (``paper``, ``default``, ``fixpoint``) or ``odometry``
     errors: str = "uniform"
 
     @property
@@ -134,7 +143,8 @@ class Grid:
     ``envs``: built-in names (``E1``...) or environment-file paths (or
     :class:`~visloc.maps.environment.Environment` objects). ``robots``: team sizes (>= 2; sorted,
     duplicates dropped). ``seeds``: a count ``N`` (seeds ``0..N-1``) or explicit seeds.
-    ``steps`` (>= 1), ``mode`` (``fixpoint`` | ``paper``), ``errors`` (``uniform`` |
+    ``steps`` (>= 1), ``mode`` (an estimator name: ``default`` | ``paper`` | ``fixpoint``),
+    ``errors`` (``uniform`` |
     ``bounds``) as in :func:`visloc.sim.simulate`. ``baseline``: add one odometry-only
     run per env and seed with ``baseline_robots`` robots (default ``min(robots)``).
     Invalid values raise :class:`~visloc.errors.UserError` naming the field.
@@ -144,7 +154,7 @@ class Grid:
     robots: Sequence[int] = (4, 8, 12, 16, 20, 24)
     seeds: int | Sequence[int] = 5
     steps: int = 1500
-    mode: str = "fixpoint"
+    mode: str = "default"
     errors: str = "uniform"
     baseline: bool = True
     baseline_robots: int | None = None
@@ -207,7 +217,10 @@ class Grid:
 
 def record_key(rec: dict[str, Any]) -> tuple:
     """The run identity of a record (``errors`` defaults to ``uniform`` if absent)."""
-    return (rec["env"], int(rec["robots"]), rec["seed"], int(rec["steps"]), rec["mode"],
+    mode = rec["mode"]
+    if mode != "odometry" and isinstance(rec.get("estimator"), dict):
+        mode = estimator_name(rec["estimator"]) or mode  # a `visloc run --json` record
+    return (rec["env"], int(rec["robots"]), rec["seed"], int(rec["steps"]), mode,
             rec.get("errors", "uniform"))
 
 
@@ -225,13 +238,14 @@ def execute_run(spec: RunSpec, env: Environment | str) -> tuple[dict[str, Any], 
 
     environment = resolve_environment(env)
     t0 = time.perf_counter()
+    est = Estimator(priors="none") if spec.baseline else named_estimator(spec.mode)
     result = simulate(environment, robots=spec.robots, steps=spec.steps, seed=spec.seed,
-                      mode="fixpoint" if spec.baseline else spec.mode,
-                      visibility=not spec.baseline, errors=spec.errors, record=False,
-                      progress=False)
+                      estimator=est, visibility=not spec.baseline, errors=spec.errors,
+                      record=False, progress=False)
     wall = time.perf_counter() - t0
     rec = result.summary()
     rec["env"] = spec.env
+    rec["mode"] = spec.mode
     rec.update(run_id=spec.run_id, errors=spec.errors, baseline=spec.baseline, wall_s=wall)
     widths = np.ascontiguousarray(result.widths.mean(axis=1) * 100.0)
     return rec, widths
@@ -304,20 +318,32 @@ class _Store:
         self._fd: int | None = None
 
     def open(self) -> None:
-        """Create the directories and take the lock."""
+        """Create the directories and take the lock (the lock file is removed by
+        :meth:`close`; a lock taken on a file another sweep has just removed is retaken)."""
         self.widths.mkdir(parents=True, exist_ok=True)
-        self._lock_fd = os.open(self.out / _LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             import fcntl
         except ImportError:  # pragma: no cover - not POSIX: no lock
             fcntl = None
-        if fcntl is not None:
+        lock = self.out / _LOCK_FILE
+        for _ in range(10):
+            self._lock_fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+            if fcntl is None:  # pragma: no cover
+                return
             try:
                 fcntl.flock(self._lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 os.close(self._lock_fd)
                 self._lock_fd = None
                 raise UserError(f"--out {self.out}: another sweep is writing there") from None
+            try:  # still the file at that name (not one a finishing sweep just removed)?
+                if os.stat(lock).st_ino == os.fstat(self._lock_fd).st_ino:
+                    return
+            except FileNotFoundError:
+                pass
+            os.close(self._lock_fd)
+            self._lock_fd = None
+        raise UserError(f"--out {self.out}: cannot take the lock {lock}")  # pragma: no cover
 
     def open_append(self) -> None:
         """Open ``runs.jsonl`` for appending (after reading it: this may add a newline)."""
@@ -342,6 +368,9 @@ class _Store:
         os.fsync(self._fd)
 
     def close(self) -> None:
+        if self._lock_fd is not None:  # remove the lock file while still holding the lock
+            with contextlib.suppress(OSError):
+                os.unlink(self.out / _LOCK_FILE)
         for fd in (self._fd, self._lock_fd):
             if fd is not None:
                 os.close(fd)
@@ -371,10 +400,18 @@ def _serial(tasks: list[Task]) -> Iterator[Result]:
         yield _task(t)
 
 
+def _worker_exit(signum: int, frame: Any) -> None:
+    raise SystemExit(0)
+
+
 def _worker_init() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
+    # Pool.terminate() sends SIGTERM: exit through Python, so that the worker's cleanup runs
+    # (Numba's threading layer registers a semaphore per process; a worker killed outright
+    # leaves it to a "leaked semaphore" warning at exit).
+    signal.signal(signal.SIGTERM, _worker_exit)
 
 
 def _processes(tasks: list[Task], jobs: int) -> Iterator[Result]:
@@ -382,12 +419,28 @@ def _processes(tasks: list[Task], jobs: int) -> Iterator[Result]:
 
     methods = mp.get_all_start_methods()
     ctx = mp.get_context("forkserver" if "forkserver" in methods else "spawn")
-    pool = ctx.Pool(processes=min(jobs, len(tasks)), initializer=_worker_init)
+    # Start the pool with SIGINT blocked: the processes it starts (and the forkserver) inherit
+    # the blocked signal, so a Ctrl-C sent to the whole process group while they start up
+    # cannot print a half-started worker's traceback; the driver gets it once unblocked.
+    import signal
+
+    mask = getattr(signal, "pthread_sigmask", None)
+    old = mask(signal.SIG_BLOCK, {signal.SIGINT}) if mask is not None else None
+    try:
+        pool = ctx.Pool(processes=min(jobs, len(tasks)), initializer=_worker_init)
+    finally:
+        if mask is not None:
+            mask(signal.SIG_SETMASK, old)
+    done = False
     try:
         yield from pool.imap_unordered(_task, tasks, chunksize=1)
         pool.close()
+        done = True
     finally:
-        pool.terminate()
+        # terminate() only when stopped early: killing workers that are exiting on their own
+        # can leave a semaphore behind ("resource_tracker: ... leaked semaphore" at exit)
+        if not done:
+            pool.terminate()
         pool.join()
 
 
@@ -473,7 +526,8 @@ def run_grid(grid: Grid, out: str | os.PathLike | None = None, jobs: int | None 
         try:
             warn = (lambda m: log(f"warning: {m}")) if log is not None else None
             for rec in load_records(outdir, warn=warn):
-                done.setdefault(record_key(rec), rec)
+                key = record_key(rec)
+                done.setdefault(key, {**rec, "mode": key[4]})  # the estimator's name
             store.open_append()
         except BaseException:
             store.close()
@@ -512,7 +566,7 @@ def run_grid(grid: Grid, out: str | os.PathLike | None = None, jobs: int | None 
     elapsed = time.perf_counter() - t0
     if log is not None:
         where = f" in {out}" if out is not None else ""
-        log(f"{len(specs)} runs: {len(tasks)} run now, {resumed} already done{where}; "
+        log(f"{plural(len(specs), 'run')}: {len(tasks)} run now, {resumed} already done{where}; "
             f"{elapsed:.1f} s")
     return [done[s.key] for s in specs]
 

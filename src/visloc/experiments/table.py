@@ -4,7 +4,7 @@
 :class:`Table`: per environment and team size the mean over seeds (and min-max) of the
 average and final box widths and the iteration time, the success verdict, the minimal
 successful team per environment and the no-visibility baseline, each beside the paper's
-value (DESIGN.md section 6; E1-E3 and 4-24 robots only).
+value (the paper's Table I, Section V; E1-E3 and 4-24 robots only).
 
 Success rule (:func:`is_success`), applied to the seed means of a cell, and to the paper's
 own numbers: a run tracks successfully when
@@ -28,7 +28,6 @@ import math
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from visloc.sim.metrics import SUCCESS_FINAL_CM, is_success
@@ -36,7 +35,7 @@ from visloc.sim.metrics import SUCCESS_FINAL_CM, is_success
 __all__ = [
     "PAPER_ROBOTS", "PAPER_TABLE", "PAPER_BASELINE", "PAPER_MIN_TEAM", "PAPER_STEPS",
     "METRICS", "SUCCESS_FINAL_CM", "is_success", "Stat", "Cell", "Table", "make_table",
-    "plot_widths_vs_robots", "plot_widths_over_time",
+    "plot_widths_vs_robots", "plot_widths_over_time", "report", "ESTIMATOR_TITLES",
 ]
 
 #: Team sizes of the paper's Table I.
@@ -364,16 +363,64 @@ def make_table(records: Iterable[dict[str, Any]], envs: Sequence[str] | None = N
     return table
 
 
+#: How each estimator name is described in the report.
+ESTIMATOR_TITLES = {
+    "paper": "the paper's method (sequential pass of Algorithm 2, no prior: `--mode paper`)",
+    "default": "visloc's default estimator (fixpoint sweeps, region and free-space priors)",
+    "fixpoint": "visloc 0.1's estimator (fixpoint sweeps, no prior)",
+}
+
+
+def report(tables: dict[str, Table]) -> str:
+    """One Markdown report for several estimators' tables (``name -> Table``): the minimal
+    team of each beside the paper's, then each table in full."""
+    names = list(tables)
+    first = tables[names[0]]
+    lines = [
+        "# Table I: visloc beside the paper",
+        "",
+        "Estimators: " + "; ".join(f"**{n}**, {ESTIMATOR_TITLES.get(n, n)}" for n in names)
+        + ".",
+        "",
+        "## Minimal team that tracks (the paper's success rule)",
+        "",
+        "| env | paper | " + " | ".join(f"visloc {n}" for n in names) + " |",
+        "|---|---|" + "---|" * len(names),
+    ]
+    for env in first.envs:
+        cells = []
+        for n in names:
+            m = tables[n].minimal_team(env)
+            cells.append(str(m) if m is not None else f"none up to {max(tables[n].robots)}")
+        lines.append(f"| {env} | {PAPER_MIN_TEAM.get(env, '–')} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for n in names:
+        body = tables[n].to_markdown().split("\n")
+        body[0] = f"# {n}: {ESTIMATOR_TITLES.get(n, n)}"
+        lines += ["#" + line if line.startswith("#") else line for line in body]
+    return "\n".join(lines)
+
+
 # ----------------------------------------------------------------------------- plots
 
 
 def _save(fig: Any, path: str | os.PathLike) -> None:
+    """Save as PNG through a temporary file renamed when complete (never a partial PNG)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+    from visloc.outputs import atomic_path
+
     FigureCanvasAgg(fig)
-    tmp = Path(f"{path}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+
+
+def _suptitle(fig: Any, text: str, fontsize: float = 12.0) -> None:
+    """A figure title wrapped to the figure's width (one panel is only 4.2 in wide)."""
+    import textwrap
+
+    chars = max(20, int(fig.get_figwidth() * 72 / (0.6 * fontsize)))
+    fig.suptitle(textwrap.fill(text, chars), fontsize=fontsize)
 
 
 def plot_widths_vs_robots(table: Table, path: str | os.PathLike) -> None:
@@ -414,7 +461,7 @@ def plot_widths_vs_robots(table: Table, path: str | os.PathLike) -> None:
         ax.set_ylabel("box width (cm, mean of x and y)")
         ax.set_ylim(bottom=0)
     axes[0].legend(fontsize="small")
-    fig.suptitle(f"Box widths against team size ({table.steps} steps, mode {table.mode})")
+    _suptitle(fig, f"Box widths against team size ({table.steps} steps, mode {table.mode})")
     _save(fig, path)
 
 
@@ -468,6 +515,6 @@ def plot_widths_over_time(records: Iterable[dict[str, Any]], out: str | os.PathL
         ax.set_ylabel("mean box width (cm)")
         ax.set_ylim(bottom=0)
         ax.legend(fontsize="small")
-    fig.suptitle("Mean box width over time (mean over robots, axes and seeds)")
+    _suptitle(fig, "Mean box width over time (mean over robots, axes and seeds)")
     _save(fig, path)
     return True

@@ -18,10 +18,14 @@ Shapes (plain NumPy, as everywhere in visloc):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from visloc.core.boxes import as_segments
+
+if TYPE_CHECKING:
+    from visloc.maps.occupancy import OccupancyGrid
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,6 +41,9 @@ class Environment:
     #: assumes it; the simulator enforces it). When False, the free-space prior falls back to
     #: the rings of E-, which lie inside the true obstacles.
     robots_outside_outer: bool = True
+    #: The occupancy grid this map was built from (:class:`visloc.maps.occupancy.
+    #: OccupancyGrid`), for drawing; ``None`` for polygon maps. Not part of equality.
+    grid: OccupancyGrid | None = None
 
     def __post_init__(self) -> None:
         bounds = np.asarray(self.bounds, dtype=np.float64)
@@ -60,8 +67,25 @@ class Environment:
 
     def free_space_rings(self) -> list[np.ndarray]:
         """The closed rings ``(k, 2)`` whose interiors robots never enter: those of E+ when
-        :attr:`robots_outside_outer`, else those of E- (:func:`closed_rings`)."""
+        :attr:`robots_outside_outer`, else those of E- (:func:`closed_rings`).
+
+        A grid map gives the rings of hole-free rectangles of those solids instead
+        (:meth:`~visloc.maps.occupancy.OccupancyGrid.solid_rings`): free space enclosed by
+        walls lies inside a closed ring of E+, and must not be taken for solid."""
+        if self.grid is not None:
+            return self.grid.solid_rings("outer" if self.robots_outside_outer else "inner")
         return closed_rings(self.outer if self.robots_outside_outer else self.inner)
+
+    def solid_region(self):
+        """The region robots never enter, as a shapely geometry: the non-free cells of a grid
+        map (a polygon that may have holes), else the union of the bounded faces of E+
+        (:func:`visloc.maps.files.outer_region`). A "not seen" reading is sound only for robots
+        outside it (a blocked line of sight between two points outside it crosses E+)."""
+        if self.grid is not None:
+            return self.grid.solid_region("outer")
+        from visloc.maps.files import outer_region
+
+        return outer_region(self.outer)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Environment):

@@ -56,6 +56,11 @@ __all__ = [
 #: Default offset (m) for derived inner / outer characterizations.
 DEFAULT_MARGIN = 0.05
 
+#: Largest coordinate magnitude accepted (m): 1,000 km. Robots move 20 cm per step and
+#: start in 1 m boxes; coordinates far beyond this are a unit mistake, and squared
+#: coordinates (orientation tests) must stay far from float overflow.
+MAX_COORD = 1e6
+
 _FIELDS = {"name", "bounds", "obstacles", "inner", "outer", "inner_margin", "outer_margin",
            "robots_outside_outer"}
 
@@ -165,6 +170,9 @@ def _point(v: Any, where: str, err) -> list[float]:
         raise err(f"{where}: expected a point [x, y] of two numbers, got {_short(v)}")
     if not all(math.isfinite(c) for c in v):
         raise err(f"{where}: coordinates must be finite numbers, got {_short(v)}")
+    if not all(abs(c) <= MAX_COORD for c in v):
+        raise err(f"{where}: {_short(v)} is beyond ±{MAX_COORD:,.0f} m (coordinates are in "
+                  "metres; robots move 20 cm per step)")
     return [float(v[0]), float(v[1])]
 
 
@@ -191,6 +199,8 @@ def _segments(v: Any, field: str, err) -> np.ndarray:
 def _margin(v: Any, field: str, err) -> float:
     if not _is_number(v) or not math.isfinite(v) or v <= 0:
         raise err(f"{field}: expected a positive number (metres), got {_short(v)}")
+    if v > MAX_COORD:
+        raise err(f"{field}: {_short(v)} is beyond {MAX_COORD:,.0f} m")
     return float(v)
 
 
@@ -222,6 +232,9 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
         raise err(f"bounds: expected [xmin, ymin, xmax, ymax] (4 numbers), got {_short(b)}")
     if not all(math.isfinite(c) for c in b):
         raise err(f"bounds: values must be finite numbers, got {_short(b)}")
+    if not all(abs(c) <= MAX_COORD for c in b):
+        raise err(f"bounds: {_short(b)} reaches beyond ±{MAX_COORD:,.0f} m (coordinates are in "
+                  "metres; robots move 20 cm per step)")
     bounds = np.array(b, dtype=np.float64)
     if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
         raise err(f"bounds: need xmin < xmax and ymin < ymax, got {_short(b)}")
@@ -353,12 +366,42 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
         if not region.covers(Polygon(p)):
             raise UserError(f"{src}: obstacles[{i}] is not enclosed by the outer segments "
                             "(each obstacle must lie inside closed outer polygons, E ⊆ E+)")
+    b = env.bounds
+    taken = region if env.robots_outside_outer else shapely.union_all(
+        [Polygon(p) for p in env.obstacles])
+    free = shapely.box(*b).difference(taken)
+    if free.is_empty or free.area <= 1e-12 * (b[2] - b[0]) * (b[3] - b[1]):
+        what = ("the regions enclosed by the outer segments (E+)" if env.robots_outside_outer
+                else "the obstacles")
+        raise UserError(f"{src}: no free space: {what} cover the whole region "
+                        f"{_short(b.tolist())}, so robots have nowhere to be (a smaller "
+                        "outer_margin, or larger bounds?)")
+
+
+class _DuplicateKey(ValueError):
+    """A JSON object with the same key twice (``json`` would keep the last silently)."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
 
 
 def load_environment(path: str | os.PathLike, inner_margin: float | None = None,
                      outer_margin: float | None = None) -> Environment:
-    """Read and validate an environment file; errors name the file and the item."""
+    """Read and validate an environment file; errors name the file and the item.
+
+    A ``.yaml`` / ``.yml`` path is an occupancy-grid map (ROS map_server / nav2), read by
+    :func:`visloc.maps.occupancy.load_occupancy_map` (margins default to 0 there)."""
     p = Path(path)
+    if p.suffix.lower() in (".yaml", ".yml"):
+        from visloc.maps.occupancy import load_occupancy_map
+
+        return load_occupancy_map(p, inner_margin=inner_margin, outer_margin=outer_margin)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -368,10 +411,13 @@ def load_environment(path: str | os.PathLike, inner_margin: float | None = None,
     except (OSError, UnicodeDecodeError) as exc:
         raise UserError(f"{p}: cannot read: {exc}") from None
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise UserError(f"{p}: invalid JSON at line {exc.lineno} column {exc.colno}: "
                         f"{exc.msg}") from None
+    except _DuplicateKey as exc:
+        raise UserError(f"{p}: field {exc.args[0]!r} appears more than once (each field "
+                        "may be given once)") from None
     return environment_from_dict(data, source=str(p), inner_margin=inner_margin,
                                  outer_margin=outer_margin)
 
@@ -405,20 +451,25 @@ def _dumps(data: dict[str, Any]) -> str:
 
 def save_environment(env: Environment, path: str | os.PathLike, force: bool = False) -> Path:
     """Write ``env`` to ``path`` as JSON; refuses to overwrite an existing file unless ``force``."""
+    from visloc.outputs import write_text
+
+    if not os.fspath(path).strip():
+        raise UserError("empty file name; give the JSON file to write, e.g. e1.json")
     p = Path(path)
-    text = _dumps(environment_to_dict(env))
-    try:
-        with open(p, "w" if force else "x", encoding="utf-8") as fh:
-            fh.write(text)
-    except FileExistsError:
-        raise UserError(f"{p}: file exists; not overwriting it (use --force)") from None
-    except OSError as exc:
-        raise UserError(f"{p}: cannot write: {exc.strerror or exc}") from None
-    return p
+    if p.is_dir():
+        raise UserError(f"{p}: is a directory; give a file name, e.g. {p / (env.name + '.json')}")
+    if not p.parent.is_dir():
+        raise UserError(f"{p}: directory {p.parent} does not exist")
+    if p.exists() and not force:
+        raise UserError(f"{p}: file exists; not overwriting it (use --force)")
+    # whole or not at all: a temporary file, then a rename (a hard link without --force,
+    # which never replaces a file created meanwhile)
+    return write_text(p, _dumps(environment_to_dict(env)), overwrite=force)
 
 
 def resolve_environment(spec: str | Environment) -> Environment:
-    """A built-in name (``E1``, ``E2``, ``E3``) or the path of an environment file."""
+    """A built-in name (``E1``, ``E2``, ``E3``) or the path of an environment file (JSON, or
+    an occupancy-grid map YAML: :func:`load_environment`)."""
     if isinstance(spec, Environment):
         return spec
     if str(spec).upper() in BUILTIN_NAMES:

@@ -22,6 +22,7 @@ distinct lightness and line styles).
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -37,6 +38,7 @@ from matplotlib.patches import Patch, Polygon, Rectangle
 
 from visloc.errors import UserError
 from visloc.maps.environment import Environment
+from visloc.text import plural
 
 __all__ = [
     "STYLE", "FIGURE_EXTENSIONS", "ANIMATION_EXTENSIONS", "new_figure", "plot_environment",
@@ -79,22 +81,19 @@ def new_figure(figsize: tuple[float, float] = _MAP_FIGSIZE, dpi: float = 100) ->
 
 def check_output_path(path: str | os.PathLike, extensions: Sequence[str],
                       option: str = "--out") -> Path:
-    """Validate an output path: known extension, not a directory, existing parent directory.
+    """Validate an output path: known extension, not a directory, existing and writable
+    parent directory (:func:`visloc.outputs.check_output`).
 
-    Overwrites are allowed (the user named the file). Raises :class:`UserError`.
+    Overwrites are allowed (the user named the file); the file is replaced only once the new
+    one is complete (:func:`visloc.outputs.atomic_path`). Raises :class:`UserError`.
     """
+    from visloc.outputs import check_output
+
     p = Path(path)
     if p.is_dir():
         raise UserError(f"{option} {p}: is a directory; give a file name such as "
                         f"{p / ('figure' + extensions[0])}")
-    ext = p.suffix.lower()
-    if ext not in extensions:
-        kind = f"unknown file type {ext!r}" if ext else "no file extension"
-        raise UserError(f"{option} {p}: {kind}; use one of {', '.join(extensions)}")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise UserError(f"{option} {p}: directory {parent} does not exist")
-    return p
+    return check_output(path, option, extensions=extensions)
 
 
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: float | None = None) -> Path:
@@ -102,9 +101,13 @@ def save_figure(fig: Figure, path: str | os.PathLike, dpi: float | None = None) 
 
     The image keeps the figure's size: a PNG is ``figsize * dpi`` pixels (no tight crop).
     """
+    from visloc.outputs import atomic_path
+
     p = check_output_path(path, FIGURE_EXTENSIONS)
     try:
-        fig.savefig(p, dpi=dpi if dpi is not None else fig.dpi, format=p.suffix[1:].lower())
+        with atomic_path(p) as tmp:  # an interrupted save never leaves a partial file at p
+            fig.savefig(tmp, dpi=dpi if dpi is not None else fig.dpi,
+                        format=p.suffix[1:].lower())
     except OSError as exc:
         raise UserError(f"{p}: cannot write: {exc.strerror or exc}") from None
     return p
@@ -114,8 +117,8 @@ def save_figure(fig: Figure, path: str | os.PathLike, dpi: float | None = None) 
 
 def environment_title(env: Environment) -> str:
     """``"E2 — 16 obstacles, 59 inner / 69 outer segments"``."""
-    return (f"{env.name} — {len(env.obstacles)} obstacles, {len(env.inner)} inner / "
-            f"{len(env.outer)} outer segments")
+    return (f"{env.name} — {plural(len(env.obstacles), 'obstacle')}, {len(env.inner)} inner / "
+            f"{plural(len(env.outer), 'outer segment')}")
 
 
 def _map_axes(ax: Axes | None, figsize: tuple[float, float], dpi: float) -> tuple[Figure, Axes]:
@@ -147,7 +150,11 @@ def _draw_environment(ax: Axes, env: Environment) -> list[Any]:
     b = env.bounds
     ax.add_patch(Rectangle((b[0], b[1]), b[2] - b[0], b[3] - b[1], fill=False, zorder=1,
                            **STYLE["region"]))
-    if env.obstacles:
+    grid = getattr(env, "grid", None)
+    if grid is not None:  # an occupancy grid: its image in map coordinates, under the segments
+        ax.imshow(grid.display_image(), cmap="gray", vmin=0, vmax=255, origin="upper",
+                  extent=grid.extent, interpolation="nearest", zorder=0.5)
+    elif env.obstacles:
         ax.add_collection(PatchCollection([Polygon(p, closed=True) for p in env.obstacles],
                                           zorder=2, match_original=False, **STYLE["obstacle"]))
     if len(env.inner):
@@ -161,7 +168,9 @@ def _draw_environment(ax: Axes, env: Environment) -> list[Any]:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     return [
-        Patch(label="obstacle E (true)", **STYLE["obstacle"]),
+        (Patch(label="grid: free, occupied, unknown", facecolor="#cdcdcd", edgecolor="#000000",
+               linewidth=0.5) if grid is not None
+         else Patch(label="obstacle E (true)", **STYLE["obstacle"])),
         Line2D([], [], label=f"inner segments E− ({len(env.inner)})", **STYLE["inner"]),
         Line2D([], [], label=f"outer segments E+ ({len(env.outer)})", **STYLE["outer"]),
         Line2D([], [], label="region border", **STYLE["region"]),
@@ -259,7 +268,7 @@ def _state_title(env: Environment, n: int, boxes: np.ndarray, step: int | None,
                  steps: int | None) -> str:
     wx, wy = mean_widths_cm(boxes)
     where = "" if step is None else (f", step {step}" + ("" if steps is None else f"/{steps}"))
-    return (f"{env.name} — {n} robots{where}\n"
+    return (f"{env.name} — {plural(n, 'robot')}{where}\n"
             f"mean box width x {wx:.0f} cm, y {wy:.0f} cm")
 
 
@@ -381,7 +390,8 @@ def plot_widths(result: Any, baseline: Any | None = None, *,
                               label=f"{threshold_cm:g} cm (paper: success)"))
     fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.53, 0.93),
                ncol=len(handles), fontsize=8, frameon=False)
-    fig.suptitle(f"{result.env} — {result.robots} robots, {result.steps} steps, "
+    fig.suptitle(f"{result.env} — {plural(result.robots, 'robot')}, "
+                 f"{plural(result.steps, 'step')}, "
                  f"seed {result.seed}", fontsize=11, y=0.99)
     return fig
 
@@ -445,12 +455,28 @@ def animate_run(result: Any, path: str | os.PathLike, fps: float = 20, every: in
     _legend(ax, handles + art.handles(lost=not _contains(result.boxes, result.truth).all()))
     _scale_bar(ax, e)
     vis = result.visibility
+    import matplotlib as mpl
+
+    from visloc.outputs import atomic_path
+
     try:
-        with writer.saving(fig, str(p), dpi):
-            for k in _progress(ks, total=len(ks), desc=f"frames {p.name}", enabled=progress):
-                art.update(result.truth[k], result.boxes[k], None if vis is None else vis[k])
-                title.set_text(_state_title(e, n, result.boxes[k], k, int(result.steps)))
-                writer.grab_frame()
+        # Written to a temporary file renamed onto p when complete. Not writer.saving():
+        # it finishes (writes out) the frames so far even when interrupted.
+        with atomic_path(p) as tmp, mpl.rc_context({"savefig.bbox": None}):
+            writer.setup(fig, str(tmp), dpi)
+            try:
+                for k in _progress(ks, total=len(ks), desc=f"frames {p.name}",
+                                   enabled=progress):
+                    art.update(result.truth[k], result.boxes[k],
+                               None if vis is None else vis[k])
+                    title.set_text(_state_title(e, n, result.boxes[k], k, int(result.steps)))
+                    writer.grab_frame()
+            except BaseException:
+                if isinstance(writer, FFMpegWriter):  # stop ffmpeg; its file is discarded
+                    with contextlib.suppress(Exception):
+                        writer.finish()
+                raise
+            writer.finish()
     except OSError as exc:
         raise UserError(f"{p}: cannot write: {exc.strerror or exc}") from None
     return p

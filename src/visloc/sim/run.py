@@ -7,9 +7,11 @@ record.
 
 from __future__ import annotations
 
+import math
 import time
+import warnings
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -17,10 +19,45 @@ import numpy as np
 from visloc.estimate.config import Estimator
 from visloc.maps.environment import Environment
 from visloc.progress import progress as _progress
-from visloc.sim.metrics import is_success
+from visloc.sim.faults import FaultInjector, Faults
+from visloc.sim.metrics import fault_metrics, is_success
+from visloc.sim.sensor import Sensor
 from visloc.sim.simulator import Measurement, Simulator
 
-__all__ = ["Frame", "RunResult", "simulate", "iterate", "resolve_estimator"]
+__all__ = ["Frame", "RunResult", "simulate", "iterate", "resolve_estimator", "MotionWarning"]
+
+
+class MotionWarning(UserWarning):
+    """The robots cannot move as the motion rule asks (a map too small or too cluttered for
+    a step): the run is valid, but nothing in it moves."""
+
+
+def _check_room(env: Environment, sim: Simulator) -> bool:
+    """Warn (and return False) when no step fits in the region: the robots keep
+    ``clearance`` from its border, so they can move only if the shrunk rectangle has a
+    diagonal of at least one step."""
+    b = env.bounds
+    c, step = getattr(sim, "clearance", 0.1), getattr(sim, "step_length", 0.2)
+    w, h = max(0.0, b[2] - b[0] - 2 * c), max(0.0, b[3] - b[1] - 2 * c)
+    if math.hypot(w, h) < step:
+        warnings.warn(MotionWarning(
+            f"{env.name}: the robots can never move: {c * 100:g} cm from the region's border "
+            f"leaves {w:.2f} x {h:.2f} m, too small for one {step * 100:g} cm step"),
+            stacklevel=3)
+        return False
+    return True
+
+
+def _warn_never_moved(env: Environment, moved: np.ndarray, steps: int) -> None:
+    """Warn about robots that stayed put for a whole run of at least 20 steps."""
+    if steps < 20 or moved.all():
+        return
+    idx = np.flatnonzero(~moved)
+    who = ("no robot" if len(idx) == len(moved) else
+           ("robot " if len(idx) == 1 else "robots ") + ", ".join(map(str, idx[:10]))
+           + (", ..." if len(idx) > 10 else ""))
+    warnings.warn(MotionWarning(f"{env.name}: {who} moved in {steps} steps: no room for a "
+                                "step where they are"), stacklevel=3)
 
 
 # ----------------------------------------------------------------------------- runs
@@ -35,7 +72,10 @@ class Frame:
     visibility: np.ndarray  #: (n, n) true visibility
     events: list  #: inconsistencies found in this iteration
     seconds: float  #: wall time of team.predict + team.update (0 at step 0)
-    measurement: Measurement | None = None
+    measurement: Measurement | None = None  #: the odometry fed to the estimator (with truth)
+    readings: np.ndarray | None = None  #: (n, n) readings fed to the estimator (faults applied)
+    flagged: np.ndarray | None = None  #: (n,) bool, robots the estimator flags as suspect
+    faults: dict | None = None  #: faults injected so far (FaultInjector.counts), if any
 
 
 def resolve_estimator(estimator: Estimator | None, mode: str | None) -> Estimator:
@@ -53,28 +93,55 @@ def resolve_estimator(estimator: Estimator | None, mode: str | None) -> Estimato
 
 def iterate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | None = 0,
             mode: str | None = None, visibility: bool = True, errors: str = "uniform",
-            estimator: Estimator | None = None, **sim_options: Any) -> Iterator[Frame]:
+            estimator: Estimator | None = None, faults: Faults | None = None,
+            sensor: Sensor | None = None, **sim_options: Any) -> Iterator[Frame]:
     """Yield a :class:`Frame` for steps ``0..steps`` of a simulated pose-tracking run.
 
     Step ``k >= 1``: the simulator moves the robots, then (timed) ``team.predict`` with the
     readings and, if ``visibility``, ``team.update`` with the true visibility matrix.
-    The team is built by ``estimator`` (:func:`resolve_estimator`).
+    The team is built by ``estimator`` (:func:`resolve_estimator`). ``faults``
+    (:mod:`visloc.sim.faults`) corrupt the readings fed to the team, never the truth.
+    ``sensor`` (:class:`~visloc.sim.sensor.Sensor`) limits what a robot sees; by default the
+    limits the estimator declares (``max_range``, ``fov``).
     """
     est = resolve_estimator(estimator, mode)
+    if estimator is None and not visibility:  # the paper's baseline: the motion model alone
+        est = replace(est, priors="none")
+    if sensor is None:
+        sensor = Sensor(max_range=est.max_range, fov=est.fov)
     sim = Simulator(env, robots=robots, seed=seed, errors=errors, **sim_options)
+
+    def true_readings():
+        return sensor.readings(sim.positions, sim.headings_true, sim.visibility())
+    room = _check_room(env, sim)
     team = est.team(env, sim.initial_boxes(), distance_error=sim.distance_error,
                     heading_error=sim.heading_error)
-    vis = sim.visibility()
-    yield Frame(0, sim.positions.copy(), np.array(team.boxes, dtype=np.float64), vis, [], 0.0)
+    inject = FaultInjector(faults, sim, seed) if faults is not None and faults.any else None
+    vis = true_readings()
+    counts = (lambda: None) if inject is None else (lambda: dict(inject.counts))
+    yield Frame(0, sim.positions.copy(), np.array(team.boxes, dtype=np.float64), vis, [], 0.0,
+                readings=vis, flagged=team.flagged, faults=counts())
+    start = sim.positions.copy()
+    moved = np.zeros(len(start), dtype=bool)
     for k in range(1, steps + 1):
         m = sim.step()
-        vis = sim.visibility()
+        moved |= np.any(sim.positions != start, axis=1)
+        if inject is not None:
+            inject.move(k)
+            m = inject.odometry(m)
+        vis = true_readings()
+        readings = vis if inject is None else inject.readings(vis)
         t0 = time.perf_counter()
+        before = len(team.events)
         team.predict(m.distances, m.headings)
-        events = list(team.update(vis)) if visibility else []
+        if visibility:
+            team.update(readings)
         dt = time.perf_counter() - t0
+        events = team.events[before:]  # the prediction's (priors) and the update's
         yield Frame(k, sim.positions.copy(), np.array(team.boxes, dtype=np.float64), vis,
-                    events, dt, m)
+                    events, dt, m, readings=readings, flagged=team.flagged, faults=counts())
+    if room:
+        _warn_never_moved(env, moved, steps)
 
 
 @dataclass
@@ -99,11 +166,14 @@ class RunResult:
     boxes: np.ndarray | None = None  #: (steps+1, n, 2, 2) when recorded
     visibility: np.ndarray | None = None  #: (steps+1, n, n) bool when recorded
     estimator: dict = field(default_factory=dict)  #: the settings (Estimator.to_dict())
+    flagged: np.ndarray | None = None  #: (steps+1, n) bool, robots flagged as suspect
+    faults: dict = field(default_factory=dict)  #: injected faults: settings and "counts"
 
     def summary(self) -> dict[str, Any]:
         """The ``--json`` record (widths in cm, averaged over robots and steps 0..K inclusive).
 
-        ``mode`` is ``"odometry"`` for a run without visibility (no contractor runs).
+        ``mode`` is ``"odometry"`` for a run without visibility (no contractor runs);
+        ``containment`` is ``None`` when there is no truth (``contained`` empty: a log).
         """
         from visloc._version import __version__
 
@@ -124,8 +194,11 @@ class RunResult:
             "success": is_success(*widths.values()),
             "iteration_ms": (float(self.iteration_seconds.mean() * 1e3)
                              if len(self.iteration_seconds) else 0.0),
-            "containment": float(self.contained.mean()),
-            "empty_boxes": len(self.events),
+            "containment": float(self.contained.mean()) if self.contained.size else None,
+            "empty_boxes": sum(getattr(e, "kind", "inconsistent") == "inconsistent"
+                               for e in self.events),
+            **fault_metrics(self.contained, self.flagged, self.events, self.faults),
+            **({"faults": self.faults} if self.faults else {}),
             "estimator": dict(self.estimator),
             "version": __version__,
         }
@@ -139,15 +212,19 @@ def simulate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | N
              mode: str | None = None, visibility: bool = True, errors: str = "uniform",
              record: bool = True, progress: bool | None = False,
              callback: Callable[[Frame], None] | None = None,
-             estimator: Estimator | None = None, **sim_options: Any) -> RunResult:
+             estimator: Estimator | None = None, faults: Faults | None = None,
+             sensor: Sensor | None = None, **sim_options: Any) -> RunResult:
     """Run the paper's experiment once: simulate, estimate with :class:`visloc.Team`.
 
     ``visibility=False`` is the odometry-and-compass-only baseline (no update).
     ``record`` keeps all boxes and visibility matrices. ``progress``: ``True``/``False`` to
     force a bar on stderr, ``None`` for one only when stderr is a terminal. ``callback`` is
-    called with every :class:`Frame`. Extra keywords go to :class:`Simulator`.
+    called with every :class:`Frame`. ``faults`` corrupt the readings fed to the estimator
+    (:mod:`visloc.sim.faults`). Extra keywords go to :class:`Simulator`.
     """
     est = resolve_estimator(estimator, mode)
+    if estimator is None and not visibility:  # the paper's baseline: the motion model alone
+        est = replace(est, priors="none")
     n = int(robots)
     truth = np.zeros((steps + 1, n, 2))
     widths = np.zeros((steps + 1, n, 2))
@@ -156,8 +233,11 @@ def simulate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | N
     boxes = np.zeros((steps + 1, n, 2, 2)) if record else None
     vis = np.zeros((steps + 1, n, n), dtype=bool) if record else None
     events: list = []
+    flagged = np.zeros((steps + 1, n), dtype=bool)
+    counts = None
     frames = iterate(env, robots=n, steps=steps, seed=seed, visibility=visibility,
-                     errors=errors, estimator=est, **sim_options)
+                     errors=errors, estimator=est, faults=faults, sensor=sensor,
+                     **sim_options)
     for f in _progress(frames, total=steps + 1, desc=f"{env.name} n={n}", enabled=progress):
         k = f.step
         truth[k] = f.truth
@@ -169,9 +249,12 @@ def simulate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | N
             boxes[k] = f.boxes
             vis[k] = f.visibility
         events.extend(f.events)
+        flagged[k] = f.flagged
+        counts = f.faults
         if callback is not None:
             callback(f)
     return RunResult(env=env.name, robots=n, steps=steps, seed=seed, mode=est.mode,
                      use_visibility=visibility, errors=errors, truth=truth, widths=widths,
                      contained=contained, iteration_seconds=secs, events=events, boxes=boxes,
-                     visibility=vis, estimator=est.to_dict())
+                     visibility=vis, estimator=est.to_dict(), flagged=flagged,
+                     faults={} if counts is None else {**faults.to_dict(), "counts": counts})

@@ -15,10 +15,21 @@ lemma needs (``E- ⊆ E`` gives the "seen" one for any positions outside the obs
 
 True visibility: robots ``i`` and ``j`` see each other iff the closed segment between them
 meets no obstacle edge (both are outside every obstacle, so this is "meets no obstacle").
-Orientation signs are computed in floats for all pairs x edges at once; any orientation
-within a tiny rounding bound of 0 is recomputed exactly with :class:`fractions.Fraction`.
+Exact: certified float orientation signs, and rational arithmetic where a sign is within its
+rounding bound of 0 (:mod:`visloc.core.crossings`).
 
-Sensors (the estimator's motion model, DESIGN.md s.5): measured distance
+Cost: the edges are put in a grid once (:mod:`visloc.core.index`); each line of sight tests
+only the edges of the cells it passes through (from one robot towards the other, stopping at
+the first edge it certainly crosses), each move only the edges near its path, in compiled
+loops over pairs (two threads) with memory linear in the number of pairs. The answers are
+those of testing every edge: an edge that meets a line of sight or comes within the
+clearance of a path has a point in a visited cell. (One difference from testing every edge
+with float signs, of probability ~1e-16 per edge: an edge far from a path whose line is
+within rounding of the path's no longer counts as touching it.) The tries of a step are
+decided in rounds, try ``k`` only for the robots whose tries before ``k`` all failed: the
+first admissible try, as before.
+
+Sensors (the estimator's motion model, the paper's Section V-A): measured distance
 ``d̃ = d (1 + ε)``, ``|ε| <= distance_error``; measured heading ``θ̃ = θ + η``,
 ``|η| <= heading_error``. ``errors="uniform"`` draws ε, η uniformly in their bounds;
 ``errors="bounds"`` puts them at ``±bound`` with a random sign (nudged by at most an ulp
@@ -32,14 +43,18 @@ trajectories do not depend on ``errors`` or on whether visibility is used.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
+from numba import njit
 
-from visloc.core.geometry import orient_sign, segments_cross
+from visloc.core.crossings import hits_any, pair_hits
+from visloc.core.geometry import orient_sign_scalar
+from visloc.core.index import cell, grid_for
+from visloc.core.rounding import JIT
 from visloc.maps.environment import Environment
-from visloc.maps.files import outer_region
 
 __all__ = ["Simulator", "Measurement", "true_visibility", "segments_hit_any",
            "characterization_violations"]
@@ -47,25 +62,19 @@ __all__ = ["Simulator", "Measurement", "true_visibility", "segments_hit_any",
 def segments_hit_any(a: np.ndarray, b: np.ndarray, segs: np.ndarray) -> np.ndarray:
     """For each query segment ``[a_k, b_k]`` (``(p, 2)`` each): does it meet any of ``segs``?
 
-    Closed-segment intersection, exact (:func:`visloc.core.geometry.segments_cross`).
+    Closed-segment intersection, exact (:func:`visloc.core.crossings.hits_any`).
     """
-    return segments_cross(a, b, segs).any(axis=1)
+    return hits_any(a, b, segs)
 
 
 def true_visibility(positions: np.ndarray, obstacle_edges: np.ndarray) -> np.ndarray:
     """``(n, n)`` bool, True where the closed segment between robots meets no obstacle edge.
 
-    Symmetric, with a True diagonal. Exact (see :func:`segments_hit_any`).
+    Symmetric, with a True diagonal. Exact (:func:`visloc.core.crossings.pair_hits`).
     """
     pos = np.asarray(positions, dtype=np.float64)
-    n = len(pos)
-    vis = np.ones((n, n), dtype=bool)
-    if n < 2:
-        return vis
-    i, j = np.triu_indices(n, 1)
-    blocked = segments_hit_any(pos[i], pos[j], obstacle_edges)
-    vis[i, j] = ~blocked
-    vis[j, i] = ~blocked
+    vis = ~pair_hits(pos, obstacle_edges)
+    np.fill_diagonal(vis, True)
     return vis
 
 
@@ -79,8 +88,8 @@ def characterization_violations(env: Environment, positions: np.ndarray,
     pos = np.asarray(positions, dtype=np.float64)
     i, j = np.triu_indices(len(pos), 1)
     seen = np.asarray(visibility)[i, j]
-    hits_inner = segments_hit_any(pos[i], pos[j], env.inner)
-    hits_outer = segments_hit_any(pos[i], pos[j], env.outer)
+    hits_inner = pair_hits(pos, env.inner)[i, j]
+    hits_outer = pair_hits(pos, env.outer)[i, j]
     out = [(int(a), int(b), "inner") for a, b in zip(i[seen & hits_inner],
                                                    j[seen & hits_inner], strict=True)]
     out += [(int(a), int(b), "outer") for a, b in zip(i[~seen & ~hits_outer],
@@ -89,50 +98,126 @@ def characterization_violations(env: Environment, positions: np.ndarray,
 
 
 # ----------------------------------------------------------------------------- clearance
+# The float formulas are those the simulator always used, evaluated on the edges the grid
+# gives instead of on all edges: the decisions are the same, because an edge left out is
+# farther than the clearance plus a margin (1e-9 of the scale, far above the few ulps by
+# which the formulas err) from the point or path, or reaches the ray of the even-odd test
+# only to the left of the point by more than that margin.
 
-def _point_segment_dist(px, py, segs: np.ndarray) -> np.ndarray:
-    """Distances ``(k, m)`` from points ``(k,)`` to segments ``(m, 2, 2)``."""
-    cx, cy = segs[None, :, 0, 0], segs[None, :, 0, 1]
-    ex, ey = segs[None, :, 1, 0] - cx, segs[None, :, 1, 1] - cy
-    wx, wy = px[:, None] - cx, py[:, None] - cy
+@njit(**JIT)
+def _point_segment_dist(px, py, cx, cy, qx, qy):
+    """Float distance from ``p`` to segment ``[c, q]`` (``t`` clipped to ``[0, 1]``)."""
+    ex, ey = qx - cx, qy - cy
+    wx, wy = px - cx, py - cy
     den = ex * ex + ey * ey
-    t = np.clip((wx * ex + wy * ey) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    return np.hypot(wx - t * ex, wy - t * ey)
+    t = (wx * ex + wy * ey) / (den if den > 0 else 1.0)
+    t = min(max(t, 0.0), 1.0)
+    return math.hypot(wx - t * ex, wy - t * ey)
 
 
-def _path_clearance(a: np.ndarray, b: np.ndarray, segs: np.ndarray) -> np.ndarray:
-    """Minimum distance ``(k,)`` between paths ``[a_k, b_k]`` and all segments (float)."""
-    if len(segs) == 0:
-        return np.full(len(a), np.inf)
-    d = np.minimum(_point_segment_dist(a[:, 0], a[:, 1], segs),
-                   _point_segment_dist(b[:, 0], b[:, 1], segs))
-    rev = np.stack([a, b], axis=1)
-    for end in (0, 1):  # obstacle endpoints to the path
-        q = segs[:, end]
-        d = np.minimum(d, _point_segment_dist(q[:, 0], q[:, 1], rev).T)
-    # proper crossings (distance 0)
-    ax, ay, bx, by = (v[:, None] for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
-    cx, cy, dx, dy = (v[None, :] for v in (segs[:, 0, 0], segs[:, 0, 1], segs[:, 1, 0],
-                                           segs[:, 1, 1]))
-    A, B = a[:, None], b[:, None]
-    C, D = segs[None, :, 0], segs[None, :, 1]
-    cross = ((orient_sign(A, B, C) * orient_sign(A, B, D) <= 0)
-             & (orient_sign(C, D, A) * orient_sign(C, D, B) <= 0))  # or too close to tell
-    return np.where(cross, 0.0, d).min(axis=1)
+@njit(**JIT)
+def _box_cells(xlo, xhi, ylo, yhi, geo, dims):
+    nx, ny = dims[0], dims[1]
+    return (cell(xlo, geo[0], geo[3], nx), cell(xhi, geo[0], geo[3], nx),
+            cell(ylo, geo[1], geo[3], ny), cell(yhi, geo[1], geo[3], ny))
 
 
-def _inside_polygons(px: np.ndarray, py: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """Even-odd test against all obstacle edges at once (overlapping obstacles aside)."""
-    if len(edges) == 0:
-        return np.zeros(len(px), dtype=bool)
-    x1, y1 = edges[None, :, 0, 0], edges[None, :, 0, 1]
-    x2, y2 = edges[None, :, 1, 0], edges[None, :, 1, 1]
-    y = py[:, None]
-    straddle = (y1 > y) != (y2 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-    crossings = straddle & (px[:, None] < xc)
-    return (crossings.sum(axis=1) % 2) == 1
+@njit(**JIT)
+def _point_free(px, py, c, segs, geo, dims, start, items, stamp, gen):
+    """``p`` at least ``c`` from every edge, and outside the edges' polygons (even-odd)."""
+    ny = dims[1]
+    mu = 2.0 * max(geo[4], 1e-9 * (1.0 + max(abs(px), abs(py))))
+    c0, c1, r0, r1 = _box_cells(px - c - mu, px + c + mu, py - c - mu, py + c + mu, geo, dims)
+    gen += 1
+    for cx in range(c0, c1 + 1):
+        for cy in range(r0, r1 + 1):
+            k = cx * ny + cy
+            for t in range(start[k], start[k + 1]):
+                e = items[t]
+                if stamp[e] == gen:
+                    continue
+                stamp[e] = gen
+                if not (_point_segment_dist(px, py, segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0],
+                                            segs[e, 1, 1]) >= c):
+                    return False, gen
+    # even-odd: edges crossing the ray from p to +x
+    gen += 1
+    cy = cell(py, geo[1], geo[3], ny)
+    crossings = 0
+    for cx in range(cell(px - mu, geo[0], geo[3], dims[0]), dims[0]):
+        k = cx * ny + cy
+        for t in range(start[k], start[k + 1]):
+            e = items[t]
+            if stamp[e] == gen:
+                continue
+            stamp[e] = gen
+            x1, y1, x2, y2 = segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0], segs[e, 1, 1]
+            if (y1 > py) != (y2 > py):
+                xc = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
+                if px < xc:
+                    crossings += 1
+    return crossings % 2 == 0, gen
+
+
+@njit(**JIT)
+def _admissible(P, bounds, c, segs, geo, dims, start, items):
+    """The compiled part of :meth:`Simulator.admissible` (all but the E+ region)."""
+    ok = np.empty(P.shape[0], np.bool_)
+    stamp = np.zeros(segs.shape[0], np.int64)
+    gen = 0
+    for k in range(P.shape[0]):
+        px, py = P[k, 0], P[k, 1]
+        ok[k] = (px >= bounds[0] + c and px <= bounds[2] - c and py >= bounds[1] + c
+                 and py <= bounds[3] - c)
+        if ok[k] and segs.shape[0]:
+            ok[k], gen = _point_free(px, py, c, segs, geo, dims, start, items, stamp, gen)
+    return ok
+
+
+@njit(**JIT)
+def _path_clear(A, B, c, segs, geo, dims, start, items):
+    """``(k,)``: path ``[A_k, B_k]`` stays at least ``c`` from every edge (float distances
+    of the endpoints to the edges and of the edges' endpoints to the path; 0 where the
+    orientation signs say the two cross, or cannot tell)."""
+    ny = dims[1]
+    ok = np.ones(A.shape[0], np.bool_)
+    stamp = np.zeros(segs.shape[0], np.int64)
+    gen = 0
+    for k in range(A.shape[0]):
+        ax, ay, bx, by = A[k, 0], A[k, 1], B[k, 0], B[k, 1]
+        s = max(max(abs(ax), abs(ay)), max(abs(bx), abs(by)))
+        mu = 2.0 * max(geo[4], 1e-9 * (1.0 + s))
+        c0, c1, r0, r1 = _box_cells(min(ax, bx) - c - mu, max(ax, bx) + c + mu,
+                                    min(ay, by) - c - mu, max(ay, by) + c + mu, geo, dims)
+        gen += 1
+        for cx in range(c0, c1 + 1):
+            for cy in range(r0, r1 + 1):
+                q = cx * ny + cy
+                for t in range(start[q], start[q + 1]):
+                    e = items[t]
+                    if stamp[e] == gen:
+                        continue
+                    stamp[e] = gen
+                    ex, ey, fx, fy = segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0], segs[e, 1, 1]
+                    cross = (orient_sign_scalar(ax, ay, bx, by, ex, ey)
+                             * orient_sign_scalar(ax, ay, bx, by, fx, fy) <= 0
+                             and orient_sign_scalar(ex, ey, fx, fy, ax, ay)
+                             * orient_sign_scalar(ex, ey, fx, fy, bx, by) <= 0)
+                    if cross:
+                        d = 0.0
+                    else:
+                        d = min(min(_point_segment_dist(ax, ay, ex, ey, fx, fy),
+                                    _point_segment_dist(bx, by, ex, ey, fx, fy)),
+                                min(_point_segment_dist(ex, ey, ax, ay, bx, by),
+                                    _point_segment_dist(fx, fy, ax, ay, bx, by)))
+                    if not (d >= c):
+                        ok[k] = False
+                        break
+                if not ok[k]:
+                    break
+            if not ok[k]:
+                break
+    return ok
 
 
 # ----------------------------------------------------------------------------- simulator
@@ -174,12 +259,13 @@ class Simulator:
         self.initial_halfwidth = float(initial_halfwidth)
         self.turn_sigma = float(turn_sigma)
         self.tries = int(tries)
-        self.edges = env.obstacle_edges
+        self.edges = np.ascontiguousarray(env.obstacle_edges, dtype=np.float64).reshape(-1, 2, 2)
+        self._grid = grid_for(self.edges).args()[:4]
         self._region = None
         if len(env.outer):
             import shapely
 
-            self._region = outer_region(env.outer)
+            self._region = env.solid_region()
             shapely.prepare(self._region)
         ss = np.random.SeedSequence(seed)
         r_init, r_move, r_noise = (np.random.default_rng(s) for s in ss.spawn(3))
@@ -193,15 +279,23 @@ class Simulator:
         """Points at least ``clearance`` from edges and region border, outside E and E+."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         b, c = self.env.bounds, self.clearance
-        ok = ((p[:, 0] >= b[0] + c) & (p[:, 0] <= b[2] - c)
-              & (p[:, 1] >= b[1] + c) & (p[:, 1] <= b[3] - c))
-        if len(self.edges):
-            ok &= _point_segment_dist(p[:, 0], p[:, 1], self.edges).min(axis=1) >= c
-            ok &= ~_inside_polygons(p[:, 0], p[:, 1], self.edges)
+        ok = _admissible(np.ascontiguousarray(p), np.asarray(b, dtype=np.float64), float(c),
+                         self.edges, *self._grid)
         if self._region is not None:
             import shapely
 
-            ok &= ~shapely.intersects_xy(self._region, p[:, 0], p[:, 1])
+            idx = np.flatnonzero(ok)
+            ok[idx] = ~shapely.intersects_xy(self._region, p[idx, 0], p[idx, 1])
+        return ok
+
+    def _moves_ok(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Moves ``start -> end`` ``(k, 2)`` that the motion rule accepts."""
+        ok = self.admissible(end)
+        if len(self.edges):
+            idx = np.flatnonzero(ok)
+            ok[idx] = _path_clear(np.ascontiguousarray(start[idx]),
+                                  np.ascontiguousarray(end[idx]), self.clearance, self.edges,
+                                  *self._grid)
         return ok
 
     def _initial_positions(self, rng: np.random.Generator) -> np.ndarray:
@@ -235,16 +329,20 @@ class Simulator:
         cand = (cand + np.pi) % (2 * np.pi) - np.pi
         start = np.repeat(self.positions, K, axis=0)
         end = start + L * np.column_stack([np.cos(cand.ravel()), np.sin(cand.ravel())])
-        ok = self.admissible(end)
-        if len(self.edges):
-            idx = np.flatnonzero(ok)
-            ok[idx] = _path_clearance(start[idx], end[idx], self.edges) >= self.clearance
-        ok = ok.reshape(n, K)
-        moved = ok.any(axis=1)
-        choice = np.argmax(ok, axis=1)
+        end = end.reshape(n, K, 2)
+        choice = np.full(n, -1)
+        todo = np.arange(n)
+        for k in range(K):  # try k for the robots whose earlier tries all failed
+            if len(todo) == 0:
+                break
+            ok = self._moves_ok(self.positions[todo], end[todo, k])
+            choice[todo[ok]] = k
+            todo = todo[~ok]
+        moved = choice >= 0
+        choice = np.maximum(choice, 0)
         theta = np.where(moved, cand[np.arange(n), choice], self.headings_true)
         d = np.where(moved, L, 0.0)
-        new = end.reshape(n, K, 2)[np.arange(n), choice]
+        new = end[np.arange(n), choice]
         self.positions = np.where(moved[:, None], new, self.positions)
         self.headings_true = theta
         self.k += 1
