@@ -41,11 +41,19 @@ def _visloc(module: bool = False) -> list[str]:
     return [exe] if exe and not module else [sys.executable, "-m", "visloc"]
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT back to its default. A process started in the background by a
+    non-interactive shell (as CI may be) inherits SIGINT *ignored*, and Python then keeps
+    ignoring it; a user's terminal does not do that."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt(args: list[str], delay: float, cwd: Path,
                module: bool = False) -> tuple[int, str, bool]:
     """Run ``visloc ARGS``, Ctrl-C it after ``delay`` s; (exit code, stderr, interrupted)."""
     p = subprocess.Popen(_visloc(module) + args, cwd=cwd, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, start_new_session=True)
+                         stderr=subprocess.PIPE, start_new_session=True,
+                         preexec_fn=_default_sigint)
     time.sleep(delay)
     sent = p.poll() is None
     if sent:

@@ -122,11 +122,14 @@ def run(args: argparse.Namespace) -> int:
         else:  # the summary goes into the final line
             messages.append(msg)
 
+    # every grid first, then the outputs: an interrupted sweep changes none of them
+    done = {name: run_grid(g, out=out, jobs=jobs, scheduler=args.scheduler, progress=None,
+                           log=log)
+            for name, g in grids.items()}
     tables = {}
     plots = []
     for name, g in grids.items():
-        records = run_grid(g, out=out, jobs=jobs, scheduler=args.scheduler, progress=None,
-                           log=log)
+        records = done[name]
         table = make_table(records, envs=list(g.resolve()), robots=g.robots)
         tables[name] = table
         if not args.no_plots:

@@ -104,54 +104,10 @@ def model_pair(X, Y, seen, occ, inner, outer, inmax, outmax, gin, gout, use_inde
 
 
 @njit(**JIT)
-def _chunk(lo, hi, B1, B2, seen, occ, inner, outer, gin, gout, use_index, rmax, prune, rounds,
-           nearest, R1, R2, stats):
-    """Pairs ``lo..hi-1`` of a batch, with one scratch for all of them."""
-    ws_in = workspace(inner.shape[0])
-    ws_out = workspace(outer.shape[0])
-    inmax = segment_scale(inner)
-    outmax = segment_scale(outer)
-    scratch = np.empty((4, 2, 2))
-    for k in range(lo, hi):
-        X = (B1[k, 0, 0], B1[k, 0, 1], B1[k, 1, 0], B1[k, 1, 1])
-        Y = (B2[k, 0, 0], B2[k, 0, 1], B2[k, 1, 0], B2[k, 1, 1])
-        X1, Y1, _ = model_pair(X, Y, seen[k], occ, inner, outer, inmax, outmax, gin, gout,
-                               use_index, ws_in, ws_out, rmax, prune, rounds, nearest, scratch,
-                               stats, (-1, -1))
-        R1[k, 0, 0], R1[k, 0, 1], R1[k, 1, 0], R1[k, 1, 1] = X1
-        R2[k, 0, 0], R2[k, 0, 1], R2[k, 1, 0], R2[k, 1, 1] = Y1
-    stats[0] += hi - lo
-
-
-@njit(**JIT)
-def _contract_serial(B1, B2, seen, occ, inner, outer, gin, gout, use_index, rmax, prune,
-                     rounds, nearest):
-    p = B1.shape[0]
-    R1 = np.empty((p, 2, 2))
-    R2 = np.empty((p, 2, 2))
-    stats = np.zeros((1, 3), np.int64)
-    _chunk(0, p, B1, B2, seen, occ, inner, outer, gin, gout, use_index, rmax, prune, rounds,
-           nearest, R1, R2, stats[0])
-    return R1, R2, stats
-
-
-@njit(**_PAR_JIT)
-def _contract_parallel(B1, B2, seen, occ, inner, outer, gin, gout, use_index, rmax, prune,
-                       rounds, nearest, chunks):
-    p = B1.shape[0]
-    R1 = np.empty((p, 2, 2))
-    R2 = np.empty((p, 2, 2))
-    stats = np.zeros((chunks, 3), np.int64)
-    for c in prange(chunks):
-        _chunk(c * p // chunks, (c + 1) * p // chunks, B1, B2, seen, occ, inner, outer, gin,
-               gout, use_index, rmax, prune, rounds, nearest, R1, R2, stats[c])
-    return R1, R2, stats
-
-
-@njit(**JIT)
-def _sweep_chunk(lo, hi, boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index,
+def _pairs_chunk(lo, hi, boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index,
                  rmax, prune, rounds, nearest, R1, R2, stats, hints):
-    """Pairs ``sel[lo:hi]`` contracted from ``boxes`` (no gathered copies), into ``R1, R2``."""
+    """Pairs ``k = sel[q]``, ``q`` in ``lo..hi-1``, contracted from ``boxes[I[k]]``,
+    ``boxes[J[k]]`` (read in place) into ``R1[q], R2[q]``, with one scratch for all."""
     ws_in = workspace(inner.shape[0])
     ws_out = workspace(outer.shape[0])
     inmax = segment_scale(inner)
@@ -177,7 +133,37 @@ def _sweep_chunk(lo, hi, boxes, I, J, sel, seen, occ, inner, outer, gin, gout, u
 
 
 @njit(**JIT)
-def _sweep_scatter(boxes, I, J, sel, to_i, to_j, R1, R2):
+def _pairs_serial(boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index, rmax, prune,
+                  rounds, nearest, hints):
+    p = sel.shape[0]
+    R1 = np.empty((p, 2, 2))
+    R2 = np.empty((p, 2, 2))
+    stats = np.zeros((1, 3), np.int64)
+    _pairs_chunk(0, p, boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index, rmax,
+                 prune, rounds, nearest, R1, R2, stats[0], hints)
+    return R1, R2, stats
+
+
+@njit(**_PAR_JIT)
+def _pairs_parallel(boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index, rmax,
+                    prune, rounds, nearest, hints, chunks):
+    """:func:`_pairs_serial` with the pairs split into ``chunks`` taken by the threads (each
+    pair depends on its own boxes only: the same results for any split)."""
+    p = sel.shape[0]
+    R1 = np.empty((p, 2, 2))
+    R2 = np.empty((p, 2, 2))
+    stats = np.zeros((chunks, 3), np.int64)
+    for c in prange(chunks):
+        _pairs_chunk(c * p // chunks, (c + 1) * p // chunks, boxes, I, J, sel, seen, occ,
+                     inner, outer, gin, gout, use_index, rmax, prune, rounds, nearest, R1, R2,
+                     stats[c], hints)
+    return R1, R2, stats
+
+
+@njit(**JIT)
+def _scatter(boxes, I, J, sel, to_i, to_j, R1, R2):
+    """``boxes`` with robot ``I[sel[q]]`` intersected with ``R1[q]`` (if ``to_i``), robot
+    ``J[sel[q]]`` with ``R2[q]`` (if ``to_j``): a new array (NaN propagates)."""
     new = boxes.copy()
     for q in range(sel.shape[0]):
         k = sel[q]
@@ -189,30 +175,29 @@ def _sweep_scatter(boxes, I, J, sel, to_i, to_j, R1, R2):
     return new
 
 
-@njit(**JIT)
-def _sweep_serial(boxes, I, J, sel, seen, to_i, to_j, occ, inner, outer, gin, gout, use_index,
-                  rmax, prune, rounds, nearest, hints):
-    p = sel.shape[0]
-    R1 = np.empty((p, 2, 2))
-    R2 = np.empty((p, 2, 2))
-    stats = np.zeros((1, 3), np.int64)
-    _sweep_chunk(0, p, boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index, rmax,
-                 prune, rounds, nearest, R1, R2, stats[0], hints)
-    return _sweep_scatter(boxes, I, J, sel, to_i, to_j, R1, R2), R1, R2, stats
-
-
-@njit(**_PAR_JIT)
-def _sweep_parallel(boxes, I, J, sel, seen, to_i, to_j, occ, inner, outer, gin, gout,
-                    use_index, rmax, prune, rounds, nearest, hints, chunks):
-    p = sel.shape[0]
-    R1 = np.empty((p, 2, 2))
-    R2 = np.empty((p, 2, 2))
-    stats = np.zeros((chunks, 3), np.int64)
-    for c in prange(chunks):
-        _sweep_chunk(c * p // chunks, (c + 1) * p // chunks, boxes, I, J, sel, seen, occ,
-                     inner, outer, gin, gout, use_index, rmax, prune, rounds, nearest, R1, R2,
-                     stats[c], hints)
-    return _sweep_scatter(boxes, I, J, sel, to_i, to_j, R1, R2), R1, R2, stats
+def _pairs(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, nearest, hints,
+           index, parallel):
+    """Contract pairs ``sel`` (threads or not): ``(R1, R2)``, counted in :data:`STATS`."""
+    t0 = time.perf_counter()
+    gin = _grid_args(inner)
+    gout = _grid_args(outer)
+    p = len(sel)
+    if parallel is None:
+        parallel = use_threads(p, PARALLEL_MIN)
+    if parallel and p > 1:
+        chunks = max(1, min(p // 16, 16 * get_num_threads()))
+        before = set_parallel_chunksize(1)  # chunks handed out as threads free up
+        try:
+            R1, R2, stats = _pairs_parallel(boxes, I, J, sel, seen, occ, inner, outer, gin,
+                                            gout, bool(index), rmax, prune, rounds, nearest,
+                                            hints, chunks)
+        finally:
+            set_parallel_chunksize(before)
+    else:
+        R1, R2, stats = _pairs_serial(boxes, I, J, sel, seen, occ, inner, outer, gin, gout,
+                                      bool(index), rmax, prune, rounds, nearest, hints)
+    _count(stats.sum(axis=0), t0)
+    return R1, R2
 
 
 def sweep(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, nearest, *,
@@ -230,8 +215,10 @@ def sweep(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, neares
 
     The same floats as :func:`contract_pairs` on ``boxes[I[sel]], boxes[J[sel]]`` followed by
     ``numpy.maximum.at`` / ``numpy.minimum.at`` (see :func:`intersect_at`), without the
-    gathered copies and in one call."""
-    t0 = time.perf_counter()
+    gathered copies."""
+    boxes = np.ascontiguousarray(boxes, dtype=np.float64)
+    I = np.ascontiguousarray(I, dtype=np.int64)
+    J = np.ascontiguousarray(J, dtype=np.int64)
     sel = np.ascontiguousarray(sel, dtype=np.int64)
     ones = None
     if to_i is None or to_j is None:
@@ -243,26 +230,9 @@ def sweep(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, neares
         hints = _NO_HINTS
     elif hints.shape != (len(I), 2) or hints.dtype != np.int64 or not hints.flags.c_contiguous:
         raise ValueError(f"hints: expected a C-contiguous int64 array of shape ({len(I)}, 2)")
-    gin = _grid_args(inner)
-    gout = _grid_args(outer)
-    p = len(sel)
-    if parallel is None:
-        parallel = use_threads(p, PARALLEL_MIN)
-    if parallel and p > 1:
-        chunks = max(1, min(p // 16, 16 * get_num_threads()))
-        before = set_parallel_chunksize(1)
-        try:
-            new, R1, R2, stats = _sweep_parallel(boxes, I, J, sel, seen, to_i, to_j, occ, inner,
-                                                 outer, gin, gout, bool(index), rmax, prune,
-                                                 rounds, nearest, hints, chunks)
-        finally:
-            set_parallel_chunksize(before)
-    else:
-        new, R1, R2, stats = _sweep_serial(boxes, I, J, sel, seen, to_i, to_j, occ, inner,
-                                           outer, gin, gout, bool(index), rmax, prune, rounds,
-                                           nearest, hints)
-    _count(stats.sum(axis=0), t0)
-    return new, R1, R2
+    R1, R2 = _pairs(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, nearest,
+                    hints, index, parallel)
+    return _scatter(boxes, I, J, sel, to_i, to_j, R1, R2), R1, R2
 
 
 def _grid_args(segs: np.ndarray) -> tuple:
@@ -278,26 +248,11 @@ def contract_pairs(B1, B2, seen, occ, inner, outer, rmax, prune, rounds, nearest
     from a scan (the same results); ``parallel``: threads for the batch (default: when it
     has at least :data:`PARALLEL_MIN` pairs and a core is free,
     :func:`visloc.core.threads.use_threads`; the same results either way)."""
-    t0 = time.perf_counter()
-    gin = _grid_args(inner)
-    gout = _grid_args(outer)
-    p = B1.shape[0]
-    if parallel is None:
-        parallel = use_threads(p, PARALLEL_MIN)
-    if parallel and p > 1:
-        chunks = max(1, min(p // 16, 16 * get_num_threads()))
-        before = set_parallel_chunksize(1)  # chunks of pairs handed out as threads free up
-        try:
-            R1, R2, stats = _contract_parallel(B1, B2, seen, occ, inner, outer, gin, gout,
-                                               bool(index), rmax, prune, rounds, nearest,
-                                               chunks)
-        finally:
-            set_parallel_chunksize(before)
-    else:
-        R1, R2, stats = _contract_serial(B1, B2, seen, occ, inner, outer, gin, gout,
-                                         bool(index), rmax, prune, rounds, nearest)
-    _count(stats.sum(axis=0), t0)
-    return R1, R2
+    p = len(B1)
+    boxes = np.concatenate([np.asarray(B1, dtype=np.float64), np.asarray(B2, dtype=np.float64)])
+    I = np.arange(p, dtype=np.int64)
+    return _pairs(boxes, I, I + p, I, np.ascontiguousarray(seen, dtype=np.bool_), occ, inner,
+                  outer, rmax, prune, rounds, nearest, _NO_HINTS, index, parallel)
 
 
 def _count(tot, t0: float) -> None:

@@ -32,7 +32,10 @@ one-ulp steps are bit operations (:mod:`visloc.core.ulp`); a row stops as soon a
 the whole box ``[x1]`` (later pieces can only lie inside it); of a C_V row's 12 half-planes,
 the ``σ o(e1, e2, x) >= 0`` one is the same for vertices of the same side and is clipped once
 per side; C_notV tests whether ``[x1]`` lies inside one convex piece before clipping any (the
-row is then ``[x1]``), and stops over segments once the hull is ``[x1]``.
+row is then ``[x1]``), and over segments it stops as soon as each corner of ``[x1]`` is
+certified hidden by some segment, or the hull of the rows is ``[x1]`` (both mean the result
+is ``[x1]``); its candidates are taken lazily, walking the grid from the shadow-casting box
+(:func:`occlusion_pair`), and a hint (the segment that hid the box last time) is tried first.
 Boxes here are finite and non-empty (the public wrappers check it).
 """
 

@@ -11,6 +11,7 @@ boxes of :func:`visloc.sim.simulate` with the same settings. The result is a
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +61,8 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
     summary reports them as ``visloc run`` does.
     """
     est = resolve_estimator(estimator, None)
+    if estimator is None and not visibility:  # the paper's baseline, as in simulate()
+        est = replace(est, priors="none")
     n, steps = log.robots, log.steps
     where = log.path or "<log>"
     try:
