@@ -421,18 +421,20 @@ def test_threaded_crossing_loops_equal_the_serial_ones():
 
 
 def test_use_threads_policy():
-    from visloc.core.threads import use_threads
-
-    assert not use_threads(10, 100)
-    import os
     from unittest import mock
 
-    with mock.patch.object(os, "getloadavg", return_value=(99.0, 0, 0)):
-        assert not use_threads(10**6, 100)
-    with mock.patch.object(os, "getloadavg", return_value=(0.0, 0, 0)), \
-            mock.patch.object(os, "cpu_count", return_value=2):
-        from numba import get_num_threads
-        assert use_threads(10**6, 100) == (get_num_threads() > 1)
+    from numba import get_num_threads
+
+    from visloc.core import threads
+
+    assert not threads.use_threads(10, 100)
+    with mock.patch.object(threads, "running_elsewhere", return_value=5.0):
+        assert not threads.use_threads(10**6, 100)
+    with mock.patch.object(threads, "running_elsewhere", return_value=0.0), \
+            mock.patch.object(threads.os, "cpu_count", return_value=2):
+        assert threads.use_threads(10**6, 100) == (get_num_threads() > 1)
+    others = threads.running_elsewhere()
+    assert others is None or others >= 0
 
 
 def test_compiled_sweep_equals_contract_then_scatter():

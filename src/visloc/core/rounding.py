@@ -20,10 +20,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 __all__ = [
-    "INF", "ORIENT_ERRBOUND", "TINY", "JIT", "rounds_to_nearest", "dn", "up", "add_dn",
+    "INF", "ORIENT_ERRBOUND", "TINY", "JIT", "rounds_to_nearest", "dn", "up", "next_dn",
+    "next_up", "add_dn",
     "add_up", "mul_lo_hi", "min_product", "div_lo_hi", "nan_max", "nan_min",
 ]
 
@@ -55,16 +58,66 @@ def rounds_to_nearest() -> bool:
     return bool((_ONE + _TIE_BREAKER == 1.0 + 2.0**-52) & (_ONE / _THREE == 0.3333333333333333))
 
 
-@njit(**JIT)
-def dn(x):
-    """The next float below ``x`` (``-inf`` stays ``-inf``)."""
-    return np.nextafter(x, -INF)
+_SUBNORMAL = 5e-324  # 2**-1074, the smallest positive double
+
+
+@intrinsic
+def _bits(typingctx, x):
+    """The 64 bits of a double, as a signed integer (a register move, no conversion)."""
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def _double(typingctx, b):
+    """The double whose 64 bits are the signed integer ``b``."""
+    if b != types.int64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.int64), codegen
 
 
 @njit(**JIT)
-def up(x):
-    """The next float above ``x`` (``+inf`` stays ``+inf``)."""
-    return np.nextafter(x, INF)
+def next_up(x):
+    """The next double above ``x``, exactly ``numpy.nextafter(x, inf)``.
+
+    A positive double's bit pattern (sign bit 0) read as a signed integer is positive and
+    grows with the value, so the next double up is the pattern + 1 (the largest finite
+    double + 1 is the pattern of ``+inf``). A negative double's pattern is negative as a
+    signed integer and *decreases* as the magnitude grows, so the next double up (smaller
+    magnitude) is the pattern - 1 (``-2**-1074`` - 1 is the pattern of ``-0.0``, as
+    ``nextafter`` gives). Zeros go to ``2**-1074``; ``+inf`` and NaN stay.
+    """
+    if x != x or x == INF:
+        return x
+    if x == 0.0:
+        return _SUBNORMAL
+    b = _bits(x)
+    return _double(b + 1 if b > 0 else b - 1)
+
+
+@njit(**JIT)
+def next_dn(x):
+    """The next double below ``x``, exactly ``numpy.nextafter(x, -inf)`` (mirror image of
+    :func:`next_up`)."""
+    if x != x or x == -INF:
+        return x
+    if x == 0.0:
+        return -_SUBNORMAL
+    b = _bits(x)
+    return _double(b - 1 if b > 0 else b + 1)
+
+
+#: The next float below / above ``x``: ``numpy.nextafter(x, ∓inf)`` bit for bit, on the bits
+#: of ``x`` instead of a C library call (``tests/test_scale.py`` checks the equality).
+dn = next_dn
+up = next_up
 
 
 @njit(**JIT)
