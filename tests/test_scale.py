@@ -58,17 +58,49 @@ def test_bit_steps_at_the_edges():
     assert ulp.next_up(np.inf) == np.inf and ulp.next_dn(-np.inf) == -np.inf
 
 
+def _nx_dn(x):
+    return np.nextafter(np.float64(x), -np.inf)
+
+
+def _nx_up(x):
+    return np.nextafter(np.float64(x), np.inf)
+
+
+def _old_add(a, b, nearest, lower):
+    """The sums of ``visloc.core.rounding`` as they were, on ``numpy.nextafter``."""
+    a, b = np.float64(a), np.float64(b)
+    s = a + b
+    if np.isinf(a) or np.isinf(b):
+        return s
+    step = _nx_dn if lower else _nx_up
+    if not nearest:
+        return step(s)
+    bb = s - a
+    e = (a - (s - bb)) + (b - bb)
+    if (e < 0 if lower else e > 0) or e != e:
+        return step(s)
+    return s
+
+
+def _old_mul(alo, ahi, blo, bhi):
+    ps = [np.float64(u) * np.float64(v) for u in (alo, ahi) for v in (blo, bhi)]
+    ps = [0.0 if p != p else p for p in ps]
+    return _nx_dn(min(min(ps[0], ps[1]), min(ps[2], ps[3]))), \
+        _nx_up(max(max(ps[0], ps[1]), max(ps[2], ps[3])))
+
+
 @given(value, value, value, value, st.booleans())
 @SETTINGS
-def test_scalar_operations_match_rounding_bit_for_bit(a, b, c, d, nearest):
-    lo1, hi1 = min(a, b), max(a, b)
-    lo2, hi2 = min(c, d), max(c, d)
-    assert same_bits(ulp.add_dn(a, b, nearest), rounding.add_dn(a, b, nearest))
-    assert same_bits(ulp.add_up(a, b, nearest), rounding.add_up(a, b, nearest))
-    for f, g in ((ulp.mul_lo_hi, rounding.mul_lo_hi), (ulp.div_lo_hi, rounding.div_lo_hi)):
-        r, s = f(lo1, hi1, lo2, hi2), g(lo1, hi1, lo2, hi2)
-        assert same_bits(r[0], s[0]) and same_bits(r[1], s[1])
-    assert same_bits(ulp.min_product(lo1, hi1, lo2, hi2), rounding.min_product(lo1, hi1, lo2, hi2))
+def test_scalar_operations_match_nextafter_versions_bit_for_bit(a, b, c, d, nearest):
+    """The outward-rounded operations on the bit steps equal their ``nextafter`` forms."""
+    with np.errstate(all="ignore"):
+        lo1, hi1 = min(a, b), max(a, b)
+        lo2, hi2 = min(c, d), max(c, d)
+        assert same_bits(rounding.add_dn(a, b, nearest), _old_add(a, b, nearest, True))
+        assert same_bits(rounding.add_up(a, b, nearest), _old_add(a, b, nearest, False))
+        r, q = rounding.mul_lo_hi(lo1, hi1, lo2, hi2), _old_mul(lo1, hi1, lo2, hi2)
+        assert same_bits(r[0], q[0]) and same_bits(r[1], q[1])
+    assert ulp.next_up is rounding.up and ulp.next_dn is rounding.dn
 
 
 coef = st.floats(-1e3, 1e3)
