@@ -7,6 +7,7 @@ import json
 import re
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -395,15 +396,31 @@ def test_env_import_writes_the_polygon_map(tmp_path, capsys):
     assert "expected a map YAML" in capsys.readouterr().err
 
 
-def test_env_import_refuses_enclosed_free_space(tmp_path, capsys):
+def test_env_import_keeps_enclosed_free_space(tmp_path, capsys):
+    """A free room enclosed by walls (inside unknown space): every region of the map is a
+    bounded face of E+, so the file states the solid region (the non-free cells) itself."""
     img = np.full((12, 12), UNK, np.uint8)
     img[2:10, 2:10] = OCC
     img[3:9, 3:9] = FREE
     y = write(tmp_path, img, name="walled", resolution=0.25)
-    assert main(["env", "import", str(y), "--out", str(tmp_path / "w.json")]) == 2
-    err = capsys.readouterr().err
-    assert "no free space" in err and "--env MAP.yaml" in err
-    assert not (tmp_path / "w.json").exists()
+    out = tmp_path / "w.json"
+    assert main(["env", "import", str(y), "--out", str(out)]) == 0
+    assert "4 solid polygons" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    env, back = load_occupancy_map(y), load_environment(out)
+    assert back == env and back.grid is None
+    assert [np.array(r).tolist() for r in data["solid"]] == [r.tolist() for r in env.solid]
+    # the solid is exactly the non-free cells: the room (0.75..2.25)^2 is free
+    assert back.solid_region().equals(cells_union(img != FREE, 0.0, 0.0, 0.25))
+    assert shapely.box(0.75, 0.75, 2.25, 2.25).equals(
+        shapely.box(0, 0, 3, 3).difference(back.solid_region()))
+    assert main(["env", "check", str(out)]) == 0
+    # without the field, the file means what it always meant: the room is solid too
+    del data["solid"]
+    out.write_text(json.dumps(data))
+    assert main(["env", "check", str(out)]) == 2
+    assert "no free space: the regions enclosed by the outer segments (E+) cover" in \
+        capsys.readouterr().err
 
 
 def test_resolve_environment_and_show_accept_yaml(tmp_path, capsys):
@@ -468,9 +485,12 @@ def test_turtlebot3_world_import(capsys):
     E = check_sandwich(env)
     assert E.equals(row_runs_union(img != FREE, -10.0, -10.0, 0.05))
     assert lines(env.outer).equals(E.boundary)
-    # the polygon model takes every region enclosed by E+ for solid: here the whole map
+    # every region of this map is enclosed by E+: the grid's solid (the non-free cells,
+    # here E itself: margin 0) keeps the arena free
+    validate_environment(env)
+    assert shapely.union_all([shapely.Polygon(r) for r in env.solid]).equals(E)
     with pytest.raises(UserError, match="no free space"):
-        validate_environment(env)
+        validate_environment(replace(env, solid=None, grid=None))
     with capsys.disabled():
         print(f"\nturtlebot3_world: {seconds:.3f} s, {len(env.inner)} E- / {len(env.outer)} "
               "E+ segments")

@@ -7,7 +7,7 @@ import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from shapely.geometry import Polygon
+from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry import box as sbox
 
 from visloc import builtin_environment, is_empty
@@ -18,9 +18,20 @@ from visloc.sim import simulate
 
 
 def _oracle(b, union):
-    """Bounds of the exact ``box \\ union`` (shapely), or None if empty."""
-    d = sbox(b[0, 0], b[1, 0], b[0, 1], b[1, 1]).difference(union)
-    return None if d.is_empty or d.area == 0 and d.length == 0 else d.bounds
+    """Bounds of the exact ``box \\ interior(union)`` (shapely), or None if empty.
+
+    A box of zero width is a segment or a point, not a polygon (GEOS's difference of a
+    zero-area polygon is not the point set's): its free points are those outside the union
+    or on its boundary."""
+    (x0, x1), (y0, y1) = b
+    if x0 < x1 and y0 < y1:
+        d = sbox(x0, y0, x1, y1).difference(union)
+        return None if d.is_empty or d.area == 0 and d.length == 0 else d.bounds
+    g = Point(x0, y0) if x0 == x1 and y0 == y1 else LineString([(x0, y0), (x1, y1)])
+    if union.contains_properly(g):  # (GEOS's difference errs on segments of length 1e-100)
+        return None
+    d = g.difference(union).union(g.intersection(union.boundary))
+    return None if d.is_empty else d.bounds
 
 
 def _check(boxes, rings, ratios=None):

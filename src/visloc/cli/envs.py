@@ -57,8 +57,10 @@ def _counts(env) -> str:
     w, h = env.bounds[2] - env.bounds[0], env.bounds[3] - env.bounds[1]
     from visloc.text import plural
 
+    solid = ("" if env.solid is None
+             else f", {plural(len(env.solid), 'solid polygon')}")
     return (f"{plural(len(env.obstacles), 'obstacle')}, {len(env.inner)} inner / "
-            f"{plural(len(env.outer), 'outer segment')}, region {w:g} x {h:g} m")
+            f"{plural(len(env.outer), 'outer segment')}{solid}, region {w:g} x {h:g} m")
 
 
 def list_envs(args: argparse.Namespace) -> int:
@@ -116,8 +118,9 @@ def _register_import(env_sub: argparse._SubParsersAction) -> None:
         description="Read a ROS map_server / nav2 map (YAML + PGM/PNG image) and write the "
                     "JSON polygon map: obstacles = the non-free cells (as rectangles), inner "
                     "segments E- = the boundary of the occupied cells, outer segments E+ = the "
-                    "boundary of the non-free cells (docs/occupancy.md). Refuses to overwrite "
-                    "without --force.")
+                    "boundary of the non-free cells, solid = the (grown) non-free cells as "
+                    "rectangles, so that free space enclosed by walls stays free "
+                    "(docs/occupancy.md). Refuses to overwrite without --force.")
     i.add_argument("map", metavar="MAP.yaml")
     i.add_argument("--out", required=True, metavar="FILE.json", help="the JSON map to write")
     i.add_argument("--force", action="store_true", help="overwrite FILE.json if it exists")
@@ -137,13 +140,8 @@ def import_map(args: argparse.Namespace) -> int:
         raise UserError(f"{args.map}: expected a map YAML file (.yaml or .yml)")
     env = load_occupancy_map(args.map, inner_margin=args.inner_margin,
                              outer_margin=args.outer_margin, name=args.name)
-    try:
-        validate_environment(env, args.map)
-    except UserError as exc:
-        raise UserError(f"{exc} -- the polygon format treats every region enclosed by outer "
-                        "segments as solid, and this map's free space is enclosed by non-free "
-                        "cells; use the YAML map itself (--env MAP.yaml), which keeps the "
-                        "grid") from None
+    # the checks `visloc env check` makes on the written file, before writing it
+    validate_environment(env, args.map)
     path = save_environment(env, args.out, force=args.force)
     print(f"wrote {env.name} to {path} ({_counts(env)})")
     return 0

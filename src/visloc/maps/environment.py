@@ -12,7 +12,12 @@ Shapes (plain NumPy, as everywhere in visloc):
 - ``obstacles``: tuple of ``(k_i, 2)`` float arrays, one simple polygon each (vertices in
   order, not repeated at the end);
 - ``inner``, ``outer``: ``(m, 2, 2)`` float arrays of segments, ``seg[k, 0]`` = e1 and
-  ``seg[k, 1]`` = e2 as (x, y).
+  ``seg[k, 1]`` = e2 as (x, y);
+- ``solid``: ``None``, or a tuple of ``(k_i, 2)`` float arrays, simple polygons without
+  holes (rings) whose closed union ``R`` is the region robots never enter. ``None`` means
+  ``R`` = the union of the bounded faces of the arrangement of E+ (every region the outer
+  segments enclose). A map whose free space is itself enclosed (a room inside walls) needs
+  ``solid``: there the bounded faces of E+ include the free space.
 """
 
 from __future__ import annotations
@@ -41,6 +46,12 @@ class Environment:
     #: assumes it; the simulator enforces it). When False, the free-space prior falls back to
     #: the rings of E-, which lie inside the true obstacles.
     robots_outside_outer: bool = True
+    #: Rings whose closed union is the region robots never enter (module docstring), or
+    #: ``None`` for the bounded faces of E+. Sound when every obstacle lies in it and its
+    #: boundary lies on E+ (checked by :func:`visloc.maps.files.validate_environment`): a
+    #: line of sight from outside it into an obstacle then crosses E+. Needs
+    #: :attr:`robots_outside_outer`.
+    solid: tuple[np.ndarray, ...] | None = None
     #: The occupancy grid this map was built from (:class:`visloc.maps.occupancy.
     #: OccupancyGrid`), for drawing; ``None`` for polygon maps. Not part of equality.
     grid: OccupancyGrid | None = None
@@ -58,6 +69,16 @@ class Environment:
         object.__setattr__(self, "obstacles", obstacles)
         object.__setattr__(self, "inner", as_segments(self.inner, f"{self.name}: inner"))
         object.__setattr__(self, "outer", as_segments(self.outer, f"{self.name}: outer"))
+        if self.solid is not None:
+            if not self.robots_outside_outer:
+                raise ValueError(f"{self.name}: solid needs robots_outside_outer (the solid "
+                                 "region is where robots never are)")
+            solid = tuple(np.asarray(r, dtype=np.float64) for r in self.solid)
+            for i, r in enumerate(solid):
+                if r.ndim != 2 or r.shape[1] != 2 or len(r) < 3 or not np.isfinite(r).all():
+                    raise ValueError(f"{self.name}: solid[{i}]: expected a ring of at least 3 "
+                                     f"finite [x, y] vertices, got shape {r.shape}")
+            object.__setattr__(self, "solid", solid)
 
     @property
     def obstacle_edges(self) -> np.ndarray:
@@ -66,21 +87,32 @@ class Environment:
         return np.concatenate(edges) if edges else np.zeros((0, 2, 2))
 
     def free_space_rings(self) -> list[np.ndarray]:
-        """The closed rings ``(k, 2)`` whose interiors robots never enter: those of E+ when
-        :attr:`robots_outside_outer`, else those of E- (:func:`closed_rings`).
+        """The closed rings ``(k, 2)`` whose interiors robots never enter, for the free-space
+        prior. With :attr:`robots_outside_outer`: the :attr:`solid` rings when given, else
+        those of a grid (:meth:`~visloc.maps.occupancy.OccupancyGrid.solid_rings`), else the
+        closed rings of E+ (:func:`closed_rings`); otherwise the grid's eroded occupied cells
+        or the closed rings of E-, which lie inside the true obstacles.
 
-        A grid map gives the rings of hole-free rectangles of those solids instead
-        (:meth:`~visloc.maps.occupancy.OccupancyGrid.solid_rings`): free space enclosed by
-        walls lies inside a closed ring of E+, and must not be taken for solid."""
+        Free space enclosed by walls lies inside a closed ring of E+ and must not be taken
+        for solid: grid maps (and maps imported from them) give hole-free pieces instead."""
+        if not self.robots_outside_outer:
+            if self.grid is not None:
+                return self.grid.solid_rings("inner")
+            return closed_rings(self.inner)
+        if self.solid is not None:
+            return list(self.solid)
         if self.grid is not None:
-            return self.grid.solid_rings("outer" if self.robots_outside_outer else "inner")
-        return closed_rings(self.outer if self.robots_outside_outer else self.inner)
+            return self.grid.solid_rings("outer")
+        return closed_rings(self.outer)
 
     def solid_region(self):
-        """The region robots never enter, as a shapely geometry: the non-free cells of a grid
-        map (a polygon that may have holes), else the union of the bounded faces of E+
-        (:func:`visloc.maps.files.outer_region`). A "not seen" reading is sound only for robots
-        outside it (a blocked line of sight between two points outside it crosses E+)."""
+        """The region robots never enter, as a shapely geometry: the union of the closed
+        :attr:`solid` rings when given (it may have holes), else a grid's grown non-free
+        cells, else the union of the bounded faces of E+ (:func:`visloc.maps.files.
+        outer_region`). A "not seen" reading is sound only for robots outside it (a blocked
+        line of sight between two points outside it crosses E+)."""
+        if self.solid is not None:
+            return solid_union(self.solid)
         if self.grid is not None:
             return self.grid.solid_region("outer")
         from visloc.maps.files import outer_region
@@ -99,11 +131,30 @@ class Environment:
             and np.array_equal(self.inner, other.inner)
             and np.array_equal(self.outer, other.outer)
             and self.robots_outside_outer == other.robots_outside_outer
+            and (self.solid is None) == (other.solid is None)
+            and (self.solid is None
+                 or (len(self.solid) == len(other.solid)
+                     and all(np.array_equal(a, b)
+                             for a, b in zip(self.solid, other.solid, strict=True))))
         )
 
     def __repr__(self) -> str:
         return (f"Environment({self.name!r}, obstacles={len(self.obstacles)}, "
-                f"inner={len(self.inner)}, outer={len(self.outer)})")
+                f"inner={len(self.inner)}, outer={len(self.outer)}"
+                + (f", solid={len(self.solid)})" if self.solid is not None else ")"))
+
+
+def solid_union(rings):
+    """The union of the closed polygons ``rings`` (a sequence of ``(k, 2)``) as a shapely
+    geometry (empty for no rings)."""
+    import shapely
+
+    rings = list(rings)
+    if not rings:
+        return shapely.Polygon()
+    if len({len(r) for r in rings}) == 1:  # e.g. all rectangles: one vectorized call
+        return shapely.union_all(shapely.polygons(np.stack(rings)))
+    return shapely.union_all([shapely.Polygon(r) for r in rings])
 
 
 def closed_rings(segments: np.ndarray) -> list[np.ndarray]:

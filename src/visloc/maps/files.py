@@ -10,8 +10,10 @@ Format (all coordinates in metres)::
       "outer": [[[0.95, 0.95], [3.05, 0.95]], ...],           # optional segments (E+)
       "inner_margin": 0.05,                  # optional, used only when "inner" is absent
       "outer_margin": 0.05,                  # optional, used only when "outer" is absent
-      "robots_outside_outer": true           # optional (default true): robots never enter
-    }                                        # the regions bounded by E+ (free-space prior)
+      "robots_outside_outer": true,          # optional (default true): robots never enter
+                                             # the regions bounded by E+ (free-space prior)
+      "solid": [[[0.95, 0.95], [3.05, 0.95], [3.05, 2.05], [0.95, 2.05]], ...]
+    }                                        # optional: the region robots never enter
 
 Absent ``outer`` is derived from each obstacle by a mitre offset of ``outer_margin`` (shapely
 ``buffer(margin, join_style="mitre")``: exact edge offsets for convex polygons, robust for
@@ -25,6 +27,16 @@ numbers, polygons with < 3 vertices, repeated vertices, zero area or self-inters
 (decided exactly with rational arithmetic), obstacles outside ``bounds``, inner segments
 not inside an obstacle (``E- ⊆ E``), obstacles not enclosed by the outer segments
 (``E ⊆`` the bounded faces of ``E+``).
+
+``solid`` (optional; simple polygons without holes, listed like obstacles, may overlap or
+extend beyond ``bounds``) states the region ``R`` robots never enter: their closed union.
+Without it ``R`` is the union of the bounded faces of E+, which is wrong for free space
+that walls enclose (a room is a bounded face of its walls' E+). With it, the simulator keeps
+robots out of ``R`` and the free-space prior uses the ``solid`` rings. Checked: every
+obstacle lies in ``R`` and the boundary of ``R`` lies on the outer segments (so ``R`` is a
+union of closed bounded faces of E+, and a line of sight from outside ``R`` into an obstacle
+crosses E+: the "not seen" lemma holds for robots outside ``R``); free space
+``bounds`` minus ``R`` is not empty; ``robots_outside_outer`` is not false.
 
 Why shapely (a runtime dependency): mitre offsets of non-convex polygons and the
 enclosure test (polygonize the arrangement of the outer segments) are easy to get subtly
@@ -62,7 +74,7 @@ DEFAULT_MARGIN = 0.05
 MAX_COORD = 1e6
 
 _FIELDS = {"name", "bounds", "obstacles", "inner", "outer", "inner_margin", "outer_margin",
-           "robots_outside_outer"}
+           "robots_outside_outer", "solid"}
 
 
 # ----------------------------------------------------------------------------- exact geometry
@@ -204,6 +216,48 @@ def _margin(v: Any, field: str, err) -> float:
     return float(v)
 
 
+def _axis_rectangle(p: np.ndarray) -> bool:
+    """``p`` ``(4, 2)`` is an axis-aligned rectangle of positive area, vertices in order
+    (either orientation, any start): a simple polygon, no exact test needed."""
+    if p.shape != (4, 2):
+        return False
+    x, y = p[:, 0], p[:, 1]
+    for a, b in ((x, y), (y, x)):  # edges 0-1, 2-3 along one axis, 1-2, 3-0 along the other
+        if (a[0] != a[1] and a[1] == a[2] and a[2] != a[3] and a[3] == a[0]
+                and b[0] == b[1] and b[1] != b[2] and b[2] == b[3]):
+            return True
+    return False
+
+
+def _polygon(poly: Any, where: str, err) -> np.ndarray:
+    """A simple polygon ``(k, 2)`` from JSON: >= 3 distinct vertices, not closed, positive
+    area, no self-intersection (exact)."""
+    if not isinstance(poly, list):
+        raise err(f"{where}: expected a polygon (list of [x, y] vertices), got {_short(poly)}")
+    pts = [_point(v, f"{where}[{k}]", err) for k, v in enumerate(poly)]
+    if len(pts) < 3:
+        raise err(f"{where}: a polygon needs at least 3 vertices, got {len(pts)}")
+    if len(pts) > 3 and pts[0] == pts[-1]:
+        raise err(f"{where}: last vertex repeats the first; list each vertex once "
+                  "(polygons are closed implicitly)")
+    seen: dict[tuple[float, float], int] = {}
+    for k, p in enumerate(pts):
+        if tuple(p) in seen:
+            raise err(f"{where}: vertex {k} {p} repeats vertex {seen[tuple(p)]}")
+        seen[tuple(p)] = k
+    arr = np.array(pts, dtype=np.float64)
+    if _axis_rectangle(arr):  # distinct vertices, alternating axis-parallel edges: simple
+        return arr
+    if all(orient_exact(pts[0], pts[1], q) == 0 for q in pts[2:]):
+        raise err(f"{where}: polygon has zero area (all vertices on one line)")
+    bad = _self_intersection(arr)
+    if bad is not None:
+        raise err(f"{where}: polygon is self-intersecting (edges {bad[0]} and {bad[1]} meet)")
+    if _area2_exact(arr) == 0:  # pragma: no cover - a simple polygon has positive area
+        raise err(f"{where}: polygon has zero area (degenerate)")
+    return arr
+
+
 def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float | None = None,
                           outer_margin: float | None = None) -> Environment:
     """Build and validate an :class:`Environment` from parsed JSON ``data``.
@@ -245,32 +299,13 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
     obstacles = []
     for i, poly in enumerate(obs_raw):
         where = f"obstacles[{i}]"
-        if not isinstance(poly, list):
-            raise err(f"{where}: expected a polygon (list of [x, y] vertices), got {_short(poly)}")
-        pts = [_point(v, f"{where}[{k}]", err) for k, v in enumerate(poly)]
-        if len(pts) < 3:
-            raise err(f"{where}: a polygon needs at least 3 vertices, got {len(pts)}")
-        if len(pts) > 3 and pts[0] == pts[-1]:
-            raise err(f"{where}: last vertex repeats the first; list each vertex once "
-                      "(polygons are closed implicitly)")
-        seen: dict[tuple[float, float], int] = {}
-        for k, p in enumerate(pts):
-            if tuple(p) in seen:
-                raise err(f"{where}: vertex {k} {p} repeats vertex {seen[tuple(p)]}")
-            seen[tuple(p)] = k
-        arr = np.array(pts, dtype=np.float64)
-        if all(orient_exact(pts[0], pts[1], q) == 0 for q in pts[2:]):
-            raise err(f"{where}: polygon has zero area (all vertices on one line)")
-        bad = _self_intersection(arr)
-        if bad is not None:
-            raise err(f"{where}: polygon is self-intersecting (edges {bad[0]} and {bad[1]} meet)")
-        if _area2_exact(arr) == 0:  # pragma: no cover - a simple polygon has positive area
-            raise err(f"{where}: polygon has zero area (degenerate)")
+        arr = _polygon(poly, where, err)
         outside = np.flatnonzero((arr[:, 0] < bounds[0]) | (arr[:, 0] > bounds[2])
                                  | (arr[:, 1] < bounds[1]) | (arr[:, 1] > bounds[3]))
         if outside.size:
             k = int(outside[0])
-            raise err(f"{where}: vertex {k} {pts[k]} is outside bounds {bounds.tolist()}")
+            raise err(f"{where}: vertex {k} {arr[k].tolist()} is outside bounds "
+                      f"{bounds.tolist()}")
         obstacles.append(arr)
 
     im = inner_margin if inner_margin is not None else (
@@ -286,8 +321,18 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
     outside = data.get("robots_outside_outer", True)
     if not isinstance(outside, bool):
         raise err(f"robots_outside_outer: expected true or false, got {_short(outside)}")
+    solid = None
+    if "solid" in data:
+        raw = data["solid"]
+        if not isinstance(raw, list):
+            raise err("solid: expected a list of polygons (each a list of [x, y] vertices), "
+                      f"got {_short(raw)}")
+        if not outside:
+            raise err("solid: given with robots_outside_outer false; the solid region is "
+                      "where robots never are, so it needs robots_outside_outer true")
+        solid = tuple(_polygon(poly, f"solid[{i}]", err) for i, poly in enumerate(raw))
     env = Environment(name=name, bounds=bounds, obstacles=tuple(obstacles), inner=inner,
-                      outer=outer, robots_outside_outer=outside)
+                      outer=outer, robots_outside_outer=outside, solid=solid)
     validate_environment(env, source)
     return env
 
@@ -341,22 +386,65 @@ def _point_in_closed_polygon(p, pts) -> bool:
     return inside
 
 
+def _check_solid(env: Environment, src: str):
+    """Check ``env.solid`` (its union ``R``): ``E ⊆ R`` and ``∂R ⊆ E+``; return ``R``.
+
+    Then a segment from a point outside ``R`` to a point of an obstacle (in ``R``) meets
+    ``∂R``, hence an outer segment: the "not seen" lemma holds for robots outside ``R``,
+    and ``R`` is a union of closed bounded faces of E+ (it claims no more than E+ does).
+    Decided by shapely (GEOS), like ``E ⊆ E+``; exact for axis-aligned cells.
+    """
+    import shapely
+    from shapely.geometry import MultiLineString, Polygon
+
+    from visloc.maps.environment import solid_union
+
+    solid = env.solid or ()
+    region = solid_union(solid)
+    shapely.prepare(region)
+    for i, p in enumerate(env.obstacles):
+        if not region.covers(Polygon(p)):
+            raise UserError(f"{src}: obstacles[{i}] is not inside the solid region (robots "
+                            "never enter the solid polygons, so they must cover every "
+                            "obstacle)")
+    if region.is_empty:
+        return region
+    lines = (shapely.union_all(MultiLineString([s.tolist() for s in env.outer]))
+             if len(env.outer) else shapely.MultiLineString())
+    gap = shapely.difference(region.boundary, lines)
+    if gap.length > 0:
+        part = max(shapely.get_parts(gap), key=lambda g: g.length)
+        mid = part.interpolate(0.5, normalized=True)
+        k = int(np.argmin([shapely.LinearRing(r).distance(mid) for r in solid]))
+        raise UserError(f"{src}: solid[{k}]: its edge near ({mid.x:.6g}, {mid.y:.6g}) borders "
+                        "free space but is not on an outer segment (the boundary of the "
+                        "solid region must lie on E+, so that a line of sight from free "
+                        "space into an obstacle crosses E+)")
+    return region
+
+
 def validate_environment(env: Environment, source: str | None = None) -> None:
     """Check ``E- ⊆ E`` and ``E ⊆ E+`` (the guarantee's premises); raise ``UserError``.
 
     - every inner segment lies inside some obstacle (closed polygon, exact test);
-    - every obstacle is covered by the bounded faces of the outer segments' arrangement.
+    - every obstacle is covered by the bounded faces of the outer segments' arrangement;
+    - with ``solid``: every obstacle lies in its union ``R``, and ``∂R`` lies on the outer
+      segments (:func:`_check_solid`);
+    - some free space is left: ``bounds`` minus ``R`` (or the bounded faces of E+, or
+      with ``robots_outside_outer`` false the obstacles) has positive area.
     """
     import shapely
     from shapely.geometry import Polygon
 
     src = source or env.name
-    boxes = [(p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max()) for p in env.obstacles]
+    boxes = np.array([(p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max())
+                      for p in env.obstacles]).reshape(-1, 4)
     for k, seg in enumerate(env.inner):
         lo, hi = seg.min(axis=0), seg.max(axis=0)
-        ok = any(bx[0] <= lo[0] and bx[1] <= lo[1] and hi[0] <= bx[2] and hi[1] <= bx[3]
-                 and _segment_in_polygon(seg, p)
-                 for p, bx in zip(env.obstacles, boxes, strict=True))
+        # candidates: the obstacles whose bounding box holds the segment's (exact floats)
+        cand = np.flatnonzero((boxes[:, 0] <= lo[0]) & (boxes[:, 1] <= lo[1])
+                              & (hi[0] <= boxes[:, 2]) & (hi[1] <= boxes[:, 3]))
+        ok = any(_segment_in_polygon(seg, env.obstacles[c]) for c in cand)
         if not ok:
             raise UserError(f"{src}: inner[{k}] {seg.tolist()} is not inside any obstacle "
                             "(inner segments must lie in the obstacles, E- ⊆ E)")
@@ -367,15 +455,22 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
             raise UserError(f"{src}: obstacles[{i}] is not enclosed by the outer segments "
                             "(each obstacle must lie inside closed outer polygons, E ⊆ E+)")
     b = env.bounds
-    taken = region if env.robots_outside_outer else shapely.union_all(
-        [Polygon(p) for p in env.obstacles])
+    hint = "a smaller outer_margin, or larger bounds?"
+    if env.solid is not None:
+        taken = _check_solid(env, src)
+        what, hint = "the solid region (solid) covers", "fewer solid polygons?"
+    elif env.robots_outside_outer:
+        taken = region
+        what = "the regions enclosed by the outer segments (E+) cover"
+        hint = ("a smaller outer_margin, or larger bounds? If walls enclose the free space, "
+                "list the solid region in a 'solid' field")
+    else:
+        taken = shapely.union_all([Polygon(p) for p in env.obstacles])
+        what = "the obstacles cover"
     free = shapely.box(*b).difference(taken)
     if free.is_empty or free.area <= 1e-12 * (b[2] - b[0]) * (b[3] - b[1]):
-        what = ("the regions enclosed by the outer segments (E+)" if env.robots_outside_outer
-                else "the obstacles")
-        raise UserError(f"{src}: no free space: {what} cover the whole region "
-                        f"{_short(b.tolist())}, so robots have nowhere to be (a smaller "
-                        "outer_margin, or larger bounds?)")
+        raise UserError(f"{src}: no free space: {what} the whole region "
+                        f"{_short(b.tolist())}, so robots have nowhere to be ({hint})")
 
 
 class _DuplicateKey(ValueError):
@@ -423,7 +518,8 @@ def load_environment(path: str | os.PathLike, inner_margin: float | None = None,
 
 
 def environment_to_dict(env: Environment) -> dict[str, Any]:
-    """The file representation of ``env`` (inner and outer written explicitly)."""
+    """The file representation of ``env`` (inner and outer written explicitly; ``solid``
+    when the map has one, e.g. one read from an occupancy grid)."""
     return {
         "name": env.name,
         "bounds": env.bounds.tolist(),
@@ -431,6 +527,7 @@ def environment_to_dict(env: Environment) -> dict[str, Any]:
         "inner": env.inner.tolist(),
         "outer": env.outer.tolist(),
         "robots_outside_outer": env.robots_outside_outer,
+        **({"solid": [r.tolist() for r in env.solid]} if env.solid is not None else {}),
     }
 
 

@@ -35,6 +35,9 @@ closed occupied cells; margins are applied in whole cells, rounded up):
   identical runs of the rows above (interior-disjoint simple polygons). So robots are
   placed and moved in free cells, ``E- ⊆ O ⊆ E = S ⊆ E+``, and ``bounds`` is the map's
   extent.
+- ``solid`` (the region robots never enter) = ``S`` dilated like E+, as rectangles merged
+  the same way: its boundary is E+, and free space that walls enclose (a bounded face of
+  E+) stays free. A JSON map written from the grid keeps it (``"solid"``).
 
 A ``free_thresh`` above ``50/255 ≈ 0.196`` makes the value 205 that map savers write for
 unknown cells load as free (nav2's own default 0.25 does this): :class:`MapWarning`.
@@ -542,8 +545,9 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
     """The :class:`Environment` of an occupancy grid (module docstring): obstacles = the
     non-free cells as rectangles, ``E-`` = boundary of the occupied cells (shrunk by
     ``inner_margin``), ``E+`` = boundary of the non-free cells (grown by ``outer_margin``);
-    margins in metres, applied in whole cells (rounded up). The grid rides along as
-    ``env.grid`` (for drawing)."""
+    margins in metres, applied in whole cells (rounded up); ``solid`` = the grown non-free
+    cells as rectangles (:meth:`OccupancyGrid.solid_rings`), so that free space enclosed by
+    walls stays free. The grid rides along as ``env.grid`` (for drawing)."""
     r = grid.resolution
     kin = _cells(inner_margin, r, "inner_margin")
     kout = _cells(outer_margin, r, "outer_margin")
@@ -562,7 +566,8 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
     outer = boundary_segments(*grid.outer_mask())
     stem = Path(grid.source).stem if grid.source else "grid"
     return Environment(name=name or stem, bounds=grid.bounds, obstacles=obstacles,
-                       inner=inner, outer=outer, robots_outside_outer=True, grid=grid)
+                       inner=inner, outer=outer, robots_outside_outer=True,
+                       solid=tuple(grid.solid_rings("outer")), grid=grid)
 
 
 def load_occupancy_map(path: str | os.PathLike, inner_margin: float | None = None,
@@ -583,8 +588,11 @@ def write_map(yaml_path: str | os.PathLike, image: np.ndarray, resolution: float
               mode: str | None = None, image_name: str | None = None) -> Path:
     """Write ``image`` (``(h, w)`` uint8 grey, or ``(h, w, 2|3|4)``; row 0 = top) as a map:
     a PGM (grey without alpha) or PNG beside ``yaml_path``, and the YAML. Both files are
-    written to temporary names first, then renamed. Returns the YAML path."""
+    written to temporary names first (:func:`visloc.outputs.atomic_path`), then renamed,
+    the image first. Returns the YAML path."""
     from PIL import Image
+
+    from visloc.outputs import atomic_path
 
     y = Path(yaml_path)
     img = np.asarray(image, dtype=np.uint8)
@@ -597,14 +605,12 @@ def write_map(yaml_path: str | os.PathLike, image: np.ndarray, resolution: float
              f"free_thresh: {free_thresh!r}"]
     if mode is not None:
         lines.append(f"mode: {mode}")
-    tmp_img = img_path.with_name(f".{img_path.name}.tmp")
-    tmp_yaml = y.with_name(f".{y.name}.tmp")
     if not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] in (2, 3, 4))):
         raise ValueError(f"image: expected (h, w) or (h, w, 2|3|4), got {img.shape}")
-    Image.fromarray(img).save(tmp_img, format="PPM" if ext == ".pgm" else "PNG")
-    tmp_yaml.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    os.replace(tmp_img, img_path)
-    os.replace(tmp_yaml, y)
+    # the inner context (the image) is renamed first; an error removes both temporaries
+    with atomic_path(y) as tmp_yaml, atomic_path(img_path) as tmp_img:
+        Image.fromarray(img).save(tmp_img, format="PPM" if ext == ".pgm" else "PNG")
+        tmp_yaml.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return y
 
 
