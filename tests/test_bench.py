@@ -54,6 +54,23 @@ def test_bench_cell_record():
     assert r["fixpoint_ms"] > 0 and r["reference_ms"] > 0
 
 
+def test_bench_cell_times_the_default_and_a_limited_sensor():
+    """The default estimator (priors) and the same with a range and a field of view, each
+    on states of its own run: the limited run's readings are ordered, both stay sound."""
+    env = builtin_environment("E2")
+    r = bench_cell(env, 6, methods=("default",), count=2, repeat=1, warmup=10,
+                   limits={"max_range": 3.0, "fov": 90.0})
+    assert r["default_ms"] > 0 and r["limited_ms"] > 0
+    assert r["ratio_limited_default"] == r["limited_ms"] / r["default_ms"]
+    assert r["limits"] == {"max_range": 3.0, "fov": 90.0}
+    from visloc.estimate.config import Estimator
+
+    states = capture_states(env, 6, count=3, warmup=10,
+                            estimator=Estimator(max_range=3.0, fov=90.0))
+    assert any(np.any(s.visibility != s.visibility.T) for s in states)
+    assert all(not is_empty(METHODS["limited"](s, env)).any() for s in states)
+
+
 def test_generated_environment_counts_and_validity():
     env = generated_environment(100)
     assert len(env.outer) == 100 and len(env.inner) == 100

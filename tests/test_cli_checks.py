@@ -274,3 +274,16 @@ def test_kernels_cached_reads_the_index():
 
     warm_up()
     assert kernels_cached() is True  # compiled in this process (or loaded): nothing to do
+
+
+def test_the_kernels_checked_for_a_cache_are_compiled_ones():
+    """Every entry of TOP_KERNELS is a Numba dispatcher (a Python wrapper has no cache
+    to look up, and would make the check always pass), compiled by the warm-up."""
+    import importlib
+
+    from visloc.core.warmup import TOP_KERNELS, warm_up
+
+    warm_up()
+    for module, name in TOP_KERNELS:
+        disp = getattr(importlib.import_module(module), name)
+        assert hasattr(disp, "py_func") and disp.signatures, (module, name)

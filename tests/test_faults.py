@@ -17,10 +17,10 @@ from visloc.cli.options import faults_from_args
 from visloc.core.interval import boxes_around
 from visloc.estimate.config import Estimator
 from visloc.estimate.relocalize import Paving
-from visloc.estimate.robust import relaxed_intersection
+from visloc.estimate.robust import relaxed_hull, relaxed_intersection
 from visloc.maps import Environment, builtin_environment
 from visloc.sim import iterate, simulate
-from visloc.sim.faults import Faults, Kidnap
+from visloc.sim.faults import FaultInjector, Faults, Kidnap
 from visloc.sim.metrics import kidnap_metrics
 from visloc.sim.simulator import Simulator, true_visibility
 
@@ -76,10 +76,10 @@ def _flip_at_most(vis: np.ndarray, q: int, rng: np.random.Generator, tries: int 
     return vis, count, flipped
 
 
-def _team(env, boxes, **kw):
+def _team(env, boxes, history: bool = True, **kw):
     est = Estimator(**kw)
     return Team(boxes, model=est.model(env), prior=est.prior(env), outliers=est.outliers,
-                region=env.bounds)
+                region=env.bounds, history=history)
 
 
 # ----------------------------------------------------------------------------- q-relaxed
@@ -106,11 +106,86 @@ def test_relaxed_intersection_equals_the_coverage_oracle(n, per, q, seed):
                                                     mine[:, :, 1].min(0)], -1))
 
 
+def _planar_hull(boxes: np.ndarray, need: int) -> np.ndarray:
+    """Oracle: the hull of the grid points (every box endpoint x every box endpoint) covered
+    by ``need`` of the closed non-empty boxes. The set covered ``need`` times is a union of
+    intersections of boxes, whose corners are such grid points, so this is its hull."""
+    if need <= 0:
+        return np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
+    live = boxes[~is_empty(boxes)] if len(boxes) else boxes
+    xs, ys = np.unique(live[:, 0, :]), np.unique(live[:, 1, :])
+    X, Y = (g.ravel() for g in np.meshgrid(xs, ys, indexing="ij"))
+    cover = ((live[None, :, 0, 0] <= X[:, None]) & (X[:, None] <= live[None, :, 0, 1])
+             & (live[None, :, 1, 0] <= Y[:, None]) & (Y[:, None] <= live[None, :, 1, 1]))
+    ok = cover.sum(axis=1) >= need
+    if not ok.any():
+        return np.array([[np.inf, -np.inf], [np.inf, -np.inf]])
+    return np.array([[X[ok].min(), X[ok].max()], [Y[ok].min(), Y[ok].max()]])
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 4), st.integers(0, 9), st.integers(0, 3), st.integers(0, 2**31 - 1))
+def test_relaxed_hull_equals_the_planar_oracle(n, per, q, seed):
+    """Exact hull of the points covered by all but q boxes (empty ones counted in N); inside
+    the per-axis box of relaxed_intersection; the plain intersection for q = 0."""
+    rng = np.random.default_rng(seed)
+    owner = rng.integers(0, n, n * per)
+    lo = np.round(rng.uniform(0, 4, (len(owner), 2)), 1)  # ties on purpose
+    hi = lo + np.round(rng.uniform(0, 3, (len(owner), 2)), 1)
+    boxes = np.stack([lo, hi], axis=2)
+    boxes[rng.random(len(owner)) < 0.15] = [[np.inf, -np.inf], [np.inf, -np.inf]]
+    got = relaxed_hull(boxes, owner, n, q)
+    axis = relaxed_intersection(boxes, owner, n, q)
+    for r in range(n):
+        mine = boxes[owner == r]
+        want = _planar_hull(mine, len(mine) - q)
+        if is_empty(want):
+            assert is_empty(got[r]), (r, got[r])
+            continue
+        assert np.array_equal(got[r], want), (r, got[r], want)
+        assert np.all(axis[r, :, 0] <= got[r, :, 0]) and np.all(got[r, :, 1] <= axis[r, :, 1])
+        if q == 0 and len(mine):  # the plain intersection
+            assert np.array_equal(got[r], np.stack([mine[:, :, 0].max(0),
+                                                    mine[:, :, 1].min(0)], -1))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 12), st.integers(0, 3), st.integers(0, 2**31 - 1))
+def test_relaxed_hull_keeps_a_point_missed_by_at_most_q_boxes(k, q, seed):
+    """A point in all but at most q of the boxes is in the hull (soundness, directly)."""
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(-1, 1, 2)
+    lo = p[None, :] - rng.uniform(0, 1, (k, 2))
+    hi = p[None, :] + rng.uniform(0, 1, (k, 2))
+    boxes = np.stack([lo, hi], axis=2)
+    miss = rng.choice(k, min(q, k), replace=False)
+    shift = rng.uniform(1.5, 3, (len(miss), 2)) * rng.choice([-1, 1], (len(miss), 2))
+    boxes[miss] += shift[:, :, None]  # these miss p (or come out empty below)
+    boxes[miss[: len(miss) // 2]] = [[np.inf, -np.inf], [np.inf, -np.inf]]
+    got = relaxed_hull(boxes, np.zeros(k, dtype=np.int64), 1, q)[0]
+    assert np.all(got[:, 0] <= p) and np.all(p <= got[:, 1]), (got, p)
+
+
+def test_relaxed_hull_is_tighter_than_per_axis():
+    """Three boxes, q = 1: per axis, x in [0, 1] is covered twice (A, C) and y in [2, 3]
+    (B, C), but no two boxes meet: the per-axis box is C, the exact hull is empty."""
+    boxes = np.array([[[0.0, 1.0], [0.0, 1.0]],   # A
+                      [[2.0, 3.0], [2.0, 3.0]],   # B
+                      [[0.0, 1.0], [2.0, 3.0]]])  # C
+    owner = np.zeros(3, dtype=np.int64)
+    assert np.array_equal(relaxed_intersection(boxes, owner, 1, 1)[0], [[0.0, 1.0], [2.0, 3.0]])
+    assert is_empty(relaxed_hull(boxes, owner, 1, 1)[0])
+    boxes[2] = [[0.0, 1.0], [1.0, 3.0]]  # C now meets A on the segment y = 1
+    assert np.array_equal(relaxed_intersection(boxes, owner, 1, 1)[0], [[0.0, 1.0], [1.0, 3.0]])
+    assert np.array_equal(relaxed_hull(boxes, owner, 1, 1)[0], [[0.0, 1.0], [1.0, 1.0]])
+
+
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(["E1", "E2", "E3"]), st.integers(3, 9), st.integers(1, 3),
        st.integers(0, 10**6))
 def test_q_relaxed_update_never_loses_a_true_position(env_name, n, q, seed):
-    """At most q wrong readings per robot: every truth stays in its box, nothing empties."""
+    """At most q wrong readings per robot: every truth stays in its box, nothing empties
+    (the history detector, tolerating q - 1, may suspect a robot: that is its job)."""
     env, truth, boxes, vis = _scene(env_name, n, seed)
     rng = np.random.default_rng(seed + 1)
     wrong, count, _ = _flip_at_most(vis, q, rng)
@@ -120,8 +195,28 @@ def test_q_relaxed_update_never_loses_a_true_position(env_name, n, q, seed):
     team = _team(env, boxes, outliers=q)
     events = team.update(readings)
     assert contains(team.boxes, truth).all(), np.flatnonzero(~contains(team.boxes, truth))
-    assert [e for e in events if e.kind == "inconsistent"] == []
-    assert not team.flagged.any()
+    assert [e for e in events if e.kind == "inconsistent" and e.cause != "history"] == []
+    assert not any(e.kind == "reinitialised" for e in events)
+    quiet = _team(env, boxes, outliers=q, history=False)
+    assert quiet.update(readings) == [] and not quiet.flagged.any()
+    assert np.array_equal(quiet.boxes, team.boxes)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(["E1", "E2", "E3"]), st.integers(3, 9), st.integers(1, 3),
+       st.integers(0, 10**6))
+def test_the_history_detector_is_quiet_below_q(env_name, n, q, seed):
+    """At most q - 1 wrong readings per robot, over three steps: no robot is suspected, no
+    truth is lost (the companion boxes tolerate q - 1 wrong readings per step)."""
+    env, truth, boxes, vis = _scene(env_name, n, seed)
+    rng = np.random.default_rng(seed + 2)
+    team = _team(env, boxes, outliers=q)
+    for _ in range(3):
+        wrong, count, _ = _flip_at_most(vis, q - 1, rng)
+        assert count.max() <= q - 1
+        team.predict(np.zeros(n), np.zeros(n))
+        assert team.update(wrong) == []
+        assert not team.flagged.any() and contains(team.boxes, truth).all()
 
 
 def test_one_wrong_reading_loses_a_truth_at_q0_but_not_at_q1():
@@ -461,8 +556,55 @@ def test_with_outliers_1_a_kidnapped_robot_harms_no_one(seed):
                  estimator=Estimator(outliers=1), faults=Faults(kidnap=Kidnap(60, 0, 1.5)))
     s = r.summary()
     assert s["kidnap_others_lost_robot_steps"] == 0
-    assert s["steps_to_flag"] is not None
+    assert s["steps_to_flag"] is not None and s["steps_to_flag"] <= 20
+    assert s["steps_to_contain"] is not None and s["steps_to_contain"] <= 150
     assert s["steps_to_relocalize"] is not None and s["steps_to_relocalize"] <= 150
+
+
+def _kidnap_run(env, n: int, seed: int, steps: int, kidnap: Kidnap, **team):
+    """``simulate``'s loop with a Team built here (to pass Team options): returns the
+    contained and flagged ``(steps + 1, n)`` arrays and the events."""
+    sim = Simulator(env, robots=n, seed=seed)
+    est = Estimator(outliers=team.pop("outliers", 0))
+    t = Team(sim.initial_boxes(), model=est.model(env), prior=est.prior(env),
+             outliers=est.outliers, region=env.bounds, distance_error=sim.distance_error,
+             heading_error=sim.heading_error, **team)
+    inject = FaultInjector(Faults(kidnap=kidnap), sim, seed)
+    contained = [contains(t.boxes, sim.positions)]
+    flagged = [t.flagged]
+    for k in range(1, steps + 1):
+        m = sim.step()
+        inject.move(k)
+        t.predict(m.distances, m.headings)
+        t.update(inject.readings(sim.visibility()))
+        contained.append(contains(t.boxes, sim.positions))
+        flagged.append(t.flagged)
+    return np.array(contained), np.array(flagged), t.events
+
+
+def test_the_history_detector_flags_a_kidnap_the_fixpoint_misses():
+    """E1, 8 robots, seed 0, q = 1: the kidnapped robot's box stays consistent with every
+    step's readings for 38 steps; its companion box (tolerating q - 1 = 0 wrong readings
+    since the kidnap) empties after 13: it is suspected then, its box is kept (and contains
+    it again once re-initialised, when the box itself empties)."""
+    kid = Kidnap(300, 0, 2.0)
+    got = {h: _kidnap_run(ENVS["E1"], 8, 0, 345, kid, outliers=1, history=h)
+           for h in (False, True)}
+    assert kidnap_metrics(*got[False][:2], 300, 0)["steps_to_flag"] == 38
+    m = kidnap_metrics(*got[True][:2], 300, 0)
+    assert m["steps_to_flag"] == 13 and m["kidnap_others_lost_robot_steps"] == 0
+    assert m["steps_to_contain"] == 39
+    assert kidnap_metrics(*got[False][:2], 300, 0)["steps_to_contain"] == 38
+    first = [e for e in got[True][2] if e.kind == "inconsistent"][0]
+    assert (first.step, first.robot, first.cause) == (313, 0, "history")
+
+
+@pytest.mark.parametrize("env_name, n, seed", [("E1", 8, 1), ("E3", 16, 2)])
+def test_the_history_detector_never_fires_on_clean_readings(env_name, n, seed):
+    """With no wrong reading the companion boxes hold the truths: no event at all."""
+    r = simulate(ENVS[env_name], robots=n, steps=200, seed=seed, record=False,
+                 estimator=Estimator(outliers=1))
+    assert r.events == [] and r.contained.all()
 
 
 def test_kidnap_metrics_exact():

@@ -25,9 +25,9 @@ from visloc._version import __version__
 
 #: Where each public name lives.
 _EXPORTS = {
-    **dict.fromkeys(["All", "Condition", "MaxRange", "Occlusion", "Separator", "VisibilityModel",
-                     "candidates", "contains", "contract_hidden", "contract_visible", "hull",
-                     "intersect", "is_empty", "width"], "visloc.core"),
+    **dict.fromkeys(["All", "Condition", "FieldOfView", "MaxRange", "Occlusion", "Separator",
+                     "VisibilityModel", "candidates", "contains", "contract_hidden",
+                     "contract_visible", "hull", "intersect", "is_empty", "width"], "visloc.core"),
     **dict.fromkeys(["MODES", "Inconsistency", "Team"], "visloc.estimate"),
     **dict.fromkeys(["BUILTIN_NAMES", "Environment", "builtin_environment"], "visloc.maps"),
 }
@@ -52,6 +52,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from visloc.core import (  # noqa: F401
         All,
         Condition,
+        FieldOfView,
         MaxRange,
         Occlusion,
         Separator,

@@ -6,11 +6,12 @@ import argparse
 import json
 import sys
 
+from visloc.cli.options import positive_float
 from visloc.errors import UserError
 
 HEADER = (f"{'env':>5} {'robots':>6} {'pairs':>6} {'in/out':>8} {'fixpoint ms':>12} "
-          f"{'paper ms':>9} {'reference ms':>13} {'ref/fix':>8} {'ref/paper':>9} "
-          f"{'paper(2013) ms':>14} {'peak MiB':>9}")
+          f"{'paper ms':>9} {'default ms':>11} {'reference ms':>13} {'ref/fix':>8} "
+          f"{'ref/paper':>9} {'paper(2013) ms':>14} {'peak MiB':>9}")
 
 
 #: Columns of the scaling study: first and steady iteration (ms) and their fixpoint sweeps,
@@ -49,8 +50,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "bench", help="time one estimator iteration against the reference implementation",
         description="Time one estimator iteration (prediction + all contractions) on states "
                     "captured from a simulated run after warm-up: visloc's fixpoint and paper "
-                    "modes and the scalar reference implementation, side by side on the same "
-                    "boxes and readings, with the paper's times and the peak memory. "
+                    "modes (no prior) and the scalar reference implementation, side by side on "
+                    "the same boxes and readings, and visloc's default estimator (priors) on "
+                    "states of its own run, with the paper's times and the peak memory. "
                     "--scaling adds the scaling study: teams up to 1,000 robots on generated "
                     "maps up to 5,000 segments, first and steady iterations timed apart; "
                     "--segments runs the scaling study alone (with --robots as its team "
@@ -60,6 +62,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="team sizes (default: the paper's 4,...,24; with --segments: "
                         "--scaling-robots)")
     p.add_argument("--repeat", type=int, default=3, help="passes over the captured states")
+    p.add_argument("--max-range", type=positive_float("--max-range"), default=None,
+                   metavar="R", help="also time the default estimator with visibility limited "
+                                     "to R metres (a 'limited' column and its ratio to default)")
+    p.add_argument("--fov", type=positive_float("--fov"), default=None, metavar="DEGREES",
+                   help="also time the default estimator with a field of view (with or "
+                        "without --max-range)")
     p.add_argument("--states", type=int, default=5, help="captured states per cell (default 5)")
     p.add_argument("--warmup", type=int, default=100, help="simulated steps before capture")
     p.add_argument("--reference-states", type=int, default=2,
@@ -78,12 +86,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _limits_text(limits: dict) -> str:
+    parts = []
+    if limits.get("max_range") is not None:
+        parts.append(f"range {limits['max_range']:g} m")
+    if limits.get("fov") is not None:
+        parts.append(f"field of view {limits['fov']:g} deg")
+    return ", ".join(parts)
+
+
 def _row(r: dict) -> str:
     def f(key, fmt):
         v = r.get(key)
         return format(v, fmt) if v is not None else "-"
     return (f"{r['env']:>5} {r['robots']:>6} {r['pairs']:>6} {r['inner']:>3}/{r['outer']:<4} "
             f"{f('fixpoint_ms', '12.2f')} {f('paper_mode_ms', '9.1f')} "
+            f"{f('default_ms', '11.2f')} "
             f"{f('reference_ms', '13.1f')} {f('ratio_reference_fixpoint', '8.0f')} "
             f"{f('ratio_reference_paper_mode', '9.1f')} {f('paper_2013_ms', '14')} "
             f"{f('fixpoint_peak_mib', '9.2f')}")
@@ -115,16 +133,24 @@ def run(args: argparse.Namespace) -> int:
         else:
             seg_list = _ints(args.scaling_segments, "--scaling-segments")
             team_list = _ints(args.scaling_robots, "--scaling-robots")
-    methods = ("fixpoint", "paper") if args.no_reference else ("fixpoint", "paper", "reference")
+    methods = ("fixpoint", "paper", "default") + (() if args.no_reference else ("reference",))
+    limits = None
+    if args.max_range is not None or args.fov is not None:
+        limits = {"max_range": args.max_range, "fov": args.fov}
     records = []
     if envs:
         print(HEADER, flush=True)
     for env in envs:
         for n in robots:
             r = bench_cell(env, n, methods=methods, count=args.states, repeat=args.repeat,
-                           warmup=args.warmup, reference_count=args.reference_states)
+                           warmup=args.warmup, reference_count=args.reference_states,
+                           limits=limits)
             records.append(r)
             print(_row(r), flush=True)
+            if limits:
+                print(f"{'':>5} {'':>6} {'':>6} {'':>8} limited ({_limits_text(limits)}): "
+                      f"{r['limited_ms']:.2f} ms, {r['ratio_limited_default']:.2f}x default",
+                      flush=True)
     if args.scaling or only_scaling:
         print(("\n" if envs else "") + "scaling (fixpoint mode, no prior, generated maps; "
               "first: from the initial boxes; steady: after the warm-up)", flush=True)

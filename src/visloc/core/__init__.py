@@ -6,10 +6,13 @@ Nothing here knows about robots, maps or files: plain arrays in, plain arrays ou
 - :mod:`~visloc.core.interval`: interval arithmetic over arrays (boxes ``(..., 2, 2)``);
 - :mod:`~visloc.core.geometry`: the orientation predicate and segment crossings;
 - :mod:`~visloc.core.hc4`: forward/backward contraction of affine constraints;
-- :mod:`~visloc.core.occlusion`, :mod:`~visloc.core.range`: the built-in separators' kernels;
+- :mod:`~visloc.core.occlusion`, :mod:`~visloc.core.range`, :mod:`~visloc.core.fov`: the
+  built-in separators' kernels;
 - :mod:`~visloc.core.kernels`: the compiled model over batches of pairs;
+  :mod:`~visloc.core.fixpoint`: the compiled fixpoint update;
 - :mod:`~visloc.core.separators`: :class:`Separator`, :class:`Occlusion`, :class:`MaxRange`,
-  :class:`All`; :mod:`~visloc.core.contractors`: C_V and C_notV as functions.
+  :class:`FieldOfView`, :class:`All`; :mod:`~visloc.core.contractors`: C_V and C_notV as
+  functions.
 """
 
 from visloc.core.contractors import candidates, contract_hidden, contract_visible
@@ -17,6 +20,7 @@ from visloc.core.interval import contains, hull, intersect, is_empty, width
 from visloc.core.separators import (
     All,
     Condition,
+    FieldOfView,
     MaxRange,
     Occlusion,
     Program,
@@ -26,6 +30,6 @@ from visloc.core.separators import (
 
 __all__ = [
     "contract_visible", "contract_hidden", "candidates", "Separator", "Condition", "Occlusion",
-    "MaxRange", "All", "VisibilityModel", "Program", "is_empty", "width", "hull", "intersect",
-    "contains",
+    "MaxRange", "FieldOfView", "All", "VisibilityModel", "Program", "is_empty", "width", "hull",
+    "intersect", "contains",
 ]

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from visloc.core.hc4 import halfplane, polygon
-from visloc.core.rounding import INF, JIT, add_dn, add_up, dn, mul_lo_hi, up
+from visloc.core.rounding import INF, JIT, TRIG_SLACK, add_dn, add_up, dn, mul_lo_hi, up
 
 __all__ = ["cone_angles", "fov_pair"]
 
@@ -39,16 +39,14 @@ _TWO_PI = 2.0 * math.pi
 _PI = math.pi
 #: Angular slack for the float constants: |fl(π) − π| < 1.3e-16 and |fl(2π) − 2π| < 2.5e-16.
 _PI_SLACK = 1e-15
-#: Absolute error allowance of libm's cos and sin (< 1 ulp on [-1, 1]; 4 eps is generous).
-_TRIG_SLACK = 4.0 * 2.220446049250313e-16
 
 
 @njit(**JIT)
 def _unit(a):
     """Interval enclosure of ``(cos a, sin a)`` for a float ``a`` (``a`` within ±20 rad)."""
     c, s = math.cos(a), math.sin(a)
-    return (max(-1.0, c - _TRIG_SLACK), min(1.0, c + _TRIG_SLACK),
-            max(-1.0, s - _TRIG_SLACK), min(1.0, s + _TRIG_SLACK))
+    return (max(-1.0, c - TRIG_SLACK), min(1.0, c + TRIG_SLACK),
+            max(-1.0, s - TRIG_SLACK), min(1.0, s + TRIG_SLACK))
 
 
 @njit(**JIT)

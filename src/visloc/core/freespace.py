@@ -27,7 +27,7 @@ from numba import njit
 from visloc.core.geometry import orient_sign_scalar
 from visloc.core.rounding import INF, JIT, add_dn, add_up, div_lo_hi, mul_lo_hi
 
-__all__ = ["pack", "contract_free"]
+__all__ = ["pack", "free_one", "contract_free"]
 
 
 def pack(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -97,7 +97,9 @@ def _line_crossing(c, au, bu, av, bv, nearest):
 
 
 @njit(**JIT)
-def _free_one(B, verts, starts, bbox, nearest, out):
+def free_one(B, verts, starts, bbox, nearest, out):
+    """``out`` ``(2, 2)`` = the hull of box ``B`` minus the rings' interiors (canonical
+    empty when nothing is left)."""
     xlo, xhi, ylo, yhi = B[0, 0], B[0, 1], B[1, 0], B[1, 1]
     r = bbox.shape[0]
     near = np.empty(r, np.int64)
@@ -172,5 +174,5 @@ def contract_free(boxes, verts, starts, bbox, nearest):
     """Every box ``(p, 2, 2)`` contracted to the hull of itself minus the rings' interiors."""
     out = np.empty_like(boxes)
     for k in range(boxes.shape[0]):
-        _free_one(boxes[k], verts, starts, bbox, nearest, out[k])
+        free_one(boxes[k], verts, starts, bbox, nearest, out[k])
     return out

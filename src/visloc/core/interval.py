@@ -18,8 +18,6 @@ An empty interval has ``lo > hi`` (or a NaN bound); the canonical empty interval
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import vectorize
 
@@ -153,55 +151,38 @@ def idiv(a, b) -> np.ndarray:
     return np.stack(np.broadcast_arrays(_div_lo(*args), _div_hi(*args)), axis=-1)
 
 
-# Absolute error allowance for libm's cos/sin on [-1, 1] (glibc: < 1 ulp, i.e. < 2.3e-16).
-_TRIG_SLACK = 4.0 * np.finfo(np.float64).eps
-_TWO_PI = 2.0 * math.pi
+@vectorize(["float64(float64, float64)"], **_UFUNC)
+def _cos_lo(lo, hi):
+    return _r.cos_lo_hi(lo, hi)[0]
 
 
-#: Relative error, in turns, of ``(t - phase) / fl(2 pi)`` computed in floats: fl(2 pi) errs by
-#: < 2**-53 relative, the difference and the quotient by half an ulp each; 8 eps covers all
-#: three with room (and any rounding mode).
-_TURN_ERR = 8.0 * np.finfo(np.float64).eps
+@vectorize(["float64(float64, float64)"], **_UFUNC)
+def _cos_hi(lo, hi):
+    return _r.cos_lo_hi(lo, hi)[1]
 
 
-def _contains_phase(lo, hi, phase):
-    """Whether ``[lo, hi]`` may contain a point ``phase + 2 k pi`` (True where unsure).
-
-    With ``u = (lo - phase) / 2 pi`` and ``v = (hi - phase) / 2 pi`` known to within
-    ``δ = _TURN_ERR (1 + |u|, |v|)`` turns, an integer ``k`` in ``[u, v]`` exists only if
-    ``floor(v + δ) >= ceil(u - δ)``. For huge angles ``δ`` exceeds a turn and every interval
-    counts as containing the extremum: the enclosure widens to ``[-1, 1]``, never misses.
-    """
-    with np.errstate(invalid="ignore", over="ignore"):
-        u = (lo - phase) / _TWO_PI
-        v = (hi - phase) / _TWO_PI
-        delta = _TURN_ERR * (1.0 + np.maximum(np.abs(u), np.abs(v)))
-        return np.floor(v + delta) >= np.ceil(u - delta)
+@vectorize(["float64(float64, float64)"], **_UFUNC)
+def _sin_lo(lo, hi):
+    return _r.sin_lo_hi(lo, hi)[0]
 
 
-def _trig(a, f, top: float, bottom: float) -> np.ndarray:
-    """Enclosure of ``{f(t) : t in [a]}`` for ``f`` = cos or sin: endpoint values widened by
-    the libm error bound, ``+1`` where the interval contains ``top + 2k pi``, ``-1`` where it
-    contains ``bottom + 2k pi``."""
-    a = np.asarray(a, dtype=np.float64)
-    lo_t, hi_t = a[..., 0], a[..., 1]
-    v0, v1 = f(lo_t), f(hi_t)
-    lo = np.minimum(v0, v1) - _TRIG_SLACK
-    hi = np.maximum(v0, v1) + _TRIG_SLACK
-    full = (hi_t - lo_t) >= _TWO_PI
-    hi = np.where(full | _contains_phase(lo_t, hi_t, top), 1.0, hi)
-    lo = np.where(full | _contains_phase(lo_t, hi_t, bottom), -1.0, lo)
-    return np.stack([np.maximum(lo, -1.0), np.minimum(hi, 1.0)], axis=-1)
+@vectorize(["float64(float64, float64)"], **_UFUNC)
+def _sin_hi(lo, hi):
+    return _r.sin_lo_hi(lo, hi)[1]
 
 
 def icos(a) -> np.ndarray:
-    """Enclosure of ``{cos t : t in [a]}`` (maximum at ``2k pi``, minimum at ``(2k+1) pi``)."""
-    return _trig(a, np.cos, 0.0, math.pi)
+    """Enclosure of ``{cos t : t in [a]}`` (maximum at ``2k pi``, minimum at ``(2k+1) pi``;
+    :func:`visloc.core.rounding.cos_lo_hi`)."""
+    a = np.asarray(a, dtype=np.float64)
+    return np.stack([_cos_lo(a[..., 0], a[..., 1]), _cos_hi(a[..., 0], a[..., 1])], axis=-1)
 
 
 def isin(a) -> np.ndarray:
-    """Enclosure of ``{sin t : t in [a]}`` (maximum at ``pi/2 + 2k pi``, minimum at ``-pi/2``)."""
-    return _trig(a, np.sin, 0.5 * math.pi, -0.5 * math.pi)
+    """Enclosure of ``{sin t : t in [a]}`` (maximum at ``pi/2 + 2k pi``, minimum at
+    ``-pi/2``; :func:`visloc.core.rounding.sin_lo_hi`)."""
+    a = np.asarray(a, dtype=np.float64)
+    return np.stack([_sin_lo(a[..., 0], a[..., 1]), _sin_hi(a[..., 0], a[..., 1])], axis=-1)
 
 
 # --------------------------------------------------------------------------- boxes

@@ -33,6 +33,12 @@ class Prior:
     def _contract(self, boxes: np.ndarray) -> np.ndarray:  # checked (p, 2, 2)
         raise NotImplementedError
 
+    def form(self) -> tuple | None:
+        """The compiled form (:data:`visloc.core.fixpoint.PriorForm`: a region, then free
+        space), giving the same floats as :meth:`contract`; ``None`` when this prior has
+        none (a Python prior, or built-in ones in another order)."""
+        return None
+
     def __and__(self, other: Prior) -> AllPriors:
         return AllPriors([self, other])
 
@@ -52,6 +58,11 @@ class Region(Prior):
         empty = ~np.all(out[..., 0] <= out[..., 1], axis=-1)
         out[empty] = [[np.inf, -np.inf], [np.inf, -np.inf]]
         return out
+
+    def form(self) -> tuple:
+        from visloc.core.fixpoint import NO_PRIOR
+
+        return (self.box,) + NO_PRIOR[1:]
 
     def __repr__(self) -> str:
         return f"Region({self.bounds.tolist()})"
@@ -77,6 +88,11 @@ class FreeSpace(Prior):
             return boxes.copy()
         return freespace.contract_free(boxes, *self._data, rounds_to_nearest())
 
+    def form(self) -> tuple:
+        from visloc.core.fixpoint import NO_PRIOR
+
+        return (NO_PRIOR[0],) + self._data
+
     def __repr__(self) -> str:
         return f"FreeSpace({len(self.rings)} rings)"
 
@@ -99,6 +115,13 @@ class AllPriors(Prior):
             out[alive] = p._contract(np.ascontiguousarray(boxes[alive]))
             boxes = out
         return boxes
+
+    def form(self) -> tuple | None:
+        kinds = [type(p) for p in self.priors]
+        if kinds not in ([Region], [FreeSpace], [Region, FreeSpace]):
+            return None
+        forms = [p.form() for p in self.priors]
+        return (forms[0][0],) + forms[-1][1:]
 
     def __repr__(self) -> str:
         return " & ".join(repr(p) for p in self.priors)

@@ -27,7 +27,9 @@ from numba.extending import intrinsic
 __all__ = [
     "INF", "ORIENT_ERRBOUND", "TINY", "JIT", "rounds_to_nearest", "dn", "up", "next_dn",
     "next_up", "add_dn",
-    "add_up", "mul_lo_hi", "min_product", "div_lo_hi", "nan_max", "nan_min",
+    "add_up", "mul_lo_hi", "min_product", "div_lo_hi", "cos_lo_hi", "sin_lo_hi", "TRIG_SLACK",
+    "TURN_ERR", "nan_max",
+    "nan_min",
 ]
 
 INF = math.inf
@@ -223,3 +225,57 @@ def nan_min(a, b):
     if a != a or b != b:
         return np.nan
     return a if a < b else b
+
+
+# Absolute error allowance for libm's cos/sin on [-1, 1] (glibc: < 1 ulp, i.e. < 2.3e-16).
+TRIG_SLACK = 4.0 * 2.0**-52
+_TWO_PI = 2.0 * math.pi
+
+#: Relative error, in turns, of ``(t - phase) / fl(2 pi)`` computed in floats: fl(2 pi) errs by
+#: < 2**-53 relative, the difference and the quotient by half an ulp each; 8 eps covers all
+#: three with room (and any rounding mode).
+TURN_ERR = 8.0 * 2.0**-52
+
+
+@njit(**JIT)
+def _has_phase(lo, hi, phase):
+    """Whether ``[lo, hi]`` may contain a point ``phase + 2 k pi`` (True where unsure).
+
+    With ``u = (lo - phase) / 2 pi`` and ``v = (hi - phase) / 2 pi`` known to within
+    ``δ = TURN_ERR (1 + max(|u|, |v|))`` turns, an integer ``k`` in ``[u, v]`` exists only if
+    ``floor(v + δ) >= ceil(u - δ)``. For huge angles ``δ`` exceeds a turn and every interval
+    counts as containing the extremum: the enclosure widens to ``[-1, 1]``, never misses.
+    """
+    u = (lo - phase) / _TWO_PI
+    v = (hi - phase) / _TWO_PI
+    delta = TURN_ERR * (1.0 + nan_max(abs(u), abs(v)))
+    return np.floor(v + delta) >= np.ceil(u - delta)
+
+
+@njit(**JIT)
+def _trig_lo_hi(lo, hi, v0, v1, top, bottom):
+    """Enclosure of ``f([lo, hi])`` from the endpoint values ``v0 = f(lo)``, ``v1 = f(hi)``:
+    widened by the libm error bound, ``+1`` where the interval contains ``top + 2k pi``,
+    ``-1`` where it contains ``bottom + 2k pi``."""
+    a = nan_min(v0, v1) - TRIG_SLACK
+    b = nan_max(v0, v1) + TRIG_SLACK
+    full = (hi - lo) >= _TWO_PI
+    if full or _has_phase(lo, hi, top):
+        b = 1.0
+    if full or _has_phase(lo, hi, bottom):
+        a = -1.0
+    return nan_max(a, -1.0), nan_min(b, 1.0)
+
+
+@njit(**JIT)
+def cos_lo_hi(lo, hi):
+    """Enclosure of ``{cos t : t in [lo, hi]}`` (maximum at ``2k pi``, minimum at
+    ``(2k+1) pi``)."""
+    return _trig_lo_hi(lo, hi, math.cos(lo), math.cos(hi), 0.0, math.pi)
+
+
+@njit(**JIT)
+def sin_lo_hi(lo, hi):
+    """Enclosure of ``{sin t : t in [lo, hi]}`` (maximum at ``pi/2 + 2k pi``, minimum at
+    ``-pi/2 + 2k pi``)."""
+    return _trig_lo_hi(lo, hi, math.sin(lo), math.sin(hi), 0.5 * math.pi, -0.5 * math.pi)

@@ -8,7 +8,8 @@ holds, :meth:`Separator.fails` to those for which it fails. A reading is a conju
 it (:class:`All`), with ``holds`` applying each part's in turn and ``fails`` the hull of the
 union of the parts'.
 
-Built-in separators (:class:`Occlusion`, :class:`MaxRange`) carry a compiled
+Built-in separators (:class:`Occlusion`, :class:`MaxRange`, :class:`FieldOfView`) carry a
+compiled
 :class:`Program`; a conjunction of built-ins is one program, so it runs in one compiled call
 per batch (:data:`COMPILED` counts them). A separator written in Python subclasses
 :class:`Separator` and implements ``_holds`` and ``_fails`` on checked ``(p, 2, 2)`` arrays;
@@ -17,6 +18,12 @@ it works anywhere a built-in does, on the (slower) Python path.
 Batches: ``b1``, ``b2`` are ``(2, 2)`` or ``(p, 2, 2)``; NaN, inverted or ill-shaped boxes
 raise ``ValueError``; a pair with an infinite bound is returned unchanged; an empty result
 (:func:`visloc.is_empty`) means the reading is inconsistent with the boxes.
+
+Direction: a reading is the first robot's about the second (``b1`` observes ``b2``). The
+occlusion and range conditions are symmetric; a field of view is not (a *directional*
+model): its contractions need the observers' camera axes, ``axes`` ``(p, 2)`` heading
+intervals, and a pair may carry the second robot's reading about the first too (``back``,
+-1 for none, with ``axes2``): both are applied.
 """
 
 from __future__ import annotations
@@ -28,10 +35,10 @@ import numpy as np
 
 from visloc.core import kernels
 from visloc.core.boxes import as_segments, check_pairs, restore_shape
-from visloc.core.interval import empty_boxes, hull
+from visloc.core.interval import add_down, add_up, empty_boxes, hull
 from visloc.core.rounding import rounds_to_nearest
 
-__all__ = ["Separator", "Condition", "Program", "Occlusion", "MaxRange", "All",
+__all__ = ["Separator", "Condition", "Program", "Occlusion", "MaxRange", "FieldOfView", "All",
            "VisibilityModel", "COMPILED"]
 
 #: How often the compiled path ran: ``calls`` (batches) and ``pairs`` (pairs contracted).
@@ -47,7 +54,8 @@ class Program:
     ``occlusion``: whether a line-of-sight condition is present, over ``inner`` (seen) and
     ``outer`` (not seen) segments; ``max_range``: the range limit (``inf``: none);
     ``prune``: candidate-segment pruning (exact); ``rounds``: how often the occlusion
-    contractors repeat their two phases per pair.
+    contractors repeat their two phases per pair; ``fov_half``: the field of view's
+    half-angle in radians (``inf``: none).
     """
 
     occlusion: bool = False
@@ -56,8 +64,11 @@ class Program:
     max_range: float = math.inf
     prune: bool = True
     rounds: int = 1
+    fov_half: float = math.inf
 
     def __and__(self, other: Program) -> Program:
+        if not (math.isinf(self.fov_half) or math.isinf(other.fov_half)):
+            raise ValueError("a model has at most one field of view")
         return Program(
             occlusion=self.occlusion or other.occlusion,
             inner=np.ascontiguousarray(np.concatenate([self.inner, other.inner])),
@@ -65,18 +76,28 @@ class Program:
             max_range=min(self.max_range, other.max_range),
             prune=self.prune and other.prune,
             rounds=max(self.rounds, other.rounds),
+            fov_half=min(self.fov_half, other.fov_half),
         )
 
     def args(self) -> tuple:
         return (self.occlusion, self.inner, self.outer, float(self.max_range), self.prune,
                 int(self.rounds))
 
-    def contract(self, X, Y, seen):
+    @property
+    def directional(self) -> bool:
+        """Whether the readings depend on who observes whom (a field of view)."""
+        return not math.isinf(self.fov_half)
+
+    def fov(self, axes, back=None, axes2=None) -> tuple | None:
+        """The ``fov`` argument of :func:`visloc.core.kernels.contract_pairs`."""
+        return (self.fov_half, axes, axes2, back) if self.directional else None
+
+    def contract(self, X, Y, seen, fov=None):
         """Compiled contraction of checked, finite pairs ``(p, 2, 2)`` by readings ``(p,)``."""
         COMPILED["calls"] += 1
         COMPILED["pairs"] += len(X)
         return kernels.contract_pairs(X, Y, np.ascontiguousarray(seen, dtype=np.bool_),
-                                      *self.args(), rounds_to_nearest())
+                                      *self.args(), rounds_to_nearest(), fov=fov)
 
 
 class Separator:
@@ -98,17 +119,55 @@ class Separator:
         """Whether this separator runs on the compiled path."""
         return self.program is not None
 
-    def contract(self, b1, b2, seen) -> tuple[np.ndarray, np.ndarray]:
+    @property
+    def directional(self) -> bool:
+        """Whether a reading depends on who observes whom (a field of view): then
+        :meth:`contract` needs the observers' ``axes``."""
+        return self.program is not None and self.program.directional
+
+    def axes(self, headings: np.ndarray) -> np.ndarray:
+        """The camera axes ``(n, 2)`` of robots whose heading intervals are ``headings``
+        ``(n, 2)`` (the mounting offsets of a field of view added, outward-rounded)."""
+        return np.asarray(headings, dtype=np.float64)
+
+    def contract(self, b1, b2, seen, *, axes=None, back=None,
+                 axes2=None) -> tuple[np.ndarray, np.ndarray]:
         """Contract each pair by its reading: ``seen[k]`` True → :meth:`holds`, else
-        :meth:`fails`. ``seen`` is a bool scalar or ``(p,)``."""
+        :meth:`fails`. ``seen`` is a bool scalar or ``(p,)``.
+
+        A directional model needs ``axes`` ``(p, 2)``, the camera axis intervals of
+        ``b1``'s robots (the observers; :meth:`axes`), and may take ``back`` ``(p,)`` int,
+        ``b2``'s robots' readings about ``b1``'s (1, 0, -1 none), with their ``axes2``."""
         X, Y, finite = check_pairs(b1, b2)
         seen = np.broadcast_to(np.asarray(seen, dtype=bool), (len(X),))
+        fov = self._fov_spec(len(X), axes, back, axes2)
         R1, R2 = X.copy(), Y.copy()
         f = np.flatnonzero(finite)
         if len(f):
-            r1, r2 = self._contract_checked(X[f], Y[f], seen[f])
+            part = None
+            if fov is not None:
+                half, a1, a2, bk = fov
+                part = (half, a1[f], None if a2 is None else a2[f],
+                        None if bk is None else bk[f])
+            r1, r2 = self._contract_checked(X[f], Y[f], seen[f], part)
             R1[f], R2[f] = r1, r2
         return restore_shape(R1, b1, b2), restore_shape(R2, b2, b1)
+
+    def _fov_spec(self, p: int, axes, back, axes2):
+        """The checked direction arguments of :meth:`contract` (``None``: symmetric)."""
+        if not self.directional:
+            return None
+        if axes is None:
+            raise ValueError(f"{self!r} is directional (a field of view): give the observers' "
+                             "camera axes (axes=)")
+        axes = np.broadcast_to(np.asarray(axes, dtype=np.float64), (p, 2))
+        if back is not None:
+            back = np.broadcast_to(np.asarray(back, dtype=np.int8), (p,))
+            if axes2 is None and np.any(back >= 0):
+                raise ValueError("back: the reverse readings need their observers' axes2")
+            axes2 = None if axes2 is None else np.broadcast_to(
+                np.asarray(axes2, dtype=np.float64), (p, 2))
+        return self.program.fov_half, axes, axes2, back
 
     def holds(self, b1, b2) -> tuple[np.ndarray, np.ndarray]:
         """The pairs contracted to the points for which the condition holds."""
@@ -126,9 +185,9 @@ class Separator:
         return All([self, other])
 
     # -- batch internals (checked, finite pairs) ------------------------------------------
-    def _contract_checked(self, X, Y, seen):
+    def _contract_checked(self, X, Y, seen, fov=None):
         if self.program is not None:
-            return self.program.contract(X, Y, seen)
+            return self.program.contract(X, Y, seen, fov)
         R1, R2 = X.copy(), Y.copy()
         if seen.any():
             R1[seen], R2[seen] = self._holds(X[seen], Y[seen])
@@ -137,20 +196,25 @@ class Separator:
         return _canonical_pairs(R1, R2)
 
     def sequential(self, boxes: np.ndarray, predicted: np.ndarray, I, J, seen,
-                   frozen: np.ndarray) -> list[tuple[int, int]]:
+                   frozen: np.ndarray, *, axes=None) -> list[tuple[int, int]]:
         """The paper's sequential pass (Algorithm 2) over ordered pairs ``(I[k], J[k])`` with
-        readings ``seen[k]``, on ``boxes`` ``(n, 2, 2)`` in place, each pair seeing the boxes
-        already contracted. An emptied box is reset to ``predicted`` and ``frozen``; returns
-        the ``(k, robot)`` of each emptied box."""
+        readings ``seen[k]`` (robot ``I[k]`` about ``J[k]``), on ``boxes`` ``(n, 2, 2)`` in
+        place, each pair seeing the boxes already contracted. An emptied box is reset to
+        ``predicted`` and ``frozen``; returns the ``(k, robot)`` of each emptied box.
+        ``axes`` ``(n, 2)``: every robot's camera axis (a directional model)."""
         I = np.asarray(I, dtype=np.int64)
         J = np.asarray(J, dtype=np.int64)
         seen = np.asarray(seen, dtype=np.bool_)
+        if self.directional and axes is None:
+            raise ValueError(f"{self!r} is directional (a field of view): give the robots' "
+                             "camera axes (axes=)")
         if self.program is not None:
             COMPILED["calls"] += 1
             COMPILED["pairs"] += len(I)
             ev = np.zeros((2 * len(I), 2), dtype=np.int64)
+            fov = (self.program.fov_half, axes) if self.directional else None
             ne = kernels.paper_pass(boxes, predicted, I, J, seen, *self.program.args(),
-                                    rounds_to_nearest(), frozen, ev)
+                                    rounds_to_nearest(), frozen, ev, fov=fov)
             return [(int(k), int(r)) for k, r in ev[:ne].tolist()]
         events = []
         for k, (i, j, s) in enumerate(zip(I.tolist(), J.tolist(), seen.tolist(), strict=True)):
@@ -219,6 +283,37 @@ class MaxRange(Separator):
         return f"MaxRange({self.r})"
 
 
+class FieldOfView(Separator):
+    """A camera's field of view: robot i sees robot j only if the bearing of ``x_j - x_i``
+    lies within i's camera axis ``± half_angle`` (radians; the axis is i's heading, the
+    compass interval of the step, plus ``mount``, in radians: one offset, or one per robot).
+    Directional: :meth:`~Separator.contract` needs the observers' axes
+    (:meth:`axes`). Exact per pair up to the hull, for cones wider than π too (their
+    complement is the convex one; :mod:`visloc.core.fov`)."""
+
+    def __init__(self, half_angle: float, mount=0.0) -> None:
+        half = float(half_angle)
+        if not (0 < half <= math.pi):
+            raise ValueError(f"half_angle: expected 0 < half_angle <= pi radians, got {half}")
+        m = np.asarray(mount, dtype=np.float64)
+        if m.ndim > 1 or not np.all(np.isfinite(m)):
+            raise ValueError(f"mount: expected a finite angle (radians) or one per robot, "
+                             f"got {mount!r}")
+        self.half_angle = half
+        self.mount = m
+        self.program = Program(fov_half=half)
+
+    def axes(self, headings: np.ndarray) -> np.ndarray:
+        h = np.asarray(headings, dtype=np.float64)
+        if not np.any(self.mount):
+            return h
+        m = np.broadcast_to(self.mount, h.shape[:-1])
+        return np.stack([add_down(h[..., 0], m), add_up(h[..., 1], m)], axis=-1)
+
+    def __repr__(self) -> str:
+        return f"FieldOfView({self.half_angle!r})"
+
+
 def _as_separator(cond) -> Separator:
     if isinstance(cond, Separator):
         return cond
@@ -265,7 +360,16 @@ class All(Separator):
                 prog = prog & p
             self.program = prog
         else:
+            if any(p is not None and p.directional for p in programs):
+                raise ValueError("a field of view composes with the built-in separators only "
+                                 "(Occlusion, MaxRange)")
             self.program = None
+
+    def axes(self, headings: np.ndarray) -> np.ndarray:
+        for c in self.conditions:
+            if c.directional:
+                return c.axes(headings)
+        return np.asarray(headings, dtype=np.float64)
 
     @classmethod
     def occlusion(cls, inner, outer, *, prune: bool = True, rounds: int = 1) -> All:

@@ -23,8 +23,12 @@ __all__ = ["warm_up", "kernels_cached", "COMPILE_NOTICE", "NOTICE_AFTER", "TOP_K
 #: The compiled functions called from Python by a :class:`~visloc.estimate.team.Team`
 #: (module, name); their callees are compiled (and cached) with them.
 TOP_KERNELS: tuple[tuple[str, str], ...] = (
-    ("visloc.core.kernels", "contract_pairs"),
-    ("visloc.core.kernels", "paper_pass"),
+    ("visloc.core.kernels", "_pairs_serial"),
+    ("visloc.core.kernels", "_pairs_parallel"),
+    ("visloc.core.kernels", "_scatter"),
+    ("visloc.core.kernels", "_paper_pass"),
+    ("visloc.core.fixpoint", "_finish"),
+    ("visloc.core.fixpoint", "_prior_all"),
     ("visloc.core.freespace", "contract_free"),
 )
 
@@ -68,8 +72,8 @@ def kernels_cached() -> bool | None:
 
 def _compile_all() -> None:
     """Call every kernel a Team uses once, on tiny inputs of the types a Team passes."""
-    from visloc.core import kernels
-    from visloc.core.priors import FreeSpace
+    from visloc.core import fixpoint, kernels
+    from visloc.core.priors import FreeSpace, Region
     from visloc.core.rounding import rounds_to_nearest
 
     box = np.array([[[0.0, 1.0], [0.0, 1.0]]])
@@ -83,7 +87,16 @@ def _compile_all() -> None:
                        np.array([True, False]), True, seg, seg, np.inf, True, 1, nearest,
                        np.zeros(2, np.bool_), np.zeros((4, 2), np.int64))
     ring = np.array([[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75]])
-    FreeSpace([ring]).contract(pairs)
+    free = FreeSpace([ring])
+    free.contract(pairs)
+    I, J = np.array([0]), np.array([1])
+    for form in (fixpoint.NO_PRIOR, (Region([0.0, 0.0, 9.0, 9.0]) & free).form()):
+        fixpoint.contract_prior(pairs, form, nearest)
+        fixpoint.fixpoint(pairs, I, J, np.array([False]), np.ones(1, np.bool_),
+                          np.ones(1, np.bool_), (True, seg, seg, np.inf, True, 1), form,
+                          tol=1e-6, max_sweeps=2, nearest=nearest,
+                          hints=np.full((1, 2), -1, np.int64))
+    kernels.warm_parallel()
 
 
 def warm_up(notice: Callable[[str], None] | None = None) -> float:

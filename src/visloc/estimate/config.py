@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from visloc.core.priors import FreeSpace, Prior, Region
-from visloc.core.separators import All, MaxRange, Occlusion, Separator
+from visloc.core.separators import All, FieldOfView, MaxRange, Occlusion, Separator
 from visloc.maps.environment import Environment
 
 __all__ = ["Estimator", "PRIORS", "MODES", "ESTIMATOR_NAMES", "named_estimator",
@@ -36,7 +36,11 @@ class Estimator:
     outliers : ``q``, the number of wrong readings per robot and step tolerated (0: the paper;
         fixpoint mode only; docs/faults.md).
     max_range : visibility range in metres (``None``: unlimited, the paper).
-    fov : full field of view in degrees (``None``: 360°, the paper).
+    fov : full field of view in degrees (``None``: 360°, the paper); readings become
+        ordered (i may see j while j does not see i).
+    mount : the cameras' offset from the heading, degrees (``fov`` only).
+    history : with ``outliers >= 1``, the history detector of faults (a robot whose readings
+        over time contradict its box is made a suspect; docs/faults.md).
     max_sweeps, tol : the fixpoint's stopping rule.
     """
 
@@ -46,6 +50,8 @@ class Estimator:
     outliers: int = 0
     max_range: float | None = None
     fov: float | None = None
+    mount: float = 0.0
+    history: bool = True
     max_sweeps: int = 50
     tol: float = 1e-6
 
@@ -65,6 +71,8 @@ class Estimator:
         if self.fov is not None and not (0 < self.fov <= 360):
             raise ValueError(f"fov: expected a field of view in (0, 360] degrees, got "
                              f"{self.fov!r}")
+        if not math.isfinite(self.mount):
+            raise ValueError(f"mount: expected a finite angle in degrees, got {self.mount!r}")
         if self.outliers and self.mode == "paper":
             raise ValueError("outliers: the paper's sequential pass does not tolerate wrong "
                              "readings; use mode fixpoint")
@@ -81,13 +89,14 @@ class Estimator:
         return asdict(self)
 
     def model(self, env: Environment) -> Separator:
-        """The observation model: occlusion by the map, and a range limit if set."""
-        model: Separator = Occlusion(env.inner, env.outer)
+        """The observation model: occlusion by the map, and a range limit and a field of
+        view if set (one compiled conjunction)."""
+        parts: list[Separator] = [Occlusion(env.inner, env.outer)]
         if self.max_range is not None:
-            model = model & MaxRange(self.max_range)
-        else:
-            model = All([model])
-        return model
+            parts.append(MaxRange(self.max_range))
+        if self.fov is not None and self.fov < 360:
+            parts.append(FieldOfView(math.radians(self.fov) / 2.0, math.radians(self.mount)))
+        return All(parts)
 
     def prior(self, env: Environment) -> Prior | None:
         """The priors: ``Region(bounds)``, and ``FreeSpace`` of the map's closed rings
@@ -109,7 +118,8 @@ class Estimator:
         return Team(boxes, model=self.model(env), mode=self.mode,
                     distance_error=distance_error, heading_error=heading_error,
                     max_sweeps=self.max_sweeps, tol=self.tol, prior=self.prior(env),
-                    window=self.window, outliers=self.outliers, region=env.bounds)
+                    window=self.window, outliers=self.outliers, region=env.bounds,
+                    history=self.history)
 
 
 #: Named estimators of the experiment harness (sweeps, ``visloc table``): ``"paper"`` the
@@ -131,8 +141,11 @@ def named_estimator(name: str) -> Estimator:
 
 def estimator_name(settings: dict) -> str | None:
     """The name of :data:`ESTIMATOR_NAMES` whose settings are ``settings``
-    (:meth:`Estimator.to_dict`), else ``None``."""
+    (:meth:`Estimator.to_dict`), else ``None``. A setting missing from ``settings`` (a
+    record written before it existed) counts as its default."""
     for name in ESTIMATOR_NAMES:
-        if named_estimator(name).to_dict() == settings:
+        want = named_estimator(name).to_dict()
+        if set(settings) <= set(want) and all(settings.get(k, v) == v
+                                              for k, v in want.items()):
             return name
     return None

@@ -10,20 +10,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-from visloc.core.interval import (
-    add_down,
-    add_up,
-    icos,
-    idiv,
-    imul,
-    interval,
-    isin,
-    sub_down,
-    sub_up,
-)
+from visloc.core import rounding as _r
+from visloc.core.rounding import JIT, rounds_to_nearest
 
-__all__ = ["MotionModel", "check_vector"]
+__all__ = ["MotionModel", "check_vector", "warm_up"]
 
 
 def check_vector(name: str, value, n: int) -> np.ndarray:
@@ -55,17 +47,55 @@ class MotionModel:
 
     def headings(self, headings: np.ndarray) -> np.ndarray:
         """The heading intervals ``[θ~ - h, θ~ + h]`` ``(n, 2)``, outward-rounded."""
-        h = self.heading_error
-        return np.stack([sub_down(headings, h), add_up(headings, h)], axis=-1)
+        th = np.asarray(headings, dtype=np.float64)
+        return _headings(th.reshape(-1), self.heading_error,
+                         rounds_to_nearest()).reshape(th.shape + (2,))
 
     def displacement(self, distances: np.ndarray, headings: np.ndarray) -> np.ndarray:
         """The displacement boxes ``[d] (cos [θ], sin [θ])`` ``(n, 2, 2)`` of one step."""
-        if np.any(distances < 0):
+        d = np.ascontiguousarray(distances, dtype=np.float64)
+        if np.any(d < 0):
             raise ValueError("distances: measured distances must be >= 0")
-        e = self.distance_error
-        one_plus = interval(add_down(1.0, e), add_up(1.0, e))
-        one_minus = interval(sub_down(1.0, e), sub_up(1.0, e))
-        dist = np.stack([idiv(interval(distances), one_plus)[..., 0],
-                         idiv(interval(distances), one_minus)[..., 1]], axis=-1)
-        theta = self.headings(headings)
-        return np.stack([imul(dist, icos(theta)), imul(dist, isin(theta))], axis=-2)
+        th = np.ascontiguousarray(headings, dtype=np.float64)
+        return _displacement(d, th, self.distance_error, self.heading_error,
+                             rounds_to_nearest())
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load) the motion kernels now, not inside the first timed step."""
+    global _warm
+    if not _warm:
+        MotionModel().displacement(np.zeros(1), np.zeros(1))
+        MotionModel().headings(np.zeros(1))
+        _warm = True
+
+
+@njit(**JIT)
+def _headings(th, h, nearest):
+    out = np.empty((th.shape[0], 2))
+    for i in range(th.shape[0]):
+        out[i, 0] = _r.add_dn(th[i], -h, nearest)
+        out[i, 1] = _r.add_up(th[i], h, nearest)
+    return out
+
+
+@njit(**JIT)
+def _displacement(d, th, e, h, nearest):
+    """``[d] (cos [θ], sin [θ])`` per robot: ``[d] = [d~ / (1 + e), d~ / (1 - e)]``,
+    ``[θ] = [θ~ - h, θ~ + h]``, every bound outward-rounded."""
+    plo, phi = _r.add_dn(1.0, e, nearest), _r.add_up(1.0, e, nearest)
+    mlo, mhi = _r.add_dn(1.0, -e, nearest), _r.add_up(1.0, -e, nearest)
+    out = np.empty((d.shape[0], 2, 2))
+    for i in range(d.shape[0]):
+        dlo = _r.div_lo_hi(d[i], d[i], plo, phi)[0]
+        dhi = _r.div_lo_hi(d[i], d[i], mlo, mhi)[1]
+        tlo = _r.add_dn(th[i], -h, nearest)
+        thi = _r.add_up(th[i], h, nearest)
+        clo, chi = _r.cos_lo_hi(tlo, thi)
+        slo, shi = _r.sin_lo_hi(tlo, thi)
+        out[i, 0, 0], out[i, 0, 1] = _r.mul_lo_hi(dlo, dhi, clo, chi)
+        out[i, 1, 0], out[i, 1, 1] = _r.mul_lo_hi(dlo, dhi, slo, shi)
+    return out

@@ -9,8 +9,8 @@ robot's possible positions as a union of cells instead, a grid over the global b
   priors contract each cell;
 - update: every cell is contracted by each reading of the robot with a team-mate's box (the
   team-mates' boxes are not changed), cells left empty are dropped; with ``q`` tolerated
-  wrong readings a cell is the q-relaxed intersection of its contractions
-  (:func:`visloc.estimate.robust.relaxed_intersection`);
+  wrong readings a cell becomes the hull of the points covered by all but ``q`` of its
+  contractions (:func:`visloc.estimate.robust.relaxed_hull`);
 - the robot's box is its box intersected with the hull of the cells.
 
 Soundness: the cells cover every position consistent with the readings so far (each cell
@@ -25,7 +25,7 @@ import numpy as np
 from visloc.core.interval import hull_reduce, iadd, intersect, is_empty
 from visloc.core.priors import Prior
 from visloc.core.separators import Separator
-from visloc.estimate.robust import relaxed_intersection
+from visloc.estimate.robust import relaxed_hull
 
 __all__ = ["Paving"]
 
@@ -141,6 +141,6 @@ class Paving:
             return spent
         flat = res[:, alive].reshape(-1, 2, 2)  # (k * a) entries, owner = cell
         owner = np.tile(np.arange(len(alive)), k)
-        combined = relaxed_intersection(flat, owner, len(alive), q)
+        combined = relaxed_hull(flat, owner, len(alive), q)
         self._keep(intersect(self.cells[alive], combined))
         return spent

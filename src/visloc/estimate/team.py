@@ -29,7 +29,7 @@ from visloc.core.boxes import check_boxes
 from visloc.core.interval import boxes_around, iadd, intersect, is_empty, width
 from visloc.core.priors import AllPriors, Prior, Region
 from visloc.core.separators import All, Separator
-from visloc.estimate import update
+from visloc.estimate import motion, update
 from visloc.estimate.events import Event, Inconsistency
 from visloc.estimate.motion import MotionModel, check_vector
 from visloc.estimate.relocalize import Paving
@@ -66,6 +66,10 @@ class Team:
         wider than every trusted robot's is cleared (trusted again).
     paving_cells : a re-initialised robot re-localizes on a ``paving_cells`` x
         ``paving_cells`` grid of cells over the global box (:mod:`visloc.estimate.relocalize`).
+    history : with ``outliers = q >= 1``, also flag (as a suspect, box kept) a robot whose
+        companion box, tracked with ``q - 1`` tolerated wrong readings per step, empties: a
+        faster kidnap detector (:meth:`_history`). A heuristic, but sound: a suspect's box
+        is unchanged and only its readings stop contracting trusted boxes.
     """
 
     def __init__(self, boxes, inner=None, outer=None, *, model: Separator | None = None,
@@ -73,7 +77,7 @@ class Team:
                  heading_error: float = math.radians(1.0), max_sweeps: int = 50,
                  tol: float = 1e-6, prior: Prior | None = None, window: int = 0,
                  outliers: int = 0, region=None, clear_after: int = 10,
-                 paving_cells: int = 24) -> None:
+                 paving_cells: int = 24, history: bool = True) -> None:
         boxes = check_boxes(boxes, "boxes", finite=True)
         if boxes.ndim != 3:
             raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
@@ -111,6 +115,7 @@ class Team:
             from visloc.core.warmup import warm_up
 
             warm_up()  # compile the kernels here, not inside the first timed iteration
+        motion.warm_up()
         if self.outliers:
             from visloc.estimate import robust
 
@@ -123,6 +128,12 @@ class Team:
         self._streak = np.zeros(self.n, dtype=np.int64)  # consistent steps while flagged
         self._pavings: dict[int, Paving] = {}  # flagged robots' cells (relocalize.Paving)
         self._fresh = np.zeros(self.n, dtype=bool)  # robots re-initialised in this step
+        #: the camera axes (n, 2) of a directional model: unknown before the first move
+        self._axes = np.tile([-math.inf, math.inf], (self.n, 1))
+        # the occluding segment last found per ordered pair (update.fixpoint's hints)
+        self._hints = np.full((self.n * self.n, 2), -1, dtype=np.int64)
+        #: the tight companion boxes of the history detector (``_history``), q >= 1 only
+        self._shadow = boxes.copy() if self.outliers and history else None
 
     @classmethod
     def around(cls, positions, half_width: float = 0.5, **kwargs) -> Team:
@@ -171,7 +182,11 @@ class Team:
         d = check_vector("distances", distances, self.n)
         th = check_vector("headings", headings, self.n)
         self._delta = self.motion.displacement(d, th)
+        if self.model.directional:  # the cameras face the headings of this step's move
+            self._axes = self.model.axes(self.motion.headings(th))
         self._boxes = iadd(self._boxes, self._delta)
+        if self._shadow is not None:
+            self._shadow = iadd(self._shadow, self._delta)
         self.step += 1
         self._fresh = np.zeros(self.n, dtype=bool)  # re-initialised in this step
         events = self._move_pavings()
@@ -204,11 +219,17 @@ class Team:
         A missing reading concludes nothing; a pair is applied with the reading it has (both
         equal, or one missing). A pair whose two readings differ holds one wrong reading and
         which one is unknown: it is set aside (an ``"asymmetric"`` event), and it does not use
-        up the tolerated ``outliers``. Returns this update's events (also appended to
+        up the tolerated ``outliers``. With a directional model (a field of view) readings are
+        ordered: both readings of a pair are applied, each with its observer's camera axis
+        (the heading of the last :meth:`predict`), and a flagged robot re-localizes from the
+        fixpoint alone (no paving). Returns this update's events (also appended to
         :attr:`events`).
         """
         vis = self._matrix(visibility)
-        readings = update.pair_readings(vis)
+        if self.model.directional:
+            readings = update.ordered_readings(vis, self._axes)
+        else:
+            readings = update.pair_readings(vis)
         if self.mode == "paper":
             events = self._paper_update(vis)
         else:
@@ -222,7 +243,8 @@ class Team:
         """The paper's sequential pass over every ordered pair with a reading."""
         I, J = np.nonzero(~np.eye(self.n, dtype=bool) & (vis >= 0))
         self._boxes, events = update.sequential(self._boxes, I, J, vis[I, J] == 1, self.model,
-                                                step=self.step, prior=self.prior)
+                                                step=self.step, prior=self.prior,
+                                                axes=self._axes)
         return events
 
     def _fixpoint_update(self, readings: update.Readings) -> list[Event]:
@@ -233,12 +255,55 @@ class Team:
         self._boxes, found, self.sweeps, self._flagged = update.guarded(
             self._boxes, readings, self.model, step=self.step, tol=self.tol,
             max_sweeps=self.max_sweeps, prior=self.prior, outliers=self.outliers,
-            flagged=self._flagged, reset=self._resets(), fresh=self._fresh)
+            flagged=self._flagged, reset=self._resets(), fresh=self._fresh,
+            hints=self._hints)
         for e in found:
             if e.kind == "reinitialised":
                 self._restart(e.robot)
         found += self._relocalize(readings)
+        found += self._history(readings)
         return events + found + self._clear({e.robot for e in found})
+
+    def _history(self, readings: update.Readings) -> list[Event]:
+        """The history detector (``outliers = q >= 1``): suspect the trusted robots whose
+        companion box empties.
+
+        Each robot keeps a companion box ``S``: it moves with the robot's odometry, is
+        intersected with the robot's box, and is contracted by the trusted readings at every
+        step with ``q - 1`` tolerated wrong readings (the fixpoint over the companion boxes
+        of the team). While no robot has more than ``q - 1`` wrong readings at a step since
+        the companions were reset, every ``S`` contains its truth (the fixpoint's guarantee,
+        by induction over steps); so an empty ``S`` proves a robot with ``q`` wrong readings
+        at some step, or a wrong box (a kidnapped robot, odometry beyond its bound). It is
+        tighter than the box (``q - 1`` instead of ``q``, and the companions' history), so it
+        empties sooner. The robot is flagged as a suspect: its readings stop contracting
+        trusted boxes, its box is kept (not re-initialised: a robot with ``q`` wrong readings
+        at a step is within the guarantee, its box holds its truth) and is re-initialised as
+        usual if it empties; it is cleared as usual. Its companion restarts from its box. On
+        clean data it never fires (no wrong reading: every ``S`` holds its truth).
+        """
+        if self._shadow is None:
+            return []
+        B, f = self._boxes, self._flagged | self._fresh
+        S = intersect(self._shadow, B)
+        reset = is_empty(S) | f
+        S[reset] = B[reset]
+        I, J = readings.I, readings.J
+        use = ~f[I] & ~f[J]
+        back = None if readings.back is None else readings.back[use]
+        out, found, _ = update.fixpoint(S, I[use], J[use], readings.seen[use], self.model,
+                                        step=self.step, tol=self.tol,
+                                        max_sweeps=self.max_sweeps, prior=self.prior,
+                                        outliers=self.outliers - 1, axes=readings.axes,
+                                        back=back)
+        self._shadow = out
+        struck = sorted({e.robot for e in found if not f[e.robot]})
+        events = [Event(self.step, e.robot, e.pair, e.seen, cause="history")
+                  for e in found if e.robot in struck]  # one per robot (it froze)
+        self._flagged[struck] = True  # suspect: its readings no longer contract trusted boxes
+        self._streak[struck] = 0
+        self._shadow[struck] = self._boxes[struck]
+        return events
 
     # ----------------------------------------------------------------------- smoothing
     def _smooth(self, readings: update.Readings) -> list[Event]:
@@ -256,7 +321,8 @@ class Team:
         out, found, _ = update.fixpoint(boxes, I, J, readings.seen, self.model, step=self.step,
                                         tol=self.tol, max_sweeps=self.max_sweeps,
                                         prior=self.prior, outliers=self.outliers,
-                                        apply=(f[I] | ~f[J], f[J] | ~f[I]))
+                                        apply=(f[I] | ~f[J], f[J] | ~f[I]),
+                                        axes=readings.axes, back=readings.back)
         return out, not found
 
     # ----------------------------------------------------------------------- faults
@@ -279,7 +345,8 @@ class Team:
     def _restart(self, r: int) -> None:
         """Robot ``r`` was re-initialised: a new paving, and its past boxes in the window
         forgotten (they were wrong, or may be)."""
-        self._pavings[r] = Paving(self._reset, self.paving_cells, self.prior)
+        if not self.model.directional:  # (a paving's readings are not oriented)
+            self._pavings[r] = Paving(self._reset, self.paving_cells, self.prior)
         self._fresh[r] = True  # this step's readings of r are the suspects: from the next on
         if self.window is not None:
             for s in self.window.steps:

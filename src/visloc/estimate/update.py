@@ -2,8 +2,8 @@
 
 - :func:`fixpoint` (default): all pairs are contracted at once from the same boxes by the
   model (one compiled call per sweep for built-in separators), the results are combined
-  per robot (intersected, or q-relaxed-intersected with ``outliers=q``:
-  :func:`visloc.estimate.robust.relaxed_intersection`), and sweeps repeat over the pairs
+  per robot (intersected, or with ``outliers=q`` the hull of the points covered by all
+  but ``q`` of them: :func:`visloc.estimate.robust.relaxed_hull`), and sweeps repeat over the pairs
   whose boxes changed until no bound moves by more than ``tol`` or ``max_sweeps`` is reached.
   Sound (every pair contraction is), and at least as tight as one sequential pass.
 - :func:`guarded`: :func:`fixpoint` with fault recovery (what :class:`~visloc.estimate.team.
@@ -20,17 +20,21 @@ takes no further part in this update, and an ``"inconsistent"``
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
-from visloc.core.interval import empty_boxes, is_empty
+from visloc.core import fixpoint as core_fixpoint
+from visloc.core.interval import is_empty
 from visloc.core.priors import Prior
-from visloc.core.separators import Separator
+from visloc.core.rounding import rounds_to_nearest
+from visloc.core.separators import COMPILED, Separator
 from visloc.estimate.events import Event
-from visloc.estimate.robust import relaxed_intersection
+from visloc.estimate.robust import relaxed_hull
 
-__all__ = ["Readings", "pair_readings", "fixpoint", "guarded", "sequential", "apply_prior"]
+__all__ = ["Readings", "pair_readings", "ordered_readings", "fixpoint", "guarded", "sequential",
+           "apply_prior"]
 
 
 # ----------------------------------------------------------------------------- readings
@@ -38,12 +42,26 @@ __all__ = ["Readings", "pair_readings", "fixpoint", "guarded", "sequential", "ap
 @dataclass(frozen=True)
 class Readings:
     """The unordered pairs ``(I[k], J[k])`` to apply with reading ``seen[k]``, and the
-    asymmetric pairs set aside: ``asymmetric[a] = (i, j, reading of i about j)``."""
+    asymmetric pairs set aside: ``asymmetric[a] = (i, j, reading of i about j)``.
+
+    For a directional model (:func:`ordered_readings`): ``seen[k]`` is robot ``I[k]``'s
+    reading about ``J[k]``, ``back[k]`` ``J[k]``'s about ``I[k]`` (-1 none), and ``axes``
+    ``(n, 2)`` the robots' camera axes at that step; nothing is set aside."""
 
     I: np.ndarray
     J: np.ndarray
     seen: np.ndarray
     asymmetric: np.ndarray
+    back: np.ndarray | None = None
+    axes: np.ndarray | None = None
+
+
+@functools.lru_cache(maxsize=8)
+def _upper(n: int) -> tuple[np.ndarray, np.ndarray]:
+    I, J = np.triu_indices(n, 1)
+    I.flags.writeable = False
+    J.flags.writeable = False
+    return I, J
 
 
 def pair_readings(vis: np.ndarray) -> Readings:
@@ -53,12 +71,29 @@ def pair_readings(vis: np.ndarray) -> Readings:
     has; a pair with no reading is not applied (nothing is concluded); a pair whose two
     readings differ is not applied either (one of them is wrong, and which one is unknown).
     """
-    I, J = np.triu_indices(len(vis), 1)
+    I, J = _upper(len(vis))
     a, b = vis[I, J], vis[J, I]
     asym = (a >= 0) & (b >= 0) & (a != b)
     use = ((a >= 0) | (b >= 0)) & ~asym
     seen = np.where(a >= 0, a, b)[use] == 1
     return Readings(I[use], J[use], seen, np.column_stack([I[asym], J[asym], a[asym]]))
+
+
+def ordered_readings(vis: np.ndarray, axes: np.ndarray) -> Readings:
+    """Pairs of a directional model (a field of view) from an ``(n, n)`` int matrix: each
+    unordered pair with a reading, oriented so that its first robot has one (``seen``), with
+    the other robot's reading in ``back`` (-1: none). A pair whose readings differ is not a
+    fault here (i may face j while j faces away): both are applied."""
+    I, J = _upper(len(vis))
+    a, b = vis[I, J], vis[J, I]
+    fwd = a >= 0
+    use = fwd | (b >= 0)
+    I2 = np.where(fwd, I, J)[use]
+    J2 = np.where(fwd, J, I)[use]
+    seen = np.where(fwd, a, b)[use] == 1
+    back = np.where(fwd, b, -1)[use].astype(np.int8)
+    return Readings(I2, J2, seen, np.zeros((0, 3), dtype=np.int64), back,
+                    np.ascontiguousarray(axes, dtype=np.float64))
 
 
 # ----------------------------------------------------------------------------- fixpoint
@@ -82,33 +117,53 @@ def _blame(step, dead, owner, which, res, I, J, seen, by_prior):
 
 def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
              model: Separator, *, step: int, tol: float, max_sweeps: int,
-             prior: Prior | None = None, outliers=0, apply=None):
+             prior: Prior | None = None, outliers=0, apply=None, compiled: bool = True,
+             hints: np.ndarray | None = None, axes: np.ndarray | None = None,
+             back: np.ndarray | None = None):
     """Contract ``boxes`` ``(n, 2, 2)`` by the readings ``seen[k]`` of pairs ``(I[k], J[k])``
     to a fixpoint, with ``prior`` applied to the boxes that changed after every sweep.
 
     ``outliers``: ``q`` (an int or one per robot). For ``q = 0`` each robot's box is
     intersected, in every sweep, with the contractions of all its pairs (the paper). For
-    ``q >= 1`` the latest contraction of each of its pairs is kept; the empty ones (a reading
-    proven wrong, or a box) are set aside, and the box is intersected with the q-relaxed
-    intersection of the others (:func:`~visloc.estimate.robust.relaxed_intersection`); the
-    box empties when no point is covered by all but ``q`` of all of them, empty ones
-    counted (more than ``q`` are then proven wrong). Guarantee: if at the start every box
-    contains its robot's truth and, for each robot, at most ``q`` of its applied readings
-    are wrong, every box contains its truth at the end. (Induction over sweeps: a pair
-    contraction from boxes that contain the truths, by a right reading, contains the truth
-    and is not empty; so at most ``q`` of a robot's contractions miss its truth, empty ones
-    included, and the truth is covered by all but at most ``q`` of the non-empty ones.)
+    ``q >= 1`` the latest contraction of each of its pairs is kept; the ``e`` empty ones (a
+    reading proven wrong, or a box) are set aside, and the box is intersected with the exact
+    hull of the points covered by all but ``q`` of the ``N − e`` others
+    (:func:`~visloc.estimate.robust.relaxed_hull`); the box empties when no point is covered
+    by all but ``q`` of all ``N``, empty ones counted (more than ``q`` are then proven
+    wrong). Guarantee: if at the start every box contains its robot's truth and, for each
+    robot, at most ``q`` of its applied readings are wrong, every box contains its truth at
+    the end. (Induction over sweeps: a pair contraction from boxes that contain the truths,
+    by a right reading, contains the truth and is not empty; so at most ``q`` of a robot's
+    contractions miss its truth, empty ones included, and the truth is covered by all but at
+    most ``q`` of the non-empty ones.) Setting the empty ones aside *and* tolerating ``q``
+    more is looser than counting them, but it stays sound while at most ``q`` wrong
+    readings are not proven wrong: with flips at 1 % and ``q = 2``, counting them lost
+    truths in 5 of 18 runs, this did not.
 
     ``apply``: ``(to_I, to_J)`` bool ``(p,)``: whether pair ``k``'s result is applied to
     ``I[k]`` / ``J[k]`` (default: both); a result not applied does not count in ``N``.
+    ``compiled``: with ``q = 0``, a built-in model and prior and finite boxes, the whole
+    fixpoint runs compiled (:func:`visloc.core.fixpoint.fixpoint`: the same boxes and
+    events as this function's NumPy loop, which runs otherwise or with ``False``);
+    ``hints``: for it, an int64 ``(n * n, 2)`` table kept by the caller from step to step
+    (``-1`` at first; the occluding segment found for pair ``(i, j)`` in row ``i * n + j``:
+    the same boxes, faster; :func:`visloc.core.kernels.pair_results`).
+    ``axes`` ``(n, 2)``, ``back``: a directional model's camera axes and reverse readings
+    (:func:`ordered_readings`).
     Returns ``(boxes, events, sweeps)``.
     """
-    predicted = boxes.copy()
-    boxes = boxes.copy()
     n = len(boxes)
     q = np.broadcast_to(np.asarray(outliers, dtype=np.int64), (n,))
     relaxed = bool(np.any(q > 0))
     to_i, to_j = (np.ones(len(I), dtype=bool),) * 2 if apply is None else apply
+    if not relaxed and compiled:
+        form = _compiled_form(model, prior, boxes)
+        if form is not None:
+            return _compiled_fixpoint(boxes, I, J, seen, model, form, step=step, tol=tol,
+                                      max_sweeps=max_sweeps, apply=(to_i, to_j),
+                                      table=hints, axes=axes, back=back)
+    predicted = boxes.copy()
+    boxes = boxes.copy()
     frozen = np.zeros(n, dtype=bool)
     active = np.ones(len(I), dtype=bool)
     events: list[Event] = []
@@ -122,17 +177,19 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
         sel = np.flatnonzero(active & ~frozen[I] & ~frozen[J])
         if len(sel) == 0:
             break
-        R1, R2 = model.contract(boxes[I[sel]], boxes[J[sel]], seen[sel])
+        R1, R2 = model.contract(boxes[I[sel]], boxes[J[sel]], seen[sel], **_direction(
+            model, sel, I, J, axes, back))
         new = boxes.copy()
         if relaxed:
             C1[sel], C2[sel] = R1, R2
             res = np.concatenate([C1[to_i], C2[to_j]])
             idx, pair = owner, which
             bad = is_empty(res)  # readings proven wrong (or a box): set aside
-            combined = relaxed_intersection(res[~bad], owner[~bad], n, q)
+            # the exact hull of the points covered by all but q of the others
+            combined = relaxed_hull(res[~bad], owner[~bad], n, q)
             # more than q readings must go for the rest to agree (empty ones included)
-            proven = is_empty(relaxed_intersection(res, owner, n, q))
-            combined[proven] = empty_boxes()
+            proven = is_empty(relaxed_hull(res, owner, n, q))
+            combined[proven] = np.array([[np.inf, -np.inf], [np.inf, -np.inf]])
             keep = ~frozen
             new[keep, :, 0] = np.maximum(boxes[keep, :, 0], combined[keep, :, 0])
             new[keep, :, 1] = np.minimum(boxes[keep, :, 1], combined[keep, :, 1])
@@ -160,9 +217,60 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
     return boxes, events, sweeps
 
 
+def _compiled_form(model: Separator, prior: Prior | None, boxes: np.ndarray):
+    """The compiled prior form when the whole fixpoint can run compiled, else ``None``."""
+    if not model.compiled or not np.isfinite(boxes).all():
+        return None
+    return core_fixpoint.NO_PRIOR if prior is None else prior.form()
+
+
+def _direction(model: Separator, sel, I, J, axes, back) -> dict:
+    """The direction keywords of ``model.contract`` for pairs ``sel``."""
+    if not model.directional:
+        return {}
+    if axes is None:
+        raise ValueError(f"{model!r} is directional (a field of view): give axes")
+    out = {"axes": axes[I[sel]]}
+    if back is not None:
+        out.update(back=back[sel], axes2=axes[J[sel]])
+    return out
+
+
+def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps, apply,
+                       table=None, axes=None, back=None):
+    """:func:`fixpoint` (``q = 0``) by :func:`visloc.core.fixpoint.fixpoint`."""
+    fov = None
+    if model.directional:
+        if axes is None:
+            raise ValueError(f"{model!r} is directional (a field of view): give axes")
+        fov = (model.program.fov_half, axes, back)
+    n = len(boxes)
+    if table is not None and table.shape != (n * n, 2):
+        raise ValueError(f"hints: expected an int64 table of shape ({n * n}, 2)")
+    pid = np.asarray(I, dtype=np.int64) * n + np.asarray(J, dtype=np.int64)
+    hints = (np.full((len(I), 2), -1, dtype=np.int64) if table is None
+             else np.ascontiguousarray(table[pid], dtype=np.int64))
+    out, sweeps, dead = core_fixpoint.fixpoint(
+        boxes, I, J, seen, apply[0], apply[1], model.program.args(), form, tol=tol,
+        max_sweeps=max_sweeps, nearest=rounds_to_nearest(), hints=hints, fov=fov)
+    if table is not None:
+        table[pid] = hints
+    COMPILED["calls"] += sweeps
+    COMPILED["pairs"] += len(I)
+    events: list[Event] = []
+    for r, k, cause in dead.tolist():
+        if cause == core_fixpoint.BY_PAIR:
+            events.append(Event(step, r, (int(I[k]), int(J[k])), bool(seen[k])))
+        else:
+            by_prior = cause == core_fixpoint.BY_PRIOR
+            events.append(Event(step, r, (r, r), False, "prior" if by_prior else "reading"))
+    return out, events, sweeps
+
+
 def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: int,
             tol: float, max_sweeps: int, prior: Prior | None, outliers: int,
-            flagged: np.ndarray, reset: np.ndarray | None, fresh: np.ndarray | None = None):
+            flagged: np.ndarray, reset: np.ndarray | None, fresh: np.ndarray | None = None,
+            hints: np.ndarray | None = None):
     """:func:`fixpoint` with fault detection and recovery, from the predicted ``boxes``.
 
     A pair's result is applied to a robot unless the robot is trusted and its partner is
@@ -173,7 +281,8 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
     update is redone from the predicted boxes, so that nothing it contracted this step stays
     contracted. A flagged robot whose box empties is re-initialised. A robot re-initialised
     in this step (or before it, ``fresh``) takes no part in it: its readings of this step
-    are the suspects. Returns ``(boxes, events, sweeps, flagged)``.
+    are the suspects. ``hints``: see :func:`fixpoint`.
+    Returns ``(boxes, events, sweeps, flagged)``.
     """
     I, J, seen = readings.I, readings.J, readings.seen
     was = flagged.copy()
@@ -187,7 +296,8 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
         apply = ((flagged[I] | ~flagged[J]) & ~idle, (flagged[J] | ~flagged[I]) & ~idle)
         out, found, sweeps = fixpoint(start, I, J, seen, model, step=step, tol=tol,
                                       max_sweeps=max_sweeps, prior=prior, outliers=outliers,
-                                      apply=apply)
+                                      apply=apply, hints=hints, axes=readings.axes,
+                                      back=readings.back)
         total += sweeps
         new = [e for e in found if not flagged[e.robot]]
         if not new:
@@ -213,13 +323,14 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
 # ----------------------------------------------------------------------------- the paper
 
 def sequential(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
-               model: Separator, *, step: int, prior: Prior | None = None):
+               model: Separator, *, step: int, prior: Prior | None = None, axes=None):
     """The paper's sequential pass over ordered pairs (then ``prior`` on the boxes that
-    changed). Returns ``(boxes, events)``."""
+    changed); ``axes``: the camera axes of a directional model. Returns ``(boxes, events)``."""
     predicted = boxes.copy()
     boxes = boxes.copy()
     frozen = np.zeros(len(boxes), dtype=bool)
-    hits = model.sequential(boxes, predicted, I, J, seen, frozen)
+    hits = model.sequential(boxes, predicted, I, J, seen, frozen,
+                            **({"axes": axes} if model.directional else {}))
     events = [Event(step, r, (int(I[k]), int(J[k])), bool(seen[k])) for k, r in hits]
     if prior is not None:
         boxes, more = apply_prior(boxes, prior, step, only=np.any(boxes != predicted, axis=(1, 2))
@@ -236,7 +347,11 @@ def apply_prior(boxes: np.ndarray, prior: Prior, step: int, *, only=None, fallba
     events: list[Event] = []
     if len(sel) == 0:
         return boxes, events
-    out = prior.contract(boxes[sel])
+    form = prior.form() if np.isfinite(boxes[sel]).all() else None
+    if form is not None:
+        out = core_fixpoint.contract_prior(boxes[sel], form, rounds_to_nearest())
+    else:
+        out = prior.contract(boxes[sel])
     dead = is_empty(out)
     for r in sel[dead]:
         events.append(Event(step, int(r), (int(r), int(r)), False, "prior"))

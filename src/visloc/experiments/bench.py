@@ -59,16 +59,22 @@ class State:
 
 
 def capture_states(env: Environment, robots: int, count: int = 5, warmup: int = 100,
-                   seed: int = 0) -> list[State]:
-    """Simulate ``warmup`` steps (fixpoint tracker), then capture the next ``count`` steps."""
+                   seed: int = 0, estimator=None) -> list[State]:
+    """Simulate ``warmup`` steps (fixpoint tracker without prior, or ``estimator``, an
+    :class:`~visloc.estimate.config.Estimator`), then capture the next ``count`` steps."""
     from visloc.sim import Simulator
 
+    from visloc.sim.sensor import Sensor
+
     sim = Simulator(env, robots=robots, seed=seed)
-    team = Team(sim.initial_boxes(), env.inner, env.outer)
+    team = (Team(sim.initial_boxes(), env.inner, env.outer) if estimator is None
+            else estimator.team(env, sim.initial_boxes()))
+    sensor = (Sensor() if estimator is None else
+              Sensor(max_range=estimator.max_range, fov=estimator.fov, mount=estimator.mount))
     states = []
     for k in range(warmup + count):
         m = sim.step()
-        vis = sim.visibility()
+        vis = sensor.readings(sim.positions, sim.headings_true, sim.visibility())
         if k >= warmup:
             states.append(State(team.boxes, m.distances, m.headings, vis))
         team.predict(m.distances, m.headings)
@@ -117,32 +123,70 @@ def reference_iteration(state: State, env: Environment) -> np.ndarray:
     return boxes
 
 
+#: The sensor limits of the ``limited`` method (:func:`bench_cell`'s ``limits``).
+LIMITS: dict = {"max_range": None, "fov": None}
+
+
+def _team_for(mode: str) -> Callable[[State, Environment], Team]:
+    def build(state: State, env: Environment) -> Team:
+        if mode in ("default", "limited"):
+            return _estimator(mode).team(env, state.boxes)
+        return Team(state.boxes, env.inner, env.outer, mode=mode)
+    return build
+
+
+def _estimator(mode: str):
+    from visloc.estimate.config import Estimator
+
+    return Estimator(**LIMITS) if mode == "limited" else Estimator()
+
+
+def _iterate(team: Team, state: State) -> np.ndarray:
+    """One iteration: ``predict`` then ``update`` (what is timed)."""
+    team.predict(state.distances, state.headings)
+    team.update(state.visibility)
+    return team.boxes
+
+
+#: The visloc methods: a team built from a captured state (not timed), then one iteration.
+#: ``default`` is visloc's default estimator (fixpoint, region and free-space priors),
+#: timed on states captured from its own run.
+TEAMS: dict[str, Callable[[State, Environment], Team]] = {
+    "fixpoint": _team_for("fixpoint"), "paper": _team_for("paper"),
+    "default": _team_for("default"), "limited": _team_for("limited")}
+
+
 def _visloc_iteration(mode: str) -> Callable[[State, Environment], np.ndarray]:
     def run(state: State, env: Environment) -> np.ndarray:
-        team = Team(state.boxes, env.inner, env.outer, mode=mode)
-        team.predict(state.distances, state.headings)
-        team.update(state.visibility)
-        return team.boxes
+        return _iterate(TEAMS[mode](state, env), state)
     return run
 
 
 METHODS: dict[str, Callable[[State, Environment], np.ndarray]] = {
     "fixpoint": _visloc_iteration("fixpoint"),
     "paper": _visloc_iteration("paper"),
+    "default": _visloc_iteration("default"),
+    "limited": _visloc_iteration("limited"),
     "reference": reference_iteration,
 }
 
 
 def time_method(method: str, states: list[State], env: Environment,
                 repeat: int = 1) -> tuple[float, float]:
-    """Median seconds of one iteration over ``states`` x ``repeat`` and peak memory (bytes)."""
+    """Median seconds of one iteration over ``states`` x ``repeat`` and peak memory (bytes);
+    a visloc team is built before its clock starts."""
     f = METHODS[method]
     f(states[0], env)  # warm-up (compiled kernels load, caches fill)
     times = []
     for _ in range(repeat):
         for s in states:
-            t0 = time.perf_counter()
-            f(s, env)
+            if method in TEAMS:
+                team = TEAMS[method](s, env)
+                t0 = time.perf_counter()
+                _iterate(team, s)
+            else:
+                t0 = time.perf_counter()
+                f(s, env)
             times.append(time.perf_counter() - t0)
     # memory in a separate pass: tracing allocations slows them down several times
     tracemalloc.start()
@@ -154,21 +198,37 @@ def time_method(method: str, states: list[State], env: Environment,
 
 
 def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoint", "paper",
-               "reference"), count: int = 5, repeat: int = 3, warmup: int = 100,
-               seed: int = 0, reference_count: int | None = None) -> dict:
+               "default", "reference"), count: int = 5, repeat: int = 3, warmup: int = 100,
+               seed: int = 0, reference_count: int | None = None,
+               limits: dict | None = None) -> dict:
     """Time every method on the same captured states of one (environment, team) cell.
 
+    ``limits`` (``{"max_range": R, "fov": degrees}``) adds the ``limited`` method: the
+    default estimator with those sensor limits, on states of its own run (the same
+    trajectory, the limited sensor's readings), and ``ratio_limited_default``.
+
     Returns a plain record: ``env, robots, pairs, inner, outer``, per method ``<key>_ms`` and
-    ``<key>_peak_mib`` with key ``fixpoint``, ``paper_mode`` or ``reference``,
+    ``<key>_peak_mib`` with key ``fixpoint``, ``paper_mode``, ``default``, ``limited`` or
+    ``reference``,
     ``ratio_reference_fixpoint`` / ``ratio_reference_paper_mode`` when both were timed,
     ``paper_2013_ms`` (the paper's Table I value, if any).
     """
     states = capture_states(env, robots, count=count, warmup=warmup, seed=seed)
+    own: dict = {}
+    if limits:
+        LIMITS.update(limits)
+        methods = tuple(methods) + ("limited",)
+    for mode in ("default", "limited"):  # each on states of its own run (same trajectory)
+        if mode in methods:
+            own[mode] = capture_states(env, robots, count=count, warmup=warmup, seed=seed,
+                                       estimator=_estimator(mode))
     rec: dict = {"env": env.name, "robots": robots, "pairs": robots * (robots - 1) // 2,
                  "inner": len(env.inner), "outer": len(env.outer),
                  "paper_2013_ms": PAPER_MS.get(env.name, {}).get(robots)}
     for m in methods:
         st = states[:reference_count] if (m == "reference" and reference_count) else states
+        if m in own:
+            st = own[m]
         sec, peak = time_method(m, st, env, repeat=1 if m == "reference" else repeat)
         key = _KEYS[m]
         rec[f"{key}_ms"] = sec * 1e3
@@ -176,10 +236,14 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
     for key in ("fixpoint", "paper_mode"):
         if f"{key}_ms" in rec and "reference_ms" in rec:
             rec[f"ratio_reference_{key}"] = rec["reference_ms"] / rec[f"{key}_ms"]
+    if "limited_ms" in rec and "default_ms" in rec:
+        rec["limits"] = dict(LIMITS)
+        rec["ratio_limited_default"] = rec["limited_ms"] / rec["default_ms"]
     return rec
 
 
-_KEYS = {"fixpoint": "fixpoint", "paper": "paper_mode", "reference": "reference"}
+_KEYS = {"fixpoint": "fixpoint", "paper": "paper_mode", "default": "default",
+         "limited": "limited", "reference": "reference"}
 
 
 def generated_environment(segments: int = 1000, seed: int = 0, obstacle: float = 0.6,

@@ -108,7 +108,7 @@ def iterate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | No
     if estimator is None and not visibility:  # the paper's baseline: the motion model alone
         est = replace(est, priors="none")
     if sensor is None:
-        sensor = Sensor(max_range=est.max_range, fov=est.fov)
+        sensor = Sensor(max_range=est.max_range, fov=est.fov, mount=est.mount)
     sim = Simulator(env, robots=robots, seed=seed, errors=errors, **sim_options)
 
     def true_readings():
