@@ -24,7 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "Runs are appended to DIR/runs.jsonl as they finish; rerunning with the "
                     "same --out reuses them (as visloc table does). Estimators: the named "
                     "ones of visloc table -- default (the default options), paper (--mode "
-                    "paper), fixpoint (--priors none).")
+                    "paper), fixpoint (--priors none) -- with the sensor limits given "
+                    "(--max-range, --fov, --fov-mount), which are part of the saved runs' "
+                    "identity.")
     p.add_argument("--env", required=True, metavar="E1|E2|E3|FILE",
                    help="built-in environment or a JSON environment file")
     p.add_argument("--seeds", default="3", metavar="S",
@@ -59,20 +61,35 @@ def _int(option: str, text: str, minimum: int) -> int:
     return v
 
 
+#: The estimator settings that are sensor limits (passed to the search beside the name).
+_SENSOR = {"max_range": None, "fov": None, "mount": 0.0}
+
+
 def estimator_name_from_args(args: argparse.Namespace) -> str:
-    """The name (``default``, ``paper``, ``fixpoint``) of the estimator the options select;
-    UserError for settings that are not a named estimator (the sweep's runs carry a name)."""
+    """The name (``default``, ``paper``, ``fixpoint``) of the estimator the options select,
+    sensor limits aside (:func:`sensor_from_estimator_args`); UserError for settings that
+    are not a named estimator (the sweep's runs carry a name)."""
     from visloc.estimate.config import ESTIMATOR_NAMES, estimator_name
 
     est = estimator_from_args(args)
-    name = estimator_name(est.to_dict())
+    settings = {**est.to_dict(), **_SENSOR}
+    name = estimator_name(settings)
     if name is None:
-        changed = ", ".join(f"{k} {v}" for k, v in est.to_dict().items()
+        changed = ", ".join(f"{k} {v}" for k, v in settings.items()
                             if v != _defaults().get(k))
         raise UserError(f"the estimator options ({changed}) are not one of the named "
                         f"estimators min-team runs ({', '.join(ESTIMATOR_NAMES)}: the "
                         f"default options, --mode paper, or --priors none)")
     return name
+
+
+def sensor_from_estimator_args(args: argparse.Namespace) -> dict:
+    """The sensor limits of the estimator options: ``max_range``, ``fov``, ``mount``
+    (``--fov-mount`` without ``--fov``: UserError, it would mean nothing)."""
+    if args.fov_mount and args.fov is None:
+        raise UserError(f"--fov-mount {args.fov_mount:g}: needs --fov (a camera with a field "
+                        "of view)")
+    return {"max_range": args.max_range, "fov": args.fov, "mount": args.fov_mount or 0.0}
 
 
 def _defaults() -> dict:
@@ -93,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
     max_robots = _int("--max", args.max_robots, 2)
     jobs = _int("--jobs", args.jobs, 1) if args.jobs is not None else default_jobs()
     estimator = estimator_name_from_args(args)
+    sensor = sensor_from_estimator_args(args)
     try:
         env = resolve_environment(args.env)
     except UserError as exc:
@@ -101,8 +119,15 @@ def run(args: argparse.Namespace) -> int:
     check_out_dir(args.out)
     warm_up_kernels("visloc min-team")
 
+    from visloc.experiments.sweep import sensor_limits, sensor_text
+
+    try:
+        limits = sensor_limits(**sensor)
+    except ValueError as exc:  # e.g. a field of view above 360
+        raise UserError(f"--{exc}".replace("--max_range", "--max-range")) from None
     print(f"visloc min-team: {env.name}, {estimator} estimator, {seeds} seed"
-          f"{'s' if seeds != 1 else ''}, {steps} steps, sizes 2..{max_robots}", flush=True)
+          f"{'s' if seeds != 1 else ''}, {steps} steps, sizes 2..{max_robots}"
+          + (f", {sensor_text(limits)}" if limits is not None else ""), flush=True)
 
     def log(msg: str) -> None:
         if msg.startswith("warning: "):
@@ -112,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
 
     result = min_team(env, estimator=estimator, seeds=seeds, steps=steps,
                       max_robots=max_robots, errors=args.errors, out=args.out, jobs=jobs,
-                      stop_early=args.stop_early, progress=None, log=log)
+                      stop_early=args.stop_early, progress=None, log=log, **sensor)
     tried = ", ".join(str(s.robots) for s in result.tried)
     below = (f"; {result.bracket[0]} failed" if result.answer is not None
              and result.bracket[0] >= 2 else "")

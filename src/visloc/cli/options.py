@@ -12,8 +12,33 @@ import argparse
 from visloc.errors import UserError
 from visloc.estimate.config import MODES, PRIORS, Estimator
 
-__all__ = ["add_estimator_options", "estimator_from_args", "nonnegative_int", "positive_float",
-           "add_fault_options", "faults_from_args"]
+__all__ = ["add_estimator_options", "estimator_from_args", "add_sensor_options",
+           "sensor_from_args", "nonnegative_int", "positive_float",
+           "add_fault_options", "faults_from_args", "add_simulation_options",
+           "check_simulation_args"]
+
+
+def add_simulation_options(p: argparse.ArgumentParser) -> None:
+    """The simulated run's options (``visloc run``, ``visloc simulate``): ``--env``,
+    ``--robots``, ``--steps``, ``--seed``, ``--errors`` (see
+    :class:`~visloc.sim.simulator.Simulator`); check them with
+    :func:`check_simulation_args`."""
+    p.add_argument("--env", default="E3", metavar="E1|E2|E3|FILE",
+                   help="built-in environment or a JSON environment file (default: E3)")
+    p.add_argument("--robots", type=int, default=8, help="team size (default: 8)")
+    p.add_argument("--steps", type=int, default=1500, help="number of steps K (default: 1500)")
+    p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
+                   help="random seed, an integer >= 0 (default: 0)")
+    p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
+                   help="sensor errors uniform within their bounds (default) or at ±bound")
+
+
+def check_simulation_args(args: argparse.Namespace) -> None:
+    """One-line errors for simulation options argparse cannot check alone."""
+    if args.robots < 1:
+        raise UserError(f"--robots must be at least 1, got {args.robots}")
+    if args.steps < 0:
+        raise UserError(f"--steps must be >= 0, got {args.steps}")
 
 
 def nonnegative_int(option: str):
@@ -46,10 +71,44 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--outliers", type=nonnegative_int("--outliers"), default=0, metavar="Q",
                    help="tolerate up to Q wrong readings per robot and step (q-relaxed "
                         "intersection; default 0: the paper; fixpoint mode only)")
+    g.add_argument("--no-history", dest="history", action="store_false",
+                   help="with --outliers: no history detector (robots whose readings over "
+                        "time contradict their box are not made suspects; docs/faults.md)")
     g.add_argument("--max-range", type=positive_float("--max-range"), default=None,
                    metavar="R", help="visibility limited to R metres: the simulated sensor "
                                      "sees no farther, and the estimator knows it "
                                      "(default: unlimited, the paper)")
+    g.add_argument("--fov", type=positive_float("--fov"), default=None, metavar="DEGREES",
+                   help="the cameras' full field of view, facing the direction of motion: the "
+                        "simulated sensor sees only inside it, and the estimator knows it; "
+                        "readings become ordered (default: 360, the paper)")
+    # default None, not 0: ``visloc track`` tells "not given" (use the log's) from "0"
+    g.add_argument("--fov-mount", type=float, default=None, metavar="DEGREES",
+                   help="the cameras' offset from the heading (with --fov; default 0)")
+
+
+def add_sensor_options(p: argparse.ArgumentParser) -> None:
+    """The simulated sensor's limits, for commands without an estimator (``visloc
+    simulate``): the same flags as the estimator's (:func:`add_estimator_options`)."""
+    g = p.add_argument_group("sensor")
+    g.add_argument("--max-range", type=positive_float("--max-range"), default=None,
+                   metavar="R", help="the sensor sees no farther than R metres (default: "
+                                     "unlimited)")
+    g.add_argument("--fov", type=positive_float("--fov"), default=None, metavar="DEGREES",
+                   help="the cameras' full field of view, facing the direction of motion "
+                        "(default: 360)")
+    g.add_argument("--fov-mount", type=float, default=0.0, metavar="DEGREES",
+                   help="the cameras' offset from the heading (default 0)")
+
+
+def sensor_from_args(args: argparse.Namespace):
+    """The :class:`~visloc.sim.sensor.Sensor` the sensor options describe."""
+    from visloc.sim.sensor import Sensor
+
+    try:
+        return Sensor(max_range=args.max_range, fov=args.fov, mount=args.fov_mount)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
 
 
 def positive_float(option: str):
@@ -137,6 +196,10 @@ def estimator_from_args(args: argparse.Namespace) -> Estimator:
     for name in ("outliers", "max_range", "fov"):
         if getattr(args, name, None) is not None:
             fields[name] = getattr(args, name)
+    if getattr(args, "fov_mount", 0.0):
+        fields["mount"] = args.fov_mount
+    if not getattr(args, "history", True):
+        fields["history"] = False
     try:
         return Estimator(**fields)
     except ValueError as exc:

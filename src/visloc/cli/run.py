@@ -31,9 +31,10 @@ from visloc.cli.checks import check_run_memory, warm_up_kernels
 from visloc.cli.options import (
     add_estimator_options,
     add_fault_options,
+    add_simulation_options,
+    check_simulation_args,
     estimator_from_args,
     faults_from_args,
-    nonnegative_int,
 )
 from visloc.errors import UserError
 from visloc.text import plural
@@ -46,17 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "and track them with guaranteed boxes from odometry, compass and visibility. "
                     "Widths are averaged over robots (and over steps 0..K inclusive for the "
                     "averages), in cm, as in the paper's Table I.")
-    p.add_argument("--env", default="E3", metavar="E1|E2|E3|FILE",
-                   help="built-in environment or a JSON environment file (default: E3)")
-    p.add_argument("--robots", type=int, default=8, help="team size (default: 8)")
-    p.add_argument("--steps", type=int, default=1500, help="number of steps K (default: 1500)")
-    p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
-                   help="random seed, an integer >= 0 (default: 0)")
+    add_simulation_options(p)
     p.add_argument("--no-visibility", action="store_true",
                    help="odometry and compass only, without priors unless --priors is given "
                         "(the paper's baseline; no contraction)")
-    p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
-                   help="sensor errors uniform within their bounds (default) or at ±bound")
     p.add_argument("--json", metavar="PATH", help="also write the summary as JSON to PATH")
     p.add_argument("--no-baseline", action="store_true",
                    help="do not compute the odometry-only widths shown for comparison (they "
@@ -147,12 +141,15 @@ def format_summary(s: dict, errors: str, total_seconds: float | None = None,
 
 
 def _fault_lines(s: dict) -> list[str]:
-    """The summary's lines on faults: lost robot-steps, events, kidnap, injected faults."""
+    """The summary's lines on faults: lost robot-steps (when faults were injected or some
+    robot-step was lost), events, kidnap, injected faults."""
     def steps(v):
         return "never" if v is None else f"after {v} steps"
 
     lines = []
-    if s.get("lost_robot_steps") is not None:
+    lost = s.get("lost_robot_steps")
+    # a clean run (no fault injected, nothing lost) has no "lost" line (the JSON keeps the 0)
+    if lost is not None and (lost or s.get("faults")):
         lines.append(f"  lost            {s['lost_robot_steps']} robot-steps "
                      f"({s['unflagged_lost_robot_steps']} unflagged)")
     ev = {k: v for k, v in s.get("events", {}).items() if v}
@@ -205,10 +202,7 @@ def run(args: argparse.Namespace) -> int:
     from visloc.outputs import check_output, write_text
     from visloc.sim import simulate
 
-    if args.robots < 1:
-        raise UserError(f"--robots must be at least 1, got {args.robots}")
-    if args.steps < 0:
-        raise UserError(f"--steps must be >= 0, got {args.steps}")
+    check_simulation_args(args)
     if args.no_visibility and args.priors is None:
         args.priors = "none"  # the paper's baseline: odometry and compass alone
     estimator = estimator_from_args(args)

@@ -7,7 +7,14 @@ import os
 from pathlib import Path
 from typing import Any
 
-from visloc.cli.options import add_fault_options, faults_from_args
+from visloc.cli.options import (
+    add_fault_options,
+    add_sensor_options,
+    add_simulation_options,
+    check_simulation_args,
+    faults_from_args,
+    sensor_from_args,
+)
 from visloc.errors import UserError
 
 
@@ -18,16 +25,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "'visloc run' does, and write what their sensors read (odometry, compass, "
                     "visibility, with the faults asked for injected) and the true positions to "
                     "a visloc log (docs/logs.md), for 'visloc track' or other tools.")
-    p.add_argument("--env", default="E3", metavar="E1|E2|E3|FILE",
-                   help="built-in environment or a map file (default: E3)")
-    p.add_argument("--robots", type=int, default=8, help="team size (default: 8)")
-    p.add_argument("--steps", type=int, default=1500, help="number of steps K (default: 1500)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
-                   help="sensor errors uniform within their bounds (default) or at ±bound")
+    add_simulation_options(p)
     p.add_argument("--out", required=True, metavar="LOG",
                    help="the log file to write (e.g. run.jsonl)")
     p.add_argument("--force", action="store_true", help="replace LOG if it exists")
+    add_sensor_options(p)
     add_fault_options(p)
     p.set_defaults(func=run)
 
@@ -62,12 +64,10 @@ def run(args: argparse.Namespace) -> int:
     from visloc.sim.faults import FaultInjector
     from visloc.sim.simulator import Simulator
 
-    if args.robots < 1:
-        raise UserError(f"--robots must be at least 1, got {args.robots}")
-    if args.steps < 0:
-        raise UserError(f"--steps must be >= 0, got {args.steps}")
+    check_simulation_args(args)
     out = check_output(args.out, "--out", overwrite=args.force)
     faults = faults_from_args(args)
+    sensor = sensor_from_args(args)
     env = resolve_environment(args.env)
     check_run_memory(args.robots, args.steps, record=True)
     options = simulator_options(args)
@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
             if inject is not None:
                 inject.move(k)
                 m = inject.odometry(m)
-            vis = sim.visibility()
+            vis = sensor.readings(sim.positions, sim.headings_true, sim.visibility())
             readings[k - 1] = vis if inject is None else inject.readings(vis)
             distances[k - 1], headings[k - 1] = m.distances, m.headings
             truth[k] = sim.positions
@@ -97,6 +97,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     meta = {"generator": "visloc simulate", "visloc_version": __version__, "seed": args.seed,
             **options}
+    if sensor.limited:  # what the estimator should be told (visloc track --max-range/--fov)
+        meta["sensor"] = {"max_range": sensor.max_range, "fov": sensor.fov,
+                          "mount": sensor.mount}
     log = Log(distance_error=sim.distance_error, heading_error=sim.heading_error,
               initial_boxes=boxes, distances=distances, headings=headings,
               readings=readings, truth=truth, env=env_reference(args.env, out),

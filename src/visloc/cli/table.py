@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from visloc.cli.checks import warm_up_kernels
+from visloc.cli.options import add_sensor_options
 from visloc.errors import UserError
 
 DEFAULT_OUT = "visloc-table"
@@ -19,7 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "baseline run per env and seed (smallest team of the grid), appending each "
                     "finished run to DIR/runs.jsonl; rerunning with the same --out skips the "
                     "runs already there. Then write DIR/table.md, DIR/table.csv and PNG plots "
-                    "with visloc's numbers beside the paper's.")
+                    "with visloc's numbers beside the paper's. With sensor limits (--max-range, "
+                    "--fov) every estimator's runs see only within them, and know it; runs "
+                    "with other limits in DIR/runs.jsonl are kept but not used.")
     p.add_argument("--envs", default="E1,E2,E3", metavar="E1,E2,...",
                    help="comma-separated built-ins or environment files (default: E1,E2,E3)")
     p.add_argument("--robots", default="2,3,4,8,12,16,20,24", metavar="N,N,...",
@@ -48,6 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                    help=f"output directory (default: {DEFAULT_OUT}/)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    add_sensor_options(p)
     p.set_defaults(func=run)
 
 
@@ -101,9 +105,16 @@ def run(args: argparse.Namespace) -> int:
     if not names or bad:
         raise UserError(f"--estimators {args.estimators!r}: expected names among "
                         f"{', '.join(ESTIMATOR_NAMES)}")
-    grids = {name: Grid(envs=envs, robots=robots, seeds=seeds, steps=steps, mode=name,
-                        errors=args.errors, baseline=not args.no_baseline)
-             for name in names}
+    if args.fov_mount and args.fov is None:
+        raise UserError(f"--fov-mount {args.fov_mount:g}: needs --fov (a camera with a field "
+                        "of view)")
+    try:
+        grids = {name: Grid(envs=envs, robots=robots, seeds=seeds, steps=steps, mode=name,
+                            errors=args.errors, baseline=not args.no_baseline,
+                            max_range=args.max_range, fov=args.fov, mount=args.fov_mount)
+                 for name in names}
+    except UserError as exc:  # "fov: ..." -> "--fov: ..."
+        raise UserError(f"--{exc}") from None
     grid = grids[names[0]]
     try:
         grid.resolve()
@@ -114,17 +125,15 @@ def run(args: argparse.Namespace) -> int:
     # the disk cache): two steps of the grid's largest run with every estimator.
     warm_up_kernels("visloc table", rehearse=lambda: _rehearse(grids, args.errors))
 
-    messages: list[str] = []
-
     def log(msg: str) -> None:
         if msg.startswith("warning: "):
             print(f"visloc table: {msg}", file=sys.stderr)
-        else:  # the summary goes into the final line
-            messages.append(msg)
+        # the summary line: the final line reports each estimator's counts (stats)
 
     # every grid first, then the outputs: an interrupted sweep changes none of them
+    stats: dict[str, dict] = {name: {} for name in grids}
     done = {name: run_grid(g, out=out, jobs=jobs, scheduler=args.scheduler, progress=None,
-                           log=log)
+                           log=log, stats=stats[name])
             for name, g in grids.items()}
     tables = {}
     plots = []
@@ -145,22 +154,34 @@ def run(args: argparse.Namespace) -> int:
                                                  for e in t.envs)
                         for name, t in tables.items())
     stale = _remove_stale(out, plots)
-    summary = messages[-1] if messages else ""
-    print(f"visloc table: {summary}; minimal team {minimal}; wrote {out}/table.md, table.csv"
+    print(f"visloc table: {run_counts(stats, out)}; minimal team {minimal}; wrote "
+          f"{out}/table.md, table.csv"
           + (", " + ", ".join(plots) if plots else "")
           + (f"; removed the earlier sweep's {', '.join(stale)}" if stale else ""))
     return 0
 
 
+def run_counts(stats: dict[str, dict], out: Path) -> str:
+    """Each estimator's runs (its grid's, baselines included), run now or already done:
+    ``paper 6 runs (4 run now, 2 already done), default 6 runs (2 run now, 4 already done)
+    in DIR, 2.1 s`` (``stats``: :func:`~visloc.experiments.sweep.run_grid`'s, by name)."""
+    from visloc.text import plural
+
+    parts = [f"{name} {plural(s['runs'], 'run')} ({s['run_now']} run now, {s['resumed']} "
+             "already done)" for name, s in stats.items()]
+    seconds = sum(s["seconds"] for s in stats.values())
+    return f"{', '.join(parts)} in {out}, {seconds:.1f} s"
+
+
 def _rehearse(grids: dict, errors: str) -> None:
     """Two steps of the largest team on the first map with each grid's estimator (and the
     odometry-only baseline): compiles what the sweep's runs use."""
-    from visloc.estimate.config import Estimator, named_estimator
+    from visloc.estimate.config import Estimator
     from visloc.sim import simulate
 
-    for name, g in grids.items():
+    for g in grids.values():
         env = next(iter(g.resolve().values()))
-        simulate(env, robots=max(g.robots), steps=2, estimator=named_estimator(name),
+        simulate(env, robots=max(g.robots), steps=2, estimator=g.estimator(),
                  errors=errors, record=False)
         if g.baseline:
             simulate(env, robots=min(g.robots), steps=2, estimator=Estimator(priors="none"),

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
+from typing import Any
 
 from visloc.cli.options import add_estimator_options, estimator_from_args
+from visloc.errors import UserError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -15,7 +18,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Replay a visloc log (docs/logs.md) through the estimator and print the "
                     "same summary as 'visloc run' (containment only when the log has the "
                     "truth). Writes the boxes of every step as CSV (--out), the summary as "
-                    "JSON (--json) and the box centres as TUM trajectories (--tum).")
+                    "JSON (--json) and the box centres as TUM trajectories (--tum). When the "
+                    "log's header states the sensor's limits (visloc simulate --max-range, "
+                    "--fov), the estimator uses them, except those given as options.")
     p.add_argument("log", metavar="LOG", help="the log file (e.g. run.jsonl)")
     p.add_argument("--env", metavar="E1|E2|E3|FILE", default=None,
                    help="the map (default: the log's 'env')")
@@ -45,6 +50,44 @@ def summary_text(s: dict, errors: str, total_seconds: float,
     return format_summary(shown, errors, total_seconds, context)
 
 
+#: The sensor options and the :class:`~visloc.estimate.config.Estimator` field of each.
+SENSOR_OPTIONS = {"--max-range": "max_range", "--fov": "fov", "--fov-mount": "mount"}
+
+
+def with_log_sensor(estimator: Any, args: argparse.Namespace, log: Any) -> tuple[Any, str]:
+    """``estimator`` with the sensor limits of the log's header (:func:`~visloc.logs.replay.
+    log_sensor`) for the sensor options not given; and the line saying so (``""`` when the
+    log states no limits or every option was given)."""
+    from visloc.logs.replay import log_sensor
+
+    stated = log_sensor(log)
+    if stated is None:
+        return estimator, ""
+    given = [opt for opt, attr in zip(SENSOR_OPTIONS, ("max_range", "fov", "fov_mount"),
+                                      strict=True) if getattr(args, attr) is not None]
+    taken = {field: stated[field] for opt, field in SENSOR_OPTIONS.items() if opt not in given}
+    if not taken:
+        return estimator, ""
+    try:
+        merged = dataclasses.replace(estimator, **taken)
+    except ValueError as exc:  # cannot happen for checked values; say where anyway
+        raise UserError(f"{log.path or '<log>'}: line 1: sensor: {exc}") from None
+    parts = []
+    if taken.get("fov") is not None:
+        parts.append(f"field of view {taken['fov']:g} deg")
+    if taken.get("mount") and merged.fov is not None:
+        parts.append(f"camera mount {taken['mount']:g} deg")
+    if taken.get("max_range") is not None:
+        parts.append(f"range {taken['max_range']:g} m")
+    if not parts:  # what the log states is what the options say
+        return estimator, ""
+    text = ", ".join(parts)
+    line = f"using the log's sensor limits: {text}"
+    if given:
+        line += f" ({', '.join(given)} as given)"
+    return merged, line
+
+
 def run(args: argparse.Namespace) -> int:
     from visloc.cli.checks import check_run_memory, warm_up_kernels
     from visloc.estimate.config import Estimator
@@ -62,6 +105,10 @@ def run(args: argparse.Namespace) -> int:
     if args.tum:
         check_tum_dir(args.tum, 1, False, "--tum", force=True)  # the directory, before reading
     log = read_log(args.log)
+    if not args.no_visibility:  # the sensor's limits matter only to the readings
+        estimator, line = with_log_sensor(estimator, args, log)
+        if line:
+            print(line)
     env = log_environment(log, args.env)
     if args.tum:
         check_tum_dir(args.tum, log.robots, log.truth is not None, "--tum", force=force)

@@ -63,7 +63,6 @@ def capture_states(env: Environment, robots: int, count: int = 5, warmup: int = 
     """Simulate ``warmup`` steps (fixpoint tracker without prior, or ``estimator``, an
     :class:`~visloc.estimate.config.Estimator`), then capture the next ``count`` steps."""
     from visloc.sim import Simulator
-
     from visloc.sim.sensor import Sensor
 
     sim = Simulator(env, robots=robots, seed=seed)

@@ -16,7 +16,8 @@ Runs go through :func:`visloc.experiments.sweep.run_grid`, so with ``out`` every
 run is appended to ``out/runs.jsonl`` and a rerun (or a ``visloc table`` sweep with the same
 identity) reuses it. Estimators are the named ones of
 :data:`visloc.estimate.config.ESTIMATOR_NAMES` (the sweep's run identity carries a name,
-not free settings).
+not free settings), optionally with sensor limits (``max_range``, ``fov``, ``mount``: the
+simulated sensor's, known to the estimator), which are part of the runs' identity.
 
 With ``stop_early`` the seeds of a size run one after the other and the size stops at its
 first failing seed (it cannot track in every seed any more): cheaper, but the size's line
@@ -87,6 +88,8 @@ class MinTeamResult:
     runs_dir: str | None = None
     wall_s: float = 0.0
     rule: str = RULE
+    #: the sensor limits ``{"max_range", "fov", "mount"}`` of every run, or None (unlimited)
+    sensor: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -146,7 +149,8 @@ def _mean(records: list[dict[str, Any]], key: str) -> float:
 def min_team(env: str | Environment, *, estimator: str = "default", seeds: int | list[int] = 3,
              steps: int = 1500, max_robots: int = 24, errors: str = "uniform",
              out: str | os.PathLike | None = None, jobs: int = 1, stop_early: bool = False,
-             progress: bool | None = None, log: Callable[[str], None] | None = None
+             progress: bool | None = None, log: Callable[[str], None] | None = None,
+             max_range: float | None = None, fov: float | None = None, mount: float = 0.0
              ) -> MinTeamResult:
     """Search the smallest team size that tracks in every seed (module docstring).
 
@@ -154,7 +158,9 @@ def min_team(env: str | Environment, *, estimator: str = "default", seeds: int |
     a name of :data:`ESTIMATOR_NAMES`. ``seeds``: a count (seeds ``0..N-1``) or a list.
     ``out``: directory of the saved, resumable runs (None: nothing saved). ``jobs``: worker
     processes per size (seeds run in parallel; ignored with ``stop_early``). ``log``: gets one
-    line per size tried (:meth:`SizeResult.line`) and the sweep's warnings.
+    line per size tried (:meth:`SizeResult.line`) and the sweep's warnings. ``max_range``
+    (metres), ``fov`` (degrees), ``mount`` (degrees): the sensor limits of every run
+    (:class:`~visloc.experiments.sweep.Grid`); default none.
     """
     from visloc.experiments.sweep import Grid, run_grid
 
@@ -164,8 +170,9 @@ def min_team(env: str | Environment, *, estimator: str = "default", seeds: int |
     if isinstance(max_robots, bool) or not isinstance(max_robots, int | np.integer) \
             or max_robots < 2:
         raise UserError(f"--max: must be an integer >= 2, got {max_robots!r}")
+    sensor = dict(max_range=max_range, fov=fov, mount=mount)
     base = Grid(envs=[env], robots=[2], seeds=seeds, steps=steps, mode=estimator,
-                errors=errors, baseline=False)
+                errors=errors, baseline=False, **sensor)
     envs = base.resolve()  # UserError for an unknown map, before any run
     name = next(iter(envs))
     environment = envs[name]
@@ -181,7 +188,7 @@ def min_team(env: str | Environment, *, estimator: str = "default", seeds: int |
 
     def grid(n: int, s: list[int]) -> Grid:
         return Grid(envs=[environment], robots=[n], seeds=s, steps=steps, mode=estimator,
-                    errors=errors, baseline=False)
+                    errors=errors, baseline=False, **sensor)
 
     def ok(n: int) -> bool:
         t0 = time.perf_counter()
@@ -214,4 +221,6 @@ def min_team(env: str | Environment, *, estimator: str = "default", seeds: int |
         max_robots=int(max_robots), errors=errors, answer=answer, bracket=(lower, answer),
         tried=[sizes[n] for n in order], stop_early=bool(stop_early),
         runs_dir=None if out is None else os.fspath(out),
-        wall_s=time.perf_counter() - t_all)
+        wall_s=time.perf_counter() - t_all,
+        sensor=None if base.sensor is None else dict(zip(("max_range", "fov", "mount"),
+                                                         base.sensor, strict=True)))

@@ -17,7 +17,13 @@ same ``out`` resumes it::
 Run identity: a run is ``(env, robots, seed, steps, mode, errors)``, where ``mode`` names
 the estimator (:data:`visloc.estimate.config.ESTIMATOR_NAMES`: ``paper`` the paper's
 method, ``default`` visloc's default, ``fixpoint`` visloc 0.1's); the no-visibility
-baseline has ``mode == "odometry"`` (the motion model alone, no prior). The same identity always
+baseline has ``mode == "odometry"`` (the motion model alone, no prior). A run with sensor
+limits (``Grid.max_range`` / ``fov`` / ``mount``: the simulated sensor sees no farther and
+only inside its cone, and the estimator knows it) has a seventh element
+``("sensor", max_range, fov, mount)`` and a run id ending ``_r<R>``, ``_fov<F>``,
+``_mount<M>``; without limits the identity and the run id are those of earlier versions,
+so their ``runs.jsonl`` files keep resuming. The baseline does not see, so it has no sensor
+limits (one baseline serves every sensor). The same identity always
 gives the same numbers (seeded simulation), whichever executor ran it; only the timing keys
 (``iteration_ms``, ``wall_s``) differ.
 
@@ -27,14 +33,17 @@ Without visibility the robots do not interact, so the team-averaged widths hardl
 the team size; the smallest team is the cheapest.
 
 Records: the ``visloc run --json`` keys (at least :data:`RUN_KEYS`; ``mode`` is the
-estimator's name) followed by ``run_id``, ``errors``, ``baseline`` and ``wall_s`` (seconds
-for the whole run in its worker).
+estimator's name; ``estimator`` its settings, sensor limits included) followed by
+``run_id``, ``errors``, ``baseline`` and ``wall_s`` (seconds for the whole run in its
+worker), and ``sensor`` (``{"max_range", "fov", "mount"}``) for a run with sensor limits.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
+import math
 import os
 import time
 import uuid
@@ -59,6 +68,7 @@ from visloc.text import plural
 __all__ = [
     "Grid", "RunSpec", "SweepWarning", "RUN_KEYS", "EXTRA_KEYS", "TIMING_KEYS", "run_grid",
     "execute_run", "load_records", "record_key", "load_mean_widths", "RUNS_FILE", "WIDTHS_DIR",
+    "sensor_limits", "sensor_text",
 ]
 
 #: Keys every sweep record has (from the ``visloc run --json`` record, which may have more).
@@ -96,6 +106,18 @@ class RunSpec:
     steps: int
     mode: str  #: an estimator name (``paper``, ``default``, ``fixpoint``) or ``odometry``
     errors: str = "uniform"
+    max_range: float | None = None  #: sensor range, metres (None: unlimited)
+    fov: float | None = None  #: full field of view, degrees (None: 360)
+    mount: float = 0.0  #: the camera's offset from the heading, degrees (with ``fov``)
+
+    def __post_init__(self) -> None:
+        limits = sensor_limits(self.max_range, self.fov, self.mount)
+        if limits is not None and self.baseline:
+            raise ValueError("an odometry-only run has no sensor limits")
+        r, f, m = limits or (None, None, 0.0)
+        object.__setattr__(self, "max_range", r)
+        object.__setattr__(self, "fov", f)
+        object.__setattr__(self, "mount", m)
 
     @property
     def baseline(self) -> bool:
@@ -103,22 +125,102 @@ class RunSpec:
         return self.mode == "odometry"
 
     @property
+    def sensor(self) -> tuple[float | None, float | None, float] | None:
+        """The sensor limits ``(max_range, fov, mount)``, or None (unlimited: the paper)."""
+        return sensor_limits(self.max_range, self.fov, self.mount)
+
+    @property
     def key(self) -> tuple:
-        """The identity ``(env, robots, seed, steps, mode, errors)``."""
-        return (self.env, self.robots, self.seed, self.steps, self.mode, self.errors)
+        """The identity ``(env, robots, seed, steps, mode, errors)``, plus
+        ``("sensor", max_range, fov, mount)`` with sensor limits."""
+        key = (self.env, self.robots, self.seed, self.steps, self.mode, self.errors)
+        return key if self.sensor is None else (*key, ("sensor", *self.sensor))
 
     @property
     def run_id(self) -> str:
-        """A file-name-safe id, e.g. ``E1_n8_s0_k1500_fixpoint`` (``_bounds`` appended)."""
+        """A file-name-safe id, e.g. ``E1_n8_s0_k1500_fixpoint`` (``_bounds`` appended; with
+        sensor limits ``_r4``, ``_fov120``, ``_mount10``)."""
         name = "".join(c if c.isalnum() or c in "-." else "-" for c in self.env)
         rid = f"{name}_n{self.robots}_s{self.seed}_k{self.steps}_{self.mode}"
-        return rid if self.errors == "uniform" else f"{rid}_{self.errors}"
+        if self.errors != "uniform":
+            rid += f"_{self.errors}"
+        if self.max_range is not None:
+            rid += f"_r{_id_number(self.max_range)}"
+        if self.fov is not None:
+            rid += f"_fov{_id_number(self.fov)}"
+            if self.mount:
+                rid += f"_mount{_id_number(self.mount)}"
+        return rid
+
+    def estimator(self) -> Estimator:
+        """The run's estimator: the named one with the sensor limits, or the baseline's."""
+        if self.baseline:
+            return Estimator(priors="none")
+        est = named_estimator(self.mode)
+        if self.sensor is None:
+            return est
+        return dataclasses.replace(est, max_range=self.max_range, fov=self.fov,
+                                   mount=self.mount)
 
     @property
     def cost(self) -> float:
         """A rough relative cost (pairs x steps), used to start the longest runs first."""
         pairs = 1 if self.baseline else self.robots * (self.robots - 1)
         return float(pairs * max(self.steps, 1))
+
+
+def sensor_limits(max_range: float | None, fov: float | None, mount: float = 0.0
+                  ) -> tuple[float | None, float | None, float] | None:
+    """The normal form ``(max_range, fov, mount)`` of sensor limits, or None for none.
+
+    ``fov`` 360 is no limit (``None``); ``mount`` matters only with a field of view (0.0
+    otherwise); values are floats. ValueError for a range that is not a finite number > 0,
+    a field of view outside (0, 360] or a mount that is not finite.
+    """
+    def number(name: str, v: Any) -> float:
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+            raise ValueError(f"{name}: expected a number, got {v!r}")
+        return float(v)
+
+    r = None if max_range is None else number("max_range", max_range)
+    f = None if fov is None else number("fov", fov)
+    m = number("mount", mount)
+    if r is not None and not (r > 0 and math.isfinite(r)):
+        raise ValueError(f"max_range: expected a finite range > 0 metres, got {max_range!r}")
+    if f is not None and not 0 < f <= 360:
+        raise ValueError(f"fov: expected a field of view in (0, 360] degrees, got {fov!r}")
+    if not math.isfinite(m):
+        raise ValueError(f"mount: expected a finite angle in degrees, got {mount!r}")
+    if f == 360.0:
+        f = None
+    if f is None:
+        m = 0.0
+    if r is None and f is None:
+        return None
+    return (r, f, m + 0.0)  # + 0.0: -0.0 is 0.0
+
+
+def sensor_text(limits: tuple[float | None, float | None, float] | None) -> str:
+    """Sensor limits in words: ``field of view 120 deg (mount 10 deg), range 4 m``;
+    ``unlimited sensor`` for None."""
+    if limits is None:
+        return "unlimited sensor"
+    r, f, m = limits
+    parts = []
+    if f is not None:
+        parts.append(f"field of view {f:g} deg" + (f" (mount {m:g} deg)" if m else ""))
+    if r is not None:
+        parts.append(f"range {r:g} m")
+    return ", ".join(parts)
+
+
+def _id_number(v: float) -> str:
+    """A float in a run id, exactly (``repr``), file-name safe: 4.0 -> ``4``, 2.5 -> ``2.5``,
+    -10.0 -> ``-10``, 1e+20 -> ``1e20``."""
+    text = repr(float(v))
+    if text.endswith(".0"):
+        text = text[:-2]
+    return text.replace("e+", "e")
 
 
 def _int_tuple(name: str, values: Any, minimum: int) -> tuple[int, ...]:
@@ -147,6 +249,9 @@ class Grid:
     ``errors`` (``uniform`` |
     ``bounds``) as in :func:`visloc.sim.simulate`. ``baseline``: add one odometry-only
     run per env and seed with ``baseline_robots`` robots (default ``min(robots)``).
+    ``max_range`` (metres), ``fov`` (full field of view, degrees) and ``mount`` (degrees):
+    sensor limits of every run but the baselines (:class:`visloc.sim.sensor.Sensor`; the
+    estimator is the named one with these limits); default: none, the paper's sensor.
     Invalid values raise :class:`~visloc.errors.UserError` naming the field.
     """
 
@@ -158,6 +263,9 @@ class Grid:
     errors: str = "uniform"
     baseline: bool = True
     baseline_robots: int | None = None
+    max_range: float | None = None
+    fov: float | None = None
+    mount: float = 0.0
     seed_list: tuple[int, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -183,6 +291,23 @@ class Grid:
             raise UserError(f"errors: must be one of {', '.join(_ERRORS)}, got {self.errors!r}")
         if self.baseline_robots is not None:
             _int_tuple("baseline_robots", self.baseline_robots, 1)
+        try:
+            r, f, m = sensor_limits(self.max_range, self.fov, self.mount) or (None, None, 0.0)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
+        object.__setattr__(self, "max_range", r)
+        object.__setattr__(self, "fov", f)
+        object.__setattr__(self, "mount", m)
+
+    @property
+    def sensor(self) -> tuple[float | None, float | None, float] | None:
+        """The sensor limits ``(max_range, fov, mount)`` of the grid's runs, or None."""
+        return sensor_limits(self.max_range, self.fov, self.mount)
+
+    def estimator(self) -> Estimator:
+        """The estimator of the grid's runs (the named one, with the sensor limits)."""
+        return RunSpec("", 2, 0, 1, self.mode, self.errors, self.max_range, self.fov,
+                       self.mount).estimator()
 
     @property
     def baseline_team(self) -> int:
@@ -207,7 +332,8 @@ class Grid:
     def specs(self, env_names: Sequence[str] | None = None) -> list[RunSpec]:
         """All runs, grid first (env, robots, seed order), then the baselines."""
         names = list(env_names) if env_names is not None else list(self.resolve())
-        runs = [RunSpec(e, n, s, self.steps, self.mode, self.errors)
+        runs = [RunSpec(e, n, s, self.steps, self.mode, self.errors, self.max_range, self.fov,
+                        self.mount)
                 for e in names for n in self.robots for s in self.seed_list]
         if self.baseline:
             runs += [RunSpec(e, self.baseline_team, s, self.steps, "odometry", self.errors)
@@ -215,13 +341,31 @@ class Grid:
         return runs
 
 
+#: The estimator settings that are the sensor's limits, and their values without limits.
+_SENSOR_FIELDS = {"max_range": None, "fov": None, "mount": 0.0}
+
+
 def record_key(rec: dict[str, Any]) -> tuple:
-    """The run identity of a record (``errors`` defaults to ``uniform`` if absent)."""
+    """The run identity of a record (``errors`` defaults to ``uniform`` if absent), as
+    :attr:`RunSpec.key`: the sensor limits are read from the record's ``estimator``
+    settings (a record without them, e.g. of an earlier version, has none)."""
     mode = rec["mode"]
-    if mode != "odometry" and isinstance(rec.get("estimator"), dict):
-        mode = estimator_name(rec["estimator"]) or mode  # a `visloc run --json` record
-    return (rec["env"], int(rec["robots"]), rec["seed"], int(rec["steps"]), mode,
-            rec.get("errors", "uniform"))
+    settings = rec.get("estimator")
+    limits = None
+    if mode != "odometry" and isinstance(settings, dict):
+        limits = sensor_limits(settings.get("max_range"), settings.get("fov"),
+                               settings.get("mount", 0.0))
+        # a `visloc run --json` record: its mode is "fixpoint" or "paper"; find the name
+        mode = estimator_name({**settings, **_SENSOR_FIELDS}) or mode
+    key = (rec["env"], int(rec["robots"]), rec["seed"], int(rec["steps"]), mode,
+           rec.get("errors", "uniform"))
+    return key if limits is None else (*key, ("sensor", *limits))
+
+
+def _spec_of_key(key: tuple) -> RunSpec:
+    """The :class:`RunSpec` of an identity (:attr:`RunSpec.key`, :func:`record_key`)."""
+    limits = key[6][1:] if len(key) > 6 else (None, None, 0.0)
+    return RunSpec(*key[:6], *limits)
 
 
 # ----------------------------------------------------------------------------- one run
@@ -238,15 +382,17 @@ def execute_run(spec: RunSpec, env: Environment | str) -> tuple[dict[str, Any], 
 
     environment = resolve_environment(env)
     t0 = time.perf_counter()
-    est = Estimator(priors="none") if spec.baseline else named_estimator(spec.mode)
+    # the simulated sensor has the estimator's limits (visloc.sim.run.iterate)
     result = simulate(environment, robots=spec.robots, steps=spec.steps, seed=spec.seed,
-                      estimator=est, visibility=not spec.baseline, errors=spec.errors,
-                      record=False, progress=False)
+                      estimator=spec.estimator(), visibility=not spec.baseline,
+                      errors=spec.errors, record=False, progress=False)
     wall = time.perf_counter() - t0
     rec = result.summary()
     rec["env"] = spec.env
     rec["mode"] = spec.mode
     rec.update(run_id=spec.run_id, errors=spec.errors, baseline=spec.baseline, wall_s=wall)
+    if spec.sensor is not None:
+        rec["sensor"] = dict(zip(_SENSOR_FIELDS, spec.sensor, strict=True))
     widths = np.ascontiguousarray(result.widths.mean(axis=1) * 100.0)
     return rec, widths
 
@@ -296,7 +442,7 @@ def load_records(out: str | os.PathLike, warn: Callable[[str], None] | None = No
 
 def load_mean_widths(out: str | os.PathLike, record: dict[str, Any]) -> np.ndarray | None:
     """The saved per-step mean widths ``(steps+1, 2)`` in cm of a record, or None."""
-    rid = record.get("run_id") or RunSpec(*record_key(record)).run_id
+    rid = record.get("run_id") or _spec_of_key(record_key(record)).run_id
     path = Path(out) / WIDTHS_DIR / f"{rid}.npy"
     try:
         return np.load(path)
@@ -357,11 +503,16 @@ class _Store:
 
     def append(self, rec: dict[str, Any], widths: np.ndarray) -> None:
         tmp = self.widths / f".{rec['run_id']}.{os.getpid()}.{uuid.uuid4().hex[:6]}.tmp"
-        with open(tmp, "wb") as f:
-            np.save(f, widths)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.widths / f"{rec['run_id']}.npy")
+        try:
+            with open(tmp, "wb") as f:
+                np.save(f, widths)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, self.widths / f"{rec['run_id']}.npy")
+        except BaseException:  # e.g. Ctrl-C while writing: leave no temporary file behind
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
         line = (json.dumps(rec) + "\n").encode()
         assert self._fd is not None
         os.write(self._fd, line)
@@ -493,7 +644,8 @@ def default_jobs() -> int:
 
 def run_grid(grid: Grid, out: str | os.PathLike | None = None, jobs: int | None = None,
              scheduler: Any = None, progress: bool | None = None,
-             log: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+             log: Callable[[str], None] | None = None,
+             stats: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Run every run of ``grid`` not already in ``out``; return the grid's records.
 
     ``out``: a directory for ``runs.jsonl`` and ``widths/`` (None: keep nothing on disk).
@@ -505,7 +657,8 @@ def run_grid(grid: Grid, out: str | os.PathLike | None = None, jobs: int | None 
     (``tcp://host:8786``) or a ``distributed.Client``. ``progress``: a bar over runs on
     stderr (None: only if stderr is a terminal). ``log``: receives warnings (prefixed
     ``"warning: "``) and the final one-line summary (default: warnings as
-    :class:`SweepWarning`, no summary).
+    :class:`SweepWarning`, no summary). ``stats``: a dict that receives the summary's
+    numbers, ``runs`` (the grid's), ``run_now``, ``resumed`` and ``seconds``.
 
     Returns one record per run of the grid, in grid order (baselines last).
     """
@@ -564,6 +717,8 @@ def run_grid(grid: Grid, out: str | os.PathLike | None = None, jobs: int | None 
         if store is not None:
             store.close()
     elapsed = time.perf_counter() - t0
+    if stats is not None:
+        stats.update(runs=len(specs), run_now=len(tasks), resumed=resumed, seconds=elapsed)
     if log is not None:
         where = f" in {out}" if out is not None else ""
         log(f"{plural(len(specs), 'run')}: {len(tasks)} run now, {resumed} already done{where}; "

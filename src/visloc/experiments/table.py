@@ -126,6 +126,15 @@ class Table:
     cells: dict[tuple[str, int], Cell] = field(default_factory=dict)
     baselines: dict[str, Cell] = field(default_factory=dict)
     version: str = ""
+    #: the grid runs' sensor limits ``(max_range, fov, mount)``, or None (the paper's sensor)
+    sensor: tuple[float | None, float | None, float] | None = None
+
+    @property
+    def sensor_text(self) -> str:
+        """The sensor limits in words (``field of view 120 deg, range 4 m``), or ``""``."""
+        from visloc.experiments.sweep import sensor_text
+
+        return "" if self.sensor is None else sensor_text(self.sensor)
 
     def cell(self, env: str, robots: int) -> Cell | None:
         """The cell, or None if the records had no run for it."""
@@ -148,6 +157,9 @@ class Table:
                 "kind": "baseline" if c.baseline else "grid", "env": c.env, "robots": c.robots,
                 "seeds": len(c.seeds), "steps": self.steps,
                 "mode": "odometry" if c.baseline else self.mode, "errors": self.errors}
+            if self.sensor is not None:  # the columns of a sweep with sensor limits
+                r, f, m = (None, None, None) if c.baseline else self.sensor
+                row.update(max_range=r, fov=f, mount=m)
             for m, _, _ in METRICS:
                 s = c.stats[m]
                 row.update({f"{m}_mean": s.mean, f"{m}_min": s.min, f"{m}_max": s.max,
@@ -173,12 +185,16 @@ class Table:
         """The paper's Table I layout with visloc's numbers beside the paper's."""
         seeds = sorted({s for c in self.cells.values() for s in c.seeds}, key=str)
         lines = [
-            "# Table I: visloc beside the paper",
+            "# Table I: visloc beside the paper" + _title_sensor(self.sensor_text),
             "",
             f"Grid: {', '.join(self.envs)} x robots {', '.join(map(str, self.robots))} x "
             f"{len(seeds)} seed{'s' if len(seeds) != 1 else ''} "
             f"({_seed_text(seeds)}), {self.steps} steps, mode {self.mode}, errors "
-            f"{self.errors}" + (f", visloc {self.version}" if self.version else "") + ".",
+            f"{self.errors}"
+            + (f", sensor: {self.sensor_text} (the estimator knows it; the paper's "
+               "sensor is unlimited, so the paper's columns are not comparable one to one)"
+               if self.sensor is not None else "")
+            + (f", visloc {self.version}" if self.version else "") + ".",
             "",
             "Each cell: **visloc mean over seeds** (min–max over seeds) / paper. Widths in cm "
             "(box width along x1 = x and x2 = y, averaged over robots; *avg* also over steps "
@@ -261,6 +277,11 @@ class Table:
         return "\n".join(lines)
 
 
+def _title_sensor(text: str) -> str:
+    """The title's suffix for sensor limits (``""`` without)."""
+    return f" (sensor: {text})" if text else ""
+
+
 def _seed_text(seeds: list[Any]) -> str:
     if seeds and all(isinstance(s, int) for s in seeds) and seeds == list(
             range(seeds[0], seeds[0] + len(seeds))) and len(seeds) > 2:
@@ -327,11 +348,11 @@ def make_table(records: Iterable[dict[str, Any]], envs: Sequence[str] | None = N
     :class:`Table`.
 
     Records with ``mode == "odometry"`` are baselines (one row per env); the others are grid
-    cells grouped by ``(env, robots)``. All records must share ``steps``, ``errors`` and the
-    visibility ``mode`` (filter them first; :func:`run_grid` returns only its grid's records)
-    -- ValueError otherwise. ``envs`` / ``robots`` fix the rows / columns (default: those in
-    the records, envs in order of appearance, robots sorted); a cell without records shows
-    "missing".
+    cells grouped by ``(env, robots)``. All records must share ``steps``, ``errors``, the
+    visibility ``mode`` and the grid runs' sensor limits (filter them first; :func:`run_grid`
+    returns only its grid's records) -- ValueError otherwise. ``envs`` / ``robots`` fix
+    the rows / columns (default: those in the records, envs in order of appearance, robots
+    sorted); a cell without records shows "missing".
     """
     recs = list(records)
     if not recs:
@@ -339,9 +360,11 @@ def make_table(records: Iterable[dict[str, Any]], envs: Sequence[str] | None = N
     steps = {int(r["steps"]) for r in recs}
     errors = {r.get("errors", "uniform") for r in recs}
     modes = {r["mode"] for r in recs if r["mode"] != "odometry"}
-    for name, vals in (("steps", steps), ("errors", errors), ("mode", modes)):
+    sensors = {_record_sensor(r) for r in recs if r["mode"] != "odometry"}
+    for name, vals in (("steps", steps), ("errors", errors), ("mode", modes),
+                       ("sensor limits", sensors)):
         if len(vals) > 1:
-            raise ValueError(f"make_table: records mix {name} {sorted(vals)}; "
+            raise ValueError(f"make_table: records mix {name} {sorted(vals, key=str)}; "
                              "filter them to one setting first")
     groups = _group(recs)
     env_order = list(envs) if envs is not None else list(dict.fromkeys(r["env"] for r in recs))
@@ -349,7 +372,8 @@ def make_table(records: Iterable[dict[str, Any]], envs: Sequence[str] | None = N
                   else sorted({n for (_, n, b) in groups if not b}))
     table = Table(envs=env_order, robots=team_sizes, steps=steps.pop(),
                   mode=modes.pop() if modes else "odometry", errors=errors.pop(),
-                  version=str(recs[0].get("version", "")))
+                  version=str(recs[0].get("version", "")),
+                  sensor=sensors.pop() if sensors else None)
     for (env, n, base), rs in groups.items():
         if env not in env_order:
             continue
@@ -361,6 +385,14 @@ def make_table(records: Iterable[dict[str, Any]], envs: Sequence[str] | None = N
     table.cells = dict(sorted(table.cells.items(),
                               key=lambda kv: (env_order.index(kv[0][0]), kv[0][1])))
     return table
+
+
+def _record_sensor(rec: dict[str, Any]) -> tuple | None:
+    """A record's sensor limits ``(max_range, fov, mount)`` (None: unlimited)."""
+    from visloc.experiments.sweep import record_key
+
+    key = record_key(rec)
+    return tuple(key[6][1:]) if len(key) > 6 else None
 
 
 #: How each estimator name is described in the report.
@@ -376,9 +408,14 @@ def report(tables: dict[str, Table]) -> str:
     team of each beside the paper's, then each table in full."""
     names = list(tables)
     first = tables[names[0]]
+    sensor = first.sensor_text
     lines = [
-        "# Table I: visloc beside the paper",
+        "# Table I: visloc beside the paper" + _title_sensor(sensor),
         "",
+        *([f"Sensor: {sensor} in every estimator's runs (the simulated sensor has these "
+           "limits, the field of view facing the direction of motion, and the estimator "
+           "knows them); the odometry-only baseline does not see.", ""]
+          if sensor else []),
         "Estimators: " + "; ".join(f"**{n}**, {ESTIMATOR_TITLES.get(n, n)}" for n in names)
         + ".",
         "",
@@ -396,7 +433,9 @@ def report(tables: dict[str, Table]) -> str:
     lines.append("")
     for n in names:
         body = tables[n].to_markdown().split("\n")
-        body[0] = f"# {n}: {ESTIMATOR_TITLES.get(n, n)}"
+        sensor_n = tables[n].sensor_text
+        body[0] = f"# {n}: {ESTIMATOR_TITLES.get(n, n)}" + (f"; sensor: {sensor_n}"
+                                                             if sensor_n else "")
         lines += ["#" + line if line.startswith("#") else line for line in body]
     return "\n".join(lines)
 
@@ -461,7 +500,8 @@ def plot_widths_vs_robots(table: Table, path: str | os.PathLike) -> None:
         ax.set_ylabel("box width (cm, mean of x and y)")
         ax.set_ylim(bottom=0)
     axes[0].legend(fontsize="small")
-    _suptitle(fig, f"Box widths against team size ({table.steps} steps, mode {table.mode})")
+    _suptitle(fig, f"Box widths against team size ({table.steps} steps, mode {table.mode}"
+              + (f", {table.sensor_text}" if table.sensor is not None else "") + ")")
     _save(fig, path)
 
 
