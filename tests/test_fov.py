@@ -99,3 +99,63 @@ def test_fov_is_tight_against_sampling():
     print(f"FieldOfView: sampled / ours area, median {med:.4f}, worst {min(ratios):.4f} "
           f"over {len(ratios)} cases")
     assert med > 0.95
+
+
+def _in_cone_with_hc4(P, B, a, b):
+    """The cone contraction as first written: hc4.polygon with a zero third constraint."""
+    from visloc.core import fov
+    from visloc.core.hc4 import polygon
+
+    lo, hi = [P[0, 0], P[1, 0]], [P[0, 1], P[1, 1]]
+    axl, axh, ayl, ayh = fov._unit(a)
+    bxl, bxh, byl, byh = fov._unit(b)
+    if axl >= 0 and bxl >= 0:
+        lo[0] = max(lo[0], B[0, 0])
+    if axh <= 0 and bxh <= 0:
+        hi[0] = min(hi[0], B[0, 1])
+    if ayl >= 0 and byl >= 0:
+        lo[1] = max(lo[1], B[1, 0])
+    if ayh <= 0 and byh <= 0:
+        hi[1] = min(hi[1], B[1, 1])
+    if lo[0] > hi[0] or lo[1] > hi[1]:
+        return None
+    Q = np.array([[lo[0], hi[0]], [lo[1], hi[1]]])
+    cons = np.zeros((3, 3, 2))
+    cons[0] = np.reshape(fov._left_of(a, 1, B, True), (3, 2))
+    cons[1] = np.reshape(fov._left_of(b, -1, B, True), (3, 2))
+    r = polygon(Q, cons, True)
+    if r[0] > r[1] or r[2] > r[3]:
+        return None
+    return np.array([[r[0], r[1]], [r[2], r[3]]])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-5, 5), min_size=4, max_size=4),
+       st.lists(st.floats(0.01, 3), min_size=4, max_size=4),
+       st.floats(-4, 4), st.floats(0.05, 3.1))
+def test_cone_hulls_are_the_hc4_ones(c, w, a, width):
+    """The allocation-free hulls of the cone contractions give hc4's floats: the cone
+    (hc4.polygon with a zero third constraint) and its complement (two hc4.halfplane)."""
+    from visloc.core import fov
+    from visloc.core.hc4 import halfplane
+
+    P, B = _box(c[:2], w[:2]), _box(c[2:], w[2:])
+    out = np.empty((2, 2))
+    fov._in_cone(P, B, a, a + width, True, out)
+    want = _in_cone_with_hc4(P, B, a, a + width)
+    if want is None:
+        assert out[0, 0] > out[0, 1]
+    else:
+        assert np.array_equal(out, want)
+    fov._out_cone(P, B, a, a + width, True, out)
+    acc = [np.inf, -np.inf, np.inf, -np.inf]
+    for ang, sign in ((a, -1), (a + width, 1)):
+        bb = np.array([P[0, 0], P[0, 1], P[1, 0], P[1, 1]])
+        halfplane(bb, np.reshape(fov._left_of(ang, sign, B, True), (3, 2)), True)
+        if bb[0] <= bb[1] and bb[2] <= bb[3]:
+            acc = [min(acc[0], bb[0]), max(acc[1], bb[1]), min(acc[2], bb[2]),
+                   max(acc[3], bb[3])]
+    if acc[0] > acc[1]:
+        assert out[0, 0] > out[0, 1]
+    else:
+        assert out.ravel().tolist() == acc

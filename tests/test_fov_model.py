@@ -66,14 +66,12 @@ def test_ordered_readings_never_lose_the_truth(c, w, h1, h2, herr, half, rmax, b
         kw.update(back=np.array([int(b)]), axes2=axes2)
     R1, R2 = model.contract(X[None], Y[None], np.array([a]), **kw)
     assert _inside(R1[0], p) and _inside(R2[0], q), (X, Y, a, b, R1, R2)
-    if both:  # both readings at once: inside each one's contraction
+    if both:  # both readings at once: inside each one's contraction (up to rounding)
         S1, S2 = model.contract(X[None], Y[None], np.array([a]), axes=axes1)
         T2, T1 = model.contract(Y[None], X[None], np.array([b]), axes=axes2)
         for R, S, T in ((R1, S1, T1), (R2, S2, T2)):
-            if not np.all(R[0, :, 0] <= R[0, :, 1]):
-                continue
-            assert np.all(R[0, :, 0] >= np.maximum(S[0, :, 0], T[0, :, 0]) - 0.0)
-            assert np.all(R[0, :, 1] <= np.minimum(S[0, :, 1], T[0, :, 1]) + 0.0)
+            assert np.all(R[0, :, 0] >= np.maximum(S[0, :, 0], T[0, :, 0]) - 1e-9)
+            assert np.all(R[0, :, 1] <= np.minimum(S[0, :, 1], T[0, :, 1]) + 1e-9)
 
 
 def test_field_of_view_contracts_exactly_on_a_simple_case():

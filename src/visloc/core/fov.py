@@ -17,7 +17,9 @@ Building blocks, exact up to the hull and outward-rounded: ``[x_i] ⊕ H`` for a
 ``H = {v : det(u, v) >= 0}`` is ``{p : det(u, p) >= min over the corners c of det(u, c)}``;
 ``[x_i] ⊕ K`` for a convex cone is the intersection of its two ray half-planes and of the
 box's own edge half-planes whose outward normals ``n`` satisfy ``n · v <= 0`` on all of ``K``;
-the hull of a box cut by two half-planes is exact (:func:`visloc.core.hc4.polygon`). The
+the hull of a box cut by two half-planes is exact (:func:`visloc.core.hc4.polygon`, in its
+allocation-free form :func:`visloc.core.occlusion.polygon`; one half-plane:
+:func:`visloc.core.occlusion.halfplane`, the floats of :func:`visloc.core.hc4.halfplane`). The
 direction ``u = (cos a, sin a)`` is an interval vector, so each half-plane is the union of
 those of all directions in it (a superset: sound). ``[x_i]`` is contracted from ``[x_j]``
 through ``x_i ∈ [x_j] ⊕ (−C)``.
@@ -27,10 +29,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
-from visloc.core.hc4 import halfplane, polygon
+from visloc.core.occlusion import halfplane as box_halfplane
+from visloc.core.occlusion import polygon as box_polygon
 from visloc.core.rounding import INF, JIT, TRIG_SLACK, add_dn, add_up, dn, mul_lo_hi, up
 
 __all__ = ["cone_angles", "fov_pair"]
@@ -96,9 +98,10 @@ def _det_min(ux_lo, ux_hi, uy_lo, uy_hi, B, nearest):
 
 
 @njit(**JIT)
-def _left_of(a, sign, B, cons, nearest):
-    """``cons`` ``(3, 2)``: the half-plane ``sign · det(u_a, p) >= min_{c ∈ B} sign · det(u_a, c)``
-    (``sign = +1``: left of the ray, ``-1``: right of it), as ``A x + B y + C <= 0``."""
+def _left_of(a, sign, B, nearest):
+    """The half-plane ``sign · det(u_a, p) >= min_{c ∈ B} sign · det(u_a, c)`` (``sign = +1``:
+    left of the ray, ``-1``: right of it), as ``A x + B y + C <= 0``: the tuple
+    ``(A_lo, A_hi, B_lo, B_hi, C_lo, C_hi)``."""
     cxl, cxh, syl, syh = _unit(a)
     if sign > 0:
         ux_lo, ux_hi, uy_lo, uy_hi = cxl, cxh, syl, syh
@@ -106,18 +109,14 @@ def _left_of(a, sign, B, cons, nearest):
         ux_lo, ux_hi, uy_lo, uy_hi = -cxh, -cxl, -syh, -syl
     m = _det_min(ux_lo, ux_hi, uy_lo, uy_hi, B, nearest)
     # det(u, p) >= m  <=>  u_y x − u_x y + m <= 0
-    cons[0, 0], cons[0, 1] = uy_lo, uy_hi
-    cons[1, 0], cons[1, 1] = -ux_hi, -ux_lo
-    cons[2, 0], cons[2, 1] = m, m
+    return uy_lo, uy_hi, -ux_hi, -ux_lo, m, m
 
 
 @njit(**JIT)
 def _in_cone(P, B, a, b, nearest, out):
     """Hull of ``P ∩ (B ⊕ K)``, ``K`` the closed convex cone of angles ``[a, b]``
     (``b − a <= π``), into ``out``."""
-    lo = np.empty(2)
-    hi = np.empty(2)
-    lo[0], hi[0], lo[1], hi[1] = P[0, 0], P[0, 1], P[1, 0], P[1, 1]
+    lo0, hi0, lo1, hi1 = P[0, 0], P[0, 1], P[1, 0], P[1, 1]
     # the box's edge half-planes: an axis direction n with n · v <= 0 on all of K
     axl, axh, ayl, ayh = _unit(a)
     bxl, bxh, byl, byh = _unit(b)
@@ -125,22 +124,21 @@ def _in_cone(P, B, a, b, nearest, out):
     # of cos is >= 0, so cos >= the slack > 0) and the cone at most π wide: it is the short
     # arc between them, inside the right half-plane.
     if axl >= 0 and bxl >= 0:
-        lo[0] = max(lo[0], B[0, 0])
+        lo0 = max(lo0, B[0, 0])
     if axh <= 0 and bxh <= 0:
-        hi[0] = min(hi[0], B[0, 1])
+        hi0 = min(hi0, B[0, 1])
     if ayl >= 0 and byl >= 0:
-        lo[1] = max(lo[1], B[1, 0])
+        lo1 = max(lo1, B[1, 0])
     if ayh <= 0 and byh <= 0:
-        hi[1] = min(hi[1], B[1, 1])
-    if lo[0] > hi[0] or lo[1] > hi[1]:
+        hi1 = min(hi1, B[1, 1])
+    if lo0 > hi0 or lo1 > hi1:
         out[0, 0], out[0, 1], out[1, 0], out[1, 1] = INF, -INF, INF, -INF
         return
-    Q = np.empty((2, 2))
-    Q[0, 0], Q[0, 1], Q[1, 0], Q[1, 1] = lo[0], hi[0], lo[1], hi[1]
-    cons = np.zeros((3, 3, 2))
-    _left_of(a, 1, B, cons[0], nearest)
-    _left_of(b, -1, B, cons[1], nearest)
-    r = polygon(Q, cons, nearest)  # third constraint 0 <= 0
+    c0 = _left_of(a, 1, B, nearest)
+    c1 = _left_of(b, -1, B, nearest)
+    # the exact hull of the box cut by the two half-planes: hc4.polygon's floats (with its
+    # third constraint absent), without allocations (visloc.core.occlusion.polygon)
+    r = box_polygon(lo0, hi0, lo1, hi1, c0, c1, c1, True, False, nearest)
     if r[0] > r[1] or r[2] > r[3] or r[0] != r[0] or r[2] != r[2]:
         out[0, 0], out[0, 1], out[1, 0], out[1, 1] = INF, -INF, INF, -INF
     else:
@@ -152,18 +150,13 @@ def _out_cone(P, B, a, b, nearest, out):
     """Hull of ``P ∩ (B ⊕ closure(complement of K))``, ``K`` the convex cone ``[a, b]``:
     the union of ``B ⊕`` (right of ray ``a``) and ``B ⊕`` (left of ray ``b``)."""
     acc0, acc1, acc2, acc3 = INF, -INF, INF, -INF
-    cons = np.empty((3, 2))
-    bb = np.empty(4)
     for side in range(2):
-        if side == 0:
-            _left_of(a, -1, B, cons, nearest)
-        else:
-            _left_of(b, 1, B, cons, nearest)
-        bb[0], bb[1], bb[2], bb[3] = P[0, 0], P[0, 1], P[1, 0], P[1, 1]
-        halfplane(bb, cons, nearest)
-        if bb[0] <= bb[1] and bb[2] <= bb[3]:
-            acc0, acc1 = min(acc0, bb[0]), max(acc1, bb[1])
-            acc2, acc3 = min(acc2, bb[2]), max(acc3, bb[3])
+        c = _left_of(a, -1, B, nearest) if side == 0 else _left_of(b, 1, B, nearest)
+        r = box_halfplane(P[0, 0], P[0, 1], P[1, 0], P[1, 1], c[0], c[1], c[2], c[3], c[4],
+                          nearest)
+        if r[0] <= r[1] and r[2] <= r[3]:
+            acc0, acc1 = min(acc0, r[0]), max(acc1, r[1])
+            acc2, acc3 = min(acc2, r[2]), max(acc3, r[3])
     out[0, 0], out[0, 1], out[1, 0], out[1, 1] = acc0, acc1, acc2, acc3
     if acc0 > acc1:
         out[0, 0], out[0, 1], out[1, 0], out[1, 1] = INF, -INF, INF, -INF

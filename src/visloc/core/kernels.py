@@ -15,7 +15,9 @@ its reading (the first robot of the pair the observer):
 With a field of view a pair may carry the second robot's reading too (``back``: -1 none, 0,
 1): both readings hold, so the pair is contracted by both; when they agree the occlusion and
 range work is shared (seen: one C_V, then both cones; not seen: one union of the symmetric
-conditions' "fails", then ``hull(F ∪ out_i) ∩ hull(F ∪ out_j)``).
+conditions' "fails", then ``hull(F ∪ out_i) ∩ hull(F ∪ out_j)``); when they differ, the
+robot that sees proves the symmetric conditions hold, so the other's "not seen" is its
+camera's: the seen contraction, then "outside the other's cone".
 
 :func:`contract_pairs` contracts a batch of pairs, each from its own boxes (one sweep of the
 fixpoint update); :func:`paper_pass` is the paper's sequential Algorithm 2, each pair seeing
@@ -187,14 +189,23 @@ def model_both(X, Y, seen, back, occ, inner, outer, inmax, outmax, gin, gout, us
         if _empty(X1) or _empty(Y1):
             return (INF, -INF, INF, -INF), (INF, -INF, INF, -INF), hints
         return X1, Y1, hints
-    X1, Y1, hints = model_pair(X, Y, seen, occ, inner, outer, inmax, outmax, gin, gout,
-                               use_index, ws_in, ws_out, rmax, True, cone_x, prune, rounds,
-                               nearest, scratch, stats, hints)
-    if _empty(X1):
-        return X1, Y1, hints
-    Y2, X2, _ = model_pair(Y1, X1, back == 1, occ, inner, outer, inmax, outmax, gin, gout,
-                           use_index, ws_in, ws_out, rmax, True, cone_y, prune, rounds,
-                           nearest, scratch, stats, (-1, -1))
+    # the readings differ: the one who sees proves the symmetric conditions (a clear line
+    # of sight, within range), so the other's "not seen" can only be its camera's: the seen
+    # contraction, then the other robot's "outside my cone" (a subset of its full "fails")
+    if seen:
+        X1, Y1, hints = model_pair(X, Y, True, occ, inner, outer, inmax, outmax, gin, gout,
+                                   use_index, ws_in, ws_out, rmax, True, cone_x, prune,
+                                   rounds, nearest, scratch, stats, hints)
+        if _empty(X1):
+            return X1, Y1, hints
+        Y2, X2 = _fov(Y1, X1, False, cone_y[2], cone_y[3], nearest, scratch)
+    else:
+        Y1, X1, hints = model_pair(Y, X, True, occ, inner, outer, inmax, outmax, gin, gout,
+                                   use_index, ws_in, ws_out, rmax, True, cone_y, prune,
+                                   rounds, nearest, scratch, stats, hints)
+        if _empty(X1):
+            return X1, Y1, hints
+        X2, Y2 = _fov(X1, Y1, False, cone_x[2], cone_x[3], nearest, scratch)
     if _empty(X2) or _empty(Y2):
         return (INF, -INF, INF, -INF), (INF, -INF, INF, -INF), hints
     return X2, Y2, hints

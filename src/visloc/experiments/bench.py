@@ -172,20 +172,27 @@ METHODS: dict[str, Callable[[State, Environment], np.ndarray]] = {
 
 def time_method(method: str, states: list[State], env: Environment,
                 repeat: int = 1) -> tuple[float, float]:
-    """Median seconds of one iteration over ``states`` x ``repeat`` and peak memory (bytes);
-    a visloc team is built before its clock starts."""
+    """Median seconds of one iteration over ``states`` x ``repeat`` and peak memory (bytes).
+
+    A visloc team is built from the first state before its clock starts and runs the
+    consecutive captured steps as in a run (the first iteration not timed, as the team
+    learns its occluding segments there; with one state it is the one timed)."""
     f = METHODS[method]
     f(states[0], env)  # warm-up (compiled kernels load, caches fill)
     times = []
     for _ in range(repeat):
-        for s in states:
-            if method in TEAMS:
-                team = TEAMS[method](s, env)
+        if method in TEAMS:
+            team = TEAMS[method](states[0], env)
+            if len(states) > 1:
+                _iterate(team, states[0])
+            for s in states[1:] or states:
                 t0 = time.perf_counter()
                 _iterate(team, s)
-            else:
-                t0 = time.perf_counter()
-                f(s, env)
+                times.append(time.perf_counter() - t0)
+            continue
+        for s in states:
+            t0 = time.perf_counter()
+            f(s, env)
             times.append(time.perf_counter() - t0)
     # memory in a separate pass: tracing allocations slows them down several times
     tracemalloc.start()
