@@ -156,12 +156,25 @@ def test_interrupt_lost_in_a_c_callback_is_still_an_interrupt(monkeypatch, capsy
             pass
 
     monkeypatch.setattr(threading, "Timer", FakeTimer)
-    other, seen = [], [False]
+    other, seen = [], [False, False]
     hook = cli_main._unraisable(other.append, seen)
     hook(types.SimpleNamespace(exc_value=ValueError("x")))
     assert other and not seen[0] and not timers  # not an interrupt: the usual hook
     hook(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
-    assert seen[0] and timers == [(0.05, os.kill, (os.getpid(), cli_main.signal.SIGINT))]
+    assert seen[0] and len(timers) == 1 and timers[0][0] == 0.05
+    sent = []
+    monkeypatch.setattr(cli_main.os, "kill", lambda pid, sig: sent.append((pid, sig)))
+    timers[0][1](*timers[0][2])  # the timer fires before the interruption is reported: sent
+    assert sent == [(os.getpid(), cli_main.signal.SIGINT)]
+    seen[1] = True
+    timers[0][1](*timers[0][2])  # after it: not sent again (a late second Ctrl-C)
+    assert len(sent) == 1
+    # llvmlite's clean-up errors after a reported interruption are its consequences: quiet
+    llvm = type("ObjectRef", (), {"__module__": "llvmlite.binding.ffi"})()
+    hook(types.SimpleNamespace(exc_value=AttributeError("x"), object=llvm))
+    assert len(other) == 1
+    monkeypatch.undo()
+    monkeypatch.setattr(threading, "Timer", FakeTimer)
 
     def compile_then_fail(args):
         sys.unraisablehook(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
@@ -287,3 +300,31 @@ def test_the_kernels_checked_for_a_cache_are_compiled_ones():
     for module, name in TOP_KERNELS:
         disp = getattr(importlib.import_module(module), name)
         assert hasattr(disp, "py_func") and disp.signatures, (module, name)
+
+
+def test_staged_outputs_are_replaced_together_or_not_at_all(tmp_path):
+    import os
+    import signal
+
+    from visloc.outputs import staged
+
+    a, b = tmp_path / "a.md", tmp_path / "b.csv"
+    a.write_text("old a")
+    b.write_text("old b")
+    with pytest.raises(KeyboardInterrupt), staged() as stage:
+        stage(a).write_text("new a")
+        raise KeyboardInterrupt  # Ctrl-C before the end: nothing replaced, no temporary left
+    assert (a.read_text(), b.read_text()) == ("old a", "old b")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md", "b.csv"]
+    got = []
+    old = signal.signal(signal.SIGINT, lambda *_: got.append(a.read_text() + b.read_text()))
+    try:
+        with staged() as stage:
+            stage(a).write_text("new a")
+            stage(b).write_text("new b")
+            os.kill(os.getpid(), signal.SIGINT)  # handled now: before the renames
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert got == ["old aold b"]
+    assert (a.read_text(), b.read_text()) == ("new a", "new b")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md", "b.csv"]

@@ -1,8 +1,6 @@
 """``python -m visloc``: the command line (same as the ``visloc`` script)."""
 
-import sys
-
-from visloc.cli import main
+from visloc.cli.main import entry
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

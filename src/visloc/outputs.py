@@ -8,7 +8,8 @@ non-regular file (``/dev/stdout``, a named pipe) is written in place: renaming o
 replace the device, not write to it.
 
 :func:`check_output` validates a path before a long computation, so that a bad ``--json``
-or ``--out`` fails in a second with one line rather than after the work.
+or ``--out`` fails in a second with one line rather than after the work. :func:`staged`
+replaces several outputs together or none (Ctrl-C held back during its renames).
 """
 
 from __future__ import annotations
@@ -16,13 +17,13 @@ from __future__ import annotations
 import os
 import stat
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from visloc.errors import UserError
 
-__all__ = ["check_output", "atomic_path", "write_text", "write_bytes"]
+__all__ = ["check_output", "atomic_path", "write_text", "write_bytes", "staged"]
 
 
 def _umask() -> int:
@@ -151,3 +152,46 @@ def write_text(path: str | os.PathLike, text: str, option: str | None = None,
                overwrite: bool = True) -> Path:
     """:func:`write_bytes` of ``text`` in UTF-8."""
     return write_bytes(path, text.encode("utf-8"), option=option, overwrite=overwrite)
+
+
+@contextmanager
+def staged() -> Iterator[Callable[[str | os.PathLike], Path]]:
+    """Several outputs replaced together, or none: ``with staged() as stage:`` gives
+    ``stage(path)``, a temporary path beside ``path`` to write to. When the block ends
+    normally every temporary file is renamed onto its path, with Ctrl-C (SIGINT) held back
+    until the renames are done; on any exception (``KeyboardInterrupt`` included) every
+    temporary file is deleted and no output is touched."""
+    import signal
+    import threading
+
+    temps: list[tuple[Path, Path]] = []
+
+    def stage(path: str | os.PathLike) -> Path:
+        p = Path(path)
+        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=f".tmp{p.suffix}")
+        os.close(fd)
+        temps.append((Path(tmp), p))
+        return Path(tmp)
+
+    try:
+        yield stage
+    except BaseException:
+        for tmp, _ in temps:
+            with suppress(OSError):
+                tmp.unlink()
+        raise
+    block = (hasattr(signal, "pthread_sigmask")
+             and threading.current_thread() is threading.main_thread())
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if block else None
+    try:
+        for tmp, p in temps:
+            try:
+                mode = stat.S_IMODE(p.stat().st_mode)
+            except OSError:
+                mode = 0o666 & ~_umask()
+            if tmp.exists():
+                os.chmod(tmp, mode)
+                os.replace(tmp, p)
+    finally:
+        if block:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)

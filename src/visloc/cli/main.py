@@ -22,6 +22,7 @@ import importlib
 import os
 import signal
 import sys
+import threading
 import warnings
 
 from visloc._version import __version__
@@ -140,28 +141,110 @@ def _unraisable(hook, seen: list[bool]):
     at the next ordinary line of Python. ``seen`` records it: the interrupted callback may
     make the code that called it fail first (Numba: "no compiled object yet"), and that
     failure is then reported as the interruption it is."""
+    def resend() -> None:
+        if not seen[1]:  # not reported yet (main sets it when it reports the interruption)
+            os.kill(os.getpid(), signal.SIGINT)
+
     def unraisable(info) -> None:
         if isinstance(info.exc_value, KeyboardInterrupt):
             import threading
 
             seen[0] = True
-            again = threading.Timer(0.05, os.kill, args=(os.getpid(), signal.SIGINT))
+            again = threading.Timer(0.05, resend)
             again.daemon = True
             again.start()
-        else:
+        elif not (seen[1] and _llvm_cleanup(info)):
             hook(info)
     return unraisable
 
 
-def main(argv: list[str] | None = None) -> int:
+def _in_llvm(frame) -> bool:
+    """Is ``frame`` (or a caller) llvmlite's: Python called back from LLVM's C++ code?"""
+    while frame is not None:
+        if frame.f_globals.get("__name__", "").startswith("llvmlite"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _sigint(signum, frame) -> None:
+    """SIGINT during a command: Python's ``KeyboardInterrupt``, except inside a callback from
+    LLVM (Numba compiling or loading a kernel), where an exception cannot propagate (it is
+    "unraisable") and can leave LLVM's state half made: there the Ctrl-C is sent again 50 ms
+    later, until it lands in ordinary Python."""
+    if _in_llvm(frame):
+        again = threading.Timer(0.05, _resend, args=(_REPORTED[0],))
+        again.daemon = True
+        again.start()
+        return
+    raise KeyboardInterrupt
+
+
+#: The running command's "interruption reported" flag (a one-item list, new per command).
+_REPORTED: list[list[bool]] = [[False]]
+
+
+def _resend(reported: list[bool]) -> None:
+    if not reported[0]:
+        os.kill(os.getpid(), signal.SIGINT)
+
+
+def _llvm_cleanup(info) -> bool:
+    """An error in llvmlite's clean-up of an object an interrupted compilation left half
+    made ("Exception ignored in ObjectRef.__del__"): a consequence of the Ctrl-C already
+    reported, not a second problem."""
+    obj = getattr(info, "object", None)
+    return getattr(obj, "__module__", "").startswith("llvmlite")
+
+
+def _after_interrupt(hook):
+    """The unraisable hook left in place after an interrupted command: as ``hook``, quiet
+    about the llvmlite clean-up errors the interruption causes later (garbage collection)."""
+    def unraisable(info) -> None:
+        if not _llvm_cleanup(info):
+            hook(info)
+    return unraisable
+
+
+def entry() -> None:
+    """The ``visloc`` script and ``python -m visloc``: :func:`main`, then exit with its code;
+    once an interruption is reported (130) Ctrl-C is ignored: the process is exiting, and a
+    late second one must not turn the exit into a kill."""
+    try:
+        code = main(exiting=True)
+    except KeyboardInterrupt:  # after main's own handling (its last lines): say it, exit
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _say("visloc: interrupted")
+        code = 130
+    if code == 130:
+        # Exit now, without the interpreter's shutdown: a Ctrl-C caught inside a library's
+        # own exec of Python code leaves CPython's "unhandled KeyboardInterrupt" flag set,
+        # and a normal exit would then kill the process with SIGINT instead of exiting 130.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(130)
+    sys.exit(code)
+
+
+def main(argv: list[str] | None = None, *, exiting: bool = False) -> int:
     """Run the ``visloc`` command line with ``argv`` (default ``sys.argv[1:]``); return the
-    exit code (see the module docstring)."""
+    exit code (see the module docstring). ``exiting``: the process exits after it (the
+    script): an interruption leaves Ctrl-C ignored."""
     args = sys.argv[1:] if argv is None else argv
     first = next((a for a in args if not a.startswith("-")), None)
     prog = ["visloc" if first is None else f"visloc {first}"]  # refined once parsed
     stdout, unraisablehook = sys.stdout, sys.unraisablehook
-    lost_interrupt = [False]
+    lost_interrupt = [False, False]  # a Ctrl-C lost in a C callback; the Ctrl-C reported
+    _REPORTED[0] = reported = [False]
+    ours = (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
     try:
+        if ours:
+            signal.signal(signal.SIGINT, _sigint)
         sys.stdout = _Stdout(stdout)
         sys.unraisablehook = _unraisable(unraisablehook, lost_interrupt)
         with warnings.catch_warnings():
@@ -176,9 +259,11 @@ def main(argv: list[str] | None = None) -> int:
             # Ignore a second Ctrl-C while saying so; the previous handler comes back after.
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
             try:
+                lost_interrupt[1] = reported[0] = True  # a Ctrl-C to re-send: not needed
                 _say(f"{prog[0]}: interrupted")
             finally:
-                signal.signal(signal.SIGINT, previous)
+                if not exiting:  # (the process exits now: Ctrl-C stays ignored)
+                    signal.signal(signal.SIGINT, previous)
             return 130
         if isinstance(exc, _OutputError) or isinstance(exc, BrokenPipeError):
             original = getattr(exc, "original", exc)
@@ -190,7 +275,11 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         raise
     finally:
-        sys.stdout, sys.unraisablehook = stdout, unraisablehook
+        if ours and signal.getsignal(signal.SIGINT) is _sigint:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        sys.stdout = stdout
+        sys.unraisablehook = (_after_interrupt(unraisablehook) if lost_interrupt[1]
+                              else unraisablehook)
 
 
 def _main(argv: list[str] | None, prog: list[str]) -> int:

@@ -91,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
         plot_widths_vs_robots,
         report,
     )
+    from visloc.outputs import staged
 
     envs = [e.strip() for e in args.envs.split(",") if e.strip()]
     if not envs:
@@ -137,19 +138,23 @@ def run(args: argparse.Namespace) -> int:
             for name, g in grids.items()}
     tables = {}
     plots = []
-    for name, g in grids.items():
-        records = done[name]
-        table = make_table(records, envs=list(g.resolve()), robots=g.robots)
-        tables[name] = table
-        if not args.no_plots:
-            plot_widths_vs_robots(table, out / f"widths_vs_robots_{name}.png")
-            plots.append(f"widths_vs_robots_{name}.png")
-            if plot_widths_over_time(records, out, out / f"widths_over_time_{name}.png"):
-                plots.append(f"widths_over_time_{name}.png")
-    _write(out / "table.md", report(tables))
-    _write(out / "table.csv", "".join(
-        t.to_csv() if i == 0 else t.to_csv().split("\n", 1)[1]
-        for i, t in enumerate(tables.values())))
+    with staged() as stage:  # all the outputs replaced together, or none (Ctrl-C)
+        for name, g in grids.items():
+            records = done[name]
+            table = make_table(records, envs=list(g.resolve()), robots=g.robots)
+            tables[name] = table
+            if not args.no_plots:
+                plot_widths_vs_robots(table, stage(out / f"widths_vs_robots_{name}.png"))
+                plots.append(f"widths_vs_robots_{name}.png")
+                over_time = stage(out / f"widths_over_time_{name}.png")
+                if plot_widths_over_time(records, out, over_time):
+                    plots.append(f"widths_over_time_{name}.png")
+                else:  # no widths saved: no such plot (and nothing to rename)
+                    over_time.unlink()
+        _write(stage(out / "table.md"), report(tables))
+        _write(stage(out / "table.csv"), "".join(
+            t.to_csv() if i == 0 else t.to_csv().split("\n", 1)[1]
+            for i, t in enumerate(tables.values())))
     minimal = "; ".join(f"{name}: " + ", ".join(f"{e} {t.minimal_team(e) or '-'}"
                                                  for e in t.envs)
                         for name, t in tables.items())

@@ -555,14 +555,47 @@ def _worker_exit(signum: int, frame: Any) -> None:
     raise SystemExit(0)
 
 
-def _worker_init() -> None:
+def _worker_init(started=None) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
+    if started is not None:  # tell the driver this worker is up (see _processes)
+        try:
+            started.wait(timeout=30)
+        except Exception:  # threading.BrokenBarrierError: a worker restarted later; go on
+            pass
     # Pool.terminate() sends SIGTERM: exit through Python, so that the worker's cleanup runs
     # (Numba's threading layer registers a semaphore per process; a worker killed outright
     # leaves it to a "leaked semaphore" warning at exit).
     signal.signal(signal.SIGTERM, _worker_exit)
+
+
+def _start_forkserver() -> None:
+    """Start multiprocessing's forkserver (if not running) with SIGINT ignored: an ignored
+    signal stays ignored across ``exec`` and Python keeps it so, so neither the server (while
+    its interpreter starts) nor the workers it forks can be interrupted by a Ctrl-C meant for
+    the driver. Call with SIGINT blocked: one arriving meanwhile is discarded (a millisecond).
+    The server's standard error is /dev/null (see below)."""
+    import signal
+    import sys
+    from multiprocessing import forkserver
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # The server and its workers write nothing the user needs on stderr (a run's error comes
+    # back to the driver with its result): they get /dev/null, so that a worker that a
+    # Ctrl-C catches half started (multiprocessing's own races) cannot print a traceback.
+    sys.stderr.flush()
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        forkserver.set_forkserver_preload([])
+        forkserver.ensure_running()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+        signal.signal(signal.SIGINT, previous)
 
 
 def _processes(tasks: list[Task], jobs: int) -> Iterator[Result]:
@@ -570,15 +603,27 @@ def _processes(tasks: list[Task], jobs: int) -> Iterator[Result]:
 
     methods = mp.get_all_start_methods()
     ctx = mp.get_context("forkserver" if "forkserver" in methods else "spawn")
-    # Start the pool with SIGINT blocked: the processes it starts (and the forkserver) inherit
-    # the blocked signal, so a Ctrl-C sent to the whole process group while they start up
-    # cannot print a half-started worker's traceback; the driver gets it once unblocked.
+    # A Ctrl-C goes to the whole process group, workers included; only the driver may act on
+    # it. The forkserver starts with SIGINT ignored (_start_forkserver), so the workers it
+    # forks are born ignoring it (_worker_init says so again). The driver blocks it while
+    # the pool starts, and waits
+    # until every worker has unpickled its state and run its initializer: a Ctrl-C that tore
+    # the pool down earlier would make a starting worker fail on the pool's deleted
+    # semaphores, loudly. The driver gets the Ctrl-C once it unblocks it.
     import signal
 
     mask = getattr(signal, "pthread_sigmask", None)
     old = mask(signal.SIG_BLOCK, {signal.SIGINT}) if mask is not None else None
     try:
-        pool = ctx.Pool(processes=min(jobs, len(tasks)), initializer=_worker_init)
+        if ctx.get_start_method() == "forkserver":
+            _start_forkserver()
+        k = min(jobs, len(tasks))
+        started = ctx.Barrier(k + 1)
+        pool = ctx.Pool(processes=k, initializer=_worker_init, initargs=(started,))
+        try:
+            started.wait(timeout=30)
+        except Exception:  # threading.BrokenBarrierError: a worker did not start; go on
+            pass
     finally:
         if mask is not None:
             mask(signal.SIG_SETMASK, old)
