@@ -32,6 +32,22 @@ def _umask() -> int:
     return mask
 
 
+def _temporary(p: Path) -> Path:
+    """A new empty temporary file beside ``p`` (same extension)."""
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=f".tmp{p.suffix}")
+    os.close(fd)
+    return Path(tmp)
+
+
+def _give_mode(tmp: str | os.PathLike, p: Path) -> None:
+    """``tmp`` gets the mode of the file ``p`` it will replace, or ``0o666 & ~umask``."""
+    try:
+        mode = stat.S_IMODE(p.stat().st_mode)
+    except OSError:
+        mode = 0o666 & ~_umask()
+    os.chmod(tmp, mode)
+
+
 def _special(p: Path) -> bool:
     """An existing file that is not a regular file (device, pipe, socket)."""
     try:
@@ -97,16 +113,11 @@ def atomic_path(path: str | os.PathLike, overwrite: bool = True) -> Iterator[Pat
     if _special(p):  # /dev/stdout, a fifo: write in place
         yield p
         return
-    tmp: str | None = None
+    tmp: Path | None = None
     try:
-        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=f".tmp{p.suffix}")
-        os.close(fd)
-        yield Path(tmp)
-        try:
-            mode = stat.S_IMODE(p.stat().st_mode)
-        except OSError:
-            mode = 0o666 & ~_umask()
-        os.chmod(tmp, mode)
+        tmp = _temporary(p)
+        yield tmp
+        _give_mode(tmp, p)
         if overwrite:
             os.replace(tmp, p)
         else:
@@ -168,10 +179,9 @@ def staged() -> Iterator[Callable[[str | os.PathLike], Path]]:
 
     def stage(path: str | os.PathLike) -> Path:
         p = Path(path)
-        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=f".tmp{p.suffix}")
-        os.close(fd)
-        temps.append((Path(tmp), p))
-        return Path(tmp)
+        tmp = _temporary(p)
+        temps.append((tmp, p))
+        return tmp
 
     try:
         yield stage
@@ -185,12 +195,8 @@ def staged() -> Iterator[Callable[[str | os.PathLike], Path]]:
     old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if block else None
     try:
         for tmp, p in temps:
-            try:
-                mode = stat.S_IMODE(p.stat().st_mode)
-            except OSError:
-                mode = 0o666 & ~_umask()
             if tmp.exists():
-                os.chmod(tmp, mode)
+                _give_mode(tmp, p)
                 os.replace(tmp, p)
     finally:
         if block:

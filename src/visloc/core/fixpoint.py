@@ -22,7 +22,8 @@ from numba import njit
 
 from visloc.core import kernels
 from visloc.core.freespace import free_one
-from visloc.core.rounding import INF, JIT, nan_max, nan_min
+from visloc.core.kernels import scatter
+from visloc.core.rounding import INF, JIT
 
 __all__ = ["PriorForm", "fixpoint", "contract_prior", "NO_PRIOR"]
 
@@ -84,19 +85,7 @@ def _finish(boxes, predicted, I, J, sel, to_i, to_j, R1, R2, frozen, tol, region
     ``predicted``, frozen; one record ``(robot, pair, cause)`` each in ``dead``), and the
     pairs active in the next sweep. Returns ``(new, next_sel, any_active, n_dead)``."""
     n = boxes.shape[0]
-    new = boxes.copy()
-    for q in range(sel.shape[0]):
-        k = sel[q]
-        if to_i[k]:
-            r = I[k]
-            for a in range(2):
-                new[r, a, 0] = nan_max(new[r, a, 0], R1[q, a, 0])
-                new[r, a, 1] = nan_min(new[r, a, 1], R1[q, a, 1])
-        if to_j[k]:
-            r = J[k]
-            for a in range(2):
-                new[r, a, 0] = nan_max(new[r, a, 0], R2[q, a, 0])
-                new[r, a, 1] = nan_min(new[r, a, 1], R2[q, a, 1])
+    new = scatter(boxes, I, J, sel, to_i, to_j, R1, R2)
     by_prior = np.zeros(n, np.bool_)
     has_prior = bbox.shape[0] > 0 or not (region[0, 0] == -INF and region[0, 1] == INF
                                           and region[1, 0] == -INF and region[1, 1] == INF)

@@ -45,7 +45,7 @@ from visloc.core.range import range_pair
 from visloc.core.rounding import INF, JIT, nan_max, nan_min
 from visloc.core.threads import use_threads
 
-__all__ = ["model_pair", "contract_pairs", "paper_pass", "pair_results", "sweep",
+__all__ = ["model_pair", "contract_pairs", "paper_pass", "pair_results", "sweep", "scatter",
            "intersect_at", "STATS", "PARALLEL_MIN", "warm_parallel"]
 
 #: Work counters, summed over calls: ``pairs`` contracted, ``kept`` candidate segments
@@ -70,23 +70,34 @@ def _empty(b):
 
 
 @njit(**JIT)
-def _range(X, Y, holds, rmax, nearest, scratch):
-    """:func:`visloc.core.range.range_pair` on box tuples (through ``scratch`` (4, 2, 2))."""
-    A, B, R1, R2 = scratch[0], scratch[1], scratch[2], scratch[3]
+def _load(X, Y, scratch):
+    """Box tuples ``X``, ``Y`` into ``scratch[0]``, ``scratch[1]``: the array kernels' inputs
+    (their outputs go to ``scratch[2]``, ``scratch[3]``, read back by :func:`_results`)."""
+    A, B = scratch[0], scratch[1]
     A[0, 0], A[0, 1], A[1, 0], A[1, 1] = X
     B[0, 0], B[0, 1], B[1, 0], B[1, 1] = Y
-    range_pair(A, B, holds, rmax, nearest, R1, R2)
+
+
+@njit(**JIT)
+def _results(scratch):
+    R1, R2 = scratch[2], scratch[3]
     return (R1[0, 0], R1[0, 1], R1[1, 0], R1[1, 1]), (R2[0, 0], R2[0, 1], R2[1, 0], R2[1, 1])
+
+
+@njit(**JIT)
+def _range(X, Y, holds, rmax, nearest, scratch):
+    """:func:`visloc.core.range.range_pair` on box tuples (through ``scratch`` (4, 2, 2))."""
+    _load(X, Y, scratch)
+    range_pair(scratch[0], scratch[1], holds, rmax, nearest, scratch[2], scratch[3])
+    return _results(scratch)
 
 
 @njit(**JIT)
 def _fov(X, Y, holds, a, b, nearest, scratch):
     """:func:`visloc.core.fov.fov_pair` on box tuples (``X`` the observer's box)."""
-    A, B, R1, R2 = scratch[0], scratch[1], scratch[2], scratch[3]
-    A[0, 0], A[0, 1], A[1, 0], A[1, 1] = X
-    B[0, 0], B[0, 1], B[1, 0], B[1, 1] = Y
-    fov_pair(A, B, holds, a, b, nearest, R1, R2)
-    return (R1[0, 0], R1[0, 1], R1[1, 0], R1[1, 1]), (R2[0, 0], R2[0, 1], R2[1, 0], R2[1, 1])
+    _load(X, Y, scratch)
+    fov_pair(scratch[0], scratch[1], holds, a, b, nearest, scratch[2], scratch[3])
+    return _results(scratch)
 
 
 @njit(**JIT)
@@ -279,7 +290,7 @@ def _pairs_parallel(boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_in
 
 
 @njit(**JIT)
-def _scatter(boxes, I, J, sel, to_i, to_j, R1, R2):
+def scatter(boxes, I, J, sel, to_i, to_j, R1, R2):
     """``boxes`` with robot ``I[sel[q]]`` intersected with ``R1[q]`` (if ``to_i``), robot
     ``J[sel[q]]`` with ``R2[q]`` (if ``to_j``): a new array (NaN propagates)."""
     new = boxes.copy()
@@ -386,7 +397,7 @@ def sweep(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, neares
     seen = np.ascontiguousarray(seen, dtype=np.bool_)
     R1, R2 = pair_results(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds,
                           nearest, hints=hints, index=index, parallel=parallel, fov=fov)
-    return _scatter(boxes, I, J, sel, to_i, to_j, R1, R2), R1, R2
+    return scatter(boxes, I, J, sel, to_i, to_j, R1, R2), R1, R2
 
 
 def _grid_args(segs: np.ndarray) -> tuple:

@@ -25,7 +25,7 @@ __all__ = ["warm_up", "kernels_cached", "COMPILE_NOTICE", "NOTICE_AFTER", "TOP_K
 TOP_KERNELS: tuple[tuple[str, str], ...] = (
     ("visloc.core.kernels", "_pairs_serial"),
     ("visloc.core.kernels", "_pairs_parallel"),
-    ("visloc.core.kernels", "_scatter"),
+    ("visloc.core.kernels", "scatter"),
     ("visloc.core.kernels", "_paper_pass"),
     ("visloc.core.fixpoint", "_finish"),
     ("visloc.core.fixpoint", "_prior_all"),

@@ -74,11 +74,16 @@ def warm_up() -> None:
 
 
 @njit(**JIT)
+def _heading(th, h, nearest):
+    """``[θ~ - h, θ~ + h]``, outward-rounded."""
+    return _r.add_dn(th, -h, nearest), _r.add_up(th, h, nearest)
+
+
+@njit(**JIT)
 def _headings(th, h, nearest):
     out = np.empty((th.shape[0], 2))
     for i in range(th.shape[0]):
-        out[i, 0] = _r.add_dn(th[i], -h, nearest)
-        out[i, 1] = _r.add_up(th[i], h, nearest)
+        out[i, 0], out[i, 1] = _heading(th[i], h, nearest)
     return out
 
 
@@ -92,8 +97,7 @@ def _displacement(d, th, e, h, nearest):
     for i in range(d.shape[0]):
         dlo = _r.div_lo_hi(d[i], d[i], plo, phi)[0]
         dhi = _r.div_lo_hi(d[i], d[i], mlo, mhi)[1]
-        tlo = _r.add_dn(th[i], -h, nearest)
-        thi = _r.add_up(th[i], h, nearest)
+        tlo, thi = _heading(th[i], h, nearest)
         clo, chi = _r.cos_lo_hi(tlo, thi)
         slo, shi = _r.sin_lo_hi(tlo, thi)
         out[i, 0, 0], out[i, 0, 1] = _r.mul_lo_hi(dlo, dhi, clo, chi)

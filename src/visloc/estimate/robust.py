@@ -71,6 +71,20 @@ def _highest(ls, us, m):
 
 
 @njit(**JIT)
+def _live(boxes, order, a, b):
+    """The non-empty boxes among ``boxes[order[a:b]]`` (only they cover anything): their
+    indices ``live[:c]``, and ``c``."""
+    live = np.empty(b - a, np.int64)
+    c = 0
+    for t in range(a, b):
+        k = order[t]
+        if boxes[k, 0, 0] <= boxes[k, 0, 1] and boxes[k, 1, 0] <= boxes[k, 1, 1]:
+            live[c] = k
+            c += 1
+    return live, c
+
+
+@njit(**JIT)
 def _relaxed(boxes, order, first, need, out):
     """``out[r]``: per-axis hull of the points covered by ``need[r]`` of robot ``r``'s boxes
     ``boxes[order[first[r]:first[r + 1]]]``; untouched where ``need[r] <= 0``."""
@@ -79,15 +93,7 @@ def _relaxed(boxes, order, first, need, out):
         m = need[r]
         if m <= 0:
             continue
-        a, b = first[r], first[r + 1]
-        # only non-empty boxes cover anything
-        live = np.empty(b - a, np.int64)
-        c = 0
-        for t in range(a, b):
-            k = order[t]
-            if boxes[k, 0, 0] <= boxes[k, 0, 1] and boxes[k, 1, 0] <= boxes[k, 1, 1]:
-                live[c] = k
-                c += 1
+        live, c = _live(boxes, order, first[r], first[r + 1])
         if c < m:
             out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = INF, -INF, INF, -INF
             continue
@@ -131,14 +137,7 @@ def _hull2d(boxes, order, first, need, out):
         m = need[r]
         if m <= 0:
             continue
-        a, b = first[r], first[r + 1]
-        live = np.empty(b - a, np.int64)
-        c = 0
-        for t in range(a, b):
-            k = order[t]
-            if boxes[k, 0, 0] <= boxes[k, 0, 1] and boxes[k, 1, 0] <= boxes[k, 1, 1]:
-                live[c] = k
-                c += 1
+        live, c = _live(boxes, order, first[r], first[r + 1])
         out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = INF, -INF, INF, -INF
         if c < m:
             continue
@@ -205,8 +204,7 @@ def relaxed_intersection(boxes: np.ndarray, owner: np.ndarray, n: int, q) -> np.
 
 
 def warm_up() -> None:
-    """Compile (or load from the disk cache) the kernels of :func:`relaxed_intersection` and
-    :func:`relaxed_hull`."""
+    """Compile (or load from the disk cache) the kernel of :func:`relaxed_hull`, the one the
+    estimator uses (:func:`relaxed_intersection` compiles on its first call)."""
     b = np.array([[[0.0, 1.0], [0.0, 1.0]]] * 2)
-    relaxed_intersection(b, np.array([0, 0]), 1, 1)
     relaxed_hull(b, np.array([0, 0]), 1, 1)

@@ -224,12 +224,16 @@ def _compiled_form(model: Separator, prior: Prior | None, boxes: np.ndarray):
     return core_fixpoint.NO_PRIOR if prior is None else prior.form()
 
 
+def _check_axes(model: Separator, axes) -> None:
+    if model.directional and axes is None:
+        raise ValueError(f"{model!r} is directional (a field of view): give axes")
+
+
 def _direction(model: Separator, sel, I, J, axes, back) -> dict:
     """The direction keywords of ``model.contract`` for pairs ``sel``."""
     if not model.directional:
         return {}
-    if axes is None:
-        raise ValueError(f"{model!r} is directional (a field of view): give axes")
+    _check_axes(model, axes)
     out = {"axes": axes[I[sel]]}
     if back is not None:
         out.update(back=back[sel], axes2=axes[J[sel]])
@@ -239,11 +243,8 @@ def _direction(model: Separator, sel, I, J, axes, back) -> dict:
 def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps, apply,
                        table=None, axes=None, back=None):
     """:func:`fixpoint` (``q = 0``) by :func:`visloc.core.fixpoint.fixpoint`."""
-    fov = None
-    if model.directional:
-        if axes is None:
-            raise ValueError(f"{model!r} is directional (a field of view): give axes")
-        fov = (model.program.fov_half, axes, back)
+    _check_axes(model, axes)
+    fov = (model.program.fov_half, axes, back) if model.directional else None
     n = len(boxes)
     if table is not None and table.shape != (n * n, 2):
         raise ValueError(f"hints: expected an int64 table of shape ({n * n}, 2)")
