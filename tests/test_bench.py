@@ -71,6 +71,24 @@ def test_bench_cell_times_the_default_and_a_limited_sensor():
     assert all(not is_empty(METHODS["limited"](s, env)).any() for s in states)
 
 
+def test_bench_cell_times_the_outlier_tolerant_estimator():
+    """``outliers=q``: the default estimator tolerating q wrong readings, on states of its
+    own run, the team continuing that run (its companion boxes kept): the first timed
+    iteration gives the boxes the run had at the next state."""
+    from visloc.estimate.config import Estimator
+
+    env = builtin_environment("E3")
+    r = bench_cell(env, 6, methods=("default",), count=2, repeat=1, warmup=10, outliers=1)
+    assert r["default_ms"] > 0 and r["outliers_ms"] > 0 and r["outliers"] == 1
+    assert r["ratio_outliers_default"] == r["outliers_ms"] / r["default_ms"]
+    states = capture_states(env, 6, count=3, warmup=30, estimator=Estimator(outliers=1))
+    first = states[0].team
+    assert first is not None and all(s.team is None for s in states[1:])
+    assert not np.array_equal(first._shadow, first.boxes)  # a companion with a history
+    assert np.array_equal(METHODS["outliers"](states[0], env), states[1].boxes)
+    assert np.array_equal(first.boxes, states[0].boxes)  # the capture is left as it was
+
+
 def test_generated_environment_counts_and_validity():
     env = generated_environment(100)
     assert len(env.outer) == 100 and len(env.inner) == 100
@@ -103,6 +121,7 @@ def test_cli_bench_small(tmp_path, capsys):
     (["--robots", "1"], "--robots"),
     (["--repeat", "0"], "--repeat"),
     (["--envs", "E9"], "E9"),
+    (["--outliers", "0"], "--outliers"),
 ])
 def test_cli_bench_bad_options(args, message, capsys):
     assert main(["bench", *args]) == 2

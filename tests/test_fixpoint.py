@@ -77,6 +77,44 @@ def test_compiled_fixpoint_is_the_numpy_loop(name, priors):
     assert np.any(table >= 0)  # hints were found and kept
 
 
+@pytest.mark.parametrize("name", ["E1", "E2", "E3"])
+def test_compiled_relaxed_fixpoint_is_the_numpy_loop(name):
+    """``outliers = q`` (1, 2, one per robot): real states, three tenths of the readings flipped
+    every other step, random result masks: the compiled sweeps give the boxes, events and
+    sweeps of the NumPy loop."""
+    env = resolve_environment(name)
+    rng = np.random.default_rng(11)
+    sim = Simulator(env, robots=9, seed=3)
+    team = Estimator(priors="all", outliers=1).team(env, sim.initial_boxes())
+    qs = [1, 2, rng.integers(0, 3, 9)]
+    events = relaxed = 0
+    for k in range(24):
+        m = sim.step()
+        vis = sim.visibility()
+        team.predict(m.distances, m.headings)
+        r = update.pair_readings(vis.astype(np.int8))
+        seen = r.seen.copy()
+        if k % 2 == 0:
+            flip = rng.random(len(seen)) < 0.3
+            seen[flip] = ~seen[flip]
+        apply = None
+        if k % 3 == 1:
+            apply = (rng.random(len(seen)) < 0.8, rng.random(len(seen)) < 0.8)
+        for q in qs:
+            kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
+                      apply=apply, outliers=q)
+            fast = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, **kw)
+            slow = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, compiled=False,
+                                   **kw)
+            assert _same(fast, slow), (name, q, k)
+            exact = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, compiled=False,
+                                    **{**kw, "outliers": 0})
+            relaxed += not np.array_equal(exact[0], slow[0])
+            events += len(slow[1])
+        team.update(vis)
+    assert events > 0 and relaxed > 0  # robots died and the relaxation mattered
+
+
 def test_compiled_fixpoint_stops_at_max_sweeps_like_the_loop():
     """A state that needs several sweeps, stopped after 1, 2, 3 and all of them."""
     env = resolve_environment("E3")

@@ -68,6 +68,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fov", type=positive_float("--fov"), default=None, metavar="DEGREES",
                    help="also time the default estimator with a field of view (with or "
                         "without --max-range)")
+    p.add_argument("--outliers", type=int, default=None, metavar="Q",
+                   help="also time the default estimator tolerating Q wrong readings per robot "
+                        "and step (an 'outliers' column and its ratio to default)")
     p.add_argument("--states", type=int, default=5, help="captured states per cell (default 5)")
     p.add_argument("--warmup", type=int, default=100, help="simulated steps before capture")
     p.add_argument("--reference-states", type=int, default=2,
@@ -117,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if args.warmup < 0:
         raise UserError(f"--warmup must be >= 0, got {args.warmup}")
+    if args.outliers is not None and args.outliers < 1:
+        raise UserError(f"--outliers must be >= 1 (0 is the default column), got "
+                        f"{args.outliers}")
     only_scaling = args.segments is not None
     robots = _ints(args.robots or "4,8,12,16,20,24", "--robots")
     envs = ([] if only_scaling else
@@ -144,12 +150,16 @@ def run(args: argparse.Namespace) -> int:
         for n in robots:
             r = bench_cell(env, n, methods=methods, count=args.states, repeat=args.repeat,
                            warmup=args.warmup, reference_count=args.reference_states,
-                           limits=limits)
+                           limits=limits, outliers=args.outliers)
             records.append(r)
             print(_row(r), flush=True)
             if limits:
                 print(f"{'':>5} {'':>6} {'':>6} {'':>8} limited ({_limits_text(limits)}): "
                       f"{r['limited_ms']:.2f} ms, {r['ratio_limited_default']:.2f}x default",
+                      flush=True)
+            if args.outliers:
+                print(f"{'':>5} {'':>6} {'':>6} {'':>8} outliers {args.outliers}: "
+                      f"{r['outliers_ms']:.2f} ms, {r['ratio_outliers_default']:.2f}x default",
                       flush=True)
     if args.scaling or only_scaling:
         print(("\n" if envs else "") + "scaling (fixpoint mode, no prior, generated maps; "

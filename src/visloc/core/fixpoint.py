@@ -1,10 +1,13 @@
 """The fixpoint update, compiled: sweeps of the model over the pairs, to a fixpoint.
 
-One sweep (the same floats as :func:`visloc.estimate.update.fixpoint` with ``outliers=0``,
+One sweep (the same floats as the NumPy loop of :func:`visloc.estimate.update.fixpoint`,
 which it replaces for built-in separators and priors)::
 
     [x_i] ∩= C_i([x_i], [x_j])   for the active pairs (i, j), all from the same boxes
     [x_i]  = P([x_i])            for the boxes that moved (the prior: region, free space)
+
+or, with ``q`` tolerated wrong readings per robot, ``[x_i] ∩= hull{x : x in all but q of the
+latest C_i([x_i], [x_j])}`` (:mod:`visloc.core.relaxed`).
 
 A box emptied is reset to its predicted box and *frozen* (it takes no further part; the
 caller reports it); the pairs of the robots that moved by more than ``tol`` are active in
@@ -23,6 +26,7 @@ from numba import njit
 from visloc.core import kernels
 from visloc.core.freespace import free_one
 from visloc.core.kernels import scatter
+from visloc.core.relaxed import exact_hull_one
 from visloc.core.rounding import INF, JIT
 
 __all__ = ["PriorForm", "fixpoint", "contract_prior", "NO_PRIOR"]
@@ -42,6 +46,12 @@ BY_PAIR, BY_PRIOR, NO_PAIR = 0, 1, 2
 @njit(**JIT)
 def _is_empty(b):
     return not (b[0, 0] <= b[0, 1] and b[1, 0] <= b[1, 1])
+
+
+@njit(**JIT)
+def _is_empty_row(h):
+    """Whether ``(x_lo, x_hi, y_lo, y_hi)`` is empty."""
+    return not (h[0] <= h[1] and h[2] <= h[3])
 
 
 @njit(**JIT)
@@ -78,6 +88,65 @@ def contract_prior(boxes: np.ndarray, prior: PriorForm, nearest: bool) -> np.nda
 
 
 @njit(**JIT)
+def _prior_moved(new, boxes, region, verts, starts, bbox, nearest):
+    """The prior on every box of ``new`` that moved from ``boxes`` (in place); returns the
+    mask of the boxes it emptied."""
+    n = boxes.shape[0]
+    by_prior = np.zeros(n, np.bool_)
+    has_prior = bbox.shape[0] > 0 or not (region[0, 0] == -INF and region[0, 1] == INF
+                                          and region[1, 0] == -INF and region[1, 1] == INF)
+    if not has_prior:
+        return by_prior
+    out = np.empty((2, 2))
+    for r in range(n):
+        moved = (new[r, 0, 0] != boxes[r, 0, 0] or new[r, 0, 1] != boxes[r, 0, 1]
+                 or new[r, 1, 0] != boxes[r, 1, 0] or new[r, 1, 1] != boxes[r, 1, 1])
+        if moved and not _is_empty(new[r]):
+            _prior(new[r], region, verts, starts, bbox, nearest, out)
+            new[r] = out
+            by_prior[r] = _is_empty(out)
+    return by_prior
+
+
+@njit(**JIT)
+def _record(dead, nd, r, first, bad, by_prior):
+    """Dead robot ``r``'s record ``(robot, pair, cause)`` at ``dead[nd]``: its first applied
+    pair whose result is empty (``bad``), else its first one (``first``), else none."""
+    dead[nd, 0] = r
+    if by_prior:
+        dead[nd, 1], dead[nd, 2] = -1, BY_PRIOR
+    elif first < 0:
+        dead[nd, 1], dead[nd, 2] = -1, NO_PAIR
+    else:
+        dead[nd, 1], dead[nd, 2] = bad if bad >= 0 else first, BY_PAIR
+
+
+@njit(**JIT)
+def _next(new, boxes, frozen, tol, I, J):
+    """The pairs active in the next sweep (a robot moved by more than ``tol``, neither
+    frozen), and whether any pair has a robot that moved."""
+    n = boxes.shape[0]
+    changed = np.zeros(n, np.bool_)
+    for r in range(n):
+        if frozen[r]:
+            continue
+        for a in range(2):
+            for b in range(2):
+                if abs(new[r, a, b] - boxes[r, a, b]) > tol:
+                    changed[r] = True
+    count = 0
+    any_active = False
+    keep = np.empty(I.shape[0], np.int64)
+    for k in range(I.shape[0]):
+        if changed[I[k]] or changed[J[k]]:
+            any_active = True
+            if not (frozen[I[k]] or frozen[J[k]]):
+                keep[count] = k
+                count += 1
+    return keep[:count], any_active
+
+
+@njit(**JIT)
 def _finish(boxes, predicted, I, J, sel, to_i, to_j, R1, R2, frozen, tol, region, verts,
             starts, bbox, nearest, dead):
     """The rest of a sweep after the pair contractions ``R1, R2`` of pairs ``sel``: the
@@ -86,18 +155,7 @@ def _finish(boxes, predicted, I, J, sel, to_i, to_j, R1, R2, frozen, tol, region
     pairs active in the next sweep. Returns ``(new, next_sel, any_active, n_dead)``."""
     n = boxes.shape[0]
     new = scatter(boxes, I, J, sel, to_i, to_j, R1, R2)
-    by_prior = np.zeros(n, np.bool_)
-    has_prior = bbox.shape[0] > 0 or not (region[0, 0] == -INF and region[0, 1] == INF
-                                          and region[1, 0] == -INF and region[1, 1] == INF)
-    out = np.empty((2, 2))
-    if has_prior:
-        for r in range(n):
-            moved = (new[r, 0, 0] != boxes[r, 0, 0] or new[r, 0, 1] != boxes[r, 0, 1]
-                     or new[r, 1, 0] != boxes[r, 1, 0] or new[r, 1, 1] != boxes[r, 1, 1])
-            if moved and not _is_empty(new[r]):
-                _prior(new[r], region, verts, starts, bbox, nearest, out)
-                new[r] = out
-                by_prior[r] = _is_empty(out)
+    by_prior = _prior_moved(new, boxes, region, verts, starts, bbox, nearest)
     nd = 0
     for r in range(n):
         if not _is_empty(new[r]):
@@ -117,46 +175,111 @@ def _finish(boxes, predicted, I, J, sel, to_i, to_j, R1, R2, frozen, tol, region
                     first = k
                 if bad < 0 and _is_empty(R):
                     bad = k
-        dead[nd, 0] = r
-        if by_prior[r]:
-            dead[nd, 1], dead[nd, 2] = -1, BY_PRIOR
-        elif first < 0:
-            dead[nd, 1], dead[nd, 2] = -1, NO_PAIR
-        else:
-            dead[nd, 1], dead[nd, 2] = bad if bad >= 0 else first, BY_PAIR
+        _record(dead, nd, r, first, bad, by_prior[r])
         nd += 1
         new[r] = predicted[r]
         frozen[r] = True
-    changed = np.zeros(n, np.bool_)
+    keep, any_active = _next(new, boxes, frozen, tol, I, J)
+    return new, keep, any_active, nd
+
+
+@njit(**JIT)
+def _finish_relaxed(boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side, first,
+                    q, frozen, tol, region, verts, starts, bbox, nearest, dead):
+    """:func:`_finish` with ``q[r]`` tolerated wrong readings per robot: the latest result
+    of every pair is kept (``C1``, ``C2``, updated here from ``R1, R2``), and robot ``r``'s
+    box ``[x_r]`` becomes the exact hull of the points of ``[x_r]`` covered by all but
+    ``q[r]`` of its latest results that meet ``[x_r]`` (:func:`visloc.core.relaxed.
+    exact_hull_one`), or empty when no point of it is covered by all but ``q[r]`` of all of
+    them. Its results are ``C1[own_k[t]]`` (``own_side[t] == 0``) or ``C2[own_k[t]]``,
+    ``first[r] <= t < first[r + 1]``. The same floats as the NumPy loop of
+    :func:`visloc.estimate.update.fixpoint`.
+
+    Cost: a result that holds all of ``[x_r]`` covers every point of it, so only the ``K``
+    results that cut ``[x_r]`` go to the hull, needing ``m − f`` of them (``f`` whole ones):
+    ``O(K^2 log K)`` per robot, ``K`` mostly 0 to 3."""
+    n = boxes.shape[0]
+    for t in range(sel.shape[0]):
+        C1[sel[t]] = R1[t]
+        C2[sel[t]] = R2[t]
+    new = boxes.copy()
+    cut = np.empty((max(first[n], 1), 2, 2))
+    live = np.arange(max(first[n], 1))
     for r in range(n):
         if frozen[r]:
             continue
-        for a in range(2):
-            for b in range(2):
-                if abs(new[r, a, b] - boxes[r, a, b]) > tol:
-                    changed[r] = True
-    count = 0
-    any_active = False
-    keep = np.empty(I.shape[0], np.int64)
-    for k in range(I.shape[0]):
-        if changed[I[k]] or changed[J[k]]:
-            any_active = True
-            if not (frozen[I[k]] or frozen[J[k]]):
-                keep[count] = k
-                count += 1
-    return new, keep[:count], any_active, nd
+        x0, x1, y0, y1 = boxes[r, 0, 0], boxes[r, 0, 1], boxes[r, 1, 0], boxes[r, 1, 1]
+        N = first[r + 1] - first[r]
+        whole = 0  # results holding all of the box
+        K = 0      # results cutting it (clipped to it, in cut[:K])
+        for t in range(first[r], first[r + 1]):
+            k = own_k[t]
+            R = C1[k] if own_side[t] == 0 else C2[k]
+            a0, a1 = max(R[0, 0], x0), min(R[0, 1], x1)
+            b0, b1 = max(R[1, 0], y0), min(R[1, 1], y1)
+            if not (a0 <= a1 and b0 <= b1):
+                continue  # proven wrong (or a box): set aside
+            if a0 == x0 and a1 == x1 and b0 == y0 and b1 == y1:
+                whole += 1
+                continue
+            cut[K, 0, 0], cut[K, 0, 1], cut[K, 1, 0], cut[K, 1, 1] = a0, a1, b0, b1
+            K += 1
+        m = whole + K - q[r]  # coverage needed among the results that meet the box
+        if m > whole:
+            h = exact_hull_one(cut, live, K, m - whole)
+            new[r, 0, 0], new[r, 0, 1], new[r, 1, 0], new[r, 1, 1] = h[0], h[1], h[2], h[3]
+        mall = N - q[r]  # more than q readings must go for the rest to agree (set aside
+        # ones counted): checked when some were set aside (else it is the hull above)
+        if (mall > m and mall > whole and not _is_empty(new[r])
+                and _is_empty_row(exact_hull_one(cut, live, K, mall - whole))):
+            new[r, 0, 0], new[r, 0, 1], new[r, 1, 0], new[r, 1, 1] = INF, -INF, INF, -INF
+    by_prior = _prior_moved(new, boxes, region, verts, starts, bbox, nearest)
+    nd = 0
+    for r in range(n):
+        if not _is_empty(new[r]):
+            continue
+        fst, bad = -1, -1
+        for t in range(first[r], first[r + 1]):
+            k = own_k[t]
+            if fst < 0:
+                fst = k
+            R = C1[k] if own_side[t] == 0 else C2[k]
+            if bad < 0 and _is_empty(R):
+                bad = k
+        _record(dead, nd, r, fst, bad, by_prior[r])
+        nd += 1
+        new[r] = predicted[r]
+        frozen[r] = True
+    keep, any_active = _next(new, boxes, frozen, tol, I, J)
+    return new, keep, any_active, nd
+
+
+def _owners(I, J, to_i, to_j, n):
+    """Every applied result grouped by the robot it goes to, in the order of the NumPy loop
+    (a robot's results as ``I``, then as ``J``, each in pair order): ``(own_k, own_side,
+    first)``."""
+    ki, kj = np.flatnonzero(to_i), np.flatnonzero(to_j)
+    owner = np.concatenate([I[ki], J[kj]])
+    order = np.argsort(owner, kind="stable")
+    own_k = np.concatenate([ki, kj])[order].astype(np.int64)
+    own_side = np.concatenate([np.zeros(len(ki), np.int64), np.ones(len(kj), np.int64)])[order]
+    first = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=n))]).astype(np.int64)
+    return own_k, own_side, first
 
 
 def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorForm, *,
              tol: float, max_sweeps: int, nearest: bool, hints=None, index: bool = True,
-             parallel: bool | None = None, fov=None):
+             parallel: bool | None = None, fov=None, outliers=None):
     """Contract finite ``boxes`` ``(n, 2, 2)`` by readings ``seen[k]`` of pairs
     ``(I[k], J[k])`` (results applied to ``I[k]`` where ``to_i[k]``, to ``J[k]`` where
     ``to_j[k]``) to a fixpoint, the prior applied to every box that moved in a sweep.
 
     ``program_args``: :meth:`visloc.core.separators.Program.args`; ``prior``: a
     :data:`PriorForm` (:data:`NO_PRIOR`: none); ``hints``, ``fov``: as in
-    :func:`visloc.core.kernels.pair_results`. Returns ``(boxes, sweeps, dead)``: ``dead`` ``(d, 3)``
+    :func:`visloc.core.kernels.pair_results`. ``outliers``: ``q`` (an int or one per robot;
+    ``None`` or 0: the intersection): each robot's box is combined from its pairs' latest
+    results by the q-relaxed hull (:func:`_finish_relaxed`; the guarantee is stated in
+    :func:`visloc.estimate.update.fixpoint`). Returns ``(boxes, sweeps, dead)``: ``dead`` ``(d, 3)``
     int64 records ``(robot, pair, cause)`` in the order found (sweep by sweep, robots in
     increasing order), ``cause`` :data:`BY_PAIR` (``pair``: the first applied pair whose
     result for the robot is empty, else its first applied pair), :data:`BY_PRIOR` or
@@ -177,15 +300,27 @@ def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorFor
     sel = np.arange(len(I), dtype=np.int64)
     active = len(I) > 0
     sweeps = 0
+    q = None if outliers is None else np.broadcast_to(
+        np.asarray(outliers, dtype=np.int64), (n,))
+    relaxed = q is not None and bool(np.any(q > 0))
+    if relaxed:  # the latest result of every pair (a pair not yet contracted: its boxes)
+        q = np.ascontiguousarray(q)
+        C1, C2 = boxes[I], boxes[J]
+        own_k, own_side, first = _owners(I, J, to_i, to_j, n)
     while active and sweeps < max_sweeps:
         sweeps += 1
         if len(sel) == 0:
             break
         R1, R2 = kernels.pair_results(boxes, I, J, sel, seen, *program_args, nearest,
                                       hints=hints, index=index, parallel=parallel, fov=fov)
-        boxes, sel, active, nd = _finish(boxes, predicted, I, J, sel, to_i, to_j, R1, R2,
-                                         frozen, tol, region, verts, starts, bbox, nearest,
-                                         dead)
+        if relaxed:
+            boxes, sel, active, nd = _finish_relaxed(
+                boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side, first, q,
+                frozen, tol, region, verts, starts, bbox, nearest, dead)
+        else:
+            boxes, sel, active, nd = _finish(boxes, predicted, I, J, sel, to_i, to_j, R1,
+                                             R2, frozen, tol, region, verts, starts, bbox,
+                                             nearest, dead)
         if nd:
             records.append(dead[:nd].copy())
     out = np.concatenate(records) if records else np.zeros((0, 3), dtype=np.int64)

@@ -8,17 +8,17 @@ hull of the points covered by at least ``N − q`` of the projected intervals: a
 of ``{x : #{k : x ∈ B_k} >= N − q}`` (the projection of a point covered by ``m`` boxes is
 covered by ``m`` intervals). ``q = 0`` is the plain intersection ``∩ B_k``.
 
-:func:`relaxed_hull` (what the estimator uses) is tighter: the exact hull of the planar set
-``S_m = {x ∈ R^2 : #{k : x ∈ B_k} >= m}``, ``m = N − q``. Its lowest ``x`` is attained at a
-left endpoint of some ``B_k`` (slide a lowest point of ``S_m`` left: it stays in the boxes
-that hold it until it reaches the largest of their left ends), so it is the first left
-endpoint ``x0`` at which the boxes whose ``x``-interval holds ``x0`` have ``m`` ``y``-intervals
-sharing a point (then that point is in ``S_m``); likewise for the three other sides. ``S_m``
-holds the truth (at most ``q`` boxes miss it), so its hull does; and a point of ``S_m``
-projects, on each axis, to a point covered by ``m`` intervals, so the hull lies inside the
-per-axis box of :func:`relaxed_intersection`. (On the built-in maps the two give the same
-boxes: one robot's contractions mostly cut single sides of its box.) ``O(N^2 log N)`` per
-robot.
+:func:`relaxed_hull` (what the estimator uses; its kernels are :mod:`visloc.core.relaxed`,
+which the compiled fixpoint calls) is tighter: the exact hull of the planar set ``S_m = {x ∈
+R^2 : #{k : x ∈ B_k} >= m}``, ``m = N − q``. Its lowest ``x`` is attained at a left endpoint
+of some ``B_k`` (slide a lowest point of ``S_m`` left: it stays in the boxes that hold it
+until it reaches the largest of their left ends), so it is the first left endpoint ``x0`` at
+which the boxes whose ``x``-interval holds ``x0`` have ``m`` ``y``-intervals sharing a point
+(then that point is in ``S_m``); likewise for the three other sides. ``S_m`` holds the truth
+(at most ``q`` boxes miss it), so its hull does; and a point of ``S_m`` projects, on each
+axis, to a point covered by ``m`` intervals, so the hull lies inside the per-axis box of
+:func:`relaxed_intersection`. (On the built-in maps the two give the same boxes: one robot's
+contractions mostly cut single sides of its box.) ``O(N^2 log N)`` per robot.
 
 No arithmetic is done (the bounds are selected among the inputs), so nothing needs rounding.
 """
@@ -26,138 +26,11 @@ No arithmetic is done (the bounds are selected among the inputs), so nothing nee
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
-from visloc.core.rounding import INF, JIT
+from visloc.core.relaxed import exact_hull, per_axis_hull
+from visloc.core.rounding import INF
 
 __all__ = ["relaxed_intersection", "relaxed_hull", "warm_up"]
-
-
-@njit(**JIT)
-def _lowest(ls, us, m):
-    """The smallest ``x`` covered by at least ``m`` of the closed intervals ``[ls, us]``
-    (both sorted ascending, ``m >= 1``), or ``INF`` if none is."""
-    n = ls.shape[0]
-    ends = 0  # intervals with u < x
-    t = 0
-    while t < n:
-        x = ls[t]
-        while t + 1 < n and ls[t + 1] == x:
-            t += 1
-        while ends < n and us[ends] < x:
-            ends += 1
-        if (t + 1) - ends >= m:
-            return x
-        t += 1
-    return INF
-
-
-@njit(**JIT)
-def _highest(ls, us, m):
-    """The largest ``x`` covered by at least ``m`` of ``[ls, us]`` (sorted), or ``-INF``."""
-    n = us.shape[0]
-    starts = 0  # intervals with l > x, counted from the top
-    t = n - 1
-    while t >= 0:
-        x = us[t]
-        while t - 1 >= 0 and us[t - 1] == x:
-            t -= 1
-        while starts < n and ls[n - 1 - starts] > x:
-            starts += 1
-        if (n - t) - starts >= m:
-            return x
-        t -= 1
-    return -INF
-
-
-@njit(**JIT)
-def _live(boxes, order, a, b):
-    """The non-empty boxes among ``boxes[order[a:b]]`` (only they cover anything): their
-    indices ``live[:c]``, and ``c``."""
-    live = np.empty(b - a, np.int64)
-    c = 0
-    for t in range(a, b):
-        k = order[t]
-        if boxes[k, 0, 0] <= boxes[k, 0, 1] and boxes[k, 1, 0] <= boxes[k, 1, 1]:
-            live[c] = k
-            c += 1
-    return live, c
-
-
-@njit(**JIT)
-def _relaxed(boxes, order, first, need, out):
-    """``out[r]``: per-axis hull of the points covered by ``need[r]`` of robot ``r``'s boxes
-    ``boxes[order[first[r]:first[r + 1]]]``; untouched where ``need[r] <= 0``."""
-    n = out.shape[0]
-    for r in range(n):
-        m = need[r]
-        if m <= 0:
-            continue
-        live, c = _live(boxes, order, first[r], first[r + 1])
-        if c < m:
-            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = INF, -INF, INF, -INF
-            continue
-        ls = np.empty(c)
-        us = np.empty(c)
-        for ax in range(2):
-            for t in range(c):
-                ls[t] = boxes[live[t], ax, 0]
-                us[t] = boxes[live[t], ax, 1]
-            ls.sort()
-            us.sort()
-            out[r, ax, 0] = _lowest(ls, us, m)
-            out[r, ax, 1] = _highest(ls, us, m)
-
-
-@njit(**JIT)
-def _depth_at(boxes, live, c, ax, x, m, ls, us):
-    """Whether ``m`` of the boxes ``live[:c]`` whose ``ax``-interval holds ``x`` share a
-    point on the other axis (``ls``, ``us``: scratch of length ``c``)."""
-    o = 1 - ax
-    k = 0
-    for t in range(c):
-        b = live[t]
-        if boxes[b, ax, 0] <= x <= boxes[b, ax, 1]:
-            ls[k] = boxes[b, o, 0]
-            us[k] = boxes[b, o, 1]
-            k += 1
-    if k < m:
-        return False
-    a, u = np.sort(ls[:k]), np.sort(us[:k])
-    return _lowest(a, u, m) < INF
-
-
-@njit(**JIT)
-def _hull2d(boxes, order, first, need, out):
-    """``out[r]``: the exact hull of the points covered by ``need[r]`` of robot ``r``'s boxes
-    (module docstring); the canonical empty box if there are none; untouched where
-    ``need[r] <= 0``."""
-    n = out.shape[0]
-    for r in range(n):
-        m = need[r]
-        if m <= 0:
-            continue
-        live, c = _live(boxes, order, first[r], first[r + 1])
-        out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = INF, -INF, INF, -INF
-        if c < m:
-            continue
-        ls = np.empty(c)
-        us = np.empty(c)
-        cand = np.empty(c)
-        found = np.zeros(4, np.bool_)
-        for ax in range(2):
-            for side in range(2):
-                for t in range(c):
-                    cand[t] = boxes[live[t], ax, side]
-                cs = np.sort(cand)
-                for t in range(c):  # lower side: ascending left ends; upper: descending
-                    x = cs[t] if side == 0 else cs[c - 1 - t]
-                    if _depth_at(boxes, live, c, ax, x, m, ls, us):
-                        out[r, ax, side] = x
-                        found[2 * ax + side] = True
-                        break
-        if not found.all():  # S_m is empty (then no side is found)
-            out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = INF, -INF, INF, -INF
 
 
 def _prepare(boxes, owner, n: int, q) -> tuple[np.ndarray, ...]:
@@ -186,7 +59,7 @@ def relaxed_hull(boxes: np.ndarray, owner: np.ndarray, n: int, q) -> np.ndarray:
     Returns ``(n, 2, 2)``.
     """
     boxes, order, first, need, out = _prepare(boxes, owner, n, q)
-    _hull2d(boxes, order, first, need, out)
+    exact_hull(boxes, order, first, need, out)
     return out
 
 
@@ -199,7 +72,7 @@ def relaxed_intersection(boxes: np.ndarray, owner: np.ndarray, n: int, q) -> np.
     covered often enough gets the canonical empty box. Returns ``(n, 2, 2)``.
     """
     boxes, order, first, need, out = _prepare(boxes, owner, n, q)
-    _relaxed(boxes, order, first, need, out)
+    per_axis_hull(boxes, order, first, need, out)
     return out
 
 

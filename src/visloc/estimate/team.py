@@ -130,7 +130,8 @@ class Team:
         self._fresh = np.zeros(self.n, dtype=bool)  # robots re-initialised in this step
         #: the camera axes (n, 2) of a directional model: unknown before the first move
         self._axes = np.tile([-math.inf, math.inf], (self.n, 1))
-        # the occluding segment last found per ordered pair (update.fixpoint's hints)
+        # the occluding segment last found per ordered pair (update.fixpoint's hints; shared
+        # with the companion boxes': hints change the speed only)
         self._hints = np.full((self.n * self.n, 2), -1, dtype=np.int64)
         #: the tight companion boxes of the history detector (``_history``), q >= 1 only
         self._shadow = boxes.copy() if self.outliers and history else None
@@ -295,7 +296,7 @@ class Team:
                                         step=self.step, tol=self.tol,
                                         max_sweeps=self.max_sweeps, prior=self.prior,
                                         outliers=self.outliers - 1, axes=readings.axes,
-                                        back=back)
+                                        back=back, hints=self._hints)
         self._shadow = out
         struck = sorted({e.robot for e in found if not f[e.robot]})
         events = [Event(self.step, e.robot, e.pair, e.seen, cause="history")

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from visloc.core import fixpoint as core_fixpoint
-from visloc.core.interval import is_empty
+from visloc.core.interval import intersect, is_empty
 from visloc.core.priors import Prior
 from visloc.core.rounding import rounds_to_nearest
 from visloc.core.separators import COMPILED, Separator
@@ -125,12 +125,13 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
 
     ``outliers``: ``q`` (an int or one per robot). For ``q = 0`` each robot's box is
     intersected, in every sweep, with the contractions of all its pairs (the paper). For
-    ``q >= 1`` the latest contraction of each of its pairs is kept; the ``e`` empty ones (a
-    reading proven wrong, or a box) are set aside, and the box is intersected with the exact
-    hull of the points covered by all but ``q`` of the ``N − e`` others
-    (:func:`~visloc.estimate.robust.relaxed_hull`); the box empties when no point is covered
-    by all but ``q`` of all ``N``, empty ones counted (more than ``q`` are then proven
-    wrong). Guarantee: if at the start every box contains its robot's truth and, for each
+    ``q >= 1`` the latest contraction of each of its pairs is kept; the ``e`` of them that
+    leave nothing of the box (a reading proven wrong, or a box) are set aside, and the box
+    becomes the exact hull of its points covered by all but ``q`` of the ``N − e`` others
+    (:func:`~visloc.estimate.robust.relaxed_hull` of the contractions clipped to the box);
+    the box empties when none of its points is covered by all but ``q`` of all ``N``, the
+    set-aside ones counted (more than ``q`` are then proven wrong). Guarantee: if at the
+    start every box contains its robot's truth and, for each
     robot, at most ``q`` of its applied readings are wrong, every box contains its truth at
     the end. (Induction over sweeps: a pair contraction from boxes that contain the truths,
     by a right reading, contains the truth and is not empty; so at most ``q`` of a robot's
@@ -142,9 +143,9 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
 
     ``apply``: ``(to_I, to_J)`` bool ``(p,)``: whether pair ``k``'s result is applied to
     ``I[k]`` / ``J[k]`` (default: both); a result not applied does not count in ``N``.
-    ``compiled``: with ``q = 0``, a built-in model and prior and finite boxes, the whole
-    fixpoint runs compiled (:func:`visloc.core.fixpoint.fixpoint`: the same boxes and
-    events as this function's NumPy loop, which runs otherwise or with ``False``);
+    ``compiled``: with a built-in model and prior and finite boxes, the whole fixpoint runs
+    compiled (:func:`visloc.core.fixpoint.fixpoint`: the same boxes and events as this
+    function's NumPy loop, which runs otherwise or with ``False``);
     ``hints``: for it, an int64 ``(n * n, 2)`` table kept by the caller from step to step
     (``-1`` at first; the occluding segment found for pair ``(i, j)`` in row ``i * n + j``:
     the same boxes, faster; :func:`visloc.core.kernels.pair_results`).
@@ -156,12 +157,13 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
     q = np.broadcast_to(np.asarray(outliers, dtype=np.int64), (n,))
     relaxed = bool(np.any(q > 0))
     to_i, to_j = (np.ones(len(I), dtype=bool),) * 2 if apply is None else apply
-    if not relaxed and compiled:
+    if compiled:
         form = _compiled_form(model, prior, boxes)
         if form is not None:
             return _compiled_fixpoint(boxes, I, J, seen, model, form, step=step, tol=tol,
                                       max_sweeps=max_sweeps, apply=(to_i, to_j),
-                                      table=hints, axes=axes, back=back)
+                                      table=hints, axes=axes, back=back,
+                                      outliers=q if relaxed else None)
     predicted = boxes.copy()
     boxes = boxes.copy()
     frozen = np.zeros(n, dtype=bool)
@@ -184,11 +186,12 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
             C1[sel], C2[sel] = R1, R2
             res = np.concatenate([C1[to_i], C2[to_j]])
             idx, pair = owner, which
-            bad = is_empty(res)  # readings proven wrong (or a box): set aside
+            mine = intersect(res, boxes[owner])  # what each result leaves of the box
+            bad = is_empty(mine)  # readings proven wrong (or a box): set aside
             # the exact hull of the points covered by all but q of the others
-            combined = relaxed_hull(res[~bad], owner[~bad], n, q)
+            combined = relaxed_hull(mine[~bad], owner[~bad], n, q)
             # more than q readings must go for the rest to agree (empty ones included)
-            proven = is_empty(relaxed_hull(res, owner, n, q))
+            proven = is_empty(relaxed_hull(mine, owner, n, q))
             combined[proven] = np.array([[np.inf, -np.inf], [np.inf, -np.inf]])
             keep = ~frozen
             new[keep, :, 0] = np.maximum(boxes[keep, :, 0], combined[keep, :, 0])
@@ -241,8 +244,8 @@ def _direction(model: Separator, sel, I, J, axes, back) -> dict:
 
 
 def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps, apply,
-                       table=None, axes=None, back=None):
-    """:func:`fixpoint` (``q = 0``) by :func:`visloc.core.fixpoint.fixpoint`."""
+                       table=None, axes=None, back=None, outliers=None):
+    """:func:`fixpoint` by :func:`visloc.core.fixpoint.fixpoint`."""
     _check_axes(model, axes)
     fov = (model.program.fov_half, axes, back) if model.directional else None
     n = len(boxes)
@@ -253,7 +256,8 @@ def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps,
              else np.ascontiguousarray(table[pid], dtype=np.int64))
     out, sweeps, dead = core_fixpoint.fixpoint(
         boxes, I, J, seen, apply[0], apply[1], model.program.args(), form, tol=tol,
-        max_sweeps=max_sweeps, nearest=rounds_to_nearest(), hints=hints, fov=fov)
+        max_sweeps=max_sweeps, nearest=rounds_to_nearest(), hints=hints, fov=fov,
+        outliers=outliers)
     if table is not None:
         table[pid] = hints
     COMPILED["calls"] += sweeps

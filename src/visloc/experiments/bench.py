@@ -24,6 +24,7 @@ warm-up, separately, with the simulator's step, the fixpoint's sweeps, the kerne
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 import tracemalloc
@@ -50,12 +51,15 @@ PAPER_MS = {
 
 @dataclass(frozen=True)
 class State:
-    """Inputs of one iteration: boxes before it, the readings and the true visibility."""
+    """Inputs of one iteration: boxes before it, the readings and the true visibility; for
+    the first state of an estimator's run, the team itself before it (``team``: what a team
+    keeps besides its boxes, such as the history detector's companion boxes, as in a run)."""
 
     boxes: np.ndarray       #: (n, 2, 2)
     distances: np.ndarray   #: (n,)
     headings: np.ndarray    #: (n,)
     visibility: np.ndarray  #: (n, n)
+    team: Team | None = None
 
 
 def capture_states(env: Environment, robots: int, count: int = 5, warmup: int = 100,
@@ -75,7 +79,8 @@ def capture_states(env: Environment, robots: int, count: int = 5, warmup: int = 
         m = sim.step()
         vis = sensor.readings(sim.positions, sim.headings_true, sim.visibility())
         if k >= warmup:
-            states.append(State(team.boxes, m.distances, m.headings, vis))
+            snapshot = copy.deepcopy(team) if estimator is not None and k == warmup else None
+            states.append(State(team.boxes, m.distances, m.headings, vis, snapshot))
         team.predict(m.distances, m.headings)
         team.update(vis)
     return states
@@ -124,11 +129,19 @@ def reference_iteration(state: State, env: Environment) -> np.ndarray:
 
 #: The sensor limits of the ``limited`` method (:func:`bench_cell`'s ``limits``).
 LIMITS: dict = {"max_range": None, "fov": None}
+#: The tolerated wrong readings of the ``outliers`` method (:func:`bench_cell`'s
+#: ``outliers``).
+OUTLIERS: dict = {"outliers": 1}
+
+#: The default estimator's variants: method name -> its :class:`Estimator` options.
+_VARIANTS = {"default": {}, "limited": LIMITS, "outliers": OUTLIERS}
 
 
 def _team_for(mode: str) -> Callable[[State, Environment], Team]:
     def build(state: State, env: Environment) -> Team:
-        if mode in ("default", "limited"):
+        if mode in _VARIANTS:
+            if state.team is not None:
+                return copy.deepcopy(state.team)
             return _estimator(mode).team(env, state.boxes)
         return Team(state.boxes, env.inner, env.outer, mode=mode)
     return build
@@ -137,7 +150,7 @@ def _team_for(mode: str) -> Callable[[State, Environment], Team]:
 def _estimator(mode: str):
     from visloc.estimate.config import Estimator
 
-    return Estimator(**LIMITS) if mode == "limited" else Estimator()
+    return Estimator(**_VARIANTS[mode])
 
 
 def _iterate(team: Team, state: State) -> np.ndarray:
@@ -152,7 +165,8 @@ def _iterate(team: Team, state: State) -> np.ndarray:
 #: timed on states captured from its own run.
 TEAMS: dict[str, Callable[[State, Environment], Team]] = {
     "fixpoint": _team_for("fixpoint"), "paper": _team_for("paper"),
-    "default": _team_for("default"), "limited": _team_for("limited")}
+    "default": _team_for("default"), "limited": _team_for("limited"),
+    "outliers": _team_for("outliers")}
 
 
 def _visloc_iteration(mode: str) -> Callable[[State, Environment], np.ndarray]:
@@ -166,6 +180,7 @@ METHODS: dict[str, Callable[[State, Environment], np.ndarray]] = {
     "paper": _visloc_iteration("paper"),
     "default": _visloc_iteration("default"),
     "limited": _visloc_iteration("limited"),
+    "outliers": _visloc_iteration("outliers"),
     "reference": reference_iteration,
 }
 
@@ -206,16 +221,19 @@ def time_method(method: str, states: list[State], env: Environment,
 def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoint", "paper",
                "default", "reference"), count: int = 5, repeat: int = 3, warmup: int = 100,
                seed: int = 0, reference_count: int | None = None,
-               limits: dict | None = None) -> dict:
+               limits: dict | None = None, outliers: int | None = None) -> dict:
     """Time every method on the same captured states of one (environment, team) cell.
 
     ``limits`` (``{"max_range": R, "fov": degrees}``) adds the ``limited`` method: the
     default estimator with those sensor limits, on states of its own run (the same
-    trajectory, the limited sensor's readings), and ``ratio_limited_default``.
+    trajectory, the limited sensor's readings), and ``ratio_limited_default``; ``outliers``
+    (``q >= 1``) the ``outliers`` method: the default estimator tolerating ``q`` wrong readings
+    per robot and step (history detector on, no sensor limits), on states of its own run, and
+    ``ratio_outliers_default``.
 
     Returns a plain record: ``env, robots, pairs, inner, outer``, per method ``<key>_ms`` and
-    ``<key>_peak_mib`` with key ``fixpoint``, ``paper_mode``, ``default``, ``limited`` or
-    ``reference``,
+    ``<key>_peak_mib`` with key ``fixpoint``, ``paper_mode``, ``default``, ``limited``,
+    ``outliers`` or ``reference``,
     ``ratio_reference_fixpoint`` / ``ratio_reference_paper_mode`` when both were timed,
     ``paper_2013_ms`` (the paper's Table I value, if any).
     """
@@ -224,7 +242,10 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
     if limits:
         LIMITS.update(limits)
         methods = tuple(methods) + ("limited",)
-    for mode in ("default", "limited"):  # each on states of its own run (same trajectory)
+    if outliers:
+        OUTLIERS["outliers"] = int(outliers)
+        methods = tuple(methods) + ("outliers",)
+    for mode in _VARIANTS:  # each on states of its own run (same trajectory)
         if mode in methods:
             own[mode] = capture_states(env, robots, count=count, warmup=warmup, seed=seed,
                                        estimator=_estimator(mode))
@@ -245,11 +266,14 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
     if "limited_ms" in rec and "default_ms" in rec:
         rec["limits"] = dict(LIMITS)
         rec["ratio_limited_default"] = rec["limited_ms"] / rec["default_ms"]
+    if "outliers_ms" in rec and "default_ms" in rec:
+        rec["outliers"] = OUTLIERS["outliers"]
+        rec["ratio_outliers_default"] = rec["outliers_ms"] / rec["default_ms"]
     return rec
 
 
 _KEYS = {"fixpoint": "fixpoint", "paper": "paper_mode", "default": "default",
-         "limited": "limited", "reference": "reference"}
+         "limited": "limited", "outliers": "outliers", "reference": "reference"}
 
 
 def generated_environment(segments: int = 1000, seed: int = 0, obstacle: float = 0.6,
