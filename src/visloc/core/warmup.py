@@ -28,6 +28,7 @@ TOP_KERNELS: tuple[tuple[str, str], ...] = (
     ("visloc.core.kernels", "scatter"),
     ("visloc.core.kernels", "_paper_pass"),
     ("visloc.core.fixpoint", "_finish"),
+    ("visloc.core.fixpoint", "_finish_relaxed"),
     ("visloc.core.fixpoint", "_prior_all"),
     ("visloc.core.freespace", "contract_free"),
 )
@@ -92,10 +93,11 @@ def _compile_all() -> None:
     I, J = np.array([0]), np.array([1])
     for form in (fixpoint.NO_PRIOR, (Region([0.0, 0.0, 9.0, 9.0]) & free).form()):
         fixpoint.contract_prior(pairs, form, nearest)
-        fixpoint.fixpoint(pairs, I, J, np.array([False]), np.ones(1, np.bool_),
-                          np.ones(1, np.bool_), (True, seg, seg, np.inf, True, 1), form,
-                          tol=1e-6, max_sweeps=2, nearest=nearest,
-                          hints=np.full((1, 2), -1, np.int64))
+        for q in (None, 1):
+            fixpoint.fixpoint(pairs, I, J, np.array([False]), np.ones(1, np.bool_),
+                              np.ones(1, np.bool_), (True, seg, seg, np.inf, True, 1), form,
+                              tol=1e-6, max_sweeps=2, nearest=nearest,
+                              hints=np.full((1, 2), -1, np.int64), outliers=q)
     kernels.warm_parallel()
 
 

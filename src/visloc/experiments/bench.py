@@ -38,7 +38,7 @@ from visloc.estimate.team import Team
 from visloc.maps.environment import Environment
 
 __all__ = ["State", "capture_states", "load_reference", "reference_iteration", "time_method",
-           "bench_cell", "scaling_cell", "peak_rss_mib", "reset_peak_rss",
+           "time_methods", "bench_cell", "scaling_cell", "peak_rss_mib", "reset_peak_rss",
            "generated_environment", "PAPER_MS"]
 
 #: The paper's iteration times (ms, Table I; Core 2 6420 at 2.13 GHz).
@@ -192,30 +192,51 @@ def time_method(method: str, states: list[State], env: Environment,
     A visloc team is built from the first state before its clock starts and runs the
     consecutive captured steps as in a run (the first iteration not timed, as the team
     learns its occluding segments there; with one state it is the one timed)."""
-    f = METHODS[method]
-    f(states[0], env)  # warm-up (compiled kernels load, caches fill)
+    sec, peak = time_methods([method], {method: states}, env, repeat=repeat)
+    return sec[method], peak[method]
+
+
+def _pass(method: str, states: list[State], env: Environment) -> list[float]:
+    """One timed pass of ``method`` over ``states`` (seconds per iteration)."""
     times = []
-    for _ in range(repeat):
-        if method in TEAMS:
-            team = TEAMS[method](states[0], env)
-            if len(states) > 1:
-                _iterate(team, states[0])
-            for s in states[1:] or states:
-                t0 = time.perf_counter()
-                _iterate(team, s)
-                times.append(time.perf_counter() - t0)
-            continue
-        for s in states:
+    if method in TEAMS:
+        team = TEAMS[method](states[0], env)
+        if len(states) > 1:
+            _iterate(team, states[0])
+        for s in states[1:] or states:
             t0 = time.perf_counter()
-            f(s, env)
+            _iterate(team, s)
             times.append(time.perf_counter() - t0)
-    # memory in a separate pass: tracing allocations slows them down several times
-    tracemalloc.start()
-    tracemalloc.reset_peak()
-    f(states[0], env)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    return float(np.median(times)), float(peak)
+        return times
+    f = METHODS[method]
+    for s in states:
+        t0 = time.perf_counter()
+        f(s, env)
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def time_methods(methods: list[str], states: dict[str, list[State]], env: Environment,
+                 repeat: int = 1) -> tuple[dict[str, float], dict[str, float]]:
+    """:func:`time_method` for several methods, side by side: ``repeat`` rounds, each one
+    pass of every method in turn (method ``m`` on ``states[m]``), so that a change in the
+    machine's load falls on all of them alike. Returns the median seconds and the peak
+    memory (bytes) per method."""
+    for m in methods:
+        METHODS[m](states[m][0], env)  # warm-up (compiled kernels load, caches fill)
+    times: dict[str, list[float]] = {m: [] for m in methods}
+    for _ in range(repeat):
+        for m in methods:
+            times[m] += _pass(m, states[m], env)
+    peak = {}
+    for m in methods:  # memory in a separate pass: tracing allocations slows them down
+        tracemalloc.start()
+        tracemalloc.reset_peak()
+        METHODS[m](states[m][0], env)
+        _, peak[m] = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+    return {m: float(np.median(t)) for m, t in times.items()}, {m: float(p)
+                                                                 for m, p in peak.items()}
 
 
 def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoint", "paper",
@@ -252,14 +273,16 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
     rec: dict = {"env": env.name, "robots": robots, "pairs": robots * (robots - 1) // 2,
                  "inner": len(env.inner), "outer": len(env.outer),
                  "paper_2013_ms": PAPER_MS.get(env.name, {}).get(robots)}
+    visloc = [m for m in methods if m != "reference"]  # timed side by side
+    sec, peak = time_methods(visloc, {m: own.get(m, states) for m in visloc}, env,
+                             repeat=repeat)
+    if "reference" in methods:
+        st = states[:reference_count] if reference_count else states
+        sec["reference"], peak["reference"] = time_method("reference", st, env, repeat=1)
     for m in methods:
-        st = states[:reference_count] if (m == "reference" and reference_count) else states
-        if m in own:
-            st = own[m]
-        sec, peak = time_method(m, st, env, repeat=1 if m == "reference" else repeat)
         key = _KEYS[m]
-        rec[f"{key}_ms"] = sec * 1e3
-        rec[f"{key}_peak_mib"] = peak / 2**20
+        rec[f"{key}_ms"] = sec[m] * 1e3
+        rec[f"{key}_peak_mib"] = peak[m] / 2**20
     for key in ("fixpoint", "paper_mode"):
         if f"{key}_ms" in rec and "reference_ms" in rec:
             rec[f"ratio_reference_{key}"] = rec["reference_ms"] / rec[f"{key}_ms"]
