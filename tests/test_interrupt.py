@@ -42,6 +42,11 @@ def _visloc(module: bool = False) -> list[str]:
     return [exe] if exe and not module else [sys.executable, "-m", "visloc"]
 
 
+#: Seconds: a command that exits 0 this soon after the Ctrl-C was exiting already (the
+#: interpreter's shutdown), its work done; the script ignores a Ctrl-C from then on.
+EXITING = 1.0
+
+
 def _default_sigint() -> None:
     """In the child: SIGINT back to its default. A process started in the background by a
     non-interactive shell (as CI may be) inherits SIGINT *ignored*, and Python then keeps
@@ -59,12 +64,15 @@ def _interrupt(args: list[str], delay: float, cwd: Path,
     sent = p.poll() is None
     if sent:
         os.killpg(p.pid, signal.SIGINT)
+    at = time.monotonic()
     try:
         _, err = p.communicate(timeout=90)
     except subprocess.TimeoutExpired:  # pragma: no cover - a hang is a failure
         os.killpg(p.pid, signal.SIGKILL)
         p.communicate()
         pytest.fail(f"visloc {' '.join(args)} did not stop within 90 s of Ctrl-C at {delay:.2f} s")
+    if sent and p.returncode == 0 and time.monotonic() - at < EXITING:
+        sent = False  # it came as the process was exiting, its work done: the Ctrl-C is moot
     return p.returncode, err.decode(errors="replace"), sent
 
 

@@ -276,7 +276,11 @@ def main(argv: list[str] | None = None, *, exiting: bool = False) -> int:
         raise
     finally:
         if ours and signal.getsignal(signal.SIGINT) is _sigint:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
+            # The process exits next: a Ctrl-C now could only interrupt its exit (and one
+            # after CPython's finalization reset the handler would kill it with SIGINT,
+            # silently), so it is ignored from here on; otherwise the default comes back.
+            signal.signal(signal.SIGINT, signal.SIG_IGN if exiting
+                          else signal.default_int_handler)
         sys.stdout = stdout
         sys.unraisablehook = (_after_interrupt(unraisablehook) if lost_interrupt[1]
                               else unraisablehook)

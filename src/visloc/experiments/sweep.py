@@ -551,10 +551,6 @@ def _serial(tasks: list[Task]) -> Iterator[Result]:
         yield _task(t)
 
 
-def _worker_exit(signum: int, frame: Any) -> None:
-    raise SystemExit(0)
-
-
 def _worker_init(started=None) -> None:
     import signal
 
@@ -564,10 +560,13 @@ def _worker_init(started=None) -> None:
             started.wait(timeout=30)
         except Exception:  # threading.BrokenBarrierError: a worker restarted later; go on
             pass
-    # Pool.terminate() sends SIGTERM: exit through Python, so that the worker's cleanup runs
-    # (Numba's threading layer registers a semaphore per process; a worker killed outright
-    # leaves it to a "leaked semaphore" warning at exit).
-    signal.signal(signal.SIGTERM, _worker_exit)
+    # Pool.terminate() sends SIGTERM: its default action ends the worker whatever it is
+    # doing. (A Python handler would run only in the main thread, and only once that thread
+    # is woken: a SIGTERM taken by one of Numba's threads while the main thread waits for
+    # the task queue's lock, which terminate() holds, was lost, and terminate() waited for
+    # the worker forever. What a worker leaves behind is cleaned up by the resource
+    # tracker, whose messages go to /dev/null like the forkserver's: _start_forkserver.)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _start_forkserver() -> None:
