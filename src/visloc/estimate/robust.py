@@ -8,19 +8,12 @@ hull of the points covered by at least ``N − q`` of the projected intervals: a
 of ``{x : #{k : x ∈ B_k} >= N − q}`` (the projection of a point covered by ``m`` boxes is
 covered by ``m`` intervals). ``q = 0`` is the plain intersection ``∩ B_k``.
 
-:func:`relaxed_hull` (what the estimator uses; its kernels are :mod:`visloc.core.relaxed`,
-which the compiled fixpoint calls) is tighter: the exact hull of the planar set ``S_m = {x ∈
-R^2 : #{k : x ∈ B_k} >= m}``, ``m = N − q``. Its lowest ``x`` is attained at a left endpoint
-of some ``B_k`` (slide a lowest point of ``S_m`` left: it stays in the boxes that hold it
-until it reaches the largest of their left ends), so it is the first left endpoint ``x0`` at
-which the boxes whose ``x``-interval holds ``x0`` have ``m`` ``y``-intervals sharing a point
-(then that point is in ``S_m``); likewise for the three other sides. ``S_m`` holds the truth
-(at most ``q`` boxes miss it), so its hull does; and a point of ``S_m`` projects, on each
-axis, to a point covered by ``m`` intervals, so the hull lies inside the per-axis box of
-:func:`relaxed_intersection`. (On the built-in maps the two give the same boxes: one robot's
-contractions mostly cut single sides of its box.) ``O(N^2 log N)`` per robot.
-
-No arithmetic is done (the bounds are selected among the inputs), so nothing needs rounding.
+:func:`relaxed_hull` (what the estimator uses) is tighter: the exact hull of the planar set
+``S_m = {x ∈ R^2 : #{k : x ∈ B_k} >= m}``, ``m = N − q``, which holds the truth (at most
+``q`` boxes miss it) and lies inside the per-axis box of :func:`relaxed_intersection`. The
+kernels, and why the hull's sides are found among the boxes' endpoints, are in
+:mod:`visloc.core.relaxed` (the compiled fixpoint calls them directly). On the built-in maps
+the two give the same boxes: one robot's contractions mostly cut single sides of its box.
 """
 
 from __future__ import annotations
