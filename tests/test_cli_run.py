@@ -14,8 +14,8 @@ from visloc.progress import ProgressBar, progress
 
 KEYS = ["env", "robots", "steps", "seed", "mode", "avg_width_x_cm", "avg_width_y_cm",
         "final_width_x_cm", "final_width_y_cm", "success", "iteration_ms", "containment",
-        "empty_boxes", "lost_robot_steps", "unflagged_lost_robot_steps", "events", "estimator",
-        "version"]
+        "empty_boxes", "lost_robot_steps", "unflagged_lost_robot_steps", "events", "suspected",
+        "estimator", "version"]
 
 
 def test_run_json_keys_exactly(tmp_path, capsys):

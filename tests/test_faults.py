@@ -506,12 +506,19 @@ def test_bad_fault_options_are_one_line_errors(argv, message, capsys):
 @pytest.mark.parametrize("env_name", ["E1", "E2", "E3"])
 def test_one_wrong_pair_per_step_is_tolerated_with_outliers_1(env_name):
     """--flips-per-step 1 --outliers 1: a guarantee (each robot has at most 1 wrong)."""
+    suspected = 0
     for seed in (0, 1):
         r = simulate(ENVS[env_name], robots=6, steps=60, seed=seed, record=False,
                      estimator=Estimator(outliers=1), faults=Faults(flips_per_step=1))
         s = r.summary()
         assert s["containment"] == 1.0 and s["lost_robot_steps"] == 0
         assert s["faults"]["counts"]["flipped_pairs"] == 60
+        # the history detector's suspects are counted apart: their boxes were kept
+        history = sum(e.kind == "inconsistent" and e.cause == "history" for e in r.events)
+        assert s["suspected"] == history
+        assert s["empty_boxes"] + history == s["events"]["inconsistent"]
+        suspected += history
+    assert suspected > 0  # the detector fired: the split was tested
 
 
 @pytest.mark.parametrize("env_name", ["E1", "E3"])
@@ -635,3 +642,4 @@ def test_run_json_has_the_fault_metrics(tmp_path, capsys):
     assert data["faults"]["counts"]["flipped_pairs"] == 30
     assert set(data["events"]) >= {"inconsistent", "asymmetric", "reinitialised", "cleared"}
     assert "lost" in text and "kidnap" in text and "flipped pairs 30" in text
+    assert data["suspected"] > 0 and f"suspected       {data['suspected']} " in text

@@ -109,6 +109,9 @@ def _guarantee_lines(s: dict, ctx: dict) -> list[str]:
     if s.get("containment") is not None:
         lines.append(f"  containment     {100 * s['containment']:.3f} % of robot-steps")
     lines.append(f"  inconsistencies {s['empty_boxes']}")
+    if s.get("suspected"):
+        lines.append(f"  suspected       {s['suspected']} (the history detector: readings set "
+                     f"aside, boxes kept)")
     return lines
 
 

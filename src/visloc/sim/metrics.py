@@ -42,6 +42,9 @@ def fault_metrics(contained: np.ndarray, flagged: np.ndarray | None, events: lis
       silent failures);
     - ``events``: the estimator's events counted by kind
       (:data:`visloc.estimate.events.KINDS`);
+    - ``suspected``: of the ``"inconsistent"`` events, those of the history detector
+      (``cause="history"``: a robot suspected, its box kept, not emptied; the others are the
+      summary's ``empty_boxes``);
     - for a kidnap of robot ``r`` at step ``s`` (``faults["kidnap"]``): ``steps_to_flag``,
       the steps from ``s`` until ``r`` is flagged (``None``: never); ``steps_to_contain``,
       from ``s`` until ``r``'s box contains its truth and does so to the end (a box
@@ -68,6 +71,8 @@ def fault_metrics(contained: np.ndarray, flagged: np.ndarray | None, events: lis
         out = {"lost_robot_steps": int(lost.sum()),
                "unflagged_lost_robot_steps": int((lost & ~flagged).sum())}
     out["events"] = kinds
+    out["suspected"] = sum(getattr(e, "kind", "inconsistent") == "inconsistent"
+                           and getattr(e, "cause", "reading") == "history" for e in events)
     kidnap = (faults or {}).get("kidnap")
     if kidnap is not None and contained.size:
         s, r = int(kidnap["step"]), int(kidnap["robot"])

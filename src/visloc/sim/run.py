@@ -196,6 +196,7 @@ class RunResult:
                              if len(self.iteration_seconds) else 0.0),
             "containment": float(self.contained.mean()) if self.contained.size else None,
             "empty_boxes": sum(getattr(e, "kind", "inconsistent") == "inconsistent"
+                               and getattr(e, "cause", "reading") != "history"
                                for e in self.events),
             **fault_metrics(self.contained, self.flagged, self.events, self.faults),
             **({"faults": self.faults} if self.faults else {}),
