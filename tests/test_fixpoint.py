@@ -4,6 +4,7 @@ interval formula: the same floats, and the same events."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -79,14 +80,15 @@ def test_compiled_fixpoint_is_the_numpy_loop(name, priors):
 
 @pytest.mark.parametrize("name", ["E1", "E2", "E3"])
 def test_compiled_relaxed_fixpoint_is_the_numpy_loop(name):
-    """``outliers = q`` (1, 2, one per robot): real states, three tenths of the readings flipped
-    every other step, random result masks: the compiled sweeps give the boxes, events and
-    sweeps of the NumPy loop."""
+    """``outliers = q`` (1, 2, one per robot), with and without a range limit: real states,
+    three tenths of the readings flipped every other step, random result masks: the compiled
+    sweeps give the boxes, events and sweeps of the NumPy loop."""
     env = resolve_environment(name)
     rng = np.random.default_rng(11)
     sim = Simulator(env, robots=9, seed=3)
     team = Estimator(priors="all", outliers=1).team(env, sim.initial_boxes())
     qs = [1, 2, rng.integers(0, 3, 9)]
+    models = [team.model, team.model & MaxRange(4.0)]
     events = relaxed = 0
     for k in range(24):
         m = sim.step()
@@ -100,19 +102,50 @@ def test_compiled_relaxed_fixpoint_is_the_numpy_loop(name):
         apply = None
         if k % 3 == 1:
             apply = (rng.random(len(seen)) < 0.8, rng.random(len(seen)) < 0.8)
-        for q in qs:
+        for q, model in itertools.product(qs, models):
             kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
                       apply=apply, outliers=q)
-            fast = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, **kw)
-            slow = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, compiled=False,
-                                   **kw)
+            fast = update.fixpoint(team.boxes, r.I, r.J, seen, model, **kw)
+            slow = update.fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False, **kw)
             assert _same(fast, slow), (name, q, k)
-            exact = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, compiled=False,
+            exact = update.fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False,
                                     **{**kw, "outliers": 0})
             relaxed += not np.array_equal(exact[0], slow[0])
             events += len(slow[1])
         team.update(vis)
     assert events > 0 and relaxed > 0  # robots died and the relaxation mattered
+
+
+def test_compiled_relaxed_fixpoint_with_a_field_of_view_is_the_numpy_loop():
+    """A directional model (field of view and range), ordered readings, a fifth of them
+    flipped every other step, ``q`` = 1 and 2: the same boxes, events and sweeps."""
+    from visloc.sim.sensor import Sensor
+
+    env = resolve_environment("E2")
+    rng = np.random.default_rng(5)
+    sim = Simulator(env, robots=8, seed=1)
+    team = Estimator(outliers=1, fov=120.0, max_range=4.0).team(env, sim.initial_boxes())
+    sensor = Sensor(max_range=4.0, fov=120.0)
+    events = 0
+    for k in range(30):
+        m = sim.step()
+        vis = sensor.readings(sim.positions, sim.headings_true, sim.visibility())
+        team.predict(m.distances, m.headings)
+        r = update.ordered_readings(np.asarray(vis).astype(np.int8), team._axes)
+        seen = r.seen.copy()
+        if k % 2 == 0:
+            flip = rng.random(len(seen)) < 0.2
+            seen[flip] = ~seen[flip]
+        for q in (1, 2):
+            kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
+                      outliers=q, axes=r.axes, back=r.back)
+            fast = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, **kw)
+            slow = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, compiled=False,
+                                   **kw)
+            assert _same(fast, slow), (q, k)
+            events += len(slow[1])
+        team.update(vis)
+    assert events > 0
 
 
 def test_compiled_fixpoint_stops_at_max_sweeps_like_the_loop():
