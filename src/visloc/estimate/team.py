@@ -372,6 +372,8 @@ class Team:
         """Contract each flagged robot's paving by its readings with its team-mates' boxes;
         box ∩= hull. A paving left empty is inconsistent: the robot is re-initialised."""
         out: list[Event] = []
+        if not self._pavings:
+            return out
         I, J = readings.I, readings.J
         limit = 2 * self._trusted_width()
         for r, pav in list(self._pavings.items()):
@@ -400,6 +402,9 @@ class Team:
     def _clear(self, inconsistent: set[int]) -> list[Event]:
         """Count the consistent steps of flagged robots; clear those consistent for
         ``clear_after`` steps whose box is no wider, per axis, than every trusted robot's."""
+        if not self._flagged.any():  # nothing to count or clear
+            self._streak[:] = 0
+            return []
         bad = np.zeros(self.n, dtype=bool)
         bad[list(inconsistent)] = True
         self._streak = np.where(self._flagged & ~bad, self._streak + 1, 0)
