@@ -600,7 +600,7 @@ def test_the_history_detector_flags_a_kidnap_the_fixpoint_misses():
     assert kidnap_metrics(*got[False][:2], 300, 0)["steps_to_flag"] == 38
     m = kidnap_metrics(*got[True][:2], 300, 0)
     assert m["steps_to_flag"] == 13 and m["kidnap_others_lost_robot_steps"] == 0
-    assert m["steps_to_contain"] == 39
+    assert m["steps_to_contain"] == 38
     assert kidnap_metrics(*got[False][:2], 300, 0)["steps_to_contain"] == 38
     first = [e for e in got[True][2] if e.kind == "inconsistent"][0]
     assert (first.step, first.robot, first.cause) == (313, 0, "history")

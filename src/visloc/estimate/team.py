@@ -39,6 +39,12 @@ __all__ = ["Team", "Event", "Inconsistency", "MODES"]
 
 MODES = ("fixpoint", "paper")
 
+#: Fixpoint sweeps per step of the history detector's companion boxes (``Team._history``).
+#: Fewer sweeps leave a companion looser, still sound: it empties only later, if ever. One
+#: sweep flagged every kidnap of the measured runs at the same step as sweeping to a
+#: fixpoint, for about a tenth less time per step (docs/faults.md).
+HISTORY_SWEEPS = 1
+
 
 class Team:
     """The boxes of ``n`` robots and the estimator that tracks them.
@@ -271,8 +277,9 @@ class Team:
 
         Each robot keeps a companion box ``S``: it moves with the robot's odometry, is
         intersected with the robot's box, and is contracted by the trusted readings at every
-        step with ``q - 1`` tolerated wrong readings (the fixpoint over the companion boxes
-        of the team). While no robot has more than ``q - 1`` wrong readings at a step since
+        step with ``q - 1`` tolerated wrong readings (:data:`HISTORY_SWEEPS` sweeps of the
+        fixpoint over the companion boxes of the team). While no robot has more than
+        ``q - 1`` wrong readings at a step since
         the companions were reset, every ``S`` contains its truth (the fixpoint's guarantee,
         by induction over steps); so an empty ``S`` proves a robot with ``q`` wrong readings
         at some step, or a wrong box (a kidnapped robot, odometry beyond its bound). It is
@@ -294,7 +301,7 @@ class Team:
         back = None if readings.back is None else readings.back[use]
         out, found, _ = update.fixpoint(S, I[use], J[use], readings.seen[use], self.model,
                                         step=self.step, tol=self.tol,
-                                        max_sweeps=self.max_sweeps, prior=self.prior,
+                                        max_sweeps=HISTORY_SWEEPS, prior=self.prior,
                                         outliers=self.outliers - 1, axes=readings.axes,
                                         back=back, hints=self._hints)
         self._shadow = out
