@@ -39,6 +39,26 @@ def _same(a, b) -> bool:
     return np.array_equal(a[0], b[0]) and a[1] == b[1] and a[2] == b[2]
 
 
+def _perturbed_steps(team, sim, rng, steps, flip_every, flip_rate, mask_every):
+    """The steps of a real run: yields ``(k, readings, seen, apply)`` after the prediction,
+    with ``flip_rate`` of the readings flipped every ``flip_every`` steps and random result
+    masks every ``mask_every`` (from step 1), then updates ``team`` with the true readings."""
+    for k in range(steps):
+        m = sim.step()
+        vis = sim.visibility()
+        team.predict(m.distances, m.headings)
+        r = update.pair_readings(vis.astype(np.int8))
+        seen = r.seen.copy()
+        if k % flip_every == 0:
+            flip = rng.random(len(seen)) < flip_rate
+            seen[flip] = ~seen[flip]
+        apply = None
+        if k % mask_every == 1:
+            apply = (rng.random(len(seen)) < 0.8, rng.random(len(seen)) < 0.8)
+        yield k, r, seen, apply
+        team.update(vis)
+
+
 @pytest.mark.parametrize("name", ["E1", "E2", "E3"])
 @pytest.mark.parametrize("priors", ["none", "all"])
 def test_compiled_fixpoint_is_the_numpy_loop(name, priors):
@@ -52,18 +72,7 @@ def test_compiled_fixpoint_is_the_numpy_loop(name, priors):
     models = [team.model, team.model & MaxRange(4.0)]
     table = np.full((9 * 9, 2), -1, dtype=np.int64)
     events = 0
-    for k in range(36):
-        m = sim.step()
-        vis = sim.visibility()
-        team.predict(m.distances, m.headings)
-        r = update.pair_readings(vis.astype(np.int8))
-        seen = r.seen.copy()
-        if k % 3 == 0:
-            flip = rng.random(len(seen)) < 0.1
-            seen[flip] = ~seen[flip]
-        apply = None
-        if k % 4 == 1:
-            apply = (rng.random(len(seen)) < 0.8, rng.random(len(seen)) < 0.8)
+    for k, r, seen, apply in _perturbed_steps(team, sim, rng, 36, 3, 0.1, 4):
         for model in models:
             kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
                       apply=apply)
@@ -73,7 +82,6 @@ def test_compiled_fixpoint_is_the_numpy_loop(name, priors):
             assert _same(fast, slow), (name, priors, k)
             assert _same(hinted, slow), (name, priors, k)
             events += len(slow[1])
-        team.update(vis)
     assert events > 0  # the flips made boxes empty: the blame was compared too
     assert np.any(table >= 0)  # hints were found and kept
 
@@ -90,18 +98,7 @@ def test_compiled_relaxed_fixpoint_is_the_numpy_loop(name):
     qs = [1, 2, rng.integers(0, 3, 9)]
     models = [team.model, team.model & MaxRange(4.0)]
     events = relaxed = 0
-    for k in range(24):
-        m = sim.step()
-        vis = sim.visibility()
-        team.predict(m.distances, m.headings)
-        r = update.pair_readings(vis.astype(np.int8))
-        seen = r.seen.copy()
-        if k % 2 == 0:
-            flip = rng.random(len(seen)) < 0.3
-            seen[flip] = ~seen[flip]
-        apply = None
-        if k % 3 == 1:
-            apply = (rng.random(len(seen)) < 0.8, rng.random(len(seen)) < 0.8)
+    for k, r, seen, apply in _perturbed_steps(team, sim, rng, 24, 2, 0.3, 3):
         for q, model in itertools.product(qs, models):
             kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
                       apply=apply, outliers=q)
@@ -112,7 +109,6 @@ def test_compiled_relaxed_fixpoint_is_the_numpy_loop(name):
                                     **{**kw, "outliers": 0})
             relaxed += not np.array_equal(exact[0], slow[0])
             events += len(slow[1])
-        team.update(vis)
     assert events > 0 and relaxed > 0  # robots died and the relaxation mattered
 
 

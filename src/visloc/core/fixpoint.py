@@ -109,9 +109,12 @@ def _prior_moved(new, boxes, region, verts, starts, bbox, nearest):
 
 
 @njit(**JIT)
-def _record(dead, nd, r, first, bad, by_prior):
-    """Dead robot ``r``'s record ``(robot, pair, cause)`` at ``dead[nd]``: its first applied
-    pair whose result is empty (``bad``), else its first one (``first``), else none."""
+def _kill(new, predicted, frozen, dead, nd, r, first, bad, by_prior):
+    """Robot ``r`` is dead: its box back to ``predicted[r]``, frozen, and its record
+    ``(robot, pair, cause)`` at ``dead[nd]``: its first applied pair whose result is empty
+    (``bad``), else its first one (``first``), else none."""
+    new[r] = predicted[r]
+    frozen[r] = True
     dead[nd, 0] = r
     if by_prior:
         dead[nd, 1], dead[nd, 2] = -1, BY_PRIOR
@@ -175,10 +178,8 @@ def _finish(boxes, predicted, I, J, sel, to_i, to_j, R1, R2, frozen, tol, region
                     first = k
                 if bad < 0 and _is_empty(R):
                     bad = k
-        _record(dead, nd, r, first, bad, by_prior[r])
+        _kill(new, predicted, frozen, dead, nd, r, first, bad, by_prior[r])
         nd += 1
-        new[r] = predicted[r]
-        frozen[r] = True
     keep, any_active = _next(new, boxes, frozen, tol, I, J)
     return new, keep, any_active, nd
 
@@ -246,10 +247,8 @@ def _finish_relaxed(boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side
             R = C1[k] if own_side[t] == 0 else C2[k]
             if bad < 0 and _is_empty(R):
                 bad = k
-        _record(dead, nd, r, fst, bad, by_prior[r])
+        _kill(new, predicted, frozen, dead, nd, r, fst, bad, by_prior[r])
         nd += 1
-        new[r] = predicted[r]
-        frozen[r] = True
     keep, any_active = _next(new, boxes, frozen, tol, I, J)
     return new, keep, any_active, nd
 

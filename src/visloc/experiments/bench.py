@@ -198,20 +198,23 @@ def time_method(method: str, states: list[State], env: Environment,
 
 def _pass(method: str, states: list[State], env: Environment) -> list[float]:
     """One timed pass of ``method`` over ``states`` (seconds per iteration)."""
-    times = []
-    if method in TEAMS:
+    if method in TEAMS:  # one team over the consecutive states, the first one untimed
         team = TEAMS[method](states[0], env)
         if len(states) > 1:
             _iterate(team, states[0])
-        for s in states[1:] or states:
-            t0 = time.perf_counter()
+        timed = states[1:] or states
+
+        def one(s: State) -> None:
             _iterate(team, s)
-            times.append(time.perf_counter() - t0)
-        return times
-    f = METHODS[method]
-    for s in states:
+    else:
+        timed = states
+
+        def one(s: State) -> None:
+            METHODS[method](s, env)
+    times = []
+    for s in timed:
         t0 = time.perf_counter()
-        f(s, env)
+        one(s)
         times.append(time.perf_counter() - t0)
     return times
 
