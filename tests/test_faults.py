@@ -14,10 +14,12 @@ from visloc import Team, contains, is_empty, width
 from visloc.cli import main
 from visloc.cli.main import build_parser
 from visloc.cli.options import faults_from_args
-from visloc.core.interval import boxes_around
+from visloc.core.interval import boxes_around, intersect
+from visloc.core.relaxed import intersect_with_results
 from visloc.estimate.config import Estimator
 from visloc.estimate.relocalize import Paving
-from visloc.estimate.robust import relaxed_hull, relaxed_intersection
+from visloc.estimate.robust import combine, relaxed_hull, relaxed_intersection
+from visloc.estimate.update import blame as blame_events
 from visloc.maps import Environment, builtin_environment
 from visloc.sim import iterate, simulate
 from visloc.sim.faults import FaultInjector, Faults, Kidnap
@@ -164,6 +166,62 @@ def test_relaxed_hull_keeps_a_point_missed_by_at_most_q_boxes(k, q, seed):
     boxes[miss[: len(miss) // 2]] = [[np.inf, -np.inf], [np.inf, -np.inf]]
     got = relaxed_hull(boxes, np.zeros(k, dtype=np.int64), 1, q)[0]
     assert np.all(got[:, 0] <= p) and np.all(p <= got[:, 1]), (got, p)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 4), st.integers(0, 8), st.integers(0, 3), st.integers(0, 2**31 - 1))
+def test_combine_is_the_hull_of_the_box_points_covered_by_all_but_q(n, per, q, seed):
+    """One tolerant sweep's combination (``robust.combine``): the results clipped to the box,
+    empty ones set aside, against the planar oracle on the clipped results; empty when the
+    oracle with the empty ones counted is. Many results hold the whole box (they are left
+    out of the hull, which must not change it)."""
+    rng = np.random.default_rng(seed)
+    box = np.stack([np.zeros((n, 2)), np.full((n, 2), 3.0)], axis=2)
+    owner = rng.integers(0, n, n * per)
+    lo = np.round(rng.uniform(-1, 3, (len(owner), 2)), 1)
+    res = np.stack([lo, lo + np.round(rng.uniform(0, 3, (len(owner), 2)), 1)], axis=2)
+    res[rng.random(len(owner)) < 0.4] = [[-1.0, 5.0], [-1.0, 5.0]]  # hold the whole box
+    res[rng.random(len(owner)) < 0.1] = [[np.inf, -np.inf], [np.inf, -np.inf]]
+    got = combine(box, res, owner, q)
+    for r in range(n):
+        mine = intersect(res[owner == r], box[r])
+        live = mine[~is_empty(mine)]
+        want = _planar_hull(live, len(live) - q) if len(live) > q else box[r]
+        if is_empty(_planar_hull(mine, len(mine) - q)) and len(mine) > q:
+            want = np.array([[np.inf, -np.inf], [np.inf, -np.inf]])
+        assert np.array_equal(got[r], want) or (is_empty(got[r]) and is_empty(want)), r
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(2, 7), st.integers(0, 2**31 - 1))
+def test_the_compiled_companion_step_is_the_numpy_one(n, seed):
+    """q - 1 = 0: ``intersect_with_results`` gives the floats of ``robust.combine`` from the
+    start boxes (companion ∩ box, the box where that is empty or the robot is skipped), and
+    the pair ``update.blame`` names for every emptied robot."""
+    rng = np.random.default_rng(seed)
+    I, J = np.triu_indices(n, 1)
+    I, J = I.astype(np.int64), J.astype(np.int64)
+    B = np.stack([rng.uniform(0, 2, (n, 2)), rng.uniform(3, 5, (n, 2))], axis=2)
+    shadow = B + rng.uniform(-2, 2, (n, 1, 1))
+    skip = rng.random(n) < 0.2
+
+    def results():
+        lo = rng.uniform(0, 4, (len(I), 2))
+        return np.stack([lo, lo + rng.uniform(0.5, 4, (len(I), 2))], axis=2)
+    C1, C2 = results(), results()
+    got, blame = intersect_with_results(shadow, B, skip, I, J, C1, C2)
+    S = intersect(shadow, B)
+    S[is_empty(S) | skip] = B[is_empty(S) | skip]
+    k = np.flatnonzero(~skip[I] & ~skip[J])
+    owner = np.concatenate([I[k], J[k]])
+    res = np.concatenate([C1[k], C2[k]])
+    want = combine(S, res, owner, 0)
+    assert np.array_equal(got, want)
+    struck = np.flatnonzero(is_empty(want) & ~skip)
+    assert np.array_equal(np.flatnonzero(blame >= 0), struck)
+    events = blame_events(0, struck, owner, np.concatenate([k, k]), intersect(res, S[owner]),
+                          I, J, np.ones(len(I), bool), np.zeros(n, bool))
+    assert [e.pair for e in events] == [(int(I[b]), int(J[b])) for b in blame[struck]]
 
 
 def test_relaxed_hull_is_tighter_than_per_axis():

@@ -90,7 +90,8 @@ def test_compiled_fixpoint_is_the_numpy_loop(name, priors):
 def test_compiled_relaxed_fixpoint_is_the_numpy_loop(name):
     """``outliers = q`` (1, 2, one per robot), with and without a range limit: real states,
     three tenths of the readings flipped every other step, random result masks: the compiled
-    sweeps give the boxes, events and sweeps of the NumPy loop."""
+    sweeps give the boxes, events and sweeps of the NumPy loop, and every pair's latest
+    contraction (``latest``, the history detector's input)."""
     env = resolve_environment(name)
     rng = np.random.default_rng(11)
     sim = Simulator(env, robots=9, seed=3)
@@ -102,9 +103,13 @@ def test_compiled_relaxed_fixpoint_is_the_numpy_loop(name):
         for q, model in itertools.product(qs, models):
             kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
                       apply=apply, outliers=q)
-            fast = update.fixpoint(team.boxes, r.I, r.J, seen, model, **kw)
-            slow = update.fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False, **kw)
+            got = [tuple(np.full((len(r.I), 2, 2), np.nan) for _ in "ab") for _ in "fs"]
+            fast = update.fixpoint(team.boxes, r.I, r.J, seen, model, latest=got[0], **kw)
+            slow = update.fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False,
+                                   latest=got[1], **kw)
             assert _same(fast, slow), (name, q, k)
+            assert all(np.array_equal(a, b) for a, b in zip(*got, strict=True)), (name, q, k)
+            assert not np.isnan(got[0][0]).any()
             exact = update.fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False,
                                     **{**kw, "outliers": 0})
             relaxed += not np.array_equal(exact[0], slow[0])
@@ -114,7 +119,8 @@ def test_compiled_relaxed_fixpoint_is_the_numpy_loop(name):
 
 def test_compiled_relaxed_fixpoint_with_a_field_of_view_is_the_numpy_loop():
     """A directional model (field of view and range), ordered readings, a fifth of them
-    flipped every other step, ``q`` = 1 and 2: the same boxes, events and sweeps."""
+    flipped every other step, ``q`` = 1 and 2: the same boxes, events, sweeps and latest
+    pair contractions."""
     from visloc.sim.sensor import Sensor
 
     env = resolve_environment("E2")
@@ -135,10 +141,13 @@ def test_compiled_relaxed_fixpoint_with_a_field_of_view_is_the_numpy_loop():
         for q in (1, 2):
             kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
                       outliers=q, axes=r.axes, back=r.back)
-            fast = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, **kw)
-            slow = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, compiled=False,
+            got = [tuple(np.full((len(r.I), 2, 2), np.nan) for _ in "ab") for _ in "fs"]
+            fast = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, latest=got[0],
                                    **kw)
+            slow = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, compiled=False,
+                                   latest=got[1], **kw)
             assert _same(fast, slow), (q, k)
+            assert all(np.array_equal(a, b) for a, b in zip(*got, strict=True)), (q, k)
             events += len(slow[1])
         team.update(vis)
     assert events > 0

@@ -268,7 +268,7 @@ def _owners(I, J, to_i, to_j, n):
 
 def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorForm, *,
              tol: float, max_sweeps: int, nearest: bool, hints=None, index: bool = True,
-             parallel: bool | None = None, fov=None, outliers=None):
+             parallel: bool | None = None, fov=None, outliers=None, latest=None):
     """Contract finite ``boxes`` ``(n, 2, 2)`` by readings ``seen[k]`` of pairs
     ``(I[k], J[k])`` (results applied to ``I[k]`` where ``to_i[k]``, to ``J[k]`` where
     ``to_j[k]``) to a fixpoint, the prior applied to every box that moved in a sweep.
@@ -278,7 +278,9 @@ def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorFor
     :func:`visloc.core.kernels.pair_results`. ``outliers``: ``q`` (an int or one per robot;
     ``None`` or 0: the intersection): each robot's box is combined from its pairs' latest
     results by the q-relaxed hull (:func:`_finish_relaxed`; the guarantee is stated in
-    :func:`visloc.estimate.update.fixpoint`). Returns ``(boxes, sweeps, dead)``: ``dead`` ``(d, 3)``
+    :func:`visloc.estimate.update.fixpoint`); ``latest``: ``(C1, C2)``, two float64 arrays
+    ``(p, 2, 2)`` that receive these latest results (relaxed mode only; a pair never contracted:
+    its boxes). Returns ``(boxes, sweeps, dead)``: ``dead`` ``(d, 3)``
     int64 records ``(robot, pair, cause)`` in the order found (sweep by sweep, robots in
     increasing order), ``cause`` :data:`BY_PAIR` (``pair``: the first applied pair whose
     result for the robot is empty, else its first applied pair), :data:`BY_PRIOR` or
@@ -304,7 +306,11 @@ def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorFor
     relaxed = q is not None and bool(np.any(q > 0))
     if relaxed:  # the latest result of every pair (a pair not yet contracted: its boxes)
         q = np.ascontiguousarray(q)
-        C1, C2 = boxes[I], boxes[J]
+        if latest is None:
+            C1, C2 = boxes[I], boxes[J]
+        else:
+            C1, C2 = latest
+            C1[:], C2[:] = boxes[I], boxes[J]
         own_k, own_side, first = _owners(I, J, to_i, to_j, n)
     while active and sweeps < max_sweeps:
         sweeps += 1

@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from visloc.core.relaxed import exact_hull, per_axis_hull
+from visloc.core.interval import intersect, is_empty
+from visloc.core.relaxed import exact_hull, intersect_with_results, per_axis_hull
 from visloc.core.rounding import INF
 
-__all__ = ["relaxed_intersection", "relaxed_hull", "warm_up"]
+__all__ = ["relaxed_intersection", "relaxed_hull", "combine", "warm_up"]
 
 
 def _prepare(boxes, owner, n: int, q) -> tuple[np.ndarray, ...]:
@@ -69,8 +70,41 @@ def relaxed_intersection(boxes: np.ndarray, owner: np.ndarray, n: int, q) -> np.
     return out
 
 
+def combine(boxes: np.ndarray, results: np.ndarray, owner: np.ndarray, q) -> np.ndarray:
+    """Each box ``boxes[r]`` ``(n, 2, 2)`` combined with its pair contractions
+    ``results[owner == r]`` as one sweep of the tolerant fixpoint does
+    (:func:`visloc.estimate.update.fixpoint`): the results are clipped to the box, the empty
+    ones (readings proven wrong) are set aside, and the box becomes the exact hull of its
+    points covered by all but ``q_r`` of the others (:func:`relaxed_hull`); it is empty when
+    none of its points is covered by all but ``q_r`` of all of them, the empty ones counted.
+    Holds the truth if the box does and at most ``q_r`` of its results miss it.
+    ``q``: an int or an ``(n,)`` array. Returns ``(n, 2, 2)``.
+    """
+    n = len(boxes)
+    owner = np.asarray(owner, dtype=np.int64)
+    if not np.any(q):  # all but 0: the intersection (the same floats, faster)
+        out = np.array(boxes, dtype=np.float64)
+        res = np.asarray(results, dtype=np.float64).reshape(-1, 2, 2)
+        np.maximum.at(out[:, :, 0], owner, res[:, :, 0])
+        np.minimum.at(out[:, :, 1], owner, res[:, :, 1])
+        out[is_empty(out)] = [[INF, -INF], [INF, -INF]]
+        return out
+    mine = intersect(results, boxes[owner])  # what each result leaves of the box
+    # a result holding the whole box covers every point of it: leaving it out of both hulls
+    # and of N (need N - q) gives the same set inside the box, faster
+    cuts = np.any(mine != boxes[owner], axis=(1, 2))
+    mine, owner = mine[cuts], owner[cuts]
+    bad = is_empty(mine)
+    out = intersect(boxes, relaxed_hull(mine[~bad], owner[~bad], n, q))
+    out[is_empty(relaxed_hull(mine, owner, n, q))] = [[INF, -INF], [INF, -INF]]
+    return out
+
+
 def warm_up() -> None:
-    """Compile (or load from the disk cache) the kernel of :func:`relaxed_hull`, the one the
-    estimator uses (:func:`relaxed_intersection` compiles on its first call)."""
+    """Compile (or load from the disk cache) the kernels of :func:`relaxed_hull` and of the
+    history detector's companion boxes, the ones the estimator uses
+    (:func:`relaxed_intersection` compiles on its first call)."""
     b = np.array([[[0.0, 1.0], [0.0, 1.0]]] * 2)
     relaxed_hull(b, np.array([0, 0]), 1, 1)
+    one = np.zeros(1, np.int64)
+    intersect_with_results(b, b, np.zeros(2, np.bool_), one, one + 1, b[:1], b[:1])

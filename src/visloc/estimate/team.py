@@ -28,8 +28,9 @@ import numpy as np
 from visloc.core.boxes import check_boxes
 from visloc.core.interval import boxes_around, iadd, intersect, is_empty, width
 from visloc.core.priors import AllPriors, Prior, Region
+from visloc.core.relaxed import intersect_with_results
 from visloc.core.separators import All, Separator
-from visloc.estimate import motion, update
+from visloc.estimate import motion, robust, update
 from visloc.estimate.events import Event, Inconsistency
 from visloc.estimate.motion import MotionModel, check_vector
 from visloc.estimate.relocalize import Paving
@@ -38,13 +39,6 @@ from visloc.estimate.smoothing import Window
 __all__ = ["Team", "Event", "Inconsistency", "MODES"]
 
 MODES = ("fixpoint", "paper")
-
-#: Fixpoint sweeps per step of the history detector's companion boxes (``Team._history``).
-#: Fewer sweeps leave a companion looser, still sound: it empties only later, if ever. One
-#: sweep flagged every kidnap of the measured runs at the same step as sweeping to a
-#: fixpoint, for about a tenth less time per step (docs/faults.md).
-HISTORY_SWEEPS = 1
-
 
 class Team:
     """The boxes of ``n`` robots and the estimator that tracks them.
@@ -123,8 +117,6 @@ class Team:
             warm_up()  # compile the kernels here, not inside the first timed iteration
         motion.warm_up()
         if self.outliers:
-            from visloc.estimate import robust
-
             robust.warm_up()
         self.step = 0
         self.sweeps = 0  # sweeps used by the last fixpoint update
@@ -259,55 +251,63 @@ class Team:
         the flagged robots' pavings, then the flags that can be cleared."""
         events = [Event(self.step, int(i), (int(i), int(j)), bool(s), kind="asymmetric")
                   for i, j, s in readings.asymmetric]
+        p = len(readings.I)
+        latest = None if self._shadow is None else (np.empty((p, 2, 2)), np.empty((p, 2, 2)))
         self._boxes, found, self.sweeps, self._flagged = update.guarded(
             self._boxes, readings, self.model, step=self.step, tol=self.tol,
             max_sweeps=self.max_sweeps, prior=self.prior, outliers=self.outliers,
             flagged=self._flagged, reset=self._resets(), fresh=self._fresh,
-            hints=self._hints)
+            hints=self._hints, latest=latest)
         for e in found:
             if e.kind == "reinitialised":
                 self._restart(e.robot)
         found += self._relocalize(readings)
-        found += self._history(readings)
+        found += self._history(readings, latest)
         return events + found + self._clear({e.robot for e in found})
 
-    def _history(self, readings: update.Readings) -> list[Event]:
+    def _history(self, readings: update.Readings, latest) -> list[Event]:
         """The history detector (``outliers = q >= 1``): suspect the trusted robots whose
         companion box empties.
 
         Each robot keeps a companion box ``S``: it moves with the robot's odometry, is
-        intersected with the robot's box, and is contracted by the trusted readings at every
-        step with ``q - 1`` tolerated wrong readings (:data:`HISTORY_SWEEPS` sweeps of the
-        fixpoint over the companion boxes of the team). While no robot has more than
-        ``q - 1`` wrong readings at a step since
-        the companions were reset, every ``S`` contains its truth (the fixpoint's guarantee,
-        by induction over steps); so an empty ``S`` proves a robot with ``q`` wrong readings
-        at some step, or a wrong box (a kidnapped robot, odometry beyond its bound). It is
-        tighter than the box (``q - 1`` instead of ``q``, and the companions' history), so it
-        empties sooner. The robot is flagged as a suspect: its readings stop contracting
-        trusted boxes, its box is kept (not re-initialised: a robot with ``q`` wrong readings
-        at a step is within the guarantee, its box holds its truth) and is re-initialised as
-        usual if it empties; it is cleared as usual. Its companion restarts from its box. On
-        clean data it never fires (no wrong reading: every ``S`` holds its truth).
+        intersected with the robot's box, and at every step is combined with the robot's
+        pair contractions of this step's update (``latest``: each pair's last result in the
+        fixpoint, trusted pairs only) tolerating ``q - 1`` wrong readings
+        (:func:`~visloc.estimate.robust.combine`): no contraction of its own. While no robot
+        has more than ``q - 1`` wrong readings at a step since the companions were reset,
+        every ``S`` contains its truth (each result holds its robot's truth when the reading
+        is right, the boxes holding theirs; by induction over steps); so an empty ``S`` proves
+        a robot with ``q`` wrong readings at some step, or a wrong box (a kidnapped robot,
+        odometry beyond its bound). It is tighter than the box (``q - 1`` instead of ``q``,
+        and its history), so it empties sooner. The robot is flagged as a suspect: its
+        readings stop contracting trusted boxes, its box is kept (not re-initialised: a robot
+        with ``q`` wrong readings at a step is within the guarantee, its box holds its truth)
+        and is re-initialised as usual if it empties; it is cleared as usual. Its companion
+        restarts from its box. On clean data it never fires (no wrong reading: every ``S``
+        holds its truth).
         """
         if self._shadow is None:
             return []
         B, f = self._boxes, self._flagged | self._fresh
-        S = intersect(self._shadow, B)
-        reset = is_empty(S) | f
-        S[reset] = B[reset]
         I, J = readings.I, readings.J
-        use = ~f[I] & ~f[J]
-        back = None if readings.back is None else readings.back[use]
-        out, found, _ = update.fixpoint(S, I[use], J[use], readings.seen[use], self.model,
-                                        step=self.step, tol=self.tol,
-                                        max_sweeps=HISTORY_SWEEPS, prior=self.prior,
-                                        outliers=self.outliers - 1, axes=readings.axes,
-                                        back=back, hints=self._hints)
-        self._shadow = out
-        struck = sorted({e.robot for e in found if not f[e.robot]})
-        events = [Event(self.step, e.robot, e.pair, e.seen, cause="history")
-                  for e in found if e.robot in struck]  # one per robot (it froze)
+        if self.outliers == 1:  # q - 1 = 0: one compiled pass
+            self._shadow, blame = intersect_with_results(self._shadow, B, f, I, J, *latest)
+            struck = np.flatnonzero(blame >= 0)
+            found = [Event(self.step, int(r), (int(I[k]), int(J[k])), bool(readings.seen[k]))
+                     for r, k in zip(struck, blame[struck], strict=True)]
+        else:
+            S = intersect(self._shadow, B)
+            reset = is_empty(S) | f
+            S[reset] = B[reset]
+            k = np.flatnonzero(~f[I] & ~f[J])
+            owner = np.concatenate([I[k], J[k]])
+            res = np.concatenate([latest[0][k], latest[1][k]])
+            self._shadow = robust.combine(S, res, owner, self.outliers - 1)
+            struck = np.flatnonzero(is_empty(self._shadow) & ~f)
+            found = update.blame(self.step, struck, owner, np.concatenate([k, k]),
+                                 intersect(res, S[owner]), I, J, readings.seen,
+                                 np.zeros(self.n, dtype=bool))
+        events = [Event(self.step, e.robot, e.pair, e.seen, cause="history") for e in found]
         self._flagged[struck] = True  # suspect: its readings no longer contract trusted boxes
         self._streak[struck] = 0
         self._shadow[struck] = self._boxes[struck]

@@ -26,12 +26,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from visloc.core import fixpoint as core_fixpoint
-from visloc.core.interval import intersect, is_empty
+from visloc.core.interval import is_empty
 from visloc.core.priors import Prior
 from visloc.core.rounding import rounds_to_nearest
 from visloc.core.separators import COMPILED, Separator
 from visloc.estimate.events import Event
-from visloc.estimate.robust import relaxed_hull
+from visloc.estimate.robust import combine
 
 __all__ = ["Readings", "pair_readings", "ordered_readings", "fixpoint", "guarded", "sequential",
            "apply_prior"]
@@ -98,9 +98,10 @@ def ordered_readings(vis: np.ndarray, axes: np.ndarray) -> Readings:
 
 # ----------------------------------------------------------------------------- fixpoint
 
-def _blame(step, dead, owner, which, res, I, J, seen, by_prior):
-    """One event per dead robot: the first applied pair whose result for it is empty, else
-    the first pair it is in (``owner[k]`` gets ``res[k]`` from pair ``which[k]``)."""
+def blame(step, dead, owner, which, res, I, J, seen, by_prior):
+    """One :class:`~visloc.estimate.events.Event` per dead robot: the first applied pair
+    whose result for it is empty, else the first pair it is in (``owner[k]`` gets ``res[k]``
+    from pair ``which[k]``); ``by_prior[r]``: robot ``r``'s box emptied by the prior."""
     events: list[Event] = []
     bad = is_empty(res)
     for r in dead:
@@ -119,7 +120,7 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
              model: Separator, *, step: int, tol: float, max_sweeps: int,
              prior: Prior | None = None, outliers=0, apply=None, compiled: bool = True,
              hints: np.ndarray | None = None, axes: np.ndarray | None = None,
-             back: np.ndarray | None = None):
+             back: np.ndarray | None = None, latest=None):
     """Contract ``boxes`` ``(n, 2, 2)`` by the readings ``seen[k]`` of pairs ``(I[k], J[k])``
     to a fixpoint, with ``prior`` applied to the boxes that changed after every sweep.
 
@@ -151,6 +152,10 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
     the same boxes, faster; :func:`visloc.core.kernels.pair_results`).
     ``axes`` ``(n, 2)``, ``back``: a directional model's camera axes and reverse readings
     (:func:`ordered_readings`).
+    ``latest``: ``(C1, C2)``, two float64 arrays ``(p, 2, 2)`` that receive, for ``q >= 1``,
+    every pair's latest contraction (of ``I[k]``'s and ``J[k]``'s box; a pair never
+    contracted: its boxes). Each one holds its robot's truth if the boxes it was contracted
+    from did and the reading is right (the history detector's input, ``Team._history``).
     Returns ``(boxes, events, sweeps)``.
     """
     n = len(boxes)
@@ -163,7 +168,8 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
             return _compiled_fixpoint(boxes, I, J, seen, model, form, step=step, tol=tol,
                                       max_sweeps=max_sweeps, apply=(to_i, to_j),
                                       table=hints, axes=axes, back=back,
-                                      outliers=q if relaxed else None)
+                                      outliers=q if relaxed else None,
+                                      latest=latest if relaxed else None)
     predicted = boxes.copy()
     boxes = boxes.copy()
     frozen = np.zeros(n, dtype=bool)
@@ -171,7 +177,11 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
     events: list[Event] = []
     sweeps = 0
     if relaxed:  # the latest result of every pair (a pair not yet contracted: its boxes)
-        C1, C2 = boxes[I], boxes[J]
+        if latest is None:
+            C1, C2 = boxes[I], boxes[J]
+        else:
+            C1, C2 = latest
+            C1[:], C2[:] = boxes[I], boxes[J]
         owner = np.concatenate([I[to_i], J[to_j]])
         which = np.concatenate([np.flatnonzero(to_i), np.flatnonzero(to_j)])
     while active.any() and sweeps < max_sweeps:
@@ -186,16 +196,8 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
             C1[sel], C2[sel] = R1, R2
             res = np.concatenate([C1[to_i], C2[to_j]])
             idx, pair = owner, which
-            mine = intersect(res, boxes[owner])  # what each result leaves of the box
-            bad = is_empty(mine)  # readings proven wrong (or a box): set aside
-            # the exact hull of the points covered by all but q of the others
-            combined = relaxed_hull(mine[~bad], owner[~bad], n, q)
-            # more than q readings must go for the rest to agree (empty ones included)
-            proven = is_empty(relaxed_hull(mine, owner, n, q))
-            combined[proven] = np.array([[np.inf, -np.inf], [np.inf, -np.inf]])
             keep = ~frozen
-            new[keep, :, 0] = np.maximum(boxes[keep, :, 0], combined[keep, :, 0])
-            new[keep, :, 1] = np.minimum(boxes[keep, :, 1], combined[keep, :, 1])
+            new[keep] = combine(boxes, res, owner, q)[keep]
         else:
             a, b = to_i[sel], to_j[sel]
             idx = np.concatenate([I[sel][a], J[sel][b]])
@@ -211,7 +213,7 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
                 by_prior[moved] = is_empty(new[moved])
         dead = np.flatnonzero(is_empty(new))
         if len(dead):
-            events += _blame(step, dead, idx, pair, res, I, J, seen, by_prior)
+            events += blame(step, dead, idx, pair, res, I, J, seen, by_prior)
             new[dead] = predicted[dead]
             frozen[dead] = True
         changed = np.any(np.abs(new - boxes) > tol, axis=(1, 2)) & ~frozen
@@ -244,7 +246,7 @@ def _direction(model: Separator, sel, I, J, axes, back) -> dict:
 
 
 def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps, apply,
-                       table=None, axes=None, back=None, outliers=None):
+                       table=None, axes=None, back=None, outliers=None, latest=None):
     """:func:`fixpoint` by :func:`visloc.core.fixpoint.fixpoint`."""
     _check_axes(model, axes)
     fov = (model.program.fov_half, axes, back) if model.directional else None
@@ -257,7 +259,7 @@ def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps,
     out, sweeps, dead = core_fixpoint.fixpoint(
         boxes, I, J, seen, apply[0], apply[1], model.program.args(), form, tol=tol,
         max_sweeps=max_sweeps, nearest=rounds_to_nearest(), hints=hints, fov=fov,
-        outliers=outliers)
+        outliers=outliers, latest=latest)
     if table is not None:
         table[pid] = hints
     COMPILED["calls"] += sweeps
@@ -275,7 +277,7 @@ def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps,
 def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: int,
             tol: float, max_sweeps: int, prior: Prior | None, outliers: int,
             flagged: np.ndarray, reset: np.ndarray | None, fresh: np.ndarray | None = None,
-            hints: np.ndarray | None = None):
+            hints: np.ndarray | None = None, latest=None):
     """:func:`fixpoint` with fault detection and recovery, from the predicted ``boxes``.
 
     A pair's result is applied to a robot unless the robot is trusted and its partner is
@@ -286,7 +288,8 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
     update is redone from the predicted boxes, so that nothing it contracted this step stays
     contracted. A flagged robot whose box empties is re-initialised. A robot re-initialised
     in this step (or before it, ``fresh``) takes no part in it: its readings of this step
-    are the suspects. ``hints``: see :func:`fixpoint`.
+    are the suspects. ``hints``, ``latest``: see :func:`fixpoint` (``latest`` ends holding
+    the results of the update returned).
     Returns ``(boxes, events, sweeps, flagged)``.
     """
     I, J, seen = readings.I, readings.J, readings.seen
@@ -302,7 +305,7 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
         out, found, sweeps = fixpoint(start, I, J, seen, model, step=step, tol=tol,
                                       max_sweeps=max_sweeps, prior=prior, outliers=outliers,
                                       apply=apply, hints=hints, axes=readings.axes,
-                                      back=readings.back)
+                                      back=readings.back, latest=latest)
         total += sweeps
         new = [e for e in found if not flagged[e.robot]]
         if not new:
