@@ -55,6 +55,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-baseline", action="store_true",
                    help="do not compute the odometry-only widths shown for comparison (they "
                         "cost about a fifth of the run's time)")
+    p.add_argument("--witnesses", action="store_true",
+                   help="also follow witnesses: trajectories the data cannot tell from the "
+                        "truth (odometry within its bounds, at most --outliers wrong readings "
+                        "per robot and step); report those outside their boxes (0 for a sound "
+                        "estimator) and the widths of their hull, a lower bound on any sound "
+                        "box's (docs/faults.md)")
     add_estimator_options(p)
     add_fault_options(p)
     p.set_defaults(func=run)
@@ -123,6 +129,7 @@ SUMMARY_SECTIONS: list[Callable[[dict, dict], list[str]]] = [
     _time_lines,
     _guarantee_lines,
     lambda s, ctx: _fault_lines(s),
+    lambda s, ctx: _witness_lines(s),
 ]
 
 
@@ -168,6 +175,44 @@ def _fault_lines(s: dict) -> list[str]:
         lines.append("  faults          " + ", ".join(f"{k.replace('_', ' ')} {v}"
                                                        for k, v in counts.items()))
     return lines
+
+
+def _witness_lines(s: dict) -> list[str]:
+    """The witnesses' line (``--witnesses``)."""
+    if "witnesses_outside" not in s:
+        return []
+    return [f"  witnesses       {s['witnesses_outside']} of {s['witness_steps']} witness-steps "
+            "outside their boxes; their hull with the truth: average "
+            f"x {s['witness_avg_width_x_cm']:.1f} y {s['witness_avg_width_y_cm']:.1f} cm, "
+            f"final x {s['witness_final_width_x_cm']:.1f} y "
+            f"{s['witness_final_width_y_cm']:.1f} cm (no sound box is narrower)"]
+
+
+def _witnesses(env: Any, args: argparse.Namespace, estimator: Any) -> Any:
+    """The ``--witnesses`` callback, after checking the run fits the witnesses' model."""
+    from visloc.sim.witness import Witnesses
+
+    if args.no_visibility:
+        raise UserError("--witnesses: needs visibility (they follow the readings)")
+    if estimator.max_range is not None or estimator.fov is not None:
+        raise UserError("--witnesses: only the plain visibility sensor is supported "
+                        "(no --max-range, no --fov)")
+    if args.kidnap is not None or args.odometry_fault is not None:
+        raise UserError("--witnesses: assumes odometry within its bounds (no --kidnap, "
+                        "no --odometry-fault)")
+    return Witnesses(env, outliers=estimator.outliers)
+
+
+def _witness_summary(w: Any) -> dict:
+    """The ``--json`` keys of ``--witnesses``: witness-steps outside their boxes, of how many,
+    and the widths (cm) of the hull of each robot's truth and witnesses."""
+    lo = np.asarray(w.widths) * 100.0  # (K+1, n, 2) cm
+    return {"witnesses_outside": int(w.outside),
+            "witness_steps": int(lo.shape[0] * w.positions.shape[0] * w.positions.shape[1]),
+            "witness_avg_width_x_cm": float(lo[:, :, 0].mean()),
+            "witness_avg_width_y_cm": float(lo[:, :, 1].mean()),
+            "witness_final_width_x_cm": float(lo[-1, :, 0].mean()),
+            "witness_final_width_y_cm": float(lo[-1, :, 1].mean())}
 
 
 class _Baseline:
@@ -228,10 +273,14 @@ def run(args: argparse.Namespace) -> int:
     warm_up_kernels("visloc run",
                     rehearse=lambda: run_for(min(args.steps, 2), _Baseline(env), False))
     baseline = None if args.no_visibility or args.no_baseline else _Baseline(env)
+    witnesses = _witnesses(env, args, estimator) if args.witnesses else None
+    follow = [c for c in (baseline, witnesses) if c is not None]
     t0 = time.perf_counter()
-    result = run_for(args.steps, baseline)
+    result = run_for(args.steps, (lambda f: [c(f) for c in follow]) if follow else None)
     total = time.perf_counter() - t0
     summary = result.summary()
+    if witnesses is not None:
+        summary.update(_witness_summary(witnesses))
     b = env.bounds
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])),
                "baseline": baseline.summary() if baseline is not None else None}
