@@ -34,7 +34,7 @@ from visloc.estimate.events import Event
 from visloc.estimate.robust import combine
 
 __all__ = ["Readings", "pair_readings", "ordered_readings", "fixpoint", "guarded", "sequential",
-           "apply_prior"]
+           "blame", "apply_prior"]
 
 
 # ----------------------------------------------------------------------------- readings
