@@ -14,8 +14,8 @@ from visloc import Team, contains, is_empty, width
 from visloc.cli import main
 from visloc.cli.main import build_parser
 from visloc.cli.options import faults_from_args
+from visloc.core.fixpoint import combine_latest
 from visloc.core.interval import boxes_around, intersect
-from visloc.core.relaxed import intersect_with_results
 from visloc.estimate.config import Estimator
 from visloc.estimate.relocalize import Paving
 from visloc.estimate.robust import combine, relaxed_hull, relaxed_intersection
@@ -192,30 +192,34 @@ def test_combine_is_the_hull_of_the_box_points_covered_by_all_but_q(n, per, q, s
         assert np.array_equal(got[r], want) or (is_empty(got[r]) and is_empty(want)), r
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.integers(2, 7), st.integers(0, 2**31 - 1))
 def test_the_compiled_companion_step_is_the_numpy_one(n, seed):
-    """q - 1 = 0: ``intersect_with_results`` gives the floats of ``robust.combine`` from the
-    start boxes (companion ∩ box, the box where that is empty or the robot is skipped), and
-    the pair ``update.blame`` names for every emptied robot."""
+    """The history detector's step (``core.fixpoint.combine_latest``, q of 0, 1 or 2 per
+    robot) gives the floats of ``robust.combine`` from the start boxes (companion ∩ box,
+    the box where that is empty or the robot is skipped), and the pair ``update.blame``
+    names for every emptied robot."""
     rng = np.random.default_rng(seed)
     I, J = np.triu_indices(n, 1)
     I, J = I.astype(np.int64), J.astype(np.int64)
     B = np.stack([rng.uniform(0, 2, (n, 2)), rng.uniform(3, 5, (n, 2))], axis=2)
     shadow = B + rng.uniform(-2, 2, (n, 1, 1))
     skip = rng.random(n) < 0.2
+    q = rng.integers(0, 3, n)
 
     def results():
-        lo = rng.uniform(0, 4, (len(I), 2))
-        return np.stack([lo, lo + rng.uniform(0.5, 4, (len(I), 2))], axis=2)
+        lo = np.round(rng.uniform(-1, 4, (len(I), 2)), 1)  # some hold the whole box
+        out = np.stack([lo, lo + np.round(rng.uniform(0.5, 6, (len(I), 2)), 1)], axis=2)
+        out[rng.random(len(I)) < 0.1] = [[np.inf, -np.inf], [np.inf, -np.inf]]
+        return out
     C1, C2 = results(), results()
-    got, blame = intersect_with_results(shadow, B, skip, I, J, C1, C2)
+    got, blame = combine_latest(shadow, B, skip, I, J, C1, C2, q)
     S = intersect(shadow, B)
     S[is_empty(S) | skip] = B[is_empty(S) | skip]
     k = np.flatnonzero(~skip[I] & ~skip[J])
     owner = np.concatenate([I[k], J[k]])
     res = np.concatenate([C1[k], C2[k]])
-    want = combine(S, res, owner, 0)
+    want = combine(S, res, owner, q)
     assert np.array_equal(got, want)
     struck = np.flatnonzero(is_empty(want) & ~skip)
     assert np.array_equal(np.flatnonzero(blame >= 0), struck)

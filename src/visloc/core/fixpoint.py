@@ -185,6 +185,45 @@ def _finish(boxes, predicted, I, J, sel, to_i, to_j, R1, R2, frozen, tol, region
 
 
 @njit(**JIT)
+def _relax_one(x, r, C1, C2, own_k, own_side, first, q, cut, live):
+    """Robot ``r``'s box ``x`` ``(2, 2)``, in place, combined with its latest results
+    (``C1[own_k[t]]`` if ``own_side[t] == 0``, else ``C2[own_k[t]]``, ``first[r] <= t <
+    first[r + 1]``) tolerating ``q`` of them: the exact hull of the points of ``x`` covered
+    by all but ``q`` of those that meet it (:func:`visloc.core.relaxed.exact_hull_one`), or
+    empty when no point of it is covered by all but ``q`` of all of them. ``cut``, ``live``:
+    scratch of at least the robot's number of results.
+
+    Cost: a result that holds all of ``x`` covers every point of it, so only the ``K``
+    results that cut ``x`` go to the hull, needing ``m − f`` of them (``f`` whole ones):
+    ``O(K^2 log K)``, ``K`` mostly 0 to 3."""
+    x0, x1, y0, y1 = x[0, 0], x[0, 1], x[1, 0], x[1, 1]
+    N = first[r + 1] - first[r]
+    whole = 0  # results holding all of the box
+    K = 0      # results cutting it (clipped to it, in cut[:K])
+    for t in range(first[r], first[r + 1]):
+        k = own_k[t]
+        R = C1[k] if own_side[t] == 0 else C2[k]
+        a0, a1 = max(R[0, 0], x0), min(R[0, 1], x1)
+        b0, b1 = max(R[1, 0], y0), min(R[1, 1], y1)
+        if not (a0 <= a1 and b0 <= b1):
+            continue  # proven wrong (or a box): set aside
+        if a0 == x0 and a1 == x1 and b0 == y0 and b1 == y1:
+            whole += 1
+            continue
+        cut[K, 0, 0], cut[K, 0, 1], cut[K, 1, 0], cut[K, 1, 1] = a0, a1, b0, b1
+        K += 1
+    m = whole + K - q  # coverage needed among the results that meet the box
+    if m > whole:
+        h = exact_hull_one(cut, live, K, m - whole)
+        x[0, 0], x[0, 1], x[1, 0], x[1, 1] = h[0], h[1], h[2], h[3]
+    mall = N - q  # more than q readings must go for the rest to agree (set aside ones
+    # counted): checked when some were set aside (else it is the hull above)
+    if (mall > m and mall > whole and not _is_empty(x)
+            and _is_empty_row(exact_hull_one(cut, live, K, mall - whole))):
+        x[0, 0], x[0, 1], x[1, 0], x[1, 1] = INF, -INF, INF, -INF
+
+
+@njit(**JIT)
 def _finish_relaxed(boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side, first,
                     q, frozen, tol, region, verts, starts, bbox, nearest, dead):
     """:func:`_finish` with ``q[r]`` tolerated wrong readings per robot: the latest result
@@ -193,12 +232,8 @@ def _finish_relaxed(boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side
     ``q[r]`` of its latest results that meet ``[x_r]`` (:func:`visloc.core.relaxed.
     exact_hull_one`), or empty when no point of it is covered by all but ``q[r]`` of all of
     them. Its results are ``C1[own_k[t]]`` (``own_side[t] == 0``) or ``C2[own_k[t]]``,
-    ``first[r] <= t < first[r + 1]``. The same floats as the NumPy loop of
-    :func:`visloc.estimate.update.fixpoint`.
-
-    Cost: a result that holds all of ``[x_r]`` covers every point of it, so only the ``K``
-    results that cut ``[x_r]`` go to the hull, needing ``m − f`` of them (``f`` whole ones):
-    ``O(K^2 log K)`` per robot, ``K`` mostly 0 to 3."""
+    ``first[r] <= t < first[r + 1]`` (:func:`_relax_one`). The same floats as the NumPy
+    loop of :func:`visloc.estimate.update.fixpoint`."""
     n = boxes.shape[0]
     for t in range(sel.shape[0]):
         C1[sel[t]] = R1[t]
@@ -207,33 +242,8 @@ def _finish_relaxed(boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side
     cut = np.empty((max(first[n], 1), 2, 2))
     live = np.arange(max(first[n], 1))
     for r in range(n):
-        if frozen[r]:
-            continue
-        x0, x1, y0, y1 = boxes[r, 0, 0], boxes[r, 0, 1], boxes[r, 1, 0], boxes[r, 1, 1]
-        N = first[r + 1] - first[r]
-        whole = 0  # results holding all of the box
-        K = 0      # results cutting it (clipped to it, in cut[:K])
-        for t in range(first[r], first[r + 1]):
-            k = own_k[t]
-            R = C1[k] if own_side[t] == 0 else C2[k]
-            a0, a1 = max(R[0, 0], x0), min(R[0, 1], x1)
-            b0, b1 = max(R[1, 0], y0), min(R[1, 1], y1)
-            if not (a0 <= a1 and b0 <= b1):
-                continue  # proven wrong (or a box): set aside
-            if a0 == x0 and a1 == x1 and b0 == y0 and b1 == y1:
-                whole += 1
-                continue
-            cut[K, 0, 0], cut[K, 0, 1], cut[K, 1, 0], cut[K, 1, 1] = a0, a1, b0, b1
-            K += 1
-        m = whole + K - q[r]  # coverage needed among the results that meet the box
-        if m > whole:
-            h = exact_hull_one(cut, live, K, m - whole)
-            new[r, 0, 0], new[r, 0, 1], new[r, 1, 0], new[r, 1, 1] = h[0], h[1], h[2], h[3]
-        mall = N - q[r]  # more than q readings must go for the rest to agree (set aside
-        # ones counted): checked when some were set aside (else it is the hull above)
-        if (mall > m and mall > whole and not _is_empty(new[r])
-                and _is_empty_row(exact_hull_one(cut, live, K, mall - whole))):
-            new[r, 0, 0], new[r, 0, 1], new[r, 1, 0], new[r, 1, 1] = INF, -INF, INF, -INF
+        if not frozen[r]:
+            _relax_one(new[r], r, C1, C2, own_k, own_side, first, q[r], cut, live)
     by_prior = _prior_moved(new, boxes, region, verts, starts, bbox, nearest)
     nd = 0
     for r in range(n):
@@ -264,6 +274,87 @@ def _owners(I, J, to_i, to_j, n):
     own_side = np.concatenate([np.zeros(len(ki), np.int64), np.ones(len(kj), np.int64)])[order]
     first = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=n))]).astype(np.int64)
     return own_k, own_side, first
+
+
+def combine_latest(start, boxes, skip, I, J, C1, C2, q):
+    """Boxes combined with pair results all at once, tolerating ``q`` of them per robot (an
+    int or ``(n,)``), as one tolerant sweep combines them (:func:`_relax_one`): each robot's
+    start box ``start[r] ∩ boxes[r]`` (``boxes[r]`` where that is empty, or where
+    ``skip[r]``) with the results ``C1[k]`` (``I[k] = r``) and ``C2[k]`` (``J[k] = r``) of
+    the pairs with neither robot in ``skip``. Holds a robot's truth if its start box does
+    and at most ``q[r]`` of its results miss it (the history detector's companion boxes,
+    :meth:`visloc.estimate.team.Team._history`). Returns ``(out, blame)``: ``out`` ``(n, 2,
+    2)`` (emptied rows: the canonical empty box); ``blame[r]``, for an emptied robot, the
+    first of its pairs (as ``I``, then as ``J``, each in pair order) whose result misses its
+    start box, else its first pair; ``-1`` for the others."""
+    n = len(boxes)
+    q = (np.full(n, q, dtype=np.int64) if np.ndim(q) == 0
+         else np.ascontiguousarray(np.broadcast_to(np.asarray(q, dtype=np.int64), (n,))))
+    return _combine_latest(np.ascontiguousarray(start, dtype=np.float64),
+                           np.ascontiguousarray(boxes, dtype=np.float64),
+                           np.ascontiguousarray(skip, dtype=np.bool_),
+                           np.ascontiguousarray(I, dtype=np.int64),
+                           np.ascontiguousarray(J, dtype=np.int64),
+                           np.ascontiguousarray(C1, dtype=np.float64),
+                           np.ascontiguousarray(C2, dtype=np.float64), q)
+
+
+@njit(**JIT)
+def _owners_of_used(I, J, skip, n):
+    """:func:`_owners` of the pairs with neither robot in ``skip`` (results applied to both),
+    by a counting sort: the same order."""
+    counts = np.zeros(n + 1, np.int64)
+    for k in range(I.shape[0]):
+        if not (skip[I[k]] or skip[J[k]]):
+            counts[I[k] + 1] += 1
+            counts[J[k] + 1] += 1
+    first = np.cumsum(counts)
+    fill = first[:n].copy()
+    own_k = np.empty(first[n], np.int64)
+    own_side = np.empty(first[n], np.int64)
+    for side in range(2):  # a robot's results as I, then as J, each in pair order
+        for k in range(I.shape[0]):
+            if skip[I[k]] or skip[J[k]]:
+                continue
+            r = I[k] if side == 0 else J[k]
+            own_k[fill[r]] = k
+            own_side[fill[r]] = side
+            fill[r] += 1
+    return own_k, own_side, first
+
+
+@njit(**JIT)
+def _combine_latest(start, boxes, skip, I, J, C1, C2, q):
+    """:func:`combine_latest`, compiled."""
+    n = boxes.shape[0]
+    own_k, own_side, first = _owners_of_used(I, J, skip, n)
+    out = np.empty_like(boxes)
+    blame = np.full(n, -1, np.int64)
+    cut = np.empty((max(first[n], 1), 2, 2))
+    live = np.arange(max(first[n], 1))
+    for r in range(n):
+        for ax in range(2):
+            out[r, ax, 0] = max(start[r, ax, 0], boxes[r, ax, 0])
+            out[r, ax, 1] = min(start[r, ax, 1], boxes[r, ax, 1])
+        if skip[r] or _is_empty(out[r]):
+            out[r] = boxes[r]
+        if skip[r]:
+            continue
+        x = out[r].copy()
+        _relax_one(out[r], r, C1, C2, own_k, own_side, first, q[r], cut, live)
+        if not _is_empty(out[r]):
+            continue
+        out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = INF, -INF, INF, -INF
+        for t in range(first[r], first[r + 1]):
+            k = own_k[t]
+            R = C1[k] if own_side[t] == 0 else C2[k]
+            if (max(R[0, 0], x[0, 0]) > min(R[0, 1], x[0, 1])
+                    or max(R[1, 0], x[1, 0]) > min(R[1, 1], x[1, 1])):
+                blame[r] = k
+                break
+        if blame[r] < 0:
+            blame[r] = own_k[first[r]]
+    return out, blame
 
 
 def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorForm, *,

@@ -11,8 +11,7 @@ sharing a point; likewise for the other three sides. ``O(N^2 log N)`` per robot.
 
 No arithmetic is done (bounds are selected among the inputs), so nothing needs rounding.
 The public forms are in :mod:`visloc.estimate.robust`; :mod:`visloc.core.fixpoint` calls
-these kernels inside the compiled sweep. :func:`intersect_with_results` is the ``q = 0`` case
-for boxes met with their pair results all at once (the history detector's companion boxes).
+these kernels inside the compiled sweep.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from numba import njit
 
 from visloc.core.rounding import INF, JIT
 
-__all__ = ["per_axis_hull", "exact_hull", "exact_hull_one", "intersect_with_results"]
+__all__ = ["per_axis_hull", "exact_hull", "exact_hull_one"]
 
 
 @njit(**JIT)
@@ -160,55 +159,3 @@ def exact_hull(boxes, order, first, need, out):
         h = exact_hull_one(boxes, live, c, m)
         out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = h[0], h[1], h[2], h[3]
 
-
-@njit(**JIT)
-def _clip_empty(a, b):
-    """Whether ``a ∩ b`` is empty (boxes ``(2, 2)``)."""
-    return (max(a[0, 0], b[0, 0]) > min(a[0, 1], b[0, 1])
-            or max(a[1, 0], b[1, 0]) > min(a[1, 1], b[1, 1]))
-
-
-@njit(**JIT)
-def intersect_with_results(start, boxes, skip, I, J, C1, C2):
-    """Every box met with all its pair results (``q = 0``), from a start inside the boxes:
-    ``out[r] = (start[r] ∩ boxes[r]) ∩ ⋂ C1[k] (I[k] = r) ∩ ⋂ C2[k] (J[k] = r)`` over the
-    pairs ``k`` with neither robot in ``skip``; ``boxes[r]`` replaces the start where
-    ``start[r] ∩ boxes[r]`` is empty or ``skip[r]``. Emptied rows are the canonical empty box.
-    Returns ``(out, blame)``: ``blame[r]`` for an emptied robot, the first of its pairs (as
-    ``I``, then as ``J``, each in pair order) whose result misses its start box, else its
-    first pair; ``-1`` for the others."""
-    n = boxes.shape[0]
-    out = np.empty_like(boxes)
-    for r in range(n):
-        for ax in range(2):
-            out[r, ax, 0] = max(start[r, ax, 0], boxes[r, ax, 0])
-            out[r, ax, 1] = min(start[r, ax, 1], boxes[r, ax, 1])
-        if skip[r] or out[r, 0, 0] > out[r, 0, 1] or out[r, 1, 0] > out[r, 1, 1]:
-            out[r] = boxes[r]
-    first = out.copy()
-    for k in range(I.shape[0]):
-        i, j = I[k], J[k]
-        if skip[i] or skip[j]:
-            continue
-        for ax in range(2):
-            out[i, ax, 0] = max(out[i, ax, 0], C1[k, ax, 0])
-            out[i, ax, 1] = min(out[i, ax, 1], C1[k, ax, 1])
-            out[j, ax, 0] = max(out[j, ax, 0], C2[k, ax, 0])
-            out[j, ax, 1] = min(out[j, ax, 1], C2[k, ax, 1])
-    blame = np.full(n, -1, np.int64)
-    for r in range(n):
-        if not (out[r, 0, 0] > out[r, 0, 1] or out[r, 1, 0] > out[r, 1, 1]):
-            continue
-        out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = INF, -INF, INF, -INF
-        fst = -1
-        for side in range(2):
-            for k in range(I.shape[0]):
-                if (I[k] if side == 0 else J[k]) != r or skip[I[k]] or skip[J[k]]:
-                    continue
-                if fst < 0:
-                    fst = k
-                if blame[r] < 0 and _clip_empty(C1[k] if side == 0 else C2[k], first[r]):
-                    blame[r] = k
-        if blame[r] < 0:
-            blame[r] = fst
-    return out, blame

@@ -26,9 +26,9 @@ import math
 import numpy as np
 
 from visloc.core.boxes import check_boxes
+from visloc.core.fixpoint import combine_latest
 from visloc.core.interval import boxes_around, iadd, intersect, is_empty, width
 from visloc.core.priors import AllPriors, Prior, Region
-from visloc.core.relaxed import intersect_with_results
 from visloc.core.separators import All, Separator
 from visloc.estimate import motion, robust, update
 from visloc.estimate.events import Event, Inconsistency
@@ -272,9 +272,9 @@ class Team:
         Each robot keeps a companion box ``S``: it moves with the robot's odometry, is
         intersected with the robot's box, and at every step is combined with the robot's
         pair contractions of this step's update (``latest``: each pair's last result in the
-        fixpoint, trusted pairs only) tolerating ``q - 1`` wrong readings
-        (:func:`~visloc.estimate.robust.combine`): no contraction of its own. While no robot
-        has more than ``q - 1`` wrong readings at a step since the companions were reset,
+        fixpoint, trusted pairs only) tolerating ``q - 1`` wrong readings, in one compiled
+        pass (:func:`visloc.core.fixpoint.combine_latest`): no contraction of its own. While
+        no robot has more than ``q - 1`` wrong readings at a step since the companions were reset,
         every ``S`` contains its truth (each result holds its robot's truth when the reading
         is right, the boxes holding theirs; by induction over steps); so an empty ``S`` proves
         a robot with ``q`` wrong readings at some step, or a wrong box (a kidnapped robot,
@@ -290,24 +290,11 @@ class Team:
             return []
         B, f = self._boxes, self._flagged | self._fresh
         I, J = readings.I, readings.J
-        if self.outliers == 1:  # q - 1 = 0: one compiled pass
-            self._shadow, blame = intersect_with_results(self._shadow, B, f, I, J, *latest)
-            struck = np.flatnonzero(blame >= 0)
-            found = [Event(self.step, int(r), (int(I[k]), int(J[k])), bool(readings.seen[k]))
-                     for r, k in zip(struck, blame[struck], strict=True)]
-        else:
-            S = intersect(self._shadow, B)
-            reset = is_empty(S) | f
-            S[reset] = B[reset]
-            k = np.flatnonzero(~f[I] & ~f[J])
-            owner = np.concatenate([I[k], J[k]])
-            res = np.concatenate([latest[0][k], latest[1][k]])
-            self._shadow = robust.combine(S, res, owner, self.outliers - 1)
-            struck = np.flatnonzero(is_empty(self._shadow) & ~f)
-            found = update.blame(self.step, struck, owner, np.concatenate([k, k]),
-                                 intersect(res, S[owner]), I, J, readings.seen,
-                                 np.zeros(self.n, dtype=bool))
-        events = [Event(self.step, e.robot, e.pair, e.seen, cause="history") for e in found]
+        self._shadow, blame = combine_latest(self._shadow, B, f, I, J, *latest,
+                                             self.outliers - 1)
+        struck = np.flatnonzero(blame >= 0)
+        events = [Event(self.step, int(r), (int(I[k]), int(J[k])), bool(readings.seen[k]),
+                        cause="history") for r, k in zip(struck, blame[struck], strict=True)]
         self._flagged[struck] = True  # suspect: its readings no longer contract trusted boxes
         self._streak[struck] = 0
         self._shadow[struck] = self._boxes[struck]
