@@ -29,6 +29,7 @@ TOP_KERNELS: tuple[tuple[str, str], ...] = (
     ("visloc.core.kernels", "_paper_pass"),
     ("visloc.core.fixpoint", "_finish"),
     ("visloc.core.fixpoint", "_finish_relaxed"),
+    ("visloc.core.fixpoint", "_combine_latest"),
     ("visloc.core.fixpoint", "_prior_all"),
     ("visloc.core.freespace", "contract_free"),
 )
@@ -98,6 +99,7 @@ def _compile_all() -> None:
                               np.ones(1, np.bool_), (True, seg, seg, np.inf, True, 1), form,
                               tol=1e-6, max_sweeps=2, nearest=nearest,
                               hints=np.full((1, 2), -1, np.int64), outliers=q)
+    fixpoint.combine_latest(pairs, pairs, np.zeros(2, np.bool_), I, J, pairs[:1], pairs[1:], 1)
     kernels.warm_parallel()
 
 
