@@ -56,6 +56,39 @@ def test_witnesses_of_one_wrong_reading_leave_the_boxes_of_the_exact_estimator()
     assert w.outside > 0
 
 
+def test_witnesses_catch_boxes_shrunk_by_one_percent_which_the_truth_does_not():
+    """Why witnesses: an unsound estimator whose boxes are shrunk by 1 % about their centres
+    after every update keeps every true position (150 steps, E1, 6 robots), but its boxes
+    leave out witnesses; unshrunk, none."""
+    from visloc.core.interval import contains
+    from visloc.sim import Simulator
+
+    env = builtin_environment("E1")
+    counts = {}
+    for shrink in (0.0, 0.01):
+        sim = Simulator(env, robots=6, seed=0)
+        team = Estimator().team(env, sim.initial_boxes())
+        w = Witnesses(env)
+        w.start(sim.positions, team.boxes)
+        outside = lost = 0
+        for _ in range(150):
+            m = sim.step()
+            vis = sim.visibility()
+            team.predict(m.distances, m.headings)
+            team.update(vis)
+            b = team._boxes
+            mid, half = b.mean(axis=-1, keepdims=True), (b[..., 1:] - b[..., :1]) / 2
+            team._boxes = np.concatenate([mid - half * (1 - shrink),
+                                          mid + half * (1 - shrink)], axis=-1)
+            g = w.step(sim.positions, m.distances, m.headings, vis)
+            box = team.boxes[:, None]
+            outside += int((~np.all((box[..., 0] <= g) & (g <= box[..., 1]), -1)).sum())
+            lost += int((~contains(team.boxes, sim.positions)).sum())
+        counts[shrink] = (outside, lost)
+    assert counts[0.0] == (0, 0)
+    assert counts[0.01][1] == 0 and counts[0.01][0] > 0
+
+
 def test_the_moves_are_inside_the_motion_model_and_its_interval_box():
     env = builtin_environment("E1")
     w = Witnesses(env, distance_error=0.01, heading_error=math.radians(1.0), grid=4)
