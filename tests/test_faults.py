@@ -19,7 +19,7 @@ from visloc.core.interval import boxes_around, intersect
 from visloc.estimate.config import Estimator
 from visloc.estimate.relocalize import Paving
 from visloc.estimate.robust import combine, relaxed_hull, relaxed_intersection
-from visloc.estimate.update import blame as blame_events
+from visloc.estimate.update import _blame as blame_events
 from visloc.maps import Environment, builtin_environment
 from visloc.sim import iterate, simulate
 from visloc.sim.faults import FaultInjector, Faults, Kidnap
@@ -197,7 +197,7 @@ def test_combine_is_the_hull_of_the_box_points_covered_by_all_but_q(n, per, q, s
 def test_the_compiled_companion_step_is_the_numpy_one(n, seed):
     """The history detector's step (``core.fixpoint.combine_latest``, q of 0, 1 or 2 per
     robot) gives the floats of ``robust.combine`` from the start boxes (companion ∩ box,
-    the box where that is empty or the robot is skipped), and the pair ``update.blame``
+    the box where that is empty or the robot is skipped), and the pair ``update._blame``
     names for every emptied robot."""
     rng = np.random.default_rng(seed)
     I, J = np.triu_indices(n, 1)

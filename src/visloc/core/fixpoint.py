@@ -266,13 +266,32 @@ def _finish_relaxed(boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side
 def _owners(I, J, to_i, to_j, n):
     """Every applied result grouped by the robot it goes to, in the order of the NumPy loop
     (a robot's results as ``I``, then as ``J``, each in pair order): ``(own_k, own_side,
-    first)``."""
-    ki, kj = np.flatnonzero(to_i), np.flatnonzero(to_j)
-    owner = np.concatenate([I[ki], J[kj]])
-    order = np.argsort(owner, kind="stable")
-    own_k = np.concatenate([ki, kj])[order].astype(np.int64)
-    own_side = np.concatenate([np.zeros(len(ki), np.int64), np.ones(len(kj), np.int64)])[order]
-    first = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=n))]).astype(np.int64)
+    first)`` (:func:`_group`)."""
+    return _group(I, J, np.ascontiguousarray(to_i, dtype=np.bool_),
+                  np.ascontiguousarray(to_j, dtype=np.bool_), n)
+
+
+@njit(**JIT)
+def _group(I, J, to_i, to_j, n):
+    """:func:`_owners`, by a counting sort."""
+    counts = np.zeros(n + 1, np.int64)
+    for k in range(I.shape[0]):
+        if to_i[k]:
+            counts[I[k] + 1] += 1
+        if to_j[k]:
+            counts[J[k] + 1] += 1
+    first = np.cumsum(counts)
+    fill = first[:n].copy()
+    own_k = np.empty(first[n], np.int64)
+    own_side = np.empty(first[n], np.int64)
+    for side in range(2):  # a robot's results as I, then as J, each in pair order
+        for k in range(I.shape[0]):
+            if not (to_i[k] if side == 0 else to_j[k]):
+                continue
+            r = I[k] if side == 0 else J[k]
+            own_k[fill[r]] = k
+            own_side[fill[r]] = side
+            fill[r] += 1
     return own_k, own_side, first
 
 
@@ -300,34 +319,13 @@ def combine_latest(start, boxes, skip, I, J, C1, C2, q):
 
 
 @njit(**JIT)
-def _owners_of_used(I, J, skip, n):
-    """:func:`_owners` of the pairs with neither robot in ``skip`` (results applied to both),
-    by a counting sort: the same order."""
-    counts = np.zeros(n + 1, np.int64)
-    for k in range(I.shape[0]):
-        if not (skip[I[k]] or skip[J[k]]):
-            counts[I[k] + 1] += 1
-            counts[J[k] + 1] += 1
-    first = np.cumsum(counts)
-    fill = first[:n].copy()
-    own_k = np.empty(first[n], np.int64)
-    own_side = np.empty(first[n], np.int64)
-    for side in range(2):  # a robot's results as I, then as J, each in pair order
-        for k in range(I.shape[0]):
-            if skip[I[k]] or skip[J[k]]:
-                continue
-            r = I[k] if side == 0 else J[k]
-            own_k[fill[r]] = k
-            own_side[fill[r]] = side
-            fill[r] += 1
-    return own_k, own_side, first
-
-
-@njit(**JIT)
 def _combine_latest(start, boxes, skip, I, J, C1, C2, q):
     """:func:`combine_latest`, compiled."""
     n = boxes.shape[0]
-    own_k, own_side, first = _owners_of_used(I, J, skip, n)
+    use = np.empty(I.shape[0], np.bool_)
+    for k in range(I.shape[0]):
+        use[k] = not (skip[I[k]] or skip[J[k]])
+    own_k, own_side, first = _group(I, J, use, use, n)
     out = np.empty_like(boxes)
     blame = np.full(n, -1, np.int64)
     cut = np.empty((max(first[n], 1), 2, 2))

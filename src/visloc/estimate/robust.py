@@ -82,13 +82,6 @@ def combine(boxes: np.ndarray, results: np.ndarray, owner: np.ndarray, q) -> np.
     """
     n = len(boxes)
     owner = np.asarray(owner, dtype=np.int64)
-    if not np.any(q):  # all but 0: the intersection (the same floats, faster)
-        out = np.array(boxes, dtype=np.float64)
-        res = np.asarray(results, dtype=np.float64).reshape(-1, 2, 2)
-        np.maximum.at(out[:, :, 0], owner, res[:, :, 0])
-        np.minimum.at(out[:, :, 1], owner, res[:, :, 1])
-        out[is_empty(out)] = [[INF, -INF], [INF, -INF]]
-        return out
     mine = intersect(results, boxes[owner])  # what each result leaves of the box
     # a result holding the whole box covers every point of it: leaving it out of both hulls
     # and of N (need N - q) gives the same set inside the box, faster

@@ -34,7 +34,7 @@ from visloc.estimate.events import Event
 from visloc.estimate.robust import combine
 
 __all__ = ["Readings", "pair_readings", "ordered_readings", "fixpoint", "guarded", "sequential",
-           "blame", "apply_prior"]
+           "apply_prior"]
 
 
 # ----------------------------------------------------------------------------- readings
@@ -98,7 +98,7 @@ def ordered_readings(vis: np.ndarray, axes: np.ndarray) -> Readings:
 
 # ----------------------------------------------------------------------------- fixpoint
 
-def blame(step, dead, owner, which, res, I, J, seen, by_prior):
+def _blame(step, dead, owner, which, res, I, J, seen, by_prior):
     """One :class:`~visloc.estimate.events.Event` per dead robot: the first applied pair
     whose result for it is empty, else the first pair it is in (``owner[k]`` gets ``res[k]``
     from pair ``which[k]``); ``by_prior[r]``: robot ``r``'s box emptied by the prior."""
@@ -213,7 +213,7 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
                 by_prior[moved] = is_empty(new[moved])
         dead = np.flatnonzero(is_empty(new))
         if len(dead):
-            events += blame(step, dead, idx, pair, res, I, J, seen, by_prior)
+            events += _blame(step, dead, idx, pair, res, I, J, seen, by_prior)
             new[dead] = predicted[dead]
             frozen[dead] = True
         changed = np.any(np.abs(new - boxes) > tol, axis=(1, 2)) & ~frozen

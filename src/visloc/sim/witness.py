@@ -34,6 +34,8 @@ import math
 import numpy as np
 
 from visloc.core.crossings import hits_any
+from visloc.estimate import update
+from visloc.estimate.motion import check_vector
 from visloc.maps.environment import Environment
 
 __all__ = ["DIRECTIONS", "Witnesses", "pair_readings"]
@@ -49,11 +51,10 @@ def pair_readings(readings: np.ndarray) -> np.ndarray:
     ``1`` seen, ``0`` not seen, ``-1`` none (both readings missing, or they differ; the
     diagonal). ``readings`` ``(n, n)``: bool, or int ``1``/``0``/``-1`` (``[i, j]``: i about j).
     """
-    r = np.asarray(readings)
-    r = r.astype(np.int8) if r.dtype == bool else r.astype(np.int8, copy=True)
-    t = r.T
-    out = np.where(r == t, r, np.where(r < 0, t, np.where(t < 0, r, -1))).astype(np.int8)
-    np.fill_diagonal(out, -1)
+    r = np.asarray(readings).astype(np.int8)
+    p = update.pair_readings(r)  # the estimator's own rule
+    out = np.full(r.shape, -1, dtype=np.int8)
+    out[p.I, p.J] = out[p.J, p.I] = p.seen
     return out
 
 
@@ -148,8 +149,8 @@ class Witnesses:
     def moves(self, distances, headings) -> np.ndarray:
         """``(n, C, 2)``: the moves tried for each robot, ``C = grid²``, from the measured
         distances and headings ``(n,)`` of a step, all inside the allowed set."""
-        d = _vector("distances", distances, self.n)
-        th = _vector("headings", headings, self.n)
+        d = check_vector("distances", distances, self.n)
+        th = check_vector("headings", headings, self.n)
         if np.any(d < 0):
             raise ValueError("distances: measured distances must be >= 0")
         lo = d / (1.0 + self.e) * (1.0 + _SHRINK)
@@ -218,13 +219,6 @@ def _points(name: str, value, n: int | None = None) -> np.ndarray:
         raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
     if not np.isfinite(arr).all():
         raise ValueError(f"{name}: positions must be finite")
-    return arr
-
-
-def _vector(name: str, value, n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (n,) or not np.isfinite(arr).all():
-        raise ValueError(f"{name}: expected {n} finite numbers, got shape {arr.shape}")
     return arr
 
 
