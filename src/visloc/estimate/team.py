@@ -198,19 +198,6 @@ class Team:
         return self.boxes
 
     # ----------------------------------------------------------------------- update
-    def _matrix(self, visibility) -> np.ndarray:
-        """The readings as int8: 1 seen, 0 not seen, -1 no reading (diagonal ignored)."""
-        vis = np.asarray(visibility)
-        if vis.shape != (self.n, self.n):
-            raise ValueError(f"visibility: expected an ({self.n}, {self.n}) matrix, "
-                             f"got shape {vis.shape}")
-        if vis.dtype == bool:
-            return vis.astype(np.int8)
-        if not np.all(np.isin(vis, (-1, 0, 1))):
-            raise ValueError("visibility: entries must be booleans (True = i sees j) or "
-                             "integers 1 (seen), 0 (not seen), -1 (no reading)")
-        return vis.astype(np.int8)
-
     def update(self, visibility) -> list[Event]:
         """Contract all boxes with an ``(n, n)`` visibility matrix (``[i, j]``: i about j):
         booleans (True = i sees j) or integers 1 (seen), 0 (not seen), -1 (no reading).
@@ -224,7 +211,7 @@ class Team:
         fixpoint alone (no paving). Returns this update's events (also appended to
         :attr:`events`).
         """
-        vis = self._matrix(visibility)
+        vis = update.readings_matrix(visibility, self.n)
         if self.model.directional:
             readings = update.ordered_readings(vis, self._axes)
         else:

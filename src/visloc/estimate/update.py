@@ -33,8 +33,8 @@ from visloc.core.separators import COMPILED, Separator
 from visloc.estimate.events import Event
 from visloc.estimate.robust import combine
 
-__all__ = ["Readings", "pair_readings", "ordered_readings", "fixpoint", "guarded", "sequential",
-           "apply_prior"]
+__all__ = ["Readings", "readings_matrix", "pair_readings", "ordered_readings", "fixpoint",
+           "guarded", "sequential", "apply_prior"]
 
 
 # ----------------------------------------------------------------------------- readings
@@ -62,6 +62,19 @@ def _upper(n: int) -> tuple[np.ndarray, np.ndarray]:
     I.flags.writeable = False
     J.flags.writeable = False
     return I, J
+
+
+def readings_matrix(visibility, n: int, name: str = "visibility") -> np.ndarray:
+    """An ``(n, n)`` reading matrix (``[i, j]``: i about j) as int8: booleans (True = i
+    sees j), or integers ``1`` seen, ``0`` not seen, ``-1`` no reading; else a
+    ``ValueError`` naming ``name``."""
+    vis = np.asarray(visibility)
+    if vis.shape != (n, n):
+        raise ValueError(f"{name}: expected an ({n}, {n}) matrix, got shape {vis.shape}")
+    if vis.dtype != bool and not np.all(np.isin(vis, (-1, 0, 1))):
+        raise ValueError(f"{name}: entries must be booleans (True = i sees j) or integers "
+                         "1 (seen), 0 (not seen), -1 (no reading)")
+    return vis.astype(np.int8)
 
 
 def pair_readings(vis: np.ndarray) -> Readings:

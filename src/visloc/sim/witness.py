@@ -170,7 +170,7 @@ class Witnesses:
         if n == 0:
             raise ValueError("step: call start first")
         truth = _points("truth", truth, n)
-        rd = pair_readings(_matrix("readings", readings, n))
+        rd = pair_readings(update.readings_matrix(readings, n, "readings"))
         cand = self.positions[:, :, None, :] + self.moves(distances, headings)[:, None]
         C = cand.shape[2]
         b = self.bounds
@@ -219,14 +219,4 @@ def _points(name: str, value, n: int | None = None) -> np.ndarray:
         raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
     if not np.isfinite(arr).all():
         raise ValueError(f"{name}: positions must be finite")
-    return arr
-
-
-def _matrix(name: str, value, n: int) -> np.ndarray:
-    arr = np.asarray(value)
-    if arr.shape != (n, n):
-        raise ValueError(f"{name}: expected an ({n}, {n}) matrix, got shape {arr.shape}")
-    if arr.dtype != bool and not np.all(np.isin(arr, (-1, 0, 1))):
-        raise ValueError(f"{name}: entries must be booleans or 1 (seen), 0 (not seen), "
-                         "-1 (no reading)")
     return arr
