@@ -206,13 +206,19 @@ def _witnesses(env: Any, args: argparse.Namespace, estimator: Any) -> Any:
 def _witness_summary(w: Any) -> dict:
     """The ``--json`` keys of ``--witnesses``: witness-steps outside their boxes, of how many,
     and the widths (cm) of the hull of each robot's truth and witnesses."""
-    lo = np.asarray(w.widths) * 100.0  # (K+1, n, 2) cm
-    return {"witnesses_outside": int(w.outside),
-            "witness_steps": int(lo.shape[0] * w.positions.shape[0] * w.positions.shape[1]),
-            "witness_avg_width_x_cm": float(lo[:, :, 0].mean()),
-            "witness_avg_width_y_cm": float(lo[:, :, 1].mean()),
-            "witness_final_width_x_cm": float(lo[-1, :, 0].mean()),
-            "witness_final_width_y_cm": float(lo[-1, :, 1].mean())}
+    steps = len(w.widths) * w.positions.shape[0] * w.positions.shape[1]
+    return {"witnesses_outside": int(w.outside), "witness_steps": int(steps),
+            **{f"witness_{k}": v for k, v in _widths_cm(w.widths).items()}}
+
+
+def _widths_cm(widths) -> dict[str, float]:
+    """The average (robots x steps) and final widths in cm of ``(K+1, n, 2)`` widths in m,
+    keyed as in the run summary."""
+    w = np.asarray(widths) * 100.0
+    return {"avg_width_x_cm": float(w[:, :, 0].mean()),
+            "avg_width_y_cm": float(w[:, :, 1].mean()),
+            "final_width_x_cm": float(w[-1, :, 0].mean()),
+            "final_width_y_cm": float(w[-1, :, 1].mean())}
 
 
 class _Baseline:
@@ -238,11 +244,7 @@ class _Baseline:
         self.widths.append(boxes[:, :, 1] - boxes[:, :, 0])
 
     def summary(self) -> dict[str, float]:
-        w = np.asarray(self.widths) * 100.0  # (K+1, n, 2) cm
-        return {"avg_width_x_cm": float(w[:, :, 0].mean()),
-                "avg_width_y_cm": float(w[:, :, 1].mean()),
-                "final_width_x_cm": float(w[-1, :, 0].mean()),
-                "final_width_y_cm": float(w[-1, :, 1].mean())}
+        return _widths_cm(self.widths)
 
 
 def run(args: argparse.Namespace) -> int:
