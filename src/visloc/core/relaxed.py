@@ -158,4 +158,3 @@ def exact_hull(boxes, order, first, need, out):
         live, c = _live(boxes, order, first[r], first[r + 1])
         h = exact_hull_one(boxes, live, c, m)
         out[r, 0, 0], out[r, 0, 1], out[r, 1, 0], out[r, 1, 1] = h[0], h[1], h[2], h[3]
-
