@@ -88,6 +88,26 @@ def test_round_trip_with_faults_and_missing_readings(tmp_path, capsys):
     assert got == want and got["faults"]["counts"]["kidnaps"] == 1
 
 
+def test_track_reports_the_events_of_the_prediction_as_run_does(tmp_path, capsys):
+    """Events raised inside ``predict`` (a prior emptying a wrong box, the re-initialisation
+    that follows) are reported by ``track`` exactly as by a simulated run of the same
+    readings (before: only ``Team.update``'s events were kept, 7 of 15 here)."""
+    from visloc.sim.faults import Faults
+
+    log = tmp_path / "o.jsonl"
+    assert main(["simulate", "--env", "E1", "--robots", "6", "--steps", "120", "--seed", "0",
+                 "--odometry-fault", "0.3:0.05", "--out", str(log)]) == 0
+    env = builtin_environment("E1")
+    ref = simulate(env, robots=6, steps=120, seed=0,
+                   faults=Faults(odometry_fault=0.3, odometry_rate=0.05))
+    res = track(read_log(log), env)
+    assert res.boxes.tobytes() == ref.boxes.tobytes()
+    in_predict = [e for e in ref.events if e.cause == "prior" or e.kind == "reinitialised"]
+    assert in_predict  # the case this test is about: a prior empties a box in predict
+    assert res.events == ref.events
+    assert res.summary()["events"] == ref.summary()["events"]
+
+
 def test_track_api_matches_simulate_and_options(tmp_path, capsys):
     log = tmp_path / "run.jsonl"
     assert main(["simulate", "--env", "E1", "--robots", "3", "--steps", "6", "--seed", "2",

@@ -176,7 +176,10 @@ class Team:
         """Interval motion step ``[x] + [d] (cos [θ], sin [θ])`` (Algorithm 2, line 2).
 
         ``distances`` ``(n,)``: measured distances ``d~ >= 0``; ``headings`` ``(n,)``: measured
-        headings ``θ~`` (radians). Returns the predicted boxes.
+        headings ``θ~`` (radians). Returns the predicted boxes. Its events (a box the
+        priors or a paving's prediction empty, the re-initialisation that follows) go to
+        :attr:`events` only: a step's events are ``events[len_before_predict:]``, not just
+        what :meth:`update` returns.
         """
         d = check_vector("distances", distances, self.n)
         th = check_vector("headings", headings, self.n)

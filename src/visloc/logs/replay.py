@@ -99,7 +99,10 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
     The team starts from the log's initial boxes with its distance / heading error bounds;
     step ``k``: ``predict`` with the recorded distances and headings, then (if
     ``visibility``) ``update`` with the recorded readings (a ``"."`` reading is passed as -1,
-    no reading). Boxes of steps ``0..K`` are kept in ``result.boxes``; with truth,
+    no reading). The events are all those of the step, the prediction's (a prior emptying a
+    box, the re-initialisation that follows) and the update's, as in
+    :func:`visloc.sim.run.iterate`. Boxes of steps ``0..K`` are kept in ``result.boxes``;
+    with truth,
     ``result.contained[k, i]`` says whether robot ``i``'s true position is in its box. The
     header's ``faults`` (written by ``visloc simulate``) go to ``result.faults``, so that the
     summary reports them as ``visloc run`` does.
@@ -125,13 +128,15 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
                        enabled=progress):
         vis = log.visibility(k)
         t0 = time.perf_counter()
+        before = len(team.events)
         team.predict(log.distances[k - 1], log.headings[k - 1])
         if visibility:
             try:
-                events.extend(team.update(vis))
+                team.update(vis)
             except ValueError as exc:  # readings this estimator cannot use
                 raise UserError(f"{where}: line {k + 1}: visibility: {exc}") from None
         secs[k - 1] = time.perf_counter() - t0
+        events.extend(team.events[before:])  # the prediction's (priors) and the update's
         boxes[k] = team.boxes
         flagged[k] = _flagged(team, n)
     if log.truth is not None:
