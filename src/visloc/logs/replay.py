@@ -102,10 +102,9 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
     no reading). The events are all those of the step, the prediction's (a prior emptying a
     box, the re-initialisation that follows) and the update's, as in
     :func:`visloc.sim.run.iterate`. Boxes of steps ``0..K`` are kept in ``result.boxes``;
-    with truth,
-    ``result.contained[k, i]`` says whether robot ``i``'s true position is in its box. The
-    header's ``faults`` (written by ``visloc simulate``) go to ``result.faults``, so that the
-    summary reports them as ``visloc run`` does.
+    with truth, ``result.contained[k, i]`` says whether robot ``i``'s true position is in
+    its box. The header's ``faults`` (written by ``visloc simulate``) go to
+    ``result.faults``, so that the summary reports them as ``visloc run`` does.
     """
     est = resolve_estimator(estimator, None)
     if estimator is None and not visibility:  # the paper's baseline, as in simulate()
