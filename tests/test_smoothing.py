@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from visloc import builtin_environment, contains
 from visloc.core.interval import isub
@@ -72,3 +74,47 @@ def test_inconsistent_window_is_reported_and_discarded():
     boxes, ok = w.push(2, far, delta, None, keep)
     assert not ok and np.array_equal(boxes, far)
     assert np.array_equal(w.steps[0].boxes, [[[0.0, 1.0], [0.0, 1.0]]])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(calls=st.lists(st.sampled_from(["predict", "update"]), min_size=1, max_size=30),
+       n=st.integers(1, 4), window=st.integers(1, 4), seed=st.integers(0, 50),
+       errors=st.sampled_from(["uniform", "bounds"]))
+def test_any_sequence_of_predict_and_update_keeps_the_truth(calls, n, window, seed, errors):
+    """Smoothing is sound whatever the order of the calls: a dropped frame (two predictions
+    in a row), two updates in one step, an update before any prediction. (Before: the window
+    took only the last prediction's displacement as the whole step's, and a second update as
+    a new step of that displacement.)"""
+    env = builtin_environment("E1")
+    sim = Simulator(env, robots=n, seed=seed, errors=errors)
+    team = Estimator(window=window).team(env, sim.initial_boxes(),
+                                         distance_error=sim.distance_error,
+                                         heading_error=sim.heading_error)
+    for t, call in enumerate(calls):
+        if call == "predict":
+            m = sim.step()
+            team.predict(m.distances, m.headings)
+        else:
+            team.update(sim.visibility())
+        assert contains(team.boxes, sim.positions).all(), f"call {t} ({call})"
+    assert not [e for e in team.events if e.cause == "window"]
+
+
+@pytest.mark.parametrize("pattern", ["ppu", "puu"])
+def test_dropped_frames_and_repeated_updates_with_one_robot_and_exact_odometry(pattern):
+    """The issue's case: window 2, one robot, exact odometry; every other frame dropped
+    (``ppu``: the truth missed its box by up to 27 cm) or every step updated twice
+    (``puu``: by up to 1.16 m)."""
+    env = builtin_environment("E1")
+    sim = Simulator(env, robots=1, seed=0, distance_error=0.0, heading_error=0.0)
+    team = Estimator(window=2).team(env, sim.initial_boxes(), distance_error=0.0,
+                                    heading_error=0.0)
+    for _ in range(40):
+        for call in pattern:
+            if call == "p":
+                m = sim.step()
+                team.predict(m.distances, m.headings)
+            else:
+                team.update(sim.visibility())
+        assert contains(team.boxes, sim.positions).all(), f"step {team.step}"
+    assert not team.events

@@ -2,7 +2,11 @@
 
 With ``Δ_k`` the interval displacement of step ``k`` (odometry × compass, as in the
 prediction), the true positions satisfy ``x_k ∈ x_{k-1} + Δ_k`` and ``x_{k-1} ∈ x_k − Δ_k``.
-The window keeps, for its last ``W`` steps, each robot's box, ``Δ_k`` and the step's readings.
+The window keeps, for its last ``W`` steps, each robot's box, ``Δ_k`` and the step's readings
+(every update of the step, in order).
+``Δ_k`` is the displacement since the window's previous step, whatever the calls in between:
+the sum of the displacements of every prediction since then (a dropped frame is two moves
+between two updates), and a step updated twice is one step with two sets of readings.
 After each new step it propagates backward (``x_{k-1} ∩= x_k − Δ_k``, then the readings of
 step ``k-1`` are contracted again with the new boxes) and forward (``x_k ∩= x_{k-1} + Δ_k``, then
 step ``k``'s readings), until no bound moves by more than ``tol`` or ``max_passes`` is hit.
@@ -35,13 +39,13 @@ Recontract = Callable[[np.ndarray, object], tuple[np.ndarray, bool]]
 
 @dataclass
 class WindowStep:
-    """One step in the window: its number, boxes, displacement from the step before and
-    its readings (whatever the team's schedule takes)."""
+    """One step in the window: its number, boxes, displacement from the window's step
+    before and its readings (each update's, whatever the team's schedule takes)."""
 
     step: int
     boxes: np.ndarray      #: (n, 2, 2)
-    delta: np.ndarray      #: (n, 2, 2) displacement from step - 1 to step
-    readings: object
+    delta: np.ndarray | None  #: (n, 2, 2) displacement from the step before (None: none)
+    readings: list         #: the readings of each update of this step, in order
 
 
 class Window:
@@ -58,11 +62,20 @@ class Window:
         self.smoothed: list[tuple[int, np.ndarray]] = []  # (step, boxes) that left it
         self.passes = 0  # passes used by the last smoothing
 
-    def push(self, step: int, boxes: np.ndarray, delta: np.ndarray, readings,
+    def push(self, step: int, boxes: np.ndarray, delta: np.ndarray | None, readings,
              recontract: Recontract, prior=None) -> tuple[np.ndarray, bool]:
-        """Add step ``step`` (its boxes after the update) and smooth; returns the current
-        boxes and whether the window's constraints were consistent."""
-        self.steps.append(WindowStep(step, boxes.copy(), delta.copy(), readings))
+        """Add step ``step`` (its boxes after the update, ``delta`` the displacement since
+        the last step pushed) and smooth; returns the current boxes and whether the window's
+        constraints were consistent. ``delta=None``: no move since the last step pushed, so
+        ``readings`` are one more update of that step (its boxes become ``boxes``); with an
+        empty window, a first step with no step before it."""
+        if delta is None and self.steps:
+            last = self.steps[-1]
+            last.boxes = boxes.copy()
+            last.readings.append(readings)
+        else:
+            self.steps.append(WindowStep(step, boxes.copy(),
+                                         None if delta is None else delta.copy(), [readings]))
         while len(self.steps) > self.size:
             old = self.steps.popleft()
             self.anchor = old.boxes
@@ -87,9 +100,10 @@ class Window:
             cut = prior.contract(cut)
             if is_empty(cut).any():
                 return None
-        cut, ok = recontract(cut, s.readings)
-        if not ok:
-            return None
+        for readings in s.readings:
+            cut, ok = recontract(cut, readings)
+            if not ok:
+                return None
         s.boxes = cut
         return True
 
@@ -105,7 +119,8 @@ class Window:
                 if r is None:
                     return False
                 moved |= r
-            if self.anchor is not None:        # the step before the window bounds the first
+            if self.anchor is not None and self.steps[0].delta is not None:
+                # the step before the window bounds the first
                 r = self._narrow(0, iadd(self.anchor, self.steps[0].delta), recontract, prior)
                 if r is None:
                     return False

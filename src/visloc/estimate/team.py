@@ -110,6 +110,9 @@ class Team:
         self._reset = _global_box(region, prior)  # (2, 2) or None
         self.window = Window(window, tol=tol) if window else None
         self._delta: np.ndarray | None = None  # displacement of the last prediction
+        # displacement since the window's last step (the sum of every prediction's since
+        # then: a dropped frame is two moves between updates); None: no move since
+        self._moved: np.ndarray | None = None
         self._boxes = boxes
         if model.compiled:
             from visloc.core.warmup import warm_up
@@ -184,6 +187,9 @@ class Team:
         d = check_vector("distances", distances, self.n)
         th = check_vector("headings", headings, self.n)
         self._delta = self.motion.displacement(d, th)
+        if self.window is not None:
+            self._moved = self._delta if self._moved is None else iadd(self._moved,
+                                                                        self._delta)
         if self.model.directional:  # the cameras face the headings of this step's move
             self._axes = self.model.axes(self.motion.headings(th))
         self._boxes = iadd(self._boxes, self._delta)
@@ -223,7 +229,7 @@ class Team:
             events = self._paper_update(vis)
         else:
             events = self._fixpoint_update(readings)
-        if self.window is not None and self._delta is not None:
+        if self.window is not None:
             events += self._smooth(readings)
         self.events.extend(events)
         return events
@@ -292,10 +298,13 @@ class Team:
 
     # ----------------------------------------------------------------------- smoothing
     def _smooth(self, readings: update.Readings) -> list[Event]:
-        """The fixed-lag window (:mod:`visloc.estimate.smoothing`) after this step's update;
-        an inconsistent window is reported (``robot = -1``, ``cause="window"``)."""
-        self._boxes, ok = self.window.push(self.step, self._boxes, self._delta, readings,
+        """The fixed-lag window (:mod:`visloc.estimate.smoothing`) after this update: a new
+        window step moved by every prediction since the last one, or, with no prediction
+        since, one more update of that step; an inconsistent window is reported
+        (``robot = -1``, ``cause="window"``)."""
+        self._boxes, ok = self.window.push(self.step, self._boxes, self._moved, readings,
                                            self._recontract, self.prior)
+        self._moved = None
         return [] if ok else [Event(self.step, -1, (-1, -1), False, cause="window")]
 
     def _recontract(self, boxes: np.ndarray, readings: update.Readings):
