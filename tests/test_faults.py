@@ -228,6 +228,18 @@ def test_the_compiled_companion_step_is_the_numpy_one(n, seed):
     assert [e.pair for e in events] == [(int(I[b]), int(J[b])) for b in blame[struck]]
 
 
+@pytest.mark.parametrize("fn", [relaxed_hull, relaxed_intersection])
+@pytest.mark.parametrize("q", [-1, np.array([1, -2]), 1.5, np.array([0.5, 1.0]), "1"])
+def test_relaxed_combinations_refuse_a_q_that_is_not_a_count(fn, q):
+    """q is a number of wrong readings: a negative one (which asked for more coverage than
+    there are boxes, and emptied every box), a fraction or a string is refused."""
+    boxes = np.array([[[0.0, 1.0], [0.0, 1.0]]] * 4)
+    owner = np.array([0, 0, 1, 1])
+    with pytest.raises(ValueError, match=r"^q: expected an integer >= 0"):
+        fn(boxes, owner, 2, q)
+    assert np.array_equal(fn(boxes, owner, 2, np.array([0, 1]))[0], boxes[0])
+
+
 def test_relaxed_hull_is_tighter_than_per_axis():
     """Three boxes, q = 1: per axis, x in [0, 1] is covered twice (A, C) and y in [2, 3]
     (B, C), but no two boxes meet: the per-axis box is C, the exact hull is empty."""

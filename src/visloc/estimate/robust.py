@@ -27,13 +27,26 @@ from visloc.core.rounding import INF
 __all__ = ["relaxed_intersection", "relaxed_hull", "combine", "warm_up"]
 
 
+def _check_q(q) -> np.ndarray:
+    """``q``, the numbers of wrong readings tolerated (an int or an integer array), as an
+    int64 array; a ``ValueError`` naming the value unless every one is an integer >= 0."""
+    arr = np.asarray(q)
+    what = "q: expected an integer >= 0 (or an integer array of them), got"
+    if isinstance(q, bool) or not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"{what} {q!r}")
+    if np.any(arr < 0):
+        raise ValueError(f"{what} {int(arr[arr < 0].flat[0])}")
+    return arr.astype(np.int64)
+
+
 def _prepare(boxes, owner, n: int, q) -> tuple[np.ndarray, ...]:
     """The kernels' inputs: boxes, the order grouping them by owner, each owner's first
     index, the coverage needed ``N_r − q_r``, and the output (the whole plane)."""
+    q = _check_q(q)
     boxes = np.ascontiguousarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
     owner = np.asarray(owner, dtype=np.int64)
     counts = np.bincount(owner, minlength=n)[:n]
-    need = counts - np.broadcast_to(np.asarray(q, dtype=np.int64), (n,))
+    need = counts - np.broadcast_to(q, (n,))
     order = np.argsort(owner, kind="stable").astype(np.int64)
     first = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     out = np.empty((n, 2, 2))
@@ -48,9 +61,9 @@ def relaxed_hull(boxes: np.ndarray, owner: np.ndarray, n: int, q) -> np.ndarray:
     in ``N_r``; they cover nothing). Contains the truth if at most ``q_r`` of the boxes miss
     it; inside :func:`relaxed_intersection`'s box (module docstring).
 
-    ``q``: an int or an ``(n,)`` array. A robot with ``N_r − q_r <= 0`` gets the whole plane
-    ``(-inf, inf)^2``; one with no point covered often enough gets the canonical empty box.
-    Returns ``(n, 2, 2)``.
+    ``q``: an int >= 0 or an ``(n,)`` integer array of them (else a ``ValueError``). A robot
+    with ``N_r − q_r <= 0`` gets the whole plane ``(-inf, inf)^2``; one with no point covered
+    often enough gets the canonical empty box. Returns ``(n, 2, 2)``.
     """
     boxes, order, first, need, out = _prepare(boxes, owner, n, q)
     exact_hull(boxes, order, first, need, out)
@@ -61,9 +74,10 @@ def relaxed_intersection(boxes: np.ndarray, owner: np.ndarray, n: int, q) -> np.
     """For robots ``0..n-1``: the per-axis hull of the points covered by at least ``N_r − q_r``
     of the boxes ``boxes[owner == r]`` (``N_r`` of them, empty ones included in ``N_r``).
 
-    ``q``: an int or an ``(n,)`` array. A robot with ``N_r − q_r <= 0`` (no readings, or no
-    more than it tolerates wrong) gets the whole plane ``(-inf, inf)^2``; one with no point
-    covered often enough gets the canonical empty box. Returns ``(n, 2, 2)``.
+    ``q``: an int >= 0 or an ``(n,)`` integer array of them (else a ``ValueError``). A robot
+    with ``N_r − q_r <= 0`` (no readings, or no more than it tolerates wrong) gets the whole
+    plane ``(-inf, inf)^2``; one with no point covered often enough gets the canonical empty
+    box. Returns ``(n, 2, 2)``.
     """
     boxes, order, first, need, out = _prepare(boxes, owner, n, q)
     per_axis_hull(boxes, order, first, need, out)
