@@ -642,6 +642,23 @@ def test_with_outliers_1_a_kidnapped_robot_harms_no_one(seed):
     assert s["steps_to_relocalize"] is not None and s["steps_to_relocalize"] <= 150
 
 
+def test_a_rebuilt_robot_is_trusted_again_however_wide():
+    """The issue's case (E3, 8 robots, seed 3, q = 1, kidnapped 2 m at step 300): flagged at
+    once, re-initialised, then trusted again once consistent for 10 steps, though its box,
+    rebuilt from the whole map, is still wider than its team-mates' (before: never cleared
+    in the 300 steps left, as its box never got as narrow as every trusted robot's)."""
+    r = simulate(ENVS["E3"], robots=8, steps=600, seed=3, record=False,
+                 estimator=Estimator(outliers=1), faults=Faults(kidnap=Kidnap(300, 0, 2.0)))
+    s = r.summary()
+    assert s["steps_to_flag"] == 0 and s["kidnap_others_lost_robot_steps"] == 0
+    assert s["steps_to_relocalize"] is not None and s["steps_to_relocalize"] <= 150
+    cleared = [e for e in r.events if e.kind == "cleared" and e.robot == 0]
+    reset = [e.step for e in r.events if e.kind == "reinitialised" and e.robot == 0]
+    assert reset and cleared[-1].step == reset[-1] + 10
+    assert np.any(r.widths[cleared[-1].step, 0] > np.delete(r.widths[cleared[-1].step], 0,
+                                                            axis=0).max(axis=0))
+
+
 def _kidnap_run(env, n: int, seed: int, steps: int, kidnap: Kidnap, **team):
     """``simulate``'s loop with a Team built here (to pass Team options): returns the
     contained and flagged ``(steps + 1, n)`` arrays and the events."""

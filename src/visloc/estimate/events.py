@@ -11,7 +11,8 @@ Kinds (:data:`KINDS`):
   wrong (neither is applied; the pair counts as one of both robots' tolerated outliers).
 - ``"reinitialised"``: a flagged robot's box was reset to global uncertainty (the region,
   contracted by the priors).
-- ``"cleared"``: a flagged robot stayed consistent long enough, with a box no wider than its
+- ``"cleared"``: a flagged robot stayed consistent long enough, and its box was rebuilt from
+  global uncertainty since its flag (however wide it still is) or is no wider than its
   trusted team-mates'; its readings are applied to the others again.
 """
 
@@ -52,8 +53,9 @@ class Event:
         if self.kind == "reinitialised":
             return f"step {s}: robot {r}'s box reset to global uncertainty (region and priors)"
         if self.kind == "cleared":
-            return (f"step {s}: robot {r} re-localized (consistent, box no wider than its "
-                    f"team-mates'); its readings are applied to the others again")
+            return (f"step {s}: robot {r} trusted again (consistent, its box rebuilt from "
+                    f"global uncertainty or no wider than its team-mates'); its readings are "
+                    f"applied to the others again")
         if self.cause == "window":
             return (f"step {s}: the smoothing window's constraints are inconsistent; its work "
                     f"for this step was discarded")

@@ -62,8 +62,9 @@ class Team:
     region : ``[xmin, ymin, xmax, ymax]`` the robots never leave: the global uncertainty a
         flagged robot is re-initialised to (contracted by ``prior``); default: the
         ``Region`` of ``prior``, if any; without one a flagged robot keeps its predicted box.
-    clear_after : consecutive consistent steps after which a flagged robot whose box is no
-        wider than every trusted robot's is cleared (trusted again).
+    clear_after : consecutive consistent steps after which a flagged robot is cleared
+        (trusted again) if its box was rebuilt from global uncertainty since its flag, or,
+        kept, is no wider than every trusted robot's (:meth:`_clear`).
     paving_cells : a re-initialised robot re-localizes on a ``paving_cells`` x
         ``paving_cells`` grid of cells over the global box (:mod:`visloc.estimate.relocalize`).
     history : with ``outliers = q >= 1``, also flag (as a suspect, box kept) a robot whose
@@ -127,6 +128,9 @@ class Team:
         self.events: list[Event] = []
         self._flagged = np.zeros(self.n, dtype=bool)
         self._streak = np.zeros(self.n, dtype=np.int64)  # consistent steps while flagged
+        # flagged robots re-initialised since their flag: their boxes are rebuilt from
+        # global uncertainty by sound contractions only (``_clear``)
+        self._rebuilt = np.zeros(self.n, dtype=bool)
         self._pavings: dict[int, Paving] = {}  # flagged robots' cells (relocalize.Paving)
         self._fresh = np.zeros(self.n, dtype=bool)  # robots re-initialised in this step
         #: the camera axes (n, 2) of a directional model: unknown before the first move
@@ -293,6 +297,7 @@ class Team:
                         cause="history") for r, k in zip(struck, blame[struck], strict=True)]
         self._flagged[struck] = True  # suspect: its readings no longer contract trusted boxes
         self._streak[struck] = 0
+        self._rebuilt[struck] = False  # its box is kept: it may be the wrong one
         self._shadow[struck] = self._boxes[struck]
         return events
 
@@ -342,6 +347,7 @@ class Team:
         if not self.model.directional:  # (a paving's readings are not oriented)
             self._pavings[r] = Paving(self._reset, self.paving_cells, self.prior)
         self._fresh[r] = True  # this step's readings of r are the suspects: from the next on
+        self._rebuilt[r] = True
         if self.window is not None:
             for s in self.window.steps:
                 s.boxes[r] = self._reset
@@ -388,27 +394,34 @@ class Team:
         return out
 
     def _trusted_width(self) -> np.ndarray:
-        """The widest trusted box, per axis (``inf`` when every robot is flagged)."""
+        """The widest box, per axis, of the trusted robots not re-localizing on a paving
+        (``inf`` when there are none)."""
         trusted = ~self._flagged
+        trusted[list(self._pavings)] = False
         return width(self._boxes[trusted]).max(axis=0) if trusted.any() else np.full(2, np.inf)
 
     def _clear(self, inconsistent: set[int]) -> list[Event]:
-        """Count the consistent steps of flagged robots; clear those consistent for
-        ``clear_after`` steps whose box is no wider, per axis, than every trusted robot's."""
+        """Count the consistent steps of flagged robots and clear (trust again) those
+        consistent for ``clear_after`` steps in a row whose box is either rebuilt (re-
+        initialised to global uncertainty since the flag, then only contracted soundly: it
+        holds the truth whenever the assumptions have held since, however wide it is), or
+        kept (a suspect, or no region known) and no wider, per axis, than every trusted
+        robot's box. A rebuilt robot keeps its paving until its box is narrow
+        (:meth:`_relocalize`)."""
         if not self._flagged.any():  # nothing to count or clear
             self._streak[:] = 0
             return []
         bad = np.zeros(self.n, dtype=bool)
         bad[list(inconsistent)] = True
         self._streak = np.where(self._flagged & ~bad, self._streak + 1, 0)
-        w = width(self._boxes)
-        limit = self._trusted_width()
-        ok = self._flagged & (self._streak >= self.clear_after) & np.all(w <= limit, axis=1)
+        narrow = np.all(width(self._boxes) <= self._trusted_width(), axis=1)
+        ok = self._flagged & (self._streak >= self.clear_after) & (self._rebuilt | narrow)
         ok &= ~is_empty(self._boxes)
         self._flagged[ok] = False
         self._streak[ok] = 0
-        for r in np.flatnonzero(ok):
+        for r in np.flatnonzero(ok & ~self._rebuilt):
             self._pavings.pop(int(r), None)
+        self._rebuilt[ok] = False
         return [Event(self.step, int(r), (int(r), int(r)), False, kind="cleared")
                 for r in np.flatnonzero(ok)]
 
