@@ -8,7 +8,7 @@ Kinds (:data:`KINDS`):
   the priors left nothing). The data contradict the model: a wrong reading beyond the
   tolerated number, a faulty odometry, a kidnapped robot, a wrong map. The robot is flagged.
 - ``"asymmetric"``: ``i`` sees ``j`` but ``j`` does not see ``i``: one of the two readings is
-  wrong (neither is applied; the pair counts as one of both robots' tolerated outliers).
+  wrong (neither is applied, and the pair uses up none of the tolerated outliers).
 - ``"reinitialised"``: a flagged robot's box was reset to global uncertainty (the region,
   contracted by the priors).
 - ``"cleared"``: a flagged robot stayed consistent long enough, and its box was rebuilt from

@@ -13,7 +13,8 @@ observation model (a :class:`~visloc.core.separators.Separator`; the paper's is
 ``"paper"`` pass). It calls only the model's contractors and never looks inside it.
 
 Faults (the fixpoint update; docs/faults.md): readings may be missing (``-1``); with
-``outliers=q`` up to ``q`` wrong readings per robot and step are tolerated; a robot whose box
+``outliers=q`` up to ``q`` wrong pair results per robot and step are tolerated (a pair
+whose two readings are wrong counts once: docs/faults.md); a robot whose box
 empties anyway is *flagged*, re-initialised to global uncertainty and re-localizes from its
 team-mates' readings while its own readings contract no trusted box; every step of this is
 an :class:`~visloc.estimate.events.Event` in :attr:`Team.events`.
@@ -56,9 +57,9 @@ class Team:
         applied after every prediction and inside every update; ``None``: none (the paper).
     window : fixed-lag smoothing over the last ``window`` steps (0: off;
         :mod:`visloc.estimate.smoothing`); ``Team.window.smoothed`` holds the lagged boxes.
-    outliers : ``q``, the wrong readings tolerated per robot and step (0: the paper). Sound
-        while, at each step, at most ``q`` of the readings that involve each robot are wrong
-        (:meth:`update`); fixpoint mode only.
+    outliers : ``q``, the wrong pair results tolerated per robot and step (0: the paper).
+        Sound while, at each step, at most ``q`` of each robot's applied pairs (one per
+        team-mate, with one or both of its readings) hold a wrong reading; fixpoint mode only.
     region : ``[xmin, ymin, xmax, ymax]`` the robots never leave: the global uncertainty a
         flagged robot is re-initialised to (contracted by ``prior``); default: the
         ``Region`` of ``prior``, if any; without one a flagged robot keeps its predicted box.
