@@ -64,8 +64,9 @@ class Team:
         flagged robot is re-initialised to (contracted by ``prior``); default: the
         ``Region`` of ``prior``, if any; without one a flagged robot keeps its predicted box.
     clear_after : consecutive consistent steps after which a flagged robot is cleared
-        (trusted again) if its box was rebuilt from global uncertainty since its flag, or,
-        kept, is no wider than every trusted robot's (:meth:`_clear`).
+        (trusted again) if its box is no wider than every trusted robot's, or, with
+        ``outliers >= 1``, was rebuilt from global uncertainty since its flag
+        (:meth:`_clear`).
     paving_cells : a re-initialised robot re-localizes on a ``paving_cells`` x
         ``paving_cells`` grid of cells over the global box (:mod:`visloc.estimate.relocalize`).
     history : with ``outliers = q >= 1``, also flag (as a suspect, box kept) a robot whose
@@ -403,12 +404,14 @@ class Team:
 
     def _clear(self, inconsistent: set[int]) -> list[Event]:
         """Count the consistent steps of flagged robots and clear (trust again) those
-        consistent for ``clear_after`` steps in a row whose box is either rebuilt (re-
-        initialised to global uncertainty since the flag, then only contracted soundly: it
-        holds the truth whenever the assumptions have held since, however wide it is), or
-        kept (a suspect, or no region known) and no wider, per axis, than every trusted
-        robot's box. A rebuilt robot keeps its paving until its box is narrow
-        (:meth:`_relocalize`)."""
+        consistent for ``clear_after`` steps in a row whose box is no wider, per axis, than
+        every trusted robot's box (not on a paving), or, with ``outliers >= 1``, was rebuilt:
+        re-initialised to global uncertainty since the flag, then only contracted soundly,
+        so it holds the truth whenever the assumptions have held since, however wide it is
+        (and the team-mates tolerate one wrong partner). A rebuilt robot keeps its paving
+        until its box is narrow (:meth:`_relocalize`). With ``outliers = 0`` nothing
+        protects the team from wrong readings, and the width rule alone was measured to
+        keep more boxes right (docs/faults.md)."""
         if not self._flagged.any():  # nothing to count or clear
             self._streak[:] = 0
             return []
@@ -416,11 +419,12 @@ class Team:
         bad[list(inconsistent)] = True
         self._streak = np.where(self._flagged & ~bad, self._streak + 1, 0)
         narrow = np.all(width(self._boxes) <= self._trusted_width(), axis=1)
-        ok = self._flagged & (self._streak >= self.clear_after) & (self._rebuilt | narrow)
+        rebuilt = self._rebuilt & (self.outliers > 0)
+        ok = self._flagged & (self._streak >= self.clear_after) & (rebuilt | narrow)
         ok &= ~is_empty(self._boxes)
         self._flagged[ok] = False
         self._streak[ok] = 0
-        for r in np.flatnonzero(ok & ~self._rebuilt):
+        for r in np.flatnonzero(ok & ~rebuilt):
             self._pavings.pop(int(r), None)
         self._rebuilt[ok] = False
         return [Event(self.step, int(r), (int(r), int(r)), False, kind="cleared")
