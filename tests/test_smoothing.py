@@ -118,3 +118,25 @@ def test_dropped_frames_and_repeated_updates_with_one_robot_and_exact_odometry(p
                 team.update(sim.visibility())
         assert contains(team.boxes, sim.positions).all(), f"step {team.step}"
     assert not team.events
+
+
+def test_a_second_update_of_a_step_adds_its_readings_to_that_step():
+    """``push(..., delta=None)``: no move since the last step, so it is the same step with
+    one more set of readings: the window keeps one step, and re-contracts it with both."""
+    w = Window(3)
+    seen = []
+
+    def record(boxes, readings):
+        seen.append(readings)
+        return boxes, True
+
+    delta = np.array([[[1.0, 1.1], [0.0, 0.1]]])
+    w.push(1, np.array([[[0.0, 10.0], [0.0, 10.0]]]), None, "a", record)
+    w.push(2, np.array([[[1.0, 11.1], [0.0, 10.1]]]), delta, "b", record)
+    tight = np.array([[[5.0, 5.2], [5.0, 5.2]]])
+    seen.clear()
+    boxes, ok = w.push(2, tight, None, "c", record)
+    assert ok and np.array_equal(boxes, tight)
+    assert [s.step for s in w.steps] == [1, 2] and w.steps[1].readings == ["b", "c"]
+    assert w.steps[0].delta is None and np.array_equal(w.steps[0].boxes, isub(tight, delta))
+    assert seen[:1] == ["a"]  # step 1 narrowed by x2 - Δ2, then its readings again
