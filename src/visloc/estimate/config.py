@@ -24,6 +24,8 @@ __all__ = ["Estimator", "PRIORS", "MODES", "ESTIMATOR_NAMES", "named_estimator",
 #: The priors: none (the paper), the region only, or the region and the free space.
 PRIORS = ("none", "region", "all")
 MODES = ("fixpoint", "paper")
+#: The point estimators: none (boxes only) or particles confined to the boxes.
+POINTS = (None, "particles")
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,9 @@ class Estimator:
     history : with ``outliers >= 1``, the history detector of faults (a robot whose readings
         over time contradict its box is made a suspect; docs/faults.md).
     max_sweeps, tol : the fixpoint's stopping rule.
+    point : ``"particles"`` for a point estimate and covariance inside the boxes
+        (:meth:`point_estimator`, :mod:`visloc.estimate.particles`); ``None``: boxes only.
+    particles : particles per robot of the point estimator.
     """
 
     mode: str = "fixpoint"
@@ -54,8 +59,14 @@ class Estimator:
     history: bool = True
     max_sweeps: int = 50
     tol: float = 1e-6
+    point: str | None = None
+    particles: int = 500
 
     def __post_init__(self) -> None:
+        if self.point not in POINTS:
+            raise ValueError(f"point: expected one of {POINTS}, got {self.point!r}")
+        if not isinstance(self.particles, (int, np.integer)) or self.particles < 1:
+            raise ValueError(f"particles: expected an integer >= 1, got {self.particles!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
         if self.priors not in PRIORS:
@@ -120,6 +131,20 @@ class Estimator:
                     max_sweeps=self.max_sweeps, tol=self.tol, prior=self.prior(env),
                     window=self.window, outliers=self.outliers, region=env.bounds,
                     history=self.history)
+
+    def point_estimator(self, env: Environment, boxes, *, seed: int | None = 0,
+                        distance_error: float = 0.01, heading_error: float = math.radians(1.0),
+                        confine: bool = True):
+        """The :class:`~visloc.estimate.particles.PointEstimator` of these settings, started
+        in ``boxes`` (``None`` when ``point`` is ``None`` and ``confine``)."""
+        if self.point is None and confine:
+            return None
+        from visloc.estimate.particles import PointEstimator
+
+        return PointEstimator(boxes, env.obstacle_edges, particles=self.particles,
+                              distance_error=distance_error, heading_error=heading_error,
+                              max_range=self.max_range, fov=self.fov, mount=self.mount,
+                              seed=seed, confine=confine)
 
 
 #: Named estimators of the experiment harness (sweeps, ``visloc table``): ``"paper"`` the

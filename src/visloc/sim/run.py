@@ -76,6 +76,9 @@ class Frame:
     readings: np.ndarray | None = None  #: (n, n) readings fed to the estimator (faults applied)
     flagged: np.ndarray | None = None  #: (n,) bool, robots the estimator flags as suspect
     faults: dict | None = None  #: faults injected so far (FaultInjector.counts), if any
+    point: np.ndarray | None = None  #: (n, 2) point estimates (Estimator.point), if on
+    covariance: np.ndarray | None = None  #: (n, 2, 2) their covariances
+    point_seconds: float = 0.0  #: wall time of the point estimator's step
 
 
 def resolve_estimator(estimator: Estimator | None, mode: str | None) -> Estimator:
@@ -119,8 +122,14 @@ def iterate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | No
     inject = FaultInjector(faults, sim, seed) if faults is not None and faults.any else None
     vis = true_readings()
     counts = (lambda: None) if inject is None else (lambda: dict(inject.counts))
+    point = est.point_estimator(env, team.boxes, seed=seed, distance_error=sim.distance_error,
+                                heading_error=sim.heading_error)
+
+    def estimate():
+        return {} if point is None else {"point": point.mean.copy(),
+                                         "covariance": point.covariance.copy()}
     yield Frame(0, sim.positions.copy(), np.array(team.boxes, dtype=np.float64), vis, [], 0.0,
-                readings=vis, flagged=team.flagged, faults=counts())
+                readings=vis, flagged=team.flagged, faults=counts(), **estimate())
     start = sim.positions.copy()
     moved = np.zeros(len(start), dtype=bool)
     for k in range(1, steps + 1):
@@ -137,9 +146,15 @@ def iterate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | No
         if visibility:
             team.update(readings)
         dt = time.perf_counter() - t0
+        dp = 0.0
+        if point is not None:  # after the team: the particles stay in this step's boxes
+            point.step(m.distances, m.headings, readings if visibility else -np.ones_like(
+                readings, dtype=np.int8), team.boxes, team.flagged)
+            dp = time.perf_counter() - t0 - dt
         events = team.events[before:]  # the prediction's (priors) and the update's
         yield Frame(k, sim.positions.copy(), np.array(team.boxes, dtype=np.float64), vis,
-                    events, dt, m, readings=readings, flagged=team.flagged, faults=counts())
+                    events, dt, m, readings=readings, flagged=team.flagged, faults=counts(),
+                    point_seconds=dp, **estimate())
     if room:
         _warn_never_moved(env, moved, steps)
 
@@ -168,6 +183,28 @@ class RunResult:
     estimator: dict = field(default_factory=dict)  #: the settings (Estimator.to_dict())
     flagged: np.ndarray | None = None  #: (steps+1, n) bool, robots flagged as suspect
     faults: dict = field(default_factory=dict)  #: injected faults: settings and "counts"
+    points: np.ndarray | None = None  #: (steps+1, n, 2) point estimates, if on
+    covariances: np.ndarray | None = None  #: (steps+1, n, 2, 2) their covariances
+    point_seconds: np.ndarray | None = None  #: (steps,) wall time of the point estimator
+    point_inside: np.ndarray | None = None  #: (steps+1, n) bool, point inside its box
+
+    def point_summary(self) -> dict[str, Any]:
+        """The point estimate's keys of :meth:`summary` (empty without one): the RMSE and
+        95th percentile of its distance to the truth over robot-steps ``1..K`` (cm; step 0,
+        the centre of boxes centred on the truth, is left out), the share of robot-steps
+        ``0..K`` whose point is inside its box, and its mean time a step."""
+        if self.points is None:
+            return {}
+        out: dict[str, Any] = {
+            "point_inside_box": float(self.point_inside.mean()),
+            "point_ms": (float(self.point_seconds.mean() * 1e3)
+                         if self.point_seconds is not None and len(self.point_seconds)
+                         else 0.0)}
+        if self.contained.size and self.steps:
+            err = np.linalg.norm(self.points[1:] - self.truth[1:], axis=-1) * 100.0
+            out["point_rmse_cm"] = float(np.sqrt(np.mean(err ** 2)))
+            out["point_p95_cm"] = float(np.percentile(err, 95))
+        return out
 
     def summary(self) -> dict[str, Any]:
         """The ``--json`` record (widths in cm, averaged over robots and steps 0..K inclusive).
@@ -198,6 +235,7 @@ class RunResult:
             "empty_boxes": sum(getattr(e, "kind", "inconsistent") == "inconsistent"
                                and getattr(e, "cause", "reading") != "history"
                                for e in self.events),
+            **self.point_summary(),
             **fault_metrics(self.contained, self.flagged, self.events, self.faults),
             **({"faults": self.faults} if self.faults else {}),
             "estimator": dict(self.estimator),
@@ -236,6 +274,11 @@ def simulate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | N
     events: list = []
     flagged = np.zeros((steps + 1, n), dtype=bool)
     counts = None
+    on = est.point is not None
+    points = np.zeros((steps + 1, n, 2)) if on else None
+    covs = np.zeros((steps + 1, n, 2, 2)) if on else None
+    point_secs = np.zeros(steps) if on else None
+    point_inside = np.zeros((steps + 1, n), dtype=bool) if on else None
     frames = iterate(env, robots=n, steps=steps, seed=seed, visibility=visibility,
                      errors=errors, estimator=est, faults=faults, sensor=sensor,
                      **sim_options)
@@ -249,6 +292,11 @@ def simulate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | N
         if record:
             boxes[k] = f.boxes
             vis[k] = f.visibility
+        if on:
+            points[k], covs[k] = f.point, f.covariance
+            point_inside[k] = _contains(f.boxes, f.point)
+            if k:
+                point_secs[k - 1] = f.point_seconds
         events.extend(f.events)
         flagged[k] = f.flagged
         counts = f.faults
@@ -258,4 +306,6 @@ def simulate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | N
                      use_visibility=visibility, errors=errors, truth=truth, widths=widths,
                      contained=contained, iteration_seconds=secs, events=events, boxes=boxes,
                      visibility=vis, estimator=est.to_dict(), flagged=flagged,
-                     faults={} if counts is None else {**faults.to_dict(), "counts": counts})
+                     faults={} if counts is None else {**faults.to_dict(), "counts": counts},
+                     points=points, covariances=covs, point_seconds=point_secs,
+                     point_inside=point_inside)

@@ -1,0 +1,149 @@
+"""A point estimate and covariance that never leave the guaranteed boxes: particles.
+
+Per robot a set of ``P`` particles (positions, weights), stepped alongside a
+:class:`~visloc.estimate.team.Team` (:meth:`PointEstimator.step`, after the team's predict
+and update of the same step):
+
+1. **Motion**: every particle moves by ``δ (cos φ, sin φ)`` with ``δ`` uniform in
+   ``[d~ / (1 + e), d~ / (1 - e)]`` and ``φ`` uniform in ``[θ~ - h, θ~ + h]``: a draw from
+   the bounded error model the boxes use (:mod:`visloc.estimate.motion`).
+2. **Readings**: the weight of particle ``p`` of robot ``i`` is multiplied, for every other
+   robot ``j`` and each of the readings ``i`` about ``j`` and ``j`` about ``i``, by ``1 - α``
+   if the reading agrees with the visibility between the particle and ``j``'s stand-in,
+   else by ``α`` (the false-reading rate, 1 % by default). Visibility is that of the map's
+   true obstacles (the segment meets no obstacle edge, in floats), within the range and the
+   cones of the estimator's sensor (the cones around the measured headings). ``j``'s
+   stand-in is one of its particles paired at random (``partner="particles"``, the default:
+   a one-sample average over ``j``'s distribution) or its mean (``partner="mean"``); either
+   way ``n (n - 1) P`` segments a step. Measured on E3, 8 robots, 300 steps, 500 particles:
+   point RMSE 6.1 cm paired, 8.5 cm with the mean (overconfident about ``j``). Readings
+   involving a robot the team flags as a suspect are not used.
+3. **Confinement**: a particle outside its robot's box (the team's box after this step's
+   update) is impossible under the assumptions (DESIGN.md §10: conditioning on a certain
+   event): its weight becomes 0 and it is moved onto a copy of an inside particle, so no
+   particle is ever outside the box. A robot left with no weight is **re-seeded** uniformly
+   in its box.
+4. **Resampling**: systematic, when the effective sample size ``1 / Σ w²`` falls below
+   ``P / 2``.
+
+The point estimate is the weighted mean and the covariance the weighted covariance
+``Σ w (x - μ)(x - μ)ᵀ`` (weights summing to 1): the mean is a convex combination of points
+of the box, so it is inside the box (it is clamped to the particles' bounding box only
+against rounding). ``confine=False`` gives the same filter without boxes (the peer baseline
+of ``visloc run --compare particles``): a robot with no weight left then keeps its particles
+with equal weights. Seeded: the same seed and inputs give the same particles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from visloc.estimate import particle_kernels as _k
+from visloc.estimate.motion import check_vector
+from visloc.estimate.update import readings_matrix
+
+__all__ = ["PointEstimator", "PARTNERS"]
+
+#: How robot j stands in for robot i's particles: its mean, or a particle paired at random.
+PARTNERS = ("mean", "particles")
+
+
+class PointEstimator:
+    """Particles per robot, confined to boxes (see the module docstring).
+
+    boxes : ``(n, 2, 2)`` initial boxes; the particles start uniform in them.
+    obstacle_edges : ``(m, 2, 2)`` the map's true obstacle edges (visibility of particles).
+    particles : ``P`` per robot. alpha : the false-reading rate, in (0, 0.5).
+    distance_error, heading_error : the motion model's bounds (relative; radians).
+    max_range, fov, mount : the sensor (metres; full field of view and mount in degrees).
+    seed : the random seed. confine : keep the particles in the boxes (False: the peer
+    baseline). partner : :data:`PARTNERS`. threshold : resample below ``threshold · P``.
+    """
+
+    def __init__(self, boxes, obstacle_edges, *, particles: int = 500, alpha: float = 0.01,
+                 distance_error: float = 0.01, heading_error: float = math.radians(1.0),
+                 max_range: float | None = None, fov: float | None = None, mount: float = 0.0,
+                 seed: int | None = 0, confine: bool = True, partner: str = "particles",
+                 threshold: float = 0.5):
+        boxes = np.asarray(boxes, dtype=np.float64)
+        if boxes.ndim != 3 or boxes.shape[1:] != (2, 2):
+            raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
+        if not isinstance(particles, (int, np.integer)) or particles < 1:
+            raise ValueError(f"particles: expected an integer >= 1, got {particles!r}")
+        if not 0 < alpha < 0.5:
+            raise ValueError(f"alpha: expected a false-reading rate in (0, 0.5), got {alpha!r}")
+        if partner not in PARTNERS:
+            raise ValueError(f"partner: expected one of {PARTNERS}, got {partner!r}")
+        self.n, self.P = boxes.shape[0], int(particles)
+        self.alpha = float(alpha)
+        self.distance_error, self.heading_error = float(distance_error), float(heading_error)
+        self.max_range = math.inf if max_range is None else float(max_range)
+        self.half_fov = math.pi if fov is None or fov >= 360 else math.radians(fov) / 2.0
+        self.mount = math.radians(mount)
+        self.confine, self.partner, self.threshold = bool(confine), partner, float(threshold)
+        self.edges = np.ascontiguousarray(obstacle_edges, dtype=np.float64).reshape(-1, 2, 2)
+        self._rng = np.random.default_rng(np.random.SeedSequence(seed))
+        self._headings = np.zeros(self.n)
+        self.X = self._uniform(boxes)
+        self.W = np.full((self.n, self.P), 1.0 / self.P)
+        self.reseeds = 0  #: robot-steps re-seeded (the set had collapsed)
+        self.resamples = 0  #: robot-steps resampled
+        self._moments()
+
+    def _uniform(self, boxes: np.ndarray) -> np.ndarray:
+        u = self._rng.random((self.n, self.P, 2))
+        lo, hi = boxes[:, None, :, 0], boxes[:, None, :, 1]
+        return np.clip(lo + u * (hi - lo), lo, hi)
+
+    def _moments(self) -> None:
+        self.mean, self.covariance, self.hull = _k.moments(self.X, self.W)
+
+    def predict(self, distances, headings) -> None:
+        """Move the particles with the odometry ``(n,)`` and compass ``(n,)`` radians."""
+        d = check_vector("distances", distances, self.n)
+        th = check_vector("headings", headings, self.n)
+        if np.any(d < 0):
+            raise ValueError("distances: measured distances must be >= 0")
+        self._headings = th
+        _k.propagate(self.X, d, th, self.distance_error, self.heading_error,
+                     self._rng.random((self.n, self.P, 2)))
+
+    def update(self, readings, boxes=None, flagged=None) -> np.ndarray:
+        """Weigh by the readings ``(n, n)`` (bool, or 1 / 0 / -1 as :meth:`Team.update`),
+        confine to ``boxes`` ``(n, 2, 2)`` (required when ``confine``), resample; returns
+        the point estimates ``(n, 2)`` (also :attr:`mean`, :attr:`covariance`)."""
+        vis = readings_matrix(readings, self.n, "readings")
+        use = np.ones((self.n, self.n), dtype=bool)
+        if flagged is not None:
+            f = np.asarray(flagged, dtype=bool)
+            use &= ~f[:, None] & ~f[None, :]
+        if self.partner == "mean":
+            stand_in = np.broadcast_to(_k.moments(self.X, self.W)[0][:, None, :],
+                                       self.X.shape).copy()
+        else:
+            order = self._rng.permuted(np.tile(np.arange(self.P), (self.n, 1)), axis=1)
+            stand_in = np.take_along_axis(self.X, order[:, :, None], axis=1)
+        _k.weigh(self.X, self.W, stand_in, vis, use, self.edges, self.alpha, self.max_range,
+                 self.half_fov, self._headings + self.mount)
+        if self.confine:
+            if boxes is None:
+                raise ValueError("boxes: a confined point estimator needs the boxes")
+            b = np.ascontiguousarray(boxes, dtype=np.float64)
+            if b.shape != (self.n, 2, 2):
+                raise ValueError(f"boxes: expected shape ({self.n}, 2, 2), got {b.shape}")
+        else:
+            b = np.zeros((0, 2, 2))
+        self.last_reseeded = _k.confine(self.X, self.W, b, self._rng.random((self.n, self.P)),
+                                        self._rng.random((self.n, self.P, 2)))
+        self.reseeds += int(self.last_reseeded.sum())
+        self._moments()  # before resampling: the weighted set is the less noisy estimate
+        self.resamples += int(_k.resample(self.X, self.W, self._rng.random(self.n),
+                                          self.threshold).sum())
+        return self.mean
+
+    def step(self, distances, headings, readings, boxes=None, flagged=None) -> np.ndarray:
+        """:meth:`predict` then :meth:`update`; the point estimates ``(n, 2)``."""
+        self.predict(distances, headings)
+        return self.update(readings, boxes, flagged)

@@ -1,0 +1,175 @@
+"""The particle point estimator confined to the boxes (visloc.estimate.particles)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import visloc
+from visloc.estimate import particle_kernels as K
+from visloc.estimate.config import Estimator
+from visloc.estimate.particles import PointEstimator
+from visloc.sim import Simulator, simulate
+from visloc.sim.faults import Faults, Kidnap
+
+
+def _inside(boxes, pts):
+    """``pts`` ``(n, ..., 2)`` inside ``boxes`` ``(n, 2, 2)``, per point."""
+    lo, hi = boxes[:, None, :, 0], boxes[:, None, :, 1]
+    p = pts.reshape(len(boxes), -1, 2)
+    return np.all((lo <= p) & (p <= hi), axis=-1)
+
+
+def test_moments_match_numpy_reference():
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(3, 40, 2)) * [2.0, 0.5]
+    W = rng.random((3, 40))
+    W[1, :30] = 0.0
+    W /= W.sum(axis=1, keepdims=True)
+    mean, cov, hull = K.moments(X, W)
+    for i in range(3):
+        np.testing.assert_allclose(mean[i], np.average(X[i], axis=0, weights=W[i]), rtol=1e-12)
+        ref = np.cov(X[i].T, aweights=W[i], bias=True)
+        np.testing.assert_allclose(cov[i], ref, rtol=1e-10, atol=1e-14)
+        pos = X[i][W[i] > 0]
+        np.testing.assert_array_equal(hull[i, :, 0], pos.min(axis=0))
+        np.testing.assert_array_equal(hull[i, :, 1], pos.max(axis=0))
+
+
+def test_systematic_resampling_exact():
+    X = np.array([[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]])
+    W = np.array([[0.5, 0.5, 0.0, 0.0]])  # ESS 2 < 0.75 * 4: resampled
+    done = K.resample(X, W, np.array([0.5]), 0.75)
+    assert done.tolist() == [True]
+    np.testing.assert_array_equal(X[0, :, 0], [0.0, 0.0, 1.0, 1.0])
+    np.testing.assert_array_equal(W, np.full((1, 4), 0.25))
+    X2, W2 = X.copy(), W.copy()  # equal weights: ESS = P, not resampled
+    assert K.resample(X2, W2, np.array([0.1]), 0.5).tolist() == [False]
+    np.testing.assert_array_equal(X2, X)
+
+
+def test_confine_moves_outside_particles_and_keeps_inside_distribution():
+    X = np.array([[[0.5, 0.5], [0.2, 0.8], [5.0, 5.0], [-1.0, 0.5]]])
+    W = np.full((1, 4), 0.25)
+    box = np.array([[[0.0, 1.0], [0.0, 1.0]]])
+    reseeded = K.confine(X, W, box, np.array([[0.1, 0.9, 0.3, 0.7]]), np.zeros((1, 4, 2)))
+    assert reseeded.tolist() == [False]
+    assert _inside(box, X).all()
+    np.testing.assert_allclose(W, [[0.5, 0.5, 0.0, 0.0]])
+    mean, _, _ = K.moments(X, W)
+    np.testing.assert_allclose(mean[0], [0.35, 0.65])  # the inside particles' mean
+
+
+def test_collapsed_set_is_reseeded_uniformly_in_the_box():
+    pe = PointEstimator(np.array([[[0.0, 1.0], [0.0, 1.0]]] * 2), np.zeros((0, 2, 2)),
+                        particles=300, seed=1)
+    far = np.array([[[5.0, 6.0], [5.0, 7.0]], [[0.0, 1.0], [0.0, 1.0]]])
+    pe.update(np.ones((2, 2), dtype=bool), far)
+    assert pe.last_reseeded.tolist() == [True, False] and pe.reseeds == 1
+    assert _inside(far, pe.X).all()
+    # uniform in [5, 6] x [5, 7]: both halves of each side are populated
+    x, y = pe.X[0, :, 0], pe.X[0, :, 1]
+    assert 0.3 < np.mean(x < 5.5) < 0.7 and 0.3 < np.mean(y < 6.0) < 0.7
+    np.testing.assert_allclose(pe.mean[0], [5.5, 6.0], atol=0.1)
+
+
+@pytest.mark.parametrize("seen", [True, False])
+def test_readings_move_the_mass_onto_consistent_particles(seen):
+    # a wall x = 1, y in [-1, 1]; robot 1 exactly at (2, 0); robot 0 in [0, 0.9] x [-2, 2].
+    # The segment from (x, y) to (2, 0) crosses x = 1 at height y / (2 - x): robot 0 sees
+    # robot 1 iff |y| > 2 - x (a prior mass of 0.225). Each particle has two readings of
+    # likelihood 0.99 or 0.01: the consistent mass becomes 0.225 * 0.99**2 / (0.225 * 0.99**2
+    # + 0.775 * 0.01**2) > 0.999 for "seen", and 0.775 ... > 0.9999 for "not seen".
+    wall = np.array([[[1.0, -1.0], [1.0, 1.0]]])
+    boxes = np.array([[[0.0, 0.9], [-2.0, 2.0]], [[2.0, 2.0], [0.0, 0.0]]])
+    pe = PointEstimator(boxes, wall, particles=4000, seed=0)
+    pe.update(np.full((2, 2), seen), boxes)
+    x, y = pe.X[0, :, 0], pe.X[0, :, 1]
+    consistent = (np.abs(y) > 2.0 - x) == seen
+    assert np.sum(pe.W[0] * consistent) > 0.995
+    np.testing.assert_array_equal(pe.X[1], np.tile([2.0, 0.0], (4000, 1)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_point_and_particles_inside_box_every_robot_step_e1(seed):
+    env = visloc.builtin_environment("E1")
+    sim = Simulator(env, robots=5, seed=seed)
+    team = Estimator().team(env, sim.initial_boxes())
+    pe = Estimator(point="particles", particles=64).point_estimator(env, team.boxes, seed=seed)
+    for _ in range(40):
+        m = sim.step()
+        team.predict(m.distances, m.headings)
+        team.update(sim.visibility())
+        pe.step(m.distances, m.headings, sim.visibility(), team.boxes, team.flagged)
+        B = team.boxes
+        assert _inside(B, pe.X).all()
+        assert _inside(B, pe.mean[:, None, :]).all()
+        np.testing.assert_allclose(pe.W.sum(axis=1), 1.0)
+        np.testing.assert_array_equal(pe.covariance, np.swapaxes(pe.covariance, 1, 2))
+        assert np.all(np.linalg.eigvalsh(pe.covariance) >= -1e-15)
+
+
+@pytest.mark.parametrize("faults", [
+    Faults(flip_rate=0.05),
+    Faults(flips_per_step=1, miss_rate=0.1),
+    Faults(kidnap=Kidnap(step=10, robot=1, metres=2.0)),
+])
+def test_point_inside_box_every_robot_step_with_faults(faults):
+    est = Estimator(outliers=1, point="particles", particles=48)
+    r = simulate(visloc.builtin_environment("E1"), robots=5, steps=40, seed=3, estimator=est,
+                 faults=faults, record=True)
+    assert r.point_inside.all()
+    assert _inside(r.boxes.reshape(-1, 2, 2), r.points.reshape(-1, 1, 2)).all()
+    cov = r.covariances
+    np.testing.assert_array_equal(cov, np.swapaxes(cov, -1, -2))
+    assert np.all(np.linalg.eigvalsh(cov) >= -1e-15)
+
+
+def test_seed_makes_it_reproducible():
+    env = visloc.builtin_environment("E2")
+    est = Estimator(point="particles", particles=40)
+    a = simulate(env, robots=4, steps=15, seed=7, estimator=est, record=False)
+    b = simulate(env, robots=4, steps=15, seed=7, estimator=est, record=False)
+    c = simulate(env, robots=4, steps=15, seed=8, estimator=est, record=False)
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.covariances, b.covariances)
+    assert not np.array_equal(a.points[1:], c.points[1:])
+
+
+def test_summary_keys_and_off_by_default():
+    env = visloc.builtin_environment("E1")
+    off = simulate(env, robots=3, steps=5, seed=0, record=False).summary()
+    assert not any(k.startswith("point_") for k in off)
+    on = simulate(env, robots=3, steps=5, seed=0, record=False,
+                  estimator=Estimator(point="particles", particles=20)).summary()
+    assert on["point_inside_box"] == 1.0 and on["containment"] == 1.0
+    assert 0 <= on["point_rmse_cm"] and on["point_rmse_cm"] <= on["point_p95_cm"] * 2
+    assert on["estimator"]["point"] == "particles" and on["estimator"]["particles"] == 20
+    for k in ("avg_width_x_cm", "final_width_y_cm", "containment"):  # the boxes unchanged
+        assert on[k] == off[k]
+
+
+def test_unconfined_filter_needs_no_boxes_and_may_leave_them():
+    pe = PointEstimator(np.array([[[0.0, 1.0], [0.0, 1.0]]]), np.zeros((0, 2, 2)),
+                        particles=50, seed=0, confine=False)
+    pe.step([1.0], [0.0], np.ones((1, 1), dtype=bool))
+    assert np.all(pe.X[0, :, 0] > 0.98)  # moved by 1 m along x, no box to stop them
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(point="kalman"), "point"), (dict(particles=0), "particles"),
+])
+def test_estimator_rejects_bad_point_settings(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Estimator(**kwargs)
+
+
+def test_point_estimator_rejects_bad_input():
+    box = np.array([[[0.0, 1.0], [0.0, 1.0]]])
+    with pytest.raises(ValueError, match="alpha"):
+        PointEstimator(box, np.zeros((0, 2, 2)), alpha=0.7)
+    pe = PointEstimator(box, np.zeros((0, 2, 2)), particles=4)
+    with pytest.raises(ValueError, match="boxes"):
+        pe.update(np.ones((1, 1), dtype=bool))
+    with pytest.raises(ValueError, match="distances"):
+        pe.predict([-1.0], [0.0])
