@@ -173,3 +173,58 @@ def test_point_estimator_rejects_bad_input():
         pe.update(np.ones((1, 1), dtype=bool))
     with pytest.raises(ValueError, match="distances"):
         pe.predict([-1.0], [0.0])
+
+
+def test_cli_run_point_and_compare_keys(tmp_path, capsys):
+    import json
+
+    from visloc.cli import main
+
+    out = tmp_path / "r.json"
+    assert main(["run", "--env", "E1", "--robots", "3", "--steps", "6", "--point", "particles",
+                 "--particles", "30", "--compare", "particles", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "point estimate  RMSE" in text and "(30 particles per robot)" in text
+    assert "peer filter     RMSE" in text
+    data = json.loads(out.read_text())
+    for k in ("point_rmse_cm", "point_p95_cm", "point_inside_box", "point_ms", "peer_rmse_cm",
+              "peer_p95_cm", "peer_hull_containment", "peer_ms"):
+        assert isinstance(data[k], float), k
+    assert data["point_inside_box"] == 1.0 and data["containment"] == 1.0
+    assert 0.0 <= data["peer_hull_containment"] <= 1.0
+
+
+def test_cli_compare_alone_and_bad_particles(tmp_path, capsys):
+    import json
+
+    from visloc.cli import main
+
+    out = tmp_path / "r.json"
+    assert main(["run", "--env", "E1", "--robots", "2", "--steps", "3", "--compare",
+                 "particles", "--particles", "10", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert "peer_rmse_cm" in data and "point_rmse_cm" not in data
+    capsys.readouterr()
+    assert main(["run", "--steps", "2", "--point", "particles", "--particles", "0"]) == 2
+    assert "particles: expected an integer >= 1, got 0" in capsys.readouterr().err
+
+
+def test_bias_errors_are_constant_within_bounds_and_boxes_hold():
+    env = visloc.builtin_environment("E2")
+    sim = Simulator(env, robots=6, seed=4, errors="bias")
+    eps, eta = [], []
+    for _ in range(30):
+        m = sim.step()
+        ok = m.true_distances > 0
+        eps.append(np.where(ok, m.distances / np.where(ok, m.true_distances, 1.0) - 1.0, np.nan))
+        eta.append(m.headings - m.true_headings)
+    eps, eta = np.array(eps), np.array(eta)
+    for i in range(6):
+        e = eps[:, i][~np.isnan(eps[:, i])]
+        np.testing.assert_allclose(e, e[0], atol=1e-12)
+        np.testing.assert_allclose(eta[:, i], eta[0, i], atol=1e-12)
+    assert np.all(np.abs(eps[~np.isnan(eps)]) <= 0.01) and np.all(np.abs(eta) <= np.radians(1))
+    assert len(np.unique(np.round(eta[0], 12))) == 6  # one bias per robot
+    r = simulate(env, robots=6, steps=150, seed=4, errors="bias", record=False,
+                 estimator=Estimator(point="particles", particles=32))
+    assert r.contained.all() and r.point_inside.all()

@@ -15,7 +15,7 @@ from visloc.estimate.config import MODES, PRIORS, Estimator
 __all__ = ["add_estimator_options", "estimator_from_args", "add_sensor_options",
            "sensor_from_args", "nonnegative_int", "positive_float",
            "add_fault_options", "faults_from_args", "add_simulation_options",
-           "check_simulation_args"]
+           "check_simulation_args", "add_point_options"]
 
 
 def add_simulation_options(p: argparse.ArgumentParser) -> None:
@@ -29,8 +29,9 @@ def add_simulation_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=1500, help="number of steps K (default: 1500)")
     p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
                    help="random seed, an integer >= 0 (default: 0)")
-    p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
-                   help="sensor errors uniform within their bounds (default) or at ±bound")
+    p.add_argument("--errors", choices=["uniform", "bounds", "bias"], default="uniform",
+                   help="sensor errors uniform within their bounds (default), at ±bound, or "
+                        "bias: one constant error per robot, drawn once within the bounds")
 
 
 def check_simulation_args(args: argparse.Namespace) -> None:
@@ -85,6 +86,16 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
     # default None, not 0: ``visloc track`` tells "not given" (use the log's) from "0"
     g.add_argument("--fov-mount", type=float, default=None, metavar="DEGREES",
                    help="the cameras' offset from the heading (with --fov; default 0)")
+
+
+def add_point_options(p: argparse.ArgumentParser) -> None:
+    """The point estimator's options (``--point``, ``--particles``; docs/estimator.md)."""
+    g = p.add_argument_group("point estimate")
+    g.add_argument("--point", choices=["particles"], default=None,
+                   help="also estimate a point and its covariance inside the boxes, with "
+                        "particles confined to them (default: boxes only)")
+    g.add_argument("--particles", type=nonnegative_int("--particles"), default=500,
+                   metavar="P", help="particles per robot of --point particles (default 500)")
 
 
 def add_sensor_options(p: argparse.ArgumentParser) -> None:
@@ -200,6 +211,8 @@ def estimator_from_args(args: argparse.Namespace) -> Estimator:
         fields["mount"] = args.fov_mount
     if not getattr(args, "history", True):
         fields["history"] = False
+    if getattr(args, "point", None) is not None:
+        fields["point"], fields["particles"] = args.point, args.particles
     try:
         return Estimator(**fields)
     except ValueError as exc:

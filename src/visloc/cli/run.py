@@ -20,6 +20,7 @@ lines``, printed in order after the widths; append to it.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -31,6 +32,7 @@ from visloc.cli.checks import check_run_memory, warm_up_kernels
 from visloc.cli.options import (
     add_estimator_options,
     add_fault_options,
+    add_point_options,
     add_simulation_options,
     check_simulation_args,
     estimator_from_args,
@@ -62,6 +64,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "estimator) and the widths of their hull, a lower bound on any sound "
                         "box's (docs/faults.md)")
     add_estimator_options(p)
+    add_point_options(p)
+    p.add_argument("--compare", choices=["particles"], default=None,
+                   help="also run an unconstrained cooperative particle filter on the same "
+                        "readings (--particles per robot) and print its RMSE, its hull's "
+                        "containment and its time (docs/estimator.md)")
     add_fault_options(p)
     p.set_defaults(func=run)
 
@@ -130,7 +137,26 @@ SUMMARY_SECTIONS: list[Callable[[dict, dict], list[str]]] = [
     _guarantee_lines,
     lambda s, ctx: _fault_lines(s),
     lambda s, ctx: _witness_lines(s),
+    lambda s, ctx: _point_lines(s),
 ]
+
+
+def _point_lines(s: dict) -> list[str]:
+    """The point estimate's line (``--point``) and the peer filter's (``--compare``)."""
+    lines = []
+    if "point_inside_box" in s:
+        line = "  point estimate  "
+        if "point_rmse_cm" in s:
+            line += f"RMSE {s['point_rmse_cm']:.1f} cm, p95 {s['point_p95_cm']:.1f} cm, "
+        lines.append(line + f"inside its box {100 * s['point_inside_box']:.3f} % of "
+                     f"robot-steps, {s['point_ms']:.2f} ms a step "
+                     f"({s['estimator']['particles']} particles per robot)")
+    if "peer_rmse_cm" in s:
+        lines.append(f"  peer filter     RMSE {s['peer_rmse_cm']:.1f} cm, p95 "
+                     f"{s['peer_p95_cm']:.1f} cm, hull containment "
+                     f"{100 * s['peer_hull_containment']:.3f} % of robot-steps, "
+                     f"{s['peer_ms']:.2f} ms a step (the same particles without the boxes)")
+    return lines
 
 
 def format_summary(s: dict, errors: str, total_seconds: float | None = None,
@@ -276,13 +302,21 @@ def run(args: argparse.Namespace) -> int:
                     rehearse=lambda: run_for(min(args.steps, 2), _Baseline(env), False))
     baseline = None if args.no_visibility or args.no_baseline else _Baseline(env)
     witnesses = _witnesses(env, args, estimator) if args.witnesses else None
-    follow = [c for c in (baseline, witnesses) if c is not None]
+    peer = None
+    if args.compare == "particles":
+        from visloc.sim.peer import PeerFilter
+
+        peer = PeerFilter(env, estimator if estimator.point else
+                          dataclasses.replace(estimator, particles=args.particles), args.seed)
+    follow = [c for c in (baseline, witnesses, peer) if c is not None]
     t0 = time.perf_counter()
     result = run_for(args.steps, (lambda f: [c(f) for c in follow]) if follow else None)
     total = time.perf_counter() - t0
     summary = result.summary()
     if witnesses is not None:
         summary.update(_witness_summary(witnesses))
+    if peer is not None:
+        summary.update(peer.summary())
     b = env.bounds
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])),
                "baseline": baseline.summary() if baseline is not None else None}

@@ -33,7 +33,9 @@ Sensors (the estimator's motion model, the paper's Section V-A): measured distan
 ``d̃ = d (1 + ε)``, ``|ε| <= distance_error``; measured heading ``θ̃ = θ + η``,
 ``|η| <= heading_error``. ``errors="uniform"`` draws ε, η uniformly in their bounds;
 ``errors="bounds"`` puts them at ``±bound`` with a random sign (nudged by at most an ulp
-so that the realised error never exceeds the bound). Initial boxes: true position
+so that the realised error never exceeds the bound); ``errors="bias"`` draws one ε and one η
+per robot uniformly in their bounds, at the first step, and keeps them for the whole run (a
+miscalibrated wheel and compass: errors that do not average out). Initial boxes: true position
 ``± initial_halfwidth`` (50 cm) on each axis.
 
 Randomness: ``numpy.random.SeedSequence(seed)`` spawns three independent streams
@@ -56,7 +58,10 @@ from visloc.core.index import cell, grid_for
 from visloc.core.rounding import JIT
 from visloc.maps.environment import Environment
 
-__all__ = ["Simulator", "Measurement", "true_visibility", "segments_hit_any",
+#: The sensor error models (``errors=``): see the module docstring.
+ERRORS = ("uniform", "bounds", "bias")
+
+__all__ = ["ERRORS", "Simulator", "Measurement", "true_visibility", "segments_hit_any",
            "characterization_violations"]
 
 def segments_hit_any(a: np.ndarray, b: np.ndarray, segs: np.ndarray) -> np.ndarray:
@@ -247,8 +252,8 @@ class Simulator:
                  initial_halfwidth: float = 0.5, turn_sigma: float = 0.3, tries: int = 24):
         if robots < 1:
             raise ValueError(f"robots must be >= 1, got {robots}")
-        if errors not in ("uniform", "bounds"):
-            raise ValueError(f"errors must be 'uniform' or 'bounds', got {errors!r}")
+        if errors not in ERRORS:
+            raise ValueError(f"errors must be one of {ERRORS}, got {errors!r}")
         self.env = env
         self.n = int(robots)
         self.errors = errors
@@ -356,6 +361,10 @@ class Simulator:
         if self.errors == "uniform":
             eps = rng.uniform(-de, de, n)
             eta = rng.uniform(-he, he, n)
+        elif self.errors == "bias":  # drawn once, on the first step: constant over the run
+            if getattr(self, "_bias", None) is None:
+                self._bias = (rng.uniform(-de, de, n), rng.uniform(-he, he, n))
+            eps, eta = self._bias
         else:
             eps = de * rng.choice([-1.0, 1.0], n)
             eta = he * rng.choice([-1.0, 1.0], n)
