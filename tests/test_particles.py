@@ -228,3 +228,36 @@ def test_bias_errors_are_constant_within_bounds_and_boxes_hold():
     r = simulate(env, robots=6, steps=150, seed=4, errors="bias", record=False,
                  estimator=Estimator(point="particles", particles=32))
     assert r.contained.all() and r.point_inside.all()
+
+
+def test_cli_track_point_csv_tum_and_same_as_the_run(tmp_path, capsys):
+    import csv
+    import json
+
+    from visloc.cli import main
+
+    log, out, tum, js = (tmp_path / n for n in ("run.jsonl", "b.csv", "tum", "t.json"))
+    assert main(["simulate", "--env", "E2", "--robots", "3", "--steps", "12", "--seed", "2",
+                 "--out", str(log)]) == 0
+    assert main(["track", str(log), "--point", "particles", "--particles", "30", "--out",
+                 str(out), "--tum", str(tum), "--json", str(js)]) == 0
+    assert "point estimate  RMSE" in capsys.readouterr().out
+    rows = list(csv.DictReader(out.open()))
+    assert list(rows[0])[-5:] == ["x", "y", "cov_xx", "cov_xy", "cov_yy"] and len(rows) == 39
+    for r in rows:
+        x, y = float(r["x"]), float(r["y"])
+        assert float(r["x_lo"]) <= x <= float(r["x_hi"])
+        assert float(r["y_lo"]) <= y <= float(r["y_hi"])
+        cxx, cxy, cyy = float(r["cov_xx"]), float(r["cov_xy"]), float(r["cov_yy"])
+        assert cxx >= 0 and cyy >= 0 and cxy * cxy <= cxx * cyy * (1 + 1e-9)
+    lines = (tum / "point_01.tum").read_text().splitlines()[1:]
+    mine = [r for r in rows if r["robot"] == "1"]
+    assert [float(v) for v in lines[5].split()[1:3]] == [float(mine[5]["x"]),
+                                                        float(mine[5]["y"])]
+    assert (tum / "robot_01.tum").exists()  # the box centres stay
+    # the replay's particles are those of the simulated run with the same seed
+    data = json.loads(js.read_text())
+    r = simulate(visloc.builtin_environment("E2"), robots=3, steps=12, seed=2, record=False,
+                 estimator=Estimator(point="particles", particles=30)).summary()
+    assert data["point_rmse_cm"] == r["point_rmse_cm"]
+    assert data["point_inside_box"] == 1.0

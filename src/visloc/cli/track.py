@@ -8,7 +8,7 @@ import json
 import time
 from typing import Any
 
-from visloc.cli.options import add_estimator_options, estimator_from_args
+from visloc.cli.options import add_estimator_options, add_point_options, estimator_from_args
 from visloc.errors import UserError
 
 
@@ -35,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="odometry and compass only, without priors unless --priors is given "
                         "(ignore the visibility readings)")
     add_estimator_options(p)
+    add_point_options(p)
     p.set_defaults(func=run)
 
 
@@ -88,6 +89,24 @@ def with_log_sensor(estimator: Any, args: argparse.Namespace, log: Any) -> tuple
     return merged, line
 
 
+def _follow_points(log: Any, estimator: Any, env: Any, result: Any, visibility: bool) -> None:
+    """Fill ``result``'s point estimates (``--point``): the particles over the boxes of the
+    replay (:func:`visloc.estimate.particles.follow`), seeded by the log's seed."""
+    import numpy as np
+
+    from visloc.estimate.particles import follow
+
+    seed = result.seed if result.seed is not None else 0
+    point = estimator.point_estimator(env, result.boxes[0], seed=seed,
+                                      distance_error=log.distance_error,
+                                      heading_error=log.heading_error)
+    none = -np.ones((log.robots, log.robots), dtype=np.int8)
+    fields = follow(point, result.boxes, log.distances, log.headings,
+                    log.visibility if visibility else (lambda k: none), result.flagged)
+    for name, value in fields.items():
+        setattr(result, name, value)
+
+
 def run(args: argparse.Namespace) -> int:
     from visloc.cli.checks import check_run_memory, warm_up_kernels
     from visloc.estimate.config import Estimator
@@ -111,12 +130,15 @@ def run(args: argparse.Namespace) -> int:
             print(line)
     env = log_environment(log, args.env)
     if args.tum:
-        check_tum_dir(args.tum, log.robots, log.truth is not None, "--tum", force=force)
+        check_tum_dir(args.tum, log.robots, log.truth is not None, "--tum", force=force,
+                      points=estimator.point is not None)
     check_run_memory(log.robots, log.steps, record=True)
     warm_up_kernels("visloc track")  # before the clock: compilation is not the replay's time
     t0 = time.perf_counter()
     result = track(log, env, estimator, visibility=not args.no_visibility, progress=None)
     total = time.perf_counter() - t0
+    if estimator.point is not None:  # the particles after the boxes (they do not change them)
+        _follow_points(log, estimator, env, result, not args.no_visibility)
     summary = result.summary()
     b = env.bounds
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])), "baseline": None}
@@ -125,13 +147,14 @@ def run(args: argparse.Namespace) -> int:
                                     visibility=False).summary()
     print(summary_text(summary, result.errors, total, context))
     if csv_path is not None:
-        write_boxes_csv(csv_path, result.boxes, truth=log.truth, force=force, option="--out")
+        write_boxes_csv(csv_path, result.boxes, truth=log.truth, force=force, option="--out",
+                        points=result.points, covariances=result.covariances)
         print(f"wrote {csv_path} ({log.steps + 1} steps x {log.robots} robots)")
     if json_path is not None:
         write_text(json_path, json.dumps(summary, indent=2) + "\n", option="--json",
                    overwrite=force)
     if args.tum:
         paths = write_tum(args.tum, result.boxes, times=log.times, truth=log.truth,
-                          force=force)
+                          force=force, points=result.points)
         print(f"wrote {len(paths)} TUM trajectories to {args.tum}")
     return 0

@@ -44,10 +44,23 @@ from visloc.estimate import particle_kernels as _k
 from visloc.estimate.motion import check_vector
 from visloc.estimate.update import readings_matrix
 
-__all__ = ["PointEstimator", "PARTNERS"]
+__all__ = ["PointEstimator", "PARTNERS", "follow", "warm_up"]
 
 #: How robot j stands in for robot i's particles: its mean, or a particle paired at random.
 PARTNERS = ("mean", "particles")
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load) the particle kernels now, not inside the first timed step."""
+    global _warm
+    if not _warm:
+        boxes = np.array([[[0.0, 1.0], [0.0, 1.0]], [[2.0, 3.0], [0.0, 1.0]]])
+        pe = PointEstimator(boxes, np.array([[[1.5, -1.0], [1.5, 2.0]]]), particles=4)
+        pe.step([0.1, 0.1], [0.0, 0.0], np.ones((2, 2), dtype=bool), boxes)
+        _warm = True
 
 
 class PointEstimator:
@@ -147,3 +160,28 @@ class PointEstimator:
         """:meth:`predict` then :meth:`update`; the point estimates ``(n, 2)``."""
         self.predict(distances, headings)
         return self.update(readings, boxes, flagged)
+
+
+def follow(point: PointEstimator, boxes, distances, headings, readings, flagged=None
+           ) -> dict[str, np.ndarray]:
+    """Run ``point`` over a finished run's boxes ``(K + 1, n, 2, 2)`` (the particles do not
+    change the boxes, so this equals stepping it alongside the team): odometry and compass
+    ``(K, n)``, ``readings(k)`` the ``(n, n)`` readings of step ``k >= 1``, ``flagged``
+    ``(K + 1, n)``. Returns the :class:`~visloc.sim.run.RunResult` fields ``points``,
+    ``covariances``, ``point_seconds``, ``point_inside``."""
+    import time
+
+    warm_up()
+    B = np.asarray(boxes, dtype=np.float64)
+    steps, n = B.shape[0] - 1, B.shape[1]
+    pts, covs = np.empty((steps + 1, n, 2)), np.empty((steps + 1, n, 2, 2))
+    secs = np.zeros(steps)
+    pts[0], covs[0] = point.mean, point.covariance
+    for k in range(1, steps + 1):
+        t0 = time.perf_counter()
+        point.step(distances[k - 1], headings[k - 1], readings(k), B[k],
+                   None if flagged is None else flagged[k])
+        secs[k - 1] = time.perf_counter() - t0
+        pts[k], covs[k] = point.mean, point.covariance
+    inside = np.all((B[..., 0] <= pts) & (pts <= B[..., 1]), axis=-1)
+    return {"points": pts, "covariances": covs, "point_seconds": secs, "point_inside": inside}

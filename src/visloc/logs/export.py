@@ -4,7 +4,9 @@ CSV (one row per step and robot, steps ``0..K``)::
 
     step,robot,x_lo,x_hi,y_lo,y_hi[,inside]
 
-``inside`` (only with truth) is 1 when the true position is in the box, else 0. Numbers are
+``inside`` (only with truth) is 1 when the true position is in the box, else 0. With point
+estimates (``visloc track --point particles``) the columns ``x,y,cov_xx,cov_xy,cov_yy`` follow:
+the point and its covariance (m, m²). Numbers are
 written with Python's shortest round-trip ``repr``: reading them back gives the same floats.
 
 TUM (one file per robot, ``robot_<i>.tum``; with truth also ``truth_<i>.tum``)::
@@ -13,7 +15,8 @@ TUM (one file per robot, ``robot_<i>.tum``; with truth also ``truth_<i>.tum``)::
     t x y 0 0 0 0 1
 
 the box centre ``((x_lo + x_hi) / 2, (y_lo + y_hi) / 2)``, ``z = 0`` and the identity rotation
-(the estimator tracks positions only); ``t`` is the step index, or the log's ``time``.
+(the estimator tracks positions only); ``t`` is the step index, or the log's ``time``. With
+point estimates, ``point_<i>.tum`` holds them (the box centres stay in ``robot_<i>.tum``).
 All files are written atomically (temporary file, then rename).
 """
 
@@ -44,7 +47,7 @@ def _check(boxes: np.ndarray, truth: np.ndarray | None) -> tuple[np.ndarray, np.
 
 
 def write_boxes_csv(path: str | os.PathLike, boxes, truth=None, force: bool = False,
-                    option: str | None = None) -> Path:
+                    option: str | None = None, points=None, covariances=None) -> Path:
     """Write boxes ``(K + 1, n, 2, 2)`` (and ``inside`` when ``truth`` ``(K + 1, n, 2)`` is
     given) as CSV rows ``step,robot,x_lo,x_hi,y_lo,y_hi[,inside]``; an existing file is
     replaced only with ``force``. ``option`` names the path in errors (e.g. ``"--out"``)."""
@@ -55,22 +58,35 @@ def write_boxes_csv(path: str | os.PathLike, boxes, truth=None, force: bool = Fa
     if truth is not None:
         inside = np.all((b[..., 0] <= truth) & (truth <= b[..., 1]), axis=-1).ravel().tolist()
         header += ",inside"
+    if points is not None:
+        c = np.asarray(covariances, dtype=np.float64).reshape(-1, 4)
+        point = np.column_stack([np.asarray(points, dtype=np.float64).reshape(-1, 2),
+                                 c[:, [0, 1, 3]]]).tolist()
+        header += ",x,y,cov_xx,cov_xy,cov_yy"
     rows = [header]
     for r, (xl, xh, yl, yh) in enumerate(flat):
         k, i = divmod(r, n)
         row = f"{k},{i},{xl!r},{xh!r},{yl!r},{yh!r}"
-        rows.append(row + (",1" if inside[r] else ",0") if truth is not None else row)
+        if truth is not None:
+            row += ",1" if inside[r] else ",0"
+        if points is not None:
+            row += "".join(f",{v!r}" for v in point[r])
+        rows.append(row)
     return write_text(path, "\n".join(rows) + "\n", option=option, overwrite=force)
 
 
-def tum_paths(directory: str | os.PathLike, robots: int, truth: bool = False) -> list[Path]:
-    """The files :func:`write_tum` writes: ``robot_<i>.tum`` (and ``truth_<i>.tum``), ``i``
-    zero-padded to the same width so that they sort in robot order."""
+def tum_paths(directory: str | os.PathLike, robots: int, truth: bool = False,
+              points: bool = False) -> list[Path]:
+    """The files :func:`write_tum` writes: ``robot_<i>.tum`` (and ``truth_<i>.tum``, and
+    ``point_<i>.tum``), ``i`` zero-padded to the same width so that they sort in robot
+    order."""
     d = Path(directory)
     w = max(2, len(str(robots - 1)))
     names = [f"robot_{i:0{w}d}.tum" for i in range(robots)]
     if truth:
         names += [f"truth_{i:0{w}d}.tum" for i in range(robots)]
+    if points:
+        names += [f"point_{i:0{w}d}.tum" for i in range(robots)]
     return [d / name for name in names]
 
 
@@ -81,7 +97,7 @@ def _tum_text(t: list, xy: np.ndarray) -> str:
 
 
 def write_tum(directory: str | os.PathLike, boxes, times=None, truth=None,
-              force: bool = False) -> list[Path]:
+              force: bool = False, points=None) -> list[Path]:
     """Write one TUM trajectory per robot (box centres; see the module docstring) in
     ``directory`` (created if missing), and one per robot for ``truth`` when given.
 
@@ -95,7 +111,7 @@ def write_tum(directory: str | os.PathLike, boxes, times=None, truth=None,
         t = np.asarray(times, dtype=np.float64).tolist()
         if len(t) != steps:
             raise ValueError(f"times: expected {steps} timestamps (steps 0..K), got {len(t)}")
-    paths = tum_paths(directory, n, truth is not None)
+    paths = tum_paths(directory, n, truth is not None, points is not None)
     if not force:
         for p in paths:  # refuse before writing any of them
             if p.exists():
@@ -109,13 +125,15 @@ def write_tum(directory: str | os.PathLike, boxes, times=None, truth=None,
     tracks = [centres[:, i] for i in range(n)]
     if truth is not None:
         tracks += [truth[:, i] for i in range(n)]
+    if points is not None:
+        tracks += [np.asarray(points, dtype=np.float64)[:, i] for i in range(n)]
     for p, xy in zip(paths, tracks, strict=True):
         write_text(p, _tum_text(t, xy), overwrite=force)
     return paths
 
 
 def check_tum_dir(directory: str | os.PathLike, robots: int, truth: bool,
-                  option: str = "--tum", force: bool = False) -> Path:
+                  option: str = "--tum", force: bool = False, points: bool = False) -> Path:
     """Check before any work that :func:`write_tum` can write there: ``directory`` is a
     directory whose files may be written (existing ones only with ``force``), or does not
     exist and can be created."""
@@ -125,6 +143,6 @@ def check_tum_dir(directory: str | os.PathLike, robots: int, truth: bool,
     if not d.exists():
         check_output(d, option)  # its parent exists and is writable
         return d
-    for p in tum_paths(d, robots, truth):
+    for p in tum_paths(d, robots, truth, points):
         check_output(p, option, overwrite=force)
     return d

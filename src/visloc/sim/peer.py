@@ -32,6 +32,9 @@ class PeerFilter:
         self.motion = {"distance_error": distance_error}
         if heading_error is not None:
             self.motion["heading_error"] = heading_error
+        from visloc.estimate.particles import warm_up
+
+        warm_up()  # not inside the first timed step
         self.filter: Any = None
         self.errors: list[np.ndarray] = []
         self.in_hull: list[np.ndarray] = []

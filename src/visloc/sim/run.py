@@ -124,6 +124,10 @@ def iterate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | No
     counts = (lambda: None) if inject is None else (lambda: dict(inject.counts))
     point = est.point_estimator(env, team.boxes, seed=seed, distance_error=sim.distance_error,
                                 heading_error=sim.heading_error)
+    if point is not None:
+        from visloc.estimate.particles import warm_up
+
+        warm_up()  # not inside the first timed step
 
     def estimate():
         return {} if point is None else {"point": point.mean.copy(),
