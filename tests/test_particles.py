@@ -74,20 +74,46 @@ def test_collapsed_set_is_reseeded_uniformly_in_the_box():
 
 
 @pytest.mark.parametrize("seen", [True, False])
-def test_readings_move_the_mass_onto_consistent_particles(seen):
-    # a wall x = 1, y in [-1, 1]; robot 1 exactly at (2, 0); robot 0 in [0, 0.9] x [-2, 2].
-    # The segment from (x, y) to (2, 0) crosses x = 1 at height y / (2 - x): robot 0 sees
-    # robot 1 iff |y| > 2 - x (a prior mass of 0.225). Each particle has two readings of
-    # likelihood 0.99 or 0.01: the consistent mass becomes 0.225 * 0.99**2 / (0.225 * 0.99**2
-    # + 0.775 * 0.01**2) > 0.999 for "seen", and 0.775 ... > 0.9999 for "not seen".
+def test_weights_are_the_reading_likelihoods(seen):
+    # a wall x = 1, y in [-1, 1]; robot 1 exactly at (2, 0); robot 0's particles spread over
+    # [0, 0.9] x [-2, 2]. The segment from (x, y) to (2, 0) crosses x = 1 at height
+    # y / (2 - x): robot 0 sees robot 1 iff |y| > 2 - x. Without a field of view the two
+    # equal readings of the pair count once: weight 1 - alpha if consistent, else alpha.
+    rng = np.random.default_rng(3)
+    wall = np.array([[[1.0, -1.0], [1.0, 1.0]]])
+    X = np.empty((2, 500, 2))
+    X[0] = rng.uniform([0.0, -2.0], [0.9, 2.0], (500, 2))
+    X[1] = [2.0, 0.0]
+    W = np.ones((2, 500))
+    vis = np.full((2, 2), int(seen), dtype=np.int8)
+    K.weigh(X, W, X.copy(), vis, np.ones((2, 2), bool), wall, 0.1, np.inf, np.pi, np.zeros(2))
+    consistent = (np.abs(X[0, :, 1]) > 2.0 - X[0, :, 0]) == seen
+    np.testing.assert_allclose(W[0], np.where(consistent, 0.9, 0.1), rtol=1e-15)
+    # robot 1 (one point) is consistent with the particles it is paired with, the same way
+    np.testing.assert_allclose(W[1], np.where(consistent, 0.9, 0.1), rtol=1e-15)
+    # with a field of view (here 360°, given as just under pi) both readings count
+    W2 = np.ones((2, 500))
+    K.weigh(X, W2, X.copy(), vis, np.ones((2, 2), bool), wall, 0.1, np.inf, np.pi - 1e-9,
+            np.array([0.0, np.pi]))
+    np.testing.assert_allclose(W2[0], np.where(consistent, 0.81, 0.01), rtol=1e-14)
+    # a reading set aside (use False) or missing (-1) changes nothing
+    W3 = np.ones((2, 500))
+    K.weigh(X, W3, X.copy(), -np.ones((2, 2), np.int8), np.ones((2, 2), bool), wall, 0.1,
+            np.inf, np.pi, np.zeros(2))
+    K.weigh(X, W3, X.copy(), vis, np.zeros((2, 2), bool), wall, 0.1, np.inf, np.pi,
+            np.zeros(2))
+    np.testing.assert_array_equal(W3, 1.0)
+
+
+def test_consistent_mass_after_an_update():
+    # the same scene through PointEstimator: the mass on consistent particles follows
     wall = np.array([[[1.0, -1.0], [1.0, 1.0]]])
     boxes = np.array([[[0.0, 0.9], [-2.0, 2.0]], [[2.0, 2.0], [0.0, 0.0]]])
-    pe = PointEstimator(boxes, wall, particles=4000, seed=0)
-    pe.update(np.full((2, 2), seen), boxes)
+    pe = PointEstimator(boxes, wall, particles=4000, seed=0, alpha=0.01)
+    pe.update(np.ones((2, 2), dtype=bool), boxes)
     x, y = pe.X[0, :, 0], pe.X[0, :, 1]
-    consistent = (np.abs(y) > 2.0 - x) == seen
-    assert np.sum(pe.W[0] * consistent) > 0.995
-    np.testing.assert_array_equal(pe.X[1], np.tile([2.0, 0.0], (4000, 1)))
+    # prior mass 0.225 -> 0.225 * 0.99 / (0.225 * 0.99 + 0.775 * 0.01) = 0.966
+    assert 0.95 < np.sum(pe.W[0] * (np.abs(y) > 2.0 - x)) < 0.98
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -261,3 +287,30 @@ def test_cli_track_point_csv_tum_and_same_as_the_run(tmp_path, capsys):
                  estimator=Estimator(point="particles", particles=30)).summary()
     assert data["point_rmse_cm"] == r["point_rmse_cm"]
     assert data["point_inside_box"] == 1.0
+
+
+def test_plot_draws_the_point_and_its_2_sigma_ellipse_clipped_to_the_box():
+    from matplotlib.patches import Ellipse
+
+    from visloc.plot.figures import plot_state
+
+    env = visloc.builtin_environment("E1")
+    truth = np.array([[2.0, 2.0]])
+    boxes = np.array([[[1.5, 2.5], [1.8, 2.2]]])
+    cov = np.array([[[0.04, 0.0], [0.0, 0.01]]])  # sigma 20 cm along x, 10 cm along y
+    fig = plot_state(env, truth, boxes, points=np.array([[2.1, 2.0]]), covariances=cov)
+    ax = fig.axes[0]
+    (e,) = [p for p in ax.patches if isinstance(p, Ellipse)]
+    assert e.get_visible() and e.get_center() == (2.1, 2.0)
+    # eigh sorts the variances: width along the largest (x), 2 sigma each side
+    assert np.isclose(e.get_width(), 0.8) and np.isclose(e.get_height(), 0.4)
+    assert np.isclose(e.get_angle() % 180.0, 0.0)
+    clip = e.get_clip_path() or e.get_clip_box()  # a rectangle clips as a box
+    np.testing.assert_allclose(clip.get_points() if hasattr(clip, "get_points") else
+                               clip.get_extents().get_points(),
+                               ax.transData.transform([[1.5, 1.8], [2.5, 2.2]]), atol=1e-6)
+    labels = [t.get_text() for t in fig.legends[0].get_texts()] if fig.legends else [
+        t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("point estimate" in t for t in labels)
+    fig_off = plot_state(env, truth, boxes)
+    assert not any(isinstance(p, Ellipse) and p.get_visible() for p in fig_off.axes[0].patches)

@@ -15,7 +15,12 @@ from visloc.cli.checks import (
     check_run_memory,
     warm_up_kernels,
 )
-from visloc.cli.options import add_estimator_options, estimator_from_args, nonnegative_int
+from visloc.cli.options import (
+    add_estimator_options,
+    add_point_options,
+    estimator_from_args,
+    nonnegative_int,
+)
 from visloc.errors import UserError
 from visloc.text import plural
 
@@ -31,8 +36,9 @@ def _run_options(p: argparse.ArgumentParser, robots: int = 12, steps: int = 300)
     p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
                    help="random seed, an integer >= 0 (default: 0)")
     add_estimator_options(p)
-    p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
-                   help="sensor errors uniform within their bounds (default) or at ±bound")
+    p.add_argument("--errors", choices=["uniform", "bounds", "bias"], default="uniform",
+                   help="sensor errors uniform within their bounds (default), at ±bound, or "
+                        "bias: one constant error per robot, drawn once within the bounds")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,6 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "dashed), the true robot positions, their boxes and the lines of sight "
                     "of the pairs that see each other, at one step (default: the last).")
     _run_options(p)
+    add_point_options(p)
     p.add_argument("--at", type=int, default=None, metavar="STEP",
                    help="step to draw, 0..--steps (default: the last)")
     p.add_argument("--dpi", type=float, default=150, help="resolution (default: 150)")
@@ -54,6 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "last step) with the step number and the mean box width. .gif is "
                     "written with Pillow; .mp4 needs ffmpeg (e.g. apt-get install ffmpeg).")
     _run_options(a)
+    add_point_options(a)
     a.add_argument("--fps", type=float, default=20, help="frames per second (default: 20)")
     a.add_argument("--every", type=int, default=1, metavar="K",
                    help="one frame every K steps (default: 1)")

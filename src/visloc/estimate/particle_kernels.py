@@ -155,7 +155,9 @@ def weigh(X, W, partner, readings, use, edges, alpha, max_range, half_fov, headi
     ``v`` = the segment between them meets no edge of ``edges`` (and, for ``i`` seeing
     ``j``, is within ``max_range`` and in ``i``'s cone ``headings[i] ± half_fov``; for ``j``
     seeing ``i``, in ``j``'s cone). A reading (``readings[i, j]`` and ``readings[j, i]``, 1 seen,
-    0 not, -1 none) equal to ``v`` has likelihood ``1 - alpha``, else ``alpha``. Pairs with
+    0 not, -1 none) equal to ``v`` has likelihood ``1 - alpha``, else ``alpha``; without a
+    field of view the two readings of a pair are about one event, so when they agree only
+    one counts. Pairs with
     ``use[i, j]`` False are skipped. The candidate edges of a pair are those that may meet
     the hull of the particles' and the partner's bounding boxes (:func:`_candidates`)."""
     n, P = X.shape[0], X.shape[1]
@@ -173,6 +175,7 @@ def weigh(X, W, partner, readings, use, edges, alpha, max_range, half_fov, headi
                 plo[i, a] = min(plo[i, a], partner[i, p, a])
                 phi[i, a] = max(phi[i, a], partner[i, p, a])
     cand = np.empty(max(edges.shape[0], 1), np.int64)
+    once = half_fov >= math.pi  # a symmetric sensor: two equal readings are one event
     good, bad = 1.0 - alpha, alpha
     r2 = max_range * max_range
     for i in range(n):
@@ -198,7 +201,7 @@ def weigh(X, W, partner, readings, use, edges, alpha, max_range, half_fov, headi
                 if rij >= 0:
                     v = clear and near and _in_cone(ax, ay, bx, by, headings[i], half_fov)
                     like *= good if v == (rij == 1) else bad
-                if rji >= 0:
+                if rji >= 0 and not (once and rij == rji):
                     v = clear and near and _in_cone(bx, by, ax, ay, headings[j], half_fov)
                     like *= good if v == (rji == 1) else bad
                 W[i, p] *= like

@@ -34,7 +34,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Patch, Polygon, Rectangle
+from matplotlib.patches import Ellipse, Patch, Polygon, Rectangle
 
 from visloc.errors import UserError
 from visloc.maps.environment import Environment
@@ -61,6 +61,9 @@ STYLE: dict[str, dict[str, Any]] = {
     "sight": dict(color="#009E73", linestyle=(0, (1.0, 1.5)), linewidth=0.9, alpha=0.9),
     "robot": dict(marker="o", markersize=5.0, markerfacecolor="#000000",
                   markeredgecolor="#ffffff", markeredgewidth=0.8, linestyle="none"),
+    "point": dict(marker="+", markersize=7.0, markeredgecolor="#0072B2",
+                  markeredgewidth=1.3, linestyle="none"),
+    "ellipse": dict(edgecolor="#0072B2", facecolor="none", linewidth=1.0),
     "lost": dict(marker="X", markersize=8.0, markerfacecolor="#CC79A7",
                  markeredgecolor="#000000", markeredgewidth=0.8, linestyle="none"),
 }
@@ -219,6 +222,33 @@ class _StateArtists:
             ax.add_patch(r)
         (self.robots,) = ax.plot([], [], zorder=6, **STYLE["robot"])
         (self.lost,) = ax.plot([], [], zorder=7, **STYLE["lost"])
+        (self.points,) = ax.plot([], [], zorder=6, **STYLE["point"])
+        self.ellipses = [Ellipse((0.0, 0.0), 0.0, 0.0, zorder=5, visible=False,
+                                 **STYLE["ellipse"]) for _ in range(n)]
+        for e in self.ellipses:
+            ax.add_patch(e)
+        self.has_points = False
+
+    def update_points(self, points: np.ndarray | None, covariances: np.ndarray | None) -> None:
+        """The point estimates ``(n, 2)`` and their 2-sigma ellipses (from the covariances
+        ``(n, 2, 2)``; the ellipse of ``x`` with ``(x - μ)ᵀ Σ⁻¹ (x - μ) <= 4``), clipped to
+        the boxes; ``None``: none drawn."""
+        if points is None:
+            self.points.set_data([], [])
+            for e in self.ellipses:
+                e.set_visible(False)
+            return
+        self.has_points = True
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        self.points.set_data(pts[:, 0], pts[:, 1])
+        lam, vec = np.linalg.eigh(np.asarray(covariances, dtype=np.float64).reshape(-1, 2, 2))
+        for e, r, p, lm, v in zip(self.ellipses, self.boxes, pts, lam, vec, strict=True):
+            e.set_clip_path(r)  # drawn inside the box only (its place at this step)
+            e.set_center(tuple(p))
+            e.set_width(4.0 * np.sqrt(max(lm[1], 0.0)))  # 2 sigma each side
+            e.set_height(4.0 * np.sqrt(max(lm[0], 0.0)))
+            e.set_angle(float(np.degrees(np.arctan2(v[1, 1], v[0, 1]))))
+            e.set_visible(True)
 
     def update(self, truth: np.ndarray, boxes: np.ndarray,
                visibility: np.ndarray | None) -> None:
@@ -249,6 +279,9 @@ class _StateArtists:
             Patch(label="box estimate", **STYLE["box"]),
             Line2D([], [], label="line of sight (pair sees)", **STYLE["sight"]),
         ]
+        if self.has_points:
+            out.append(Line2D([], [], label="point estimate, 2σ (in its box)",
+                              **STYLE["point"]))
         if lost:
             out.append(Line2D([], [], label="outside its box (never expected)",
                               **STYLE["lost"]))
@@ -276,14 +309,18 @@ def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
                visibility: np.ndarray | None = None, *, ax: Axes | None = None,
                step: int | None = None, steps: int | None = None, title: str | None = None,
                legend: bool = True, scale_bar: bool = True, fit_boxes: bool = True,
-               figsize: tuple[float, float] = _MAP_FIGSIZE, dpi: float = 100) -> Figure:
+               figsize: tuple[float, float] = _MAP_FIGSIZE, dpi: float = 100,
+               points: np.ndarray | None = None,
+               covariances: np.ndarray | None = None) -> Figure:
     """The environment with robots: true positions ``(n, 2)``, boxes ``(n, 2, 2)`` (m) and,
     if ``visibility`` ``(n, n)`` is given, a line of sight for every pair that sees each other.
 
     A robot outside its own box (a broken guarantee) is drawn as a pink cross. The title
     gives the step (if ``step`` is given) and the team mean box widths. ``fit_boxes``: widen
     the axes so that boxes reaching beyond the region are drawn whole (else they are clipped
-    a little outside the region border).
+    a little outside the region border). ``points`` ``(n, 2)`` and ``covariances``
+    ``(n, 2, 2)`` (a point estimate, ``--point particles``): a cross and its 2-sigma ellipse,
+    clipped to the box.
     """
     truth = np.asarray(truth, dtype=np.float64).reshape(-1, 2)
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
@@ -293,6 +330,7 @@ def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
     handles = _draw_environment(ax, env)
     art = _StateArtists(ax, len(truth))
     art.update(truth, boxes, visibility)
+    art.update_points(points, covariances)
     finite = boxes[np.all(np.isfinite(boxes), axis=(1, 2))]
     if fit_boxes and len(finite):
         (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
@@ -342,6 +380,9 @@ def plot_run(result: Any, at: int | None = None, env: Environment | str | None =
     _check_recorded(result)
     k = _check_step(result, at)
     vis = None if result.visibility is None else result.visibility[k]
+    if getattr(result, "points", None) is not None:
+        kwargs.setdefault("points", result.points[k])
+        kwargs.setdefault("covariances", result.covariances[k])
     return plot_state(_run_env(result, env), result.truth[k], result.boxes[k], vis, step=k,
                       steps=int(result.steps), **kwargs)
 
@@ -452,6 +493,8 @@ def animate_run(result: Any, path: str | os.PathLike, fps: float = 20, every: in
     handles = _draw_environment(ax, e)
     art = _StateArtists(ax, n)
     title = ax.set_title("", fontsize=10)
+    points = getattr(result, "points", None)
+    art.has_points = points is not None
     _legend(ax, handles + art.handles(lost=not _contains(result.boxes, result.truth).all()))
     _scale_bar(ax, e)
     vis = result.visibility
@@ -469,6 +512,8 @@ def animate_run(result: Any, path: str | os.PathLike, fps: float = 20, every: in
                                    enabled=progress):
                     art.update(result.truth[k], result.boxes[k],
                                None if vis is None else vis[k])
+                    if points is not None:
+                        art.update_points(points[k], result.covariances[k])
                     title.set_text(_state_title(e, n, result.boxes[k], k, int(result.steps)))
                     writer.grab_frame()
             except BaseException:
