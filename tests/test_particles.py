@@ -36,6 +36,17 @@ def test_moments_match_numpy_reference():
         np.testing.assert_array_equal(hull[i, :, 1], pos.max(axis=0))
 
 
+def test_pairing_is_a_permutation_per_robot():
+    rng = np.random.default_rng(0)
+    X = rng.random((3, 50, 2))
+    X0 = X.copy()
+    Y = K.paired(X, rng.random((3, 50)))
+    np.testing.assert_array_equal(X, X0)  # X itself untouched
+    for j in range(3):
+        assert sorted(map(tuple, Y[j])) == sorted(map(tuple, X[j]))
+    assert not np.array_equal(Y, X)
+
+
 def test_systematic_resampling_exact():
     X = np.array([[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]])
     W = np.array([[0.5, 0.5, 0.0, 0.0]])  # ESS 2 < 0.75 * 4: resampled
@@ -52,7 +63,7 @@ def test_confine_moves_outside_particles_and_keeps_inside_distribution():
     X = np.array([[[0.5, 0.5], [0.2, 0.8], [5.0, 5.0], [-1.0, 0.5]]])
     W = np.full((1, 4), 0.25)
     box = np.array([[[0.0, 1.0], [0.0, 1.0]]])
-    reseeded = K.confine(X, W, box, np.array([[0.1, 0.9, 0.3, 0.7]]), np.zeros((1, 4, 2)))
+    reseeded = K.confine(X, W, box, np.array([[0.1, 0.9, 0.3, 0.7]]))
     assert reseeded.tolist() == [False]
     assert _inside(box, X).all()
     np.testing.assert_allclose(W, [[0.5, 0.5, 0.0, 0.0]])

@@ -15,7 +15,7 @@ from numba import njit
 
 from visloc.core.rounding import JIT
 
-__all__ = ["propagate", "weigh", "confine", "resample", "moments"]
+__all__ = ["propagate", "paired", "weigh", "confine", "resample", "moments"]
 
 
 @njit(**JIT)
@@ -31,6 +31,21 @@ def propagate(X, d, th, e, h, U):
             phi = th[i] - h + 2.0 * h * U[i, p, 1]
             X[i, p, 0] += dist * math.cos(phi)
             X[i, p, 1] += dist * math.sin(phi)
+
+
+@njit(**JIT)
+def paired(X, U):
+    """``X`` with each robot's particles in a random order (Fisher–Yates with the uniforms
+    ``U`` ``(n, P)``): ``out[j, p]`` is the particle of robot j paired with particle p of any
+    other robot."""
+    n, P = X.shape[0], X.shape[1]
+    out = X.copy()
+    for j in range(n):
+        for p in range(P - 1, 0, -1):
+            q = min(int(U[j, p] * (p + 1)), p)
+            out[j, p, 0], out[j, q, 0] = out[j, q, 0], out[j, p, 0]
+            out[j, p, 1], out[j, q, 1] = out[j, q, 1], out[j, p, 1]
+    return out
 
 
 @njit(**JIT)
@@ -222,17 +237,16 @@ def _draw(cum, total, u):
 
 
 @njit(**JIT)
-def confine(X, W, boxes, U, V):
+def confine(X, W, boxes, U):
     """Keep every particle inside its robot's box ``boxes`` ``(n, 2, 2)`` (pass an empty
     array for no box): a particle outside gets weight 0 and is moved onto a copy of an
     inside particle drawn by weight (``U`` ``(n, P)``), so the set never leaves the box and
-    the weighted distribution of the inside particles is unchanged. A robot left with no
-    weight (all outside, or every likelihood 0) is *re-seeded*: uniform in the box
-    (``V`` ``(n, P, 2)``) with equal weights; without a box its weights are reset to equal.
-    Weights are then normalized. Returns ``(n,)`` bool, the robots re-seeded."""
+    the weighted distribution of the inside particles is unchanged. Weights are then
+    normalized. Returns ``(n,)`` bool: the robots left with no weight (every particle
+    outside, or every likelihood 0), whose particles the caller re-seeds."""
     n, P = X.shape[0], X.shape[1]
     boxed = boxes.shape[0] == n
-    reseeded = np.zeros(n, np.bool_)
+    collapsed = np.zeros(n, np.bool_)
     cum = np.empty(P)
     for i in range(n):
         if boxed:
@@ -245,13 +259,7 @@ def confine(X, W, boxes, U, V):
             total += max(W[i, p], 0.0)
             cum[p] = total
         if not (total > 0.0):
-            reseeded[i] = True
-            for p in range(P):
-                if boxed:
-                    for a in range(2):
-                        lo, hi = boxes[i, a, 0], boxes[i, a, 1]
-                        X[i, p, a] = min(max(lo + V[i, p, a] * (hi - lo), lo), hi)
-                W[i, p] = 1.0 / P
+            collapsed[i] = True
             continue
         for p in range(P):
             if W[i, p] < 0.0:
@@ -260,7 +268,7 @@ def confine(X, W, boxes, U, V):
                 W[i, p] = 0.0
         for p in range(P):
             W[i, p] /= total
-    return reseeded
+    return collapsed
 
 
 @njit(**JIT)

@@ -119,7 +119,8 @@ class PointEstimator:
         self._moments()
 
     def _uniform(self, boxes: np.ndarray) -> np.ndarray:
-        u = self._rng.random((self.n, self.P, 2))
+        """Particles uniform in ``boxes`` ``(m, 2, 2)``: ``(m, P, 2)``."""
+        u = self._rng.random((len(boxes), self.P, 2))
         lo, hi = boxes[:, None, :, 0], boxes[:, None, :, 1]
         return np.clip(lo + u * (hi - lo), lo, hi)
 
@@ -149,8 +150,7 @@ class PointEstimator:
             stand_in = np.broadcast_to(_k.moments(self.X, self.W)[0][:, None, :],
                                        self.X.shape).copy()
         else:
-            order = self._rng.permuted(np.tile(np.arange(self.P), (self.n, 1)), axis=1)
-            stand_in = np.take_along_axis(self.X, order[:, :, None], axis=1)
+            stand_in = _k.paired(self.X, self._rng.random((self.n, self.P)))
         _k.weigh(self.X, self.W, stand_in, vis, use, self.edges, self.alpha, self.max_range,
                  self.half_fov, self._headings + self.mount)
         if self.confine:
@@ -161,9 +161,13 @@ class PointEstimator:
                 raise ValueError(f"boxes: expected shape ({self.n}, 2, 2), got {b.shape}")
         else:
             b = np.zeros((0, 2, 2))
-        self.last_reseeded = _k.confine(self.X, self.W, b, self._rng.random((self.n, self.P)),
-                                        self._rng.random((self.n, self.P, 2)))
-        self.reseeds += int(self.last_reseeded.sum())
+        self.last_reseeded = _k.confine(self.X, self.W, b, self._rng.random((self.n, self.P)))
+        gone = np.flatnonzero(self.last_reseeded)
+        if len(gone):  # uniform in the box; without a box, the particles with equal weights
+            if self.confine:
+                self.X[gone] = self._uniform(b[gone])
+            self.W[gone] = 1.0 / self.P
+        self.reseeds += len(gone)
         self._moments()  # before resampling: the weighted set is the less noisy estimate
         self.resamples += int(_k.resample(self.X, self.W, self._rng.random(self.n),
                                           self.threshold).sum())
