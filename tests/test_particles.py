@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import visloc
 from visloc.estimate import particle_kernels as K
@@ -325,3 +327,26 @@ def test_plot_draws_the_point_and_its_2_sigma_ellipse_clipped_to_the_box():
     assert any("point estimate" in t for t in labels)
     fig_off = plot_state(env, truth, boxes)
     assert not any(isinstance(p, Ellipse) and p.get_visible() for p in fig_off.axes[0].patches)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), P=st.integers(1, 40),
+       width=st.floats(0.0, 3.0), zeros=st.floats(0.0, 1.0))
+def test_confine_then_moments_never_leave_the_box(seed, P, width, zeros):
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(3, P, 2))
+    W = rng.random((3, P)) * (rng.random((3, P)) > zeros)
+    lo = rng.normal(size=(3, 2)) * 0.5
+    boxes = np.stack([lo, lo + width * rng.random((3, 2))], axis=-1)
+    W0 = W.copy()
+    inside0 = np.all((boxes[:, None, :, 0] <= X) & (X <= boxes[:, None, :, 1]), axis=-1)
+    collapsed = K.confine(X, W, boxes, rng.random((3, P)))
+    ok = ~collapsed
+    # collapsed exactly when no particle of positive weight was inside the box
+    np.testing.assert_array_equal(collapsed, ~np.any(inside0 & (W0 > 0), axis=1))
+    if ok.any():
+        assert _inside(boxes[ok], X[ok]).all()
+        np.testing.assert_allclose(W[ok].sum(axis=1), 1.0)
+        mean, cov, _ = K.moments(X[ok], W[ok])
+        assert _inside(boxes[ok], mean[:, None, :]).all()
+        assert np.all(np.linalg.eigvalsh(cov) >= -1e-12)
