@@ -246,6 +246,9 @@ def test_cli_compare_alone_and_bad_particles(tmp_path, capsys):
     capsys.readouterr()
     assert main(["run", "--steps", "2", "--point", "particles", "--particles", "0"]) == 2
     assert "particles: expected an integer >= 1, got 0" in capsys.readouterr().err
+    assert main(["run", "--steps", "2", "--no-visibility", "--compare", "particles"]) == 2
+    assert ("visloc run: error: --compare particles: needs visibility"
+            in capsys.readouterr().err)
 
 
 def test_bias_errors_are_constant_within_bounds_and_boxes_hold():

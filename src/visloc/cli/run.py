@@ -279,6 +279,9 @@ def run(args: argparse.Namespace) -> int:
     from visloc.sim import simulate
 
     check_simulation_args(args)
+    if args.compare is not None and args.no_visibility:
+        raise UserError(f"--compare {args.compare}: needs visibility (the filter weighs the "
+                        "readings)")
     if args.no_visibility and args.priors is None:
         args.priors = "none"  # the paper's baseline: odometry and compass alone
     estimator = estimator_from_args(args)
