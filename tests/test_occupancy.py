@@ -454,10 +454,12 @@ def test_free_space_prior_keeps_rooms_enclosed_by_walls(tmp_path):
     # the closed rings of E+ include the room's own boundary: taking them for solid would
     # empty a box where a robot can be
     assert np.isinf(FreeSpace(closed_rings(env.outer)).contract(inside)).all()
-    rings = env.free_space_rings()
-    assert np.array_equal(FreeSpace(rings).contract(inside), inside)
+    polygons, disjoint = env.free_space_polygons()
+    assert disjoint and [len(p) for p in polygons] == [2]  # the wall, with the room a hole
+    prior = FreeSpace(polygons, disjoint=True)
+    assert np.array_equal(prior.contract(inside), inside)
     wall = np.array([[[0.55, 0.65], [1.4, 1.6]]])  # inside the wall: emptied
-    assert np.isinf(FreeSpace(rings).contract(wall)).all()
+    assert np.isinf(prior.contract(wall)).all()
 
 
 def test_short_run_on_an_open_grid_map_keeps_the_truth(tmp_path):

@@ -34,9 +34,11 @@ def _oracle(b, union):
     return None if d.is_empty else d.bounds
 
 
-def _check(boxes, rings, ratios=None):
-    union = shapely.union_all([Polygon(r) for r in rings])
-    out = FreeSpace(rings).contract(boxes)
+def _check(boxes, rings, ratios=None, disjoint=False):
+    """``rings``: rings or polygons ``(exterior, *holes)``."""
+    polys = [p if isinstance(p, tuple) else (p,) for p in rings]
+    union = shapely.union_all([Polygon(p[0], p[1:]) for p in polys])
+    out = FreeSpace(rings, disjoint=disjoint).contract(boxes)
     for b, r in zip(boxes, out, strict=True):
         exact = _oracle(b, union)
         if exact is None:
@@ -93,7 +95,9 @@ def test_free_space_is_tight_on_the_builtins():
         w = rng.uniform(0.02, 2.0, (400, 2))
         boxes = np.stack([c - w, c + w], -1)
         ratios: list[float] = []
-        out = _check(boxes, env.free_space_rings(), ratios)
+        polygons, disjoint = env.free_space_polygons()
+        assert disjoint  # E1-E3: E+ rings apart, merged exactly
+        out = _check(boxes, polygons, ratios, disjoint)
         ratios = np.array(ratios)
         print(f"{name}: oracle / ours area, median {np.median(ratios):.9f}, worst "
               f"{ratios.min():.9f} over {len(ratios)} boxes; "
@@ -146,7 +150,7 @@ def test_map_without_rings_uses_the_region_only():
     env = builtin_environment("E1")
     open_env = Environment("open", env.bounds, env.obstacles, env.inner,
                            env.outer[np.arange(len(env.outer)) % 2 == 0])  # broken rings
-    assert open_env.free_space_rings() == []
+    assert open_env.free_space_polygons() == ([], True)
     assert isinstance(Estimator().prior(open_env), Region)  # the region prior only
     r = simulate(open_env, robots=4, steps=40, seed=1, record=False,
                  estimator=Estimator(priors="all"))

@@ -93,9 +93,13 @@ def test_room_with_solid_is_valid_and_without_it_has_no_free_space():
     free = shapely.box(0, 0, 4, 3).difference(env.solid_region())
     assert free.equals(shapely.box(0.25, 0.25, 3.75, 2.75).difference(shapely.box(1.5, 1, 2.5,
                                                                                     2)))
-    assert [r.tolist() for r in env.free_space_rings()] == [*WALLS, PILLAR]
+    # merged: the four walls are one polygon whose hole is the room, and the pillar
+    polygons, disjoint = env.free_space_polygons()
+    assert disjoint and sorted(len(p) for p in polygons) == [1, 2]
+    assert shapely.MultiPolygon([shapely.Polygon(p[0], p[1:]) for p in polygons]).equals(
+        shapely.union_all([shapely.Polygon(r) for r in [*WALLS, PILLAR]]))
     # the prior keeps a box in the room, and empties one inside the pillar
-    prior = FreeSpace(env.free_space_rings())
+    prior = FreeSpace(polygons, disjoint=disjoint)
     inside = np.array([[[0.5, 1.0], [0.5, 1.0]]])
     assert np.array_equal(prior.contract(inside), inside)
     assert np.isinf(prior.contract(np.array([[[1.6, 1.9], [1.2, 1.8]]]))).all()
@@ -115,8 +119,10 @@ def test_old_files_behave_as_before():
     assert "solid" not in d
     back = environment_from_dict(json.loads(json.dumps(d)), "e1.json")
     assert back == env and back.solid is None
+    polygons, disjoint = back.free_space_polygons()
+    assert disjoint and len(polygons) == len(env.obstacles)
     assert back.solid_region().equals(shapely.union_all(
-        [shapely.Polygon(r) for r in back.free_space_rings()]))
+        [shapely.Polygon(p[0], p[1:]) for p in polygons]))
 
 
 def test_solid_round_trips_through_the_file(tmp_path):
@@ -187,7 +193,8 @@ def test_solid_needs_robots_outside_outer():
 
 def test_empty_solid_leaves_everything_free():
     env = environment_from_dict({"bounds": [0, 0, 2, 2], "obstacles": [], "solid": []}, "e")
-    assert env.solid == () and env.free_space_rings() == [] and env.solid_region().is_empty
+    assert env.solid == () and env.free_space_polygons() == ([], True)
+    assert env.solid_region().is_empty
 
 
 # ----------------------------------------------------------------------------- grids
@@ -205,8 +212,8 @@ def test_import_of_an_enclosed_grid_runs_bit_for_bit_like_the_yaml(tmp_path, cap
     capsys.readouterr()
     env, back = load_occupancy_map(y, inner_margin=0.1, outer_margin=0.2), load_environment(out)
     assert back == env and back.grid is None
-    assert [r.tolist() for r in back.free_space_rings()] == \
-        [r.tolist() for r in env.grid.solid_rings("outer")]
+    (polygons, exact), (grid_polygons, _) = back.free_space_polygons(), env.free_space_polygons()
+    assert exact and len(polygons) == len(grid_polygons)
     assert back.solid_region().equals(env.grid.solid_region("outer"))
     assert min(r[:, 0].min() for r in back.solid) == -1.25  # one cell past the extent
     same_run(simulate(env, robots=8, steps=30, seed=4), simulate(back, robots=8, steps=30,

@@ -31,13 +31,13 @@ from visloc.core.rounding import INF, JIT
 
 __all__ = ["PriorForm", "fixpoint", "contract_prior", "NO_PRIOR"]
 
-#: A prior in compiled form: ``(region, verts, starts, bbox)``: the region box ``(2, 2)``
-#: (``±inf``: none) and the free-space rings packed by :func:`visloc.core.freespace.pack`
-#: (no ring: no free-space prior). The region is applied first.
+#: A prior in compiled form: ``(region, edges, index, bbox)``: the region box ``(2, 2)``
+#: (``±inf``: none) and the free-space polygons packed by :func:`visloc.core.freespace.pack`
+#: (no polygon, ``bbox`` empty: no free-space prior). The region is applied first.
 PriorForm = tuple
 
-NO_PRIOR: PriorForm = (np.array([[-INF, INF], [-INF, INF]]), np.zeros((0, 2)),
-                       np.zeros(1, dtype=np.int64), np.zeros((0, 4)))
+NO_PRIOR: PriorForm = (np.array([[-INF, INF], [-INF, INF]]), np.zeros((0, 4)),
+                       np.zeros(3, dtype=np.int64), np.zeros((0, 4)))
 
 #: Causes of a dead robot, in the records :func:`fixpoint` returns.
 BY_PAIR, BY_PRIOR, NO_PAIR = 0, 1, 2

@@ -4,9 +4,9 @@ A prior is a sound contractor on boxes ``(n, 2, 2)``: it removes only points whe
 can be. Priors compose with ``&`` (:class:`AllPriors`: applied in turn).
 
 - :class:`Region`: robots stay inside the map's rectangle ``bounds``: ``[x] ∩ bounds``.
-- :class:`FreeSpace`: robots never enter the interiors of some closed rings (those of E+:
-  the "not seen" contractor already assumes it): the exact hull of ``[x] \\ ∪ int(R)``,
-  compiled (:mod:`visloc.core.freespace`).
+- :class:`FreeSpace`: robots never enter the interiors of some closed polygons, possibly
+  with holes (the solid region bounded by E+: the "not seen" contractor already assumes
+  it): the exact hull of ``[x] \\ ∪ int(P)``, compiled (:mod:`visloc.core.freespace`).
 
 An emptied box means the robot cannot be anywhere the prior allows: the data contradict the
 model (the estimator reports it, never hides it).
@@ -69,22 +69,27 @@ class Region(Prior):
 
 
 class FreeSpace(Prior):
-    """Robots never enter the interiors of the closed ``rings`` (list of ``(k, 2)``)."""
+    """Robots never enter the interiors of the closed ``polygons``: each item one ring
+    ``(k, 2)`` or a sequence of rings ``(exterior, *holes)`` (even-odd inside).
 
-    def __init__(self, rings) -> None:
+    ``disjoint=True`` states that the interiors are pairwise disjoint (an exact union, e.g.
+    :meth:`visloc.maps.environment.Environment.free_space_polygons`); then a shared edge of
+    two solids, which a union has not, cannot be mistaken for free space, and the kernel
+    skips the tests that only overlapping polygons need. Claiming it for overlapping
+    polygons would drop their crossings (unsound), so only exact unions should claim it."""
+
+    def __init__(self, polygons, disjoint: bool = False) -> None:
         from visloc.core import freespace
 
-        self.rings = [np.ascontiguousarray(r, dtype=np.float64) for r in rings]
-        for i, r in enumerate(self.rings):
-            if r.ndim != 2 or r.shape[1] != 2 or len(r) < 3 or not np.isfinite(r).all():
-                raise ValueError(f"rings[{i}]: expected at least 3 finite [x, y] vertices")
-        self._data = freespace.pack(self.rings)
+        self.polygons = freespace.as_polygons(polygons)
+        self.disjoint = bool(disjoint)
+        self._data = freespace.pack(self.polygons, self.disjoint)
 
     def _contract(self, boxes):
         from visloc.core import freespace
         from visloc.core.rounding import rounds_to_nearest
 
-        if not self.rings:
+        if not self.polygons:
             return boxes.copy()
         return freespace.contract_free(boxes, *self._data, rounds_to_nearest())
 
@@ -94,7 +99,10 @@ class FreeSpace(Prior):
         return (NO_PRIOR[0],) + self._data
 
     def __repr__(self) -> str:
-        return f"FreeSpace({len(self.rings)} rings)"
+        holes = sum(len(p) - 1 for p in self.polygons)
+        return (f"FreeSpace({len(self.polygons)} polygons"
+                + (f", {holes} holes" if holes else "")
+                + (", disjoint)" if self.disjoint else ")"))
 
 
 class AllPriors(Prior):

@@ -99,15 +99,15 @@ class Estimator:
         return All(parts)
 
     def prior(self, env: Environment) -> Prior | None:
-        """The priors: ``Region(bounds)``, and ``FreeSpace`` of the map's closed rings
-        (:meth:`~visloc.maps.environment.Environment.free_space_rings`) for ``"all"``."""
+        """The priors: ``Region(bounds)``, and ``FreeSpace`` of the map's solid polygons
+        (:meth:`~visloc.maps.environment.Environment.free_space_polygons`) for ``"all"``."""
         if self.priors == "none":
             return None
         prior: Prior = Region(env.bounds)
         if self.priors == "all":
-            rings = env.free_space_rings()
-            if rings:
-                prior = prior & FreeSpace(rings)
+            polygons, disjoint = env.free_space_polygons()
+            if polygons:
+                prior = prior & FreeSpace(polygons, disjoint=disjoint)
         return prior
 
     def team(self, env: Environment, boxes, *, distance_error: float = 0.01,

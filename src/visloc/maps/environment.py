@@ -86,38 +86,58 @@ class Environment:
         edges = [np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in self.obstacles]
         return np.concatenate(edges) if edges else np.zeros((0, 2, 2))
 
-    def free_space_rings(self) -> list[np.ndarray]:
-        """The closed rings ``(k, 2)`` whose interiors robots never enter, for the free-space
-        prior. With :attr:`robots_outside_outer`: the :attr:`solid` rings when given, else
-        those of a grid (:meth:`~visloc.maps.occupancy.OccupancyGrid.solid_rings`), else the
-        closed rings of E+ (:func:`closed_rings`); otherwise the grid's eroded occupied cells
-        or the closed rings of E-, which lie inside the true obstacles.
+    def _cached(self, key: str, make):
+        cache = self.__dict__.setdefault("_cache", {})
+        if key not in cache:
+            cache[key] = make()
+        return cache[key]
 
-        Free space enclosed by walls lies inside a closed ring of E+ and must not be taken
-        for solid: grid maps (and maps imported from them) give hole-free pieces instead."""
+    def free_space_polygons(self) -> tuple[list[tuple[np.ndarray, ...]], bool]:
+        """The closed polygons (each ``(exterior, *holes)``) whose interiors robots never
+        enter, for the free-space prior, and whether they are an exact union
+        (interior-disjoint: :class:`~visloc.core.priors.FreeSpace` ``disjoint``).
+
+        With :attr:`robots_outside_outer`: the solid region merged into polygons with holes
+        (:meth:`solid_polygons`). Otherwise only what lies inside the true obstacles: a
+        grid's eroded occupied cells, or the faces of the arrangement of E- that the
+        obstacles cover (:func:`inner_solid`), so that inner segments of two obstacles that
+        close a ring around free space do not make it solid."""
         if not self.robots_outside_outer:
             if self.grid is not None:
-                return self.grid.solid_rings("inner")
-            return closed_rings(self.inner)
-        if self.solid is not None:
-            return list(self.solid)
-        if self.grid is not None:
-            return self.grid.solid_rings("outer")
-        return closed_rings(self.outer)
+                return self._cached("inner", lambda: (self.grid.solid_polygons("inner"),
+                                                      True))
+            return self._cached("inner", lambda: inner_solid(self.inner, self.obstacles))
+        return self.solid_polygons()
+
+    def solid_polygons(self) -> tuple[list[tuple[np.ndarray, ...]], bool]:
+        """The region robots never enter (:meth:`solid_region`) as polygons with holes
+        ``(exterior, *holes)``, and whether they are its exact union (interior-disjoint, no
+        seam between two pieces). A grid's cells are merged exactly
+        (:func:`visloc.maps.trace.cell_polygons`); the :attr:`solid` polygons or the
+        bounded faces of E+ by shapely, kept only when every vertex of the union is a
+        vertex of the input (then it is exact), else the pieces as they are (sound, with
+        seams)."""
+        def make():
+            if self.grid is not None:  # its solid is the grid's grown non-free cells
+                return self.grid.solid_polygons("outer"), True
+            if self.solid is not None:
+                pieces = list(self.solid)
+                return exact_union(pieces, np.concatenate(pieces) if pieces else None)
+            faces = _outer_faces(self.outer)
+            merged = exact_union(faces, self.outer.reshape(-1, 2)) if faces else ([], True)
+            if merged[1] or not faces:
+                return merged
+            return closed_rings(self.outer), False
+        return self._cached("solid", make)
 
     def solid_region(self):
-        """The region robots never enter, as a shapely geometry: the union of the closed
-        :attr:`solid` rings when given (it may have holes), else a grid's grown non-free
-        cells, else the union of the bounded faces of E+ (:func:`visloc.maps.files.
-        outer_region`). A "not seen" reading is sound only for robots outside it (a blocked
-        line of sight between two points outside it crosses E+)."""
-        if self.solid is not None:
-            return solid_union(self.solid)
-        if self.grid is not None:
-            return self.grid.solid_region("outer")
-        from visloc.maps.files import outer_region
-
-        return outer_region(self.outer)
+        """The region robots never enter, as a shapely geometry (:meth:`solid_polygons`): a
+        grid's grown non-free cells, else the union of the closed :attr:`solid` polygons
+        when given (it may have holes), else the union of the bounded faces of E+
+        (:func:`visloc.maps.files.outer_region`). A "not seen" reading is sound only for
+        robots outside it (a blocked line of sight between two points outside it crosses
+        E+)."""
+        return self._cached("region", lambda: polygons_geometry(*self.solid_polygons()))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Environment):
@@ -142,6 +162,93 @@ class Environment:
         return (f"Environment({self.name!r}, obstacles={len(self.obstacles)}, "
                 f"inner={len(self.inner)}, outer={len(self.outer)}"
                 + (f", solid={len(self.solid)})" if self.solid is not None else ")"))
+
+
+def polygons_geometry(polygons, disjoint: bool = False):
+    """Polygons ``(exterior, *holes)`` as one shapely geometry (their union; empty for
+    none). ``disjoint`` (interior-disjoint polygons) makes a MultiPolygon of them as they
+    are, without computing a union."""
+    import shapely
+
+    if not polygons:
+        return shapely.Polygon()
+    geoms = [shapely.Polygon(p[0], p[1:]) for p in polygons]
+    if len(geoms) == 1:
+        return geoms[0]
+    return shapely.MultiPolygon(geoms) if disjoint else shapely.union_all(geoms)
+
+
+def _shapely_polygons(geom) -> list[tuple[np.ndarray, ...]]:
+    """The polygons of a shapely (Multi)Polygon / collection as ``(exterior, *holes)``
+    rings, exterior counter-clockwise and holes clockwise, not closed."""
+    import shapely
+
+    out = []
+    for g in shapely.get_parts(geom):
+        if g.geom_type != "Polygon" or g.is_empty:
+            continue
+        g = shapely.orient_polygons(g) if hasattr(shapely, "orient_polygons") else \
+            shapely.geometry.polygon.orient(g, 1.0)
+        rings = [np.asarray(g.exterior.coords, dtype=np.float64)[:-1]]
+        rings += [np.asarray(r.coords, dtype=np.float64)[:-1] for r in g.interiors]
+        out.append(tuple(rings))
+    return out
+
+
+def exact_union(pieces, vertices) -> tuple[list[tuple[np.ndarray, ...]], bool]:
+    """The union of the closed polygons ``pieces`` (rings, or ``(exterior, *holes)``) as
+    interior-disjoint polygons with holes, and ``True``, when it is exact: every vertex of
+    shapely's union is one of ``vertices`` ``(k, 2)`` (so every edge lies on an input
+    edge between input vertices, and nothing was rounded). Otherwise the pieces
+    unchanged and ``False`` (overlapping pieces whose edges cross: the free-space kernel
+    then handles the crossings with enclosures)."""
+    import shapely
+
+    polys = [p if isinstance(p, tuple) else (p,) for p in pieces]
+    if not polys:
+        return [], True
+    union = shapely.union_all([shapely.Polygon(p[0], p[1:]) for p in polys])
+    merged = _shapely_polygons(union)
+    got = np.concatenate([r for p in merged for r in p]) if merged else np.zeros((0, 2))
+    allowed = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
+    ok = bool(np.isin(got[:, 0] + 1j * got[:, 1], allowed[:, 0] + 1j * allowed[:, 1]).all())
+    return (merged, True) if ok else (polys, False)
+
+
+def _outer_faces(outer: np.ndarray) -> list[np.ndarray]:
+    """The bounded faces of the arrangement of the outer segments, as shapely polygons
+    converted to rings (with holes)."""
+    from visloc.maps.files import outer_region
+
+    if len(outer) == 0:
+        return []
+    return _shapely_polygons(outer_region(outer))
+
+
+def inner_solid(inner: np.ndarray, obstacles) -> tuple[list[tuple[np.ndarray, ...]], bool]:
+    """The faces of the arrangement of the inner segments that the obstacles cover, merged
+    (:func:`exact_union`), and whether exactly: the part of E- that provably encloses solid.
+    Inner segments of two touching obstacles may close a ring around free space (a U-shaped
+    wall with a lid); that face is not covered by the obstacles, so it is left out. When the
+    merge is not exact: the closed rings of E- (:func:`closed_rings`) that the obstacles
+    cover."""
+    import shapely
+
+    from visloc.maps.files import outer_region
+
+    if len(inner) == 0 or not obstacles:
+        return [], True
+    solid = shapely.union_all([shapely.Polygon(p) for p in obstacles])
+    shapely.prepare(solid)
+    faces = [f for f in shapely.get_parts(outer_region(inner)) if solid.covers(f)]
+    if not faces:
+        return [], True
+    merged, exact = exact_union(_shapely_polygons(shapely.union_all(faces)),
+                                inner.reshape(-1, 2))
+    if exact:
+        return merged, True
+    rings = [r for r in closed_rings(inner) if solid.covers(shapely.Polygon(r))]
+    return rings, False
 
 
 def solid_union(rings):

@@ -344,12 +344,7 @@ class OccupancyGrid:
         (``"inner"``: the eroded occupied cells). Unlike the rings of E+, these pieces have
         no holes, so "a robot is never inside one of them" holds in free space that walls
         enclose."""
-        if which == "outer":
-            mask, xs, ys = self.outer_mask()
-        elif which == "inner":
-            mask, xs, ys = erode(self.occupied[::-1], self.inner_cells), self.xs(), self.ys()
-        else:
-            raise ValueError(f"which: expected 'outer' or 'inner', got {which!r}")
+        mask, xs, ys = self._solid_mask(which)
         rects, _ = rectangles(mask)
         return np.stack([xs[rects[:, 2]], ys[rects[:, 0]], xs[rects[:, 3]], ys[rects[:, 1]]],
                         axis=1).reshape(-1, 4)
@@ -360,12 +355,30 @@ class OccupancyGrid:
         r = self.solid_rectangles(which)
         return list(np.stack([r[:, [0, 1]], r[:, [2, 1]], r[:, [2, 3]], r[:, [0, 3]]], axis=1))
 
-    def solid_region(self, which: str = "outer"):
-        """The union of :meth:`solid_rectangles` as a shapely geometry (may have holes)."""
-        import shapely
+    def _solid_mask(self, which: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if which == "outer":
+            return self.outer_mask()
+        if which == "inner":
+            return erode(self.occupied[::-1], self.inner_cells), self.xs(), self.ys()
+        raise ValueError(f"which: expected 'outer' or 'inner', got {which!r}")
 
-        r = self.solid_rectangles(which)
-        return shapely.union_all(shapely.box(r[:, 0], r[:, 1], r[:, 2], r[:, 3]))
+    def solid_polygons(self, which: str = "outer") -> list[tuple[np.ndarray, ...]]:
+        """The solid bounded by E+ (``"outer"``) or by E- (``"inner"``) as the exact union
+        of its cells: polygons with holes ``(exterior, *holes)``, interior-disjoint
+        (:func:`visloc.maps.trace.cell_polygons`). Free space that walls enclose is a hole,
+        and two solid cells that share an edge share no edge of the union (no seam)."""
+        from visloc.maps.trace import cell_polygons
+
+        cache = self.__dict__.setdefault("_polygons", {})
+        if which not in cache:
+            cache[which] = cell_polygons(*self._solid_mask(which))
+        return cache[which]
+
+    def solid_region(self, which: str = "outer"):
+        """The union of :meth:`solid_polygons` as a shapely geometry (may have holes)."""
+        from visloc.maps.environment import polygons_geometry
+
+        return polygons_geometry(self.solid_polygons(which), disjoint=True)
 
     def display_image(self) -> np.ndarray:
         """``(h, w)`` uint8 grey levels for drawing: free 254, occupied 0, unknown 205,

@@ -1,0 +1,159 @@
+"""Solid regions as polygons with holes: the exact union of a grid's cells (against
+shapely), and the free-space prior on merged polygons (no seams; sound against shapely's
+exact difference; E+ around the non-free cells, E- inside the occupied ones)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from visloc import is_empty
+from visloc.core.priors import FreeSpace
+from visloc.maps.environment import Environment
+from visloc.maps.occupancy import OccupancyGrid, grid_environment
+from visloc.maps.trace import cell_polygons
+
+A = np.array([[0.0, 0.0], [0.4, 0.0], [0.4, 0.5], [0.0, 0.5]])  # below y = 0.5
+B = np.array([[0.0, 0.5], [0.4, 0.5], [0.4, 1.0], [0.0, 1.0]])  # above it
+SEAM_BOX = np.array([[[0.2, 0.8], [0.3, 0.7]]])
+
+
+def cells_union(mask, xs, ys):
+    i, j = np.nonzero(mask)
+    if len(i) == 0:
+        return shapely.Polygon()
+    return shapely.union_all(shapely.box(xs[j], ys[i], xs[j + 1], ys[i + 1]))
+
+
+def as_geometry(polygons):
+    return shapely.union_all([shapely.Polygon(p[0], p[1:]) for p in polygons])
+
+
+# ----------------------------------------------------------------------------- the seam
+
+def test_a_box_across_a_seam_is_cut_exactly():
+    """Two rectangles sharing y = 0.5: as separate pieces the seam is free space and the
+    box keeps x_lo = 0.2; merged, it is cut back to the exact x_lo = 0.4."""
+    apart = FreeSpace([A, B]).contract(SEAM_BOX)
+    assert apart[0, 0, 0] == 0.2  # what a seam costs
+    env = Environment("seam", np.array([-1.0, -1.0, 2.0, 2.0]), obstacles=(A, B),
+                      outer=np.zeros((0, 2, 2)), solid=(A, B))
+    polygons, disjoint = env.free_space_polygons()
+    assert disjoint and len(polygons) == 1 and len(polygons[0]) == 1
+    out = FreeSpace(polygons, disjoint=True).contract(SEAM_BOX)
+    assert out.tolist() == [[[0.4, 0.8], [0.3, 0.7]]]
+
+
+def test_the_same_seam_in_a_grid():
+    """A grid of two solid cells one above the other (0.4 x 0.5 m each): a box across
+    their shared edge is cut to x_lo = 0.4, and a box inside the wall is emptied."""
+    v = np.array([[100, 0], [100, 0]], dtype=np.int8)  # column 0 occupied, column 1 free
+    grid = OccupancyGrid(values=v, origin=(0.0, 0.0), resolution=0.5, source="s.yaml")
+    env = grid_environment(grid)
+    polygons, disjoint = env.free_space_polygons()
+    assert disjoint and len(polygons) == 1
+    prior = FreeSpace(polygons, disjoint=True)
+    assert prior.contract(np.array([[[0.2, 0.8], [0.3, 0.7]]])).tolist() == \
+        [[[0.5, 0.8], [0.3, 0.7]]]
+    assert is_empty(prior.contract(np.array([[[0.1, 0.4], [0.2, 0.8]]]))[0])
+
+
+def test_a_box_inside_a_wall_of_cells_is_emptied():
+    """A 4-cell-thick wall of 1-cell rectangles (the old pieces): a box inside it but across
+    cells was kept whole by the pieces; the merged wall empties it."""
+    v = np.zeros((6, 6), dtype=np.int8)
+    v[1:5, 1:5] = 100
+    grid = OccupancyGrid(values=v, origin=(0.0, 0.0), resolution=0.25, source="w.yaml")
+    env = grid_environment(grid)
+    box = np.array([[[0.4, 1.1], [0.4, 1.1]]])  # inside [0.25, 1.25]^2, across seams
+    cells = [np.array([[x, y], [x + 0.25, y], [x + 0.25, y + 0.25], [x, y + 0.25]])
+             for x in np.arange(0.25, 1.25, 0.25) for y in np.arange(0.25, 1.25, 0.25)]
+    assert not is_empty(FreeSpace(cells).contract(box)[0])
+    assert is_empty(FreeSpace(*env.free_space_polygons()).contract(box)[0])
+
+
+# ----------------------------------------------------------------------------- the tracer
+
+grids = st.integers(1, 9).flatmap(lambda h: st.integers(1, 9).flatmap(
+    lambda w: st.lists(st.lists(st.booleans(), min_size=w, max_size=w), min_size=h,
+                       max_size=h)))
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grids, st.sampled_from([0.05, 0.1, 0.25, 1 / 3]), st.floats(-50, 50), st.floats(-50, 50))
+def test_cell_polygons_are_the_exact_union(cells, r, x0, y0):
+    """Against shapely's union of the cell boxes (same coordinates): equal as point sets,
+    valid polygons (exterior counter-clockwise, holes clockwise), interiors disjoint."""
+    m = np.array(cells, dtype=bool)
+    xs = x0 + np.arange(m.shape[1] + 1) * r
+    ys = y0 + np.arange(m.shape[0] + 1) * r
+    polygons = cell_polygons(m, xs, ys)
+    oracle = cells_union(m, xs, ys)
+    if not m.any():
+        assert polygons == []
+        return
+    geoms = [shapely.Polygon(p[0], p[1:]) for p in polygons]
+    assert all(g.is_valid for g in geoms)
+    assert all(shapely.LinearRing(p[0]).is_ccw for p in polygons)
+    assert all(not shapely.LinearRing(h).is_ccw for p in polygons for h in p[1:])
+    assert shapely.MultiPolygon(geoms).equals(oracle)
+    assert sum(g.area for g in geoms) == pytest.approx(oracle.area, rel=1e-12)
+    # every vertex is a cell corner, exactly
+    v = np.concatenate([r for p in polygons for r in p])
+    assert np.isin(v[:, 0], xs).all() and np.isin(v[:, 1], ys).all()
+
+
+# ----------------------------------------------------------------------------- soundness
+
+half = st.one_of(st.just(0.0), st.floats(1e-3, 1.5))  # (GEOS errs on areas that underflow)
+boxes_st = st.lists(st.tuples(st.floats(-0.5, 3.5), st.floats(-0.5, 3.5), half, half),
+                    min_size=1, max_size=8)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.lists(st.sampled_from([0, 0, 100, -1]), min_size=6, max_size=6),
+                min_size=6, max_size=6), boxes_st, st.booleans())
+def test_prior_on_merged_cells_is_exact_and_sound(cells, boxes, snap):
+    """No free point of a box is removed: the result is the bounds of the exact
+    ``box \\ int(solid)`` (shapely: the box minus the solid, and the solid's boundary in the
+    box), equal to them (rectilinear edges: every crossing exact)."""
+    v = np.array(cells, dtype=np.int8)
+    grid = OccupancyGrid(values=v, origin=(0.0, 0.0), resolution=0.5, source="p.yaml")
+    env = grid_environment(grid)
+    polygons, disjoint = env.free_space_polygons()
+    assert disjoint
+    solid = env.solid_region()
+    prior = FreeSpace(polygons, disjoint=True)
+    for cx, cy, wx, wy in boxes:
+        if snap:
+            cx, cy, wx, wy = (round(c * 4) / 4 for c in (cx, cy, wx, wy))
+        b = np.array([[cx - wx, cx + wx], [cy - wy, cy + wy]])
+        out = prior.contract(b)
+        if wx > 0 and wy > 0:
+            sb = shapely.box(b[0, 0], b[1, 0], b[0, 1], b[1, 1])
+            d = shapely.union(sb.difference(solid), sb.intersection(solid.boundary))
+            if d.is_empty:
+                assert is_empty(out)
+                continue
+            x0, y0, x1, y1 = d.bounds
+            assert out.tolist() == [[x0, x1], [y0, y1]], (b, out, d.bounds)
+        else:
+            assert np.all(out[:, 0] >= b[:, 0]) and np.all(out[:, 1] <= b[:, 1])
+
+
+def test_e_plus_holds_the_non_free_cells_and_e_minus_lies_in_the_occupied_ones():
+    rng = np.random.default_rng(3)
+    v = rng.choice(np.array([0, 0, 0, 100, -1], dtype=np.int8), size=(30, 40))
+    grid = OccupancyGrid(values=v, origin=(-1.0, 2.0), resolution=0.1, source="g.yaml")
+    env = grid_environment(grid)
+    xs, ys = grid.xs(), grid.ys()
+    nonfree = cells_union(~grid.free[::-1], xs, ys)
+    occupied = cells_union(grid.occupied[::-1], xs, ys)
+    assert env.solid_region().equals(nonfree)
+    e_plus = shapely.MultiLineString([s.tolist() for s in env.outer])
+    assert shapely.union_all(e_plus).equals(shapely.union_all(nonfree.boundary))
+    for s in env.inner:
+        assert occupied.covers(shapely.LineString(s))
