@@ -157,3 +157,46 @@ def test_e_plus_holds_the_non_free_cells_and_e_minus_lies_in_the_occupied_ones()
     assert shapely.union_all(e_plus).equals(shapely.union_all(nonfree.boundary))
     for s in env.inner:
         assert occupied.covers(shapely.LineString(s))
+
+
+# ------------------------------------------------------------- robots_outside_outer false
+
+def u_with_lid(**extra):
+    """A thin U-shaped wall and a thin lid touching it, centre lines as E-: the inner
+    segments of the two obstacles close a ring around the free room inside."""
+    u = [[0, 0], [3, 0], [3, 3], [2.9, 3], [2.9, 0.1], [0.1, 0.1], [0.1, 3], [0, 3]]
+    lid = [[0, 3], [3, 3], [3, 3.1], [0, 3.1]]
+    inner = [[[0.05, 3], [0.05, 0.05]], [[0.05, 0.05], [2.95, 0.05]],
+             [[2.95, 0.05], [2.95, 3]], [[2.95, 3], [0.05, 3]]]
+    return {"bounds": [-1, -1, 5, 5], "obstacles": [u, lid], "inner": inner,
+            "robots_outside_outer": False, **extra}
+
+
+def test_inner_rings_of_touching_obstacles_do_not_make_free_space_solid():
+    """Issue 26: with robots_outside_outer false the prior used every closed ring of E-,
+    and the ring the U and its lid close empties a box in the free room. The prior now
+    keeps only the faces of E- that the obstacles cover."""
+    from visloc.estimate.config import Estimator
+    from visloc.maps.environment import closed_rings
+    from visloc.maps.files import environment_from_dict
+
+    env = environment_from_dict(u_with_lid(), "u.json")
+    room = np.array([[[1.0, 2.0], [1.0, 2.0]]])
+    assert is_empty(FreeSpace(closed_rings(env.inner)).contract(room)[0])  # the defect
+    assert np.array_equal(Estimator().prior(env).contract(room), room)
+    assert env.free_space_polygons() == ([], True)  # E- encloses no solid face here
+
+
+def test_inner_faces_inside_an_obstacle_still_give_the_prior():
+    from visloc.estimate.config import Estimator
+    from visloc.maps.files import environment_from_dict
+
+    env = environment_from_dict({"bounds": [0, 0, 4, 4], "obstacles": [
+        [[1, 1], [3, 1], [3, 3], [1, 3]]], "inner_margin": 0.1,
+        "robots_outside_outer": False}, "sq.json")
+    polygons, disjoint = env.free_space_polygons()
+    assert disjoint and len(polygons) == 1
+    assert is_empty(Estimator().prior(env).contract(np.array([[1.5, 2.5], [1.5, 2.5]])))
+    # a box reaching out of the inner square keeps the free part and the 0.1 m margin
+    out = Estimator().prior(env).contract(np.array([[0.5, 2.0], [1.5, 2.5]]))
+    assert out.tolist() == [[0.5, 1.1], [1.5, 2.5]]

@@ -42,9 +42,10 @@ class Environment:
     obstacles: tuple[np.ndarray, ...] = field(default_factory=tuple)
     inner: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
     outer: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
-    #: Robots stay outside the closed regions bounded by E+ (the "not seen" contractor already
-    #: assumes it; the simulator enforces it). When False, the free-space prior falls back to
-    #: the rings of E-, which lie inside the true obstacles.
+    #: The region E+ bounds (or :attr:`solid`) is solid for the free-space prior. When False,
+    #: the prior removes only the faces of E- that the obstacles cover. Either way the "not
+    #: seen" contractor assumes robots outside the regions E+ bounds (the simulator keeps
+    #: them there): False does not let robots enter E+ (docs/environments.md).
     robots_outside_outer: bool = True
     #: Rings whose closed union is the region robots never enter (module docstring), or
     #: ``None`` for the bounded faces of E+. Sound when every obstacle lies in it and its

@@ -10,8 +10,9 @@ Format (all coordinates in metres)::
       "outer": [[[0.95, 0.95], [3.05, 0.95]], ...],           # optional segments (E+)
       "inner_margin": 0.05,                  # optional, used only when "inner" is absent
       "outer_margin": 0.05,                  # optional, used only when "outer" is absent
-      "robots_outside_outer": true,          # optional (default true): robots never enter
-                                             # the regions bounded by E+ (free-space prior)
+      "robots_outside_outer": true,          # optional (default true): the regions bounded
+                                             # by E+ are solid (free-space prior); false: only
+                                             # the faces of E- inside obstacles
       "solid": [[[0.95, 0.95], [3.05, 0.95], [3.05, 2.05], [0.95, 2.05]], ...]
     }                                        # optional: the region robots never enter
 
