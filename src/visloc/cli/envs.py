@@ -77,9 +77,13 @@ def list_envs(args: argparse.Namespace) -> int:
 
 
 def check(args: argparse.Namespace) -> int:
-    from visloc.maps.files import load_environment
+    from visloc.maps.files import check_room, load_environment, validate_environment
+    from visloc.maps.occupancy import is_map_yaml
 
     env = load_environment(args.file)
+    if is_map_yaml(args.file):  # a JSON file is validated as it is read
+        validate_environment(env, args.file)
+    check_room(env, args.file)
     print(f"{args.file}: OK: {env.name!r}, {_counts(env)}")
     return 0
 
@@ -133,7 +137,7 @@ def _register_import(env_sub: argparse._SubParsersAction) -> None:
 
 
 def import_map(args: argparse.Namespace) -> int:
-    from visloc.maps.files import save_environment, validate_environment
+    from visloc.maps.files import check_room, save_environment, validate_environment
     from visloc.maps.occupancy import is_map_yaml, load_occupancy_map
 
     if not is_map_yaml(args.map):
@@ -142,6 +146,7 @@ def import_map(args: argparse.Namespace) -> int:
                              outer_margin=args.outer_margin, name=args.name)
     # the checks `visloc env check` makes on the written file, before writing it
     validate_environment(env, args.map)
+    check_room(env, args.map)
     path = save_environment(env, args.out, force=args.force)
     print(f"wrote {env.name} to {path} ({_counts(env)})")
     return 0

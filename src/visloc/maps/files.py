@@ -63,7 +63,7 @@ from visloc.maps.environment import Environment
 __all__ = [
     "DEFAULT_MARGIN", "load_environment", "environment_from_dict", "environment_to_dict",
     "save_environment", "resolve_environment", "derive_inner", "derive_outer",
-    "outer_region", "validate_environment",
+    "outer_region", "validate_environment", "check_room",
 ]
 
 #: Default offset (m) for derived inner / outer characterizations.
@@ -73,6 +73,10 @@ DEFAULT_MARGIN = 0.05
 #: start in 1 m boxes; coordinates far beyond this are a unit mistake, and squared
 #: coordinates (orientation tests) must stay far from float overflow.
 MAX_COORD = 1e6
+
+#: Image file suffixes (a map's image given where its YAML file belongs).
+_IMAGE_SUFFIXES = (".pgm", ".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".gif", ".ppm",
+                   ".pbm", ".webp")
 
 _FIELDS = {"name", "bounds", "obstacles", "inner", "outer", "inner_margin", "outer_margin",
            "robots_outside_outer", "solid"}
@@ -460,6 +464,9 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
     if env.solid is not None:
         taken = _check_solid(env, src)
         what, hint = "the solid region (solid) covers", "fewer solid polygons?"
+        if env.grid is not None:
+            what = "the non-free cells cover"
+            hint = "no free cell: check free_thresh, occupied_thresh and negate"
     elif env.robots_outside_outer:
         taken = region
         what = "the regions enclosed by the outer segments (E+) cover"
@@ -472,6 +479,32 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
     if free.is_empty or free.area <= 1e-12 * (b[2] - b[0]) * (b[3] - b[1]):
         raise UserError(f"{src}: no free space: {what} the whole region "
                         f"{_short(b.tolist())}, so robots have nowhere to be ({hint})")
+
+
+def check_room(env: Environment, source: str | None = None, clearance: float = 0.1) -> None:
+    """Refuse a map with no point ``clearance`` metres from its border and from the region
+    robots never enter (:meth:`~visloc.maps.environment.Environment.solid_region`, or the
+    obstacles): the simulator places robots only there, so ``visloc run`` could place
+    none (a one-cell free grid, a grid with no free cell)."""
+    import shapely
+
+    src = source or env.name
+    b = env.bounds
+    inner = (b[0] + clearance, b[1] + clearance, b[2] - clearance, b[3] - clearance)
+    if inner[0] > inner[2] or inner[1] > inner[3]:
+        raise UserError(f"{src}: no room for a robot: the region {_short(b.tolist())} is "
+                        f"narrower than twice the {clearance:g} m robots keep from its border")
+    taken = env.solid_region() if len(env.outer) else shapely.Polygon()
+    if env.obstacles:
+        taken = shapely.union(taken, shapely.union_all(
+            [shapely.Polygon(p) for p in env.obstacles]))
+    room = shapely.box(*inner).difference(taken.buffer(clearance, quad_segs=2))
+    if room.is_empty:
+        free = shapely.box(*b).difference(taken)
+        what = ("no free space at all" if free.is_empty or free.area == 0
+                else f"no free point is {clearance:g} m from the walls and the border")
+        raise UserError(f"{src}: no room for a robot: {what} (robots keep {clearance:g} m "
+                        "from walls; check free_thresh and occupied_thresh, or negate)")
 
 
 class _DuplicateKey(ValueError):
@@ -498,14 +531,22 @@ def load_environment(path: str | os.PathLike, inner_margin: float | None = None,
         from visloc.maps.occupancy import load_occupancy_map
 
         return load_occupancy_map(p, inner_margin=inner_margin, outer_margin=outer_margin)
+    if p.suffix.lower() in _IMAGE_SUFFIXES:
+        raise UserError(f"{p}: is an image; give the map's YAML file (the one whose 'image' "
+                        "field names it, e.g. map.yaml) or a JSON environment file")
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = p.read_bytes()
     except FileNotFoundError:
         raise UserError(f"{p}: no such file") from None
     except IsADirectoryError:
         raise UserError(f"{p}: is a directory, expected a JSON environment file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise UserError(f"{p}: cannot read: {exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise UserError(f"{p}: not a text file (not UTF-8); expected a JSON environment file "
+                        "or an occupancy-grid map's YAML file (.yaml)") from None
     try:
         data = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
@@ -514,8 +555,15 @@ def load_environment(path: str | os.PathLike, inner_margin: float | None = None,
     except _DuplicateKey as exc:
         raise UserError(f"{p}: field {exc.args[0]!r} appears more than once (each field "
                         "may be given once)") from None
-    return environment_from_dict(data, source=str(p), inner_margin=inner_margin,
-                                 outer_margin=outer_margin)
+    except RecursionError:
+        raise UserError(f"{p}: JSON nested too deeply (an environment file nests lists "
+                        "4 levels deep)") from None
+    try:
+        return environment_from_dict(data, source=str(p), inner_margin=inner_margin,
+                                     outer_margin=outer_margin)
+    except RecursionError:
+        raise UserError(f"{p}: JSON nested too deeply (an environment file nests lists "
+                        "4 levels deep)") from None
 
 
 def environment_to_dict(env: Environment) -> dict[str, Any]:

@@ -135,6 +135,9 @@ def read_map_yaml(path: str | os.PathLike) -> MapInfo:
         where = f" at line {mark.line + 1} column {mark.column + 1}" if mark else ""
         what = getattr(exc, "problem", None) or str(exc)
         raise UserError(f"{p}: invalid YAML{where}: {what}") from None
+    except RecursionError:
+        raise UserError(f"{p}: YAML nested too deeply (a map YAML file is a flat mapping)") \
+            from None
     if not isinstance(data, dict):
         raise UserError(f"{p}: expected a YAML mapping with image, resolution, origin, "
                         f"negate, occupied_thresh and free_thresh, got {type(data).__name__}")
