@@ -21,8 +21,13 @@ from shapely.geometry import MultiLineString
 from visloc.cli import main
 from visloc.core.priors import FreeSpace
 from visloc.errors import UserError
-from visloc.maps.environment import closed_rings
-from visloc.maps.files import load_environment, resolve_environment, validate_environment
+from visloc.maps.environment import closed_rings, polygons_geometry
+from visloc.maps.files import (
+    environment_to_dict,
+    load_environment,
+    resolve_environment,
+    validate_environment,
+)
 from visloc.maps.occupancy import (
     MapWarning,
     boundary_segments,
@@ -383,8 +388,8 @@ def test_env_import_writes_the_polygon_map(tmp_path, capsys):
     assert main(["env", "import", str(y), "--out", str(out)]) == 0
     assert "wrote room" in capsys.readouterr().out
     env, back = load_occupancy_map(y), load_environment(out)
-    assert back == env and back.grid is None  # the grid is not part of equality
-    assert json.loads(out.read_text())["robots_outside_outer"] is True
+    assert back == env and back.grid == env.grid  # the file holds the grid (version 2)
+    assert json.loads(out.read_text())["version"] == 2
     before = out.read_text()
     assert main(["env", "import", str(y), "--out", str(out)]) == 2
     assert "file exists" in capsys.readouterr().err and out.read_text() == before
@@ -398,27 +403,32 @@ def test_env_import_writes_the_polygon_map(tmp_path, capsys):
 
 def test_env_import_keeps_enclosed_free_space(tmp_path, capsys):
     """A free room enclosed by walls (inside unknown space): every region of the map is a
-    bounded face of E+, so the file states the solid region (the non-free cells) itself."""
+    bounded face of E+. The grid file keeps the room free; so does the polygon file with
+    the solid as a polygon with a hole (version 2); without ``solid`` the polygon file
+    means what it always meant (the room is solid too)."""
     img = np.full((12, 12), UNK, np.uint8)
     img[2:10, 2:10] = OCC
     img[3:9, 3:9] = FREE
     y = write(tmp_path, img, name="walled", resolution=0.25)
     out = tmp_path / "w.json"
     assert main(["env", "import", str(y), "--out", str(out)]) == 0
-    assert "4 solid polygons" in capsys.readouterr().out
-    data = json.loads(out.read_text())
+    assert "1 solid polygon," in capsys.readouterr().out  # the wall, the room its hole
     env, back = load_occupancy_map(y), load_environment(out)
-    assert back == env and back.grid is None
-    assert [np.array(r).tolist() for r in data["solid"]] == [r.tolist() for r in env.solid]
+    assert back == env and [len(p) for p in back.solid] == [2]
     # the solid is exactly the non-free cells: the room (0.75..2.25)^2 is free
     assert back.solid_region().equals(cells_union(img != FREE, 0.0, 0.0, 0.25))
     assert shapely.box(0.75, 0.75, 2.25, 2.25).equals(
         shapely.box(0, 0, 3, 3).difference(back.solid_region()))
     assert main(["env", "check", str(out)]) == 0
-    # without the field, the file means what it always meant: the room is solid too
+    capsys.readouterr()
+    data = environment_to_dict(env)  # the polygon file: a solid with a hole, version 2
+    assert data["version"] == 2 and len(data["solid"][0]) == 2
+    poly = tmp_path / "p.json"
+    poly.write_text(json.dumps(data))
+    assert load_environment(poly).solid_region().equals(back.solid_region())
     del data["solid"]
-    out.write_text(json.dumps(data))
-    assert main(["env", "check", str(out)]) == 2
+    poly.write_text(json.dumps(data))
+    assert main(["env", "check", str(poly)]) == 2
     assert "no free space: the regions enclosed by the outer segments (E+) cover" in \
         capsys.readouterr().err
 
@@ -490,7 +500,8 @@ def test_turtlebot3_world_import(capsys):
     # every region of this map is enclosed by E+: the grid's solid (the non-free cells,
     # here E itself: margin 0) keeps the arena free
     validate_environment(env)
-    assert shapely.union_all([shapely.Polygon(r) for r in env.solid]).equals(E)
+    assert polygons_geometry(env.solid).equals(E)
+    assert len(env.solid) == 10  # merged: the arena's wall (its hole the arena) and pillars
     with pytest.raises(UserError, match="no free space"):
         validate_environment(replace(env, solid=None, grid=None))
     with capsys.disabled():

@@ -211,11 +211,12 @@ def test_import_of_an_enclosed_grid_runs_bit_for_bit_like_the_yaml(tmp_path, cap
     assert main(["env", "check", str(out)]) == 0
     capsys.readouterr()
     env, back = load_occupancy_map(y, inner_margin=0.1, outer_margin=0.2), load_environment(out)
-    assert back == env and back.grid is None
+    assert back == env and back.grid == env.grid
+    assert (back.grid.inner_cells, back.grid.outer_cells) == (1, 1)
     (polygons, exact), (grid_polygons, _) = back.free_space_polygons(), env.free_space_polygons()
     assert exact and len(polygons) == len(grid_polygons)
     assert back.solid_region().equals(env.grid.solid_region("outer"))
-    assert min(r[:, 0].min() for r in back.solid) == -1.25  # one cell past the extent
+    assert min(p[0][:, 0].min() for p in back.solid) == -1.25  # one cell past the extent
     same_run(simulate(env, robots=8, steps=30, seed=4), simulate(back, robots=8, steps=30,
                                                                   seed=4))
 
@@ -227,7 +228,7 @@ def test_turtlebot3_world_imports_checks_and_runs_like_the_yaml(tmp_path, capsys
     out = tmp_path / "tb.json"
     assert main(["env", "import", str(TB3), "--out", str(out)]) == 0
     assert capsys.readouterr().out.strip() == (
-        f"wrote map to {out} (162 obstacles, 791 inner / 388 outer segments, 162 solid "
+        f"wrote map to {out} (162 obstacles, 791 inner / 388 outer segments, 10 solid "
         "polygons, region 19.2 x 19.2 m)")
     assert main(["env", "check", str(out)]) == 0
     capsys.readouterr()
@@ -238,6 +239,18 @@ def test_turtlebot3_world_imports_checks_and_runs_like_the_yaml(tmp_path, capsys
     # and the file written back from the JSON map is the same file
     again = save_environment(back, tmp_path / "again.json")
     assert again.read_text() == out.read_text()
+    # the version-1 file an earlier visloc wrote (the solid as the grid's rectangles, no
+    # version field) still loads, and runs bit for bit like the YAML
+    old = environment_to_dict(replace(env, solid=tuple(env.grid.solid_rings("outer")),
+                                      grid=None))
+    assert "version" not in old and len(old["solid"]) == 162
+    v1 = tmp_path / "v1.json"
+    v1.write_text(json.dumps(old))
+    first = load_environment(v1)
+    assert first.solid_region().equals(env.solid_region())
+    assert first.free_space_polygons()[1]  # merged exactly (every vertex a cell corner)
+    same_run(simulate(env, robots=8, steps=30, seed=0), simulate(first, robots=8, steps=30,
+                                                                  seed=0))
 
 
 def _dilated_oracle(nonfree_top_first: np.ndarray, r: float, k: int):

@@ -59,7 +59,7 @@ def as_polygons(regions) -> list[tuple[np.ndarray, ...]]:
         poly = []
         for j, r in enumerate(rings):
             r = np.ascontiguousarray(r, dtype=np.float64)
-            if r.ndim != 2 or r.shape[1] != 2 or len(r) < 3 or not np.isfinite(r).all():
+            if r.ndim != 2 or r.shape[1] != 2 or len(r) < 3:
                 where = f"polygons[{i}]" + (f"[{j}]" if len(rings) > 1 else "")
                 raise ValueError(f"{where}: expected a ring of at least 3 finite [x, y] "
                                  "vertices")
@@ -67,6 +67,8 @@ def as_polygons(regions) -> list[tuple[np.ndarray, ...]]:
         if not poly:
             raise ValueError(f"polygons[{i}]: expected at least one ring")
         out.append(tuple(poly))
+    if out and not np.isfinite(np.concatenate([r for p in out for r in p])).all():
+        raise ValueError("polygons: every vertex must be finite")
     return out
 
 
@@ -85,13 +87,14 @@ def pack(polygons, disjoint: bool = False) -> tuple[np.ndarray, np.ndarray, np.n
     polys = as_polygons(polygons)
     if not polys:
         return np.zeros((0, 4)), np.zeros(_HEAD, dtype=np.int64), np.zeros((0, 4))
-    edge_parts, pcount = [], []
-    for poly in polys:
-        e = [np.concatenate([r, np.roll(r, -1, axis=0)], axis=1) for r in poly]
-        e = np.concatenate(e)
-        edge_parts.append(e)
-        pcount.append(len(e))
-    edges = np.ascontiguousarray(np.concatenate(edge_parts), dtype=np.float64)
+    rings = [r for poly in polys for r in poly]
+    verts = np.concatenate(rings)
+    rlen = np.fromiter((len(r) for r in rings), np.int64, len(rings))
+    rstart = np.concatenate([[0], np.cumsum(rlen)])
+    nxt = np.arange(1, len(verts) + 1)
+    nxt[rstart[1:] - 1] = rstart[:-1]  # the last vertex of a ring joins its first
+    edges = np.ascontiguousarray(np.concatenate([verts, verts[nxt]], axis=1))
+    pcount = np.add.reduceat(rlen, np.cumsum([0] + [len(p) for p in polys[:-1]]))
     P = len(polys)
     pstart = np.concatenate([[0], np.cumsum(pcount)]).astype(np.int64)
     nchunks = (np.asarray(pcount) + CHUNK - 1) // CHUNK

@@ -74,18 +74,29 @@ class Environment:
             if not self.robots_outside_outer:
                 raise ValueError(f"{self.name}: solid needs robots_outside_outer (the solid "
                                  "region is where robots never are)")
-            solid = tuple(np.asarray(r, dtype=np.float64) for r in self.solid)
-            for i, r in enumerate(solid):
-                if r.ndim != 2 or r.shape[1] != 2 or len(r) < 3 or not np.isfinite(r).all():
-                    raise ValueError(f"{self.name}: solid[{i}]: expected a ring of at least 3 "
-                                     f"finite [x, y] vertices, got shape {r.shape}")
+            solid = tuple(tuple(np.asarray(r, dtype=np.float64) for r in p)
+                          if isinstance(p, tuple) else np.asarray(p, dtype=np.float64)
+                          for p in self.solid)
+            for i, p in enumerate(solid):
+                for r in (p if isinstance(p, tuple) else (p,)):
+                    if (r.ndim != 2 or r.shape[1] != 2 or len(r) < 3
+                            or not np.isfinite(r).all()):
+                        raise ValueError(f"{self.name}: solid[{i}]: expected a ring of at "
+                                         "least 3 finite [x, y] vertices, got shape "
+                                         f"{r.shape}")
             object.__setattr__(self, "solid", solid)
 
     @property
     def obstacle_edges(self) -> np.ndarray:
         """All edges of the true obstacle polygons, as segments ``(k, 2, 2)``."""
-        edges = [np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in self.obstacles]
-        return np.concatenate(edges) if edges else np.zeros((0, 2, 2))
+        if not self.obstacles:
+            return np.zeros((0, 2, 2))
+        verts = np.concatenate(self.obstacles)
+        k = np.fromiter((len(p) for p in self.obstacles), np.int64, len(self.obstacles))
+        start = np.concatenate([[0], np.cumsum(k)])
+        nxt = np.arange(1, len(verts) + 1)
+        nxt[start[1:] - 1] = start[:-1]  # the last vertex of a polygon joins its first
+        return np.stack([verts, verts[nxt]], axis=1)
 
     def _cached(self, key: str, make):
         cache = self.__dict__.setdefault("_cache", {})
@@ -123,7 +134,8 @@ class Environment:
                 return self.grid.solid_polygons("outer"), True
             if self.solid is not None:
                 pieces = list(self.solid)
-                return exact_union(pieces, np.concatenate(pieces) if pieces else None)
+                rings = [r for p in pieces for r in (p if isinstance(p, tuple) else (p,))]
+                return exact_union(pieces, np.concatenate(rings) if rings else None)
             faces = _outer_faces(self.outer)
             merged = exact_union(faces, self.outer.reshape(-1, 2)) if faces else ([], True)
             if merged[1] or not faces:
@@ -155,7 +167,7 @@ class Environment:
             and (self.solid is None) == (other.solid is None)
             and (self.solid is None
                  or (len(self.solid) == len(other.solid)
-                     and all(np.array_equal(a, b)
+                     and all(_same_polygon(a, b)
                              for a, b in zip(self.solid, other.solid, strict=True))))
         )
 
@@ -163,6 +175,16 @@ class Environment:
         return (f"Environment({self.name!r}, obstacles={len(self.obstacles)}, "
                 f"inner={len(self.inner)}, outer={len(self.outer)}"
                 + (f", solid={len(self.solid)})" if self.solid is not None else ")"))
+
+
+def _same_polygon(a, b) -> bool:
+    """Two solid items (a ring, or a tuple ``(exterior, *holes)``) equal exactly."""
+    ta, tb = isinstance(a, tuple), isinstance(b, tuple)
+    if ta != tb:
+        return False
+    if not ta:
+        return np.array_equal(a, b)
+    return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
 
 
 def polygons_geometry(polygons, disjoint: bool = False):
@@ -260,6 +282,9 @@ def solid_union(rings):
     rings = list(rings)
     if not rings:
         return shapely.Polygon()
+    if any(isinstance(r, tuple) for r in rings):  # polygons with holes
+        return shapely.union_all([shapely.Polygon(r[0], r[1:]) if isinstance(r, tuple)
+                                  else shapely.Polygon(r) for r in rings])
     if len({len(r) for r in rings}) == 1:  # e.g. all rectangles: one vectorized call
         return shapely.union_all(shapely.polygons(np.stack(rings)))
     return shapely.union_all([shapely.Polygon(r) for r in rings])

@@ -63,7 +63,7 @@ from visloc.maps.environment import Environment
 __all__ = [
     "DEFAULT_MARGIN", "load_environment", "environment_from_dict", "environment_to_dict",
     "save_environment", "resolve_environment", "derive_inner", "derive_outer",
-    "outer_region", "validate_environment", "check_room",
+    "outer_region", "validate_environment", "check_room", "grid_to_dict", "VERSIONS",
 ]
 
 #: Default offset (m) for derived inner / outer characterizations.
@@ -78,8 +78,14 @@ MAX_COORD = 1e6
 _IMAGE_SUFFIXES = (".pgm", ".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".gif", ".ppm",
                    ".pbm", ".webp")
 
-_FIELDS = {"name", "bounds", "obstacles", "inner", "outer", "inner_margin", "outer_margin",
-           "robots_outside_outer", "solid"}
+_FIELDS = {"version", "name", "bounds", "obstacles", "inner", "outer", "inner_margin",
+           "outer_margin", "robots_outside_outer", "solid"}
+#: The fields of a grid file (version 2 with ``grid``): the rest is derived from the cells.
+_GRID_FIELDS = {"version", "name", "grid"}
+_GRID_KEYS = {"resolution", "origin", "width", "height", "cells", "inner_cells", "outer_cells"}
+#: The file format versions this reader knows (1: no ``version`` field; 2: ``solid``
+#: polygons may have holes, and a file may hold an occupancy grid instead of polygons).
+VERSIONS = (1, 2)
 
 
 # ----------------------------------------------------------------------------- exact geometry
@@ -263,6 +269,117 @@ def _polygon(poly: Any, where: str, err) -> np.ndarray:
     return arr
 
 
+def _solid_piece(poly: Any, where: str, err, version: int):
+    """A ``solid`` item: a simple polygon (a ring), or in version 2 also a polygon with
+    holes ``[exterior, hole, ...]`` (each a ring; the holes inside the exterior, apart)."""
+    nested = (isinstance(poly, list) and poly and isinstance(poly[0], list) and poly[0]
+              and isinstance(poly[0][0], list))
+    if not nested:
+        return _polygon(poly, where, err)
+    if version < 2:
+        raise err(f"{where}: a polygon with holes needs \"version\": 2")
+    import shapely
+
+    rings = tuple(_polygon(r, f"{where}[{k}]", err) for k, r in enumerate(poly))
+    g = shapely.Polygon(rings[0], rings[1:])
+    if not g.is_valid:
+        raise err(f"{where}: the holes must lie inside the exterior ring [0] and apart from "
+                  f"each other ({shapely.is_valid_reason(g)})")
+    return rings
+
+
+def _grid_from_dict(data: dict, source: str, err, inner_margin, outer_margin) -> Environment:
+    """A version-2 grid file: an occupancy grid's cell values (nav2's: 0 free, 100
+    occupied, -1 unknown, 1..99), from which E-, E, E+ and the solid are derived exactly as
+    from the map's YAML (:func:`visloc.maps.occupancy.grid_environment`)."""
+    import base64
+    import binascii
+    import zlib
+
+    from visloc.maps.occupancy import OccupancyGrid, grid_environment
+
+    unknown = sorted(set(data) - _GRID_FIELDS)
+    if unknown:
+        raise err(f"unknown field {unknown[0]!r} in a grid file (allowed: "
+                  f"{', '.join(sorted(_GRID_FIELDS))}; the rest is derived from the cells)")
+    g = data["grid"]
+    if not isinstance(g, dict):
+        raise err(f"grid: expected an object with {', '.join(sorted(_GRID_KEYS))}, got "
+                  f"{_short(g)}")
+    missing = sorted(_GRID_KEYS - set(g))
+    extra = sorted(set(g) - _GRID_KEYS)
+    if missing or extra:
+        raise err(f"grid: missing field {missing[0]!r}" if missing
+                  else f"grid: unknown field {extra[0]!r}")
+    res = g["resolution"]
+    if not (_is_number(res) and math.isfinite(res) and res > 0):
+        raise err(f"grid.resolution: expected a positive number of metres, got {_short(res)}")
+    origin = _point(g["origin"], "grid.origin", err)
+    dims = []
+    for key in ("width", "height"):
+        v = g[key]
+        if not (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 10**6):
+            raise err(f"grid.{key}: expected a whole number of cells >= 1, got {_short(v)}")
+        dims.append(v)
+    cells = []
+    for key in ("inner_cells", "outer_cells"):
+        v = g[key]
+        if not (isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 10**4):
+            raise err(f"grid.{key}: expected a whole number of cells >= 0, got {_short(v)}")
+        cells.append(v)
+    w, h = dims
+    if not isinstance(g["cells"], str):
+        raise err("grid.cells: expected the cell values as a base64 string of zlib-compressed "
+                  "int8 bytes, rows from the top")
+    try:
+        raw = zlib.decompress(base64.b64decode(g["cells"], validate=True), bufsize=w * h)
+    except (binascii.Error, ValueError, zlib.error) as exc:
+        raise err(f"grid.cells: not base64 zlib-compressed bytes ({exc})") from None
+    if len(raw) != w * h:
+        raise err(f"grid.cells: {len(raw)} cell values, expected width x height = {w * h}")
+    values = np.frombuffer(raw, dtype=np.int8).reshape(h, w).copy()
+    bad = (values < -1) | (values > 100)
+    if bad.any():
+        raise err(f"grid.cells: value {int(values[bad][0])} is not a cell value (-1 unknown, "
+                  "0 free .. 100 occupied)")
+    far = max(abs(origin[0]) + w * res, abs(origin[1]) + h * res)
+    if far > MAX_COORD:
+        raise err(f"grid: the {w} x {h} cells reach beyond ±{MAX_COORD:,.0f} m")
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name.strip():
+        raise err(f"name: expected a non-empty string, got {_short(name)}")
+    grid = OccupancyGrid(values=values, origin=(origin[0], origin[1]), resolution=float(res),
+                         source=source)
+    r = float(res)
+    inner = cells[0] * r if inner_margin is None else inner_margin
+    outer = cells[1] * r if outer_margin is None else outer_margin
+    env = grid_environment(grid, name=name, inner_margin=inner, outer_margin=outer)
+    if (inner_margin is None and env.grid.inner_cells != cells[0]) or (
+            outer_margin is None and env.grid.outer_cells != cells[1]):  # pragma: no cover
+        raise err("grid: margins in cells do not round-trip")  # (cells x r / r, rounded up)
+    validate_environment(env, source)
+    return env
+
+
+def grid_to_dict(env: Environment) -> dict[str, Any]:
+    """The version-2 grid file of a map built from an occupancy grid (``env.grid``): the
+    cell values (compressed), origin, resolution and margins in cells. Loading it gives an
+    environment equal to ``env``, derived by the same code as from the map's YAML."""
+    import base64
+    import zlib
+
+    g = env.grid
+    if g is None:
+        raise ValueError(f"{env.name}: not a map built from an occupancy grid")
+    h, w = g.shape
+    cells = base64.b64encode(zlib.compress(np.ascontiguousarray(g.values, np.int8).tobytes(),
+                                           9)).decode("ascii")
+    return {"version": 2, "name": env.name,
+            "grid": {"resolution": g.resolution, "origin": [g.origin[0], g.origin[1]],
+                     "width": w, "height": h, "inner_cells": g.inner_cells,
+                     "outer_cells": g.outer_cells, "cells": cells}}
+
+
 def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float | None = None,
                           outer_margin: float | None = None) -> Environment:
     """Build and validate an :class:`Environment` from parsed JSON ``data``.
@@ -276,6 +393,15 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
     if not isinstance(data, dict):
         raise err("expected a JSON object with 'bounds' and 'obstacles', "
                   f"got {type(data).__name__}")
+    version = data.get("version", 1)
+    if not (isinstance(version, int) and not isinstance(version, bool)
+            and version in VERSIONS):
+        raise err(f"version: expected {' or '.join(map(str, VERSIONS))}, got "
+                  f"{_short(version)} (a newer visloc may read this file)")
+    if "grid" in data:
+        if version < 2:
+            raise err("grid: needs \"version\": 2")
+        return _grid_from_dict(data, source, err, inner_margin, outer_margin)
     unknown = sorted(set(data) - _FIELDS)
     if unknown:
         raise err(f"unknown field {unknown[0]!r} (allowed: {', '.join(sorted(_FIELDS))})")
@@ -335,7 +461,8 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
         if not outside:
             raise err("solid: given with robots_outside_outer false; the solid region is "
                       "where robots never are, so it needs robots_outside_outer true")
-        solid = tuple(_polygon(poly, f"solid[{i}]", err) for i, poly in enumerate(raw))
+        solid = tuple(_solid_piece(poly, f"solid[{i}]", err, version)
+                      for i, poly in enumerate(raw))
     env = Environment(name=name, bounds=bounds, obstacles=tuple(obstacles), inner=inner,
                       outer=outer, robots_outside_outer=outside, solid=solid)
     validate_environment(env, source)
@@ -420,12 +547,27 @@ def _check_solid(env: Environment, src: str):
     if gap.length > 0:
         part = max(shapely.get_parts(gap), key=lambda g: g.length)
         mid = part.interpolate(0.5, normalized=True)
-        k = int(np.argmin([shapely.LinearRing(r).distance(mid) for r in solid]))
+        k = int(np.argmin([shapely.LinearRing(r[0] if isinstance(r, tuple) else r)
+                           .distance(mid) for r in solid]))
         raise UserError(f"{src}: solid[{k}]: its edge near ({mid.x:.6g}, {mid.y:.6g}) borders "
                         "free space but is not on an outer segment (the boundary of the "
                         "solid region must lie on E+, so that a line of sight from free "
                         "space into an obstacle crosses E+)")
     return region
+
+
+def _check_grid_free(env: Environment, src: str) -> None:
+    """A map derived from a grid (:func:`visloc.maps.occupancy.grid_environment`): E- ⊆ E ⊆
+    E+ and the solid hold by construction; only the free space is left to check: some
+    cell of the map outside the grown non-free cells."""
+    mask, _, _ = env.grid.outer_mask()
+    k = env.grid.outer_cells
+    inside = mask[k:mask.shape[0] - k, k:mask.shape[1] - k]
+    if inside.all():
+        raise UserError(f"{src}: no free space: the non-free cells cover the whole region "
+                        f"{_short(env.bounds.tolist())}, so robots have nowhere to be (no free "
+                        "cell: check free_thresh, occupied_thresh and negate"
+                        + (", or a smaller outer margin)" if k else ")"))
 
 
 def validate_environment(env: Environment, source: str | None = None) -> None:
@@ -442,6 +584,9 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
     from shapely.geometry import Polygon
 
     src = source or env.name
+    if env.grid is not None and env.__dict__.get("_cache", {}).get("derived"):
+        _check_grid_free(env, src)  # derived from the cells: sound by construction
+        return
     boxes = np.array([(p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max())
                       for p in env.obstacles]).reshape(-1, 4)
     for k, seg in enumerate(env.inner):
@@ -490,6 +635,14 @@ def check_room(env: Environment, source: str | None = None, clearance: float = 0
 
     src = source or env.name
     b = env.bounds
+    if env.grid is not None:  # quick: a free cell whose neighbours within the clearance
+        from visloc.maps.occupancy import erode  # are free (and in the map) has room
+
+        mask, _, _ = env.grid.outer_mask()
+        k = env.grid.outer_cells
+        free = ~mask[k:mask.shape[0] - k, k:mask.shape[1] - k]
+        if erode(free, int(math.ceil(clearance / env.grid.resolution))).any():
+            return
     inner = (b[0] + clearance, b[1] + clearance, b[2] - clearance, b[3] - clearance)
     if inner[0] > inner[2] or inner[1] > inner[3]:
         raise UserError(f"{src}: no room for a robot: the region {_short(b.tolist())} is "
@@ -569,14 +722,17 @@ def load_environment(path: str | os.PathLike, inner_margin: float | None = None,
 def environment_to_dict(env: Environment) -> dict[str, Any]:
     """The file representation of ``env`` (inner and outer written explicitly; ``solid``
     when the map has one, e.g. one read from an occupancy grid)."""
+    holes = env.solid is not None and any(isinstance(p, tuple) for p in env.solid)
     return {
+        **({"version": 2} if holes else {}),
         "name": env.name,
         "bounds": env.bounds.tolist(),
         "obstacles": [p.tolist() for p in env.obstacles],
         "inner": env.inner.tolist(),
         "outer": env.outer.tolist(),
         "robots_outside_outer": env.robots_outside_outer,
-        **({"solid": [r.tolist() for r in env.solid]} if env.solid is not None else {}),
+        **({"solid": [[r.tolist() for r in p] if isinstance(p, tuple) else p.tolist()
+                      for p in env.solid]} if env.solid is not None else {}),
     }
 
 
@@ -596,7 +752,9 @@ def _dumps(data: dict[str, Any]) -> str:
 
 
 def save_environment(env: Environment, path: str | os.PathLike, force: bool = False) -> Path:
-    """Write ``env`` to ``path`` as JSON; refuses to overwrite an existing file unless ``force``."""
+    """Write ``env`` to ``path`` as JSON; refuses to overwrite an existing file unless
+    ``force``. A map built from an occupancy grid is written as its grid (a version-2 grid
+    file, :func:`grid_to_dict`), from which it is derived again exactly."""
     from visloc.outputs import write_text
 
     if not os.fspath(path).strip():
@@ -610,7 +768,8 @@ def save_environment(env: Environment, path: str | os.PathLike, force: bool = Fa
         raise UserError(f"{p}: file exists; not overwriting it (use --force)")
     # whole or not at all: a temporary file, then a rename (a hard link without --force,
     # which never replaces a file created meanwhile)
-    return write_text(p, _dumps(environment_to_dict(env)), overwrite=force)
+    data = grid_to_dict(env) if env.grid is not None else environment_to_dict(env)
+    return write_text(p, _dumps(data), overwrite=force)
 
 
 def resolve_environment(spec: str | Environment) -> Environment:

@@ -35,9 +35,10 @@ closed occupied cells; margins are applied in whole cells, rounded up):
   identical runs of the rows above (interior-disjoint simple polygons). So robots are
   placed and moved in free cells, ``E- ⊆ O ⊆ E = S ⊆ E+``, and ``bounds`` is the map's
   extent.
-- ``solid`` (the region robots never enter) = ``S`` dilated like E+, as rectangles merged
-  the same way: its boundary is E+, and free space that walls enclose (a bounded face of
-  E+) stays free. A JSON map written from the grid keeps it (``"solid"``).
+- ``solid`` (the region robots never enter) = ``S`` dilated like E+, merged exactly into
+  polygons with holes (:mod:`visloc.maps.trace`): its boundary is E+, and free space that
+  walls enclose (a bounded face of E+) is a hole, so it stays free. ``visloc env import``
+  writes the grid itself (a version-2 grid file), from which all this is derived again.
 
 A ``free_thresh`` above ``50/255 ≈ 0.196`` makes the value 205 that map savers write for
 unknown cells load as free (nav2's own default 0.25 does this): :class:`MapWarning`.
@@ -562,8 +563,9 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
     non-free cells as rectangles, ``E-`` = boundary of the occupied cells (shrunk by
     ``inner_margin``), ``E+`` = boundary of the non-free cells (grown by ``outer_margin``);
     margins in metres, applied in whole cells (rounded up); ``solid`` = the grown non-free
-    cells as rectangles (:meth:`OccupancyGrid.solid_rings`), so that free space enclosed by
-    walls stays free. The grid rides along as ``env.grid`` (for drawing)."""
+    cells merged into polygons with holes (:meth:`OccupancyGrid.solid_polygons`), so that
+    free space enclosed by walls stays free (a hole). The grid rides along as ``env.grid``
+    (for drawing, and written by :func:`visloc.maps.files.save_environment`)."""
     r = grid.resolution
     kin = _cells(inner_margin, r, "inner_margin")
     kout = _cells(outer_margin, r, "outer_margin")
@@ -581,9 +583,13 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
     grid = replace(grid, inner_cells=kin, outer_cells=kout)
     outer = boundary_segments(*grid.outer_mask())
     stem = Path(grid.source).stem if grid.source else "grid"
-    return Environment(name=name or stem, bounds=grid.bounds, obstacles=obstacles,
-                       inner=inner, outer=outer, robots_outside_outer=True,
-                       solid=tuple(grid.solid_rings("outer")), grid=grid)
+    env = Environment(name=name or stem, bounds=grid.bounds, obstacles=obstacles,
+                      inner=inner, outer=outer, robots_outside_outer=True,
+                      solid=tuple(grid.solid_polygons("outer")), grid=grid)
+    # derived here from the cells: E- ⊆ E ⊆ E+ and the solid hold by construction (a copy
+    # made with dataclasses.replace is checked in full again)
+    env.__dict__.setdefault("_cache", {})["derived"] = True
+    return env
 
 
 def load_occupancy_map(path: str | os.PathLike, inner_margin: float | None = None,

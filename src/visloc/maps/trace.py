@@ -172,7 +172,7 @@ def cell_rings(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[list, 
     m = np.ascontiguousarray(mask, dtype=np.bool_)
     if m.size == 0 or not m.any():
         return [], np.zeros(0, np.int64), np.zeros(0, np.int64)
-    verts, starts, seeds, _ = _trace(m)
+    verts, starts, seeds, areas = _trace(m)
     lab, _ = _label(m)
     seeds = np.array(seeds, dtype=np.int64).reshape(-1, 2)
     comp = lab[seeds[:, 0], seeds[:, 1]]
@@ -183,14 +183,23 @@ def cell_rings(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[list, 
     pinched = set(np.unique(ring_of[np.isin(key, srt[1:][srt[1:] == srt[:-1]])]).tolist())
     xs = np.asarray(xs, dtype=np.float64)
     ys = np.asarray(ys, dtype=np.float64)
-    rings, comps, signs = [], [], []
+    xy = np.stack([xs[verts[:, 1]], ys[verts[:, 0]]], axis=1)
+    signs = np.where(np.asarray(areas, dtype=np.int64) > 0, 1, -1)
+    rings = np.split(xy, starts[1:-1])
+    if not pinched:
+        return rings, comp, signs
+    out, comps, sgn = [], [], []
     for r, part in enumerate(np.split(verts, starts[1:-1])):
-        loops = _split_pinches(part) if r in pinched else [part]
-        for loop in loops:
-            rings.append(np.stack([xs[loop[:, 1]], ys[loop[:, 0]]], axis=1))
+        if r not in pinched:
+            out.append(rings[r])
             comps.append(comp[r])
-            signs.append(1 if _area2_cells(loop) > 0 else -1)
-    return rings, np.array(comps, dtype=np.int64), np.array(signs, dtype=np.int64)
+            sgn.append(signs[r])
+            continue
+        for loop in _split_pinches(part):
+            out.append(np.stack([xs[loop[:, 1]], ys[loop[:, 0]]], axis=1))
+            comps.append(comp[r])
+            sgn.append(1 if _area2_cells(loop) > 0 else -1)
+    return out, np.array(comps, dtype=np.int64), np.array(sgn, dtype=np.int64)
 
 
 def _area2_cells(r: np.ndarray) -> int:
