@@ -200,3 +200,38 @@ def test_inner_faces_inside_an_obstacle_still_give_the_prior():
     # a box reaching out of the inner square keeps the free part and the 0.1 m margin
     out = Estimator().prior(env).contract(np.array([[0.5, 2.0], [1.5, 2.5]]))
     assert out.tolist() == [[0.5, 1.1], [1.5, 2.5]]
+
+
+# ----------------------------------------------------------------------------- plots
+
+def test_plots_draw_the_merged_solid_and_frame_the_known_free_space():
+    """A grid map framed by its free cells (and 1 m), not by the unknown space around them;
+    a polygon map with a solid draws its merged polygons, one patch each (here 1, not the
+    16 cells); the y-axis label lies inside the figure."""
+    from visloc.plot.figures import map_frame, plot_environment
+
+    v = np.full((40, 40), -1, dtype=np.int8)  # unknown, 4 x 4 m at 10 cm
+    v[10:20, 5:15] = 100
+    v[11:19, 6:14] = 0  # a room x 0.6..1.4, y 2.1..2.9
+    grid = OccupancyGrid(values=v, origin=(0.0, 0.0), resolution=0.1, source="r.yaml")
+    env = grid_environment(grid)
+    assert map_frame(env).tolist() == pytest.approx([0.0, 1.1, 2.4, 3.9])
+    fig = plot_environment(env)
+    ax = fig.axes[0]
+    assert ax.get_xlim() == pytest.approx((-0.25, 2.65))
+    fig.canvas.draw()
+    assert ax.yaxis.label.get_window_extent().x0 >= 0
+    far = grid_environment(OccupancyGrid(values=v, origin=(-1000.0, -1000.0), resolution=0.1,
+                                         source="far.yaml"))
+    fig = plot_environment(far)  # tick labels such as -1000.5: the label was cut off
+    fig.canvas.draw()
+    assert fig.axes[0].yaxis.label.get_window_extent().x0 >= 0
+    cells = tuple(np.array([[x, y], [x + 0.25, y], [x + 0.25, y + 0.25], [x, y + 0.25]])
+                  for x in np.arange(0, 1, 0.25) for y in np.arange(0, 1, 0.25))
+    poly = Environment("p", np.array([-1.0, -1.0, 3.0, 3.0]), obstacles=cells, solid=cells,
+                       outer=np.array([[[0, 0], [1, 0]], [[1, 0], [1, 1]], [[1, 1], [0, 1]],
+                                       [[0, 1], [0, 0]]], dtype=float))
+    fig = plot_environment(poly)
+    patches = [c for c in fig.axes[0].collections if len(c.get_paths()) and
+               c.get_paths()[0].codes is not None]
+    assert len(patches) == 1 and len(patches[0].get_paths()) == 1

@@ -66,7 +66,7 @@ STYLE: dict[str, dict[str, Any]] = {
 }
 
 _MAP_FIGSIZE = (8.4, 6.4)  # inches; map axes on the left, legend and scale bar on the right
-_MAP_RECT = (0.08, 0.08, 0.60, 0.84)  # axes position (left, bottom, width, height), figure fraction
+_MAP_RECT = (0.12, 0.08, 0.56, 0.84)  # axes position (left, bottom, width, height), figure fraction
 _PAD = 0.25  # metres of margin around the region
 
 
@@ -132,7 +132,8 @@ def _scale_bar(ax: Axes, env: Environment) -> None:
     """A 1 m (or larger, for big maps) scale bar just right of the axes, at the bottom."""
     from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
-    span = float(max(env.bounds[2] - env.bounds[0], env.bounds[3] - env.bounds[1]))
+    f = map_frame(env)
+    span = float(max(f[2] - f[0], f[3] - f[1]))
     length = next(v for v in (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, np.inf)
                   if v >= span / 10)
     if not np.isfinite(length):
@@ -145,6 +146,41 @@ def _scale_bar(ax: Axes, env: Environment) -> None:
     ax.add_artist(bar)
 
 
+def _polygon_patch(rings):
+    """A patch of a polygon with holes ``(exterior, *holes)`` (a compound path)."""
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MplPath
+
+    verts, codes = [], []
+    for r in rings:
+        verts += [*r.tolist(), r[0].tolist()]
+        codes += [MplPath.MOVETO] + [MplPath.LINETO] * (len(r) - 1) + [MplPath.CLOSEPOLY]
+    return PathPatch(MplPath(verts, codes))
+
+
+def map_frame(env: Environment) -> np.ndarray:
+    """``[xmin, ymin, xmax, ymax]`` to frame a map: its known free space and one metre
+    around it, within the map (the free cells of a grid map; ``bounds`` minus ``solid``),
+    else its region ``bounds``."""
+    b = env.bounds
+    grid = getattr(env, "grid", None)
+    if grid is None and env.solid:  # a polygon map with a solid: the free space it leaves
+        import shapely
+
+        free = shapely.box(*b).difference(env.solid_region())
+        if free.is_empty:
+            return b
+        f = np.array(free.bounds) + [-1.0, -1.0, 1.0, 1.0]
+        return np.array([max(f[0], b[0]), max(f[1], b[1]), min(f[2], b[2]), min(f[3], b[3])])
+    if grid is None or not grid.free.any():
+        return b
+    rows, cols = np.nonzero(grid.free[::-1])
+    xs, ys = grid.xs(), grid.ys()
+    f = np.array([xs[cols.min()] - 1.0, ys[rows.min()] - 1.0, xs[cols.max() + 1] + 1.0,
+                  ys[rows.max() + 1] + 1.0])
+    return np.array([max(f[0], b[0]), max(f[1], b[1]), min(f[2], b[2]), min(f[3], b[3])])
+
+
 def _draw_environment(ax: Axes, env: Environment) -> list[Any]:
     """Draw obstacles, E-, E+ and the region border; return legend handles."""
     b = env.bounds
@@ -154,6 +190,9 @@ def _draw_environment(ax: Axes, env: Environment) -> list[Any]:
     if grid is not None:  # an occupancy grid: its image in map coordinates, under the segments
         ax.imshow(grid.display_image(), cmap="gray", vmin=0, vmax=255, origin="upper",
                   extent=grid.extent, interpolation="nearest", zorder=0.5)
+    elif env.solid is not None and env.solid:  # the solid region, merged (holes: free)
+        ax.add_collection(PatchCollection([_polygon_patch(p) for p in env.solid_polygons()[0]],
+                                          zorder=2, match_original=False, **STYLE["obstacle"]))
     elif env.obstacles:
         ax.add_collection(PatchCollection([Polygon(p, closed=True) for p in env.obstacles],
                                           zorder=2, match_original=False, **STYLE["obstacle"]))
@@ -162,14 +201,16 @@ def _draw_environment(ax: Axes, env: Environment) -> list[Any]:
                                          **STYLE["inner"]))
     if len(env.outer):
         ax.add_collection(LineCollection(env.outer, zorder=3, **STYLE["outer"]))
-    ax.set_xlim(b[0] - _PAD, b[2] + _PAD)
-    ax.set_ylim(b[1] - _PAD, b[3] + _PAD)
+    f = map_frame(env)
+    ax.set_xlim(f[0] - _PAD, f[2] + _PAD)
+    ax.set_ylim(f[1] - _PAD, f[3] + _PAD)
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     return [
         (Patch(label="grid: free, occupied, unknown", facecolor="#cdcdcd", edgecolor="#000000",
                linewidth=0.5) if grid is not None
+         else Patch(label="solid region (merged)", **STYLE["obstacle"]) if env.solid
          else Patch(label="obstacle E (true)", **STYLE["obstacle"])),
         Line2D([], [], label=f"inner segments E− ({len(env.inner)})", **STYLE["inner"]),
         Line2D([], [], label=f"outer segments E+ ({len(env.outer)})", **STYLE["outer"]),
@@ -283,7 +324,8 @@ def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
     A robot outside its own box (a broken guarantee) is drawn as a pink cross. The title
     gives the step (if ``step`` is given) and the team mean box widths. ``fit_boxes``: widen
     the axes so that boxes reaching beyond the region are drawn whole (else they are clipped
-    a little outside the region border).
+    a little outside the region border); a grid map keeps its frame (:func:`map_frame`, the
+    known free space), where boxes are clipped.
     """
     truth = np.asarray(truth, dtype=np.float64).reshape(-1, 2)
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
@@ -294,7 +336,7 @@ def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
     art = _StateArtists(ax, len(truth))
     art.update(truth, boxes, visibility)
     finite = boxes[np.all(np.isfinite(boxes), axis=(1, 2))]
-    if fit_boxes and len(finite):
+    if fit_boxes and len(finite) and getattr(env, "grid", None) is None:
         (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
         ax.set_xlim(min(x0, finite[:, 0, 0].min() - _PAD), max(x1, finite[:, 0, 1].max() + _PAD))
         ax.set_ylim(min(y0, finite[:, 1, 0].min() - _PAD), max(y1, finite[:, 1, 1].max() + _PAD))
