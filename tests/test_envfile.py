@@ -63,7 +63,7 @@ def test_derived_characterizations_nonconvex_and_thin():
     # E- ⊆ E, and the thin obstacle has no inner segment
     for seg in env.inner:
         assert polys[0].covers(LineString(seg))
-    assert len(env.inner) == 8
+    assert len(env.inner) == 8 + 2  # the ring, and 2 chords along the U's arms (inner_chords)
     assert len(env.outer) == 8 + 4
     # every outer segment is 5 cm (up to mitre corners) from its obstacle
     union = polys[0].union(polys[1])

@@ -235,3 +235,33 @@ def test_plots_draw_the_merged_solid_and_frame_the_known_free_space():
     patches = [c for c in fig.axes[0].collections if len(c.get_paths()) and
                c.get_paths()[0].codes is not None]
     assert len(patches) == 1 and len(patches[0].get_paths()) == 1
+
+
+# ----------------------------------------------------------------------------- chords in E-
+
+def test_inner_chords_lie_inside_their_obstacle():
+    """``inner_chords``: the longest vertex-to-vertex chords of each shrunk obstacle that lie
+    in it (exact test), in addition to its ring: a rectangle gets its two diagonals, an
+    L-shape only chords that stay inside, a triangle none (no chord that is not an edge)."""
+    from visloc.maps.files import _segment_in_polygon, derive_inner, environment_from_dict
+
+    rect = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    ell = np.array([[3.0, 0.0], [5.0, 0.0], [5.0, 0.5], [3.5, 0.5], [3.5, 2.0], [3.0, 2.0]])
+    tri = np.array([[6.0, 0.0], [7.0, 0.0], [6.5, 1.0]])
+    ring = derive_inner([rect, ell, tri], 0.05)
+    more = derive_inner([rect, ell, tri], 0.05, chords=4)
+    assert len(more) - len(ring) == 2 + 4
+    known = {tuple(x.ravel()) for x in ring}
+    extra = np.array([x for x in more if tuple(x.ravel()) not in known])  # each ring, then
+    assert len(extra) == 6                                               # its chords
+    for seg in extra:
+        assert any(_segment_in_polygon(seg, p) for p in (rect, ell))
+        assert any(shapely.Polygon(p).covers(shapely.LineString(seg)) for p in (rect, ell))
+    diag = np.hypot(*(extra[:2, 1] - extra[:2, 0]).T)
+    assert diag == pytest.approx([np.hypot(1.9, 0.9)] * 2)
+    # an L-shape's chord across its notch would leave it: none of those is kept
+    notch = np.array([[3.05, 1.95], [4.95, 0.05]])
+    assert not _segment_in_polygon(notch, ell)
+    env = environment_from_dict({"bounds": [-1, -1, 8, 3], "obstacles": [
+        rect.tolist(), ell.tolist(), tri.tolist()], "inner_chords": 4}, "c.json")
+    assert np.array_equal(env.inner, more)

@@ -68,6 +68,10 @@ __all__ = [
 
 #: Default offset (m) for derived inner / outer characterizations.
 DEFAULT_MARGIN = 0.05
+#: Chords per obstacle added to a derived inner characterization (``inner_chords``): on a
+#: forest-like map (40 small obstacles, 8 robots, 300 steps, seeds 0-2) 2 chords tracked in
+#: 3 of 3 seeds, the rings alone in 1 (docs/environments.md).
+DEFAULT_CHORDS = 2
 
 #: Largest coordinate magnitude accepted (m): 1,000 km. Robots move 20 cm per step and
 #: start in 1 m boxes; coordinates far beyond this are a unit mistake, and squared
@@ -79,7 +83,7 @@ _IMAGE_SUFFIXES = (".pgm", ".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".g
                    ".pbm", ".webp")
 
 _FIELDS = {"version", "name", "bounds", "obstacles", "inner", "outer", "inner_margin",
-           "outer_margin", "robots_outside_outer", "solid"}
+           "outer_margin", "robots_outside_outer", "solid", "inner_chords"}
 #: The fields of a grid file (version 2 with ``grid``): the rest is derived from the cells.
 _GRID_FIELDS = {"version", "name", "grid"}
 _GRID_KEYS = {"resolution", "origin", "width", "height", "cells", "inner_cells", "outer_cells"}
@@ -154,8 +158,12 @@ def derive_outer(obstacles, margin: float = DEFAULT_MARGIN) -> np.ndarray:
     return np.concatenate(segs) if segs else np.zeros((0, 2, 2))
 
 
-def derive_inner(obstacles, margin: float = DEFAULT_MARGIN) -> np.ndarray:
-    """Inner segments: each polygon shrunk inward by ``margin``; none when too thin."""
+def derive_inner(obstacles, margin: float = DEFAULT_MARGIN, chords: int = 0) -> np.ndarray:
+    """Inner segments: each polygon shrunk inward by ``margin``; none when too thin. With
+    ``chords > 0``, also the ``chords`` longest chords between vertices of each shrunk
+    polygon that lie inside the obstacle (decided exactly, :func:`_segment_in_polygon`):
+    segments across the obstacle, which a "seen" reading's line of sight cannot cross
+    either, and which cut more lines per segment than the ring's short edges."""
     from shapely.geometry import Polygon
 
     segs: list[np.ndarray] = []
@@ -163,7 +171,34 @@ def derive_inner(obstacles, margin: float = DEFAULT_MARGIN) -> np.ndarray:
         shrunk = Polygon(p).buffer(-margin, join_style="mitre")
         if not shrunk.is_empty:
             segs += _rings_to_segments(shrunk)
+            if chords > 0:
+                segs += _chords(shrunk, np.asarray(p, dtype=np.float64), chords)
     return np.concatenate(segs) if segs else np.zeros((0, 2, 2))
+
+
+def _chords(shrunk, obstacle: np.ndarray, count: int) -> list[np.ndarray]:
+    """The ``count`` longest vertex-to-vertex chords of each piece of ``shrunk`` (not its
+    edges) that lie exactly inside ``obstacle``, as ``(k, 2, 2)`` segments."""
+    out = []
+    for poly in getattr(shrunk, "geoms", [shrunk]):
+        v = np.asarray(poly.exterior.coords, dtype=np.float64)[:-1]
+        k = len(v)
+        if k < 4 or k > 40:
+            continue
+        i, j = np.triu_indices(k, 2)
+        keep = ~((i == 0) & (j == k - 1))  # adjacent around the ring
+        i, j = i[keep], j[keep]
+        order = np.argsort(-np.hypot(*(v[i] - v[j]).T), kind="stable")
+        found = []
+        for q in order:
+            seg = np.stack([v[i[q]], v[j[q]]])
+            if _segment_in_polygon(seg, obstacle):
+                found.append(seg)
+                if len(found) == count:
+                    break
+        if found:
+            out.append(np.array(found))
+    return out
 
 
 def outer_region(outer: np.ndarray):
@@ -445,8 +480,11 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
     om = outer_margin if outer_margin is not None else (
         _margin(data["outer_margin"], "outer_margin", err) if "outer_margin" in data
         else DEFAULT_MARGIN)
+    chords = data.get("inner_chords", DEFAULT_CHORDS)
+    if not (isinstance(chords, int) and not isinstance(chords, bool) and 0 <= chords <= 100):
+        raise err(f"inner_chords: expected a whole number from 0 to 100, got {_short(chords)}")
     inner = (_segments(data["inner"], "inner", err) if "inner" in data
-             else derive_inner(obstacles, im))
+             else derive_inner(obstacles, im, chords))
     outer = (_segments(data["outer"], "outer", err) if "outer" in data
              else derive_outer(obstacles, om))
     outside = data.get("robots_outside_outer", True)
