@@ -265,3 +265,21 @@ def test_inner_chords_lie_inside_their_obstacle():
     env = environment_from_dict({"bounds": [-1, -1, 8, 3], "obstacles": [
         rect.tolist(), ell.tolist(), tri.tolist()], "inner_chords": 4}, "c.json")
     assert np.array_equal(env.inner, more)
+
+
+def test_grid_chords_lie_inside_the_occupied_cells():
+    """``grid_environment(inner_chords=k)``: chords across each merged occupied polygon,
+    inside its cells (against the union of the cell boxes), none across a hole or a notch."""
+    v = np.zeros((12, 12), dtype=np.int8)
+    v[2:10, 2:5] = 100  # an L: a vertical bar and a foot
+    v[7:10, 5:10] = 100
+    v[3:6, 7:10] = 100  # a ring with a free hole in it
+    v[4, 8] = 0
+    grid = OccupancyGrid(values=v, origin=(0.0, 0.0), resolution=0.25, source="c.yaml")
+    plain, more = grid_environment(grid), grid_environment(grid, inner_chords=3)
+    occupied = cells_union(grid.occupied[::-1], grid.xs(), grid.ys())
+    assert len(more.inner) == len(plain.inner) + 3  # the L's; the ring's 2 cross its hole
+    for s in more.inner:
+        assert occupied.covers(shapely.LineString(s))
+    hole = shapely.box(2.0, 1.5, 2.25, 1.75)  # the free cell (4, 8)
+    assert not any(shapely.LineString(s).intersects(hole.buffer(-1e-9)) for s in more.inner)

@@ -557,8 +557,33 @@ def _cells(margin: float, resolution: float, field: str) -> int:
     return int(math.ceil(margin / resolution - 1e-9)) if margin > 0 else 0
 
 
+def cell_chords(polygons, count: int, max_vertices: int = 60) -> np.ndarray:
+    """The ``count`` longest vertex-to-vertex chords (not edges) of each polygon ``(exterior,
+    *holes)`` with at most ``max_vertices`` exterior vertices that lie inside it (shapely's
+    ``covers``: exact on these cell-corner coordinates), as segments ``(m, 2, 2)``."""
+    import shapely
+
+    out = []
+    for poly in polygons:
+        v = poly[0]
+        k = len(v)
+        if count <= 0 or k < 4 or k > max_vertices:
+            continue
+        g = shapely.Polygon(poly[0], poly[1:])
+        shapely.prepare(g)
+        i, j = np.triu_indices(k, 2)
+        keep = ~((i == 0) & (j == k - 1))
+        i, j = i[keep], j[keep]
+        order = np.argsort(-np.hypot(*(v[i] - v[j]).T), kind="stable")
+        segs = np.stack([v[i[order]], v[j[order]]], axis=1)
+        inside = shapely.covers(g, shapely.linestrings(segs))
+        out.append(segs[inside][:count])
+    return np.concatenate(out) if out else np.zeros((0, 2, 2))
+
+
 def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
-                     inner_margin: float = 0.0, outer_margin: float = 0.0) -> Environment:
+                     inner_margin: float = 0.0, outer_margin: float = 0.0,
+                     inner_chords: int = 0) -> Environment:
     """The :class:`Environment` of an occupancy grid (module docstring): obstacles = the
     non-free cells as rectangles, ``E-`` = boundary of the occupied cells (shrunk by
     ``inner_margin``), ``E+`` = boundary of the non-free cells (grown by ``outer_margin``);
@@ -581,6 +606,9 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
     obstacles = tuple(corners)
     inner = boundary_segments(erode(occupied, kin), xs, ys, labels=np.maximum(labels, 0))
     grid = replace(grid, inner_cells=kin, outer_cells=kout)
+    if inner_chords > 0:  # chords across the occupied solid (docs/occupancy.md)
+        inner = np.concatenate([inner, cell_chords(grid.solid_polygons("inner"),
+                                                   inner_chords)])
     outer = boundary_segments(*grid.outer_mask())
     stem = Path(grid.source).stem if grid.source else "grid"
     env = Environment(name=name or stem, bounds=grid.bounds, obstacles=obstacles,
