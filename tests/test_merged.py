@@ -283,3 +283,20 @@ def test_grid_chords_lie_inside_the_occupied_cells():
         assert occupied.covers(shapely.LineString(s))
     hole = shapely.box(2.0, 1.5, 2.25, 1.75)  # the free cell (4, 8)
     assert not any(shapely.LineString(s).intersects(hole.buffer(-1e-9)) for s in more.inner)
+
+
+def test_grid_chords_round_trip_and_validate(tmp_path):
+    """The grid file records inner_chords; a chord across several obstacle rectangles is
+    accepted by the full validation (inside their union)."""
+    from dataclasses import replace
+
+    from visloc.maps.files import load_environment, save_environment, validate_environment
+
+    v = np.zeros((12, 12), dtype=np.int8)
+    v[2:10, 2:5] = 100
+    v[7:10, 5:10] = 100
+    grid = OccupancyGrid(values=v, origin=(0.0, 0.0), resolution=0.25, source="c.yaml")
+    env = grid_environment(grid, inner_chords=3)
+    back = load_environment(save_environment(env, tmp_path / "c.json"))
+    assert back == env and back.grid.inner_chords == 3
+    validate_environment(replace(env, grid=None), "c")  # the full checks, not by construction

@@ -86,7 +86,8 @@ _FIELDS = {"version", "name", "bounds", "obstacles", "inner", "outer", "inner_ma
            "outer_margin", "robots_outside_outer", "solid", "inner_chords"}
 #: The fields of a grid file (version 2 with ``grid``): the rest is derived from the cells.
 _GRID_FIELDS = {"version", "name", "grid"}
-_GRID_KEYS = {"resolution", "origin", "width", "height", "cells", "inner_cells", "outer_cells"}
+_GRID_KEYS = {"resolution", "origin", "width", "height", "cells", "inner_cells", "outer_cells",
+              "inner_chords"}
 #: The file format versions this reader knows (1: no ``version`` field; 2: ``solid``
 #: polygons may have holes, and a file may hold an occupancy grid instead of polygons).
 VERSIONS = (1, 2)
@@ -357,7 +358,7 @@ def _grid_from_dict(data: dict, source: str, err, inner_margin, outer_margin) ->
             raise err(f"grid.{key}: expected a whole number of cells >= 1, got {_short(v)}")
         dims.append(v)
     cells = []
-    for key in ("inner_cells", "outer_cells"):
+    for key in ("inner_cells", "outer_cells", "inner_chords"):
         v = g[key]
         if not (isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 10**4):
             raise err(f"grid.{key}: expected a whole number of cells >= 0, got {_short(v)}")
@@ -388,7 +389,8 @@ def _grid_from_dict(data: dict, source: str, err, inner_margin, outer_margin) ->
     r = float(res)
     inner = cells[0] * r if inner_margin is None else inner_margin
     outer = cells[1] * r if outer_margin is None else outer_margin
-    env = grid_environment(grid, name=name, inner_margin=inner, outer_margin=outer)
+    env = grid_environment(grid, name=name, inner_margin=inner, outer_margin=outer,
+                           inner_chords=cells[2])
     if (inner_margin is None and env.grid.inner_cells != cells[0]) or (
             outer_margin is None and env.grid.outer_cells != cells[1]):  # pragma: no cover
         raise err("grid: margins in cells do not round-trip")  # (cells x r / r, rounded up)
@@ -412,7 +414,8 @@ def grid_to_dict(env: Environment) -> dict[str, Any]:
     return {"version": 2, "name": env.name,
             "grid": {"resolution": g.resolution, "origin": [g.origin[0], g.origin[1]],
                      "width": w, "height": h, "inner_cells": g.inner_cells,
-                     "outer_cells": g.outer_cells, "cells": cells}}
+                     "outer_cells": g.outer_cells, "inner_chords": g.inner_chords,
+                     "cells": cells}}
 
 
 def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float | None = None,
@@ -611,7 +614,8 @@ def _check_grid_free(env: Environment, src: str) -> None:
 def validate_environment(env: Environment, source: str | None = None) -> None:
     """Check ``E- ⊆ E`` and ``E ⊆ E+`` (the guarantee's premises); raise ``UserError``.
 
-    - every inner segment lies inside some obstacle (closed polygon, exact test);
+    - every inner segment lies inside some obstacle (closed polygon, exact test), or inside
+      the union of the obstacles (shapely: a segment across touching obstacles);
     - every obstacle is covered by the bounded faces of the outer segments' arrangement;
     - with ``solid``: every obstacle lies in its union ``R``, and ``∂R`` lies on the outer
       segments (:func:`_check_solid`);
@@ -627,12 +631,18 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
         return
     boxes = np.array([(p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max())
                       for p in env.obstacles]).reshape(-1, 4)
+    union = None
     for k, seg in enumerate(env.inner):
         lo, hi = seg.min(axis=0), seg.max(axis=0)
         # candidates: the obstacles whose bounding box holds the segment's (exact floats)
         cand = np.flatnonzero((boxes[:, 0] <= lo[0]) & (boxes[:, 1] <= lo[1])
                               & (hi[0] <= boxes[:, 2]) & (hi[1] <= boxes[:, 3]))
         ok = any(_segment_in_polygon(seg, env.obstacles[c]) for c in cand)
+        if not ok:  # across touching obstacles (a chord over a grid's cells): their union
+            if union is None:
+                union = shapely.union_all([Polygon(p) for p in env.obstacles])
+                shapely.prepare(union)
+            ok = bool(union.covers(shapely.LineString(seg)))
         if not ok:
             raise UserError(f"{src}: inner[{k}] {seg.tolist()} is not inside any obstacle "
                             "(inner segments must lie in the obstacles, E- ⊆ E)")

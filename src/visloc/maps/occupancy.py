@@ -293,6 +293,8 @@ class OccupancyGrid:
     #: by ``inner_cells`` (:func:`grid_environment`).
     inner_cells: int = 0
     outer_cells: int = 0
+    #: Chords per occupied polygon added to E- (:func:`grid_environment`).
+    inner_chords: int = 0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -422,6 +424,11 @@ def load_occupancy_grid(path: str | os.PathLike) -> OccupancyGrid:
 
 
 # ----------------------------------------------------------------------------- geometry
+
+#: Chords per merged occupied polygon added to a grid map's E- by default
+#: (:func:`cell_chords`; docs/occupancy.md has the measurements: small gains; off, so that
+#: E- stays the boundary of the occupied cells by default).
+GRID_CHORDS = 0
 
 def _runs(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Maximal runs of equal non-zero values along each row of ``t`` ``(n, m)``.
@@ -583,7 +590,7 @@ def cell_chords(polygons, count: int, max_vertices: int = 60) -> np.ndarray:
 
 def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
                      inner_margin: float = 0.0, outer_margin: float = 0.0,
-                     inner_chords: int = 0) -> Environment:
+                     inner_chords: int | None = None) -> Environment:
     """The :class:`Environment` of an occupancy grid (module docstring): obstacles = the
     non-free cells as rectangles, ``E-`` = boundary of the occupied cells (shrunk by
     ``inner_margin``), ``E+`` = boundary of the non-free cells (grown by ``outer_margin``);
@@ -605,7 +612,12 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
                         np.stack([x_hi, y_hi], 1), np.stack([x_lo, y_hi], 1)], axis=1)
     obstacles = tuple(corners)
     inner = boundary_segments(erode(occupied, kin), xs, ys, labels=np.maximum(labels, 0))
-    grid = replace(grid, inner_cells=kin, outer_cells=kout)
+    if inner_chords is None:
+        inner_chords = GRID_CHORDS
+    if not (isinstance(inner_chords, int) and 0 <= inner_chords <= 100):
+        raise UserError(f"inner_chords: expected a whole number from 0 to 100, got "
+                        f"{inner_chords!r}")
+    grid = replace(grid, inner_cells=kin, outer_cells=kout, inner_chords=inner_chords)
     if inner_chords > 0:  # chords across the occupied solid (docs/occupancy.md)
         inner = np.concatenate([inner, cell_chords(grid.solid_polygons("inner"),
                                                    inner_chords)])
