@@ -93,9 +93,13 @@ def test_room_with_solid_is_valid_and_without_it_has_no_free_space():
     free = shapely.box(0, 0, 4, 3).difference(env.solid_region())
     assert free.equals(shapely.box(0.25, 0.25, 3.75, 2.75).difference(shapely.box(1.5, 1, 2.5,
                                                                                     2)))
-    assert [r.tolist() for r in env.free_space_rings()] == [*WALLS, PILLAR]
+    # merged: the four walls are one polygon whose hole is the room, and the pillar
+    polygons, disjoint = env.free_space_polygons()
+    assert disjoint and sorted(len(p) for p in polygons) == [1, 2]
+    assert shapely.MultiPolygon([shapely.Polygon(p[0], p[1:]) for p in polygons]).equals(
+        shapely.union_all([shapely.Polygon(r) for r in [*WALLS, PILLAR]]))
     # the prior keeps a box in the room, and empties one inside the pillar
-    prior = FreeSpace(env.free_space_rings())
+    prior = FreeSpace(polygons, disjoint=disjoint)
     inside = np.array([[[0.5, 1.0], [0.5, 1.0]]])
     assert np.array_equal(prior.contract(inside), inside)
     assert np.isinf(prior.contract(np.array([[[1.6, 1.9], [1.2, 1.8]]]))).all()
@@ -115,8 +119,10 @@ def test_old_files_behave_as_before():
     assert "solid" not in d
     back = environment_from_dict(json.loads(json.dumps(d)), "e1.json")
     assert back == env and back.solid is None
+    polygons, disjoint = back.free_space_polygons()
+    assert disjoint and len(polygons) == len(env.obstacles)
     assert back.solid_region().equals(shapely.union_all(
-        [shapely.Polygon(r) for r in back.free_space_rings()]))
+        [shapely.Polygon(p[0], p[1:]) for p in polygons]))
 
 
 def test_solid_round_trips_through_the_file(tmp_path):
@@ -187,7 +193,8 @@ def test_solid_needs_robots_outside_outer():
 
 def test_empty_solid_leaves_everything_free():
     env = environment_from_dict({"bounds": [0, 0, 2, 2], "obstacles": [], "solid": []}, "e")
-    assert env.solid == () and env.free_space_rings() == [] and env.solid_region().is_empty
+    assert env.solid == () and env.free_space_polygons() == ([], True)
+    assert env.solid_region().is_empty
 
 
 # ----------------------------------------------------------------------------- grids
@@ -204,11 +211,12 @@ def test_import_of_an_enclosed_grid_runs_bit_for_bit_like_the_yaml(tmp_path, cap
     assert main(["env", "check", str(out)]) == 0
     capsys.readouterr()
     env, back = load_occupancy_map(y, inner_margin=0.1, outer_margin=0.2), load_environment(out)
-    assert back == env and back.grid is None
-    assert [r.tolist() for r in back.free_space_rings()] == \
-        [r.tolist() for r in env.grid.solid_rings("outer")]
+    assert back == env and back.grid == env.grid
+    assert (back.grid.inner_cells, back.grid.outer_cells) == (1, 1)
+    (polygons, exact), (grid_polygons, _) = back.free_space_polygons(), env.free_space_polygons()
+    assert exact and len(polygons) == len(grid_polygons)
     assert back.solid_region().equals(env.grid.solid_region("outer"))
-    assert min(r[:, 0].min() for r in back.solid) == -1.25  # one cell past the extent
+    assert min(p[0][:, 0].min() for p in back.solid) == -1.25  # one cell past the extent
     same_run(simulate(env, robots=8, steps=30, seed=4), simulate(back, robots=8, steps=30,
                                                                   seed=4))
 
@@ -220,7 +228,7 @@ def test_turtlebot3_world_imports_checks_and_runs_like_the_yaml(tmp_path, capsys
     out = tmp_path / "tb.json"
     assert main(["env", "import", str(TB3), "--out", str(out)]) == 0
     assert capsys.readouterr().out.strip() == (
-        f"wrote map to {out} (162 obstacles, 791 inner / 388 outer segments, 162 solid "
+        f"wrote map to {out} (162 obstacles, 791 inner / 388 outer segments, 10 solid "
         "polygons, region 19.2 x 19.2 m)")
     assert main(["env", "check", str(out)]) == 0
     capsys.readouterr()
@@ -231,6 +239,18 @@ def test_turtlebot3_world_imports_checks_and_runs_like_the_yaml(tmp_path, capsys
     # and the file written back from the JSON map is the same file
     again = save_environment(back, tmp_path / "again.json")
     assert again.read_text() == out.read_text()
+    # the version-1 file an earlier visloc wrote (the solid as the grid's rectangles, no
+    # version field) still loads, and runs bit for bit like the YAML
+    old = environment_to_dict(replace(env, solid=tuple(env.grid.solid_rings("outer")),
+                                      grid=None))
+    assert "version" not in old and len(old["solid"]) == 162
+    v1 = tmp_path / "v1.json"
+    v1.write_text(json.dumps(old))
+    first = load_environment(v1)
+    assert first.solid_region().equals(env.solid_region())
+    assert first.free_space_polygons()[1]  # merged exactly (every vertex a cell corner)
+    same_run(simulate(env, robots=8, steps=30, seed=0), simulate(first, robots=8, steps=30,
+                                                                  seed=0))
 
 
 def _dilated_oracle(nonfree_top_first: np.ndarray, r: float, k: int):

@@ -10,8 +10,9 @@ Format (all coordinates in metres)::
       "outer": [[[0.95, 0.95], [3.05, 0.95]], ...],           # optional segments (E+)
       "inner_margin": 0.05,                  # optional, used only when "inner" is absent
       "outer_margin": 0.05,                  # optional, used only when "outer" is absent
-      "robots_outside_outer": true,          # optional (default true): robots never enter
-                                             # the regions bounded by E+ (free-space prior)
+      "robots_outside_outer": true,          # optional (default true): the regions bounded
+                                             # by E+ are solid (free-space prior); false: only
+                                             # the faces of E- inside obstacles
       "solid": [[[0.95, 0.95], [3.05, 0.95], [3.05, 2.05], [0.95, 2.05]], ...]
     }                                        # optional: the region robots never enter
 
@@ -62,19 +63,34 @@ from visloc.maps.environment import Environment
 __all__ = [
     "DEFAULT_MARGIN", "load_environment", "environment_from_dict", "environment_to_dict",
     "save_environment", "resolve_environment", "derive_inner", "derive_outer",
-    "outer_region", "validate_environment",
+    "outer_region", "validate_environment", "check_room", "grid_to_dict", "VERSIONS",
 ]
 
 #: Default offset (m) for derived inner / outer characterizations.
 DEFAULT_MARGIN = 0.05
+#: Chords per obstacle added to a derived inner characterization (``inner_chords``): on a
+#: forest-like map (40 small obstacles, 8 robots, 300 steps, seeds 0-2) 2 chords tracked in
+#: 3 of 3 seeds, the rings alone in 1 (docs/environments.md).
+DEFAULT_CHORDS = 2
 
 #: Largest coordinate magnitude accepted (m): 1,000 km. Robots move 20 cm per step and
 #: start in 1 m boxes; coordinates far beyond this are a unit mistake, and squared
 #: coordinates (orientation tests) must stay far from float overflow.
 MAX_COORD = 1e6
 
-_FIELDS = {"name", "bounds", "obstacles", "inner", "outer", "inner_margin", "outer_margin",
-           "robots_outside_outer", "solid"}
+#: Image file suffixes (a map's image given where its YAML file belongs).
+_IMAGE_SUFFIXES = (".pgm", ".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".gif", ".ppm",
+                   ".pbm", ".webp")
+
+_FIELDS = {"version", "name", "bounds", "obstacles", "inner", "outer", "inner_margin",
+           "outer_margin", "robots_outside_outer", "solid", "inner_chords"}
+#: The fields of a grid file (version 2 with ``grid``): the rest is derived from the cells.
+_GRID_FIELDS = {"version", "name", "grid"}
+_GRID_KEYS = {"resolution", "origin", "width", "height", "cells", "inner_cells", "outer_cells",
+              "inner_chords"}
+#: The file format versions this reader knows (1: no ``version`` field; 2: ``solid``
+#: polygons may have holes, and a file may hold an occupancy grid instead of polygons).
+VERSIONS = (1, 2)
 
 
 # ----------------------------------------------------------------------------- exact geometry
@@ -143,8 +159,12 @@ def derive_outer(obstacles, margin: float = DEFAULT_MARGIN) -> np.ndarray:
     return np.concatenate(segs) if segs else np.zeros((0, 2, 2))
 
 
-def derive_inner(obstacles, margin: float = DEFAULT_MARGIN) -> np.ndarray:
-    """Inner segments: each polygon shrunk inward by ``margin``; none when too thin."""
+def derive_inner(obstacles, margin: float = DEFAULT_MARGIN, chords: int = 0) -> np.ndarray:
+    """Inner segments: each polygon shrunk inward by ``margin``; none when too thin. With
+    ``chords > 0``, also the ``chords`` longest chords between vertices of each shrunk
+    polygon that lie inside the obstacle (decided exactly, :func:`_segment_in_polygon`):
+    segments across the obstacle, which a "seen" reading's line of sight cannot cross
+    either, and which cut more lines per segment than the ring's short edges."""
     from shapely.geometry import Polygon
 
     segs: list[np.ndarray] = []
@@ -152,7 +172,34 @@ def derive_inner(obstacles, margin: float = DEFAULT_MARGIN) -> np.ndarray:
         shrunk = Polygon(p).buffer(-margin, join_style="mitre")
         if not shrunk.is_empty:
             segs += _rings_to_segments(shrunk)
+            if chords > 0:
+                segs += _chords(shrunk, np.asarray(p, dtype=np.float64), chords)
     return np.concatenate(segs) if segs else np.zeros((0, 2, 2))
+
+
+def _chords(shrunk, obstacle: np.ndarray, count: int) -> list[np.ndarray]:
+    """The ``count`` longest vertex-to-vertex chords of each piece of ``shrunk`` (not its
+    edges) that lie exactly inside ``obstacle``, as ``(k, 2, 2)`` segments."""
+    out = []
+    for poly in getattr(shrunk, "geoms", [shrunk]):
+        v = np.asarray(poly.exterior.coords, dtype=np.float64)[:-1]
+        k = len(v)
+        if k < 4 or k > 40:
+            continue
+        i, j = np.triu_indices(k, 2)
+        keep = ~((i == 0) & (j == k - 1))  # adjacent around the ring
+        i, j = i[keep], j[keep]
+        order = np.argsort(-np.hypot(*(v[i] - v[j]).T), kind="stable")
+        found = []
+        for q in order:
+            seg = np.stack([v[i[q]], v[j[q]]])
+            if _segment_in_polygon(seg, obstacle):
+                found.append(seg)
+                if len(found) == count:
+                    break
+        if found:
+            out.append(np.array(found))
+    return out
 
 
 def outer_region(outer: np.ndarray):
@@ -258,6 +305,119 @@ def _polygon(poly: Any, where: str, err) -> np.ndarray:
     return arr
 
 
+def _solid_piece(poly: Any, where: str, err, version: int):
+    """A ``solid`` item: a simple polygon (a ring), or in version 2 also a polygon with
+    holes ``[exterior, hole, ...]`` (each a ring; the holes inside the exterior, apart)."""
+    nested = (isinstance(poly, list) and poly and isinstance(poly[0], list) and poly[0]
+              and isinstance(poly[0][0], list))
+    if not nested:
+        return _polygon(poly, where, err)
+    if version < 2:
+        raise err(f"{where}: a polygon with holes needs \"version\": 2")
+    import shapely
+
+    rings = tuple(_polygon(r, f"{where}[{k}]", err) for k, r in enumerate(poly))
+    g = shapely.Polygon(rings[0], rings[1:])
+    if not g.is_valid:
+        raise err(f"{where}: the holes must lie inside the exterior ring [0] and apart from "
+                  f"each other ({shapely.is_valid_reason(g)})")
+    return rings
+
+
+def _grid_from_dict(data: dict, source: str, err, inner_margin, outer_margin) -> Environment:
+    """A version-2 grid file: an occupancy grid's cell values (nav2's: 0 free, 100
+    occupied, -1 unknown, 1..99), from which E-, E, E+ and the solid are derived exactly as
+    from the map's YAML (:func:`visloc.maps.occupancy.grid_environment`)."""
+    import base64
+    import binascii
+    import zlib
+
+    from visloc.maps.occupancy import OccupancyGrid, grid_environment
+
+    unknown = sorted(set(data) - _GRID_FIELDS)
+    if unknown:
+        raise err(f"unknown field {unknown[0]!r} in a grid file (allowed: "
+                  f"{', '.join(sorted(_GRID_FIELDS))}; the rest is derived from the cells)")
+    g = data["grid"]
+    if not isinstance(g, dict):
+        raise err(f"grid: expected an object with {', '.join(sorted(_GRID_KEYS))}, got "
+                  f"{_short(g)}")
+    missing = sorted(_GRID_KEYS - set(g))
+    extra = sorted(set(g) - _GRID_KEYS)
+    if missing or extra:
+        raise err(f"grid: missing field {missing[0]!r}" if missing
+                  else f"grid: unknown field {extra[0]!r}")
+    res = g["resolution"]
+    if not (_is_number(res) and math.isfinite(res) and res > 0):
+        raise err(f"grid.resolution: expected a positive number of metres, got {_short(res)}")
+    origin = _point(g["origin"], "grid.origin", err)
+    dims = []
+    for key in ("width", "height"):
+        v = g[key]
+        if not (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 10**6):
+            raise err(f"grid.{key}: expected a whole number of cells >= 1, got {_short(v)}")
+        dims.append(v)
+    cells = []
+    for key in ("inner_cells", "outer_cells", "inner_chords"):
+        v = g[key]
+        if not (isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 10**4):
+            raise err(f"grid.{key}: expected a whole number of cells >= 0, got {_short(v)}")
+        cells.append(v)
+    w, h = dims
+    if not isinstance(g["cells"], str):
+        raise err("grid.cells: expected the cell values as a base64 string of zlib-compressed "
+                  "int8 bytes, rows from the top")
+    try:
+        raw = zlib.decompress(base64.b64decode(g["cells"], validate=True), bufsize=w * h)
+    except (binascii.Error, ValueError, zlib.error) as exc:
+        raise err(f"grid.cells: not base64 zlib-compressed bytes ({exc})") from None
+    if len(raw) != w * h:
+        raise err(f"grid.cells: {len(raw)} cell values, expected width x height = {w * h}")
+    values = np.frombuffer(raw, dtype=np.int8).reshape(h, w).copy()
+    bad = (values < -1) | (values > 100)
+    if bad.any():
+        raise err(f"grid.cells: value {int(values[bad][0])} is not a cell value (-1 unknown, "
+                  "0 free .. 100 occupied)")
+    far = max(abs(origin[0]) + w * res, abs(origin[1]) + h * res)
+    if far > MAX_COORD:
+        raise err(f"grid: the {w} x {h} cells reach beyond ±{MAX_COORD:,.0f} m")
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name.strip():
+        raise err(f"name: expected a non-empty string, got {_short(name)}")
+    grid = OccupancyGrid(values=values, origin=(origin[0], origin[1]), resolution=float(res),
+                         source=source)
+    r = float(res)
+    inner = cells[0] * r if inner_margin is None else inner_margin
+    outer = cells[1] * r if outer_margin is None else outer_margin
+    env = grid_environment(grid, name=name, inner_margin=inner, outer_margin=outer,
+                           inner_chords=cells[2])
+    if (inner_margin is None and env.grid.inner_cells != cells[0]) or (
+            outer_margin is None and env.grid.outer_cells != cells[1]):  # pragma: no cover
+        raise err("grid: margins in cells do not round-trip")  # (cells x r / r, rounded up)
+    validate_environment(env, source)
+    return env
+
+
+def grid_to_dict(env: Environment) -> dict[str, Any]:
+    """The version-2 grid file of a map built from an occupancy grid (``env.grid``): the
+    cell values (compressed), origin, resolution and margins in cells. Loading it gives an
+    environment equal to ``env``, derived by the same code as from the map's YAML."""
+    import base64
+    import zlib
+
+    g = env.grid
+    if g is None:
+        raise ValueError(f"{env.name}: not a map built from an occupancy grid")
+    h, w = g.shape
+    cells = base64.b64encode(zlib.compress(np.ascontiguousarray(g.values, np.int8).tobytes(),
+                                           9)).decode("ascii")
+    return {"version": 2, "name": env.name,
+            "grid": {"resolution": g.resolution, "origin": [g.origin[0], g.origin[1]],
+                     "width": w, "height": h, "inner_cells": g.inner_cells,
+                     "outer_cells": g.outer_cells, "inner_chords": g.inner_chords,
+                     "cells": cells}}
+
+
 def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float | None = None,
                           outer_margin: float | None = None) -> Environment:
     """Build and validate an :class:`Environment` from parsed JSON ``data``.
@@ -271,6 +431,15 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
     if not isinstance(data, dict):
         raise err("expected a JSON object with 'bounds' and 'obstacles', "
                   f"got {type(data).__name__}")
+    version = data.get("version", 1)
+    if not (isinstance(version, int) and not isinstance(version, bool)
+            and version in VERSIONS):
+        raise err(f"version: expected {' or '.join(map(str, VERSIONS))}, got "
+                  f"{_short(version)} (a newer visloc may read this file)")
+    if "grid" in data:
+        if version < 2:
+            raise err("grid: needs \"version\": 2")
+        return _grid_from_dict(data, source, err, inner_margin, outer_margin)
     unknown = sorted(set(data) - _FIELDS)
     if unknown:
         raise err(f"unknown field {unknown[0]!r} (allowed: {', '.join(sorted(_FIELDS))})")
@@ -314,8 +483,11 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
     om = outer_margin if outer_margin is not None else (
         _margin(data["outer_margin"], "outer_margin", err) if "outer_margin" in data
         else DEFAULT_MARGIN)
+    chords = data.get("inner_chords", DEFAULT_CHORDS)
+    if not (isinstance(chords, int) and not isinstance(chords, bool) and 0 <= chords <= 100):
+        raise err(f"inner_chords: expected a whole number from 0 to 100, got {_short(chords)}")
     inner = (_segments(data["inner"], "inner", err) if "inner" in data
-             else derive_inner(obstacles, im))
+             else derive_inner(obstacles, im, chords))
     outer = (_segments(data["outer"], "outer", err) if "outer" in data
              else derive_outer(obstacles, om))
     outside = data.get("robots_outside_outer", True)
@@ -330,7 +502,8 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
         if not outside:
             raise err("solid: given with robots_outside_outer false; the solid region is "
                       "where robots never are, so it needs robots_outside_outer true")
-        solid = tuple(_polygon(poly, f"solid[{i}]", err) for i, poly in enumerate(raw))
+        solid = tuple(_solid_piece(poly, f"solid[{i}]", err, version)
+                      for i, poly in enumerate(raw))
     env = Environment(name=name, bounds=bounds, obstacles=tuple(obstacles), inner=inner,
                       outer=outer, robots_outside_outer=outside, solid=solid)
     validate_environment(env, source)
@@ -415,7 +588,8 @@ def _check_solid(env: Environment, src: str):
     if gap.length > 0:
         part = max(shapely.get_parts(gap), key=lambda g: g.length)
         mid = part.interpolate(0.5, normalized=True)
-        k = int(np.argmin([shapely.LinearRing(r).distance(mid) for r in solid]))
+        k = int(np.argmin([shapely.LinearRing(r[0] if isinstance(r, tuple) else r)
+                           .distance(mid) for r in solid]))
         raise UserError(f"{src}: solid[{k}]: its edge near ({mid.x:.6g}, {mid.y:.6g}) borders "
                         "free space but is not on an outer segment (the boundary of the "
                         "solid region must lie on E+, so that a line of sight from free "
@@ -423,10 +597,25 @@ def _check_solid(env: Environment, src: str):
     return region
 
 
+def _check_grid_free(env: Environment, src: str) -> None:
+    """A map derived from a grid (:func:`visloc.maps.occupancy.grid_environment`): E- ⊆ E ⊆
+    E+ and the solid hold by construction; only the free space is left to check: some
+    cell of the map outside the grown non-free cells."""
+    mask, _, _ = env.grid.outer_mask()
+    k = env.grid.outer_cells
+    inside = mask[k:mask.shape[0] - k, k:mask.shape[1] - k]
+    if inside.all():
+        raise UserError(f"{src}: no free space: the non-free cells cover the whole region "
+                        f"{_short(env.bounds.tolist())}, so robots have nowhere to be (no free "
+                        "cell: check free_thresh, occupied_thresh and negate"
+                        + (", or a smaller outer margin)" if k else ")"))
+
+
 def validate_environment(env: Environment, source: str | None = None) -> None:
     """Check ``E- ⊆ E`` and ``E ⊆ E+`` (the guarantee's premises); raise ``UserError``.
 
-    - every inner segment lies inside some obstacle (closed polygon, exact test);
+    - every inner segment lies inside some obstacle (closed polygon, exact test), or inside
+      the union of the obstacles (shapely: a segment across touching obstacles);
     - every obstacle is covered by the bounded faces of the outer segments' arrangement;
     - with ``solid``: every obstacle lies in its union ``R``, and ``∂R`` lies on the outer
       segments (:func:`_check_solid`);
@@ -437,14 +626,23 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
     from shapely.geometry import Polygon
 
     src = source or env.name
+    if env.grid is not None and env.__dict__.get("_cache", {}).get("derived"):
+        _check_grid_free(env, src)  # derived from the cells: sound by construction
+        return
     boxes = np.array([(p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max())
                       for p in env.obstacles]).reshape(-1, 4)
+    union = None
     for k, seg in enumerate(env.inner):
         lo, hi = seg.min(axis=0), seg.max(axis=0)
         # candidates: the obstacles whose bounding box holds the segment's (exact floats)
         cand = np.flatnonzero((boxes[:, 0] <= lo[0]) & (boxes[:, 1] <= lo[1])
                               & (hi[0] <= boxes[:, 2]) & (hi[1] <= boxes[:, 3]))
         ok = any(_segment_in_polygon(seg, env.obstacles[c]) for c in cand)
+        if not ok:  # across touching obstacles (a chord over a grid's cells): their union
+            if union is None:
+                union = shapely.union_all([Polygon(p) for p in env.obstacles])
+                shapely.prepare(union)
+            ok = bool(union.covers(shapely.LineString(seg)))
         if not ok:
             raise UserError(f"{src}: inner[{k}] {seg.tolist()} is not inside any obstacle "
                             "(inner segments must lie in the obstacles, E- ⊆ E)")
@@ -459,6 +657,9 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
     if env.solid is not None:
         taken = _check_solid(env, src)
         what, hint = "the solid region (solid) covers", "fewer solid polygons?"
+        if env.grid is not None:
+            what = "the non-free cells cover"
+            hint = "no free cell: check free_thresh, occupied_thresh and negate"
     elif env.robots_outside_outer:
         taken = region
         what = "the regions enclosed by the outer segments (E+) cover"
@@ -471,6 +672,40 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
     if free.is_empty or free.area <= 1e-12 * (b[2] - b[0]) * (b[3] - b[1]):
         raise UserError(f"{src}: no free space: {what} the whole region "
                         f"{_short(b.tolist())}, so robots have nowhere to be ({hint})")
+
+
+def check_room(env: Environment, source: str | None = None, clearance: float = 0.1) -> None:
+    """Refuse a map with no point ``clearance`` metres from its border and from the region
+    robots never enter (:meth:`~visloc.maps.environment.Environment.solid_region`, or the
+    obstacles): the simulator places robots only there, so ``visloc run`` could place
+    none (a one-cell free grid, a grid with no free cell)."""
+    import shapely
+
+    src = source or env.name
+    b = env.bounds
+    if env.grid is not None:  # quick: a free cell whose neighbours within the clearance
+        from visloc.maps.occupancy import erode  # are free (and in the map) has room
+
+        mask, _, _ = env.grid.outer_mask()
+        k = env.grid.outer_cells
+        free = ~mask[k:mask.shape[0] - k, k:mask.shape[1] - k]
+        if erode(free, int(math.ceil(clearance / env.grid.resolution))).any():
+            return
+    inner = (b[0] + clearance, b[1] + clearance, b[2] - clearance, b[3] - clearance)
+    if inner[0] > inner[2] or inner[1] > inner[3]:
+        raise UserError(f"{src}: no room for a robot: the region {_short(b.tolist())} is "
+                        f"narrower than twice the {clearance:g} m robots keep from its border")
+    taken = env.solid_region() if len(env.outer) else shapely.Polygon()
+    if env.obstacles:
+        taken = shapely.union(taken, shapely.union_all(
+            [shapely.Polygon(p) for p in env.obstacles]))
+    room = shapely.box(*inner).difference(taken.buffer(clearance, quad_segs=2))
+    if room.is_empty:
+        free = shapely.box(*b).difference(taken)
+        what = ("no free space at all" if free.is_empty or free.area == 0
+                else f"no free point is {clearance:g} m from the walls and the border")
+        raise UserError(f"{src}: no room for a robot: {what} (robots keep {clearance:g} m "
+                        "from walls; check free_thresh and occupied_thresh, or negate)")
 
 
 class _DuplicateKey(ValueError):
@@ -497,14 +732,22 @@ def load_environment(path: str | os.PathLike, inner_margin: float | None = None,
         from visloc.maps.occupancy import load_occupancy_map
 
         return load_occupancy_map(p, inner_margin=inner_margin, outer_margin=outer_margin)
+    if p.suffix.lower() in _IMAGE_SUFFIXES:
+        raise UserError(f"{p}: is an image; give the map's YAML file (the one whose 'image' "
+                        "field names it, e.g. map.yaml) or a JSON environment file")
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = p.read_bytes()
     except FileNotFoundError:
         raise UserError(f"{p}: no such file") from None
     except IsADirectoryError:
         raise UserError(f"{p}: is a directory, expected a JSON environment file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise UserError(f"{p}: cannot read: {exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise UserError(f"{p}: not a text file (not UTF-8); expected a JSON environment file "
+                        "or an occupancy-grid map's YAML file (.yaml)") from None
     try:
         data = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
@@ -513,21 +756,31 @@ def load_environment(path: str | os.PathLike, inner_margin: float | None = None,
     except _DuplicateKey as exc:
         raise UserError(f"{p}: field {exc.args[0]!r} appears more than once (each field "
                         "may be given once)") from None
-    return environment_from_dict(data, source=str(p), inner_margin=inner_margin,
-                                 outer_margin=outer_margin)
+    except RecursionError:
+        raise UserError(f"{p}: JSON nested too deeply (an environment file nests lists "
+                        "4 levels deep)") from None
+    try:
+        return environment_from_dict(data, source=str(p), inner_margin=inner_margin,
+                                     outer_margin=outer_margin)
+    except RecursionError:
+        raise UserError(f"{p}: JSON nested too deeply (an environment file nests lists "
+                        "4 levels deep)") from None
 
 
 def environment_to_dict(env: Environment) -> dict[str, Any]:
     """The file representation of ``env`` (inner and outer written explicitly; ``solid``
     when the map has one, e.g. one read from an occupancy grid)."""
+    holes = env.solid is not None and any(isinstance(p, tuple) for p in env.solid)
     return {
+        **({"version": 2} if holes else {}),
         "name": env.name,
         "bounds": env.bounds.tolist(),
         "obstacles": [p.tolist() for p in env.obstacles],
         "inner": env.inner.tolist(),
         "outer": env.outer.tolist(),
         "robots_outside_outer": env.robots_outside_outer,
-        **({"solid": [r.tolist() for r in env.solid]} if env.solid is not None else {}),
+        **({"solid": [[r.tolist() for r in p] if isinstance(p, tuple) else p.tolist()
+                      for p in env.solid]} if env.solid is not None else {}),
     }
 
 
@@ -547,7 +800,9 @@ def _dumps(data: dict[str, Any]) -> str:
 
 
 def save_environment(env: Environment, path: str | os.PathLike, force: bool = False) -> Path:
-    """Write ``env`` to ``path`` as JSON; refuses to overwrite an existing file unless ``force``."""
+    """Write ``env`` to ``path`` as JSON; refuses to overwrite an existing file unless
+    ``force``. A map built from an occupancy grid is written as its grid (a version-2 grid
+    file, :func:`grid_to_dict`), from which it is derived again exactly."""
     from visloc.outputs import write_text
 
     if not os.fspath(path).strip():
@@ -561,7 +816,8 @@ def save_environment(env: Environment, path: str | os.PathLike, force: bool = Fa
         raise UserError(f"{p}: file exists; not overwriting it (use --force)")
     # whole or not at all: a temporary file, then a rename (a hard link without --force,
     # which never replaces a file created meanwhile)
-    return write_text(p, _dumps(environment_to_dict(env)), overwrite=force)
+    data = grid_to_dict(env) if env.grid is not None else environment_to_dict(env)
+    return write_text(p, _dumps(data), overwrite=force)
 
 
 def resolve_environment(spec: str | Environment) -> Environment:

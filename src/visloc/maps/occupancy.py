@@ -35,9 +35,10 @@ closed occupied cells; margins are applied in whole cells, rounded up):
   identical runs of the rows above (interior-disjoint simple polygons). So robots are
   placed and moved in free cells, ``E- ⊆ O ⊆ E = S ⊆ E+``, and ``bounds`` is the map's
   extent.
-- ``solid`` (the region robots never enter) = ``S`` dilated like E+, as rectangles merged
-  the same way: its boundary is E+, and free space that walls enclose (a bounded face of
-  E+) stays free. A JSON map written from the grid keeps it (``"solid"``).
+- ``solid`` (the region robots never enter) = ``S`` dilated like E+, merged exactly into
+  polygons with holes (:mod:`visloc.maps.trace`): its boundary is E+, and free space that
+  walls enclose (a bounded face of E+) is a hole, so it stays free. ``visloc env import``
+  writes the grid itself (a version-2 grid file), from which all this is derived again.
 
 A ``free_thresh`` above ``50/255 ≈ 0.196`` makes the value 205 that map savers write for
 unknown cells load as free (nav2's own default 0.25 does this): :class:`MapWarning`.
@@ -135,6 +136,9 @@ def read_map_yaml(path: str | os.PathLike) -> MapInfo:
         where = f" at line {mark.line + 1} column {mark.column + 1}" if mark else ""
         what = getattr(exc, "problem", None) or str(exc)
         raise UserError(f"{p}: invalid YAML{where}: {what}") from None
+    except RecursionError:
+        raise UserError(f"{p}: YAML nested too deeply (a map YAML file is a flat mapping)") \
+            from None
     if not isinstance(data, dict):
         raise UserError(f"{p}: expected a YAML mapping with image, resolution, origin, "
                         f"negate, occupied_thresh and free_thresh, got {type(data).__name__}")
@@ -289,6 +293,8 @@ class OccupancyGrid:
     #: by ``inner_cells`` (:func:`grid_environment`).
     inner_cells: int = 0
     outer_cells: int = 0
+    #: Chords per occupied polygon added to E- (:func:`grid_environment`).
+    inner_chords: int = 0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -344,12 +350,7 @@ class OccupancyGrid:
         (``"inner"``: the eroded occupied cells). Unlike the rings of E+, these pieces have
         no holes, so "a robot is never inside one of them" holds in free space that walls
         enclose."""
-        if which == "outer":
-            mask, xs, ys = self.outer_mask()
-        elif which == "inner":
-            mask, xs, ys = erode(self.occupied[::-1], self.inner_cells), self.xs(), self.ys()
-        else:
-            raise ValueError(f"which: expected 'outer' or 'inner', got {which!r}")
+        mask, xs, ys = self._solid_mask(which)
         rects, _ = rectangles(mask)
         return np.stack([xs[rects[:, 2]], ys[rects[:, 0]], xs[rects[:, 3]], ys[rects[:, 1]]],
                         axis=1).reshape(-1, 4)
@@ -360,12 +361,30 @@ class OccupancyGrid:
         r = self.solid_rectangles(which)
         return list(np.stack([r[:, [0, 1]], r[:, [2, 1]], r[:, [2, 3]], r[:, [0, 3]]], axis=1))
 
-    def solid_region(self, which: str = "outer"):
-        """The union of :meth:`solid_rectangles` as a shapely geometry (may have holes)."""
-        import shapely
+    def _solid_mask(self, which: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if which == "outer":
+            return self.outer_mask()
+        if which == "inner":
+            return erode(self.occupied[::-1], self.inner_cells), self.xs(), self.ys()
+        raise ValueError(f"which: expected 'outer' or 'inner', got {which!r}")
 
-        r = self.solid_rectangles(which)
-        return shapely.union_all(shapely.box(r[:, 0], r[:, 1], r[:, 2], r[:, 3]))
+    def solid_polygons(self, which: str = "outer") -> list[tuple[np.ndarray, ...]]:
+        """The solid bounded by E+ (``"outer"``) or by E- (``"inner"``) as the exact union
+        of its cells: polygons with holes ``(exterior, *holes)``, interior-disjoint
+        (:func:`visloc.maps.trace.cell_polygons`). Free space that walls enclose is a hole,
+        and two solid cells that share an edge share no edge of the union (no seam)."""
+        from visloc.maps.trace import cell_polygons
+
+        cache = self.__dict__.setdefault("_polygons", {})
+        if which not in cache:
+            cache[which] = cell_polygons(*self._solid_mask(which))
+        return cache[which]
+
+    def solid_region(self, which: str = "outer"):
+        """The union of :meth:`solid_polygons` as a shapely geometry (may have holes)."""
+        from visloc.maps.environment import polygons_geometry
+
+        return polygons_geometry(self.solid_polygons(which), disjoint=True)
 
     def display_image(self) -> np.ndarray:
         """``(h, w)`` uint8 grey levels for drawing: free 254, occupied 0, unknown 205,
@@ -405,6 +424,11 @@ def load_occupancy_grid(path: str | os.PathLike) -> OccupancyGrid:
 
 
 # ----------------------------------------------------------------------------- geometry
+
+#: Chords per merged occupied polygon added to a grid map's E- by default
+#: (:func:`cell_chords`; docs/occupancy.md has the measurements: small gains; off, so that
+#: E- stays the boundary of the occupied cells by default).
+GRID_CHORDS = 0
 
 def _runs(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Maximal runs of equal non-zero values along each row of ``t`` ``(n, m)``.
@@ -540,14 +564,40 @@ def _cells(margin: float, resolution: float, field: str) -> int:
     return int(math.ceil(margin / resolution - 1e-9)) if margin > 0 else 0
 
 
+def cell_chords(polygons, count: int, max_vertices: int = 60) -> np.ndarray:
+    """The ``count`` longest vertex-to-vertex chords (not edges) of each polygon ``(exterior,
+    *holes)`` with at most ``max_vertices`` exterior vertices that lie inside it (shapely's
+    ``covers``: exact on these cell-corner coordinates), as segments ``(m, 2, 2)``."""
+    import shapely
+
+    out = []
+    for poly in polygons:
+        v = poly[0]
+        k = len(v)
+        if count <= 0 or k < 4 or k > max_vertices:
+            continue
+        g = shapely.Polygon(poly[0], poly[1:])
+        shapely.prepare(g)
+        i, j = np.triu_indices(k, 2)
+        keep = ~((i == 0) & (j == k - 1))
+        i, j = i[keep], j[keep]
+        order = np.argsort(-np.hypot(*(v[i] - v[j]).T), kind="stable")
+        segs = np.stack([v[i[order]], v[j[order]]], axis=1)
+        inside = shapely.covers(g, shapely.linestrings(segs))
+        out.append(segs[inside][:count])
+    return np.concatenate(out) if out else np.zeros((0, 2, 2))
+
+
 def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
-                     inner_margin: float = 0.0, outer_margin: float = 0.0) -> Environment:
+                     inner_margin: float = 0.0, outer_margin: float = 0.0,
+                     inner_chords: int | None = None) -> Environment:
     """The :class:`Environment` of an occupancy grid (module docstring): obstacles = the
     non-free cells as rectangles, ``E-`` = boundary of the occupied cells (shrunk by
     ``inner_margin``), ``E+`` = boundary of the non-free cells (grown by ``outer_margin``);
     margins in metres, applied in whole cells (rounded up); ``solid`` = the grown non-free
-    cells as rectangles (:meth:`OccupancyGrid.solid_rings`), so that free space enclosed by
-    walls stays free. The grid rides along as ``env.grid`` (for drawing)."""
+    cells merged into polygons with holes (:meth:`OccupancyGrid.solid_polygons`), so that
+    free space enclosed by walls stays free (a hole). The grid rides along as ``env.grid``
+    (for drawing, and written by :func:`visloc.maps.files.save_environment`)."""
     r = grid.resolution
     kin = _cells(inner_margin, r, "inner_margin")
     kout = _cells(outer_margin, r, "outer_margin")
@@ -562,12 +612,24 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
                         np.stack([x_hi, y_hi], 1), np.stack([x_lo, y_hi], 1)], axis=1)
     obstacles = tuple(corners)
     inner = boundary_segments(erode(occupied, kin), xs, ys, labels=np.maximum(labels, 0))
-    grid = replace(grid, inner_cells=kin, outer_cells=kout)
+    if inner_chords is None:
+        inner_chords = GRID_CHORDS
+    if not (isinstance(inner_chords, int) and 0 <= inner_chords <= 100):
+        raise UserError(f"inner_chords: expected a whole number from 0 to 100, got "
+                        f"{inner_chords!r}")
+    grid = replace(grid, inner_cells=kin, outer_cells=kout, inner_chords=inner_chords)
+    if inner_chords > 0:  # chords across the occupied solid (docs/occupancy.md)
+        inner = np.concatenate([inner, cell_chords(grid.solid_polygons("inner"),
+                                                   inner_chords)])
     outer = boundary_segments(*grid.outer_mask())
     stem = Path(grid.source).stem if grid.source else "grid"
-    return Environment(name=name or stem, bounds=grid.bounds, obstacles=obstacles,
-                       inner=inner, outer=outer, robots_outside_outer=True,
-                       solid=tuple(grid.solid_rings("outer")), grid=grid)
+    env = Environment(name=name or stem, bounds=grid.bounds, obstacles=obstacles,
+                      inner=inner, outer=outer, robots_outside_outer=True,
+                      solid=tuple(grid.solid_polygons("outer")), grid=grid)
+    # derived here from the cells: E- ⊆ E ⊆ E+ and the solid hold by construction (a copy
+    # made with dataclasses.replace is checked in full again)
+    env.__dict__.setdefault("_cache", {})["derived"] = True
+    return env
 
 
 def load_occupancy_map(path: str | os.PathLike, inner_margin: float | None = None,
