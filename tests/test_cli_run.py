@@ -13,8 +13,9 @@ from visloc.cli import main
 from visloc.progress import ProgressBar, progress
 
 KEYS = ["env", "robots", "steps", "seed", "mode", "avg_width_x_cm", "avg_width_y_cm",
-        "final_width_x_cm", "final_width_y_cm", "success", "iteration_ms", "containment",
-        "empty_boxes", "lost_robot_steps", "unflagged_lost_robot_steps", "events", "suspected",
+        "final_width_x_cm", "final_width_y_cm", "verdict", "success", "widths_rule",
+        "iteration_ms", "containment", "empty_boxes", "flagged_robot_steps", "lost_robot_steps",
+        "unflagged_lost_robot_steps", "events", "suspected",
         "estimator", "version"]
 
 
@@ -136,13 +137,43 @@ def test_summary_not_tracked_and_no_baseline_option(capsys):
     s = {"env": "E2", "robots": 1, "steps": 1, "seed": 0, "mode": "paper",
          "avg_width_x_cm": 300.0, "avg_width_y_cm": 300.0, "final_width_x_cm": 400.0,
          "final_width_y_cm": 390.0, "success": False, "iteration_ms": 1.0,
-         "containment": 1.0, "empty_boxes": 0}
+         "containment": 1.0, "empty_boxes": 0, "lost_robot_steps": 0}
     assert _verdict(s).startswith("not tracked: final widths above 110 cm")
-    assert _verdict({**s, "success": True}).startswith("tracked: the widths do not grow")
+    grows_not = {**s, "final_width_x_cm": 290.0, "final_width_y_cm": 300.0}
+    assert _verdict(grows_not).startswith("tracked: no robot-step lost, the "
+                                          "widths do not grow")
     text = format_summary(s, "uniform", 1.0)
     assert text.startswith("env E2, 1 robot, 1 step, seed 0")  # singular wording
     assert main(["run", "--robots", "2", "--steps", "3", "--no-baseline"]) == 0
     assert "odometry only" not in capsys.readouterr().out
+
+
+def test_verdict_is_lost_when_robot_steps_are_lost(tmp_path, capsys):
+    """Issue 26: odometry faults lose 62 % of the robot-steps while the widths do not grow;
+    the widths rule alone said "tracked" and ``success: true``."""
+    out = tmp_path / "r.json"
+    assert main(["run", "--steps", "300", "--robots", "8", "--odometry-fault", "0.5:0.05",
+                 "--json", str(out)]) == 0
+    s = json.loads(out.read_text())
+    assert s["containment"] < 0.9 and s["lost_robot_steps"] > 0
+    assert s["widths_rule"] is True  # what the widths alone say, kept apart
+    assert s["verdict"] == "lost" and s["success"] is False
+    line = [t for t in capsys.readouterr().out.splitlines() if "verdict" in t][0]
+    assert line == (f"  verdict         lost: {s['lost_robot_steps']} robot-steps outside their "
+                    f"boxes ({s['unflagged_lost_robot_steps']} unflagged), whatever the widths "
+                    "(the widths do not grow (average >= final))")
+
+
+def test_verdict_rules_exactly():
+    from visloc.sim.metrics import verdict
+
+    assert verdict(True, 0, 0, 0) == "tracked"
+    assert verdict(True, 0, 3, 7) == "tracked"  # nothing lost: the flags were false alarms
+    assert verdict(False, 0, 0, 0) == "not tracked"
+    assert verdict(True, 1, 0, 0) == "lost" and verdict(False, 5, 0, 0) == "lost"
+    assert verdict(True, None, 0, 0) == "consistent"  # no truth: never "tracked"
+    assert verdict(True, None, 1, 0) == "inconsistent"
+    assert verdict(True, None, 0, 1) == "inconsistent"
 
 
 def test_summary_sections_are_extensible(monkeypatch):

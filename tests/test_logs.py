@@ -494,6 +494,12 @@ def test_track_without_truth(tmp_path, capsys):
     assert out.read_text().splitlines()[0] == "step,robot,x_lo,x_hi,y_lo,y_hi"
     s = json.loads(js.read_text())
     assert s["containment"] is None and math.isfinite(s["avg_width_x_cm"])
+    # without truth the verdict never claims tracking: it says what the data can
+    assert s["success"] is None and s["verdict"] == "consistent" and s["widths_rule"]
+    verdict = [t for t in text.splitlines() if "verdict" in t][0]
+    assert verdict == ("  verdict         consistent: no box emptied, no robot flagged; both "
+                       "final widths within 110 cm; tracking not known (no truth to check the "
+                       "boxes against)")
     assert sorted(p.name for p in tum.iterdir()) == ["robot_00.tum", "robot_01.tum",
                                                      "robot_02.tum"]
 

@@ -67,18 +67,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _verdict(s: dict) -> str:
-    """The success rule's verdict, with the reason (:func:`visloc.sim.metrics.is_success`)."""
-    from visloc.sim.metrics import SUCCESS_FINAL_CM
+    """The run's verdict with the reason (:func:`visloc.sim.metrics.verdict`): "tracked" only
+    when no robot-step was lost and the paper's success rule holds on the widths."""
+    from visloc.sim.metrics import SUCCESS_FINAL_CM, is_success, verdict
 
     fx, fy = s["final_width_x_cm"], s["final_width_y_cm"]
     bound = f"{SUCCESS_FINAL_CM:.0f} cm"
-    if s.get("success", False):
-        if fx <= SUCCESS_FINAL_CM and fy <= SUCCESS_FINAL_CM:
-            why = f"both final widths within {bound}"
-        else:
-            why = "the widths do not grow (average >= final)"
-        return f"tracked: {why} (the paper's success rule)"
-    return f"not tracked: final widths above {bound} and growing (the paper's success rule)"
+    rule = s.get("widths_rule")
+    if rule is None:
+        rule = is_success(s["avg_width_x_cm"], s["avg_width_y_cm"], fx, fy)
+    if rule:
+        widths = (f"both final widths within {bound}"
+                  if fx <= SUCCESS_FINAL_CM and fy <= SUCCESS_FINAL_CM
+                  else "the widths do not grow (average >= final)")
+    else:
+        widths = f"final widths above {bound} and growing"
+    judged = s.get("verdict") or verdict(rule, s.get("lost_robot_steps"),
+                                         s.get("empty_boxes", 0) + s.get("suspected", 0),
+                                         s.get("flagged_robot_steps", 0))
+    if judged == "tracked":
+        return f"tracked: no robot-step lost, {widths} (the paper's success rule)"
+    if judged == "not tracked":
+        return f"not tracked: {widths} (the paper's success rule)"
+    if judged == "lost":
+        lost, unflagged = s["lost_robot_steps"], s.get("unflagged_lost_robot_steps")
+        return (f"lost: {plural(lost, 'robot-step')} outside their boxes ({unflagged} "
+                f"unflagged), whatever the widths ({widths})")
+    # the truth is unknown: say what the data can, and that tracking is not known
+    if judged == "consistent":
+        what = "consistent: no box emptied, no robot flagged"
+    else:
+        empty, flagged = s.get("empty_boxes", 0) + s.get("suspected", 0), \
+            s.get("flagged_robot_steps", 0)
+        what = (f"inconsistent: {plural(empty, 'inconsistency', 'inconsistencies')}, "
+                f"{plural(flagged, 'flagged robot-step')}")
+    return f"{what}; {widths}; tracking not known (no truth to check the boxes against)"
 
 
 def _width_lines(s: dict, ctx: dict) -> list[str]:

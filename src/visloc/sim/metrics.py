@@ -10,6 +10,14 @@
 Read this way the paper's own Table I gives exactly the minimal teams the paper states
 (8 robots in E3, 12 in E1, 16 in E2).
 
+**Verdict** (:func:`verdict`): the widths alone never make a run "tracked". Where the truth
+is known, a run is ``"tracked"`` only when no robot-step was lost (containment 1.0) *and*
+the widths rule holds; ``"lost"`` when some robot-step was lost, whatever the widths;
+``"not tracked"`` otherwise. Where it is not known (a recorded log without truth) the
+verdict is what the data can say: ``"consistent"`` (no box emptied, no robot flagged) or
+``"inconsistent"``; the widths rule is then reported on its own (``widths_rule``) and
+``success`` is ``None``, unknown.
+
 **Faults** (:func:`fault_metrics`): lost and silently lost robot-steps, the estimator's
 events by kind, and for a kidnap the steps to flag and to re-localize (docs/faults.md).
 """
@@ -18,7 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SUCCESS_FINAL_CM", "is_success", "fault_metrics", "kidnap_metrics"]
+__all__ = ["SUCCESS_FINAL_CM", "VERDICTS", "is_success", "verdict", "fault_metrics",
+           "kidnap_metrics"]
 
 #: Final-width bound (cm, each axis) of the success rule.
 SUCCESS_FINAL_CM = 110.0
@@ -29,6 +38,22 @@ def is_success(avg_x: float, avg_y: float, final_x: float, final_y: float) -> bo
     if final_x <= SUCCESS_FINAL_CM and final_y <= SUCCESS_FINAL_CM:
         return True
     return avg_x + avg_y >= final_x + final_y
+
+
+#: The verdicts of :func:`verdict`: with the truth known, then without it.
+VERDICTS = ("tracked", "lost", "not tracked", "consistent", "inconsistent")
+
+
+def verdict(widths_rule: bool, lost_robot_steps: int | None, inconsistencies: int,
+            flagged_robot_steps: int) -> str:
+    """The run's verdict (module docstring): ``lost_robot_steps`` is ``None`` when the truth
+    is unknown. ``"tracked"`` needs the truth inside its box at every robot-step *and*
+    ``widths_rule`` (:func:`is_success`)."""
+    if lost_robot_steps is not None:
+        if lost_robot_steps:
+            return "lost"
+        return "tracked" if widths_rule else "not tracked"
+    return "inconsistent" if inconsistencies or flagged_robot_steps else "consistent"
 
 
 # ----------------------------------------------------------------------------- faults

@@ -20,7 +20,7 @@ from visloc.estimate.config import Estimator
 from visloc.maps.environment import Environment
 from visloc.progress import progress as _progress
 from visloc.sim.faults import FaultInjector, Faults
-from visloc.sim.metrics import fault_metrics, is_success
+from visloc.sim.metrics import fault_metrics, is_success, verdict
 from visloc.sim.sensor import Sensor
 from visloc.sim.simulator import Measurement, Simulator
 
@@ -184,6 +184,13 @@ class RunResult:
             "final_width_x_cm": float(w[-1, :, 0].mean()),
             "final_width_y_cm": float(w[-1, :, 1].mean()),
         }
+        faults = fault_metrics(self.contained, self.flagged, self.events, self.faults)
+        empty = sum(getattr(e, "kind", "inconsistent") == "inconsistent"
+                    and getattr(e, "cause", "reading") != "history" for e in self.events)
+        flagged = int(self.flagged.sum()) if self.flagged is not None else 0
+        rule = is_success(*widths.values())
+        judged = verdict(rule, faults["lost_robot_steps"], empty + faults["suspected"],
+                         flagged)
         return {
             "env": self.env,
             "robots": self.robots,
@@ -191,14 +198,15 @@ class RunResult:
             "seed": self.seed,
             "mode": self.mode if self.use_visibility else "odometry",
             **widths,
-            "success": is_success(*widths.values()),
+            "verdict": judged,
+            "success": (judged == "tracked") if self.contained.size else None,
+            "widths_rule": rule,
             "iteration_ms": (float(self.iteration_seconds.mean() * 1e3)
                              if len(self.iteration_seconds) else 0.0),
             "containment": float(self.contained.mean()) if self.contained.size else None,
-            "empty_boxes": sum(getattr(e, "kind", "inconsistent") == "inconsistent"
-                               and getattr(e, "cause", "reading") != "history"
-                               for e in self.events),
-            **fault_metrics(self.contained, self.flagged, self.events, self.faults),
+            "empty_boxes": empty,
+            "flagged_robot_steps": flagged,
+            **faults,
             **({"faults": self.faults} if self.faults else {}),
             "estimator": dict(self.estimator),
             "version": __version__,
