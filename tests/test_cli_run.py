@@ -278,3 +278,29 @@ def test_progress_eta_leaves_out_the_setup_before_the_first_item(monkeypatch):
         clock[0] += 1.0
         bar.update()
     assert buf.getvalue().rstrip("\x1b[K").endswith("eta  8.0s")  # 8 items left at 1 s each
+
+
+@pytest.mark.parametrize("cmd", ["run", "simulate"])
+def test_kidnap_after_the_last_step_is_refused(cmd, tmp_path, capsys):
+    """Issue 26: ``--kidnap 99999 --steps 10`` ran and reported "re-localized after 0 steps"."""
+    argv = [cmd, "--steps", "10", "--robots", "2", "--kidnap", "99999"]
+    if cmd == "simulate":
+        argv[1:1] = ["--out", str(tmp_path / "k.jsonl")]
+    assert main(argv) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"visloc {cmd}: error: --kidnap 99999: step 99999 is after the run's last step "
+        "(10, --steps)")
+    assert main([*argv[:-1], "10"]) == 0  # the last step itself is fine
+
+
+def test_baseline_narrower_than_the_run_says_narrower():
+    from visloc.cli.run import _width_lines
+
+    s = {"avg_width_x_cm": 400.0, "avg_width_y_cm": 400.0, "final_width_x_cm": 368.1,
+         "final_width_y_cm": 410.6}
+    base = {"final_width_x_cm": 329.3, "final_width_y_cm": 332.8}
+    lines = _width_lines(s, {"baseline": base})
+    assert lines[-1].endswith("(final without visibility: 1.2x narrower)")
+    lines = _width_lines({**s, "final_width_x_cm": 30.0, "final_width_y_cm": 30.0},
+                         {"baseline": base})
+    assert lines[-1].endswith("(final without visibility: 11.0x wider)")

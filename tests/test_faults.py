@@ -548,7 +548,7 @@ def test_faults_leave_the_truth_as_it_is():
     (["--flips-per-step", "-1"], "--flips-per-step"),
     (["--kidnap", "0"], "--kidnap 0: expected a step >= 1"),
     (["--kidnap", "5:a"], "--kidnap 5:a"),
-    (["--kidnap", "5:7", "--robots", "4"], "kidnap: robot 7 does not exist"),
+    (["--kidnap", "5:7", "--robots", "4", "--steps", "6"], "kidnap: robot 7 does not exist"),
     (["--odometry-fault", "-0.1"], "--odometry-fault -0.1"),
     (["--flips-per-step", "9", "--robots", "4"], "more than the 6 pairs"),
     (["--outliers", "1", "--mode", "paper"], "outliers"),

@@ -331,3 +331,43 @@ def test_cli_mp4_without_ffmpeg(tmp_path, capsys, monkeypatch):
     assert main(["animate", *SMALL, "--out", str(tmp_path / "a.mp4")]) == 2
     err = capsys.readouterr().err
     assert "ffmpeg" in err and ".gif" in err and "apt-get install ffmpeg" in err
+
+
+def test_plot_widths_baseline_is_the_run_no_visibility_baseline(tmp_path, capsys, monkeypatch):
+    """Issue 26: --baseline drew the odometry-only line with the priors on (70/61 cm where
+    ``visloc run --no-visibility`` gives 242/236 cm); both now use one definition."""
+    import json
+
+    import visloc.plot as vplot
+
+    drawn = {}
+    real = vplot.plot_widths
+
+    def capture(result, baseline=None):
+        drawn["base"] = baseline
+        return real(result, baseline)
+
+    monkeypatch.setattr(vplot, "plot_widths", capture)
+    args = ["--env", "E1", "--robots", "8", "--steps", "200", "--seed", "0"]
+    assert main(["plot-widths", *args, "--baseline", "--dpi", "20",
+                 "--out", str(tmp_path / "w.png")]) == 0
+    js = tmp_path / "b.json"
+    assert main(["run", *args, "--no-visibility", "--json", str(js)]) == 0
+    want = json.loads(js.read_text())
+    got = drawn["base"].summary()
+    assert got["estimator"]["priors"] == "none" and got["mode"] == "odometry"
+    for key in ("avg_width_x_cm", "avg_width_y_cm", "final_width_x_cm", "final_width_y_cm"):
+        assert got[key] == want[key]
+    assert want["final_width_x_cm"] > 150  # far wider than with the priors
+
+
+def test_figure_commands_share_the_run_defaults_but_steps():
+    from visloc.cli import build_parser
+
+    parser = build_parser()
+    run = parser.parse_args(["run"])
+    for cmd in ("plot", "animate", "plot-widths"):
+        a = parser.parse_args([cmd, "--out", "x.png"])
+        assert (a.env, a.robots, a.seed, a.errors) == (run.env, run.robots, run.seed,
+                                                       run.errors) == ("E3", 8, 0, "uniform")
+        assert a.steps == 300 and run.steps == 1500

@@ -15,21 +15,36 @@ from visloc.estimate.config import MODES, PRIORS, Estimator
 __all__ = ["add_estimator_options", "estimator_from_args", "add_sensor_options",
            "sensor_from_args", "nonnegative_int", "positive_float",
            "add_fault_options", "faults_from_args", "add_simulation_options",
-           "check_simulation_args"]
+           "check_simulation_args", "SIMULATION_DEFAULTS", "FIGURE_STEPS"]
 
 
-def add_simulation_options(p: argparse.ArgumentParser) -> None:
-    """The simulated run's options (``visloc run``, ``visloc simulate``): ``--env``,
-    ``--robots``, ``--steps``, ``--seed``, ``--errors`` (see
-    :class:`~visloc.sim.simulator.Simulator`); check them with
-    :func:`check_simulation_args`."""
-    p.add_argument("--env", default="E3", metavar="E1|E2|E3|FILE",
-                   help="built-in environment or a JSON environment file (default: E3)")
-    p.add_argument("--robots", type=int, default=8, help="team size (default: 8)")
-    p.add_argument("--steps", type=int, default=1500, help="number of steps K (default: 1500)")
-    p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
-                   help="random seed, an integer >= 0 (default: 0)")
-    p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
+#: The simulated run's defaults, the same for every command that simulates (``run``,
+#: ``simulate``, ``plot``, ``animate``, ``plot-widths``): the paper's E3 with its minimal
+#: team of 8, seed 0, uniform errors, and the paper's 1500 steps. The figure commands alone
+#: default to :data:`FIGURE_STEPS` steps, because they record every box and draw it.
+SIMULATION_DEFAULTS = {"env": "E3", "robots": 8, "steps": 1500, "seed": 0,
+                       "errors": "uniform"}
+
+#: ``--steps`` of ``plot``, ``animate`` and ``plot-widths`` (a figure in a few seconds).
+FIGURE_STEPS = 300
+
+
+def add_simulation_options(p: argparse.ArgumentParser, steps: int | None = None) -> None:
+    """The simulated run's options (``visloc run``, ``visloc simulate``, the figures):
+    ``--env``, ``--robots``, ``--steps``, ``--seed``, ``--errors`` (see
+    :class:`~visloc.sim.simulator.Simulator`) with :data:`SIMULATION_DEFAULTS` (``steps``:
+    another default for ``--steps``); check them with :func:`check_simulation_args`."""
+    d = SIMULATION_DEFAULTS
+    steps = d["steps"] if steps is None else steps
+    p.add_argument("--env", default=d["env"], metavar="E1|E2|E3|FILE",
+                   help=f"built-in environment or a JSON environment file (default: {d['env']})")
+    p.add_argument("--robots", type=int, default=d["robots"],
+                   help=f"team size (default: {d['robots']})")
+    p.add_argument("--steps", type=int, default=steps,
+                   help=f"number of steps K (default: {steps})")
+    p.add_argument("--seed", type=nonnegative_int("--seed"), default=d["seed"],
+                   help=f"random seed, an integer >= 0 (default: {d['seed']})")
+    p.add_argument("--errors", choices=["uniform", "bounds"], default=d["errors"],
                    help="sensor errors uniform within their bounds (default) or at ±bound")
 
 
@@ -184,6 +199,10 @@ def faults_from_args(args: argparse.Namespace):
             fields["kidnap"] = parse_kidnap(args.kidnap)
         except ValueError as exc:
             raise fail("--kidnap", exc) from None
+        steps = getattr(args, "steps", None)
+        if steps is not None and fields["kidnap"].step > steps:
+            raise UserError(f"--kidnap {args.kidnap}: step {fields['kidnap'].step} is after "
+                            f"the run's last step ({steps}, --steps)")
     faults = Faults(**fields)
     return faults if faults.any else None
 

@@ -15,24 +15,24 @@ from visloc.cli.checks import (
     check_run_memory,
     warm_up_kernels,
 )
-from visloc.cli.options import add_estimator_options, estimator_from_args, nonnegative_int
+from visloc.cli.options import (
+    FIGURE_STEPS,
+    add_estimator_options,
+    add_simulation_options,
+    estimator_from_args,
+)
 from visloc.errors import UserError
 from visloc.text import plural
 
 _FIG_EXTS = ".png, .svg or .pdf"
 
 
-def _run_options(p: argparse.ArgumentParser, robots: int = 12, steps: int = 300) -> None:
-    p.add_argument("--env", default="E1", metavar="E1|E2|E3|FILE",
-                   help="built-in environment or a JSON environment file (default: E1)")
-    p.add_argument("--robots", type=int, default=robots, help=f"team size (default: {robots})")
-    p.add_argument("--steps", type=int, default=steps,
-                   help=f"number of steps K (default: {steps})")
-    p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
-                   help="random seed, an integer >= 0 (default: 0)")
+def _run_options(p: argparse.ArgumentParser) -> None:
+    """The simulated run's options, with the defaults of ``visloc run``
+    (:data:`~visloc.cli.options.SIMULATION_DEFAULTS`) but
+    :data:`~visloc.cli.options.FIGURE_STEPS` steps."""
+    add_simulation_options(p, steps=FIGURE_STEPS)
     add_estimator_options(p)
-    p.add_argument("--errors", choices=["uniform", "bounds"], default="uniform",
-                   help="sensor errors uniform within their bounds (default) or at ±bound")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -99,12 +99,17 @@ def _check_common(args: argparse.Namespace) -> None:
 
 
 def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> Any:
+    """The run the options describe; without ``visibility``, the paper's baseline
+    (:func:`~visloc.sim.run.baseline_estimator`, as ``visloc run --no-visibility``)."""
     from visloc.sim import simulate
+    from visloc.sim.run import baseline_estimator
+
+    estimator = estimator_from_args(args) if visibility else baseline_estimator()
 
     def run_for(steps: int, progress: bool | None = None) -> Any:
         try:
             return simulate(env, robots=args.robots, steps=steps, seed=args.seed,
-                            estimator=estimator_from_args(args), visibility=visibility,
+                            estimator=estimator, visibility=visibility,
                             errors=args.errors, record=True, progress=progress)
         except ValueError as exc:  # e.g. no room for the robots in a user map
             raise UserError(str(exc)) from None

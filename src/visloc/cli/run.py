@@ -121,8 +121,10 @@ def _width_lines(s: dict, ctx: dict) -> list[str]:
     if base is not None:
         bx, by = base["final_width_x_cm"], base["final_width_y_cm"]
         ratio = (bx + by) / max(s["final_width_x_cm"] + s["final_width_y_cm"], 1e-12)
+        compared = (f"{ratio:.1f}x wider" if ratio >= 1 else
+                    f"{1 / max(ratio, 1e-12):.1f}x narrower")
         lines.append(f"  odometry only   x {bx:8.1f} cm   y {by:8.1f} cm   (final without "
-                     f"visibility: {ratio:.1f}x wider)")
+                     f"visibility: {compared})")
     return lines
 
 
@@ -250,10 +252,10 @@ class _Baseline:
     given the same odometry and compass as the run's team."""
 
     def __init__(self, env: Any):
-        from visloc.estimate.config import Estimator
+        from visloc.sim.run import baseline_estimator
 
         self.env = env
-        self.estimator = Estimator(priors="none")
+        self.estimator = baseline_estimator()
         self.team: Any = None
         self.widths: list[np.ndarray] = []
 

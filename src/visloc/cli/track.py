@@ -90,11 +90,11 @@ def with_log_sensor(estimator: Any, args: argparse.Namespace, log: Any) -> tuple
 
 def run(args: argparse.Namespace) -> int:
     from visloc.cli.checks import check_run_memory, warm_up_kernels
-    from visloc.estimate.config import Estimator
     from visloc.logs.export import check_tum_dir, write_boxes_csv, write_tum
     from visloc.logs.format import read_log
     from visloc.logs.replay import log_environment, track
     from visloc.outputs import check_output, write_text
+    from visloc.sim.run import baseline_estimator
 
     if args.no_visibility and args.priors is None:
         args.priors = "none"  # as visloc run: odometry and compass alone
@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     b = env.bounds
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])), "baseline": None}
     if not args.no_visibility:  # the odometry-only widths of the same readings, as visloc run
-        context["baseline"] = track(log, env, Estimator(priors="none"),
+        context["baseline"] = track(log, env, baseline_estimator(),
                                     visibility=False).summary()
     print(summary_text(summary, result.errors, total, context))
     if csv_path is not None:

@@ -24,7 +24,8 @@ from visloc.sim.metrics import fault_metrics, is_success, verdict
 from visloc.sim.sensor import Sensor
 from visloc.sim.simulator import Measurement, Simulator
 
-__all__ = ["Frame", "RunResult", "simulate", "iterate", "resolve_estimator", "MotionWarning"]
+__all__ = ["Frame", "RunResult", "simulate", "iterate", "resolve_estimator", "MotionWarning",
+           "baseline_estimator"]
 
 
 class MotionWarning(UserWarning):
@@ -89,6 +90,14 @@ def resolve_estimator(estimator: Estimator | None, mode: str | None) -> Estimato
     if mode == "paper":
         return Estimator.paper()
     return Estimator() if mode is None else Estimator(mode=mode)
+
+
+def baseline_estimator() -> Estimator:
+    """The paper's baseline, the one definition every command uses (``visloc run``'s
+    odometry-only line and ``--no-visibility``, ``track``, ``plot-widths --baseline``): the
+    interval prediction ``[x] + [d] (cos [θ], sin [θ])`` alone, without priors; run it with
+    ``visibility=False``."""
+    return Estimator(priors="none")
 
 
 def iterate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | None = 0,
