@@ -81,7 +81,7 @@ def test_bench_json_checked_before_any_work(capsys, monkeypatch):
     (["plot", "--dpi", "100000", "--out", "x.png"],
      "--dpi 100000: a 840,000 x 640,000 pixel image is too large; use at most 1200"),
     (["plot", "--steps", "100000000", "--out", "x.png"],
-     "--steps 100000000 with --robots 12 (every box recorded for drawing) needs about"),
+     "--steps 100000000 with --robots 8 (every box recorded for drawing) needs about"),
     (["animate", "--steps", "100000", "--out", "x.gif"],
      "a GIF of 100,001 frames of 672 x 512 pixels needs about"),
     (["env", "show", "E1", "--dpi", "5000", "--out", "x.png"], "--dpi 5000: a 42,000 x"),
@@ -328,3 +328,46 @@ def test_staged_outputs_are_replaced_together_or_not_at_all(tmp_path):
     assert got == ["old aold b"]
     assert (a.read_text(), b.read_text()) == ("new a", "new b")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md", "b.csv"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "--robots", "100000", "--steps", "1"],
+    ["table", "--envs", "E1", "--robots", "2,100000", "--seeds", "1", "--steps", "1",
+     "--jobs", "1", "--out", "{tmp}/t"],
+    ["plot", "--robots", "100000", "--steps", "1", "--out", "{tmp}/p.png"],
+    ["simulate", "--robots", "100000", "--steps", "1", "--out", "{tmp}/s.jsonl"],
+])
+def test_team_too_large_for_memory_is_refused_before_allocating(argv, tmp_path, capsys,
+                                                                 monkeypatch):
+    """Issue 26: ``visloc run --robots 100000 --steps 1`` ended in a MemoryError traceback
+    (the n * n pairs of one step: about 1.4 TB); refused at once, with the sizes."""
+    import visloc.cli.checks as checks
+    import visloc.sim
+    import visloc.sim.simulator
+
+    def never(*a, **k):
+        raise AssertionError("allocated before checking the sizes")
+
+    monkeypatch.setattr(visloc.sim, "simulate", never)
+    monkeypatch.setattr(visloc.sim.simulator.Simulator, "__init__", never)
+    monkeypatch.setattr(checks, "available_memory", lambda: 16_000_000_000)
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    cmd = argv[0]
+    recorded = " (every box recorded for drawing)" if cmd in ("plot", "simulate") else ""
+    segments = {"table": 45}.get(cmd, 190)  # E1 for the table, E3 by default
+    need = checks.run_bytes(100000, 1, bool(recorded), segments)
+    assert need > 1.3e12
+    assert err == (f"visloc {cmd}: error: --steps 1 with --robots 100000{recorded} needs "
+                   f"about {checks.format_bytes(need)} of memory and 16.0 GB is available; "
+                   "use fewer steps or robots")
+
+
+def test_run_memory_estimate_covers_the_measured_peaks():
+    """The measured growth of the peak resident memory above the 1-robot run (230 MB):
+    E1 (45 segments) 1600 robots 330 MB, 800 robots 82 MB; E3 (190) 1600 robots 340 MB."""
+    from visloc.cli.checks import run_bytes
+
+    for n, segments, measured in ((1600, 45, 330e6), (800, 45, 82e6), (1600, 190, 340e6)):
+        assert measured <= run_bytes(n, 1, False, segments) <= 1.15 * measured

@@ -18,8 +18,9 @@ from typing import Any
 
 from visloc.errors import UserError
 
-__all__ = ["warm_up_kernels", "run_bytes", "available_memory", "check_run_memory",
-           "check_dpi", "check_frames_memory", "MAX_DPI", "format_bytes"]
+__all__ = ["warm_up_kernels", "run_bytes", "PAIR_BYTES", "PAIR_SEGMENT_BYTES",
+           "available_memory", "check_run_memory", "check_dpi", "check_frames_memory",
+           "MAX_DPI", "format_bytes"]
 
 #: Largest ``--dpi`` accepted: a 8.4 x 6.4 in map figure is then 10,080 x 7,680 pixels.
 MAX_DPI = 1200.0
@@ -80,15 +81,31 @@ def warm_up_kernels(prog: str, rehearse: Callable[[], Any] | None = None,
     return seconds
 
 
-def run_bytes(robots: int, steps: int, record: bool) -> int:
-    """Bytes :func:`visloc.sim.simulate` allocates for its per-step arrays (an upper bound:
-    truth and widths ``(K+1, n, 2)`` float64, containment ``(K+1, n)``, iteration times
-    ``(K,)``; with ``record`` the boxes ``(K+1, n, 2, 2)`` and visibility ``(K+1, n, n)``)."""
+#: Working memory of one estimator iteration and one simulated step, per ordered pair of
+#: robots (``n * n``): the pair index arrays, the pair boxes and their contractions, the
+#: visibility matrices. Measured as the peak resident memory of ``visloc run --steps 1
+#: --no-baseline`` (``/usr/bin/time -v``) for 1, 200, 400, 800 and 1600 robots: it grows
+#: as ``n * n`` with 128-129 bytes per pair in E1 (45 segments) and 132-133 in E3 (190),
+#: above the ~230 MB of the interpreter and the kernels; rounded up.
+PAIR_BYTES = 136
+#: The extra bytes per ordered pair and per map segment (the E1 -> E3 difference above,
+#: 4 bytes per pair for 145 more segments, rounded up).
+PAIR_SEGMENT_BYTES = 0.05
+
+
+def run_bytes(robots: int, steps: int, record: bool, segments: int = 0) -> int:
+    """Bytes a run of ``robots`` robots and ``steps`` steps on a map of ``segments``
+    (inner + outer) segments needs beyond the interpreter (an estimate, rounded up): the
+    per-step arrays :func:`visloc.sim.simulate` keeps (truth and widths ``(K+1, n, 2)``
+    float64, containment ``(K+1, n)``, iteration times ``(K,)``; with ``record`` the boxes
+    ``(K+1, n, 2, 2)`` and visibility ``(K+1, n, n)``) plus the working memory of one step,
+    :data:`PAIR_BYTES` + :data:`PAIR_SEGMENT_BYTES` per segment, per ordered pair."""
     n, k = int(robots), int(steps) + 1
     per_step = n * (2 * 8 + 2 * 8 + 1) + 8
     if record:
         per_step += n * 4 * 8 + n * n
-    return k * per_step
+    working = n * n * (PAIR_BYTES + PAIR_SEGMENT_BYTES * max(int(segments), 0))
+    return int(k * per_step + working)
 
 
 def available_memory() -> int | None:
@@ -122,9 +139,10 @@ def _check_bytes(need: int, what: str, advice: str) -> None:
                         f"{format_bytes(have)} is available; {advice}")
 
 
-def check_run_memory(robots: int, steps: int, record: bool) -> None:
-    """UserError when a run of this size cannot be held in memory (names ``--steps``)."""
-    _check_bytes(run_bytes(robots, steps, record),
+def check_run_memory(robots: int, steps: int, record: bool, segments: int = 0) -> None:
+    """UserError when a run of this size cannot be held in memory (:func:`run_bytes`;
+    names ``--steps`` and ``--robots``), before anything is allocated."""
+    _check_bytes(run_bytes(robots, steps, record, segments),
                  f"--steps {steps} with --robots {robots}"
                  + (" (every box recorded for drawing)" if record else ""),
                  "use fewer steps or robots")

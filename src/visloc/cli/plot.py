@@ -95,7 +95,6 @@ def _check_common(args: argparse.Namespace) -> None:
     if args.steps < 0:
         raise UserError(f"--steps must be >= 0, got {args.steps}")
     check_dpi(args.dpi)
-    check_run_memory(args.robots, args.steps, record=True)
 
 
 def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> Any:
@@ -104,6 +103,8 @@ def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> An
     from visloc.sim import simulate
     from visloc.sim.run import baseline_estimator
 
+    check_run_memory(args.robots, args.steps, record=True,
+                     segments=len(env.inner) + len(env.outer))
     estimator = estimator_from_args(args) if visibility else baseline_estimator()
 
     def run_for(steps: int, progress: bool | None = None) -> Any:

@@ -284,7 +284,8 @@ def run(args: argparse.Namespace) -> int:
     faults = faults_from_args(args)
     json_path = check_output(args.json, "--json") if args.json is not None else None
     env = resolve_environment(args.env)
-    check_run_memory(args.robots, args.steps, record=False)
+    check_run_memory(args.robots, args.steps, record=False,
+                     segments=len(env.inner) + len(env.outer))
 
     def run_for(steps: int, callback: Any = None, progress: bool | None = None) -> Any:
         try:

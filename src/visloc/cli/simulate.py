@@ -69,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     faults = faults_from_args(args)
     sensor = sensor_from_args(args)
     env = resolve_environment(args.env)
-    check_run_memory(args.robots, args.steps, record=True)
+    check_run_memory(args.robots, args.steps, record=True,
+                     segments=len(env.inner) + len(env.outer))
     options = simulator_options(args)
     n, steps = args.robots, args.steps
     try:

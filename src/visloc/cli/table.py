@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from visloc.cli.checks import warm_up_kernels
+from visloc.cli.checks import check_run_memory, warm_up_kernels
 from visloc.cli.options import add_sensor_options
 from visloc.errors import UserError
 
@@ -122,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
     except UserError as exc:
         raise UserError(f"--{exc}") from None  # "envs: ..." -> "--envs: ..."
     check_out_dir(out)
+    segments = max(len(e.inner) + len(e.outer) for e in grid.resolve().values())
+    check_run_memory(max(robots), steps, record=False, segments=segments)
     # Compile the kernels here, once, before any worker starts (workers then load them from
     # the disk cache): two steps of the grid's largest run with every estimator.
     warm_up_kernels("visloc table", rehearse=lambda: _rehearse(grids, args.errors))

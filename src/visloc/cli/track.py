@@ -112,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
     env = log_environment(log, args.env)
     if args.tum:
         check_tum_dir(args.tum, log.robots, log.truth is not None, "--tum", force=force)
-    check_run_memory(log.robots, log.steps, record=True)
+    check_run_memory(log.robots, log.steps, record=True,
+                     segments=len(env.inner) + len(env.outer))
     warm_up_kernels("visloc track")  # before the clock: compilation is not the replay's time
     t0 = time.perf_counter()
     result = track(log, env, estimator, visibility=not args.no_visibility, progress=None)
