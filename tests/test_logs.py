@@ -639,3 +639,81 @@ def test_docs_commands_run(tmp_path, capsys, monkeypatch):
     for c in cmds:
         assert main(c.split()) == 0, c
     assert (tmp_path / "boxes.csv").exists() and (tmp_path / "tum" / "robot_03.tum").exists()
+
+
+# ----------------------------------------------------------------------------- output policy
+
+def test_track_never_writes_over_its_inputs(tmp_path, capsys):
+    """Issue 26: ``track same.jsonl --out same.jsonl --force`` replaced the log with the CSV.
+    An input is never an output, under any of its names, whatever --force."""
+    import os
+
+    path = tmp_path / "same.jsonl"
+    path.write_text(dump(tiny_lines()))
+    before = path.read_text()
+    link = tmp_path / "link.csv"
+    os.symlink(path, link)
+    for opt, target in (("--out", path), ("--json", path), ("--out", link),
+                        ("--out", tmp_path / "sub" / ".." / "same.jsonl")):
+        if opt == "--out" and "sub" in str(target):
+            (tmp_path / "sub").mkdir(exist_ok=True)
+        assert main(["track", str(path), opt, str(target), "--force"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err == (f"visloc track: error: {opt} {target}: is an input of this command "
+                       f"({path}); write the output to another file")
+        assert path.read_text() == before
+    mp = tmp_path / "map.json"
+    assert main(["env", "export", "E1", str(mp)]) == 0
+    map_before = mp.read_text()
+    assert main(["track", str(path), "--env", str(mp), "--json", str(mp), "--force"]) == 2
+    assert "is an input of this command" in capsys.readouterr().err
+    assert mp.read_text() == map_before
+
+
+def test_track_outputs_are_replaced_together_or_not_at_all(tmp_path, capsys, monkeypatch):
+    """Issue 26: a Ctrl-C after ``track`` wrote its CSV left the TUM folder half new."""
+    import visloc.logs.export as export
+
+    path = tmp_path / "tiny.jsonl"
+    path.write_text(dump(tiny_lines()))
+    out, tum, js = tmp_path / "b.csv", tmp_path / "tum", tmp_path / "s.json"
+    argv = ["track", str(path), "--out", str(out), "--tum", str(tum), "--json", str(js)]
+    assert main(argv) == 0
+    for f in (out, js, *tum.iterdir()):
+        f.write_text("earlier\n")
+    real, calls = export._tum_text, []
+
+    def interrupted(t, xy):
+        calls.append(1)
+        if len(calls) == 2:  # Ctrl-C while the second trajectory is being written
+            raise KeyboardInterrupt
+        return real(t, xy)
+
+    monkeypatch.setattr(export, "_tum_text", interrupted)
+    assert main([*argv, "--force"]) == 130
+    files = [out, js, *sorted(tum.iterdir())]
+    assert [f.read_text() for f in files] == ["earlier\n"] * len(files)  # none replaced
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.csv", "s.json", "tiny.jsonl",
+                                                          "tum"]  # no temporary left
+    assert len(list(tum.iterdir())) == 2 * N
+    monkeypatch.setattr(export, "_tum_text", real)
+    assert main([*argv, "--force"]) == 0
+    assert out.read_text().startswith("step,robot") and js.read_text().startswith("{")
+
+
+@pytest.mark.parametrize("target", ["/dev/stdout", "-"])
+def test_track_writes_to_standard_output(tmp_path, target):
+    """Issue 26: ``track --out /dev/stdout`` said "file exists"."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "tiny.jsonl"
+    path.write_text(dump(tiny_lines()))
+    p = subprocess.run([sys.executable, "-m", "visloc", "track", str(path), "--out", target],
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    start = lines.index("step,robot,x_lo,x_hi,y_lo,y_hi,inside")
+    assert lines[0].startswith("env E1") and len(lines[start + 1:start + 1 + 3 * N]) == 3 * N
+    assert lines[start + 1].startswith("0,0,2.5,3.5,4.5,5.5,1")
+    assert not (tmp_path / "-").exists()

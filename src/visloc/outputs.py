@@ -1,5 +1,12 @@
 """Output files: checked before any work, written whole or not at all.
 
+**The output policy** (every command, docs/cli.md): an existing file is replaced only with
+``--force`` (``overwrite=True``); a file the command reads is never an output, even with
+``--force`` (``inputs``, compared as the same file on disk: links and ``..`` included);
+``-`` is standard output, and an existing non-regular file (``/dev/stdout``, a named pipe)
+is written to, not replaced, so neither needs ``--force``; the outputs of one command are
+replaced together or not at all (:func:`staged`).
+
 Every file visloc writes goes through :func:`atomic_path`: the content is written to a
 temporary file in the same directory, which is renamed onto the final name only once it is
 complete. An interrupted or failed write (Ctrl-C, a full disk, an exception) removes the
@@ -23,7 +30,65 @@ from pathlib import Path
 
 from visloc.errors import UserError
 
-__all__ = ["check_output", "atomic_path", "write_text", "write_bytes", "staged"]
+__all__ = ["check_output", "atomic_path", "write_text", "write_bytes", "staged", "STDOUT",
+           "is_stdout", "same_file"]
+
+#: The output name that means standard output.
+STDOUT = "-"
+
+
+def is_stdout(path: str | os.PathLike) -> bool:
+    """``path`` is ``-``, standard output."""
+    return os.fspath(path) == STDOUT
+
+
+def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """``a`` and ``b`` name the same file: the same inode when both exist (hard and
+    symbolic links), else the same resolved path."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        try:
+            return Path(a).resolve() == Path(b).resolve()
+        except (OSError, RuntimeError):
+            return False
+
+
+def _flush_stdout() -> None:
+    """Flush Python's standard output before bytes go to it another way (ordering)."""
+    import sys
+
+    with suppress(Exception):
+        sys.stdout.flush()
+
+
+def _copy_to(tmp: Path, p: Path) -> None:
+    """Copy the complete temporary file ``tmp`` to standard output (``p`` is ``-``) or to
+    the non-regular file ``p``, then delete ``tmp``."""
+    import shutil
+    import sys
+
+    _flush_stdout()
+    try:
+        with open(tmp, "rb") as src:
+            if is_stdout(p):
+                out = sys.stdout.buffer
+                shutil.copyfileobj(src, out)
+                out.flush()
+            else:
+                with open(p, "wb") as out:
+                    shutil.copyfileobj(src, out)
+    finally:
+        with suppress(OSError):
+            tmp.unlink()
+
+
+def _loose_temporary(p: Path) -> Path:
+    """A temporary file for an output that is not a regular file (``-``, a device): in the
+    system's temporary directory, since none can be made beside it."""
+    fd, tmp = tempfile.mkstemp(prefix=".visloc-", suffix=f".tmp{p.suffix}")
+    os.close(fd)
+    return Path(tmp)
 
 
 def _umask() -> int:
@@ -58,17 +123,27 @@ def _special(p: Path) -> bool:
 
 
 def check_output(path: str | os.PathLike, option: str = "--out",
-                 extensions: Sequence[str] | None = None, overwrite: bool = True) -> Path:
+                 extensions: Sequence[str] | None = None, overwrite: bool = True,
+                 inputs: Sequence[str | os.PathLike] = ()) -> Path:
     """``path`` as a :class:`Path` if a file can be written there, else a one-line
     :class:`UserError` naming ``option``: empty name, a directory, a missing parent, a
-    wrong extension, an existing file with ``overwrite=False``, no permission.
+    wrong extension, one of the command's ``inputs`` (never, whatever ``overwrite``), an
+    existing regular file with ``overwrite=False``, no permission. ``-`` (standard output)
+    and an existing non-regular file (``/dev/stdout``, a pipe) are written to, not
+    replaced: accepted without ``overwrite``.
 
     The parent directory is probed by creating (and removing) a temporary file in it.
     """
     text = os.fspath(path)
     if not text.strip():
         raise UserError(f"{option}: empty file name")
+    if is_stdout(text):
+        return Path(STDOUT)
     p = Path(text)
+    for source in inputs:
+        if source is not None and same_file(p, source):
+            raise UserError(f"{option} {p}: is an input of this command ({source}); "
+                            "write the output to another file")
     if p.is_dir() or text.endswith(os.sep):
         raise UserError(f"{option} {text}: is a directory; give a file name")
     if extensions is not None:
@@ -81,12 +156,12 @@ def check_output(path: str | os.PathLike, option: str = "--out",
         raise UserError(f"{option} {p}: directory {parent} does not exist")
     if not parent.is_dir():
         raise UserError(f"{option} {p}: {parent} is not a directory")
-    if p.exists() and not overwrite:
-        raise UserError(f"{option} {p}: file exists; not overwriting it (use --force)")
     if _special(p):
         if not os.access(p, os.W_OK):
             raise UserError(f"{option} {p}: permission denied")
         return p
+    if p.exists() and not overwrite:
+        raise UserError(f"{option} {p}: file exists; not overwriting it (use --force)")
     if p.exists() and not os.access(p, os.W_OK):
         raise UserError(f"{option} {p}: permission denied (the file is read-only)")
     try:
@@ -110,7 +185,18 @@ def atomic_path(path: str | os.PathLike, overwrite: bool = True) -> Iterator[Pat
     The file gets the mode of the file it replaces, or the usual ``0o666 & ~umask``.
     """
     p = Path(path)
+    if is_stdout(p):  # standard output: written whole once complete
+        tmp = _loose_temporary(p)
+        try:
+            yield tmp
+        except BaseException:
+            with suppress(OSError):
+                tmp.unlink()
+            raise
+        _copy_to(tmp, p)
+        return
     if _special(p):  # /dev/stdout, a fifo: write in place
+        _flush_stdout()
         yield p
         return
     tmp: Path | None = None
@@ -179,7 +265,7 @@ def staged() -> Iterator[Callable[[str | os.PathLike], Path]]:
 
     def stage(path: str | os.PathLike) -> Path:
         p = Path(path)
-        tmp = _temporary(p)
+        tmp = _loose_temporary(p) if is_stdout(p) or _special(p) else _temporary(p)
         temps.append((tmp, p))
         return tmp
 
@@ -195,7 +281,11 @@ def staged() -> Iterator[Callable[[str | os.PathLike], Path]]:
     old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if block else None
     try:
         for tmp, p in temps:
-            if tmp.exists():
+            if not tmp.exists():
+                continue
+            if is_stdout(p) or _special(p):
+                _copy_to(tmp, p)
+            else:
                 _give_mode(tmp, p)
                 os.replace(tmp, p)
     finally:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import time
@@ -88,30 +89,56 @@ def with_log_sensor(estimator: Any, args: argparse.Namespace, log: Any) -> tuple
     return merged, line
 
 
+def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
+    """The files ``track`` reads (never an output): the log, the ``--env`` map file, and the
+    map file the log's header names."""
+    from pathlib import Path
+
+    files = [args.log]
+    if args.env is not None and Path(args.env).is_file():
+        files.append(args.env)
+    if log is not None and log.env is not None and log.path is not None:
+        mapped = log.path.parent / log.env
+        if mapped.is_file():
+            files.append(str(mapped))
+    return files
+
+
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from visloc.cli.checks import check_run_memory, warm_up_kernels
-    from visloc.logs.export import check_tum_dir, write_boxes_csv, write_tum
+    from visloc.logs.export import boxes_csv_text, check_tum_dir, make_tum_dir, tum_texts
     from visloc.logs.format import read_log
     from visloc.logs.replay import log_environment, track
-    from visloc.outputs import check_output, write_text
+    from visloc.outputs import check_output, staged
     from visloc.sim.run import baseline_estimator
 
     if args.no_visibility and args.priors is None:
         args.priors = "none"  # as visloc run: odometry and compass alone
     estimator = estimator_from_args(args)
     force = args.force
-    csv_path = check_output(args.out, "--out", overwrite=force) if args.out else None
-    json_path = check_output(args.json, "--json", overwrite=force) if args.json else None
-    if args.tum:
-        check_tum_dir(args.tum, 1, False, "--tum", force=True)  # the directory, before reading
+
+    def check_outputs(inputs: list[str], robots: int = 1, truth: bool = False,
+                      tum_files: bool = False) -> tuple[Any, Any]:
+        csv = (check_output(args.out, "--out", overwrite=force, inputs=inputs)
+               if args.out else None)
+        js = (check_output(args.json, "--json", overwrite=force, inputs=inputs)
+              if args.json else None)
+        if args.tum:  # before reading: the directory; after: its files
+            check_tum_dir(args.tum, robots, truth, "--tum", force=force or not tum_files,
+                          inputs=inputs)
+        return csv, js
+
+    check_outputs(_inputs(args))
     log = read_log(args.log)
     if not args.no_visibility:  # the sensor's limits matter only to the readings
         estimator, line = with_log_sensor(estimator, args, log)
         if line:
             print(line)
     env = log_environment(log, args.env)
-    if args.tum:
-        check_tum_dir(args.tum, log.robots, log.truth is not None, "--tum", force=force)
+    csv_path, json_path = check_outputs(_inputs(args, log), log.robots,
+                                        log.truth is not None, tum_files=True)
     check_run_memory(log.robots, log.steps, record=True,
                      segments=len(env.inner) + len(env.outer))
     warm_up_kernels("visloc track")  # before the clock: compilation is not the replay's time
@@ -125,14 +152,29 @@ def run(args: argparse.Namespace) -> int:
         context["baseline"] = track(log, env, baseline_estimator(),
                                     visibility=False).summary()
     print(summary_text(summary, result.errors, total, context))
+    # the outputs replaced together or not at all (a Ctrl-C while writing changes none)
+    created = make_tum_dir(args.tum) if args.tum else False
+    try:
+        with staged() as stage:
+            if csv_path is not None:
+                stage(csv_path).write_text(boxes_csv_text(result.boxes, truth=log.truth),
+                                           encoding="utf-8")
+            if json_path is not None:
+                stage(json_path).write_text(json.dumps(summary, indent=2) + "\n",
+                                            encoding="utf-8")
+            tum = (tum_texts(args.tum, result.boxes, times=log.times, truth=log.truth)
+                   if args.tum else [])
+            for path, text in tum:
+                stage(path).write_text(text, encoding="utf-8")
+    except BaseException as exc:
+        if created:
+            with contextlib.suppress(OSError):
+                Path(args.tum).rmdir()  # only if still empty
+        if isinstance(exc, OSError):  # a full disk, a vanished directory: one line
+            raise UserError(f"cannot write the outputs: {exc.strerror or exc}") from None
+        raise
     if csv_path is not None:
-        write_boxes_csv(csv_path, result.boxes, truth=log.truth, force=force, option="--out")
         print(f"wrote {csv_path} ({log.steps + 1} steps x {log.robots} robots)")
-    if json_path is not None:
-        write_text(json_path, json.dumps(summary, indent=2) + "\n", option="--json",
-                   overwrite=force)
     if args.tum:
-        paths = write_tum(args.tum, result.boxes, times=log.times, truth=log.truth,
-                          force=force)
-        print(f"wrote {len(paths)} TUM trajectories to {args.tum}")
+        print(f"wrote {len(tum)} TUM trajectories to {args.tum}")
     return 0

@@ -27,7 +27,8 @@ import numpy as np
 from visloc.errors import UserError
 from visloc.outputs import check_output, write_text
 
-__all__ = ["write_boxes_csv", "write_tum", "tum_paths", "check_tum_dir", "CSV_COLUMNS"]
+__all__ = ["write_boxes_csv", "write_tum", "tum_paths", "check_tum_dir", "CSV_COLUMNS",
+           "boxes_csv_text", "tum_texts", "make_tum_dir"]
 
 CSV_COLUMNS = ("step", "robot", "x_lo", "x_hi", "y_lo", "y_hi")
 
@@ -48,6 +49,11 @@ def write_boxes_csv(path: str | os.PathLike, boxes, truth=None, force: bool = Fa
     """Write boxes ``(K + 1, n, 2, 2)`` (and ``inside`` when ``truth`` ``(K + 1, n, 2)`` is
     given) as CSV rows ``step,robot,x_lo,x_hi,y_lo,y_hi[,inside]``; an existing file is
     replaced only with ``force``. ``option`` names the path in errors (e.g. ``"--out"``)."""
+    return write_text(path, boxes_csv_text(boxes, truth), option=option, overwrite=force)
+
+
+def boxes_csv_text(boxes, truth=None) -> str:
+    """The text :func:`write_boxes_csv` writes."""
     b, truth = _check(boxes, truth)
     steps, n = b.shape[:2]
     flat = b.reshape(-1, 4).tolist()  # x_lo, x_hi, y_lo, y_hi
@@ -60,7 +66,7 @@ def write_boxes_csv(path: str | os.PathLike, boxes, truth=None, force: bool = Fa
         k, i = divmod(r, n)
         row = f"{k},{i},{xl!r},{xh!r},{yl!r},{yh!r}"
         rows.append(row + (",1" if inside[r] else ",0") if truth is not None else row)
-    return write_text(path, "\n".join(rows) + "\n", option=option, overwrite=force)
+    return "\n".join(rows) + "\n"
 
 
 def tum_paths(directory: str | os.PathLike, robots: int, truth: bool = False) -> list[Path]:
@@ -87,6 +93,34 @@ def write_tum(directory: str | os.PathLike, boxes, times=None, truth=None,
 
     ``times`` ``(K + 1,)``: the timestamps of steps ``0..K`` (default: the step index).
     """
+    texts = tum_texts(directory, boxes, times=times, truth=truth)
+    paths = [p for p, _ in texts]
+    if not force:
+        for p in paths:  # refuse before writing any of them
+            if p.exists():
+                raise UserError(f"{p}: file exists; not overwriting it (use --force)")
+    make_tum_dir(directory)
+    for p, text in texts:
+        write_text(p, text, overwrite=force)
+    return paths
+
+
+def make_tum_dir(directory: str | os.PathLike) -> bool:
+    """Create ``directory`` if missing (one-line error if it cannot be); True if created."""
+    d = Path(directory)
+    if d.is_dir():
+        return False
+    try:
+        d.mkdir()
+    except OSError as exc:
+        raise UserError(f"{directory}: cannot create the directory: "
+                        f"{exc.strerror or exc}") from None
+    return True
+
+
+def tum_texts(directory: str | os.PathLike, boxes, times=None, truth=None
+              ) -> list[tuple[Path, str]]:
+    """The files :func:`write_tum` writes and their texts."""
     b, truth = _check(boxes, truth)
     steps, n = b.shape[:2]
     if times is None:
@@ -96,29 +130,18 @@ def write_tum(directory: str | os.PathLike, boxes, times=None, truth=None,
         if len(t) != steps:
             raise ValueError(f"times: expected {steps} timestamps (steps 0..K), got {len(t)}")
     paths = tum_paths(directory, n, truth is not None)
-    if not force:
-        for p in paths:  # refuse before writing any of them
-            if p.exists():
-                raise UserError(f"{p}: file exists; not overwriting it (use --force)")
-    try:
-        Path(directory).mkdir(exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"{directory}: cannot create the directory: "
-                        f"{exc.strerror or exc}") from None
     centres = 0.5 * (b[..., 0] + b[..., 1])  # (K + 1, n, 2)
     tracks = [centres[:, i] for i in range(n)]
     if truth is not None:
         tracks += [truth[:, i] for i in range(n)]
-    for p, xy in zip(paths, tracks, strict=True):
-        write_text(p, _tum_text(t, xy), overwrite=force)
-    return paths
+    return [(p, _tum_text(t, xy)) for p, xy in zip(paths, tracks, strict=True)]
 
 
 def check_tum_dir(directory: str | os.PathLike, robots: int, truth: bool,
-                  option: str = "--tum", force: bool = False) -> Path:
+                  option: str = "--tum", force: bool = False, inputs=()) -> Path:
     """Check before any work that :func:`write_tum` can write there: ``directory`` is a
-    directory whose files may be written (existing ones only with ``force``), or does not
-    exist and can be created."""
+    directory whose files may be written (existing ones only with ``force``, never one of
+    ``inputs``), or does not exist and can be created."""
     d = Path(directory)
     if d.exists() and not d.is_dir():
         raise UserError(f"{option} {d}: exists and is not a directory")
@@ -126,5 +149,5 @@ def check_tum_dir(directory: str | os.PathLike, robots: int, truth: bool,
         check_output(d, option)  # its parent exists and is writable
         return d
     for p in tum_paths(d, robots, truth):
-        check_output(p, option, overwrite=force)
+        check_output(p, option, overwrite=force, inputs=inputs)
     return d
