@@ -50,7 +50,7 @@ def test_run_no_visibility_and_paper_mode(tmp_path, capsys):
     assert d["final_width_x_cm"] > d["avg_width_x_cm"] > 100
     assert "visibility off" in capsys.readouterr().out
     assert main(["run", "--robots", "3", "--steps", "5", "--mode", "paper",
-                 "--json", str(out)]) == 0
+                 "--json", str(out), "--force"]) == 0
     assert json.loads(out.read_text())["mode"] == "paper"
 
 
@@ -229,11 +229,11 @@ def test_json_is_written_whole_and_replaces_atomically(tmp_path, capsys, monkeyp
         raise KeyboardInterrupt
 
     monkeypatch.setattr(outputs.os, "replace", interrupted)
-    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out)]) == 130
+    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out), "--force"]) == 130
     assert out.read_text() == "earlier\n"  # the earlier file is untouched ...
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]  # ... and no temporary
     monkeypatch.setattr(outputs.os, "replace", real)
-    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out)]) == 0
+    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out), "--force"]) == 0
     assert json.loads(out.read_text())["steps"] == 2
 
 

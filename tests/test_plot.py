@@ -267,8 +267,9 @@ def test_cli_plot_png(tmp_path, capsys):
     assert f"wrote {out}" in capsys.readouterr().out
     with Image.open(out) as im:
         assert im.size == (round(8.4 * 50), round(6.4 * 50))
-    # overwriting a file the user named is fine
-    assert main(["plot", *SMALL, "--dpi", "20", "--out", str(out)]) == 0
+    # an existing file is replaced only with --force (the output policy)
+    assert main(["plot", *SMALL, "--dpi", "20", "--out", str(out)]) == 2
+    assert main(["plot", *SMALL, "--dpi", "20", "--out", str(out), "--force"]) == 0
     with Image.open(out) as im:
         assert im.size == (round(8.4 * 20), round(6.4 * 20))
 

@@ -137,20 +137,20 @@ def check_output(path: str | os.PathLike, option: str = "--out",
     text = os.fspath(path)
     if not text.strip():
         raise UserError(f"{option}: empty file name")
+    p = Path(text)
+    if extensions is not None:
+        ext = p.suffix.lower()
+        if ext not in extensions:
+            kind = f"unknown file type {ext!r}" if ext else "no file extension"
+            raise UserError(f"{option} {p}: {kind}; use one of {', '.join(extensions)}")
     if is_stdout(text):
         return Path(STDOUT)
-    p = Path(text)
     for source in inputs:
         if source is not None and same_file(p, source):
             raise UserError(f"{option} {p}: is an input of this command ({source}); "
                             "write the output to another file")
     if p.is_dir() or text.endswith(os.sep):
         raise UserError(f"{option} {text}: is a directory; give a file name")
-    if extensions is not None:
-        ext = p.suffix.lower()
-        if ext not in extensions:
-            kind = f"unknown file type {ext!r}" if ext else "no file extension"
-            raise UserError(f"{option} {p}: {kind}; use one of {', '.join(extensions)}")
     parent = p.parent
     if not parent.exists():
         raise UserError(f"{option} {p}: directory {parent} does not exist")

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from visloc.cli.checks import add_force_option, map_inputs
 from visloc.cli.options import positive_float
 from visloc.errors import UserError
 
@@ -86,6 +87,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scaling-segments", default="100,1000,5000",
                    help="map sizes of the scaling study (default 100,1000,5000)")
     p.add_argument("--json", metavar="PATH", help="write all records as JSON to PATH")
+    add_force_option(p, "the --json file if it exists")
     p.set_defaults(func=run)
 
 
@@ -127,7 +129,9 @@ def run(args: argparse.Namespace) -> int:
     robots = _ints(args.robots or "4,8,12,16,20,24", "--robots")
     envs = ([] if only_scaling else
             [resolve_environment(e.strip()) for e in args.envs.split(",") if e.strip()])
-    json_path = check_output(args.json, "--json") if args.json is not None else None
+    json_path = (check_output(args.json, "--json", overwrite=args.force,
+                              inputs=map_inputs(*args.envs.split(",")))
+                 if args.json is not None else None)
     if args.scaling or only_scaling:  # checked now, not after the first part of the benchmark
         if only_scaling:
             seg_list = _ints(args.segments, "--segments")
@@ -172,5 +176,6 @@ def run(args: argparse.Namespace) -> int:
                 records.append(r)
                 print(_scaling_row(r), flush=True)
     if json_path is not None:
-        write_text(json_path, json.dumps(records, indent=1) + "\n", option="--json")
+        write_text(json_path, json.dumps(records, indent=1) + "\n", option="--json",
+                   overwrite=args.force)
     return 0

@@ -18,12 +18,40 @@ from typing import Any
 
 from visloc.errors import UserError
 
-__all__ = ["warm_up_kernels", "run_bytes", "PAIR_BYTES", "PAIR_SEGMENT_BYTES",
+__all__ = ["add_force_option", "map_inputs", "warm_up_kernels", "run_bytes", "PAIR_BYTES",
+           "PAIR_SEGMENT_BYTES",
            "available_memory", "check_run_memory", "check_dpi", "check_frames_memory",
            "MAX_DPI", "format_bytes"]
 
 #: Largest ``--dpi`` accepted: a 8.4 x 6.4 in map figure is then 10,080 x 7,680 pixels.
 MAX_DPI = 1200.0
+
+
+def add_force_option(p: Any, what: str = "output files") -> None:
+    """``--force``: the one output policy (:mod:`visloc.outputs`, docs/cli.md): an existing
+    file is replaced only with ``--force``, and an input never."""
+    p.add_argument("--force", action="store_true",
+                   help=f"replace {what} that exist (never a file the command reads)")
+
+
+def map_inputs(*specs: str | None) -> list[str]:
+    """The map files among ``specs`` (``--env`` values: a built-in name is no file), and
+    for an occupancy-grid YAML its image too: the files a command reads, never an output."""
+    from pathlib import Path
+
+    files: list[str] = []
+    for spec in specs:
+        if spec is None or not Path(spec).is_file():
+            continue
+        files.append(spec)
+        if Path(spec).suffix.lower() in (".yaml", ".yml"):
+            try:
+                from visloc.maps.occupancy import read_map_yaml
+
+                files.append(str(read_map_yaml(spec).image))
+            except (UserError, OSError, ValueError):  # reported when the map is read
+                pass
+    return files
 
 
 def warm_up_kernels(prog: str, rehearse: Callable[[], Any] | None = None,

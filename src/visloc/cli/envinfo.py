@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from visloc.cli.checks import add_force_option, map_inputs
 from visloc.errors import UserError
 
 
@@ -24,6 +25,7 @@ def register_env(env_subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("--pairs", default="2000", metavar="N",
                    help="pairs of free points sampled (default: 2000)")
     s.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
+    add_force_option(s, "the --json file if it exists")
     s.set_defaults(func=info_cmd)
 
 
@@ -40,10 +42,12 @@ def info_cmd(args: argparse.Namespace) -> int:
     if pairs < 1:
         raise UserError(f"--pairs {args.pairs}: must be >= 1")
     env = resolve_environment(args.env)
-    json_path = check_output(args.json, "--json") if args.json is not None else None
+    json_path = (check_output(args.json, "--json", overwrite=args.force,
+                              inputs=map_inputs(args.env)) if args.json is not None else None)
     warm_up_kernels("visloc env info")
     info = informativeness(env, pairs=pairs)
     print(f"{env.name}: {info.line()}")
     if json_path is not None:
-        write_text(json_path, json.dumps(info.to_dict(), indent=2) + "\n", option="--json")
+        write_text(json_path, json.dumps(info.to_dict(), indent=2) + "\n", option="--json",
+                   overwrite=args.force)
     return 0

@@ -133,11 +133,15 @@ def _register_import(env_sub: argparse._SubParsersAction) -> None:
 
 
 def import_map(args: argparse.Namespace) -> int:
+    from visloc.cli.checks import map_inputs
     from visloc.maps.files import save_environment, validate_environment
     from visloc.maps.occupancy import is_map_yaml, load_occupancy_map
+    from visloc.outputs import check_output
 
     if not is_map_yaml(args.map):
         raise UserError(f"{args.map}: expected a map YAML file (.yaml or .yml)")
+    # never an output equal to an input (the YAML or its image), whatever --force
+    check_output(args.out, "--out", overwrite=args.force, inputs=map_inputs(args.map))
     env = load_occupancy_map(args.map, inner_margin=args.inner_margin,
                              outer_margin=args.outer_margin, name=args.name)
     # the checks `visloc env check` makes on the written file, before writing it

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from visloc.cli.checks import add_force_option, map_inputs
 from visloc.cli.options import add_estimator_options, estimator_from_args
 from visloc.errors import UserError
 
@@ -47,6 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                    help=f"directory of the saved runs (default: {DEFAULT_OUT}/)")
     p.add_argument("--json", metavar="FILE", help="also write the search record as JSON")
+    add_force_option(p, "the --json file if it exists")
     add_estimator_options(p)
     p.set_defaults(func=run)
 
@@ -115,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
         env = resolve_environment(args.env)
     except UserError as exc:
         raise UserError(f"--env: {exc}") from None
-    json_path = check_output(args.json, "--json") if args.json is not None else None
+    json_path = (check_output(args.json, "--json", overwrite=args.force,
+                              inputs=map_inputs(args.env)) if args.json is not None else None)
     check_out_dir(args.out)
     warm_up_kernels("visloc min-team")
 
@@ -144,5 +147,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"visloc min-team: minimal team in {env.name}: {result.answer_text()}{below} "
           f"(sizes tried: {tried}; {result.wall_s:.1f} s; runs in {args.out}/)")
     if json_path is not None:
-        write_text(json_path, json.dumps(result.to_dict(), indent=2) + "\n", option="--json")
+        write_text(json_path, json.dumps(result.to_dict(), indent=2) + "\n", option="--json",
+                   overwrite=args.force)
     return 0

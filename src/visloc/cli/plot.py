@@ -10,9 +10,11 @@ import argparse
 from typing import Any
 
 from visloc.cli.checks import (
+    add_force_option,
     check_dpi,
     check_frames_memory,
     check_run_memory,
+    map_inputs,
     warm_up_kernels,
 )
 from visloc.cli.options import (
@@ -46,6 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="step to draw, 0..--steps (default: the last)")
     p.add_argument("--dpi", type=float, default=150, help="resolution (default: 150)")
     p.add_argument("--out", required=True, metavar="FILE", help=f"output file ({_FIG_EXTS})")
+    add_force_option(p, "the --out file if it exists")
     p.set_defaults(func=plot_cmd)
 
     a = subparsers.add_parser(
@@ -60,6 +63,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("--dpi", type=float, default=80,
                    help="resolution (default: 80, i.e. 672 x 512 pixels)")
     a.add_argument("--out", required=True, metavar="FILE", help="output file (.gif or .mp4)")
+    add_force_option(a, "the --out file if it exists")
     a.set_defaults(func=animate_cmd)
 
     w = subparsers.add_parser(
@@ -72,6 +76,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="also run without visibility and draw its mean (dashed)")
     w.add_argument("--dpi", type=float, default=150, help="resolution (default: 150)")
     w.add_argument("--out", required=True, metavar="FILE", help=f"output file ({_FIG_EXTS})")
+    add_force_option(w, "the --out file if it exists")
     w.set_defaults(func=widths_cmd)
 
 
@@ -84,6 +89,7 @@ def register_env(env_subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("env", metavar="NAME|FILE", help="E1, E2, E3 or a JSON environment file")
     s.add_argument("--dpi", type=float, default=150, help="resolution (default: 150)")
     s.add_argument("--out", required=True, metavar="FILE", help=f"output file ({_FIG_EXTS})")
+    add_force_option(s, "the --out file if it exists")
     s.set_defaults(func=show_cmd)
 
 
@@ -120,6 +126,17 @@ def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> An
     return run_for(args.steps)
 
 
+def _check_out(args: argparse.Namespace, extensions: Any) -> Any:
+    """The ``--out`` path, checked before any work (the output policy: an existing file only
+    with ``--force``, never the map the command reads)."""
+    from visloc.outputs import check_output
+    from visloc.plot import check_output_path
+
+    out = check_output_path(args.out, extensions)
+    return check_output(out, "--out", extensions=extensions, overwrite=args.force,
+                        inputs=map_inputs(args.env))
+
+
 def _save(fig: Any, path: Any, dpi: float) -> None:
     from visloc.plot import save_figure
 
@@ -131,13 +148,13 @@ def _save(fig: Any, path: Any, dpi: float) -> None:
 
 def plot_cmd(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
-    from visloc.plot import FIGURE_EXTENSIONS, check_output_path, plot_run
+    from visloc.plot import FIGURE_EXTENSIONS, plot_run
 
     _check_common(args)
     if args.at is not None and not 0 <= args.at <= args.steps:
         raise UserError(f"--at {args.at} is outside the run: choose a step between 0 and "
                         f"{args.steps} (--steps)")
-    out = check_output_path(args.out, FIGURE_EXTENSIONS)
+    out = _check_out(args, FIGURE_EXTENSIONS)
     env = resolve_environment(args.env)
     result = _simulate(args, env)
     _save(plot_run(result, at=args.at, env=env), out, args.dpi)
@@ -150,7 +167,6 @@ def animate_cmd(args: argparse.Namespace) -> int:
         ANIMATION_EXTENSIONS,
         animate_run,
         animation_steps,
-        check_output_path,
         ffmpeg_available,
     )
 
@@ -159,7 +175,7 @@ def animate_cmd(args: argparse.Namespace) -> int:
         raise UserError(f"--fps must be positive, got {args.fps:g}")
     if args.every < 1:
         raise UserError(f"--every must be at least 1, got {args.every}")
-    out = check_output_path(args.out, ANIMATION_EXTENSIONS)
+    out = _check_out(args, ANIMATION_EXTENSIONS)
     frames = len(animation_steps(args.steps, args.every))
     check_frames_memory(frames, args.dpi, gif=out.suffix.lower() == ".gif")
     if out.suffix.lower() == ".mp4" and not ffmpeg_available():  # fail before simulating
@@ -176,10 +192,10 @@ def animate_cmd(args: argparse.Namespace) -> int:
 
 def widths_cmd(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
-    from visloc.plot import FIGURE_EXTENSIONS, check_output_path, plot_widths
+    from visloc.plot import FIGURE_EXTENSIONS, plot_widths
 
     _check_common(args)
-    out = check_output_path(args.out, FIGURE_EXTENSIONS)
+    out = _check_out(args, FIGURE_EXTENSIONS)
     env = resolve_environment(args.env)
     result = _simulate(args, env)
     baseline = _simulate(args, env, visibility=False) if args.baseline else None
@@ -189,9 +205,9 @@ def widths_cmd(args: argparse.Namespace) -> int:
 
 def show_cmd(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
-    from visloc.plot import FIGURE_EXTENSIONS, check_output_path, plot_environment
+    from visloc.plot import FIGURE_EXTENSIONS, plot_environment
 
     check_dpi(args.dpi)
-    out = check_output_path(args.out, FIGURE_EXTENSIONS)
+    out = _check_out(args, FIGURE_EXTENSIONS)
     _save(plot_environment(resolve_environment(args.env)), out, args.dpi)
     return 0

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from visloc.cli.checks import check_run_memory, warm_up_kernels
+from visloc.cli.checks import add_force_option, check_run_memory, map_inputs, warm_up_kernels
 from visloc.cli.options import (
     add_estimator_options,
     add_fault_options,
@@ -52,6 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="odometry and compass only, without priors unless --priors is given "
                         "(the paper's baseline; no contraction)")
     p.add_argument("--json", metavar="PATH", help="also write the summary as JSON to PATH")
+    add_force_option(p, "the --json file if it exists")
     p.add_argument("--no-baseline", action="store_true",
                    help="do not compute the odometry-only widths shown for comparison (they "
                         "cost about a fifth of the run's time)")
@@ -282,7 +283,8 @@ def run(args: argparse.Namespace) -> int:
         args.priors = "none"  # the paper's baseline: odometry and compass alone
     estimator = estimator_from_args(args)
     faults = faults_from_args(args)
-    json_path = check_output(args.json, "--json") if args.json is not None else None
+    json_path = (check_output(args.json, "--json", overwrite=args.force,
+                              inputs=map_inputs(args.env)) if args.json is not None else None)
     env = resolve_environment(args.env)
     check_run_memory(args.robots, args.steps, record=False,
                      segments=len(env.inner) + len(env.outer))
@@ -314,5 +316,6 @@ def run(args: argparse.Namespace) -> int:
                "baseline": baseline.summary() if baseline is not None else None}
     print(format_summary(summary, args.errors, total, context))
     if json_path is not None:
-        write_text(json_path, json.dumps(summary, indent=2) + "\n", option="--json")
+        write_text(json_path, json.dumps(summary, indent=2) + "\n", option="--json",
+                   overwrite=args.force)
     return 0

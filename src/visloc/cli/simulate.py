@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from visloc._version import __version__
-    from visloc.cli.checks import check_run_memory
+    from visloc.cli.checks import check_run_memory, map_inputs
     from visloc.logs.format import Log, write_log
     from visloc.maps.files import resolve_environment
     from visloc.outputs import check_output
@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from visloc.sim.simulator import Simulator
 
     check_simulation_args(args)
-    out = check_output(args.out, "--out", overwrite=args.force)
+    out = check_output(args.out, "--out", overwrite=args.force, inputs=map_inputs(args.env))
     faults = faults_from_args(args)
     sensor = sensor_from_args(args)
     env = resolve_environment(args.env)
