@@ -7,7 +7,8 @@ Conventions (also stated in the README's "Examples are tests"):
 - a line ``$ visloc ...`` in any fenced block, and a ``visloc ...`` line in a block tagged
   ``bash``, ``sh`` or ``shell``, is a command: it is run (in-process, through
   :func:`visloc.cli.main`) and must exit 0; when the lines shown after it include
-  ``visloc CMD: error: ...``, it must exit 2 and print exactly that line on stderr.
+  ``visloc CMD: error: ...``, it must exit 2 and print exactly that line on stderr; when
+  they include ``(exit status N)``, it must exit ``N``.
   Other commands of such lines (``pip install``, ``python -m pytest``) are not run;
 - a fenced block whose tag line names a file (```` ```json file=office.json ````) is written
   to that file before the page's later examples run;
@@ -90,6 +91,7 @@ class Command:
     text: str  #: the visloc command as written
     expect_error: list[str]  #: ``visloc CMD: error: ...`` lines shown after it
     where: str
+    exit_code: int = 0  #: the exit status shown after it as ``(exit status N)``, else 0
 
 
 def _joined(lines: list[str]) -> list[str]:
@@ -138,8 +140,11 @@ def commands(page: Page) -> list[tuple[Block, list[Command]]]:
                         break
                     shown.append(after.strip())
                 errors = [x for x in shown if re.match(r"visloc [\w -]+: error: ", x)]
+                codes = [int(m.group(1)) for x in shown
+                         if (m := re.match(r"\(exit status (\d+)\)$", x))]
                 for c in _visloc_parts(s[2:]):
-                    cmds.append(Command(c, errors, f"{page.path.name}:{b.line + i + 1}"))
+                    cmds.append(Command(c, errors, f"{page.path.name}:{b.line + i + 1}",
+                                        codes[0] if codes else 0))
             elif b.tag in _COMMAND_TAGS and not s.startswith("#"):
                 for c in _visloc_parts(s):
                     cmds.append(Command(c, [], f"{page.path.name}:{b.line + i + 1}"))
@@ -217,7 +222,7 @@ def test_examples_run(path, tmp_path, monkeypatch, capsys):
                 for line in c.expect_error:
                     assert line in got, f"{c.where}: `{c.text}` printed {got}, not {line!r}"
             else:
-                assert rc == 0, f"{c.where}: `{c.text}` exited {rc}:\n{out.err}"
+                assert rc == c.exit_code, f"{c.where}: `{c.text}` exited {rc}:\n{out.err}"
 
 
 @pytest.mark.parametrize("path", PAGES, ids=[p.name for p in PAGES])

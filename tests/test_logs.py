@@ -117,16 +117,17 @@ def test_log_reads_back_and_rewrites_identically(tmp_path, capsys):
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+coordinate = st.floats(-5e5, 5e5)  # a log's coordinates are at most 1,000 km
 
 
 @st.composite
 def logs(draw) -> Log:
     n, k = draw(st.integers(1, 4)), draw(st.integers(0, 4))
-    lo = np.array(draw(st.lists(finite, min_size=2 * n, max_size=2 * n))).reshape(n, 2)
-    width = np.array(draw(st.lists(st.floats(0, 1e6), min_size=2 * n, max_size=2 * n)))
+    lo = np.array(draw(st.lists(coordinate, min_size=2 * n, max_size=2 * n))).reshape(n, 2)
+    width = np.array(draw(st.lists(st.floats(0, 5e5), min_size=2 * n, max_size=2 * n)))
     boxes = np.stack([lo, lo + width.reshape(n, 2)], axis=-1)
     boxes[..., 1] = np.where(np.isfinite(boxes[..., 1]), boxes[..., 1], boxes[..., 0])
-    dist = draw(st.lists(st.floats(0, 1e300), min_size=k * n, max_size=k * n))
+    dist = draw(st.lists(st.floats(0, 1e6), min_size=k * n, max_size=k * n))
     head = draw(st.lists(finite, min_size=k * n, max_size=k * n))
     reads = np.array(draw(st.lists(st.sampled_from([-1, 0, 1]), min_size=k * n * n,
                                    max_size=k * n * n)), dtype=np.int8).reshape(k, n, n)
@@ -134,8 +135,10 @@ def logs(draw) -> Log:
         np.fill_diagonal(m, 1)
     truth = None
     if draw(st.booleans()):
-        truth = np.array(draw(st.lists(finite, min_size=(k + 1) * n * 2,
+        truth = np.array(draw(st.lists(coordinate, min_size=(k + 1) * n * 2,
                                        max_size=(k + 1) * n * 2))).reshape(k + 1, n, 2)
+        frac = np.array(draw(st.lists(st.floats(0, 1), min_size=2 * n, max_size=2 * n)))
+        truth[0] = boxes[..., 0] + frac.reshape(n, 2) * (boxes[..., 1] - boxes[..., 0])
     times = np.cumsum(draw(st.lists(st.floats(1e-3, 10), min_size=k + 1, max_size=k + 1))) \
         if draw(st.booleans()) else None
     meta = draw(st.dictionaries(st.sampled_from(["seed", "robot", "note"]),
@@ -557,9 +560,9 @@ def test_writer_refuses_what_the_reader_would(tmp_path):
             w.write_step([-0.1, 0.1], [0.0, 0.0], np.ones((2, 2), bool))
         with pytest.raises(ValueError, match=r"heading\[1\]: expected a finite number"):
             w.write_step([0.1, 0.1], [0.0, np.nan], np.ones((2, 2), bool))
-        with pytest.raises(ValueError, match="truth: unexpected"):
-            w.write_step([0.1, 0.1], [0.0, 0.0], np.ones((2, 2), bool), truth=np.zeros((2, 2)))
         w.write_step([0.1, 0.1], [0.0, 0.0], np.array([[1, -1], [0, 1]]))
+        with pytest.raises(ValueError, match="truth: unexpected"):  # none on step 1
+            w.write_step([0.1, 0.1], [0.0, 0.0], np.ones((2, 2), bool), truth=np.zeros((2, 2)))
     lg = read_log(tmp_path / "a.jsonl")
     assert lg.steps == 1 and lg.readings[0].tolist() == [[1, -1], [0, 1]]
 
@@ -633,11 +636,17 @@ def test_docs_worked_example_parses_and_replays(tmp_path, capsys):
 def test_docs_commands_run(tmp_path, capsys, monkeypatch):
     """The ``$ visloc ...`` examples of docs/logs.md, in order, in one directory."""
     monkeypatch.chdir(tmp_path)
-    cmds = re.findall(r"^\$ visloc (.*)$", DOCS.read_text(encoding="utf-8"), flags=re.M)
-    assert any(c.startswith("simulate") for c in cmds) and any(c.startswith("track")
-                                                              for c in cmds)
-    for c in cmds:
-        assert main(c.split()) == 0, c
+    text = DOCS.read_text(encoding="utf-8")
+    # each command, and the exit status shown after it ("(exit status 1)"), else 0
+    found = re.findall(r"^\$ visloc (.*)\n((?:(?!\$ |```).*\n)*)", text, flags=re.M)
+    cmds = [(c, int(m.group(1)) if (m := re.search(r"^\(exit status (\d+)\)$", shown,
+                                                  flags=re.M)) else 0)
+            for c, shown in found]
+    assert any(c.startswith("simulate") for c, _ in cmds) and any(c.startswith("track")
+                                                                 for c, _ in cmds)
+    assert any(code == 1 for c, code in cmds if c.startswith("check-log"))
+    for c, code in cmds:
+        assert main(c.split()) == code, c
     assert (tmp_path / "boxes.csv").exists() and (tmp_path / "tum" / "robot_03.tum").exists()
 
 
@@ -717,3 +726,131 @@ def test_track_writes_to_standard_output(tmp_path, target):
     assert lines[0].startswith("env E1") and len(lines[start + 1:start + 1 + 3 * N]) == 3 * N
     assert lines[start + 1].startswith("0,0,2.5,3.5,4.5,5.5,1")
     assert not (tmp_path / "-").exists()
+
+
+# ----------------------------------------------------------------------------- check-log
+
+def _write(path: Path, lines: list) -> Path:
+    path.write_text(dump(lines))
+    return path
+
+
+def test_header_truth_outside_its_initial_box_is_refused(tmp_path, capsys):
+    """Issue 26: a header whose truth is outside its initial_boxes was accepted."""
+    lines = tiny_lines()
+    lines[0]["truth"][1] = [7.0, 5.0]  # initial_boxes[1] is [5.5, 6.5] x [4.5, 5.5]
+    path = _write(tmp_path / "t.jsonl", lines)
+    assert main(["track", str(path)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"visloc track: error: {path}: line 1: truth[1]: [7.0, 5.0] is outside "
+        "initial_boxes[1] [[5.5, 6.5], [4.5, 5.5]], which must hold robot 1 at step 0")
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("distance", [0.201, 1e300, 0.2],
+     "distance[1]: a measured distance beyond 1,000 km (1e+06 m), got 1e+300"),
+    ("truth", [[3.0, 5.2], [5.8, -2e6], [3.2, 2.5]],
+     "truth[1][1]: a coordinate beyond 1,000 km (1e+06 m), got -2000000.0"),
+])
+def test_values_beyond_any_map_are_refused(field, value, message, tmp_path, capsys):
+    """Issue 26: ``distance: 1e300`` was accepted."""
+    lines = tiny_lines()
+    lines[1][field] = value
+    path = _write(tmp_path / "big.jsonl", lines)
+    assert main(["check-log", str(path)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"visloc check-log: error: {path}: line 2: {message}")
+
+
+def test_truth_on_every_step_but_not_at_step_0_is_scored_from_step_1(tmp_path, capsys):
+    """Issue 26: a log with truth on every step line but not in the header was refused,
+    though the step truth is enough to score containment from step 1."""
+    lines = tiny_lines()
+    del lines[0]["truth"]
+    path = _write(tmp_path / "st.jsonl", lines)
+    log = read_log(path)
+    assert np.isnan(log.truth[0]).all() and log.truth[1:].tolist() == [
+        lines[1]["truth"], lines[2]["truth"]]
+    js, csv = tmp_path / "s.json", tmp_path / "b.csv"
+    assert main(["track", str(path), "--json", str(js), "--out", str(csv)]) == 0
+    s = json.loads(js.read_text())
+    assert s["containment"] == 1.0 and s["lost_robot_steps"] == 0
+    assert s["verdict"] == "tracked" and s["success"] is True
+    rows = csv.read_text().splitlines()
+    assert rows[1].endswith(",") and rows[1 + N].endswith(",1")  # step 0 unknown, then 1
+    # the writer writes such a log back the same way
+    write_log(tmp_path / "back.jsonl", log)
+    assert read_log(tmp_path / "back.jsonl").truth[1:].tolist() == log.truth[1:].tolist()
+    assert "truth" not in json.loads((tmp_path / "back.jsonl").read_text().splitlines()[0])
+
+
+def test_check_log_of_a_clean_log_is_ok(tmp_path, capsys):
+    path = _write(tmp_path / "ok.jsonl", tiny_lines())
+    assert main(["check-log", str(path)]) == 0
+    assert capsys.readouterr().out.strip() == (
+        f"{path}: OK: 3 robots, 2 steps, map E1, with truth")
+
+
+def test_check_log_finds_a_map_other_than_the_logs_and_track_warns(tmp_path, capsys):
+    """Issue 26: a log recorded in E1 tracked with --env E3 gave no warning (containment
+    57.8 %)."""
+    log = tmp_path / "e1.jsonl"
+    assert main(["simulate", "--env", "E1", "--robots", "6", "--steps", "100", "--seed", "1",
+                 "--out", str(log)]) == 0
+    capsys.readouterr()
+    assert main(["check-log", str(log)]) == 0
+    capsys.readouterr()
+    assert main(["check-log", str(log), "--env", "E3"]) == 1
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == f"{log}: the map given (E3) differs from the log's env (E1)"
+    assert any("the truth inside E+ (robots stay outside it)" in line for line in out)
+    assert out[-1] == f"{log}: 4 kinds of finding: 6 robots, 100 steps, map E3, with truth"
+    assert main(["track", str(log), "--env", "E3"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == (f"visloc track: warning: {log}: the map given (E3) differs from the "
+                      f"log's env (E1) (visloc check-log {log} for all the checks)")
+    assert main(["track", str(log)]) == 0
+    assert capsys.readouterr().err == ""  # nothing to warn about with its own map
+
+
+def test_check_log_counts_the_injected_faults_exactly(tmp_path, capsys):
+    """Odometry beyond its bound and wrong readings, counted against what the simulator
+    injected (the header's fault counts): each flipped pair is two wrong readings."""
+    log = tmp_path / "f.jsonl"
+    assert main(["simulate", "--env", "E1", "--robots", "6", "--steps", "100", "--seed", "1",
+                 "--odometry-fault", "0.3:0.05", "--flip-rate", "0.02", "--out", str(log)]) == 0
+    counts = read_log(log).faults["counts"]
+    capsys.readouterr()
+    assert main(["check-log", str(log)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    found = {line.split(": ", 2)[2].split(" (first")[0]: int(line.split(": ")[1].split()[0])
+             for line in out[:-1]}
+    assert found.pop("odometry beyond its declared bound (distance_error 0.01)") == (
+        counts["odometry_faults"])
+    seen = found.pop("'seen' where an obstacle is between the true positions")
+    hidden = found.pop("'not seen' where nothing is between the true positions")
+    assert seen + hidden == 2 * counts["flipped_pairs"] and not found
+
+
+def test_check_log_compass_region_and_distance(tmp_path, capsys):
+    lines = tiny_lines()
+    lines[2]["heading"][2] = 0.5  # robot 2 moved east (0 rad): 0.5 rad off, bound 1 degree
+    lines[2]["truth"][1] = [-1.0, 5.0]  # robot 1 outside the 10 x 10 m region at step 2
+    path = _write(tmp_path / "c.jsonl", lines)
+    assert main(["check-log", str(path)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    assert f"{path}: 1 robot-step: the truth outside the map's region (first: step 2, robot 1)" \
+        in out
+    assert (f"{path}: 1 robot-step: compass beyond its declared bound (heading_error "
+            "0.0174533 rad) (first: step 2, robot 2)") in out
+    lines = tiny_lines()
+    for obj in lines:
+        obj.pop("truth")
+    lines[1]["distance"][0] = 20.0  # longer than E1's diagonal, 14.1421 m
+    path = _write(tmp_path / "d.jsonl", lines)
+    assert main(["check-log", str(path)]) == 1
+    assert capsys.readouterr().out.splitlines() == [
+        f"{path}: 1 robot-step: a distance longer than the map's diagonal (14.1421 m) "
+        "(first: step 1, robot 0)",
+        f"{path}: 1 kind of finding: 3 robots, 2 steps, map E1, no truth (the bounds that "
+        "need the truth are not checked)"]

@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import sys
 import time
 from typing import Any
 
@@ -107,6 +108,7 @@ def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from visloc.cli.checklog import track_warnings
     from visloc.cli.checks import check_run_memory, warm_up_kernels
     from visloc.logs.export import boxes_csv_text, check_tum_dir, make_tum_dir, tum_texts
     from visloc.logs.format import read_log
@@ -137,6 +139,8 @@ def run(args: argparse.Namespace) -> int:
         if line:
             print(line)
     env = log_environment(log, args.env)
+    for line in track_warnings(log, args.env):  # the cheap checks of visloc check-log
+        print(f"visloc track: warning: {line}", file=sys.stderr)
     csv_path, json_path = check_outputs(_inputs(args, log), log.robots,
                                         log.truth is not None, tum_files=True)
     check_run_memory(log.robots, log.steps, record=True,

@@ -19,6 +19,7 @@ All files are written atomically (temporary file, then rename).
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -60,12 +61,16 @@ def boxes_csv_text(boxes, truth=None) -> str:
     header = ",".join(CSV_COLUMNS)
     if truth is not None:
         inside = np.all((b[..., 0] <= truth) & (truth <= b[..., 1]), axis=-1).ravel().tolist()
+        known = np.isfinite(truth).all(axis=-1).ravel().tolist()
         header += ",inside"
     rows = [header]
     for r, (xl, xh, yl, yh) in enumerate(flat):
         k, i = divmod(r, n)
         row = f"{k},{i},{xl!r},{xh!r},{yl!r},{yh!r}"
-        rows.append(row + (",1" if inside[r] else ",0") if truth is not None else row)
+        if truth is None:
+            rows.append(row)
+        else:  # empty where the truth is unknown (a log without it at step 0)
+            rows.append(row + (",1" if inside[r] else ",0" if known[r] else ","))
     return "\n".join(rows) + "\n"
 
 
@@ -82,7 +87,8 @@ def tum_paths(directory: str | os.PathLike, robots: int, truth: bool = False) ->
 
 def _tum_text(t: list, xy: np.ndarray) -> str:
     lines = ["# timestamp tx ty tz qx qy qz qw"]
-    lines += [f"{tk!r} {x!r} {y!r} 0 0 0 0 1" for tk, (x, y) in zip(t, xy.tolist(), strict=True)]
+    lines += [f"{tk!r} {x!r} {y!r} 0 0 0 0 1" for tk, (x, y) in zip(t, xy.tolist(), strict=True)
+              if math.isfinite(x) and math.isfinite(y)]  # an unknown truth has no pose
     return "\n".join(lines) + "\n"
 
 

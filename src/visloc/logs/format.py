@@ -19,7 +19,9 @@ readings taken at ``k``::
 
 ``visibility[i][j]`` is ``"1"`` (i sees j), ``"0"`` (i does not see j) or ``"."`` (no
 reading); the diagonal is ignored. ``truth`` and ``time`` are optional, but all or nothing:
-on the header and every step line, or nowhere; times must increase.
+on the header and every step line, or nowhere (``truth`` may also be on every step line
+and not on the header: step 0's is then NaN); times must increase. A header ``truth`` lies
+in its ``initial_boxes``; coordinates and distances are at most :data:`MAX_COORD`.
 
 :func:`read_log` checks every line and raises one :class:`~visloc.errors.UserError`
 ``"<file>: line <k>: <field>: <problem>"`` for the first problem (bad JSON, duplicate, missing
@@ -114,6 +116,22 @@ def _numbers(v: Any, n: int, name: str, what: str = "numbers") -> np.ndarray:
     return arr
 
 
+#: Largest coordinate magnitude and step distance a log may hold (m): 1,000 km, the maps'
+#: own limit (:data:`visloc.maps.files.MAX_COORD`). Beyond it a value is a unit mistake, and
+#: the prediction's squared terms would come near float overflow.
+MAX_COORD = 1e6
+
+
+def _bounded(arr: np.ndarray, name: str, what: str) -> np.ndarray:
+    """``arr`` if every ``|value| <= MAX_COORD``, else a :class:`_Bad` naming the first."""
+    big = np.abs(arr) > MAX_COORD
+    if big.any():
+        idx = "".join(f"[{int(i)}]" for i in np.argwhere(big)[0])
+        raise _Bad(f"{name}{idx}", f"{what} beyond 1,000 km ({MAX_COORD:g} m), got "
+                                   f"{float(arr[big][0])!r}")
+    return arr
+
+
 def _points(v: Any, n: int, name: str) -> np.ndarray:
     """``n`` points ``[x, y]`` as float64 ``(n, 2)``."""
     if not isinstance(v, list):
@@ -125,7 +143,7 @@ def _points(v: Any, n: int, name: str) -> np.ndarray:
         if not (isinstance(p, list) and len(p) == 2):
             raise _Bad(f"{name}[{i}]", f"expected a point [x, y] of two numbers, got {_short(p)}")
         out[i] = _numbers(p, 2, f"{name}[{i}]", "coordinates")
-    return out
+    return _bounded(out, name, "a coordinate")
 
 
 def _boxes(v: Any, n: int, name: str) -> np.ndarray:
@@ -147,7 +165,7 @@ def _boxes(v: Any, n: int, name: str) -> np.ndarray:
             out[i, a] = _numbers(iv, 2, f"{where}[{a}]", "bounds")
             if out[i, a, 0] > out[i, a, 1]:
                 raise _Bad(f"{where}[{a}]", f"lower bound above upper bound: {_short(iv)}")
-    return out
+    return _bounded(out, name, "a bound")
 
 
 def _visibility(v: Any, n: int, name: str = "visibility") -> np.ndarray:
@@ -356,6 +374,13 @@ def _parse_header(h: Any) -> _Header:
         raise _Bad("env", f"expected a built-in name or a map path (a non-empty string), "
                           f"got {_short(env)}")
     truth = _points(h["truth"], n, "truth") if "truth" in h else None
+    if truth is not None:  # the header declares: robot i is in initial_boxes[i] at step 0
+        out = ((truth < boxes[:, :, 0]) | (truth > boxes[:, :, 1])).any(axis=1)
+        if out.any():
+            i = int(np.argmax(out))
+            raise _Bad(f"truth[{i}]", f"{truth[i].tolist()} is outside initial_boxes[{i}] "
+                                      f"{boxes[i].tolist()}, which must hold robot {i} at "
+                                      "step 0")
     t0 = _number(h["time"], "time") if "time" in h else None
     faults = _faults(h.get("faults"), n)
     meta = {k: val for k, val in h.items() if k not in HEADER_FIELDS}
@@ -371,7 +396,11 @@ class _Step:
     time: float | None
 
 
-def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None) -> _Step:
+def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
+                step_truth: bool | None = None) -> _Step:
+    """Step line ``k``; ``step_truth``: whether the earlier step lines had ``truth`` (None
+    for the first step line), which matters when the header has none (truth on every step
+    line but not at step 0 is accepted: containment is then scored from step 1)."""
     n = hd.robots
     if not isinstance(s, dict):
         raise _Bad(None, f"expected a step object {{\"step\": {k}, ...}}, got {_short(s)}")
@@ -389,16 +418,20 @@ def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None) -> _Step:
     if neg.any():
         i = int(np.argmax(neg))
         raise _Bad(f"distance[{i}]", f"a measured distance must be >= 0, got {float(d[i])!r}")
+    _bounded(d, "distance", "a measured distance")
     th = _numbers(s["heading"], n, "heading")
     m = _visibility(s["visibility"], n)
     truth = None
     if "truth" in s:
-        if hd.truth is None:
-            raise _Bad("truth", "unexpected: the header has no 'truth' (the positions at step "
-                                "0); give 'truth' on every line or on none")
+        if hd.truth is None and step_truth is False:
+            raise _Bad("truth", "unexpected: the earlier step lines have no 'truth'; give "
+                                "'truth' on every step line or on none")
         truth = _points(s["truth"], n, "truth")
     elif hd.truth is not None:
         raise _Bad("truth", "missing: the header has 'truth', so every step line needs it")
+    elif step_truth:
+        raise _Bad("truth", "missing: the earlier step lines have 'truth', so every step "
+                            "line needs it")
     t = None
     if "time" in s:
         if hd.time is None:
@@ -455,7 +488,8 @@ def read_log(path: str | os.PathLike) -> Log:
                     if hd.time is not None:
                         times.append(hd.time)
                     continue
-                st = _parse_step(obj, line - 1, hd, times[-1] if times else None)
+                st = _parse_step(obj, line - 1, hd, times[-1] if times else None,
+                                 None if line == 2 else bool(truth))
                 dist.append(st.distance)
                 head.append(st.heading)
                 reads.append(st.readings)
@@ -475,9 +509,15 @@ def read_log(path: str | os.PathLike) -> Log:
                initial_boxes=hd.initial_boxes,
                distances=np.array(dist).reshape(-1, n), headings=np.array(head).reshape(-1, n),
                readings=np.array(reads, dtype=np.int8).reshape(-1, n, n),
-               truth=np.array(truth) if hd.truth is not None else None,
+               truth=(np.array(truth) if hd.truth is not None else
+                      _unknown_first(truth, n) if truth else None),
                times=np.array(times) if hd.time is not None else None,
                env=hd.env, metadata=hd.metadata, faults=hd.faults, path=p)
+
+
+def _unknown_first(steps: list[np.ndarray], n: int) -> np.ndarray:
+    """The truth of steps ``1..K`` with step 0 unknown (NaN): ``(K + 1, n, 2)``."""
+    return np.concatenate([np.full((1, n, 2), np.nan), np.array(steps)])
 
 
 # ----------------------------------------------------------------------------- writing
@@ -525,6 +565,7 @@ class LogWriter:
         self._text = self._dumps(header)
         self.path = check_output(path, option or "log", overwrite=force)
         self.steps = 0
+        self._step_truth: bool | None = None
         self._time = self._header.time
         self._where = f"{option} {self.path}" if option else str(self.path)
         self._cm = atomic_path(self.path, overwrite=force)
@@ -570,9 +611,11 @@ class LogWriter:
             step["truth"] = _as_list(truth)
         if time is not None:
             step["time"] = float(time)
-        st = self._check(_parse_step, step, k, self._header, self._time)
+        st = self._check(_parse_step, step, k, self._header, self._time,
+                         None if k == 1 else self._step_truth)
         self._write(self._dumps(step))
         self._time = st.time
+        self._step_truth = st.truth is not None
         self.steps = k
 
     def close(self) -> Path:
@@ -622,7 +665,7 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
     truth, times = log.truth, log.times
     with LogWriter(path, distance_error=log.distance_error, heading_error=log.heading_error,
                    initial_boxes=log.initial_boxes, env=log.env,
-                   truth=None if truth is None else truth[0],
+                   truth=None if truth is None or not np.isfinite(truth[0]).all() else truth[0],
                    time=None if times is None else times[0], faults=log.faults,
                    metadata=log.metadata,
                    force=force, option=option) as w:

@@ -193,7 +193,11 @@ class RunResult:
             "final_width_x_cm": float(w[-1, :, 0].mean()),
             "final_width_y_cm": float(w[-1, :, 1].mean()),
         }
-        faults = fault_metrics(self.contained, self.flagged, self.events, self.faults)
+        # robot-steps whose truth is unknown (a log with truth from step 1 on) are not scored
+        contained = self.contained
+        known = (np.isfinite(self.truth).all(axis=-1)
+                 if self.truth.shape[:2] == contained.shape else np.ones_like(contained))
+        faults = fault_metrics(contained | ~known, self.flagged, self.events, self.faults)
         empty = sum(getattr(e, "kind", "inconsistent") == "inconsistent"
                     and getattr(e, "cause", "reading") != "history" for e in self.events)
         flagged = int(self.flagged.sum()) if self.flagged is not None else 0
@@ -208,11 +212,11 @@ class RunResult:
             "mode": self.mode if self.use_visibility else "odometry",
             **widths,
             "verdict": judged,
-            "success": (judged == "tracked") if self.contained.size else None,
+            "success": (judged == "tracked") if known.any() else None,
             "widths_rule": rule,
             "iteration_ms": (float(self.iteration_seconds.mean() * 1e3)
                              if len(self.iteration_seconds) else 0.0),
-            "containment": float(self.contained.mean()) if self.contained.size else None,
+            "containment": float(contained[known].mean()) if known.any() else None,
             "empty_boxes": empty,
             "flagged_robot_steps": flagged,
             **faults,

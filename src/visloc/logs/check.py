@@ -1,0 +1,172 @@
+"""Checking a log against its map and its own declared bounds (``visloc check-log``).
+
+A log declares bounds the estimator relies on: robot ``i`` is inside ``initial_boxes[i]`` at
+step 0, a measured distance is ``d~ = d (1 + ε)`` with ``|ε| <= distance_error``, a measured
+heading is within ``heading_error`` of the true one, and the readings are the visibility of
+the map it names. When a bound is broken the boxes may lose the robots without any sign;
+these checks find where, with the truth when the log has it:
+
+- **truth outside the region** (the map's ``bounds``) and **truth inside the solid region**
+  (inside E+ when the map says robots stay outside it, else inside an obstacle): robot-steps
+  the priors would wrongly exclude;
+- **odometry beyond its bound**: ``|d~ - d| > e d`` with ``d = |p_k - p_(k-1)|`` the true
+  move; **compass beyond its bound**: the heading of a true move ``d > 0`` more than ``h``
+  away from the measured one (angles compared modulo 2π);
+- **readings contradicting exact visibility**: a "seen" reading where the segment between
+  the true positions meets an obstacle edge, or (for a sensor without range or field-of-view
+  limits) a "not seen" reading where it meets none;
+
+and, truth or not: **distances longer than the map's diagonal** (no move inside the map is
+that long), **initial boxes outside the region**, and a **map that differs from the log's
+``env``** (the ``--env`` given is not the map the log names).
+
+Each finding is one kind with a count (:class:`Finding`). :func:`check_log` with
+``cheap=True`` leaves out the readings check (``O(K n² m)``), the one ``visloc track`` skips
+when it runs the others before replaying.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from visloc.logs.format import NOT_SEEN, SEEN, Log
+from visloc.maps.environment import Environment
+
+__all__ = ["Finding", "check_log", "KINDS"]
+
+#: The kinds of finding, in the order they are reported.
+KINDS = ("map", "initial boxes", "distance", "truth region", "truth solid", "odometry",
+         "compass", "seen", "not seen")
+
+#: Relative slack of the comparisons (floats written with ~17 digits, recomputed moves).
+_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Finding:
+    """``count`` occurrences of one ``kind`` (:data:`KINDS`); ``text`` says what, in one
+    line, with the count's unit (``"12 robot-steps: odometry beyond its declared bound"``);
+    ``first``: the first occurrence, ``(step, robot)`` or ``(step, i, j)``, or None."""
+
+    kind: str
+    count: int
+    text: str
+    first: tuple | None = None
+
+    def line(self) -> str:
+        where = ""
+        if self.first is not None:
+            where = (f" (first: step {self.first[0]}, robot {self.first[1]})"
+                     if len(self.first) == 2 else
+                     f" (first: step {self.first[0]}, robot {self.first[1]} about robot "
+                     f"{self.first[2]})")
+        return f"{self.text}{where}"
+
+
+def _first(mask: np.ndarray, offset: int = 0) -> tuple | None:
+    idx = np.argwhere(mask)
+    if not len(idx):
+        return None
+    first = tuple(int(v) for v in idx[0])
+    return (first[0] + offset, *first[1:])
+
+
+def _count(findings: list, kind: str, mask: np.ndarray, unit: str, what: str,
+           offset: int = 0) -> None:
+    n = int(np.count_nonzero(mask))
+    if n:
+        findings.append(Finding(kind, n, f"{n} {unit}{'' if n == 1 else 's'}: {what}",
+                                _first(mask, offset)))
+
+
+def _inside_solid(env: Environment, points: np.ndarray) -> np.ndarray:
+    """``points`` ``(..., 2)`` strictly inside the region robots never enter: E+'s solid
+    region when the map says robots stay outside E+, else the true obstacles."""
+    import shapely
+    from shapely.geometry import Polygon
+
+    if env.robots_outside_outer:
+        region = env.solid_region()
+    else:
+        region = shapely.union_all([Polygon(p) for p in env.obstacles])
+    flat = points.reshape(-1, 2)
+    if region is None or region.is_empty or not len(flat):
+        return np.zeros(points.shape[:-1], dtype=bool)
+    inside = shapely.contains_xy(region, flat[:, 0], flat[:, 1])
+    return np.asarray(inside, dtype=bool).reshape(points.shape[:-1])
+
+
+def check_log(log: Log, env: Environment, log_env: Environment | None = None,
+              cheap: bool = False, sensor_limited: bool = False) -> list[Finding]:
+    """The findings of ``log`` against ``env`` (module docstring), in :data:`KINDS` order.
+
+    ``log_env``: the map the log's header names, when ``env`` was given instead of it (a
+    finding when they differ). ``cheap``: leave out the readings check. ``sensor_limited``:
+    the sensor had range or field-of-view limits (a "not seen" reading of a visible pair is
+    then no contradiction).
+    """
+    from visloc.sim.simulator import true_visibility
+
+    out: list[Finding] = []
+    if log_env is not None and log_env != env:
+        out.append(Finding("map", 1, f"the map given ({env.name}) differs from the log's env "
+                                     f"({log.env})"))
+    xlo, ylo, xhi, yhi = (float(v) for v in env.bounds)
+    b = log.initial_boxes
+    outside = (b[:, 0, 1] < xlo) | (b[:, 0, 0] > xhi) | (b[:, 1, 1] < ylo) | (b[:, 1, 0] > yhi)
+    _count(out, "initial boxes", outside[None, :], "initial box",
+           f"outside the map's region {env.bounds.tolist()}")
+    diag = math.hypot(xhi - xlo, yhi - ylo)
+    _count(out, "distance", log.distances > diag * (1 + log.distance_error) * (1 + _TOL),
+           "robot-step", f"a distance longer than the map's diagonal ({diag:g} m)", offset=1)
+    if log.truth is None:
+        return out
+    t = log.truth
+    known = np.isfinite(t).all(axis=-1)  # (K + 1, n)
+    x, y = t[..., 0], t[..., 1]
+    scale = _TOL * max(1.0, diag)
+    with np.errstate(invalid="ignore"):
+        off = known & ((x < xlo - scale) | (x > xhi + scale) | (y < ylo - scale)
+                       | (y > yhi + scale))
+    _count(out, "truth region", off, "robot-step", "the truth outside the map's region")
+    solid = np.zeros_like(known)
+    solid[known] = _inside_solid(env, t[known])
+    where = "inside E+ (robots stay outside it)" if env.robots_outside_outer else \
+        "inside an obstacle"
+    _count(out, "truth solid", solid, "robot-step", f"the truth {where}")
+    if log.steps:
+        move = t[1:] - t[:-1]  # (K, n, 2)
+        both = known[1:] & known[:-1]
+        d = np.hypot(move[..., 0], move[..., 1])
+        e, h = log.distance_error, log.heading_error
+        with np.errstate(invalid="ignore"):
+            odo = both & (np.abs(log.distances - d) > e * d + scale)
+            theta = np.arctan2(move[..., 1], move[..., 0])
+            diff = np.abs((log.headings - theta + math.pi) % (2 * math.pi) - math.pi)
+            compass = both & (d > scale) & (diff > h + _TOL)
+        _count(out, "odometry", odo, "robot-step",
+               f"odometry beyond its declared bound (distance_error {e:g})", offset=1)
+        _count(out, "compass", compass, "robot-step",
+               f"compass beyond its declared bound (heading_error {h:g} rad)", offset=1)
+    if not cheap and log.steps:
+        edges = env.obstacle_edges
+        n = log.robots
+        off_diag = ~np.eye(n, dtype=bool)
+        seen_bad = np.zeros(log.readings.shape, dtype=bool)
+        hidden_bad = np.zeros(log.readings.shape, dtype=bool)
+        for k in range(1, log.steps + 1):  # one exact visibility matrix per step
+            if not known[k].all():
+                continue
+            vis = true_visibility(t[k], edges)
+            r = log.readings[k - 1]
+            seen_bad[k - 1] = (r == SEEN) & ~vis & off_diag
+            hidden_bad[k - 1] = (r == NOT_SEEN) & vis & off_diag
+        _count(out, "seen", seen_bad, "reading",
+               "'seen' where an obstacle is between the true positions", offset=1)
+        if not sensor_limited:
+            _count(out, "not seen", hidden_bad, "reading",
+                   "'not seen' where nothing is between the true positions", offset=1)
+    return out
