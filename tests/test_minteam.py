@@ -227,3 +227,12 @@ def test_generated_maps_are_valid_and_of_four_kinds():
     assert len(env.inner) and len(env.outer) and env.name == "offices-2x2"
     with pytest.raises(ValueError, match="unknown generated map"):
         generated_map("nope")
+
+
+def test_a_size_whose_runs_lose_robots_does_not_track():
+    """Issue 26: narrow boxes that lost the truth counted as tracking."""
+    narrow = {"avg_width_x_cm": 60.0, "avg_width_y_cm": 60.0, "final_width_x_cm": 50.0,
+              "final_width_y_cm": 50.0}
+    assert tracks({**narrow, "lost_robot_steps": 0, "containment": 1.0})
+    assert not tracks({**narrow, "lost_robot_steps": 12, "containment": 0.99})
+    assert not tracks({**narrow, "containment": 0.5})  # an older record: its containment

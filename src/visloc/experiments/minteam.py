@@ -42,8 +42,9 @@ from visloc.sim.metrics import SUCCESS_FINAL_CM, is_success
 __all__ = ["SizeResult", "MinTeamResult", "min_team", "search_sizes", "tracks", "RULE"]
 
 #: The success rule in words (recorded in the JSON search record).
-RULE = (f"a team size tracks when, in every seed, both final widths are <= "
-        f"{SUCCESS_FINAL_CM:g} cm or the average width (x + y) is >= the final width (x + y)")
+RULE = (f"a team size tracks when, in every seed, no robot-step was lost and both final "
+        f"widths are <= {SUCCESS_FINAL_CM:g} cm or the average width (x + y) is >= the final "
+        f"width (x + y)")
 
 
 @dataclass
@@ -104,9 +105,15 @@ class MinTeamResult:
 
 
 def tracks(record: dict[str, Any]) -> bool:
-    """The success rule on one run record (``visloc run --json`` keys)."""
-    return is_success(record["avg_width_x_cm"], record["avg_width_y_cm"],
-                      record["final_width_x_cm"], record["final_width_y_cm"])
+    """The verdict on one run record (``visloc run --json`` keys): "tracked"
+    (:func:`visloc.sim.metrics.verdict`): no robot-step lost, and the success rule on the
+    widths. A record without ``lost_robot_steps`` (saved before it was recorded) is judged
+    by its ``containment``."""
+    lost = record.get("lost_robot_steps")
+    if lost is None and record.get("containment") is not None:
+        lost = 0 if record["containment"] >= 1.0 else 1
+    return (not lost) and is_success(record["avg_width_x_cm"], record["avg_width_y_cm"],
+                                     record["final_width_x_cm"], record["final_width_y_cm"])
 
 
 def search_sizes(ok: Callable[[int], bool], max_robots: int, start: int = 2
