@@ -677,6 +677,11 @@ def test_track_never_writes_over_its_inputs(tmp_path, capsys):
     assert main(["track", str(path), "--env", str(mp), "--json", str(mp), "--force"]) == 2
     assert "is an input of this command" in capsys.readouterr().err
     assert mp.read_text() == map_before
+    both = tmp_path / "both.txt"  # two outputs of one command in one file: neither whole
+    assert main(["track", str(path), "--out", str(both), "--json", str(both)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"visloc track: error: --json {both}: is also the --out file; give two files")
+    assert not both.exists()
 
 
 def test_track_outputs_are_replaced_together_or_not_at_all(tmp_path, capsys, monkeypatch):

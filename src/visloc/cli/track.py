@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     from visloc.logs.export import boxes_csv_text, check_tum_dir, make_tum_dir, tum_texts
     from visloc.logs.format import read_log
     from visloc.logs.replay import log_environment, track
-    from visloc.outputs import check_output, staged
+    from visloc.outputs import check_output, is_stdout, same_file, staged
     from visloc.sim.run import baseline_estimator
 
     if args.no_visibility and args.priors is None:
@@ -127,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
                if args.out else None)
         js = (check_output(args.json, "--json", overwrite=force, inputs=inputs)
               if args.json else None)
+        if csv is not None and js is not None and not is_stdout(csv) and same_file(csv, js):
+            raise UserError(f"--json {js}: is also the --out file; give two files")
         if args.tum:  # before reading: the directory; after: its files
             check_tum_dir(args.tum, robots, truth, "--tum", force=force or not tum_files,
                           inputs=inputs)
