@@ -13,8 +13,9 @@ from visloc.cli import main
 from visloc.progress import ProgressBar, progress
 
 KEYS = ["env", "robots", "steps", "seed", "mode", "avg_width_x_cm", "avg_width_y_cm",
-        "final_width_x_cm", "final_width_y_cm", "success", "iteration_ms", "containment",
-        "empty_boxes", "lost_robot_steps", "unflagged_lost_robot_steps", "events", "suspected",
+        "final_width_x_cm", "final_width_y_cm", "verdict", "success", "widths_rule",
+        "iteration_ms", "containment", "empty_boxes", "flagged_robot_steps", "lost_robot_steps",
+        "unflagged_lost_robot_steps", "events", "suspected",
         "estimator", "version"]
 
 
@@ -49,7 +50,7 @@ def test_run_no_visibility_and_paper_mode(tmp_path, capsys):
     assert d["final_width_x_cm"] > d["avg_width_x_cm"] > 100
     assert "visibility off" in capsys.readouterr().out
     assert main(["run", "--robots", "3", "--steps", "5", "--mode", "paper",
-                 "--json", str(out)]) == 0
+                 "--json", str(out), "--force"]) == 0
     assert json.loads(out.read_text())["mode"] == "paper"
 
 
@@ -136,13 +137,43 @@ def test_summary_not_tracked_and_no_baseline_option(capsys):
     s = {"env": "E2", "robots": 1, "steps": 1, "seed": 0, "mode": "paper",
          "avg_width_x_cm": 300.0, "avg_width_y_cm": 300.0, "final_width_x_cm": 400.0,
          "final_width_y_cm": 390.0, "success": False, "iteration_ms": 1.0,
-         "containment": 1.0, "empty_boxes": 0}
+         "containment": 1.0, "empty_boxes": 0, "lost_robot_steps": 0}
     assert _verdict(s).startswith("not tracked: final widths above 110 cm")
-    assert _verdict({**s, "success": True}).startswith("tracked: the widths do not grow")
+    grows_not = {**s, "final_width_x_cm": 290.0, "final_width_y_cm": 300.0}
+    assert _verdict(grows_not).startswith("tracked: no robot-step lost, the "
+                                          "widths do not grow")
     text = format_summary(s, "uniform", 1.0)
     assert text.startswith("env E2, 1 robot, 1 step, seed 0")  # singular wording
     assert main(["run", "--robots", "2", "--steps", "3", "--no-baseline"]) == 0
     assert "odometry only" not in capsys.readouterr().out
+
+
+def test_verdict_is_lost_when_robot_steps_are_lost(tmp_path, capsys):
+    """Issue 26: odometry faults lose 62 % of the robot-steps while the widths do not grow;
+    the widths rule alone said "tracked" and ``success: true``."""
+    out = tmp_path / "r.json"
+    assert main(["run", "--steps", "300", "--robots", "8", "--odometry-fault", "0.5:0.05",
+                 "--json", str(out)]) == 0
+    s = json.loads(out.read_text())
+    assert s["containment"] < 0.9 and s["lost_robot_steps"] > 0
+    assert s["widths_rule"] is True  # what the widths alone say, kept apart
+    assert s["verdict"] == "lost" and s["success"] is False
+    line = [t for t in capsys.readouterr().out.splitlines() if "verdict" in t][0]
+    assert line == (f"  verdict         lost: {s['lost_robot_steps']} robot-steps outside their "
+                    f"boxes ({s['unflagged_lost_robot_steps']} unflagged), whatever the widths "
+                    "(the widths do not grow (average >= final))")
+
+
+def test_verdict_rules_exactly():
+    from visloc.sim.metrics import verdict
+
+    assert verdict(True, 0, 0, 0) == "tracked"
+    assert verdict(True, 0, 3, 7) == "tracked"  # nothing lost: the flags were false alarms
+    assert verdict(False, 0, 0, 0) == "not tracked"
+    assert verdict(True, 1, 0, 0) == "lost" and verdict(False, 5, 0, 0) == "lost"
+    assert verdict(True, None, 0, 0) == "consistent"  # no truth: never "tracked"
+    assert verdict(True, None, 1, 0) == "inconsistent"
+    assert verdict(True, None, 0, 1) == "inconsistent"
 
 
 def test_summary_sections_are_extensible(monkeypatch):
@@ -198,11 +229,11 @@ def test_json_is_written_whole_and_replaces_atomically(tmp_path, capsys, monkeyp
         raise KeyboardInterrupt
 
     monkeypatch.setattr(outputs.os, "replace", interrupted)
-    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out)]) == 130
+    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out), "--force"]) == 130
     assert out.read_text() == "earlier\n"  # the earlier file is untouched ...
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]  # ... and no temporary
     monkeypatch.setattr(outputs.os, "replace", real)
-    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out)]) == 0
+    assert main(["run", "--robots", "2", "--steps", "2", "--json", str(out), "--force"]) == 0
     assert json.loads(out.read_text())["steps"] == 2
 
 
@@ -247,3 +278,29 @@ def test_progress_eta_leaves_out_the_setup_before_the_first_item(monkeypatch):
         clock[0] += 1.0
         bar.update()
     assert buf.getvalue().rstrip("\x1b[K").endswith("eta  8.0s")  # 8 items left at 1 s each
+
+
+@pytest.mark.parametrize("cmd", ["run", "simulate"])
+def test_kidnap_after_the_last_step_is_refused(cmd, tmp_path, capsys):
+    """Issue 26: ``--kidnap 99999 --steps 10`` ran and reported "re-localized after 0 steps"."""
+    argv = [cmd, "--steps", "10", "--robots", "2", "--kidnap", "99999"]
+    if cmd == "simulate":
+        argv[1:1] = ["--out", str(tmp_path / "k.jsonl")]
+    assert main(argv) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"visloc {cmd}: error: --kidnap 99999: step 99999 is after the run's last step "
+        "(10, --steps)")
+    assert main([*argv[:-1], "10"]) == 0  # the last step itself is fine
+
+
+def test_baseline_narrower_than_the_run_says_narrower():
+    from visloc.cli.run import _width_lines
+
+    s = {"avg_width_x_cm": 400.0, "avg_width_y_cm": 400.0, "final_width_x_cm": 368.1,
+         "final_width_y_cm": 410.6}
+    base = {"final_width_x_cm": 329.3, "final_width_y_cm": 332.8}
+    lines = _width_lines(s, {"baseline": base})
+    assert lines[-1].endswith("(final without visibility: 1.2x narrower)")
+    lines = _width_lines({**s, "final_width_x_cm": 30.0, "final_width_y_cm": 30.0},
+                         {"baseline": base})
+    assert lines[-1].endswith("(final without visibility: 11.0x wider)")

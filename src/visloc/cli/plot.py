@@ -10,16 +10,19 @@ import argparse
 from typing import Any
 
 from visloc.cli.checks import (
+    add_force_option,
     check_dpi,
     check_frames_memory,
     check_run_memory,
+    map_inputs,
     warm_up_kernels,
 )
 from visloc.cli.options import (
+    FIGURE_STEPS,
     add_estimator_options,
     add_point_options,
+    add_simulation_options,
     estimator_from_args,
-    nonnegative_int,
 )
 from visloc.errors import UserError
 from visloc.text import plural
@@ -27,18 +30,13 @@ from visloc.text import plural
 _FIG_EXTS = ".png, .svg or .pdf"
 
 
-def _run_options(p: argparse.ArgumentParser, robots: int = 12, steps: int = 300) -> None:
-    p.add_argument("--env", default="E1", metavar="E1|E2|E3|FILE",
-                   help="built-in environment or a JSON environment file (default: E1)")
-    p.add_argument("--robots", type=int, default=robots, help=f"team size (default: {robots})")
-    p.add_argument("--steps", type=int, default=steps,
-                   help=f"number of steps K (default: {steps})")
-    p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
-                   help="random seed, an integer >= 0 (default: 0)")
+def _run_options(p: argparse.ArgumentParser) -> None:
+    """The simulated run's options, with the defaults of ``visloc run``
+    (:data:`~visloc.cli.options.SIMULATION_DEFAULTS`) but
+    :data:`~visloc.cli.options.FIGURE_STEPS` steps."""
+    add_simulation_options(p, steps=FIGURE_STEPS)
     add_estimator_options(p)
-    p.add_argument("--errors", choices=["uniform", "bounds", "bias"], default="uniform",
-                   help="sensor errors uniform within their bounds (default), at ±bound, or "
-                        "bias: one constant error per robot, drawn once within the bounds")
+
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -53,6 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="step to draw, 0..--steps (default: the last)")
     p.add_argument("--dpi", type=float, default=150, help="resolution (default: 150)")
     p.add_argument("--out", required=True, metavar="FILE", help=f"output file ({_FIG_EXTS})")
+    add_force_option(p, "the --out file if it exists")
     p.set_defaults(func=plot_cmd)
 
     a = subparsers.add_parser(
@@ -68,6 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("--dpi", type=float, default=80,
                    help="resolution (default: 80, i.e. 672 x 512 pixels)")
     a.add_argument("--out", required=True, metavar="FILE", help="output file (.gif or .mp4)")
+    add_force_option(a, "the --out file if it exists")
     a.set_defaults(func=animate_cmd)
 
     w = subparsers.add_parser(
@@ -80,6 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="also run without visibility and draw its mean (dashed)")
     w.add_argument("--dpi", type=float, default=150, help="resolution (default: 150)")
     w.add_argument("--out", required=True, metavar="FILE", help=f"output file ({_FIG_EXTS})")
+    add_force_option(w, "the --out file if it exists")
     w.set_defaults(func=widths_cmd)
 
 
@@ -92,6 +93,7 @@ def register_env(env_subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("env", metavar="NAME|FILE", help="E1, E2, E3 or a JSON environment file")
     s.add_argument("--dpi", type=float, default=150, help="resolution (default: 150)")
     s.add_argument("--out", required=True, metavar="FILE", help=f"output file ({_FIG_EXTS})")
+    add_force_option(s, "the --out file if it exists")
     s.set_defaults(func=show_cmd)
 
 
@@ -103,16 +105,22 @@ def _check_common(args: argparse.Namespace) -> None:
     if args.steps < 0:
         raise UserError(f"--steps must be >= 0, got {args.steps}")
     check_dpi(args.dpi)
-    check_run_memory(args.robots, args.steps, record=True)
 
 
 def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> Any:
+    """The run the options describe; without ``visibility``, the paper's baseline
+    (:func:`~visloc.sim.run.baseline_estimator`, as ``visloc run --no-visibility``)."""
     from visloc.sim import simulate
+    from visloc.sim.run import baseline_estimator
+
+    check_run_memory(args.robots, args.steps, record=True,
+                     segments=len(env.inner) + len(env.outer))
+    estimator = estimator_from_args(args) if visibility else baseline_estimator()
 
     def run_for(steps: int, progress: bool | None = None) -> Any:
         try:
             return simulate(env, robots=args.robots, steps=steps, seed=args.seed,
-                            estimator=estimator_from_args(args), visibility=visibility,
+                            estimator=estimator, visibility=visibility,
                             errors=args.errors, record=True, progress=progress)
         except ValueError as exc:  # e.g. no room for the robots in a user map
             raise UserError(str(exc)) from None
@@ -120,6 +128,17 @@ def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> An
     # compile first (two steps of the same run), so that the progress bar's ETA leaves it out
     warm_up_kernels(f"visloc {args.command}", rehearse=lambda: run_for(min(args.steps, 2), False))
     return run_for(args.steps)
+
+
+def _check_out(args: argparse.Namespace, extensions: Any) -> Any:
+    """The ``--out`` path, checked before any work (the output policy: an existing file only
+    with ``--force``, never the map the command reads)."""
+    from visloc.outputs import check_output
+    from visloc.plot import check_output_path
+
+    out = check_output_path(args.out, extensions)
+    return check_output(out, "--out", extensions=extensions, overwrite=args.force,
+                        inputs=map_inputs(args.env))
 
 
 def _save(fig: Any, path: Any, dpi: float) -> None:
@@ -133,13 +152,13 @@ def _save(fig: Any, path: Any, dpi: float) -> None:
 
 def plot_cmd(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
-    from visloc.plot import FIGURE_EXTENSIONS, check_output_path, plot_run
+    from visloc.plot import FIGURE_EXTENSIONS, plot_run
 
     _check_common(args)
     if args.at is not None and not 0 <= args.at <= args.steps:
         raise UserError(f"--at {args.at} is outside the run: choose a step between 0 and "
                         f"{args.steps} (--steps)")
-    out = check_output_path(args.out, FIGURE_EXTENSIONS)
+    out = _check_out(args, FIGURE_EXTENSIONS)
     env = resolve_environment(args.env)
     result = _simulate(args, env)
     _save(plot_run(result, at=args.at, env=env), out, args.dpi)
@@ -152,7 +171,6 @@ def animate_cmd(args: argparse.Namespace) -> int:
         ANIMATION_EXTENSIONS,
         animate_run,
         animation_steps,
-        check_output_path,
         ffmpeg_available,
     )
 
@@ -161,7 +179,7 @@ def animate_cmd(args: argparse.Namespace) -> int:
         raise UserError(f"--fps must be positive, got {args.fps:g}")
     if args.every < 1:
         raise UserError(f"--every must be at least 1, got {args.every}")
-    out = check_output_path(args.out, ANIMATION_EXTENSIONS)
+    out = _check_out(args, ANIMATION_EXTENSIONS)
     frames = len(animation_steps(args.steps, args.every))
     check_frames_memory(frames, args.dpi, gif=out.suffix.lower() == ".gif")
     if out.suffix.lower() == ".mp4" and not ffmpeg_available():  # fail before simulating
@@ -178,10 +196,10 @@ def animate_cmd(args: argparse.Namespace) -> int:
 
 def widths_cmd(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
-    from visloc.plot import FIGURE_EXTENSIONS, check_output_path, plot_widths
+    from visloc.plot import FIGURE_EXTENSIONS, plot_widths
 
     _check_common(args)
-    out = check_output_path(args.out, FIGURE_EXTENSIONS)
+    out = _check_out(args, FIGURE_EXTENSIONS)
     env = resolve_environment(args.env)
     result = _simulate(args, env)
     baseline = _simulate(args, env, visibility=False) if args.baseline else None
@@ -191,9 +209,9 @@ def widths_cmd(args: argparse.Namespace) -> int:
 
 def show_cmd(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
-    from visloc.plot import FIGURE_EXTENSIONS, check_output_path, plot_environment
+    from visloc.plot import FIGURE_EXTENSIONS, plot_environment
 
     check_dpi(args.dpi)
-    out = check_output_path(args.out, FIGURE_EXTENSIONS)
+    out = _check_out(args, FIGURE_EXTENSIONS)
     _save(plot_environment(resolve_environment(args.env)), out, args.dpi)
     return 0

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from visloc.cli.checks import check_run_memory, warm_up_kernels
+from visloc.cli.checks import add_force_option, check_run_memory, map_inputs, warm_up_kernels
 from visloc.cli.options import (
     add_estimator_options,
     add_fault_options,
@@ -54,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="odometry and compass only, without priors unless --priors is given "
                         "(the paper's baseline; no contraction)")
     p.add_argument("--json", metavar="PATH", help="also write the summary as JSON to PATH")
+    add_force_option(p, "the --json file if it exists")
     p.add_argument("--no-baseline", action="store_true",
                    help="do not compute the odometry-only widths shown for comparison (they "
                         "cost about a fifth of the run's time)")
@@ -74,18 +75,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _verdict(s: dict) -> str:
-    """The success rule's verdict, with the reason (:func:`visloc.sim.metrics.is_success`)."""
-    from visloc.sim.metrics import SUCCESS_FINAL_CM
+    """The run's verdict with the reason (:func:`visloc.sim.metrics.verdict`): "tracked" only
+    when no robot-step was lost and the paper's success rule holds on the widths."""
+    from visloc.sim.metrics import SUCCESS_FINAL_CM, is_success, verdict
 
     fx, fy = s["final_width_x_cm"], s["final_width_y_cm"]
     bound = f"{SUCCESS_FINAL_CM:.0f} cm"
-    if s.get("success", False):
-        if fx <= SUCCESS_FINAL_CM and fy <= SUCCESS_FINAL_CM:
-            why = f"both final widths within {bound}"
-        else:
-            why = "the widths do not grow (average >= final)"
-        return f"tracked: {why} (the paper's success rule)"
-    return f"not tracked: final widths above {bound} and growing (the paper's success rule)"
+    rule = s.get("widths_rule")
+    if rule is None:
+        rule = is_success(s["avg_width_x_cm"], s["avg_width_y_cm"], fx, fy)
+    if rule:
+        widths = (f"both final widths within {bound}"
+                  if fx <= SUCCESS_FINAL_CM and fy <= SUCCESS_FINAL_CM
+                  else "the widths do not grow (average >= final)")
+    else:
+        widths = f"final widths above {bound} and growing"
+    judged = s.get("verdict") or verdict(rule, s.get("lost_robot_steps"),
+                                         s.get("empty_boxes", 0) + s.get("suspected", 0),
+                                         s.get("flagged_robot_steps", 0))
+    if judged == "tracked":
+        return f"tracked: no robot-step lost, {widths} (the paper's success rule)"
+    if judged == "not tracked":
+        return f"not tracked: {widths} (the paper's success rule)"
+    if judged == "lost":
+        lost, unflagged = s["lost_robot_steps"], s.get("unflagged_lost_robot_steps")
+        return (f"lost: {plural(lost, 'robot-step')} outside their boxes ({unflagged} "
+                f"unflagged), whatever the widths ({widths})")
+    # the truth is unknown: say what the data can, and that tracking is not known
+    if judged == "consistent":
+        what = "consistent: no box emptied, no robot flagged"
+    else:
+        empty, flagged = s.get("empty_boxes", 0) + s.get("suspected", 0), \
+            s.get("flagged_robot_steps", 0)
+        what = (f"inconsistent: {plural(empty, 'inconsistency', 'inconsistencies')}, "
+                f"{plural(flagged, 'flagged robot-step')}")
+    return f"{what}; {widths}; tracking not known (no truth to check the boxes against)"
 
 
 def _width_lines(s: dict, ctx: dict) -> list[str]:
@@ -105,8 +129,10 @@ def _width_lines(s: dict, ctx: dict) -> list[str]:
     if base is not None:
         bx, by = base["final_width_x_cm"], base["final_width_y_cm"]
         ratio = (bx + by) / max(s["final_width_x_cm"] + s["final_width_y_cm"], 1e-12)
+        compared = (f"{ratio:.1f}x wider" if ratio >= 1 else
+                    f"{1 / max(ratio, 1e-12):.1f}x narrower")
         lines.append(f"  odometry only   x {bx:8.1f} cm   y {by:8.1f} cm   (final without "
-                     f"visibility: {ratio:.1f}x wider)")
+                     f"visibility: {compared})")
     return lines
 
 
@@ -253,10 +279,10 @@ class _Baseline:
     given the same odometry and compass as the run's team."""
 
     def __init__(self, env: Any):
-        from visloc.estimate.config import Estimator
+        from visloc.sim.run import baseline_estimator
 
         self.env = env
-        self.estimator = Estimator(priors="none")
+        self.estimator = baseline_estimator()
         self.team: Any = None
         self.widths: list[np.ndarray] = []
 
@@ -286,9 +312,11 @@ def run(args: argparse.Namespace) -> int:
         args.priors = "none"  # the paper's baseline: odometry and compass alone
     estimator = estimator_from_args(args)
     faults = faults_from_args(args)
-    json_path = check_output(args.json, "--json") if args.json is not None else None
+    json_path = (check_output(args.json, "--json", overwrite=args.force,
+                              inputs=map_inputs(args.env)) if args.json is not None else None)
     env = resolve_environment(args.env)
-    check_run_memory(args.robots, args.steps, record=False)
+    check_run_memory(args.robots, args.steps, record=False,
+                     segments=len(env.inner) + len(env.outer))
 
     def run_for(steps: int, callback: Any = None, progress: bool | None = None) -> Any:
         try:
@@ -325,5 +353,6 @@ def run(args: argparse.Namespace) -> int:
                "baseline": baseline.summary() if baseline is not None else None}
     print(format_summary(summary, args.errors, total, context))
     if json_path is not None:
-        write_text(json_path, json.dumps(summary, indent=2) + "\n", option="--json")
+        write_text(json_path, json.dumps(summary, indent=2) + "\n", option="--json",
+                   overwrite=args.force)
     return 0

@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from visloc._version import __version__
-    from visloc.cli.checks import check_run_memory
+    from visloc.cli.checks import check_run_memory, map_inputs
     from visloc.logs.format import Log, write_log
     from visloc.maps.files import resolve_environment
     from visloc.outputs import check_output
@@ -65,11 +65,12 @@ def run(args: argparse.Namespace) -> int:
     from visloc.sim.simulator import Simulator
 
     check_simulation_args(args)
-    out = check_output(args.out, "--out", overwrite=args.force)
+    out = check_output(args.out, "--out", overwrite=args.force, inputs=map_inputs(args.env))
     faults = faults_from_args(args)
     sensor = sensor_from_args(args)
     env = resolve_environment(args.env)
-    check_run_memory(args.robots, args.steps, record=True)
+    check_run_memory(args.robots, args.steps, record=True,
+                     segments=len(env.inner) + len(env.outer))
     options = simulator_options(args)
     n, steps = args.robots, args.steps
     try:

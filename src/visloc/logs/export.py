@@ -22,6 +22,7 @@ All files are written atomically (temporary file, then rename).
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -30,7 +31,8 @@ import numpy as np
 from visloc.errors import UserError
 from visloc.outputs import check_output, write_text
 
-__all__ = ["write_boxes_csv", "write_tum", "tum_paths", "check_tum_dir", "CSV_COLUMNS"]
+__all__ = ["write_boxes_csv", "write_tum", "tum_paths", "check_tum_dir", "CSV_COLUMNS",
+           "boxes_csv_text", "tum_texts", "make_tum_dir"]
 
 CSV_COLUMNS = ("step", "robot", "x_lo", "x_hi", "y_lo", "y_hi")
 
@@ -51,12 +53,20 @@ def write_boxes_csv(path: str | os.PathLike, boxes, truth=None, force: bool = Fa
     """Write boxes ``(K + 1, n, 2, 2)`` (and ``inside`` when ``truth`` ``(K + 1, n, 2)`` is
     given) as CSV rows ``step,robot,x_lo,x_hi,y_lo,y_hi[,inside]``; an existing file is
     replaced only with ``force``. ``option`` names the path in errors (e.g. ``"--out"``)."""
+    return write_text(path, boxes_csv_text(boxes, truth, points, covariances), option=option,
+                      overwrite=force)
+
+
+def boxes_csv_text(boxes, truth=None, points=None, covariances=None) -> str:
+    """The text :func:`write_boxes_csv` writes (with ``points`` ``(K + 1, n, 2)`` and
+    ``covariances`` ``(K + 1, n, 2, 2)``: the columns ``x,y,cov_xx,cov_xy,cov_yy``)."""
     b, truth = _check(boxes, truth)
     steps, n = b.shape[:2]
     flat = b.reshape(-1, 4).tolist()  # x_lo, x_hi, y_lo, y_hi
     header = ",".join(CSV_COLUMNS)
     if truth is not None:
         inside = np.all((b[..., 0] <= truth) & (truth <= b[..., 1]), axis=-1).ravel().tolist()
+        known = np.isfinite(truth).all(axis=-1).ravel().tolist()
         header += ",inside"
     if points is not None:
         c = np.asarray(covariances, dtype=np.float64).reshape(-1, 4)
@@ -67,12 +77,12 @@ def write_boxes_csv(path: str | os.PathLike, boxes, truth=None, force: bool = Fa
     for r, (xl, xh, yl, yh) in enumerate(flat):
         k, i = divmod(r, n)
         row = f"{k},{i},{xl!r},{xh!r},{yl!r},{yh!r}"
-        if truth is not None:
-            row += ",1" if inside[r] else ",0"
+        if truth is not None:  # empty where the truth is unknown (a log without it at step 0)
+            row += ",1" if inside[r] else ",0" if known[r] else ","
         if points is not None:
             row += "".join(f",{v!r}" for v in point[r])
         rows.append(row)
-    return write_text(path, "\n".join(rows) + "\n", option=option, overwrite=force)
+    return "\n".join(rows) + "\n"
 
 
 def tum_paths(directory: str | os.PathLike, robots: int, truth: bool = False,
@@ -92,7 +102,8 @@ def tum_paths(directory: str | os.PathLike, robots: int, truth: bool = False,
 
 def _tum_text(t: list, xy: np.ndarray) -> str:
     lines = ["# timestamp tx ty tz qx qy qz qw"]
-    lines += [f"{tk!r} {x!r} {y!r} 0 0 0 0 1" for tk, (x, y) in zip(t, xy.tolist(), strict=True)]
+    lines += [f"{tk!r} {x!r} {y!r} 0 0 0 0 1" for tk, (x, y) in zip(t, xy.tolist(), strict=True)
+              if math.isfinite(x) and math.isfinite(y)]  # an unknown truth has no pose
     return "\n".join(lines) + "\n"
 
 
@@ -103,6 +114,35 @@ def write_tum(directory: str | os.PathLike, boxes, times=None, truth=None,
 
     ``times`` ``(K + 1,)``: the timestamps of steps ``0..K`` (default: the step index).
     """
+    texts = tum_texts(directory, boxes, times=times, truth=truth, points=points)
+    paths = [p for p, _ in texts]
+    if not force:
+        for p in paths:  # refuse before writing any of them
+            if p.exists():
+                raise UserError(f"{p}: file exists; not overwriting it (use --force)")
+    make_tum_dir(directory)
+    for p, text in texts:
+        write_text(p, text, overwrite=force)
+    return paths
+
+
+def make_tum_dir(directory: str | os.PathLike) -> bool:
+    """Create ``directory`` if missing (one-line error if it cannot be); True if created."""
+    d = Path(directory)
+    if d.is_dir():
+        return False
+    try:
+        d.mkdir()
+    except OSError as exc:
+        raise UserError(f"{directory}: cannot create the directory: "
+                        f"{exc.strerror or exc}") from None
+    return True
+
+
+def tum_texts(directory: str | os.PathLike, boxes, times=None, truth=None, points=None
+              ) -> list[tuple[Path, str]]:
+    """The files :func:`write_tum` writes and their texts (``points`` ``(K + 1, n, 2)``:
+    also ``point_<i>.tum``)."""
     b, truth = _check(boxes, truth)
     steps, n = b.shape[:2]
     if times is None:
@@ -112,31 +152,21 @@ def write_tum(directory: str | os.PathLike, boxes, times=None, truth=None,
         if len(t) != steps:
             raise ValueError(f"times: expected {steps} timestamps (steps 0..K), got {len(t)}")
     paths = tum_paths(directory, n, truth is not None, points is not None)
-    if not force:
-        for p in paths:  # refuse before writing any of them
-            if p.exists():
-                raise UserError(f"{p}: file exists; not overwriting it (use --force)")
-    try:
-        Path(directory).mkdir(exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"{directory}: cannot create the directory: "
-                        f"{exc.strerror or exc}") from None
     centres = 0.5 * (b[..., 0] + b[..., 1])  # (K + 1, n, 2)
     tracks = [centres[:, i] for i in range(n)]
     if truth is not None:
         tracks += [truth[:, i] for i in range(n)]
     if points is not None:
         tracks += [np.asarray(points, dtype=np.float64)[:, i] for i in range(n)]
-    for p, xy in zip(paths, tracks, strict=True):
-        write_text(p, _tum_text(t, xy), overwrite=force)
-    return paths
+    return [(p, _tum_text(t, xy)) for p, xy in zip(paths, tracks, strict=True)]
 
 
 def check_tum_dir(directory: str | os.PathLike, robots: int, truth: bool,
-                  option: str = "--tum", force: bool = False, points: bool = False) -> Path:
+                  option: str = "--tum", force: bool = False, inputs=(),
+                  points: bool = False) -> Path:
     """Check before any work that :func:`write_tum` can write there: ``directory`` is a
-    directory whose files may be written (existing ones only with ``force``), or does not
-    exist and can be created."""
+    directory whose files may be written (existing ones only with ``force``, never one of
+    ``inputs``), or does not exist and can be created."""
     d = Path(directory)
     if d.exists() and not d.is_dir():
         raise UserError(f"{option} {d}: exists and is not a directory")
@@ -144,5 +174,5 @@ def check_tum_dir(directory: str | os.PathLike, robots: int, truth: bool,
         check_output(d, option)  # its parent exists and is writable
         return d
     for p in tum_paths(d, robots, truth, points):
-        check_output(p, option, overwrite=force)
+        check_output(p, option, overwrite=force, inputs=inputs)
     return d

@@ -20,11 +20,12 @@ from visloc.estimate.config import Estimator
 from visloc.maps.environment import Environment
 from visloc.progress import progress as _progress
 from visloc.sim.faults import FaultInjector, Faults
-from visloc.sim.metrics import fault_metrics, is_success
+from visloc.sim.metrics import fault_metrics, is_success, verdict
 from visloc.sim.sensor import Sensor
 from visloc.sim.simulator import Measurement, Simulator
 
-__all__ = ["Frame", "RunResult", "simulate", "iterate", "resolve_estimator", "MotionWarning"]
+__all__ = ["Frame", "RunResult", "simulate", "iterate", "resolve_estimator", "MotionWarning",
+           "baseline_estimator"]
 
 
 class MotionWarning(UserWarning):
@@ -92,6 +93,14 @@ def resolve_estimator(estimator: Estimator | None, mode: str | None) -> Estimato
     if mode == "paper":
         return Estimator.paper()
     return Estimator() if mode is None else Estimator(mode=mode)
+
+
+def baseline_estimator() -> Estimator:
+    """The paper's baseline, the one definition every command uses (``visloc run``'s
+    odometry-only line and ``--no-visibility``, ``track``, ``plot-widths --baseline``): the
+    interval prediction ``[x] + [d] (cos [θ], sin [θ])`` alone, without priors; run it with
+    ``visibility=False``."""
+    return Estimator(priors="none")
 
 
 def iterate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | None = 0,
@@ -225,6 +234,17 @@ class RunResult:
             "final_width_x_cm": float(w[-1, :, 0].mean()),
             "final_width_y_cm": float(w[-1, :, 1].mean()),
         }
+        # robot-steps whose truth is unknown (a log with truth from step 1 on) are not scored
+        contained = self.contained
+        known = (np.isfinite(self.truth).all(axis=-1)
+                 if self.truth.shape[:2] == contained.shape else np.ones_like(contained))
+        faults = fault_metrics(contained | ~known, self.flagged, self.events, self.faults)
+        empty = sum(getattr(e, "kind", "inconsistent") == "inconsistent"
+                    and getattr(e, "cause", "reading") != "history" for e in self.events)
+        flagged = int(self.flagged.sum()) if self.flagged is not None else 0
+        rule = is_success(*widths.values())
+        judged = verdict(rule, faults["lost_robot_steps"], empty + faults["suspected"],
+                         flagged)
         return {
             "env": self.env,
             "robots": self.robots,
@@ -232,15 +252,16 @@ class RunResult:
             "seed": self.seed,
             "mode": self.mode if self.use_visibility else "odometry",
             **widths,
-            "success": is_success(*widths.values()),
+            "verdict": judged,
+            "success": (judged == "tracked") if known.any() else None,
+            "widths_rule": rule,
             "iteration_ms": (float(self.iteration_seconds.mean() * 1e3)
                              if len(self.iteration_seconds) else 0.0),
-            "containment": float(self.contained.mean()) if self.contained.size else None,
-            "empty_boxes": sum(getattr(e, "kind", "inconsistent") == "inconsistent"
-                               and getattr(e, "cause", "reading") != "history"
-                               for e in self.events),
+            "containment": float(contained[known].mean()) if known.any() else None,
+            "empty_boxes": empty,
+            "flagged_robot_steps": flagged,
             **self.point_summary(),
-            **fault_metrics(self.contained, self.flagged, self.events, self.faults),
+            **faults,
             **({"faults": self.faults} if self.faults else {}),
             "estimator": dict(self.estimator),
             "version": __version__,
