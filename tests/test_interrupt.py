@@ -119,7 +119,7 @@ def test_ctrl_c_during_run(tmp_path):
         out.write_text(good)
         delay = RNG.uniform(0.15, 3.5)
         rc, err, sent = _interrupt(["run", "--env", "E1", "--robots", "4", "--steps",
-                                    "100000", "--json", "out.json"], delay, tmp_path)
+                                    "100000", "--json", "out.json", "--force"], delay, tmp_path)
         assert sent, "the run finished before Ctrl-C: make it longer"
         _assert_interrupted(rc, err, "run", delay)
         assert out.read_text() == good  # the earlier file is intact
