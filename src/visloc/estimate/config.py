@@ -111,12 +111,14 @@ class Estimator:
         return prior
 
     def team(self, env: Environment, boxes, *, distance_error: float = 0.01,
-             heading_error: float = math.radians(1.0)):
-        """A :class:`~visloc.estimate.team.Team` for ``env`` with these settings."""
+             heading_error: float = math.radians(1.0), distance_absolute_error: float = 0.0):
+        """A :class:`~visloc.estimate.team.Team` for ``env`` with these settings (the motion
+        bounds ``e``, ``h``, ``a``: :class:`~visloc.estimate.motion.MotionModel`)."""
         from visloc.estimate.team import Team
 
         return Team(boxes, model=self.model(env), mode=self.mode,
                     distance_error=distance_error, heading_error=heading_error,
+                    distance_absolute_error=distance_absolute_error,
                     max_sweeps=self.max_sweeps, tol=self.tol, prior=self.prior(env),
                     window=self.window, outliers=self.outliers, region=env.bounds,
                     history=self.history)

@@ -3,6 +3,12 @@
 ``x(k) = x(k-1) + d (cos θ, sin θ)`` (paper Algorithm 2, line 2). A measured distance
 ``d~ = d (1 + ε)``, ``|ε| <= e``, gives ``d ∈ [d~ / (1 + e), d~ / (1 - e)]``; a measured heading
 ``θ~`` with ``|θ - θ~| <= h`` gives ``θ ∈ [θ~ - h, θ~ + h]``; every bound is rounded outward.
+
+An absolute part ``a`` (metres, default 0: the paper's model) adds a creep the relative part
+cannot express (a robot commanded to stand still moves): ``d = d~ / (1 + ε) + η``, ``|η| <= a``,
+gives ``d ∈ [max(0, d~ / (1 + e) - a), d~ / (1 - e) + a]``. It covers the bound
+``|d - d~| <= a + e' d~`` of DESIGN section 10 with ``e = e' / (1 - e')`` (``e' < 1/2``): then
+``d~ / (1 + e) = d~ (1 - e')`` and ``d~ / (1 - e) >= d~ (1 + e')``.
 """
 
 from __future__ import annotations
@@ -34,16 +40,22 @@ def check_vector(name: str, value, n: int) -> np.ndarray:
 
 
 class MotionModel:
-    """Bounded odometry and compass errors: ``distance_error`` ``e`` (relative, default 1 %)
-    and ``heading_error`` ``h`` (radians, default 1°)."""
+    """Bounded odometry and compass errors: ``distance_error`` ``e`` (relative, default 1 %),
+    ``heading_error`` ``h`` (radians, default 1°) and ``distance_absolute_error`` ``a``
+    (metres per step, default 0)."""
 
-    def __init__(self, distance_error: float = 0.01, heading_error: float = math.radians(1.0)):
+    def __init__(self, distance_error: float = 0.01, heading_error: float = math.radians(1.0),
+                 distance_absolute_error: float = 0.0):
         if not 0 <= distance_error < 1:
             raise ValueError(f"distance_error: expected 0 <= e < 1, got {distance_error}")
         if not 0 <= heading_error < math.pi:
             raise ValueError(f"heading_error: expected 0 <= h < pi radians, got {heading_error}")
+        if not (0 <= distance_absolute_error and math.isfinite(distance_absolute_error)):
+            raise ValueError(f"distance_absolute_error: expected a finite a >= 0 metres, got "
+                             f"{distance_absolute_error}")
         self.distance_error = float(distance_error)
         self.heading_error = float(heading_error)
+        self.distance_absolute_error = float(distance_absolute_error)
 
     def headings(self, headings: np.ndarray) -> np.ndarray:
         """The heading intervals ``[θ~ - h, θ~ + h]`` ``(n, 2)``, outward-rounded."""
@@ -51,14 +63,23 @@ class MotionModel:
         return _headings(th.reshape(-1), self.heading_error,
                          rounds_to_nearest()).reshape(th.shape + (2,))
 
+    def distances(self, distances: np.ndarray) -> np.ndarray:
+        """The path-length intervals ``[max(0, d~ / (1 + e) - a), d~ / (1 - e) + a]`` ``(n, 2)``
+        of measured steps ``d~ >= 0``, outward-rounded."""
+        d = np.ascontiguousarray(distances, dtype=np.float64)
+        if np.any(d < 0):
+            raise ValueError("distances: measured distances must be >= 0")
+        return _distances(d.reshape(-1), self.distance_error, self.distance_absolute_error,
+                          rounds_to_nearest()).reshape(d.shape + (2,))
+
     def displacement(self, distances: np.ndarray, headings: np.ndarray) -> np.ndarray:
         """The displacement boxes ``[d] (cos [θ], sin [θ])`` ``(n, 2, 2)`` of one step."""
         d = np.ascontiguousarray(distances, dtype=np.float64)
         if np.any(d < 0):
             raise ValueError("distances: measured distances must be >= 0")
         th = np.ascontiguousarray(headings, dtype=np.float64)
-        return _displacement(d, th, self.distance_error, self.heading_error,
-                             rounds_to_nearest())
+        return _displacement(d, th, self.distance_error, self.distance_absolute_error,
+                             self.heading_error, rounds_to_nearest())
 
 
 _warm = False
@@ -70,6 +91,7 @@ def warm_up() -> None:
     if not _warm:
         MotionModel().displacement(np.zeros(1), np.zeros(1))
         MotionModel().headings(np.zeros(1))
+        MotionModel().distances(np.zeros(1))
         _warm = True
 
 
@@ -88,15 +110,33 @@ def _headings(th, h, nearest):
 
 
 @njit(**JIT)
-def _displacement(d, th, e, h, nearest):
-    """``[d] (cos [θ], sin [θ])`` per robot: ``[d] = [d~ / (1 + e), d~ / (1 - e)]``,
-    ``[θ] = [θ~ - h, θ~ + h]``, every bound outward-rounded."""
+def _distance(d, e, a, nearest):
+    """``[max(0, d~ / (1 + e) - a), d~ / (1 - e) + a]``, outward-rounded."""
     plo, phi = _r.add_dn(1.0, e, nearest), _r.add_up(1.0, e, nearest)
     mlo, mhi = _r.add_dn(1.0, -e, nearest), _r.add_up(1.0, -e, nearest)
+    dlo = _r.div_lo_hi(d, d, plo, phi)[0]
+    dhi = _r.div_lo_hi(d, d, mlo, mhi)[1]
+    if a > 0.0:  # a = 0 leaves the relative model's bounds untouched, bit for bit
+        dlo = max(0.0, _r.add_dn(dlo, -a, nearest))
+        dhi = _r.add_up(dhi, a, nearest)
+    return dlo, dhi
+
+
+@njit(**JIT)
+def _distances(d, e, a, nearest):
+    out = np.empty((d.shape[0], 2))
+    for i in range(d.shape[0]):
+        out[i, 0], out[i, 1] = _distance(d[i], e, a, nearest)
+    return out
+
+
+@njit(**JIT)
+def _displacement(d, th, e, a, h, nearest):
+    """``[d] (cos [θ], sin [θ])`` per robot: ``[d]`` of :func:`_distance`,
+    ``[θ] = [θ~ - h, θ~ + h]``, every bound outward-rounded."""
     out = np.empty((d.shape[0], 2, 2))
     for i in range(d.shape[0]):
-        dlo = _r.div_lo_hi(d[i], d[i], plo, phi)[0]
-        dhi = _r.div_lo_hi(d[i], d[i], mlo, mhi)[1]
+        dlo, dhi = _distance(d[i], e, a, nearest)
         tlo, thi = _heading(th[i], h, nearest)
         clo, chi = _r.cos_lo_hi(tlo, thi)
         slo, shi = _r.sin_lo_hi(tlo, thi)

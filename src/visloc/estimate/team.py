@@ -50,6 +50,8 @@ class Team:
     model : a :class:`~visloc.core.separators.Separator` (default: occlusion by the map).
     mode : ``"fixpoint"`` (default) or ``"paper"``.
     distance_error : relative odometry bound ``e`` (default 0.01, ±1 %).
+    distance_absolute_error : absolute odometry bound ``a`` in metres per step (default 0;
+        :class:`~visloc.estimate.motion.MotionModel`).
     heading_error : compass bound ``h`` in radians (default 1°).
     max_sweeps, tol : fixpoint stopping rule (sweeps; bound change in metres).
     prior : a :class:`~visloc.core.priors.Prior` (e.g. ``Region(bounds) & FreeSpace(rings)``)
@@ -77,7 +79,8 @@ class Team:
                  heading_error: float = math.radians(1.0), max_sweeps: int = 50,
                  tol: float = 1e-6, prior: Prior | None = None, window: int = 0,
                  outliers: int = 0, region=None, clear_after: int = 10,
-                 paving_cells: int = 24, history: bool = True) -> None:
+                 paving_cells: int = 24, history: bool = True,
+                 distance_absolute_error: float = 0.0) -> None:
         boxes = check_boxes(boxes, "boxes", finite=True)
         if boxes.ndim != 3:
             raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
@@ -91,7 +94,7 @@ class Team:
             model = All([model])
         self.model = model
         self.mode = mode
-        self.motion = MotionModel(distance_error, heading_error)
+        self.motion = MotionModel(distance_error, heading_error, distance_absolute_error)
         self.max_sweeps = int(max_sweeps)
         self.tol = float(tol)
         if prior is not None and not isinstance(prior, Prior):
@@ -166,6 +169,10 @@ class Team:
     @property
     def distance_error(self) -> float:
         return self.motion.distance_error
+
+    @property
+    def distance_absolute_error(self) -> float:
+        return self.motion.distance_absolute_error
 
     @property
     def heading_error(self) -> float:
