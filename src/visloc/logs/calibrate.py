@@ -1,0 +1,230 @@
+"""Calibration: the smallest error bounds that hold on a recorded run with ground truth.
+
+From an :class:`~visloc.logs.mrclam.MrclamRun` (odometry commands, camera detections and
+motion-capture truth), :func:`calibrate` measures, per step of ``step`` seconds:
+
+- the odometry bounds of :class:`~visloc.estimate.motion.MotionModel`: the commanded path
+  ``d~ = ∫ |v| dt`` (each command held until the next) against the true displacement ``d`` (the
+  chord between the interpolated true positions at the step's ends, the length the estimator's
+  displacement box must contain), ``d ∈ [max(0, d~ / (1 + e) - a), d~ / (1 - e) + a]``: for
+  each relative bound ``e`` of a grid, the smallest absolute bound
+  ``a(e) = max(0, max(d~ / (1 + e) - d), max(d - d~ / (1 - e)))``;
+- the largest turn within a step (the spread of the true heading over the step);
+- per detection, against the truth interpolated at its time: the camera half-angle (largest
+  ``|true bearing|``, the camera facing the heading) and range (largest true range), the
+  largest measured ``|bearing|`` and range, and the errors of the measured bearing ``δ`` and
+  range ``ε``.
+
+Each bound is the largest value on the run (so it covers every sample used), reported with
+the number of samples, the samples left out (ground truth missing around them), quantiles
+(what a bound covering only part of the data would be) and the bound times ``1 + margin``.
+These bounds are assumptions for another run, not guarantees (DESIGN section 10).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from visloc.estimate.motion import MotionModel
+from visloc.logs.mrclam import MrclamRun
+
+__all__ = ["calibrate", "RELATIVE_ERRORS"]
+
+#: The relative odometry bounds ``e`` for which the smallest ``a`` is measured.
+RELATIVE_ERRORS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3)
+QUANTILES = (0.5, 0.9, 0.99, 0.999)
+
+
+def calibrate(run: MrclamRun, step: float = 0.25, margin: float = 0.2,
+              max_gap: float | None = None,
+              relative_errors: tuple[float, ...] = RELATIVE_ERRORS) -> dict:
+    """The smallest bounds that hold on ``run``, as plain data (JSON-serialisable).
+
+    ``step``: the odometry step in seconds. ``margin``: the stated safety margin; every
+    bound is also given times ``1 + margin`` (``"with_margin"``). ``max_gap``: the truth is
+    interpolated only between motion-capture samples at most this far apart in seconds
+    (default ``step``); steps and detections elsewhere are left out and counted.
+    ``relative_errors``: the grid of ``e`` (each ``0 <= e < 1``). The odometry pair
+    ``"chosen"`` is the one of the grid whose interval ``[d]`` is narrowest on average over
+    the run's steps: the least conservative pair that still holds on every step.
+    """
+    if not (step > 0 and math.isfinite(step)):
+        raise ValueError(f"step: expected a duration > 0 seconds, got {step!r}")
+    if not (margin >= 0 and math.isfinite(margin)):
+        raise ValueError(f"margin: expected a finite margin >= 0, got {margin!r}")
+    gap = step if max_gap is None else float(max_gap)
+    if not gap > 0:
+        raise ValueError(f"max_gap: expected a duration > 0 seconds, got {max_gap!r}")
+    es = tuple(float(e) for e in relative_errors)
+    if not es or not all(0 <= e < 1 for e in es):
+        raise ValueError(f"relative_errors: expected values 0 <= e < 1, got {relative_errors!r}")
+
+    commanded, true, turns, left_out, reverse = [], [], [], 0, 0
+    for odo, gt in zip(run.odometry, run.groundtruth, strict=True):
+        d_cmd, d_true, turn, ok = _steps(odo, gt, step, gap)
+        commanded.append(d_cmd[ok])
+        true.append(d_true[ok])
+        turns.append(turn[ok])
+        left_out += int(np.count_nonzero(~ok))
+        reverse += int(np.count_nonzero(odo[:, 1] < 0))
+    d_cmd, d_true = np.concatenate(commanded), np.concatenate(true)
+    turn = np.concatenate(turns)
+
+    det = _detections(run, gap)
+    return {
+        "source": run.directory,
+        "robots": run.robots.tolist(),
+        "step": float(step),
+        "margin": float(margin),
+        "max_gap": gap,
+        "odometry": _odometry(d_cmd, d_true, es, margin, left_out, reverse),
+        "turn": _bound(turn, margin, left_out, "rad per step"),
+        "camera_half_angle": _bound(np.abs(det["bearing"]), margin, det["left_out"], "rad",
+                                    cap=math.pi),
+        "camera_range": _bound(det["range"], margin, det["left_out"], "m"),
+        "measured_bearing": _bound(np.abs(det["measured_bearing"]), margin, det["left_out"],
+                                   "rad", cap=math.pi),
+        "measured_range": _bound(det["measured_range"], margin, det["left_out"], "m"),
+        "bearing_error": _bound(np.abs(_wrap(det["measured_bearing"] - det["bearing"])),
+                                margin, det["left_out"], "rad", cap=math.pi),
+        "range_error": _bound(np.abs(det["measured_range"] - det["range"]), margin,
+                              det["left_out"], "m"),
+        "unknown_barcodes": int(run.unknown_barcodes.sum()),
+    }
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    """Angles to ``(-π, π]``."""
+    return np.arctan2(np.sin(angle), np.cos(angle))
+
+
+def _truth_at(gt: np.ndarray, t: np.ndarray, gap: float):
+    """The true ``x, y`` and unwrapped heading at times ``t`` (linear interpolation of the
+    motion capture), and ``ok``: ``t`` within the samples and its two neighbours at most
+    ``gap`` apart (or ``t`` a sample time)."""
+    tg = gt[:, 0]
+    j = np.clip(np.searchsorted(tg, t, side="left"), 1, max(len(tg) - 1, 1))
+    near = (tg[j] - tg[j - 1] <= gap) | (tg[j] == t) | (tg[j - 1] == t)
+    ok = (t >= tg[0]) & (t <= tg[-1]) & near
+    heading = np.unwrap(gt[:, 3])
+    return (np.interp(t, tg, gt[:, 1]), np.interp(t, tg, gt[:, 2]),
+            np.interp(t, tg, heading), ok)
+
+
+def _steps(odo: np.ndarray, gt: np.ndarray, step: float, gap: float):
+    """Per step ``[t_k, t_k + step]`` of one robot (from the later of its first command and
+    first truth to the earlier of their last): the commanded path ``∫ |v| dt``, the true
+    chord, the true heading's spread over the step, and whether the truth covers both ends."""
+    t0, t1 = max(odo[0, 0], gt[0, 0]), min(odo[-1, 0], gt[-1, 0])
+    k = int(np.floor((t1 - t0) / step + 1e-9)) if t1 > t0 else 0
+    if k < 1:
+        empty = np.zeros(0)
+        return empty, empty, empty, np.zeros(0, dtype=bool)
+    ends = t0 + step * np.arange(k + 1)
+    # ∫ |v| dt with each command held until the next one (zero-order hold)
+    to, speed = odo[:, 0], np.abs(odo[:, 1])
+    cum = np.concatenate([[0.0], np.cumsum(speed[:-1] * np.diff(to))])
+    i = np.clip(np.searchsorted(to, ends, side="right") - 1, 0, len(to) - 1)
+    path = cum[i] + speed[i] * (ends - to[i])
+    x, y, th, ok = _truth_at(gt, ends, gap)
+    chord = np.hypot(np.diff(x), np.diff(y))
+    # heading spread: the ends and every motion-capture sample strictly inside the step
+    heading = np.unwrap(gt[:, 3])
+    lo, hi = np.minimum(th[:-1], th[1:]), np.maximum(th[:-1], th[1:])
+    first = np.searchsorted(gt[:, 0], ends[:-1], side="right")
+    last = np.searchsorted(gt[:, 0], ends[1:], side="left")  # inside: [first, last)
+    inside = last > first
+    if np.any(inside):
+        padded = np.append(heading, heading[-1])  # reduceat needs indices < len
+        cuts = np.stack([first[inside], last[inside]], axis=1).reshape(-1)
+        hi[inside] = np.maximum(hi[inside], np.maximum.reduceat(padded, cuts)[::2])
+        lo[inside] = np.minimum(lo[inside], np.minimum.reduceat(padded, cuts)[::2])
+    return np.diff(path), chord, hi - lo, ok[:-1] & ok[1:]
+
+
+def _detections(run: MrclamRun, gap: float) -> dict:
+    """True range and bearing of every detection whose observer and subject have a truth at
+    its time (landmarks: their surveyed position), beside the measured ones."""
+    where = {int(s): (float(x), float(y)) for s, x, y, _, _ in run.landmarks}
+    robot_index = {int(r): i for i, r in enumerate(run.robots)}
+    parts: dict[str, list] = {"range": [], "bearing": [], "measured_range": [],
+                              "measured_bearing": []}
+    left_out = 0
+    for i, meas in enumerate(run.measurements):
+        t, subject = meas[:, 0], meas[:, 1].astype(np.int64)
+        ox, oy, oth, ok = _truth_at(run.groundtruth[i], t, gap)
+        sx, sy = np.full(len(t), np.nan), np.full(len(t), np.nan)
+        for s in np.unique(subject):
+            rows = subject == s
+            if int(s) in where:
+                sx[rows], sy[rows] = where[int(s)]
+            elif int(s) in robot_index:
+                x, y, _, sok = _truth_at(run.groundtruth[robot_index[int(s)]], t[rows], gap)
+                sx[rows], sy[rows] = np.where(sok, x, np.nan), np.where(sok, y, np.nan)
+        ok &= np.isfinite(sx)
+        left_out += int(np.count_nonzero(~ok))
+        dx, dy = sx[ok] - ox[ok], sy[ok] - oy[ok]
+        parts["range"].append(np.hypot(dx, dy))
+        parts["bearing"].append(_wrap(np.arctan2(dy, dx) - oth[ok]))
+        parts["measured_range"].append(meas[ok, 2])
+        parts["measured_bearing"].append(meas[ok, 3])
+    out: dict = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
+    out["left_out"] = left_out
+    return out
+
+
+def _bound(values: np.ndarray, margin: float, left_out: int, unit: str,
+           cap: float = math.inf) -> dict:
+    """The largest of ``values`` (the smallest bound holding on all), with its coverage."""
+    n = len(values)
+    if n == 0:
+        return {"value": None, "with_margin": None, "unit": unit, "samples": 0,
+                "left_out": left_out, "covered": None, "quantiles": {}}
+    value = float(values.max())
+    return {
+        "value": value,
+        "with_margin": min(value * (1.0 + margin), cap),
+        "unit": unit,
+        "samples": n,
+        "left_out": left_out,
+        "covered": float(np.count_nonzero(values <= value)) / n,
+        "quantiles": {str(q): float(np.quantile(values, q)) for q in QUANTILES},
+    }
+
+
+def _odometry(d_cmd: np.ndarray, d_true: np.ndarray, es: tuple[float, ...], margin: float,
+              left_out: int, reverse: int) -> dict:
+    """For each ``e`` the smallest ``a``; the pair with the narrowest mean ``[d]``."""
+    by_e = []
+    for e in es:
+        if len(d_cmd):
+            need = max(0.0, float(np.max(d_cmd / (1.0 + e) - d_true)),
+                       float(np.max(d_true - d_cmd / (1.0 - e))))
+            a = math.nextafter(need, math.inf) if need > 0 else 0.0
+            d = MotionModel(e, 0.0, a).distances(d_cmd)
+            covered = float(np.count_nonzero((d[:, 0] <= d_true) & (d_true <= d[:, 1])))
+            by_e.append({"e": e, "a": a, "mean_width": float(np.mean(d[:, 1] - d[:, 0])),
+                         "covered": covered / len(d_cmd)})
+        else:
+            by_e.append({"e": e, "a": None, "mean_width": None, "covered": None})
+    chosen = min((b for b in by_e if b["mean_width"] is not None),
+                 key=lambda b: b["mean_width"], default=None)
+    out = {
+        "model": "d in [max(0, d~/(1+e) - a), d~/(1-e) + a]; d~ the commanded path over a "
+                 "step, d the true displacement (chord)",
+        "samples": int(len(d_cmd)),
+        "left_out": left_out,
+        "reverse_commands": reverse,
+        "commanded_median": float(np.median(d_cmd)) if len(d_cmd) else None,
+        "true_median": float(np.median(d_true)) if len(d_true) else None,
+        "by_e": by_e,
+        "chosen": None,
+    }
+    if chosen is not None:
+        e_m = chosen["e"] * (1.0 + margin)
+        a_m = chosen["a"] * (1.0 + margin)
+        out["chosen"] = dict(chosen, with_margin={"e": e_m if e_m < 1 else chosen["e"],
+                                                  "a": a_m})
+    return out
