@@ -196,7 +196,8 @@ def _bound(values: np.ndarray, margin: float, left_out: int, unit: str,
 
 def _odometry(d_cmd: np.ndarray, d_true: np.ndarray, es: tuple[float, ...], margin: float,
               left_out: int, reverse: int) -> dict:
-    """For each ``e`` the smallest ``a``; the pair with the narrowest mean ``[d]``."""
+    """For each ``e`` the smallest ``a``; the pair with the narrowest mean ``[d]``. Its
+    ``with_margin`` scales both by ``1 + margin`` (``e`` kept as measured if that reached 1)."""
     by_e = []
     for e in es:
         if len(d_cmd):
