@@ -52,6 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="odometry and compass only, without priors unless --priors is given "
                         "(the paper's baseline; no contraction)")
     p.add_argument("--json", metavar="PATH", help="also write the summary as JSON to PATH")
+    p.add_argument("--mcap", metavar="OUT.mcap", help="write the run for Foxglove (docs/ros.md)")
     p.add_argument("--no-baseline", action="store_true",
                    help="do not compute the odometry-only widths shown for comparison (they "
                         "cost about a fifth of the run's time)")
@@ -247,6 +248,16 @@ class _Baseline:
         return _widths_cm(self.widths)
 
 
+def _mcap_recorder(args: argparse.Namespace) -> Any:
+    """The frames' recorder for ``--mcap`` (packages and path checked before the run)."""
+    if args.mcap is None:
+        return None
+    from visloc.logs.foxglove import McapRecorder, check_mcap_output
+
+    check_mcap_output(args.mcap, overwrite=getattr(args, "force", False))
+    return McapRecorder()
+
+
 def run(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
     from visloc.outputs import check_output, write_text
@@ -259,7 +270,8 @@ def run(args: argparse.Namespace) -> int:
     faults = faults_from_args(args)
     json_path = check_output(args.json, "--json") if args.json is not None else None
     env = resolve_environment(args.env)
-    check_run_memory(args.robots, args.steps, record=False)
+    check_run_memory(args.robots, args.steps, record=args.mcap is not None)
+    mcap = _mcap_recorder(args)
 
     def run_for(steps: int, callback: Any = None, progress: bool | None = None) -> Any:
         try:
@@ -276,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
                     rehearse=lambda: run_for(min(args.steps, 2), _Baseline(env), False))
     baseline = None if args.no_visibility or args.no_baseline else _Baseline(env)
     witnesses = _witnesses(env, args, estimator) if args.witnesses else None
-    follow = [c for c in (baseline, witnesses) if c is not None]
+    follow = [c for c in (baseline, witnesses, mcap) if c is not None]
     t0 = time.perf_counter()
     result = run_for(args.steps, (lambda f: [c(f) for c in follow]) if follow else None)
     total = time.perf_counter() - t0
@@ -289,4 +301,6 @@ def run(args: argparse.Namespace) -> int:
     print(format_summary(summary, args.errors, total, context))
     if json_path is not None:
         write_text(json_path, json.dumps(summary, indent=2) + "\n", option="--json")
+    if mcap is not None:
+        print(f"wrote {mcap.write(args.mcap, env, force=getattr(args, 'force', False))}")
     return 0

@@ -30,6 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--tum", metavar="DIR",
                    help="write box centres per robot as TUM trajectories in DIR "
                         "(robot_<i>.tum; truth_<i>.tum when the log has the truth)")
+    p.add_argument("--mcap", metavar="OUT.mcap", help="write the run for Foxglove (docs/ros.md)")
     p.add_argument("--force", action="store_true", help="replace output files that exist")
     p.add_argument("--no-visibility", action="store_true",
                    help="odometry and compass only, without priors unless --priors is given "
@@ -102,6 +103,9 @@ def run(args: argparse.Namespace) -> int:
     force = args.force
     csv_path = check_output(args.out, "--out", overwrite=force) if args.out else None
     json_path = check_output(args.json, "--json", overwrite=force) if args.json else None
+    if args.mcap is not None:
+        from visloc.logs.foxglove import check_mcap_output, write_mcap
+        check_mcap_output(args.mcap, overwrite=force)
     if args.tum:
         check_tum_dir(args.tum, 1, False, "--tum", force=True)  # the directory, before reading
     log = read_log(args.log)
@@ -134,4 +138,8 @@ def run(args: argparse.Namespace) -> int:
         paths = write_tum(args.tum, result.boxes, times=log.times, truth=log.truth,
                           force=force)
         print(f"wrote {len(paths)} TUM trajectories to {args.tum}")
+    if args.mcap is not None:
+        print("wrote", write_mcap(args.mcap, result.boxes, env, truth=log.truth, force=force,
+                                  readings=log.readings, times=log.times,
+                                  names=log.metadata.get("robot_names")))
     return 0
