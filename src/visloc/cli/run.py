@@ -54,7 +54,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="odometry and compass only, without priors unless --priors is given "
                         "(the paper's baseline; no contraction)")
     p.add_argument("--json", metavar="PATH", help="also write the summary as JSON to PATH")
-    add_force_option(p, "the --json file if it exists")
+    add_force_option(p, "the --json and --mcap files if they exist")
+    p.add_argument("--mcap", metavar="OUT.mcap", help="write the run for Foxglove (docs/ros.md)")
     p.add_argument("--no-baseline", action="store_true",
                    help="do not compute the odometry-only widths shown for comparison (they "
                         "cost about a fifth of the run's time)")
@@ -301,7 +302,7 @@ class _Baseline:
 
 def run(args: argparse.Namespace) -> int:
     from visloc.maps.files import resolve_environment
-    from visloc.outputs import check_output, write_text
+    from visloc.outputs import check_output, same_file, staged
     from visloc.sim import simulate
 
     check_simulation_args(args)
@@ -315,8 +316,17 @@ def run(args: argparse.Namespace) -> int:
     json_path = (check_output(args.json, "--json", overwrite=args.force,
                               inputs=map_inputs(args.env)) if args.json is not None else None)
     env = resolve_environment(args.env)
-    check_run_memory(args.robots, args.steps, record=False,
+    check_run_memory(args.robots, args.steps, record=args.mcap is not None,
                      segments=len(env.inner) + len(env.outer))
+    mcap_path = None
+    if args.mcap is not None:  # the packages and the path, before the run
+        from visloc.logs.foxglove import McapRecorder, check_mcap_output
+
+        mcap_path = check_mcap_output(args.mcap, overwrite=args.force,
+                                      inputs=map_inputs(args.env))
+        if json_path is not None and same_file(json_path, mcap_path):
+            raise UserError(f"--mcap {mcap_path}: is also the --json file; give two files")
+    mcap = McapRecorder() if mcap_path is not None else None
 
     def run_for(steps: int, callback: Any = None, progress: bool | None = None) -> Any:
         try:
@@ -339,7 +349,7 @@ def run(args: argparse.Namespace) -> int:
 
         peer = PeerFilter(env, estimator if estimator.point else
                           dataclasses.replace(estimator, particles=args.particles), args.seed)
-    follow = [c for c in (baseline, witnesses, peer) if c is not None]
+    follow = [c for c in (baseline, witnesses, peer, mcap) if c is not None]
     t0 = time.perf_counter()
     result = run_for(args.steps, (lambda f: [c(f) for c in follow]) if follow else None)
     total = time.perf_counter() - t0
@@ -352,7 +362,15 @@ def run(args: argparse.Namespace) -> int:
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])),
                "baseline": baseline.summary() if baseline is not None else None}
     print(format_summary(summary, args.errors, total, context))
-    if json_path is not None:
-        write_text(json_path, json.dumps(summary, indent=2) + "\n", option="--json",
-                   overwrite=args.force)
+    try:
+        with staged() as stage:  # the outputs replaced together or not at all
+            if json_path is not None:
+                stage(json_path).write_text(json.dumps(summary, indent=2) + "\n",
+                                            encoding="utf-8")
+            if mcap is not None:
+                stage(mcap_path).write_bytes(mcap.data(env, points=result.points))
+    except OSError as exc:  # a full disk, a vanished directory: one line
+        raise UserError(f"cannot write the outputs: {exc.strerror or exc}") from None
+    if mcap is not None:
+        print(f"wrote {args.mcap}")
     return 0

@@ -32,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--tum", metavar="DIR",
                    help="write box centres per robot as TUM trajectories in DIR "
                         "(robot_<i>.tum; truth_<i>.tum when the log has the truth)")
+    p.add_argument("--mcap", metavar="OUT.mcap", help="write the run for Foxglove (docs/ros.md)")
     p.add_argument("--force", action="store_true", help="replace output files that exist")
     p.add_argument("--no-visibility", action="store_true",
                    help="odometry and compass only, without priors unless --priors is given "
@@ -131,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
     from visloc.cli.checks import check_run_memory, warm_up_kernels
     from visloc.logs.export import boxes_csv_text, check_tum_dir, make_tum_dir, tum_texts
     from visloc.logs.format import read_log
+    from visloc.logs.foxglove import check_mcap_output, mcap_bytes
     from visloc.logs.replay import log_environment, track
     from visloc.outputs import check_output, is_stdout, same_file, staged
     from visloc.sim.run import baseline_estimator
@@ -141,17 +143,23 @@ def run(args: argparse.Namespace) -> int:
     force = args.force
 
     def check_outputs(inputs: list[str], robots: int = 1, truth: bool = False,
-                      tum_files: bool = False) -> tuple[Any, Any]:
+                      tum_files: bool = False) -> tuple[Any, Any, Any]:
         csv = (check_output(args.out, "--out", overwrite=force, inputs=inputs)
                if args.out else None)
         js = (check_output(args.json, "--json", overwrite=force, inputs=inputs)
               if args.json else None)
-        if csv is not None and js is not None and not is_stdout(csv) and same_file(csv, js):
-            raise UserError(f"--json {js}: is also the --out file; give two files")
+        mc = (check_mcap_output(args.mcap, overwrite=force, inputs=inputs)
+              if args.mcap is not None else None)
+        files = [("--out", csv), ("--json", js), ("--mcap", mc)]
+        named = [(o, p) for o, p in files if p is not None and not is_stdout(p)]
+        for k, (option, p) in enumerate(named):
+            for other, q in named[:k]:
+                if same_file(p, q):
+                    raise UserError(f"{option} {p}: is also the {other} file; give two files")
         if args.tum:  # before reading: the directory; after: its files
             check_tum_dir(args.tum, robots, truth, "--tum", force=force or not tum_files,
                           inputs=inputs, points=estimator.point is not None)
-        return csv, js
+        return csv, js, mc
 
     check_outputs(_inputs(args))
     log = read_log(args.log)
@@ -162,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
     env = log_environment(log, args.env)
     for line in track_warnings(log, args.env):  # the cheap checks of visloc check-log
         print(f"visloc track: warning: {line}", file=sys.stderr)
-    csv_path, json_path = check_outputs(_inputs(args, log), log.robots,
+    csv_path, json_path, mcap_path = check_outputs(_inputs(args, log), log.robots,
                                         log.truth is not None, tum_files=True)
     check_run_memory(log.robots, log.steps, record=True,
                      segments=len(env.inner) + len(env.outer))
@@ -194,6 +202,11 @@ def run(args: argparse.Namespace) -> int:
                              points=result.points) if args.tum else [])
             for path, text in tum:
                 stage(path).write_text(text, encoding="utf-8")
+            if mcap_path is not None:
+                stage(mcap_path).write_bytes(mcap_bytes(
+                    result.boxes, env, truth=log.truth, readings=log.readings,
+                    points=result.points, times=log.times,
+                    names=log.metadata.get("robot_names")))
     except BaseException as exc:
         if created:
             with contextlib.suppress(OSError):
@@ -205,4 +218,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {csv_path} ({log.steps + 1} steps x {log.robots} robots)")
     if args.tum:
         print(f"wrote {len(tum)} TUM trajectories to {args.tum}")
+    if mcap_path is not None:
+        print(f"wrote {mcap_path}")
     return 0
