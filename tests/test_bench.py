@@ -63,10 +63,11 @@ def test_bench_cell_times_the_default_and_a_limited_sensor():
     assert r["default_ms"] > 0 and r["limited_ms"] > 0
     assert r["ratio_limited_default"] == r["limited_ms"] / r["default_ms"]
     assert r["limits"] == {"max_range": 3.0, "fov": 90.0}
+    from visloc.core.conditions import SensorSpec
     from visloc.estimate.config import Estimator
 
     states = capture_states(env, 6, count=3, warmup=10,
-                            estimator=Estimator(max_range=3.0, fov=90.0))
+                            estimator=Estimator(sensor=SensorSpec.from_limits(3.0, 90.0)))
     assert any(np.any(s.visibility != s.visibility.T) for s in states)
     assert all(not is_empty(METHODS["limited"](s, env)).any() for s in states)
 

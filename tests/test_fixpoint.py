@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from visloc.core import fixpoint as core_fixpoint
+from visloc.core.conditions import SensorSpec
 from visloc.core.interval import (
     add_down,
     add_up,
@@ -126,8 +127,9 @@ def test_compiled_relaxed_fixpoint_with_a_field_of_view_is_the_numpy_loop():
     env = resolve_environment("E2")
     rng = np.random.default_rng(5)
     sim = Simulator(env, robots=8, seed=1)
-    team = Estimator(outliers=1, fov=120.0, max_range=4.0).team(env, sim.initial_boxes())
-    sensor = Sensor(max_range=4.0, fov=120.0)
+    spec = SensorSpec.from_limits(max_range=4.0, fov=120.0)
+    team = Estimator(outliers=1, sensor=spec).team(env, sim.initial_boxes())
+    sensor = Sensor(spec)
     events = 0
     for k in range(30):
         m = sim.step()

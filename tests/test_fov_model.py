@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from oracle import sample_box
 
+from visloc.core.conditions import SensorSpec
 from visloc.core.separators import All, FieldOfView, MaxRange, Occlusion
 from visloc.estimate import update
 from visloc.estimate.config import Estimator
@@ -125,8 +126,8 @@ def test_ordered_readings_keep_both_directions():
 def test_simulated_runs_keep_the_truth_with_a_field_of_view(name, fov, max_range):
     """Containment with ordered readings from the simulated camera (both update
     schedules), and the readings are really asymmetric."""
-    for est in (Estimator(fov=fov, max_range=max_range),
-                Estimator.paper(fov=fov, max_range=max_range)):
+    sensor = SensorSpec.from_limits(max_range, fov)
+    for est in (Estimator(sensor=sensor), Estimator.paper(sensor=sensor)):
         res = simulate(resolve_environment(name), robots=8, steps=80, seed=1, estimator=est)
         s = res.summary()
         assert s["containment"] == 1.0, (name, fov, est.mode)
@@ -139,7 +140,7 @@ def test_the_camera_makes_readings_asymmetric():
 
     env = resolve_environment("E2")
     sim = Simulator(env, robots=10, seed=0)
-    sensor = Sensor(fov=90.0)
+    sensor = Sensor(SensorSpec.from_limits(fov=90.0))
     asym = 0
     for _ in range(20):
         sim.step()
@@ -156,7 +157,7 @@ def test_cli_run_with_a_field_of_view(tmp_path):
                "--max-range", "4", "--json", str(out)])
     assert rc in (0, None)
     rec = json.loads(out.read_text())
-    assert rec["estimator"]["fov"] == 120.0 and rec["estimator"]["mount"] == 10.0
+    assert rec["estimator"]["sensor"] == SensorSpec.from_limits(4, 120, 10).to_dict()
     assert rec["containment"] == 1.0
 
 
@@ -172,7 +173,7 @@ def test_simulate_then_track_with_a_field_of_view(tmp_path, capsys):
                  "--out", str(log), *opts]) == 0
     lg = read_log(log)
     assert np.any(lg.readings != np.swapaxes(lg.readings, 1, 2))  # ordered readings
-    est = Estimator(fov=100.0, max_range=4.0)
+    est = Estimator(sensor=SensorSpec.from_limits(4.0, 100.0))
     env = resolve_environment("E2")
     ref = simulate(env, robots=6, steps=25, seed=4, estimator=est)
     res = track(lg, env, estimator=est)
@@ -218,9 +219,10 @@ def test_the_compiled_conjunction_is_its_parts(name):
         assert 10 < (~dead).sum() and (seen or np.any(R1 != B1))
 
 
-@pytest.mark.parametrize("est", [Estimator(fov=120.0, window=4),
-                                 Estimator(fov=120.0, max_range=4.0, outliers=1),
-                                 Estimator(fov=200.0, priors="none")])
+@pytest.mark.parametrize("est", [
+    Estimator(sensor=SensorSpec.from_limits(fov=120.0), window=4),
+    Estimator(sensor=SensorSpec.from_limits(4.0, 120.0), outliers=1),
+    Estimator(sensor=SensorSpec.from_limits(fov=200.0), priors="none")])
 def test_window_outliers_and_no_prior_with_a_field_of_view(est):
     from visloc.sim.faults import Faults
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from visloc.cli import build_parser, main
+from visloc.core.conditions import SensorSpec
 from visloc.errors import UserError
 from visloc.estimate.config import Estimator, named_estimator
 from visloc.experiments.minteam import min_team
@@ -31,6 +32,7 @@ from visloc.sim import simulate
 
 TABLE = ["table", "--envs", "E1", "--robots", "3", "--seeds", "2", "--steps", "8",
          "--jobs", "1", "--no-plots"]
+S = SensorSpec.from_limits  # the sensor of the loose limits (max_range, fov, mount)
 WIDTHS = ("avg_width_x_cm", "avg_width_y_cm", "final_width_x_cm", "final_width_y_cm")
 
 
@@ -50,30 +52,48 @@ def test_identity_and_run_id_without_limits_are_unchanged():
     assert spec.key == ("E1", 8, 0, 1500, "fixpoint", "uniform")
     assert spec.run_id == "E1_n8_s0_k1500_fixpoint"
     assert RunSpec("E2", 4, 3, 10, "paper", "bounds").run_id == "E2_n4_s3_k10_paper_bounds"
-    # a 360-degree camera and a mount without a field of view are no limits
-    assert RunSpec("E1", 8, 0, 1500, "paper", fov=360).key == ("E1", 8, 0, 1500, "paper",
-                                                               "uniform")
-    assert RunSpec("E1", 8, 0, 1500, "paper", mount=20).run_id == "E1_n8_s0_k1500_paper"
+    # a 360-degree camera is no limit
+    assert RunSpec("E1", 8, 0, 1500, "paper", sensor=S(fov=360)).key == (
+        "E1", 8, 0, 1500, "paper", "uniform")
+    assert RunSpec("E1", 8, 0, 1500, "paper", sensor=S(fov=360, mount=20)).run_id == \
+        "E1_n8_s0_k1500_paper"
+    assert RunSpec("E1", 8, 0, 1500, "paper", sensor=SensorSpec()).run_id == \
+        "E1_n8_s0_k1500_paper"
 
 
 def test_identity_and_run_id_with_limits():
-    spec = RunSpec("E1", 3, 1, 8, "default", fov=120)
+    spec = RunSpec("E1", 3, 1, 8, "default", sensor=S(fov=120))
     assert spec.key == ("E1", 3, 1, 8, "default", "uniform", ("sensor", None, 120.0, 0.0))
     assert spec.run_id == "E1_n3_s1_k8_default_fov120"
-    spec = RunSpec("E1", 3, 1, 8, "paper", "bounds", 2.5, 90, -10)
+    spec = RunSpec("E1", 3, 1, 8, "paper", "bounds", S(2.5, 90, -10))
     assert spec.key[6] == ("sensor", 2.5, 90.0, -10.0)
     assert spec.run_id == "E1_n3_s1_k8_paper_bounds_r2.5_fov90_mount-10"
-    assert RunSpec("E1", 3, 1, 8, "paper", max_range=4).run_id == "E1_n3_s1_k8_paper_r4"
+    assert RunSpec("E1", 3, 1, 8, "paper", sensor=S(4)).run_id == "E1_n3_s1_k8_paper_r4"
     # ids of different limits differ (exact floats, not rounded)
-    assert (RunSpec("E1", 3, 1, 8, "paper", fov=120.0000001).run_id
-            != RunSpec("E1", 3, 1, 8, "paper", fov=120).run_id)
-    assert spec.estimator() == replace(Estimator.paper(), max_range=2.5, fov=90.0,
-                                       mount=-10.0)
+    assert (RunSpec("E1", 3, 1, 8, "paper", sensor=S(fov=120.0000001)).run_id
+            != RunSpec("E1", 3, 1, 8, "paper", sensor=S(fov=120)).run_id)
+    assert spec.estimator() == replace(Estimator.paper(), sensor=S(2.5, 90.0, -10.0))
     with pytest.raises(ValueError, match="odometry-only"):
-        RunSpec("E1", 3, 1, 8, "odometry", fov=120)
+        RunSpec("E1", 3, 1, 8, "odometry", sensor=S(fov=120))
+
+
+#: Run ids as earlier versions of visloc wrote them for these limits (files in runs.jsonl
+#: and widths/ keep resuming): (max_range, fov, mount) -> the id's suffix.
+OLD_RUN_IDS = {(None, None, 0.0): "", (4.0, None, 0.0): "_r4", (None, 120.0, 0.0): "_fov120",
+               (2.5, 90.0, -10.0): "_r2.5_fov90_mount-10", (None, 100.0, 10.0): "_fov100_mount10",
+               (1e20, 0.5, 0.0): "_r1e20_fov0.5", (3.25, 360.0, 7.0): "_r3.25"}
+
+
+@pytest.mark.parametrize("limits", list(OLD_RUN_IDS))
+def test_run_ids_are_those_of_earlier_versions(limits):
+    for mode, errors in (("paper", "uniform"), ("default", "bounds")):
+        spec = RunSpec("E3", 8, 2, 1500, mode, errors, S(*limits))
+        tail = "" if errors == "uniform" else f"_{errors}"
+        assert spec.run_id == f"E3_n8_s2_k1500_{mode}{tail}{OLD_RUN_IDS[limits]}"
 
 
 def test_sensor_limits_normal_form_and_errors():
+    # a mount without a field of view means nothing in the loose limits of a record
     assert sensor_limits(None, None) is None
     assert sensor_limits(None, 360, 15) is None
     assert sensor_limits(4, None, 15) == (4.0, None, 0.0)
@@ -86,25 +106,32 @@ def test_sensor_limits_normal_form_and_errors():
 
 
 def test_record_key_reads_the_limits_from_the_estimator_settings():
-    est = replace(named_estimator("default"), fov=120.0)
+    est = replace(named_estimator("default"), sensor=S(fov=120.0))
     rec = {"env": "E1", "robots": 3, "seed": 0, "steps": 8, "mode": "fixpoint",
            "estimator": est.to_dict()}  # a `visloc run --json --fov 120` record
     assert record_key(rec) == ("E1", 3, 0, 8, "default", "uniform",
                                ("sensor", None, 120.0, 0.0))
-    # an earlier version's record: no fov / mount in its settings, the identity of before
+    # an earlier version's record: no sensor in its settings, the identity of before
     old = dict(named_estimator("paper").to_dict())
-    del old["fov"], old["mount"]
+    del old["sensor"]
     rec = {"env": "E1", "robots": 3, "seed": 0, "steps": 8, "mode": "paper",
            "estimator": old}
+    assert record_key(rec) == ("E1", 3, 0, 8, "paper", "uniform")
+    # and one with the loose limits of before SensorSpec: the same identity as now
+    rec["estimator"] = {**old, "max_range": None, "fov": 120.0, "mount": 0.0}
+    assert record_key(rec) == ("E1", 3, 0, 8, "paper", "uniform",
+                               ("sensor", None, 120.0, 0.0))
+    rec["estimator"] = {**old, "max_range": None, "fov": None, "mount": 0.0}
     assert record_key(rec) == ("E1", 3, 0, 8, "paper", "uniform")
 
 
 def test_grid_names_a_bad_limit_and_keeps_baselines_unlimited():
-    with pytest.raises(UserError, match=r"^fov: expected a field of view in \(0, 360\]"):
-        Grid(envs=["E1"], robots=[3], seeds=1, steps=2, fov=361)
-    g = Grid(envs=["E1"], robots=[3], seeds=1, steps=2, mode="paper", fov=120, mount=5)
+    with pytest.raises(UserError, match=r"^sensor: expected a SensorSpec"):
+        Grid(envs=["E1"], robots=[3], seeds=1, steps=2, sensor={"fov": 120})
+    g = Grid(envs=["E1"], robots=[3], seeds=1, steps=2, mode="paper", sensor=S(fov=120, mount=5))
     specs = g.specs()
-    assert [s.sensor for s in specs] == [(None, 120.0, 5.0), None]
+    assert [s.limits for s in specs] == [(None, 120.0, 5.0), None]
+    assert [s.sensor for s in specs] == [S(fov=120, mount=5), SensorSpec()]
     assert specs[1].baseline
 
 
@@ -112,7 +139,7 @@ def test_make_table_refuses_mixed_limits_and_states_them():
     recs = []
     for fov in (None, 120):
         recs += run_grid(Grid(envs=["E1"], robots=[2], seeds=1, steps=3, mode="paper",
-                              fov=fov, baseline=False), jobs=1)
+                              sensor=S(fov=fov), baseline=False), jobs=1)
     with pytest.raises(ValueError, match="mix sensor limits"):
         make_table(recs)
     table = make_table(recs[1:])
@@ -141,15 +168,15 @@ def test_table_with_a_field_of_view_records_resumes_and_stays_apart(tmp_path, ca
     for rec in records:
         if rec["baseline"]:  # the baseline does not see: no sensor limits
             assert rec["mode"] == "odometry" and "sensor" not in rec
-            assert rec["estimator"]["fov"] is None
+            assert rec["estimator"]["sensor"] == SensorSpec().to_dict()
             assert rec["run_id"] == f"E1_n3_s{rec['seed']}_k8_odometry"
             continue
         assert rec["sensor"] == {"max_range": None, "fov": 120.0, "mount": 0.0}
-        assert rec["estimator"]["fov"] == 120.0
+        assert rec["estimator"]["sensor"] == S(fov=120.0).to_dict()
         assert rec["run_id"] == f"E1_n3_s{rec['seed']}_k8_{rec['mode']}_fov120"
         assert (out / "widths" / f"{rec['run_id']}.npy").exists()
         # the numbers of the estimator with a 120-degree camera, on readings of one
-        est = replace(named_estimator(rec["mode"]), fov=120.0)
+        est = replace(named_estimator(rec["mode"]), sensor=S(fov=120.0))
         ref = simulate(env, robots=3, steps=8, seed=rec["seed"], estimator=est, record=False)
         assert _widths(rec) == _widths(ref.summary())
         assert rec["containment"] == 1.0
@@ -174,7 +201,8 @@ def test_table_with_a_field_of_view_records_resumes_and_stays_apart(tmp_path, ca
     records = load_records(out)
     assert len(records) == 10
     plain = records[6:]
-    assert all("sensor" not in r and r["estimator"]["fov"] is None for r in plain)
+    assert all("sensor" not in r and r["estimator"]["sensor"] == SensorSpec().to_dict()
+               for r in plain)
     differ = 0
     for rec in plain:
         ref = simulate(env, robots=3, steps=8, seed=rec["seed"],
@@ -203,13 +231,14 @@ def test_table_sensor_option_errors_are_one_line(tmp_path, capsys):
 def test_min_team_with_a_field_of_view_keeps_its_runs_apart(tmp_path):
     out = tmp_path / "mt"
     res = min_team("E1", estimator="paper", seeds=2, steps=8, max_robots=3, out=out,
-                   fov=120)
+                   sensor=S(fov=120))
     assert res.sensor == {"max_range": None, "fov": 120.0, "mount": 0.0}
     recs = load_records(out)
     assert recs and all(r["sensor"]["fov"] == 120.0 and r["run_id"].endswith("_fov120")
                         for r in recs)
     n = len(recs)
-    min_team("E1", estimator="paper", seeds=2, steps=8, max_robots=3, out=out, fov=120)
+    min_team("E1", estimator="paper", seeds=2, steps=8, max_robots=3, out=out,
+             sensor=S(fov=120))
     assert len(load_records(out)) == n  # resumed: nothing redone
     plain = min_team("E1", estimator="paper", seeds=2, steps=8, max_robots=3, out=out)
     assert plain.sensor is None
@@ -258,10 +287,13 @@ def _track_boxes(log: Path, tmp_path: Path, capsys, *opts: str) -> tuple[np.ndar
 def test_track_uses_the_logs_sensor_limits(tmp_path, capsys):
     env = resolve_environment("E2")
     log = _simulate_log(tmp_path, "--fov", "100")
-    assert read_log(log).metadata["sensor"] == {"max_range": None, "fov": 100.0, "mount": 0.0}
+    assert read_log(log).sensor == S(fov=100)
+    header = json.loads(log.read_text().splitlines()[0])
+    assert header["sensor"] == {"conditions": [{"kind": "occlusion"},
+                                               {"kind": "fov", "degrees": 100.0, "mount": 0.0}]}
     boxes, lines = _track_boxes(log, tmp_path, capsys)
     assert lines[0] == "using the log's sensor limits: field of view 100 deg"
-    ref = simulate(env, robots=6, steps=25, seed=4, estimator=Estimator(fov=100))
+    ref = simulate(env, robots=6, steps=25, seed=4, estimator=Estimator(sensor=S(fov=100)))
     assert boxes.tobytes() == ref.boxes.tobytes()
     assert ref.summary()["containment"] == 1.0
     # the same readings tracked as if seen all around give other boxes
@@ -269,7 +301,8 @@ def test_track_uses_the_logs_sensor_limits(tmp_path, capsys):
     # an option given explicitly wins
     boxes, lines = _track_boxes(log, tmp_path, capsys, "--fov", "360")
     assert not lines[0].startswith("using the log's")
-    assert boxes.tobytes() == track(read_log(log), env, Estimator(fov=360)).boxes.tobytes()
+    assert boxes.tobytes() == track(read_log(log), env,
+                                    Estimator(sensor=S(fov=360))).boxes.tobytes()
 
 
 def test_track_merges_explicit_options_with_the_logs(tmp_path, capsys):
@@ -279,12 +312,12 @@ def test_track_merges_explicit_options_with_the_logs(tmp_path, capsys):
     assert lines[0] == ("using the log's sensor limits: field of view 100 deg, camera mount "
                         "10 deg, range 4 m")
     ref = simulate(env, robots=6, steps=25, seed=4,
-                   estimator=Estimator(fov=100, max_range=4, mount=10))
+                   estimator=Estimator(sensor=S(fov=100, max_range=4, mount=10)))
     assert boxes.tobytes() == ref.boxes.tobytes()
     boxes, lines = _track_boxes(log, tmp_path, capsys, "--max-range", "5")
     assert lines[0] == ("using the log's sensor limits: field of view 100 deg, camera mount "
                         "10 deg (--max-range as given)")
-    want = track(read_log(log), env, Estimator(fov=100, max_range=5, mount=10)).boxes
+    want = track(read_log(log), env, Estimator(sensor=S(fov=100, max_range=5, mount=10))).boxes
     assert boxes.tobytes() == want.tobytes()
     # without visibility the sensor does not matter: no line
     _, lines = _track_boxes(log, tmp_path, capsys, "--no-visibility")
@@ -292,12 +325,19 @@ def test_track_merges_explicit_options_with_the_logs(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("sensor, message", [
-    ('"wide"', "sensor: expected an object with max_range, fov, mount, got str"),
+    ('"wide"', 'sensor: expected an object {"conditions": [...]}, got str'),
     ('{"fov": 400}', "sensor.fov: expected a field of view in (0, 360] degrees, got 400"),
-    ('{"max_range": -1}', "sensor.max_range: expected a range > 0 metres, got -1"),
+    ('{"max_range": -1}', "sensor.max_range: expected a finite range > 0 metres, got -1"),
     ('{"fov": "90"}', "sensor.fov: expected a finite number, got '90'"),
     ('{"mount": null, "fov": 90}', "sensor.mount: expected a finite number, got None"),
-    ('{"zoom": 2}', "sensor: unknown field 'zoom' (expected max_range, fov, mount)"),
+    ('{"zoom": 2}', "sensor: unknown field 'zoom' (expected conditions; or max_range, fov, "
+                    "mount)"),
+    ('{"conditions": [{"kind": "fov", "degrees": 0}]}',
+     "sensor.conditions[0].degrees: expected a field of view in (0, 360] degrees, got 0"),
+    ('{"conditions": [{"kind": "max_range"}]}',
+     "sensor.conditions[0].r: missing (max_range needs a finite range > 0 metres)"),
+    ('{"conditions": [{"kind": "sonar"}]}',
+     "sensor.conditions[0].kind: expected one of occlusion, max_range, fov, got 'sonar'"),
 ])
 def test_track_names_a_bad_sensor_field(tmp_path, capsys, sensor, message):
     log = _simulate_log(tmp_path, "--fov", "100")
@@ -372,8 +412,8 @@ def test_lost_line_when_something_is_lost_without_faults():
 
 def test_a_grid_with_limits_is_deterministic():
     """The same grid with sensor limits gives the same records, timing aside."""
-    g = Grid(envs=["E1"], robots=[2], seeds=1, steps=3, mode="default", fov=150,
-             max_range=3, baseline=False)
+    g = Grid(envs=["E1"], robots=[2], seeds=1, steps=3, mode="default",
+             sensor=S(fov=150, max_range=3), baseline=False)
     a, b = run_grid(g, jobs=1), run_grid(g, jobs=1)
     strip = [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in (*a, *b)]
     assert strip[0] == strip[1] and strip[0]["sensor"]["max_range"] == 3.0

@@ -61,10 +61,6 @@ def _int(option: str, text: str, minimum: int) -> int:
     return v
 
 
-#: The estimator settings that are sensor limits (passed to the search beside the name).
-_SENSOR = {"max_range": None, "fov": None, "mount": 0.0}
-
-
 def estimator_name_from_args(args: argparse.Namespace) -> str:
     """The name (``default``, ``paper``, ``fixpoint``) of the estimator the options select,
     sensor limits aside (:func:`sensor_from_estimator_args`); UserError for settings that
@@ -72,8 +68,8 @@ def estimator_name_from_args(args: argparse.Namespace) -> str:
     from visloc.estimate.config import ESTIMATOR_NAMES, estimator_name
 
     est = estimator_from_args(args)
-    settings = {**est.to_dict(), **_SENSOR}
-    name = estimator_name(settings)
+    settings = {k: v for k, v in est.to_dict().items() if k != "sensor"}
+    name = estimator_name(settings, ignore_sensor=True)
     if name is None:
         changed = ", ".join(f"{k} {v}" for k, v in settings.items()
                             if v != _defaults().get(k))
@@ -83,13 +79,12 @@ def estimator_name_from_args(args: argparse.Namespace) -> str:
     return name
 
 
-def sensor_from_estimator_args(args: argparse.Namespace) -> dict:
-    """The sensor limits of the estimator options: ``max_range``, ``fov``, ``mount``
-    (``--fov-mount`` without ``--fov``: UserError, it would mean nothing)."""
-    if args.fov_mount and args.fov is None:
-        raise UserError(f"--fov-mount {args.fov_mount:g}: needs --fov (a camera with a field "
-                        "of view)")
-    return {"max_range": args.max_range, "fov": args.fov, "mount": args.fov_mount or 0.0}
+def sensor_from_estimator_args(args: argparse.Namespace):
+    """The sensor of the estimator options (:func:`~visloc.cli.options.sensor_spec_from_args`;
+    ``--fov-mount`` without ``--fov``: UserError, it would mean nothing)."""
+    from visloc.cli.options import sensor_spec_from_args
+
+    return sensor_spec_from_args(args)
 
 
 def _defaults() -> dict:
@@ -119,12 +114,9 @@ def run(args: argparse.Namespace) -> int:
     check_out_dir(args.out)
     warm_up_kernels("visloc min-team")
 
-    from visloc.experiments.sweep import sensor_limits, sensor_text
+    from visloc.experiments.sweep import sensor_text, spec_limits
 
-    try:
-        limits = sensor_limits(**sensor)
-    except ValueError as exc:  # e.g. a field of view above 360
-        raise UserError(f"--{exc}".replace("--max_range", "--max-range")) from None
+    limits = spec_limits(sensor)
     print(f"visloc min-team: {env.name}, {estimator} estimator, {seeds} seed"
           f"{'s' if seeds != 1 else ''}, {steps} steps, sizes 2..{max_robots}"
           + (f", {sensor_text(limits)}" if limits is not None else ""), flush=True)
@@ -137,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
 
     result = min_team(env, estimator=estimator, seeds=seeds, steps=steps,
                       max_robots=max_robots, errors=args.errors, out=args.out, jobs=jobs,
-                      stop_early=args.stop_early, progress=None, log=log, **sensor)
+                      stop_early=args.stop_early, progress=None, log=log, sensor=sensor)
     tried = ", ".join(str(s.robots) for s in result.tried)
     below = (f"; {result.bracket[0]} failed" if result.answer is not None
              and result.bracket[0] >= 2 else "")

@@ -13,7 +13,7 @@ from visloc.errors import UserError
 from visloc.estimate.config import MODES, PRIORS, Estimator
 
 __all__ = ["add_estimator_options", "estimator_from_args", "add_sensor_options",
-           "sensor_from_args", "nonnegative_int", "positive_float",
+           "sensor_from_args", "sensor_spec_from_args", "nonnegative_int", "positive_float",
            "add_fault_options", "faults_from_args", "add_simulation_options",
            "check_simulation_args"]
 
@@ -97,31 +97,58 @@ def add_sensor_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--fov", type=positive_float("--fov"), default=None, metavar="DEGREES",
                    help="the cameras' full field of view, facing the direction of motion "
                         "(default: 360)")
-    g.add_argument("--fov-mount", type=float, default=0.0, metavar="DEGREES",
-                   help="the cameras' offset from the heading (default 0)")
+    g.add_argument("--fov-mount", type=float, default=None, metavar="DEGREES",
+                   help="the cameras' offset from the heading (with --fov; default 0)")
+
+
+#: The sensor flags, the :class:`~visloc.core.conditions.SensorSpec` limit each builds, and
+#: its argparse destination.
+SENSOR_FLAGS = {"--max-range": ("max_range", "max_range"), "--fov": ("fov", "fov"),
+                "--fov-mount": ("mount", "fov_mount")}
+
+
+def sensor_spec_from_args(args: argparse.Namespace, base=None):
+    """The :class:`~visloc.core.conditions.SensorSpec` the sensor flags (``--max-range``,
+    ``--fov``, ``--fov-mount``) build: occlusion, then the limits given. ``base`` (a spec,
+    e.g. a log's): the limits of the flags not given are its. A mount without a field of
+    view is a :class:`UserError` naming ``--fov-mount``."""
+    values = {}
+    for limit, dest in SENSOR_FLAGS.values():
+        v = getattr(args, dest, None)
+        values[limit] = getattr(base, limit) if v is None and base is not None else v
+    if values["fov"] is None and values["mount"] is not None and values["mount"] != 0:
+        raise UserError(f"--fov-mount {values['mount']:g}: needs --fov (a camera with a field "
+                        "of view)")
+    from visloc.core.conditions import SensorSpec
+
+    try:
+        return SensorSpec.from_limits(values["max_range"], values["fov"],
+                                      values["mount"] or 0.0,
+                                      occlusion=base is None or base.occlusion)
+    except ValueError as exc:  # "fov: expected ..." -> "--fov: expected ..."
+        name, reason = str(exc).split(": ", 1)
+        flag = {limit: flag for flag, (limit, _) in SENSOR_FLAGS.items()}.get(name, name)
+        raise UserError(f"{flag}: {reason}") from None
 
 
 def sensor_from_args(args: argparse.Namespace):
-    """The :class:`~visloc.sim.sensor.Sensor` the sensor options describe."""
+    """The :class:`~visloc.sim.sensor.Sensor` the sensor options describe
+    (:func:`sensor_spec_from_args`)."""
     from visloc.sim.sensor import Sensor
 
-    try:
-        return Sensor(max_range=args.max_range, fov=args.fov, mount=args.fov_mount)
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
+    return Sensor(sensor_spec_from_args(args))
 
 
 def positive_float(option: str):
-    """An argparse type: a finite number > 0, with an error naming ``option``."""
+    """An argparse type: a finite number > 0 (argparse's message names ``option`` once:
+    ``argument --max-range: expected a finite number > 0, got 0``)."""
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{option}: expected a number, got {text!r}") \
-                from None
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
         if not (v > 0 and v < float("inf")):
-            raise argparse.ArgumentTypeError(f"{option}: expected a finite number > 0, "
-                                             f"got {text}")
+            raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
         return v
     parse.__name__ = option
     return parse
@@ -188,16 +215,15 @@ def faults_from_args(args: argparse.Namespace):
     return faults if faults.any else None
 
 
-def estimator_from_args(args: argparse.Namespace) -> Estimator:
-    """The :class:`Estimator` the parsed options describe (bad values: one-line errors)."""
+def estimator_from_args(args: argparse.Namespace, sensor=None) -> Estimator:
+    """The :class:`Estimator` the parsed options describe (bad values: one-line errors);
+    its sensor is :func:`sensor_spec_from_args`'s, or ``sensor`` if given."""
     priors = args.priors if args.priors is not None else (
         "none" if args.mode == "paper" else "all")
-    fields = dict(mode=args.mode, priors=priors, window=args.window)
-    for name in ("outliers", "max_range", "fov"):
-        if getattr(args, name, None) is not None:
-            fields[name] = getattr(args, name)
-    if getattr(args, "fov_mount", 0.0):
-        fields["mount"] = args.fov_mount
+    fields = dict(mode=args.mode, priors=priors, window=args.window,
+                  sensor=sensor_spec_from_args(args) if sensor is None else sensor)
+    if getattr(args, "outliers", None) is not None:
+        fields["outliers"] = args.outliers
     if not getattr(args, "history", True):
         fields["history"] = False
     try:

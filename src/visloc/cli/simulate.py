@@ -97,13 +97,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     meta = {"generator": "visloc simulate", "visloc_version": __version__, "seed": args.seed,
             **options}
-    if sensor.limited:  # what the estimator should be told (visloc track --max-range/--fov)
-        meta["sensor"] = {"max_range": sensor.max_range, "fov": sensor.fov,
-                          "mount": sensor.mount}
     log = Log(distance_error=sim.distance_error, heading_error=sim.heading_error,
               initial_boxes=boxes, distances=distances, headings=headings,
               readings=readings, truth=truth, env=env_reference(args.env, out),
-              metadata=meta,
+              metadata=meta,  # the sensor: what the estimator should be told (track)
+              sensor=sensor.spec if sensor.limited else None,
               faults=None if inject is None else {**faults.to_dict(),
                                                   "counts": dict(inject.counts)})
     write_log(out, log, force=args.force, option="--out")

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from visloc.cli.checks import warm_up_kernels
-from visloc.cli.options import add_sensor_options
+from visloc.cli.options import add_sensor_options, sensor_spec_from_args
 from visloc.errors import UserError
 
 DEFAULT_OUT = "visloc-table"
@@ -106,13 +106,10 @@ def run(args: argparse.Namespace) -> int:
     if not names or bad:
         raise UserError(f"--estimators {args.estimators!r}: expected names among "
                         f"{', '.join(ESTIMATOR_NAMES)}")
-    if args.fov_mount and args.fov is None:
-        raise UserError(f"--fov-mount {args.fov_mount:g}: needs --fov (a camera with a field "
-                        "of view)")
+    sensor = sensor_spec_from_args(args)
     try:
         grids = {name: Grid(envs=envs, robots=robots, seeds=seeds, steps=steps, mode=name,
-                            errors=args.errors, baseline=not args.no_baseline,
-                            max_range=args.max_range, fov=args.fov, mount=args.fov_mount)
+                            errors=args.errors, baseline=not args.no_baseline, sensor=sensor)
                  for name in names}
     except UserError as exc:  # "fov: ..." -> "--fov: ..."
         raise UserError(f"--{exc}") from None

@@ -8,8 +8,13 @@ import json
 import time
 from typing import Any
 
-from visloc.cli.options import add_estimator_options, estimator_from_args
-from visloc.errors import UserError
+from visloc.cli.options import (
+    SENSOR_FLAGS,
+    add_estimator_options,
+    estimator_from_args,
+    sensor_spec_from_args,
+)
+from visloc.core.conditions import SensorSpec
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -50,42 +55,33 @@ def summary_text(s: dict, errors: str, total_seconds: float,
     return format_summary(shown, errors, total_seconds, context)
 
 
-#: The sensor options and the :class:`~visloc.estimate.config.Estimator` field of each.
-SENSOR_OPTIONS = {"--max-range": "max_range", "--fov": "fov", "--fov-mount": "mount"}
-
-
 def with_log_sensor(estimator: Any, args: argparse.Namespace, log: Any) -> tuple[Any, str]:
-    """``estimator`` with the sensor limits of the log's header (:func:`~visloc.logs.replay.
-    log_sensor`) for the sensor options not given; and the line saying so (``""`` when the
-    log states no limits or every option was given)."""
+    """``estimator`` with the sensor the flags build over the log header's
+    (:func:`~visloc.logs.replay.log_sensor`): the limits of the flags not given are the
+    log's; and the line saying so (``""`` when the log states no limits or every flag was
+    given)."""
     from visloc.logs.replay import log_sensor
 
     stated = log_sensor(log)
+    merged = sensor_spec_from_args(args, base=stated)
+    estimator = dataclasses.replace(estimator, sensor=merged)
     if stated is None:
         return estimator, ""
-    given = [opt for opt, attr in zip(SENSOR_OPTIONS, ("max_range", "fov", "fov_mount"),
-                                      strict=True) if getattr(args, attr) is not None]
-    taken = {field: stated[field] for opt, field in SENSOR_OPTIONS.items() if opt not in given}
-    if not taken:
-        return estimator, ""
-    try:
-        merged = dataclasses.replace(estimator, **taken)
-    except ValueError as exc:  # cannot happen for checked values; say where anyway
-        raise UserError(f"{log.path or '<log>'}: line 1: sensor: {exc}") from None
+    given = [flag for flag, (_, dest) in SENSOR_FLAGS.items() if getattr(args, dest) is not None]
+    taken = {limit for flag, (limit, _) in SENSOR_FLAGS.items() if flag not in given}
     parts = []
-    if taken.get("fov") is not None:
-        parts.append(f"field of view {taken['fov']:g} deg")
-    if taken.get("mount") and merged.fov is not None:
-        parts.append(f"camera mount {taken['mount']:g} deg")
-    if taken.get("max_range") is not None:
-        parts.append(f"range {taken['max_range']:g} m")
+    if "fov" in taken and stated.fov is not None:
+        parts.append(f"field of view {stated.fov:g} deg")
+    if "mount" in taken and stated.mount and merged.fov is not None:
+        parts.append(f"camera mount {stated.mount:g} deg")
+    if "max_range" in taken and stated.max_range is not None:
+        parts.append(f"range {stated.max_range:g} m")
     if not parts:  # what the log states is what the options say
         return estimator, ""
-    text = ", ".join(parts)
-    line = f"using the log's sensor limits: {text}"
+    line = f"using the log's sensor limits: {', '.join(parts)}"
     if given:
         line += f" ({', '.join(given)} as given)"
-    return merged, line
+    return estimator, line
 
 
 def run(args: argparse.Namespace) -> int:
@@ -98,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.no_visibility and args.priors is None:
         args.priors = "none"  # as visloc run: odometry and compass alone
-    estimator = estimator_from_args(args)
+    # the sensor flags are read over the log's sensor (with_log_sensor), once it is read
+    estimator = estimator_from_args(args, sensor=None if args.no_visibility else SensorSpec())
     force = args.force
     csv_path = check_output(args.out, "--out", overwrite=force) if args.out else None
     json_path = check_output(args.json, "--json", overwrite=force) if args.json else None

@@ -289,7 +289,12 @@ class FieldOfView(Separator):
     compass interval of the step, plus ``mount``, in radians: one offset, or one per robot).
     Directional: :meth:`~Separator.contract` needs the observers' axes
     (:meth:`axes`). Exact per pair up to the hull, for cones wider than π too (their
-    complement is the convex one; :mod:`visloc.core.fov`)."""
+    complement is the convex one; :mod:`visloc.core.fov`).
+
+    A half-angle of at least ``math.pi`` (fl(π), a hair below π) is the whole circle, a
+    360° camera (as ``--fov 360`` and the simulated sensor, whose bearings never exceed
+    fl(π)): every bearing is inside, so "seen" removes nothing, "not seen" is impossible,
+    and the camera is not directional."""
 
     def __init__(self, half_angle: float, mount=0.0) -> None:
         half = float(half_angle)
@@ -299,9 +304,10 @@ class FieldOfView(Separator):
         if m.ndim > 1 or not np.all(np.isfinite(m)):
             raise ValueError(f"mount: expected a finite angle (radians) or one per robot, "
                              f"got {mount!r}")
-        self.half_angle = half
+        whole = half >= math.pi  # the whole circle: no condition at all
+        self.half_angle = math.pi if whole else half
         self.mount = m
-        self.program = Program(fov_half=half)
+        self.program = Program() if whole else Program(fov_half=half)
 
     def axes(self, headings: np.ndarray) -> np.ndarray:
         h = np.asarray(headings, dtype=np.float64)

@@ -10,16 +10,17 @@ record :meth:`Estimator.to_dict` with their results.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from visloc.core.conditions import SensorSpec
 from visloc.core.priors import FreeSpace, Prior, Region
-from visloc.core.separators import All, FieldOfView, MaxRange, Occlusion, Separator
+from visloc.core.separators import Separator
 from visloc.maps.environment import Environment
 
 __all__ = ["Estimator", "PRIORS", "MODES", "ESTIMATOR_NAMES", "named_estimator",
-           "estimator_name"]
+           "estimator_name", "settings_sensor"]
 
 #: The priors: none (the paper), the region only, or the region and the free space.
 PRIORS = ("none", "region", "all")
@@ -35,10 +36,11 @@ class Estimator:
     window : fixed-lag smoothing over the last ``window`` steps (0: off).
     outliers : ``q``, the number of wrong readings per robot and step tolerated (0: the paper;
         fixpoint mode only; docs/faults.md).
-    max_range : visibility range in metres (``None``: unlimited, the paper).
-    fov : full field of view in degrees (``None``: 360°, the paper); readings become
-        ordered (i may see j while j does not see i).
-    mount : the cameras' offset from the heading, degrees (``fov`` only).
+    sensor : the conditions for seeing (:class:`~visloc.core.conditions.SensorSpec`;
+        default: occlusion by the map alone, the paper), e.g.
+        ``SensorSpec.from_limits(max_range=3, fov=90)``: a range limit in metres and a
+        field of view in degrees (then readings are ordered: i may see j while j does not
+        see i). ``max_range``, ``fov``, ``mount`` read its limits.
     history : with ``outliers >= 1``, the history detector of faults (a robot whose readings
         over time contradict its box is made a suspect; docs/faults.md).
     max_sweeps, tol : the fixpoint's stopping rule.
@@ -48,9 +50,7 @@ class Estimator:
     priors: str = "all"
     window: int = 0
     outliers: int = 0
-    max_range: float | None = None
-    fov: float | None = None
-    mount: float = 0.0
+    sensor: SensorSpec = field(default_factory=SensorSpec)
     history: bool = True
     max_sweeps: int = 50
     tol: float = 1e-6
@@ -64,15 +64,8 @@ class Estimator:
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {v!r}")
-        if self.max_range is not None and not (self.max_range > 0
-                                               and math.isfinite(self.max_range)):
-            raise ValueError(f"max_range: expected a finite range > 0 metres, got "
-                             f"{self.max_range!r}")
-        if self.fov is not None and not (0 < self.fov <= 360):
-            raise ValueError(f"fov: expected a field of view in (0, 360] degrees, got "
-                             f"{self.fov!r}")
-        if not math.isfinite(self.mount):
-            raise ValueError(f"mount: expected a finite angle in degrees, got {self.mount!r}")
+        if not isinstance(self.sensor, SensorSpec):
+            raise ValueError(f"sensor: expected a SensorSpec, got {self.sensor!r}")
         if self.outliers and self.mode == "paper":
             raise ValueError("outliers: the paper's sequential pass does not tolerate wrong "
                              "readings; use mode fixpoint")
@@ -84,19 +77,32 @@ class Estimator:
         """The paper's method: sequential pass, no prior, no window."""
         return replace(cls(mode="paper", priors="none"), **changes)
 
+    @property
+    def max_range(self) -> float | None:
+        """The sensor's range limit in metres (None: unlimited)."""
+        return self.sensor.max_range
+
+    @property
+    def fov(self) -> float | None:
+        """The sensor's full field of view in degrees (None: 360°)."""
+        return self.sensor.fov
+
+    @property
+    def mount(self) -> float:
+        """The cameras' offset from the heading in degrees (0 without a field of view)."""
+        return self.sensor.mount
+
     def to_dict(self) -> dict:
-        """The settings as plain data (recorded in run summaries)."""
-        return asdict(self)
+        """The settings as plain data (recorded in run summaries; ``sensor`` as
+        :meth:`SensorSpec.to_dict`)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["sensor"] = self.sensor.to_dict()
+        return out
 
     def model(self, env: Environment) -> Separator:
-        """The observation model: occlusion by the map, and a range limit and a field of
-        view if set (one compiled conjunction)."""
-        parts: list[Separator] = [Occlusion(env.inner, env.outer)]
-        if self.max_range is not None:
-            parts.append(MaxRange(self.max_range))
-        if self.fov is not None and self.fov < 360:
-            parts.append(FieldOfView(math.radians(self.fov) / 2.0, math.radians(self.mount)))
-        return All(parts)
+        """The observation model: the sensor's conditions for ``env`` (one compiled
+        conjunction of the built-ins)."""
+        return self.sensor.model(env)
 
     def prior(self, env: Environment) -> Prior | None:
         """The priors: ``Region(bounds)``, and ``FreeSpace`` of the map's closed rings
@@ -139,12 +145,41 @@ def named_estimator(name: str) -> Estimator:
     raise ValueError(f"estimator: expected one of {ESTIMATOR_NAMES}, got {name!r}")
 
 
-def estimator_name(settings: dict) -> str | None:
+#: The sensor's settings as records written before :class:`SensorSpec` spelled them.
+LEGACY_SENSOR_FIELDS = ("max_range", "fov", "mount")
+
+
+def settings_sensor(settings: dict) -> SensorSpec:
+    """The sensor of recorded settings (:meth:`Estimator.to_dict`): their ``sensor``, or,
+    in a record of an earlier version, its ``max_range`` / ``fov`` / ``mount`` (a mount
+    without a field of view meant nothing; none of them: the paper's sensor). ValueError
+    naming the field for bad values."""
+    if settings.get("sensor") is not None:
+        return SensorSpec.from_dict(settings["sensor"])
+    fov = settings.get("fov")
+    return SensorSpec.from_limits(settings.get("max_range"), fov,
+                                  settings.get("mount", 0.0) if fov is not None else 0.0)
+
+
+def estimator_name(settings: dict, *, ignore_sensor: bool = False) -> str | None:
     """The name of :data:`ESTIMATOR_NAMES` whose settings are ``settings``
-    (:meth:`Estimator.to_dict`), else ``None``. A setting missing from ``settings`` (a
-    record written before it existed) counts as its default."""
+    (:meth:`Estimator.to_dict`, or a record of an earlier version), else ``None``. A
+    setting missing from ``settings`` (a record written before it existed) counts as its
+    default. ``ignore_sensor``: the sensor aside (the sweeps name an estimator and give
+    the sensor beside it)."""
+    if not ignore_sensor:  # in its normal form
+        try:
+            sensor = settings_sensor(settings).to_dict()
+        except ValueError:
+            return None
+        settings = {**settings, "sensor": sensor}
+    settings = {k: v for k, v in settings.items() if k not in LEGACY_SENSOR_FIELDS}
+    if ignore_sensor:
+        settings.pop("sensor", None)
     for name in ESTIMATOR_NAMES:
         want = named_estimator(name).to_dict()
+        if ignore_sensor:
+            want.pop("sensor")
         if set(settings) <= set(want) and all(settings.get(k, v) == v
                                               for k, v in want.items()):
             return name

@@ -72,8 +72,7 @@ def capture_states(env: Environment, robots: int, count: int = 5, warmup: int = 
     sim = Simulator(env, robots=robots, seed=seed)
     team = (Team(sim.initial_boxes(), env.inner, env.outer) if estimator is None
             else estimator.team(env, sim.initial_boxes()))
-    sensor = (Sensor() if estimator is None else
-              Sensor(max_range=estimator.max_range, fov=estimator.fov, mount=estimator.mount))
+    sensor = Sensor() if estimator is None else Sensor(estimator.sensor)
     states = []
     for k in range(warmup + count):
         m = sim.step()
@@ -148,9 +147,13 @@ def _team_for(mode: str) -> Callable[[State, Environment], Team]:
 
 
 def _estimator(mode: str):
+    from visloc.core.conditions import SensorSpec
     from visloc.estimate.config import Estimator
 
-    return Estimator(**_VARIANTS[mode])
+    options = dict(_VARIANTS[mode])
+    if mode == "limited":
+        return Estimator(sensor=SensorSpec.from_limits(**options))
+    return Estimator(**options)
 
 
 def _iterate(team: Team, state: State) -> np.ndarray:

@@ -150,17 +150,16 @@ def min_team(env: str | Environment, *, estimator: str = "default", seeds: int |
              steps: int = 1500, max_robots: int = 24, errors: str = "uniform",
              out: str | os.PathLike | None = None, jobs: int = 1, stop_early: bool = False,
              progress: bool | None = None, log: Callable[[str], None] | None = None,
-             max_range: float | None = None, fov: float | None = None, mount: float = 0.0
-             ) -> MinTeamResult:
+             sensor=None) -> MinTeamResult:
     """Search the smallest team size that tracks in every seed (module docstring).
 
     ``env``: a built-in name, an environment file or an :class:`Environment`. ``estimator``:
     a name of :data:`ESTIMATOR_NAMES`. ``seeds``: a count (seeds ``0..N-1``) or a list.
     ``out``: directory of the saved, resumable runs (None: nothing saved). ``jobs``: worker
     processes per size (seeds run in parallel; ignored with ``stop_early``). ``log``: gets one
-    line per size tried (:meth:`SizeResult.line`) and the sweep's warnings. ``max_range``
-    (metres), ``fov`` (degrees), ``mount`` (degrees): the sensor limits of every run
-    (:class:`~visloc.experiments.sweep.Grid`); default none.
+    line per size tried (:meth:`SizeResult.line`) and the sweep's warnings. ``sensor``
+    (:class:`~visloc.core.conditions.SensorSpec`): the sensor of every run
+    (:class:`~visloc.experiments.sweep.Grid`); default the paper's.
     """
     from visloc.experiments.sweep import Grid, run_grid
 
@@ -170,9 +169,8 @@ def min_team(env: str | Environment, *, estimator: str = "default", seeds: int |
     if isinstance(max_robots, bool) or not isinstance(max_robots, int | np.integer) \
             or max_robots < 2:
         raise UserError(f"--max: must be an integer >= 2, got {max_robots!r}")
-    sensor = dict(max_range=max_range, fov=fov, mount=mount)
     base = Grid(envs=[env], robots=[2], seeds=seeds, steps=steps, mode=estimator,
-                errors=errors, baseline=False, **sensor)
+                errors=errors, baseline=False, sensor=sensor)
     envs = base.resolve()  # UserError for an unknown map, before any run
     name = next(iter(envs))
     environment = envs[name]
@@ -188,7 +186,7 @@ def min_team(env: str | Environment, *, estimator: str = "default", seeds: int |
 
     def grid(n: int, s: list[int]) -> Grid:
         return Grid(envs=[environment], robots=[n], seeds=s, steps=steps, mode=estimator,
-                    errors=errors, baseline=False, **sensor)
+                    errors=errors, baseline=False, sensor=sensor)
 
     def ok(n: int) -> bool:
         t0 = time.perf_counter()
@@ -222,5 +220,5 @@ def min_team(env: str | Environment, *, estimator: str = "default", seeds: int |
         tried=[sizes[n] for n in order], stop_early=bool(stop_early),
         runs_dir=None if out is None else os.fspath(out),
         wall_s=time.perf_counter() - t_all,
-        sensor=None if base.sensor is None else dict(zip(("max_range", "fov", "mount"),
-                                                         base.sensor, strict=True)))
+        sensor=None if base.limits is None else dict(zip(("max_range", "fov", "mount"),
+                                                         base.limits, strict=True)))

@@ -18,8 +18,9 @@ Run identity: a run is ``(env, robots, seed, steps, mode, errors)``, where ``mod
 the estimator (:data:`visloc.estimate.config.ESTIMATOR_NAMES`: ``paper`` the paper's
 method, ``default`` visloc's default, ``fixpoint`` visloc 0.1's); the no-visibility
 baseline has ``mode == "odometry"`` (the motion model alone, no prior). A run with sensor
-limits (``Grid.max_range`` / ``fov`` / ``mount``: the simulated sensor sees no farther and
-only inside its cone, and the estimator knows it) has a seventh element
+limits (``Grid.sensor``, a :class:`~visloc.core.conditions.SensorSpec` with a range or a
+field of view: the simulated sensor sees no farther and only inside its cone, and the
+estimator knows it) has a seventh element
 ``("sensor", max_range, fov, mount)`` and a run id ending ``_r<R>``, ``_fov<F>``,
 ``_mount<M>``; without limits the identity and the run id are those of earlier versions,
 so their ``runs.jsonl`` files keep resuming. The baseline does not see, so it has no sensor
@@ -55,12 +56,14 @@ from typing import Any
 
 import numpy as np
 
+from visloc.core.conditions import SensorSpec
 from visloc.errors import UserError
 from visloc.estimate.config import (
     ESTIMATOR_NAMES,
     Estimator,
     estimator_name,
     named_estimator,
+    settings_sensor,
 )
 from visloc.maps.environment import Environment
 from visloc.text import plural
@@ -68,7 +71,7 @@ from visloc.text import plural
 __all__ = [
     "Grid", "RunSpec", "SweepWarning", "RUN_KEYS", "EXTRA_KEYS", "TIMING_KEYS", "run_grid",
     "execute_run", "load_records", "record_key", "load_mean_widths", "RUNS_FILE", "WIDTHS_DIR",
-    "sensor_limits", "sensor_text",
+    "sensor_limits", "spec_limits", "sensor_text",
 ]
 
 #: Keys every sweep record has (from the ``visloc run --json`` record, which may have more).
@@ -98,7 +101,10 @@ class SweepWarning(UserWarning):
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run of a sweep. ``mode == "odometry"`` is the no-visibility baseline."""
+    """One run of a sweep. ``mode == "odometry"`` is the no-visibility baseline.
+
+    ``sensor``: the simulated sensor, known to the estimator
+    (:class:`~visloc.core.conditions.SensorSpec`; default the paper's, occlusion alone)."""
 
     env: str  #: environment name (``Environment.name``)
     robots: int
@@ -106,18 +112,13 @@ class RunSpec:
     steps: int
     mode: str  #: an estimator name (``paper``, ``default``, ``fixpoint``) or ``odometry``
     errors: str = "uniform"
-    max_range: float | None = None  #: sensor range, metres (None: unlimited)
-    fov: float | None = None  #: full field of view, degrees (None: 360)
-    mount: float = 0.0  #: the camera's offset from the heading, degrees (with ``fov``)
+    sensor: SensorSpec = field(default_factory=SensorSpec)
 
     def __post_init__(self) -> None:
-        limits = sensor_limits(self.max_range, self.fov, self.mount)
-        if limits is not None and self.baseline:
+        sensor = _sweep_sensor(self.sensor)
+        if sensor.limited and self.baseline:
             raise ValueError("an odometry-only run has no sensor limits")
-        r, f, m = limits or (None, None, 0.0)
-        object.__setattr__(self, "max_range", r)
-        object.__setattr__(self, "fov", f)
-        object.__setattr__(self, "mount", m)
+        object.__setattr__(self, "sensor", sensor)
 
     @property
     def baseline(self) -> bool:
@@ -125,16 +126,16 @@ class RunSpec:
         return self.mode == "odometry"
 
     @property
-    def sensor(self) -> tuple[float | None, float | None, float] | None:
+    def limits(self) -> tuple[float | None, float | None, float] | None:
         """The sensor limits ``(max_range, fov, mount)``, or None (unlimited: the paper)."""
-        return sensor_limits(self.max_range, self.fov, self.mount)
+        return spec_limits(self.sensor)
 
     @property
     def key(self) -> tuple:
         """The identity ``(env, robots, seed, steps, mode, errors)``, plus
         ``("sensor", max_range, fov, mount)`` with sensor limits."""
         key = (self.env, self.robots, self.seed, self.steps, self.mode, self.errors)
-        return key if self.sensor is None else (*key, ("sensor", *self.sensor))
+        return key if self.limits is None else (*key, ("sensor", *self.limits))
 
     @property
     def run_id(self) -> str:
@@ -144,23 +145,20 @@ class RunSpec:
         rid = f"{name}_n{self.robots}_s{self.seed}_k{self.steps}_{self.mode}"
         if self.errors != "uniform":
             rid += f"_{self.errors}"
-        if self.max_range is not None:
-            rid += f"_r{_id_number(self.max_range)}"
-        if self.fov is not None:
-            rid += f"_fov{_id_number(self.fov)}"
-            if self.mount:
-                rid += f"_mount{_id_number(self.mount)}"
+        sensor = self.sensor
+        if sensor.max_range is not None:
+            rid += f"_r{_id_number(sensor.max_range)}"
+        if sensor.fov is not None:
+            rid += f"_fov{_id_number(sensor.fov)}"
+            if sensor.mount:
+                rid += f"_mount{_id_number(sensor.mount)}"
         return rid
 
     def estimator(self) -> Estimator:
-        """The run's estimator: the named one with the sensor limits, or the baseline's."""
+        """The run's estimator: the named one with the sensor, or the baseline's."""
         if self.baseline:
             return Estimator(priors="none")
-        est = named_estimator(self.mode)
-        if self.sensor is None:
-            return est
-        return dataclasses.replace(est, max_range=self.max_range, fov=self.fov,
-                                   mount=self.mount)
+        return dataclasses.replace(named_estimator(self.mode), sensor=self.sensor)
 
     @property
     def cost(self) -> float:
@@ -169,35 +167,37 @@ class RunSpec:
         return float(pairs * max(self.steps, 1))
 
 
+def _sweep_sensor(sensor: SensorSpec | None) -> SensorSpec:
+    """A sweep's sensor, checked: a :class:`SensorSpec` (None: the paper's) with occlusion
+    (the run identities name the range and the field of view only)."""
+    if sensor is None:
+        return SensorSpec()
+    if not isinstance(sensor, SensorSpec):
+        raise ValueError(f"sensor: expected a SensorSpec, got {sensor!r}")
+    if not sensor.occlusion:
+        raise ValueError("sensor: a sweep's sensor has the occlusion condition")
+    return sensor
+
+
+def spec_limits(sensor: SensorSpec) -> tuple[float | None, float | None, float] | None:
+    """The normal form ``(max_range, fov, mount)`` of a sensor's limits, or None for none
+    (the paper's sensor)."""
+    if not sensor.limited:
+        return None
+    return (sensor.max_range, sensor.fov, sensor.mount)
+
+
 def sensor_limits(max_range: float | None, fov: float | None, mount: float = 0.0
                   ) -> tuple[float | None, float | None, float] | None:
-    """The normal form ``(max_range, fov, mount)`` of sensor limits, or None for none.
-
-    ``fov`` 360 is no limit (``None``); ``mount`` matters only with a field of view (0.0
-    otherwise); values are floats. ValueError for a range that is not a finite number > 0,
-    a field of view outside (0, 360] or a mount that is not finite.
-    """
-    def number(name: str, v: Any) -> float:
-        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-            raise ValueError(f"{name}: expected a number, got {v!r}")
-        return float(v)
-
-    r = None if max_range is None else number("max_range", max_range)
-    f = None if fov is None else number("fov", fov)
-    m = number("mount", mount)
-    if r is not None and not (r > 0 and math.isfinite(r)):
-        raise ValueError(f"max_range: expected a finite range > 0 metres, got {max_range!r}")
-    if f is not None and not 0 < f <= 360:
-        raise ValueError(f"fov: expected a field of view in (0, 360] degrees, got {fov!r}")
-    if not math.isfinite(m):
-        raise ValueError(f"mount: expected a finite angle in degrees, got {mount!r}")
-    if f == 360.0:
-        f = None
-    if f is None:
-        m = 0.0
-    if r is None and f is None:
-        return None
-    return (r, f, m + 0.0)  # + 0.0: -0.0 is 0.0
+    """The normal form ``(max_range, fov, mount)`` of loose sensor limits, or None for none
+    (:func:`spec_limits` of :meth:`SensorSpec.from_limits`; a mount without a field of view
+    means nothing and is dropped). ValueError naming the field for bad values."""
+    if fov is None or (isinstance(fov, int | float) and fov == 360):
+        if mount is None or isinstance(mount, bool) or not isinstance(
+                mount, int | float | np.integer | np.floating) or not math.isfinite(mount):
+            raise ValueError(f"mount: expected a finite angle in degrees, got {mount!r}")
+        mount = 0.0
+    return spec_limits(SensorSpec.from_limits(max_range, fov, mount))
 
 
 def sensor_text(limits: tuple[float | None, float | None, float] | None) -> str:
@@ -249,9 +249,9 @@ class Grid:
     ``errors`` (``uniform`` |
     ``bounds``) as in :func:`visloc.sim.simulate`. ``baseline``: add one odometry-only
     run per env and seed with ``baseline_robots`` robots (default ``min(robots)``).
-    ``max_range`` (metres), ``fov`` (full field of view, degrees) and ``mount`` (degrees):
-    sensor limits of every run but the baselines (:class:`visloc.sim.sensor.Sensor`; the
-    estimator is the named one with these limits); default: none, the paper's sensor.
+    ``sensor`` (:class:`~visloc.core.conditions.SensorSpec`): the simulated sensor of every
+    run but the baselines (the estimator is the named one with this sensor); default: the
+    paper's (occlusion alone).
     Invalid values raise :class:`~visloc.errors.UserError` naming the field.
     """
 
@@ -263,9 +263,7 @@ class Grid:
     errors: str = "uniform"
     baseline: bool = True
     baseline_robots: int | None = None
-    max_range: float | None = None
-    fov: float | None = None
-    mount: float = 0.0
+    sensor: SensorSpec | None = None
     seed_list: tuple[int, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -292,22 +290,18 @@ class Grid:
         if self.baseline_robots is not None:
             _int_tuple("baseline_robots", self.baseline_robots, 1)
         try:
-            r, f, m = sensor_limits(self.max_range, self.fov, self.mount) or (None, None, 0.0)
+            object.__setattr__(self, "sensor", _sweep_sensor(self.sensor))
         except ValueError as exc:
             raise UserError(str(exc)) from None
-        object.__setattr__(self, "max_range", r)
-        object.__setattr__(self, "fov", f)
-        object.__setattr__(self, "mount", m)
 
     @property
-    def sensor(self) -> tuple[float | None, float | None, float] | None:
+    def limits(self) -> tuple[float | None, float | None, float] | None:
         """The sensor limits ``(max_range, fov, mount)`` of the grid's runs, or None."""
-        return sensor_limits(self.max_range, self.fov, self.mount)
+        return spec_limits(self.sensor)
 
     def estimator(self) -> Estimator:
-        """The estimator of the grid's runs (the named one, with the sensor limits)."""
-        return RunSpec("", 2, 0, 1, self.mode, self.errors, self.max_range, self.fov,
-                       self.mount).estimator()
+        """The estimator of the grid's runs (the named one, with the sensor)."""
+        return RunSpec("", 2, 0, 1, self.mode, self.errors, self.sensor).estimator()
 
     @property
     def baseline_team(self) -> int:
@@ -332,8 +326,7 @@ class Grid:
     def specs(self, env_names: Sequence[str] | None = None) -> list[RunSpec]:
         """All runs, grid first (env, robots, seed order), then the baselines."""
         names = list(env_names) if env_names is not None else list(self.resolve())
-        runs = [RunSpec(e, n, s, self.steps, self.mode, self.errors, self.max_range, self.fov,
-                        self.mount)
+        runs = [RunSpec(e, n, s, self.steps, self.mode, self.errors, self.sensor)
                 for e in names for n in self.robots for s in self.seed_list]
         if self.baseline:
             runs += [RunSpec(e, self.baseline_team, s, self.steps, "odometry", self.errors)
@@ -341,8 +334,8 @@ class Grid:
         return runs
 
 
-#: The estimator settings that are the sensor's limits, and their values without limits.
-_SENSOR_FIELDS = {"max_range": None, "fov": None, "mount": 0.0}
+#: The names of the sensor limits in a record's ``sensor`` (:func:`execute_run`).
+_SENSOR_FIELDS = ("max_range", "fov", "mount")
 
 
 def record_key(rec: dict[str, Any]) -> tuple:
@@ -353,10 +346,9 @@ def record_key(rec: dict[str, Any]) -> tuple:
     settings = rec.get("estimator")
     limits = None
     if mode != "odometry" and isinstance(settings, dict):
-        limits = sensor_limits(settings.get("max_range"), settings.get("fov"),
-                               settings.get("mount", 0.0))
+        limits = spec_limits(settings_sensor(settings))
         # a `visloc run --json` record: its mode is "fixpoint" or "paper"; find the name
-        mode = estimator_name({**settings, **_SENSOR_FIELDS}) or mode
+        mode = estimator_name(settings, ignore_sensor=True) or mode
     key = (rec["env"], int(rec["robots"]), rec["seed"], int(rec["steps"]), mode,
            rec.get("errors", "uniform"))
     return key if limits is None else (*key, ("sensor", *limits))
@@ -364,8 +356,8 @@ def record_key(rec: dict[str, Any]) -> tuple:
 
 def _spec_of_key(key: tuple) -> RunSpec:
     """The :class:`RunSpec` of an identity (:attr:`RunSpec.key`, :func:`record_key`)."""
-    limits = key[6][1:] if len(key) > 6 else (None, None, 0.0)
-    return RunSpec(*key[:6], *limits)
+    sensor = SensorSpec.from_limits(*key[6][1:]) if len(key) > 6 else SensorSpec()
+    return RunSpec(*key[:6], sensor)
 
 
 # ----------------------------------------------------------------------------- one run
@@ -391,8 +383,8 @@ def execute_run(spec: RunSpec, env: Environment | str) -> tuple[dict[str, Any], 
     rec["env"] = spec.env
     rec["mode"] = spec.mode
     rec.update(run_id=spec.run_id, errors=spec.errors, baseline=spec.baseline, wall_s=wall)
-    if spec.sensor is not None:
-        rec["sensor"] = dict(zip(_SENSOR_FIELDS, spec.sensor, strict=True))
+    if spec.limits is not None:
+        rec["sensor"] = dict(zip(_SENSOR_FIELDS, spec.limits, strict=True))
     widths = np.ascontiguousarray(result.widths.mean(axis=1) * 100.0)
     return rec, widths
 

@@ -9,7 +9,9 @@ Version 1 (``docs/logs.md`` has a worked example). Line 1 is the header::
      "truth": [[x, y], ...],                              # optional: true positions at step 0
      "time": t0,                                          # optional: time of step 0 (s)
      "faults": {...},                                     # optional: faults visloc simulate
-     ...}                                                 # injected; other keys: metadata
+                                                          # injected
+     "sensor": {"conditions": [...]},                     # optional: the sensor (SensorSpec)
+     ...}                                                 # other keys: metadata
 
 then line ``k + 1`` is step ``k = 1, 2, ...``: the motion from step ``k - 1`` to ``k``, then the
 readings taken at ``k``::
@@ -36,12 +38,15 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from visloc.errors import UserError
 from visloc.outputs import atomic_path, check_output
+
+if TYPE_CHECKING:
+    from visloc.core.conditions import SensorSpec
 
 __all__ = ["FORMAT", "VERSION", "HEADER_FIELDS", "STEP_FIELDS", "Log", "LogWriter", "read_log",
            "write_log", "readings_to_strings"]
@@ -50,7 +55,7 @@ FORMAT = "visloc-log"
 VERSION = 1
 #: Header fields with a meaning; any other header key is free metadata.
 HEADER_FIELDS = ("format", "version", "robots", "distance_error", "heading_error",
-                 "initial_boxes", "env", "truth", "time", "faults")
+                 "initial_boxes", "env", "truth", "time", "faults", "sensor")
 #: The fields of a step line (no others are allowed).
 STEP_FIELDS = ("step", "distance", "heading", "visibility", "truth", "time")
 
@@ -215,6 +220,7 @@ class Log:
     metadata: dict = field(default_factory=dict)  #: the header's other keys
     faults: dict | None = None  #: the faults injected by ``visloc simulate`` (settings, counts)
     path: Path | None = None  #: the file it was read from
+    sensor: SensorSpec | None = None  #: the sensor that took the readings, if stated
 
     def __post_init__(self) -> None:
         b = np.asarray(self.initial_boxes, dtype=np.float64)
@@ -304,6 +310,21 @@ class _Header:
     time: float | None
     metadata: dict
     faults: dict | None
+    sensor: SensorSpec | None
+
+
+def _sensor(v: Any) -> SensorSpec | None:
+    """The header's ``sensor`` (:meth:`SensorSpec.from_header`: ``{"conditions": [...]}``,
+    or the ``{"max_range", "fov", "mount"}`` of earlier versions), or None."""
+    if v is None:
+        return None
+    from visloc.core.conditions import SensorSpec
+
+    try:
+        return SensorSpec.from_header(v)
+    except ValueError as exc:
+        where, message = str(exc).split(": ", 1)
+        raise _Bad(where, message) from None
 
 
 def _faults(v: Any, n: int) -> dict | None:
@@ -358,8 +379,9 @@ def _parse_header(h: Any) -> _Header:
     truth = _points(h["truth"], n, "truth") if "truth" in h else None
     t0 = _number(h["time"], "time") if "time" in h else None
     faults = _faults(h.get("faults"), n)
+    sensor = _sensor(h.get("sensor"))
     meta = {k: val for k, val in h.items() if k not in HEADER_FIELDS}
-    return _Header(n, e, he, boxes, env, truth, t0, meta, faults)
+    return _Header(n, e, he, boxes, env, truth, t0, meta, faults, sensor)
 
 
 @dataclass
@@ -477,7 +499,7 @@ def read_log(path: str | os.PathLike) -> Log:
                readings=np.array(reads, dtype=np.int8).reshape(-1, n, n),
                truth=np.array(truth) if hd.truth is not None else None,
                times=np.array(times) if hd.time is not None else None,
-               env=hd.env, metadata=hd.metadata, faults=hd.faults, path=p)
+               env=hd.env, metadata=hd.metadata, faults=hd.faults, path=p, sensor=hd.sensor)
 
 
 # ----------------------------------------------------------------------------- writing
@@ -502,7 +524,7 @@ class LogWriter:
                  heading_error: float, initial_boxes, env: str | None = None,
                  truth=None, time: float | None = None, faults: dict | None = None,
                  metadata: dict | None = None, force: bool = False,
-                 option: str | None = None) -> None:
+                 option: str | None = None, sensor: SensorSpec | None = None) -> None:
         boxes = np.asarray(initial_boxes, dtype=np.float64)
         header: dict[str, Any] = {
             "format": FORMAT, "version": VERSION, "robots": len(boxes),
@@ -517,6 +539,8 @@ class LogWriter:
             header["time"] = float(time)
         if faults is not None:
             header["faults"] = faults
+        if sensor is not None:
+            header["sensor"] = sensor.to_dict()
         for key, value in (metadata or {}).items():
             if key in HEADER_FIELDS:
                 raise ValueError(f"metadata: {key!r} is a header field, not metadata")
@@ -624,8 +648,8 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
                    initial_boxes=log.initial_boxes, env=log.env,
                    truth=None if truth is None else truth[0],
                    time=None if times is None else times[0], faults=log.faults,
-                   metadata=log.metadata,
-                   force=force, option=option) as w:
+                   metadata=log.metadata, force=force, option=option,
+                   sensor=log.sensor) as w:
         for k in range(1, log.steps + 1):
             w.write_step(log.distances[k - 1], log.headings[k - 1], log.readings[k - 1],
                          truth=None if truth is None else truth[k],

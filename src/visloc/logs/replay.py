@@ -48,48 +48,10 @@ def log_environment(log: Log, env: str | Environment | None = None) -> Environme
     return resolve_environment(str(path))
 
 
-#: The fields of a header's ``"sensor"`` metadata (written by ``visloc simulate``) and their
-#: values without a limit.
-SENSOR_FIELDS = {"max_range": None, "fov": None, "mount": 0.0}
-
-
-def log_sensor(log: Log) -> dict | None:
-    """The sensor limits the log's header states (``"sensor": {"max_range": R, "fov": F,
-    "mount": M}``, each optional, ``null``: no limit), or None when it states none.
-
-    Checked as :class:`~visloc.estimate.config.Estimator` checks them: a range a finite
-    number > 0 (metres), a field of view in (0, 360] degrees, a finite mount; otherwise a
-    :class:`~visloc.errors.UserError` naming the file, line 1 and the field.
-    """
-    import math
-
-    raw = log.metadata.get("sensor")
-    if raw is None:
-        return None
-    where = f"{log.path or '<log>'}: line 1: sensor"
-    if not isinstance(raw, dict):
-        raise UserError(f"{where}: expected an object with max_range, fov, mount, got "
-                        f"{type(raw).__name__}")
-    unknown = sorted(set(raw) - set(SENSOR_FIELDS))
-    if unknown:
-        raise UserError(f"{where}: unknown field {unknown[0]!r} (expected max_range, fov, "
-                        f"mount)")
-    out = dict(SENSOR_FIELDS)
-    for name, v in raw.items():
-        if v is None and name != "mount":
-            continue
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise UserError(f"{where}.{name}: expected a finite number, got {v!r}")
-        out[name] = float(v)
-    if out["max_range"] is not None and out["max_range"] <= 0:
-        raise UserError(f"{where}.max_range: expected a range > 0 metres, got "
-                        f"{raw['max_range']!r}")
-    if out["fov"] is not None and not 0 < out["fov"] <= 360:
-        raise UserError(f"{where}.fov: expected a field of view in (0, 360] degrees, got "
-                        f"{raw['fov']!r}")
-    if out["max_range"] is None and (out["fov"] is None or out["fov"] == 360):
-        return None
-    return out
+def log_sensor(log: Log):
+    """The sensor the log's header states (:attr:`~visloc.logs.format.Log.sensor`, checked
+    when the log was read), or None when it states none or the paper's."""
+    return log.sensor if log.sensor is not None and log.sensor.limited else None
 
 
 def track(log: Log, env: Environment, estimator: Estimator | None = None, *,

@@ -102,13 +102,13 @@ def iterate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | No
     The team is built by ``estimator`` (:func:`resolve_estimator`). ``faults``
     (:mod:`visloc.sim.faults`) corrupt the readings fed to the team, never the truth.
     ``sensor`` (:class:`~visloc.sim.sensor.Sensor`) limits what a robot sees; by default the
-    limits the estimator declares (``max_range``, ``fov``).
+    estimator's (``estimator.sensor``).
     """
     est = resolve_estimator(estimator, mode)
     if estimator is None and not visibility:  # the paper's baseline: the motion model alone
         est = replace(est, priors="none")
     if sensor is None:
-        sensor = Sensor(max_range=est.max_range, fov=est.fov, mount=est.mount)
+        sensor = Sensor(est.sensor)
     sim = Simulator(env, robots=robots, seed=seed, errors=errors, **sim_options)
 
     def true_readings():

@@ -1,8 +1,10 @@
 """The simulated visibility sensor: a clear line of sight, within range, inside the camera's cone.
 
-Robot i reports seeing robot j iff the segment between them meets no obstacle (exact), and,
-when set, ``|x_j − x_i| <= max_range`` (decided exactly: floats, and rational arithmetic
-where the float comparison is too close to tell), and the bearing of ``x_j − x_i`` lies
+The sensor is a :class:`~visloc.core.conditions.SensorSpec` (the estimator's, by default).
+Robot i reports seeing robot j iff every condition holds: the segment between them meets no
+obstacle (exact; with an ``occlusion`` condition), and, when set, ``|x_j − x_i| <=
+max_range`` (decided exactly: floats, and rational arithmetic where the float comparison is
+too close to tell), and the bearing of ``x_j − x_i`` lies
 within ``θ_i + mount ± fov / 2`` (``θ_i`` robot i's true heading, the direction of its last
 move). The bearing test is computed in floats (``atan2`` of the vector in the camera's frame,
 within an ulp or two of the exact angle); the estimator's cone is widened (seen) or
@@ -14,53 +16,48 @@ field of view readings are ordered: i may see j while j does not see i.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
+
+from visloc.core.conditions import SensorSpec
 
 __all__ = ["Sensor"]
 
 
 @dataclass(frozen=True)
 class Sensor:
-    """The sensor's limits: ``max_range`` (metres, ``None``: unlimited), ``fov`` (the full
-    field of view in degrees, ``None``: 360°) and the camera's ``mount`` offset from the
-    heading (degrees)."""
+    """The simulated sensor of ``spec`` (default: the paper's, a clear line of sight)."""
 
-    max_range: float | None = None
-    fov: float | None = None
-    mount: float = 0.0
+    spec: SensorSpec = field(default_factory=SensorSpec)
 
     def __post_init__(self) -> None:
-        if self.max_range is not None and not (self.max_range > 0
-                                               and math.isfinite(self.max_range)):
-            raise ValueError(f"max_range: expected a finite range > 0 metres, got "
-                             f"{self.max_range!r}")
-        if self.fov is not None and not (0 < self.fov <= 360):
-            raise ValueError(f"fov: expected a field of view in (0, 360] degrees, got "
-                             f"{self.fov!r}")
-        if not math.isfinite(self.mount):
-            raise ValueError(f"mount: expected a finite angle in degrees, got {self.mount!r}")
+        if not isinstance(self.spec, SensorSpec):
+            raise ValueError(f"spec: expected a SensorSpec, got {self.spec!r}")
 
     @property
     def limited(self) -> bool:
-        return self.max_range is not None or (self.fov is not None and self.fov < 360)
+        """Whether the sensor is not the paper's (occlusion alone)."""
+        return self.spec.limited
 
     def readings(self, positions: np.ndarray, headings: np.ndarray,
                  clear: np.ndarray) -> np.ndarray:
         """``(n, n)`` bool: ``[i, j]`` robot i sees robot j, from the clear lines of sight
         ``clear`` ``(n, n)``, the positions ``(n, 2)`` and true headings ``(n,)``."""
+        spec = self.spec
         seen = np.array(clear, dtype=bool, copy=True)
+        if not spec.occlusion:
+            seen[:] = True
         if not self.limited:
             return seen
         p = np.asarray(positions, dtype=np.float64)
         d = p[None, :, :] - p[:, None, :]  # d[i, j] = x_j - x_i
-        if self.max_range is not None:
-            seen &= _within(d, self.max_range)
-        if self.fov is not None and self.fov < 360:
-            half = math.radians(self.fov) / 2.0
-            axis = np.asarray(headings, dtype=np.float64) + math.radians(self.mount)
+        if spec.max_range is not None:
+            seen &= _within(d, spec.max_range)
+        if spec.fov is not None:
+            half = math.radians(spec.fov) / 2.0
+            axis = np.asarray(headings, dtype=np.float64) + math.radians(spec.mount)
             c, s = np.cos(axis)[:, None], np.sin(axis)[:, None]
             along = c * d[..., 0] + s * d[..., 1]
             across = c * d[..., 1] - s * d[..., 0]
