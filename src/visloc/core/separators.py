@@ -6,7 +6,10 @@ line of sight) is a pair of complementary contractors on batches of box pairs:
 holds, :meth:`Separator.fails` to those for which it fails. A reading is a conjunction:
 "i sees j" ⇔ every condition holds, "i does not see j" ⇔ at least one fails; ``a & b`` builds
 it (:class:`All`), with ``holds`` applying each part's in turn and ``fails`` the hull of the
-union of the parts'.
+union of the parts'. The algebra has its two other operations: ``a | b`` (:class:`Any`: holds
+⇔ either holds; ``holds`` the hull of the union of the parts', ``fails`` each part's in
+turn) and ``~a`` (:class:`Not`: ``holds`` and ``fails`` swapped), composable with ``&``, for
+built-in and Python separators alike (on the Python path, each built-in part compiled).
 
 Built-in separators (:class:`Occlusion`, :class:`MaxRange`, :class:`FieldOfView`) carry a
 compiled
@@ -39,7 +42,7 @@ from visloc.core.interval import add_down, add_up, empty_boxes, hull
 from visloc.core.rounding import rounds_to_nearest
 
 __all__ = ["Separator", "Condition", "Program", "Occlusion", "MaxRange", "FieldOfView", "All",
-           "VisibilityModel", "COMPILED"]
+           "Any", "Not", "VisibilityModel", "COMPILED"]
 
 #: How often the compiled path ran: ``calls`` (batches) and ``pairs`` (pairs contracted).
 COMPILED = {"calls": 0, "pairs": 0}
@@ -88,16 +91,18 @@ class Program:
         """Whether the readings depend on who observes whom (a field of view)."""
         return not math.isinf(self.fov_half)
 
-    def fov(self, axes, back=None, axes2=None) -> tuple | None:
-        """The ``fov`` argument of :func:`visloc.core.kernels.contract_pairs`."""
-        return (self.fov_half, axes, axes2, back) if self.directional else None
-
     def contract(self, X, Y, seen, fov=None):
-        """Compiled contraction of checked, finite pairs ``(p, 2, 2)`` by readings ``(p,)``."""
+        """Compiled contraction of checked, finite pairs ``(p, 2, 2)`` by readings ``(p,)``;
+        ``fov``: ``(axes, axes2, back)`` (:meth:`Separator._contract_checked`)."""
         COMPILED["calls"] += 1
         COMPILED["pairs"] += len(X)
+        spec = None
+        if self.directional:
+            if fov is None:
+                raise ValueError("a field of view needs the observers' camera axes (axes=)")
+            spec = (self.fov_half, *fov)
         return kernels.contract_pairs(X, Y, np.ascontiguousarray(seen, dtype=np.bool_),
-                                      *self.args(), rounds_to_nearest(), fov=fov)
+                                      *self.args(), rounds_to_nearest(), fov=spec)
 
 
 class Separator:
@@ -125,6 +130,9 @@ class Separator:
         :meth:`contract` needs the observers' ``axes``."""
         return self.program is not None and self.program.directional
 
+    #: The separators a combination is made of (none for a single condition).
+    parts: tuple[Separator, ...] = ()
+
     def axes(self, headings: np.ndarray) -> np.ndarray:
         """The camera axes ``(n, 2)`` of robots whose heading intervals are ``headings``
         ``(n, 2)`` (the mounting offsets of a field of view added, outward-rounded)."""
@@ -146,9 +154,8 @@ class Separator:
         if len(f):
             part = None
             if fov is not None:
-                half, a1, a2, bk = fov
-                part = (half, a1[f], None if a2 is None else a2[f],
-                        None if bk is None else bk[f])
+                a1, a2, bk = fov
+                part = (a1[f], None if a2 is None else a2[f], None if bk is None else bk[f])
             r1, r2 = self._contract_checked(X[f], Y[f], seen[f], part)
             R1[f], R2[f] = r1, r2
         return restore_shape(R1, b1, b2), restore_shape(R2, b2, b1)
@@ -167,7 +174,7 @@ class Separator:
                 raise ValueError("back: the reverse readings need their observers' axes2")
             axes2 = None if axes2 is None else np.broadcast_to(
                 np.asarray(axes2, dtype=np.float64), (p, 2))
-        return self.program.fov_half, axes, axes2, back
+        return axes, axes2, back
 
     def holds(self, b1, b2) -> tuple[np.ndarray, np.ndarray]:
         """The pairs contracted to the points for which the condition holds."""
@@ -182,18 +189,49 @@ class Separator:
         return self.holds(b1, b2), self.fails(b1, b2)
 
     def __and__(self, other: Separator) -> All:
+        """Conjunction: holds ⇔ both hold (:class:`All`)."""
         return All([self, other])
+
+    def __or__(self, other: Separator) -> Any:
+        """Disjunction: holds ⇔ either holds (:class:`Any`)."""
+        return Any([self, other])
+
+    def __invert__(self) -> Separator:
+        """Complement: holds ⇔ this fails (:class:`Not`; ``~~s`` is ``s``)."""
+        return Not(self)
 
     # -- batch internals (checked, finite pairs) ------------------------------------------
     def _contract_checked(self, X, Y, seen, fov=None):
+        """Pairs ``(p, 2, 2)`` contracted by their readings ``seen`` ``(p,)``; ``fov``
+        (directional models): ``(axes, axes2, back)``, the observers' camera axes, and the
+        reverse readings (``back``, -1 none) with their observers' axes (or ``None``)."""
         if self.program is not None:
             return self.program.contract(X, Y, seen, fov)
+        axes = None if fov is None else fov[0]
+        R1, R2 = self._one_way(X, Y, seen, axes)
+        back = None if fov is None else fov[2]
+        if back is not None and np.any(back >= 0):  # both readings hold: then the reverse
+            b = np.flatnonzero(back >= 0)
+            r2, r1 = self._one_way(R2[b], R1[b], back[b] == 1, fov[1][b])
+            R1[b], R2[b] = r1, r2
+        return _canonical_pairs(R1, R2)
+
+    def _one_way(self, X, Y, seen, axes):
+        """The Python path: each pair by its reading (``X``'s robot about ``Y``'s; ``axes``
+        ``(p, 2)`` the observers' camera axes, or ``None``): :meth:`_holds` where seen,
+        :meth:`_fails` elsewhere. Combinations override it (their parts may be directional)."""
         R1, R2 = X.copy(), Y.copy()
         if seen.any():
             R1[seen], R2[seen] = self._holds(X[seen], Y[seen])
         if (~seen).any():
             R1[~seen], R2[~seen] = self._fails(X[~seen], Y[~seen])
         return _canonical_pairs(R1, R2)
+
+    def _part_contract(self, X, Y, seen, axes):
+        """This separator as a part of a combination: one-way readings, ``axes`` given to a
+        directional part only."""
+        return self._contract_checked(X, Y, seen, None if axes is None or not self.directional
+                                      else (axes, None, None))
 
     def sequential(self, boxes: np.ndarray, predicted: np.ndarray, I, J, seen,
                    frozen: np.ndarray, *, axes=None) -> list[tuple[int, int]]:
@@ -220,7 +258,8 @@ class Separator:
         for k, (i, j, s) in enumerate(zip(I.tolist(), J.tolist(), seen.tolist(), strict=True)):
             if frozen[i] or frozen[j]:
                 continue
-            r1, r2 = self._contract_checked(boxes[[i]], boxes[[j]], np.array([s]))
+            fov = (axes[[i]], None, None) if self.directional else None
+            r1, r2 = self._contract_checked(boxes[[i]], boxes[[j]], np.array([s]), fov)
             dead = not (np.all(r1[0, :, 0] <= r1[0, :, 1]) and np.all(r2[0, :, 0] <= r2[0, :, 1]))
             for r, box in ((i, r1[0]), (j, r2[0])):
                 if dead:
@@ -344,7 +383,87 @@ class _Wrapped(Separator):
         return repr(self.cond)
 
 
-class All(Separator):
+def _camera(parts: list[Separator]) -> Separator | None:
+    """The one directional part (the camera whose axes a combination takes), or ``None``;
+    ValueError for two cameras of different mounts (a model has one camera axis per robot)."""
+    cams = [p for p in parts if p.directional]
+    for c in cams[1:]:
+        if not np.array_equal(np.asarray(c.axes(np.zeros((1, 2)))),
+                              np.asarray(cams[0].axes(np.zeros((1, 2))))):
+            raise ValueError("a model has one camera axis per robot: its fields of view "
+                             "need the same mount")
+    return cams[0] if cams else None
+
+
+class _Combination(Separator):
+    """A separator made of others (:attr:`parts`), on the Python path unless compiled."""
+
+    #: Whether a part of the same kind is flattened into this one (associativity).
+    _flat = True
+
+    def __init__(self, parts) -> None:
+        flat: list[Separator] = []
+        for c in parts:
+            c = _as_separator(c)
+            flat.extend(c.parts if self._flat and type(c) is type(self) else [c])
+        if not flat:
+            raise ValueError("a visibility model needs at least one condition")
+        self.parts = tuple(flat)
+        self._cam = _camera(flat)
+
+    @property
+    def directional(self) -> bool:
+        return self._cam is not None
+
+    def axes(self, headings: np.ndarray) -> np.ndarray:
+        if self._cam is not None:
+            return self._cam.axes(headings)
+        return np.asarray(headings, dtype=np.float64)
+
+
+def _alive(X, Y):
+    return np.all(X[:, :, 0] <= X[:, :, 1], axis=-1) & np.all(Y[:, :, 0] <= Y[:, :, 1], axis=-1)
+
+
+def _in_turn(parts, X, Y, seen, axes):
+    """Each part's contraction by ``seen`` (a bool) applied in turn (a conjunction of the
+    parts' sets), an emptied pair dropping out."""
+    X, Y = X.copy(), Y.copy()
+    alive = np.ones(len(X), dtype=bool)
+    for c in parts:
+        a = np.flatnonzero(alive)
+        if not len(a):
+            break
+        X[a], Y[a] = c._part_contract(X[a], Y[a], np.full(len(a), seen), _sub(axes, a))
+        alive[a] = _alive(X[a], Y[a])
+    return _canonical_pairs(X, Y)
+
+
+def _hull_of(parts, X, Y, seen, axes):
+    """The hull of the union of the parts' contractions by ``seen`` (a bool)."""
+    out1, out2 = empty_boxes(len(X)), empty_boxes(len(X))
+    for c in parts:
+        r1, r2 = c._part_contract(X, Y, np.full(len(X), seen), axes)
+        out1, out2 = hull(out1, r1), hull(out2, r2)
+    return _canonical_pairs(out1, out2)
+
+
+def _sub(axes, idx):
+    """``axes[idx]``, or ``None``."""
+    return None if axes is None else axes[idx]
+
+
+def _by_reading(X, Y, seen, axes, holds, fails):
+    """``holds(X, Y, axes)`` on the pairs seen, ``fails`` on the others."""
+    R1, R2 = X.copy(), Y.copy()
+    for want, fn in ((True, holds), (False, fails)):
+        k = np.flatnonzero(seen == want)
+        if len(k):
+            R1[k], R2[k] = fn(X[k], Y[k], _sub(axes, k))
+    return R1, R2
+
+
+class All(_Combination):
     """Conjunction: seen ⇔ every part holds; not seen ⇔ some part fails.
 
     ``holds`` applies each part's ``holds`` in turn; ``fails`` is the hull of the union of the
@@ -352,54 +471,77 @@ class All(Separator):
     """
 
     def __init__(self, conditions) -> None:
-        parts: list[Separator] = []
-        for c in conditions:
-            c = _as_separator(c)
-            parts.extend(c.conditions if isinstance(c, All) else [c])
-        if not parts:
-            raise ValueError("a visibility model needs at least one condition")
-        self.conditions = parts
-        programs = [p.program for p in parts]
+        super().__init__(conditions)
+        programs = [p.program for p in self.parts]
+        self.program = None
         if all(p is not None for p in programs):
             prog = programs[0]
             for p in programs[1:]:
                 prog = prog & p
             self.program = prog
-        else:
-            if any(p is not None and p.directional for p in programs):
-                raise ValueError("a field of view composes with the built-in separators only "
-                                 "(Occlusion, MaxRange)")
-            self.program = None
 
-    def axes(self, headings: np.ndarray) -> np.ndarray:
-        for c in self.conditions:
-            if c.directional:
-                return c.axes(headings)
-        return np.asarray(headings, dtype=np.float64)
+    @property
+    def conditions(self) -> list[Separator]:
+        """The parts (the name used by visloc 0.1)."""
+        return list(self.parts)
+
+    @property
+    def directional(self) -> bool:
+        if self.program is not None:
+            return self.program.directional
+        return self._cam is not None
 
     @classmethod
     def occlusion(cls, inner, outer, *, prune: bool = True, rounds: int = 1) -> All:
         """The paper's model: visibility is a clear line of sight, nothing else."""
         return cls([Occlusion(inner, outer, prune=prune, rounds=rounds)])
 
-    def _holds(self, X, Y):
-        X, Y = X.copy(), Y.copy()
-        alive = np.ones(len(X), dtype=bool)
-        for c in self.conditions:
-            a = np.flatnonzero(alive)
-            X[a], Y[a] = c._contract_checked(X[a], Y[a], np.ones(len(a), dtype=bool))
-            alive[a] = np.all(X[a, :, 0] <= X[a, :, 1], axis=-1)
-        return _canonical_pairs(X, Y)
-
-    def _fails(self, X, Y):
-        out1, out2 = empty_boxes(len(X)), empty_boxes(len(X))
-        for c in self.conditions:
-            r1, r2 = c._contract_checked(X, Y, np.zeros(len(X), dtype=bool))
-            out1, out2 = hull(out1, r1), hull(out2, r2)
-        return out1, out2
+    def _one_way(self, X, Y, seen, axes):
+        return _by_reading(X, Y, seen, axes,
+                           lambda x, y, a: _in_turn(self.parts, x, y, True, a),
+                           lambda x, y, a: _hull_of(self.parts, x, y, False, a))
 
     def __repr__(self) -> str:
-        return " & ".join(repr(c) for c in self.conditions)
+        return " & ".join(repr(c) for c in self.parts)
+
+
+class Any(_Combination):
+    """Disjunction: holds ⇔ some part holds; fails ⇔ every part fails.
+
+    ``holds`` is the hull of the union of the parts' ``holds``; ``fails`` applies each part's
+    ``fails`` in turn (the dual of :class:`All`). Runs on the Python path (each part compiled
+    or not).
+    """
+
+    def _one_way(self, X, Y, seen, axes):
+        return _by_reading(X, Y, seen, axes,
+                           lambda x, y, a: _hull_of(self.parts, x, y, True, a),
+                           lambda x, y, a: _in_turn(self.parts, x, y, False, a))
+
+    def __repr__(self) -> str:
+        return "(" + " | ".join(repr(c) for c in self.parts) + ")"
+
+
+class Not(_Combination):
+    """Complement: holds ⇔ the part fails (its ``holds`` and ``fails`` swapped)."""
+
+    _flat = False
+
+    def __init__(self, part) -> None:
+        super().__init__([part])
+
+    @property
+    def part(self) -> Separator:
+        return self.parts[0]
+
+    def __invert__(self) -> Separator:
+        return self.part
+
+    def _one_way(self, X, Y, seen, axes):
+        return self.part._part_contract(X, Y, ~seen, axes)
+
+    def __repr__(self) -> str:
+        return f"~{self.part!r}"
 
 
 #: The observation model of a team: a conjunction of conditions (the name used by visloc 0.1).
