@@ -305,8 +305,8 @@ def test_batches_of_real_runs_match_the_code_before():
         rmax = float(g("rmax"))
         kinds.add((int(g("kind")), np.isfinite(rmax)))
         if int(g("kind")) == 0:
-            args = (g("B1"), g("B2"), g("seen"), True, env.inner, env.outer, rmax, True, 1,
-                    nearest)
+            args = (g("B1"), g("B2"), g("seen"),
+                    kernels.model_of(env.inner, env.outer, max_range=rmax), nearest)
             for idx, par in ((True, False), (False, False), (True, True)):
                 R1, R2 = kernels.contract_pairs(*args, index=idx, parallel=par)
                 assert np.array_equal(R1, g("R1")) and np.array_equal(R2, g("R2"))
@@ -314,9 +314,9 @@ def test_batches_of_real_runs_match_the_code_before():
             for idx in (True, False):
                 boxes_, frozen = g("B1").copy(), g("frozen").copy()
                 ev = np.zeros((2 * len(g("I")), 2), np.int64)
-                ne = kernels.paper_pass(boxes_, g("B2"), g("I"), g("J"), g("seen"), True,
-                                        env.inner, env.outer, rmax, True, 1, nearest, frozen,
-                                        ev, index=idx)
+                ne = kernels.paper_pass(boxes_, g("B2"), g("I"), g("J"), g("seen"),
+                                        kernels.model_of(env.inner, env.outer, max_range=rmax),
+                                        nearest, frozen, ev, index=idx)
                 assert np.array_equal(boxes_, g("R1"))
                 assert np.array_equal(ev[:ne], g("ev"))
     assert kinds == {(0, False), (0, True), (1, False)}
@@ -332,8 +332,10 @@ def test_threads_and_grid_change_nothing_on_random_batches():
     B2 = np.stack([c[:, 1] - w[:, 0], c[:, 1] + w[:, 1]], axis=-1)
     seen = rng.random(p) < 0.4
     nearest = rounds_to_nearest()
-    out = [kernels.contract_pairs(B1, B2, seen, True, env.inner, env.outer, rmax, True,
-                                  rounds, nearest, index=idx, parallel=par)
+    out = [kernels.contract_pairs(B1, B2, seen,
+                                  kernels.model_of(env.inner, env.outer, max_range=rmax,
+                                                   rounds=rounds),
+                                  nearest, index=idx, parallel=par)
            for rmax in (np.inf, 6.0) for rounds in (1, 3)
            for idx, par in ((False, False), (True, False), (True, True))]
     for k in range(0, len(out), 3):
@@ -346,8 +348,8 @@ def test_stats_count_the_work():
     env = builtin_environment("E3")
     before_ = dict(kernels.STATS)
     box = np.array([[[1.0, 1.5], [1.0, 1.5]]])
-    kernels.contract_pairs(box, box + 6.0, np.array([False]), True, env.inner, env.outer,
-                           np.inf, True, 1, rounds_to_nearest())
+    kernels.contract_pairs(box, box + 6.0, np.array([False]),
+                           kernels.model_of(env.inner, env.outer), rounds_to_nearest())
     assert kernels.STATS["pairs"] == before_["pairs"] + 1
     assert kernels.STATS["kept"] >= before_["kept"]
     assert kernels.STATS["rows"] >= before_["rows"]
@@ -480,7 +482,7 @@ def test_compiled_sweep_equals_contract_then_scatter():
     sel = np.flatnonzero(rng.random(len(I)) < 0.7)
     to_i, to_j = rng.random(len(I)) < 0.9, rng.random(len(I)) < 0.9
     nearest = rounds_to_nearest()
-    args = (True, env.inner, env.outer, np.inf, True, 1, nearest)
+    args = (kernels.model_of(env.inner, env.outer), nearest)
     R1, R2 = kernels.contract_pairs(boxes[I[sel]], boxes[J[sel]], seen[sel], *args)
     want = boxes.copy()
     a, b = to_i[sel], to_j[sel]
@@ -507,7 +509,7 @@ def test_hints_change_no_result():
     rng = np.random.default_rng(6)
     seen = rng.random(len(I)) < 0.1
     sel = np.arange(len(I))
-    args = (True, env.inner, env.outer, np.inf, True, 1, rounds_to_nearest())
+    args = (kernels.model_of(env.inner, env.outer), rounds_to_nearest())
     hints = np.full((len(I), 2), -1, np.int64)
     for boxes in states:
         want = kernels.sweep(boxes, I, J, sel, seen, *args)

@@ -19,17 +19,17 @@ from visloc.core.contractors import candidates, contract_hidden, contract_visibl
 from visloc.core.interval import contains, hull, intersect, is_empty, width
 from visloc.core.separators import (
     All,
+    Compiled,
     Condition,
     FieldOfView,
     MaxRange,
     Occlusion,
-    Program,
     Separator,
     VisibilityModel,
 )
 
 __all__ = [
     "contract_visible", "contract_hidden", "candidates", "Separator", "Condition", "Occlusion",
-    "MaxRange", "FieldOfView", "All", "VisibilityModel", "Program", "is_empty", "width", "hull",
+    "MaxRange", "FieldOfView", "All", "VisibilityModel", "Compiled", "is_empty", "width", "hull",
     "intersect", "contains",
 ]

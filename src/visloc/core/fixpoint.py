@@ -362,7 +362,7 @@ def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorFor
     ``(I[k], J[k])`` (results applied to ``I[k]`` where ``to_i[k]``, to ``J[k]`` where
     ``to_j[k]``) to a fixpoint, the prior applied to every box that moved in a sweep.
 
-    ``program_args``: :meth:`visloc.core.separators.Program.args`; ``prior``: a
+    ``program_args``: :meth:`visloc.core.separators.Compiled.args`; ``prior``: a
     :data:`PriorForm` (:data:`NO_PRIOR`: none); ``hints``, ``fov``: as in
     :func:`visloc.core.kernels.pair_results`. ``outliers``: ``q`` (an int or one per robot;
     ``None`` or 0: the intersection): each robot's box is combined from its pairs' latest

@@ -1,23 +1,38 @@
-"""The compiled model: every built-in separator's kernel, composed, over batches of pairs.
+"""The compiled model: a table of conditions, each one kernel pair, over batches of pairs.
 
-A *program* is the compiled form of a conjunction of built-in conditions for seeing
-(:class:`visloc.core.separators.Program`): an occlusion condition (inner and outer
-segments, or none), a maximal range ``r`` (``inf``: none) and a field of view of half-angle
-``α`` (``inf``: none; the observer's heading interval per robot, ``heads``). For one pair and
-its reading (the first robot of the pair the observer):
+A *model* is the compiled form of a conjunction of conditions for seeing
+(:class:`visloc.core.separators.Compiled`): :data:`Model` ``(table, inner, outer)``, the
+condition table ``table`` ``(c, ROW)`` float64, one row per condition (column 0 its kind,
+:data:`OCCLUSION`, :data:`RANGE` or :data:`FOV`, then its parameters), and the map's inner
+and outer segments (for the occlusion condition). Every condition is one kernel pair on one
+signature, :func:`condition`, the one dispatch point::
 
-- seen: every condition holds, applied in turn (occlusion's C_V, range's ``<= r``, the
-  observer's cone);
+    condition(kind, holds, X, Y, ax, row, rd, occ, nearest, scratch, stats, hints)
+        -> (X1, Y1, hints)
+
+``X``, ``Y``: the pair's boxes as tuples ``(xlo, xhi, ylo, yhi)``, ``X`` the observer's;
+``holds``: contract to the points where the condition holds (else: where it fails);
+``ax``: the observer's camera axis interval ``(lo, hi)`` (per-robot interval data);
+``row``: the condition's parameters; ``rd``: its per-reading parameters for this pair (a
+measured bearing or range, per pair and step; empty for the built-ins); ``occ``: the map's
+segments and their grids and scratch (:func:`_occlusion_data`). A new condition is a new
+kind: its kernel pair, its row, a branch of :func:`condition`, and whether it is
+directional (:func:`directional`).
+
+For one pair and its reading (the first robot of the pair the observer):
+
+- seen: every condition holds, applied in turn, in the table's order (occlusion's C_V,
+  range's ``<= r``, the observer's cone);
 - not seen: some condition fails: the hull of the union of each condition's "fails"
-  contraction (occlusion's C_notV, range's ``> r``, outside the cone); empty if none can
-  fail.
+  contraction, the cheap ones first (the table's order reversed); empty if none can fail.
 
-With a field of view a pair may carry the second robot's reading too (``back``: -1 none, 0,
-1): both readings hold, so the pair is contracted by both; when they agree the occlusion and
-range work is shared (seen: one C_V, then both cones; not seen: one union of the symmetric
-conditions' "fails", then ``hull(F ∪ out_i) ∩ hull(F ∪ out_j)``); when they differ, the
-robot that sees proves the symmetric conditions hold, so the other's "not seen" is its
-camera's: the seen contraction, then "outside the other's cone".
+With a directional condition (a field of view) a pair may carry the second robot's reading
+too (``back``: -1 none, 0, 1): both readings hold, so the pair is contracted by both; when
+they agree the symmetric conditions' work is shared (seen: one pass of all conditions, then
+the other's directional ones; not seen: one union of the symmetric conditions' "fails",
+then ``hull(F ∪ out_i) ∩ hull(F ∪ out_j)``); when they differ, the robot that sees proves
+the symmetric conditions hold, so the other's "not seen" is its directional conditions':
+the seen contraction, then those "fails".
 
 :func:`contract_pairs` contracts a batch of pairs, each from its own boxes (one sweep of the
 fixpoint update); :func:`paper_pass` is the paper's sequential Algorithm 2, each pair seeing
@@ -45,8 +60,10 @@ from visloc.core.range import range_pair
 from visloc.core.rounding import INF, JIT, nan_max, nan_min
 from visloc.core.threads import use_threads
 
-__all__ = ["model_pair", "contract_pairs", "paper_pass", "pair_results", "sweep", "scatter",
-           "intersect_at", "STATS", "PARALLEL_MIN", "warm_parallel"]
+__all__ = ["Model", "model_of", "OCCLUSION", "RANGE", "FOV", "ROW", "condition",
+           "directional", "model_pair", "model_both", "contract_pairs", "paper_pass",
+           "pair_results", "sweep", "scatter", "intersect_at", "STATS", "PARALLEL_MIN",
+           "warm_parallel"]
 
 #: Work counters, summed over calls: ``pairs`` contracted, ``kept`` candidate segments
 #: listed (summed over pairs), ``rows`` per-segment contractions computed, ``seconds`` in
@@ -56,12 +73,59 @@ STATS = {"pairs": 0, "kept": 0, "rows": 0, "seconds": 0.0}
 #: Batches of fewer pairs run on one thread (starting threads costs more than they save).
 PARALLEL_MIN = 4096
 
+#: The kinds of the condition table (column 0 of a row) and their parameters (columns 1..):
+#: occlusion by the map (``prune`` 0/1, ``rounds``), a range ``r`` (metres), a field of view
+#: of half-angle ``half`` (radians; directional: needs the observers' camera axes).
+OCCLUSION, RANGE, FOV = 0, 1, 2
+#: Columns of a table row: the kind, then up to three parameters.
+ROW = 4
+#: Which conditions of the table a call applies.
+_ALL, _SYMMETRIC, _DIRECTIONAL = 0, 1, 2
+
+#: A compiled model: ``(table, inner, outer)`` (module docstring).
+Model = tuple
+
 _PAR_JIT = dict(JIT, parallel=True)
 
 _NO_HINTS = np.zeros((0, 2), np.int64)
 _NO_HEADS = np.zeros((0, 2))
 _NO_BACK = np.zeros(0, np.int8)
-_NO_CONE = (-INF, INF, INF, -INF)
+_NO_PARAMS = np.zeros((0, 0, 0))
+_NO_SEGMENTS = np.zeros((0, 2, 2))
+_EMPTY = (INF, -INF, INF, -INF)
+
+
+def model_of(inner=None, outer=None, *, max_range: float = math.inf, fov_half: float = math.inf,
+             prune: bool = True, rounds: int = 1) -> Model:
+    """The :data:`Model` of the built-in conditions: occlusion by ``inner`` / ``outer`` if
+    given, a range if ``max_range`` is finite, a field of view if ``fov_half`` is."""
+    rows = []
+    occ = inner is not None or outer is not None
+    if occ:
+        rows.append((OCCLUSION, float(bool(prune)), float(int(rounds)), 0.0))
+    if not math.isinf(max_range):
+        rows.append((RANGE, float(max_range), 0.0, 0.0))
+    if not math.isinf(fov_half):
+        rows.append((FOV, float(fov_half), 0.0, 0.0))
+    table = np.array(rows, dtype=np.float64).reshape(len(rows), ROW)
+    return (table, _as_segments(inner), _as_segments(outer))
+
+
+def _as_segments(s) -> np.ndarray:
+    return _NO_SEGMENTS if s is None else np.ascontiguousarray(s, dtype=np.float64)
+
+
+def _check_model(model) -> Model:
+    table, inner, outer = model
+    table = np.ascontiguousarray(table, dtype=np.float64)
+    if table.ndim != 2 or table.shape[1] != ROW:
+        raise ValueError(f"table: expected a float64 array (conditions, {ROW}), got "
+                         f"{table.shape}")
+    return table, inner, outer
+
+
+def _is_directional(table) -> bool:
+    return bool(np.any(table[:, 0] == FOV))
 
 
 @njit(**JIT)
@@ -101,12 +165,34 @@ def _fov(X, Y, holds, a, b, nearest, scratch):
 
 
 @njit(**JIT)
-def cones(hlo, hhi, half, nearest):
-    """The observer's cones for a heading interval ``[hlo, hhi]``: ``(a, b)`` of "seen"
-    then of "not seen" (:func:`visloc.core.fov.cone_angles`)."""
-    ah, bh = cone_angles(hlo, hhi, half, True, nearest)
-    af, bf = cone_angles(hlo, hhi, half, False, nearest)
-    return ah, bh, af, bf
+def directional(kind):
+    """Whether a condition of ``kind`` depends on who observes whom (it takes the
+    observer's camera axis)."""
+    return kind == FOV
+
+
+@njit(**JIT)
+def condition(kind, holds, X, Y, ax, row, rd, occ, nearest, scratch, stats, hints):
+    """The one dispatch point: the kernel pair of ``kind`` (module docstring), ``X`` the
+    observer's box, contracted to "holds" or "fails". Returns ``(X1, Y1, hints)``, both
+    boxes canonical-empty when the pair is inconsistent with it."""
+    if kind == OCCLUSION:
+        inner, outer, inmax, outmax, gin, gout, use_index, ws_in, ws_out = occ
+        prune = row[1] != 0.0
+        rounds = int(row[2])
+        if holds:
+            return occlusion_pair(X, Y, True, inner, inmax, gin[0], gin[1], gin[2], gin[3],
+                                  gin[4], use_index, ws_in[0], ws_in[1], ws_in[2], prune,
+                                  rounds, nearest, stats, hints)
+        return occlusion_pair(X, Y, False, outer, outmax, gout[0], gout[1], gout[2], gout[3],
+                              gout[4], use_index, ws_out[0], ws_out[1], ws_out[2], prune,
+                              rounds, nearest, stats, hints)
+    if kind == RANGE:
+        X1, Y1 = _range(X, Y, holds, row[1], nearest, scratch)
+        return X1, Y1, hints
+    a, b = cone_angles(ax[0], ax[1], row[1], holds, nearest)  # FOV: the observer's cone
+    X1, Y1 = _fov(X, Y, holds, a, b, nearest, scratch)
+    return X1, Y1, hints
 
 
 @njit(**JIT)
@@ -126,156 +212,169 @@ def _meet(A, B):
 
 
 @njit(**JIT)
-def model_pair(X, Y, seen, occ, inner, outer, inmax, outmax, gin, gout, use_index, ws_in,
-               ws_out, rmax, fov, cone, prune, rounds, nearest, scratch, stats, hints):
-    """One pair (boxes as tuples ``(xlo, xhi, ylo, yhi)``), one reading of ``X``'s robot
-    about ``Y``'s, every condition of the program: returns ``(X1, Y1, hints)`` (``hints``:
-    see :func:`visloc.core.occlusion.occlusion_pair`, for the "not seen" contractions).
+def _selected(kind, which, cam):
+    """Whether a call of ``which`` (all, symmetric, directional conditions) applies a
+    condition of ``kind``; a directional one needs the camera axes (``cam``)."""
+    if directional(kind):
+        return cam and which != _SYMMETRIC
+    return which != _DIRECTIONAL
 
-    ``gin``, ``gout``: the grids of ``inner``, ``outer`` (:meth:`visloc.core.index.Grid.args`);
-    ``ws_in``, ``ws_out``: their workspaces (:func:`visloc.core.occlusion.workspace`);
-    ``fov``: whether the observer's ``cone`` (:func:`cones`) is a condition;
-    ``scratch`` ``(4, 2, 2)`` for the range and cone kernels; ``stats`` (3,) counts the work."""
-    has_range = not math.isinf(rmax)
-    if seen:
+
+@njit(**JIT)
+def model_pair(X, Y, seen, which, table, cam, ax, rd, occ, nearest, scratch, stats, hints):
+    """One pair (boxes as tuples ``(xlo, xhi, ylo, yhi)``), one reading of ``X``'s robot
+    about ``Y``'s, the conditions of ``table`` that ``which`` selects (all, the symmetric
+    ones, the directional ones): returns ``(X1, Y1, hints)`` (``hints``: see
+    :func:`visloc.core.occlusion.occlusion_pair`, for the "not seen" contractions).
+
+    ``cam``: whether the observer's camera axis ``ax`` ``(lo, hi)`` is given (without it a
+    directional condition is not applied); ``rd`` ``(c, k)``: the pair's per-reading
+    parameters of each condition; ``occ``: the map's data (:func:`_occlusion_data`);
+    ``scratch`` ``(4, 2, 2)`` for the array kernels; ``stats`` (3,) counts the work."""
+    nc = table.shape[0]
+    if seen:  # every condition holds: each one's in turn
         X1, Y1 = X, Y
-        if occ:
-            X1, Y1, _ = occlusion_pair(X1, Y1, True, inner, inmax, gin[0], gin[1], gin[2],
-                                       gin[3], gin[4], use_index, ws_in[0], ws_in[1],
-                                       ws_in[2], prune, rounds, nearest, stats, hints)
-        if has_range and not _empty(X1):
-            X1, Y1 = _range(X1, Y1, True, rmax, nearest, scratch)
-        if fov and not _empty(X1):
-            X1, Y1 = _fov(X1, Y1, True, cone[0], cone[1], nearest, scratch)
+        for c in range(nc):
+            kind = int(table[c, 0])
+            if not _selected(kind, which, cam) or (kind != OCCLUSION and _empty(X1)):
+                continue
+            X1, Y1, _ = condition(kind, True, X1, Y1, ax, table[c], rd[c], occ, nearest,
+                                  scratch, stats, hints)
         return X1, Y1, hints
-    # not seen: hull of the union of the conditions' "fails"; the cheap conditions first: when
-    # one keeps both boxes whole, so does the hull (every contraction lies in the boxes)
-    X1 = Y1 = (INF, -INF, INF, -INF)
-    if has_range:
-        R1, R2 = _range(X, Y, False, rmax, nearest, scratch)
-        if R1 == X and R2 == Y:
+    # not seen: hull of the union of the conditions' "fails"; the cheap conditions first (the
+    # table lists them last): when one keeps both boxes whole, so does the hull (every
+    # contraction lies in the boxes)
+    X1 = Y1 = _EMPTY
+    for c in range(nc - 1, -1, -1):
+        kind = int(table[c, 0])
+        if not _selected(kind, which, cam):
+            continue
+        R1, R2, hints = condition(kind, False, X, Y, ax, table[c], rd[c], occ, nearest,
+                                  scratch, stats, hints)
+        if kind != OCCLUSION and R1 == X and R2 == Y:
             return X, Y, hints
-        X1, Y1 = _hull(X1, R1), _hull(Y1, R2)
-    if fov:
-        R1, R2 = _fov(X, Y, False, cone[2], cone[3], nearest, scratch)
-        if R1 == X and R2 == Y:
-            return X, Y, hints
-        X1, Y1 = _hull(X1, R1), _hull(Y1, R2)
-    if occ:
-        R1, R2, hints = occlusion_pair(X, Y, False, outer, outmax, gout[0], gout[1], gout[2],
-                                       gout[3], gout[4], use_index, ws_out[0], ws_out[1],
-                                       ws_out[2], prune, rounds, nearest, stats, hints)
         X1, Y1 = _hull(X1, R1), _hull(Y1, R2)
     return X1, Y1, hints
 
 
 @njit(**JIT)
-def model_both(X, Y, seen, back, occ, inner, outer, inmax, outmax, gin, gout, use_index,
-               ws_in, ws_out, rmax, fov, cone_x, cone_y, prune, rounds, nearest, scratch,
-               stats, hints):
+def _has_directional(table):
+    for c in range(table.shape[0]):
+        if directional(int(table[c, 0])):
+            return True
+    return False
+
+
+@njit(**JIT)
+def model_both(X, Y, seen, back, table, cam, ax, ay, rd, occ, nearest, scratch, stats, hints):
     """:func:`model_pair` for a pair that may carry the reverse reading too (``back``: ``Y``'s
-    robot about ``X``'s, -1 none): both readings hold, the result is contained in both
-    contractions; the symmetric conditions' work is shared when they agree."""
-    if not fov or back < 0:
-        return model_pair(X, Y, seen, occ, inner, outer, inmax, outmax, gin, gout, use_index,
-                          ws_in, ws_out, rmax, fov, cone_x, prune, rounds, nearest, scratch,
-                          stats, hints)
-    if seen and back == 1:  # one C_V and range, then both cones
-        X1, Y1, hints = model_pair(X, Y, True, occ, inner, outer, inmax, outmax, gin, gout,
-                                   use_index, ws_in, ws_out, rmax, True, cone_x, prune, rounds,
-                                   nearest, scratch, stats, hints)
+    robot about ``X``'s, -1 none; ``ay`` the camera axis of ``Y``'s robot): both readings
+    hold, the result is contained in both contractions; the symmetric conditions' work is
+    shared when they agree."""
+    if not (cam and _has_directional(table)) or back < 0:
+        return model_pair(X, Y, seen, _ALL, table, cam, ax, rd, occ, nearest, scratch, stats,
+                          hints)
+    if seen and back == 1:  # one pass of every condition, then the other's directional ones
+        X1, Y1, hints = model_pair(X, Y, True, _ALL, table, cam, ax, rd, occ, nearest,
+                                   scratch, stats, hints)
         if not _empty(X1):
-            Y1, X1 = _fov(Y1, X1, True, cone_y[0], cone_y[1], nearest, scratch)
+            Y1, X1, _ = model_pair(Y1, X1, True, _DIRECTIONAL, table, cam, ay, rd, occ,
+                                   nearest, scratch, stats, hints)
         return X1, Y1, hints
     if not seen and back == 0:  # F = the symmetric conditions' "fails", once
-        AX, AY = _fov(X, Y, False, cone_x[2], cone_x[3], nearest, scratch)
-        BY, BX = _fov(Y, X, False, cone_y[2], cone_y[3], nearest, scratch)
-        if AX == X and AY == Y and BX == X and BY == Y:  # both cones keep the boxes whole
+        AX, AY, _ = model_pair(X, Y, False, _DIRECTIONAL, table, cam, ax, rd, occ, nearest,
+                               scratch, stats, hints)
+        BY, BX, _ = model_pair(Y, X, False, _DIRECTIONAL, table, cam, ay, rd, occ, nearest,
+                               scratch, stats, hints)
+        if AX == X and AY == Y and BX == X and BY == Y:  # both cameras keep the boxes whole
             return X, Y, hints
-        FX, FY, hints = model_pair(X, Y, False, occ, inner, outer, inmax, outmax, gin, gout,
-                                   use_index, ws_in, ws_out, rmax, False, cone_x, prune,
-                                   rounds, nearest, scratch, stats, hints)
+        FX, FY, hints = model_pair(X, Y, False, _SYMMETRIC, table, cam, ax, rd, occ, nearest,
+                                   scratch, stats, hints)
         X1 = _meet(_hull(FX, AX), _hull(FX, BX))
         Y1 = _meet(_hull(FY, AY), _hull(FY, BY))
         if _empty(X1) or _empty(Y1):
-            return (INF, -INF, INF, -INF), (INF, -INF, INF, -INF), hints
+            return _EMPTY, _EMPTY, hints
         return X1, Y1, hints
     # the readings differ: the one who sees proves the symmetric conditions (a clear line
-    # of sight, within range), so the other's "not seen" can only be its camera's: the seen
-    # contraction, then the other robot's "outside my cone" (a subset of its full "fails")
+    # of sight, within range), so the other's "not seen" can only be its directional
+    # conditions': the seen contraction, then those "fails" (a subset of its full "fails")
     if seen:
-        X1, Y1, hints = model_pair(X, Y, True, occ, inner, outer, inmax, outmax, gin, gout,
-                                   use_index, ws_in, ws_out, rmax, True, cone_x, prune,
-                                   rounds, nearest, scratch, stats, hints)
+        X1, Y1, hints = model_pair(X, Y, True, _ALL, table, cam, ax, rd, occ, nearest,
+                                   scratch, stats, hints)
         if _empty(X1):
             return X1, Y1, hints
-        Y2, X2 = _fov(Y1, X1, False, cone_y[2], cone_y[3], nearest, scratch)
+        Y2, X2, _ = model_pair(Y1, X1, False, _DIRECTIONAL, table, cam, ay, rd, occ, nearest,
+                               scratch, stats, hints)
     else:
-        Y1, X1, hints = model_pair(Y, X, True, occ, inner, outer, inmax, outmax, gin, gout,
-                                   use_index, ws_in, ws_out, rmax, True, cone_y, prune,
-                                   rounds, nearest, scratch, stats, hints)
+        Y1, X1, hints = model_pair(Y, X, True, _ALL, table, cam, ay, rd, occ, nearest,
+                                   scratch, stats, hints)
         if _empty(X1):
             return X1, Y1, hints
-        X2, Y2 = _fov(X1, Y1, False, cone_x[2], cone_x[3], nearest, scratch)
+        X2, Y2, _ = model_pair(X1, Y1, False, _DIRECTIONAL, table, cam, ax, rd, occ, nearest,
+                               scratch, stats, hints)
     if _empty(X2) or _empty(Y2):
-        return (INF, -INF, INF, -INF), (INF, -INF, INF, -INF), hints
+        return _EMPTY, _EMPTY, hints
     return X2, Y2, hints
 
 
 @njit(**JIT)
-def _pairs_chunk(lo, hi, boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index,
-                 rmax, half, heads, back, prune, rounds, nearest, R1, R2, stats, hints):
+def _occlusion_data(inner, outer, gin, gout, use_index):
+    """The map's data of a chunk of pairs (:func:`condition`'s ``occ``): the segments, their
+    scales, grids (``gin``, ``gout``: :meth:`visloc.core.index.Grid.args`; used with
+    ``use_index``) and workspaces."""
+    return (inner, outer, segment_scale(inner), segment_scale(outer), gin, gout, use_index,
+            workspace(inner.shape[0]), workspace(outer.shape[0]))
+
+
+@njit(**JIT)
+def _pairs_chunk(lo, hi, boxes, I, J, sel, seen, back, table, heads, params, inner, outer,
+                 gin, gout, use_index, nearest, R1, R2, stats, hints):
     """Pairs ``k = sel[q]``, ``q`` in ``lo..hi-1``, contracted from ``boxes[I[k]]``,
     ``boxes[J[k]]`` (read in place) into ``R1[q], R2[q]``, with one scratch for all.
-    ``half``: the field of view's half-angle (``inf``: none), ``heads`` ``(n, 2)`` the
-    observers' heading intervals, ``back`` ``(len(I),)`` the reverse readings (or empty)."""
-    ws_in = workspace(inner.shape[0])
-    ws_out = workspace(outer.shape[0])
-    inmax = segment_scale(inner)
-    outmax = segment_scale(outer)
+    ``back`` ``(len(I),)`` the reverse readings (or empty), ``heads`` ``(n, 2)`` the robots'
+    camera axes (or empty), ``params`` ``(len(I), c, k)`` the per-reading parameters (or
+    empty); the map's segments and grids as in :func:`_occlusion_data`."""
+    occ = _occlusion_data(inner, outer, gin, gout, use_index)
     scratch = np.empty((4, 2, 2))
-    fov = not math.isinf(half) and heads.shape[0] > 0
+    cam = heads.shape[0] > 0 and _has_directional(table)
     has_back = back.shape[0] > 0
-    cx = cy = _NO_CONE
+    none = np.zeros((table.shape[0], 0))
+    ax = ay = (math.nan, math.nan)
     for q in range(lo, hi):
         k = sel[q]
         i, j = I[k], J[k]
         X = (boxes[i, 0, 0], boxes[i, 0, 1], boxes[i, 1, 0], boxes[i, 1, 1])
         Y = (boxes[j, 0, 0], boxes[j, 0, 1], boxes[j, 1, 0], boxes[j, 1, 1])
         rev = back[k] if has_back else -1
-        if fov:
-            cx = cones(heads[i, 0], heads[i, 1], half, nearest)
-            if rev >= 0:
-                cy = cones(heads[j, 0], heads[j, 1], half, nearest)
+        if cam:
+            ax = (heads[i, 0], heads[i, 1])
+            ay = (heads[j, 0], heads[j, 1])
+        rd = params[k] if params.shape[0] > 0 else none
+        h = (hints[k, 0], hints[k, 1]) if hints.shape[0] else (-1, -1)
+        X1, Y1, h = model_both(X, Y, seen[k], rev, table, cam, ax, ay, rd, occ, nearest,
+                               scratch, stats, h)
         if hints.shape[0]:
-            X1, Y1, h = model_both(X, Y, seen[k], rev, occ, inner, outer, inmax, outmax, gin,
-                                   gout, use_index, ws_in, ws_out, rmax, fov, cx, cy, prune,
-                                   rounds, nearest, scratch, stats, (hints[k, 0], hints[k, 1]))
             hints[k, 0], hints[k, 1] = h
-        else:
-            X1, Y1, _ = model_both(X, Y, seen[k], rev, occ, inner, outer, inmax, outmax, gin,
-                                   gout, use_index, ws_in, ws_out, rmax, fov, cx, cy, prune,
-                                   rounds, nearest, scratch, stats, (-1, -1))
         R1[q, 0, 0], R1[q, 0, 1], R1[q, 1, 0], R1[q, 1, 1] = X1
         R2[q, 0, 0], R2[q, 0, 1], R2[q, 1, 0], R2[q, 1, 1] = Y1
     stats[0] += hi - lo
 
 
 @njit(**JIT)
-def _pairs_serial(boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index, rmax, half,
-                  heads, back, prune, rounds, nearest, hints):
+def _pairs_serial(boxes, I, J, sel, seen, back, table, heads, params, inner, outer, gin, gout,
+                  use_index, nearest, hints):
     p = sel.shape[0]
     R1 = np.empty((p, 2, 2))
     R2 = np.empty((p, 2, 2))
     stats = np.zeros((1, 3), np.int64)
-    _pairs_chunk(0, p, boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index, rmax,
-                 half, heads, back, prune, rounds, nearest, R1, R2, stats[0], hints)
+    _pairs_chunk(0, p, boxes, I, J, sel, seen, back, table, heads, params, inner, outer, gin,
+                 gout, use_index, nearest, R1, R2, stats[0], hints)
     return R1, R2, stats
 
 
 @njit(**_PAR_JIT)
-def _pairs_parallel(boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_index, rmax,
-                    half, heads, back, prune, rounds, nearest, hints, chunks):
+def _pairs_parallel(boxes, I, J, sel, seen, back, table, heads, params, inner, outer, gin,
+                    gout, use_index, nearest, hints, chunks):
     """:func:`_pairs_serial` with the pairs split into ``chunks`` taken by the threads (each
     pair depends on its own boxes only: the same results for any split)."""
     p = sel.shape[0]
@@ -283,9 +382,9 @@ def _pairs_parallel(boxes, I, J, sel, seen, occ, inner, outer, gin, gout, use_in
     R2 = np.empty((p, 2, 2))
     stats = np.zeros((chunks, 3), np.int64)
     for c in prange(chunks):
-        _pairs_chunk(c * p // chunks, (c + 1) * p // chunks, boxes, I, J, sel, seen, occ,
-                     inner, outer, gin, gout, use_index, rmax, half, heads, back, prune,
-                     rounds, nearest, R1, R2, stats[c], hints)
+        _pairs_chunk(c * p // chunks, (c + 1) * p // chunks, boxes, I, J, sel, seen, back,
+                     table, heads, params, inner, outer, gin, gout, use_index, nearest, R1, R2,
+                     stats[c], hints)
     return R1, R2, stats
 
 
@@ -304,12 +403,12 @@ def scatter(boxes, I, J, sel, to_i, to_j, R1, R2):
     return new
 
 
-def _fov_args(fov, n: int, p: int) -> tuple:
-    """``fov`` = ``None`` or ``(half, heads, back)`` checked: ``half`` float, ``heads``
-    float64 ``(n, 2)``, ``back`` int8 ``(p,)`` or ``None``."""
-    if fov is None:
-        return INF, _NO_HEADS, _NO_BACK
-    half, heads, back = fov
+def _direction_args(fov, table, n: int, p: int) -> tuple:
+    """``fov`` = ``None`` or ``(heads, back)`` checked: ``heads`` float64 ``(n, 2)``,
+    ``back`` int8 ``(p,)`` or ``None``; none when the table has no directional condition."""
+    if fov is None or not _is_directional(table):
+        return _NO_HEADS, _NO_BACK
+    heads, back = fov
     heads = np.ascontiguousarray(heads, dtype=np.float64)
     if heads.shape != (n, 2):
         raise ValueError(f"heads: expected the heading intervals ({n}, 2), got {heads.shape}")
@@ -320,16 +419,31 @@ def _fov_args(fov, n: int, p: int) -> tuple:
         if back.shape != (p,):
             raise ValueError(f"back: expected one reverse reading per pair ({p},), got "
                              f"{back.shape}")
-    return float(half), heads, back
+    return heads, back
 
 
-def _pairs(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, nearest, hints,
-           index, parallel, fov=None):
+def _params_args(params, table, p: int) -> np.ndarray:
+    if params is None:
+        return _NO_PARAMS
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    if params.ndim != 3 or params.shape[:2] != (p, table.shape[0]):
+        raise ValueError(f"params: expected the per-reading parameters ({p}, "
+                         f"{table.shape[0]}, k), got {params.shape}")
+    return params
+
+
+def _segments(inner, outer, index: bool) -> tuple:
+    return inner, outer, grid_for(inner).args(), grid_for(outer).args(), bool(index)
+
+
+def _pairs(boxes, I, J, sel, seen, model, nearest, hints, index, parallel, fov=None,
+           params=None):
     """Contract pairs ``sel`` (threads or not): ``(R1, R2)``, counted in :data:`STATS`."""
     t0 = time.perf_counter()
-    half, heads, back = _fov_args(fov, len(boxes), len(I))
-    gin = _grid_args(inner)
-    gout = _grid_args(outer)
+    table, inner, outer = _check_model(model)
+    heads, back = _direction_args(fov, table, len(boxes), len(I))
+    params = _params_args(params, table, len(I))
+    segments = _segments(inner, outer, index)
     p = len(sel)
     if parallel is None:
         parallel = use_threads(p, PARALLEL_MIN)
@@ -337,15 +451,13 @@ def _pairs(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, neare
         chunks = max(1, min(p // 16, 16 * get_num_threads()))
         before = set_parallel_chunksize(1)  # chunks handed out as threads free up
         try:
-            R1, R2, stats = _pairs_parallel(boxes, I, J, sel, seen, occ, inner, outer, gin,
-                                            gout, bool(index), rmax, half, heads, back, prune,
-                                            rounds, nearest, hints, chunks)
+            R1, R2, stats = _pairs_parallel(boxes, I, J, sel, seen, back, table, heads, params,
+                                            *segments, nearest, hints, chunks)
         finally:
             set_parallel_chunksize(before)
     else:
-        R1, R2, stats = _pairs_serial(boxes, I, J, sel, seen, occ, inner, outer, gin, gout,
-                                      bool(index), rmax, half, heads, back, prune, rounds,
-                                      nearest, hints)
+        R1, R2, stats = _pairs_serial(boxes, I, J, sel, seen, back, table, heads, params,
+                                      *segments, nearest, hints)
     _count(stats.sum(axis=0), t0)
     return R1, R2
 
@@ -358,25 +470,25 @@ def _checked_hints(hints, p: int) -> np.ndarray:
     return hints
 
 
-def pair_results(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, nearest, *,
-                 hints=None, index: bool = True, parallel: bool | None = None, fov=None):
+def pair_results(boxes, I, J, sel, seen, model, nearest, *, hints=None, index: bool = True,
+                 parallel: bool | None = None, fov=None, params=None):
     """Pairs ``k`` in ``sel`` contracted from ``boxes`` ``(n, 2, 2)`` (finite, C-contiguous
-    float64; ``I``, ``J``, ``sel`` int64, ``seen`` bool) by their readings ``seen[k]``:
-    ``(R1, R2)``, ``R1[q]`` for robot ``I[sel[q]]`` and ``R2[q]`` for ``J[sel[q]]``,
-    canonical-empty pairs where inconsistent. ``hints``: int64 ``(len(I), 2)``, -1 at
-    first, kept by the caller from sweep to sweep (and step to step, for the same pairs),
-    updated in place: the segment that hid each box of a pair whole, tried first next time
-    (:func:`visloc.core.occlusion.occlusion_pair`; the same results, faster).
-    ``fov``: ``(half, heads, back)`` for a field of view of half-angle ``half``: ``heads``
-    ``(n, 2)`` every robot's heading interval (its camera axis), ``back`` ``(len(I),)``
-    int8 the reverse readings (robot ``J[k]`` about ``I[k]``; -1 none) or ``None``."""
-    return _pairs(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, nearest,
-                  _checked_hints(hints, len(I)), index, parallel, fov)
+    float64; ``I``, ``J``, ``sel`` int64, ``seen`` bool) by their readings ``seen[k]`` under
+    ``model`` (:data:`Model`): ``(R1, R2)``, ``R1[q]`` for robot ``I[sel[q]]`` and ``R2[q]``
+    for ``J[sel[q]]``, canonical-empty pairs where inconsistent. ``hints``: int64
+    ``(len(I), 2)``, -1 at first, kept by the caller from sweep to sweep (and step to step,
+    for the same pairs), updated in place: the segment that hid each box of a pair whole,
+    tried first next time (:func:`visloc.core.occlusion.occlusion_pair`; the same results,
+    faster). ``fov``: ``(heads, back)`` for a directional model: ``heads`` ``(n, 2)`` every
+    robot's camera axis interval, ``back`` ``(len(I),)`` int8 the reverse readings (robot
+    ``J[k]`` about ``I[k]``; -1 none) or ``None``. ``params``: ``(len(I), c, k)`` the
+    per-reading parameters of the table's conditions, or ``None``."""
+    return _pairs(boxes, I, J, sel, seen, model, nearest, _checked_hints(hints, len(I)),
+                  index, parallel, fov, params)
 
 
-def sweep(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, nearest, *,
-          to_i=None, to_j=None, hints=None, index: bool = True, parallel: bool | None = None,
-          fov=None):
+def sweep(boxes, I, J, sel, seen, model, nearest, *, to_i=None, to_j=None, hints=None,
+          index: bool = True, parallel: bool | None = None, fov=None):
     """One sweep of the fixpoint update: :func:`pair_results`, then every robot's box
     intersected with its pairs' results. Returns ``(new, R1, R2)``: the new boxes and the
     results. ``to_i``, ``to_j`` (bool per pair, default all): whether a result is applied
@@ -395,39 +507,36 @@ def sweep(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds, neares
     to_i = ones if to_i is None else np.ascontiguousarray(to_i, dtype=np.bool_)
     to_j = ones if to_j is None else np.ascontiguousarray(to_j, dtype=np.bool_)
     seen = np.ascontiguousarray(seen, dtype=np.bool_)
-    R1, R2 = pair_results(boxes, I, J, sel, seen, occ, inner, outer, rmax, prune, rounds,
-                          nearest, hints=hints, index=index, parallel=parallel, fov=fov)
+    R1, R2 = pair_results(boxes, I, J, sel, seen, model, nearest, hints=hints, index=index,
+                          parallel=parallel, fov=fov)
     return scatter(boxes, I, J, sel, to_i, to_j, R1, R2), R1, R2
 
 
-def _grid_args(segs: np.ndarray) -> tuple:
-    return grid_for(segs).args()
-
-
-def contract_pairs(B1, B2, seen, occ, inner, outer, rmax, prune, rounds, nearest, *,
-                   index: bool = True, parallel: bool | None = None, fov=None):
+def contract_pairs(B1, B2, seen, model, nearest, *, index: bool = True,
+                   parallel: bool | None = None, fov=None, params=None):
     """Every pair ``k`` contracted from its own boxes ``(B1[k], B2[k])`` by its reading
-    ``seen[k]``; returns ``(R1, R2)``, canonical-empty pairs where inconsistent.
+    ``seen[k]`` under ``model`` (:data:`Model`); returns ``(R1, R2)``, canonical-empty pairs
+    where inconsistent.
 
     ``index``: candidate segments from the segment sets' grids (built once per array), else
     from a scan (the same results); ``parallel``: threads for the batch (default: when it
     has at least :data:`PARALLEL_MIN` pairs and a core is free,
     :func:`visloc.core.threads.use_threads`; the same results either way). ``fov``:
-    ``(half, h1, h2, back)``: a field of view of half-angle ``half``, ``h1``, ``h2`` ``(p, 2)``
-    the heading intervals of the robots of ``B1`` (the observers) and ``B2`` (``None`` when
-    ``back`` is), ``back`` ``(p,)`` the readings of ``B2``'s robots about ``B1``'s or
-    ``None``."""
+    ``(h1, h2, back)`` for a directional model: ``h1``, ``h2`` ``(p, 2)`` the camera axes of
+    the robots of ``B1`` (the observers) and ``B2`` (``None`` when ``back`` is), ``back``
+    ``(p,)`` the readings of ``B2``'s robots about ``B1``'s or ``None``. ``params``: the
+    per-reading parameters ``(p, c, k)``, or ``None``."""
     p = len(B1)
     boxes = np.concatenate([np.asarray(B1, dtype=np.float64), np.asarray(B2, dtype=np.float64)])
     I = np.arange(p, dtype=np.int64)
     spec = None
     if fov is not None:
-        half, h1, h2, back = fov
+        h1, h2, back = fov
         h1 = np.asarray(h1, dtype=np.float64).reshape(p, 2)
         h2 = np.full((p, 2), np.nan) if h2 is None else np.asarray(h2, np.float64).reshape(p, 2)
-        spec = (half, np.concatenate([h1, h2]), back)
-    return _pairs(boxes, I, I + p, I, np.ascontiguousarray(seen, dtype=np.bool_), occ, inner,
-                  outer, rmax, prune, rounds, nearest, _NO_HINTS, index, parallel, spec)
+        spec = (np.concatenate([h1, h2]), back)
+    return _pairs(boxes, I, I + p, I, np.ascontiguousarray(seen, dtype=np.bool_), model,
+                  nearest, _NO_HINTS, index, parallel, spec, params)
 
 
 def _count(tot, t0: float) -> None:
@@ -438,15 +547,13 @@ def _count(tot, t0: float) -> None:
 
 
 @njit(**JIT)
-def _paper_pass(boxes, predicted, I, J, seen, occ, inner, outer, gin, gout, use_index, rmax,
-                half, heads, prune, rounds, nearest, frozen, events, stats):
-    ws_in = workspace(inner.shape[0])
-    ws_out = workspace(outer.shape[0])
-    inmax = segment_scale(inner)
-    outmax = segment_scale(outer)
+def _paper_pass(boxes, predicted, I, J, seen, table, heads, inner, outer, gin, gout, use_index,
+                nearest, frozen, events, stats):
+    occ = _occlusion_data(inner, outer, gin, gout, use_index)
     scratch = np.empty((4, 2, 2))
-    fov = not math.isinf(half) and heads.shape[0] > 0
-    cx = _NO_CONE
+    cam = heads.shape[0] > 0 and _has_directional(table)
+    none = np.zeros((table.shape[0], 0))
+    ax = (math.nan, math.nan)
     ne = 0
     for k in range(I.shape[0]):
         i, j = I[k], J[k]
@@ -454,10 +561,9 @@ def _paper_pass(boxes, predicted, I, J, seen, occ, inner, outer, gin, gout, use_
             continue
         X = (boxes[i, 0, 0], boxes[i, 0, 1], boxes[i, 1, 0], boxes[i, 1, 1])
         Y = (boxes[j, 0, 0], boxes[j, 0, 1], boxes[j, 1, 0], boxes[j, 1, 1])
-        if fov:
-            cx = cones(heads[i, 0], heads[i, 1], half, nearest)
-        X1, Y1, _ = model_pair(X, Y, seen[k], occ, inner, outer, inmax, outmax, gin, gout,
-                               use_index, ws_in, ws_out, rmax, fov, cx, prune, rounds, nearest,
+        if cam:
+            ax = (heads[i, 0], heads[i, 1])
+        X1, Y1, _ = model_pair(X, Y, seen[k], _ALL, table, cam, ax, none, occ, nearest,
                                scratch, stats, (-1, -1))
         stats[0] += 1
         if _empty(X1) or _empty(Y1):
@@ -472,22 +578,22 @@ def _paper_pass(boxes, predicted, I, J, seen, occ, inner, outer, gin, gout, use_
     return ne
 
 
-def paper_pass(boxes, predicted, I, J, seen, occ, inner, outer, rmax, prune, rounds, nearest,
-               frozen, events, *, index: bool = True, fov=None):
+def paper_pass(boxes, predicted, I, J, seen, model, nearest, frozen, events, *,
+               index: bool = True, heads=None):
     """The paper's sequential pass (Algorithm 2) over ordered pairs ``(I[k], J[k])`` (robot
-    ``I[k]``'s reading about ``J[k]``), in place.
+    ``I[k]``'s reading about ``J[k]``) under ``model`` (:data:`Model`), in place.
 
     A box emptied is reset to ``predicted`` and frozen (it takes no further part in this
     pass), and ``events[e] = (k, robot)`` is recorded. Returns the number of events.
-    ``fov``: ``(half, heads)``, as in :func:`pair_results` (no reverse readings here).
+    ``heads``: ``(n, 2)`` every robot's camera axis, for a directional model (no reverse
+    readings here).
     """
     t0 = time.perf_counter()
     stats = np.zeros(3, np.int64)
-    half, heads, _ = _fov_args(None if fov is None else (fov[0], fov[1], None), len(boxes),
-                               len(I))
-    ne = _paper_pass(boxes, predicted, I, J, seen, occ, inner, outer, _grid_args(inner),
-                     _grid_args(outer), bool(index), rmax, half, heads, prune, rounds, nearest,
-                     frozen, events, stats)
+    table, inner, outer = _check_model(model)
+    h, _ = _direction_args(None if heads is None else (heads, None), table, len(boxes), len(I))
+    ne = _paper_pass(boxes, predicted, I, J, seen, table, h, *_segments(inner, outer, index),
+                     nearest, frozen, events, stats)
     _count(stats, t0)
     return int(ne)
 
@@ -514,11 +620,11 @@ def warm_parallel() -> None:
     box = np.array([[[0.0, 1.0], [0.0, 1.0]]] * 2)
     seg = np.array([[[2.0, -1.0], [2.0, 5.0]]])
     nearest = rounds_to_nearest()
+    model = model_of(seg, seg, max_range=2.0)
     for seen in (True, False):
-        contract_pairs(box, box + 3.0, np.array([seen, seen]), True, seg, seg, 2.0, True, 1,
-                       nearest, parallel=True)
+        contract_pairs(box, box + 3.0, np.array([seen, seen]), model, nearest, parallel=True)
     boxes = np.concatenate([box, box + 3.0])
     I, J = np.array([0, 1]), np.array([2, 3])
     for par in (False, True):
-        sweep(boxes, I, J, np.array([0, 1]), np.array([True, False]), True, seg, seg, np.inf,
-              True, 1, nearest, parallel=par)
+        sweep(boxes, I, J, np.array([0, 1]), np.array([True, False]), model_of(seg, seg),
+              nearest, parallel=par)

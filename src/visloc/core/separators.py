@@ -12,9 +12,9 @@ turn) and ``~a`` (:class:`Not`: ``holds`` and ``fails`` swapped), composable wit
 built-in and Python separators alike (on the Python path, each built-in part compiled).
 
 Built-in separators (:class:`Occlusion`, :class:`MaxRange`, :class:`FieldOfView`) carry a
-compiled
-:class:`Program`; a conjunction of built-ins is one program, so it runs in one compiled call
-per batch (:data:`COMPILED` counts them). A separator written in Python subclasses
+:class:`Compiled` form, rows of the compiled condition table (:mod:`visloc.core.kernels`); a
+conjunction of built-ins is one table, so it runs in one compiled call per batch
+(:data:`COMPILED` counts them). A separator written in Python subclasses
 :class:`Separator` and implements ``_holds`` and ``_fails`` on checked ``(p, 2, 2)`` arrays;
 it works anywhere a built-in does, on the (slower) Python path.
 
@@ -41,7 +41,7 @@ from visloc.core.boxes import as_segments, check_pairs, restore_shape
 from visloc.core.interval import add_down, add_up, empty_boxes, hull
 from visloc.core.rounding import rounds_to_nearest
 
-__all__ = ["Separator", "Condition", "Program", "Occlusion", "MaxRange", "FieldOfView", "All",
+__all__ = ["Separator", "Condition", "Compiled", "Occlusion", "MaxRange", "FieldOfView", "All",
            "Any", "Not", "VisibilityModel", "COMPILED"]
 
 #: How often the compiled path ran: ``calls`` (batches) and ``pairs`` (pairs contracted).
@@ -50,66 +50,89 @@ COMPILED = {"calls": 0, "pairs": 0}
 _NO_SEGMENTS = np.zeros((0, 2, 2))
 
 
-@dataclass(frozen=True)
-class Program:
-    """The compiled form of a conjunction of built-in conditions (see :mod:`.kernels`).
+#: The order of the kinds in a compiled model's condition table: "seen" applies them in
+#: this order, "not seen" in the reverse one (the cheap conditions first).
+_KIND_ORDER = (kernels.OCCLUSION, kernels.RANGE, kernels.FOV)
 
-    ``occlusion``: whether a line-of-sight condition is present, over ``inner`` (seen) and
-    ``outer`` (not seen) segments; ``max_range``: the range limit (``inf``: none);
-    ``prune``: candidate-segment pruning (exact); ``rounds``: how often the occlusion
-    contractors repeat their two phases per pair; ``fov_half``: the field of view's
-    half-angle in radians (``inf``: none).
+
+@dataclass(frozen=True)
+class Compiled:
+    """The compiled form of a conjunction of built-in conditions: the rows of the condition
+    table (:mod:`.kernels`; a row ``(kind, parameters...)``, one per kind, in
+    :data:`_KIND_ORDER`) and the map's ``inner`` and ``outer`` segments (occlusion).
+
+    ``a & b`` merges the rows kind by kind: one occlusion over both segment sets (pruning if
+    both prune, the larger ``rounds``), the smaller range; at most one field of view.
     """
 
-    occlusion: bool = False
+    rows: tuple[tuple[float, ...], ...] = ()
     inner: np.ndarray = field(default_factory=lambda: _NO_SEGMENTS)
     outer: np.ndarray = field(default_factory=lambda: _NO_SEGMENTS)
-    max_range: float = math.inf
-    prune: bool = True
-    rounds: int = 1
-    fov_half: float = math.inf
 
-    def __and__(self, other: Program) -> Program:
-        if not (math.isinf(self.fov_half) or math.isinf(other.fov_half)):
-            raise ValueError("a model has at most one field of view")
-        return Program(
-            occlusion=self.occlusion or other.occlusion,
+    def row(self, kind: int) -> tuple[float, ...] | None:
+        """The row of ``kind``, or None."""
+        for r in self.rows:
+            if int(r[0]) == kind:
+                return r
+        return None
+
+    def __and__(self, other: Compiled) -> Compiled:
+        rows = []
+        for kind in _KIND_ORDER:
+            a, b = self.row(kind), other.row(kind)
+            if a is None or b is None:
+                if a is not None or b is not None:
+                    rows.append(a if b is None else b)
+                continue
+            if kind == kernels.FOV:
+                raise ValueError("a model has at most one field of view")
+            if kind == kernels.OCCLUSION:
+                rows.append((kind, float(a[1] and b[1]), max(a[2], b[2]), 0.0))
+            else:
+                rows.append((kind, min(a[1], b[1]), 0.0, 0.0))
+        return Compiled(
+            rows=tuple(rows),
             inner=np.ascontiguousarray(np.concatenate([self.inner, other.inner])),
-            outer=np.ascontiguousarray(np.concatenate([self.outer, other.outer])),
-            max_range=min(self.max_range, other.max_range),
-            prune=self.prune and other.prune,
-            rounds=max(self.rounds, other.rounds),
-            fov_half=min(self.fov_half, other.fov_half),
-        )
+            outer=np.ascontiguousarray(np.concatenate([self.outer, other.outer])))
+
+    @property
+    def model(self) -> kernels.Model:
+        """The kernels' :data:`~visloc.core.kernels.Model` ``(table, inner, outer)``."""
+        table = np.array(self.rows, dtype=np.float64).reshape(len(self.rows), kernels.ROW)
+        return table, self.inner, self.outer
 
     def args(self) -> tuple:
-        return (self.occlusion, self.inner, self.outer, float(self.max_range), self.prune,
-                int(self.rounds))
+        """The model arguments of the kernels' batch functions (``(model,)``)."""
+        return (self.model,)
+
+    @property
+    def fov_half(self) -> float:
+        """The field of view's half-angle (radians; ``inf``: none)."""
+        r = self.row(kernels.FOV)
+        return math.inf if r is None else r[1]
 
     @property
     def directional(self) -> bool:
         """Whether the readings depend on who observes whom (a field of view)."""
-        return not math.isinf(self.fov_half)
+        return self.row(kernels.FOV) is not None
 
     def contract(self, X, Y, seen, fov=None):
         """Compiled contraction of checked, finite pairs ``(p, 2, 2)`` by readings ``(p,)``;
         ``fov``: ``(axes, axes2, back)`` (:meth:`Separator._contract_checked`)."""
         COMPILED["calls"] += 1
         COMPILED["pairs"] += len(X)
-        spec = None
-        if self.directional:
-            if fov is None:
-                raise ValueError("a field of view needs the observers' camera axes (axes=)")
-            spec = (self.fov_half, *fov)
+        if self.directional and fov is None:
+            raise ValueError("a field of view needs the observers' camera axes (axes=)")
         return kernels.contract_pairs(X, Y, np.ascontiguousarray(seen, dtype=np.bool_),
-                                      *self.args(), rounds_to_nearest(), fov=spec)
+                                      self.model, rounds_to_nearest(),
+                                      fov=fov if self.directional else None)
 
 
 class Separator:
     """Base of every separator: the pair of contractors of one condition for seeing."""
 
     #: The compiled form (built-in separators and their conjunctions), else ``None``.
-    program: Program | None = None
+    program: Compiled | None = None
 
     # -- to implement in a Python separator (checked, finite (p, 2, 2) arrays) -------------
     def _holds(self, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -250,9 +273,9 @@ class Separator:
             COMPILED["calls"] += 1
             COMPILED["pairs"] += len(I)
             ev = np.zeros((2 * len(I), 2), dtype=np.int64)
-            fov = (self.program.fov_half, axes) if self.directional else None
-            ne = kernels.paper_pass(boxes, predicted, I, J, seen, *self.program.args(),
-                                    rounds_to_nearest(), frozen, ev, fov=fov)
+            ne = kernels.paper_pass(boxes, predicted, I, J, seen, self.program.model,
+                                    rounds_to_nearest(), frozen, ev,
+                                    heads=axes if self.directional else None)
             return [(int(k), int(r)) for k, r in ev[:ne].tolist()]
         events = []
         for k, (i, j, s) in enumerate(zip(I.tolist(), J.tolist(), seen.tolist(), strict=True)):
@@ -300,8 +323,9 @@ class Occlusion(Separator):
         self.rounds = int(rounds)
         if self.rounds < 1:
             raise ValueError(f"rounds: expected an integer >= 1, got {rounds}")
-        self.program = Program(occlusion=True, inner=self.inner, outer=self.outer,
-                               prune=self.prune, rounds=self.rounds)
+        self.program = Compiled(rows=((kernels.OCCLUSION, float(self.prune),
+                                       float(self.rounds), 0.0),),
+                                inner=self.inner, outer=self.outer)
 
     def __repr__(self) -> str:
         return f"Occlusion(inner={len(self.inner)}, outer={len(self.outer)})"
@@ -316,7 +340,7 @@ class MaxRange(Separator):
         if not (r > 0 and math.isfinite(r)):
             raise ValueError(f"max range: expected a finite r > 0 metres, got {r}")
         self.r = r
-        self.program = Program(max_range=r)
+        self.program = Compiled(rows=((kernels.RANGE, r, 0.0, 0.0),))
 
     def __repr__(self) -> str:
         return f"MaxRange({self.r})"
@@ -346,7 +370,7 @@ class FieldOfView(Separator):
         whole = half >= math.pi  # the whole circle: no condition at all
         self.half_angle = math.pi if whole else half
         self.mount = m
-        self.program = Program() if whole else Program(fov_half=half)
+        self.program = Compiled() if whole else Compiled(rows=((kernels.FOV, half, 0.0, 0.0),))
 
     def axes(self, headings: np.ndarray) -> np.ndarray:
         h = np.asarray(headings, dtype=np.float64)
@@ -467,7 +491,7 @@ class All(_Combination):
     """Conjunction: seen ⇔ every part holds; not seen ⇔ some part fails.
 
     ``holds`` applies each part's ``holds`` in turn; ``fails`` is the hull of the union of the
-    parts' ``fails``. A conjunction of built-ins is compiled as one :class:`Program`.
+    parts' ``fails``. A conjunction of built-ins is compiled as one :class:`Compiled` table.
     """
 
     def __init__(self, conditions) -> None:

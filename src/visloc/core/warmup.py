@@ -83,10 +83,11 @@ def _compile_all() -> None:
     seg = np.array([[[2.0, -1.0], [2.0, 5.0]]])
     nearest = rounds_to_nearest()
     for seen in (True, False):
-        kernels.contract_pairs(box, far, np.array([seen]), True, seg, seg, 2.0, True, 1, nearest)
+        kernels.contract_pairs(box, far, np.array([seen]),
+                               kernels.model_of(seg, seg, max_range=2.0), nearest)
     pairs = np.concatenate([box, far])
     kernels.paper_pass(pairs.copy(), pairs.copy(), np.array([0, 1]), np.array([1, 0]),
-                       np.array([True, False]), True, seg, seg, np.inf, True, 1, nearest,
+                       np.array([True, False]), kernels.model_of(seg, seg), nearest,
                        np.zeros(2, np.bool_), np.zeros((4, 2), np.int64))
     ring = np.array([[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75]])
     free = FreeSpace([ring])
@@ -96,7 +97,7 @@ def _compile_all() -> None:
         fixpoint.contract_prior(pairs, form, nearest)
         for q in (None, 1):
             fixpoint.fixpoint(pairs, I, J, np.array([False]), np.ones(1, np.bool_),
-                              np.ones(1, np.bool_), (True, seg, seg, np.inf, True, 1), form,
+                              np.ones(1, np.bool_), (kernels.model_of(seg, seg),), form,
                               tol=1e-6, max_sweeps=2, nearest=nearest,
                               hints=np.full((1, 2), -1, np.int64), outliers=q)
     fixpoint.combine_latest(pairs, pairs, np.zeros(2, np.bool_), I, J, pairs[:1], pairs[1:], 1)

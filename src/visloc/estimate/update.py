@@ -262,7 +262,7 @@ def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps,
                        table=None, axes=None, back=None, outliers=None, latest=None):
     """:func:`fixpoint` by :func:`visloc.core.fixpoint.fixpoint`."""
     _check_axes(model, axes)
-    fov = (model.program.fov_half, axes, back) if model.directional else None
+    fov = (axes, back) if model.directional else None
     n = len(boxes)
     if table is not None and table.shape != (n * n, 2):
         raise ValueError(f"hints: expected an int64 table of shape ({n * n}, 2)")
