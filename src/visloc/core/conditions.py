@@ -19,11 +19,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Param", "Kind", "KINDS", "ConditionSpec", "SensorSpec"]
+__all__ = ["Param", "Kind", "KINDS", "register", "within", "ConditionSpec", "SensorSpec"]
 
 
 @dataclass(frozen=True)
@@ -41,14 +42,18 @@ class Param:
 class Kind:
     """A row of the condition table: ``name``, ``params``, whether it is ``symmetric`` (the
     same for i about j as for j about i), ``build(params, env)`` its separator, ``text``
-    its parameters in words, and ``vacuous(params)`` True when it constrains nothing (a
-    360° field of view): such a condition is dropped from the normal form."""
+    its parameters in words, ``sense(d, headings, clear, params)`` the simulated sensor's
+    exact test (``(n, n)`` bool, ``[i, j]`` the condition holds for robot i about robot j,
+    from ``d[i, j] = x_j − x_i`` ``(n, n, 2)``, the true headings ``(n,)`` and the clear lines
+    of sight ``clear`` ``(n, n)``), and ``vacuous(params)`` True when it constrains nothing
+    (a 360° field of view): such a condition is dropped from the normal form."""
 
     name: str
     params: tuple[Param, ...]
     symmetric: bool
     build: Callable[[Mapping[str, float], Any], Any]
     text: Callable[[Mapping[str, float]], str]
+    sense: Callable[..., np.ndarray]
     vacuous: Callable[[Mapping[str, float]], bool] = lambda p: False
 
 
@@ -70,22 +75,61 @@ def _fov(p, env):
     return FieldOfView(math.radians(p["degrees"]) / 2.0, math.radians(p["mount"]))
 
 
+def within(d: np.ndarray, r: float) -> np.ndarray:
+    """``|d| <= r`` for vectors ``(..., 2)``, exactly (floats, and rational arithmetic where
+    the float comparison is too close to tell)."""
+    sq = d[..., 0] ** 2 + d[..., 1] ** 2
+    r2 = r * r
+    out = sq <= r2
+    unsure = np.abs(sq - r2) <= 1e-12 * r2
+    fr = Fraction(r) ** 2
+    for idx in zip(*np.nonzero(unsure), strict=True):
+        dx, dy = Fraction(float(d[idx][0])), Fraction(float(d[idx][1]))
+        out[idx] = dx * dx + dy * dy <= fr
+    return out
+
+
+def _in_cone(d, headings, clear, p) -> np.ndarray:
+    """The bearing of ``d`` within the camera's axis (heading + mount) ± half the field of
+    view, in floats (``atan2`` in the camera's frame); ``d = 0`` counts as inside."""
+    half = math.radians(p["degrees"]) / 2.0
+    axis = np.asarray(headings, dtype=np.float64) + math.radians(p["mount"])
+    c, s = np.cos(axis)[:, None], np.sin(axis)[:, None]
+    along = c * d[..., 0] + s * d[..., 1]
+    across = c * d[..., 1] - s * d[..., 0]
+    bearing = np.arctan2(across, along)
+    zero = (d[..., 0] == 0) & (d[..., 1] == 0)
+    return (np.abs(bearing) <= half) | zero
+
+
 def _fov_text(p) -> str:
     return f"field of view {p['degrees']:g} deg" + (
         f" (mount {p['mount']:g} deg)" if p["mount"] else "")
 
 
 #: The condition kinds, by name (the table a new condition is added to).
-KINDS: dict[str, Kind] = {k.name: k for k in (
-    Kind("occlusion", (), True, _occlusion, lambda p: "line of sight"),
-    Kind("max_range", (Param("r", None, lambda v: v > 0 and math.isfinite(v),
-                             "a finite range > 0 metres"),),
-         True, _max_range, lambda p: f"range {p['r']:g} m"),
-    Kind("fov", (Param("degrees", None, lambda v: 0 < v <= 360,
-                       "a field of view in (0, 360] degrees"),
-                 Param("mount", 0.0, math.isfinite, "a finite angle in degrees")),
-         False, _fov, _fov_text, vacuous=lambda p: p["degrees"] == 360),
-)}
+KINDS: dict[str, Kind] = {}
+
+
+def register(kind: Kind) -> Kind:
+    """Add ``kind`` to :data:`KINDS` (a new condition; docs/extending.md). ValueError if the
+    name is taken."""
+    if kind.name in KINDS:
+        raise ValueError(f"kind: {kind.name!r} is a condition kind already")
+    KINDS[kind.name] = kind
+    return kind
+
+
+register(Kind("occlusion", (), True, _occlusion, lambda p: "line of sight",
+              lambda d, headings, clear, p: np.asarray(clear, dtype=bool)))
+register(Kind("max_range", (Param("r", None, lambda v: v > 0 and math.isfinite(v),
+                                  "a finite range > 0 metres"),),
+              True, _max_range, lambda p: f"range {p['r']:g} m",
+              lambda d, headings, clear, p: within(d, p["r"])))
+register(Kind("fov", (Param("degrees", None, lambda v: 0 < v <= 360,
+                            "a field of view in (0, 360] degrees"),
+                      Param("mount", 0.0, math.isfinite, "a finite angle in degrees")),
+              False, _fov, _fov_text, _in_cone, vacuous=lambda p: p["degrees"] == 360))
 
 
 def _number(v: Any, where: str) -> float:
@@ -148,6 +192,10 @@ class ConditionSpec:
 
     def text(self) -> str:
         return self.row.text(self.values)
+
+    def sense(self, d: np.ndarray, headings: np.ndarray, clear: np.ndarray) -> np.ndarray:
+        """The simulated sensor's exact test of the condition (:attr:`Kind.sense`)."""
+        return self.row.sense(d, headings, clear, self.values)
 
 
 def _as_condition(c: Any, where: str) -> ConditionSpec:

@@ -15,9 +15,7 @@ field of view readings are ordered: i may see j while j does not see i.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
-from fractions import Fraction
 
 import numpy as np
 
@@ -53,29 +51,8 @@ class Sensor:
             return seen
         p = np.asarray(positions, dtype=np.float64)
         d = p[None, :, :] - p[:, None, :]  # d[i, j] = x_j - x_i
-        if spec.max_range is not None:
-            seen &= _within(d, spec.max_range)
-        if spec.fov is not None:
-            half = math.radians(spec.fov) / 2.0
-            axis = np.asarray(headings, dtype=np.float64) + math.radians(spec.mount)
-            c, s = np.cos(axis)[:, None], np.sin(axis)[:, None]
-            along = c * d[..., 0] + s * d[..., 1]
-            across = c * d[..., 1] - s * d[..., 0]
-            bearing = np.arctan2(across, along)
-            zero = (d[..., 0] == 0) & (d[..., 1] == 0)
-            seen &= (np.abs(bearing) <= half) | zero
+        for c in spec.conditions:  # each kind's own exact test (its row of the table)
+            if c.kind != "occlusion":
+                seen &= c.sense(d, headings, clear)
         np.fill_diagonal(seen, True)
         return seen
-
-
-def _within(d: np.ndarray, r: float) -> np.ndarray:
-    """``|d| <= r`` for vectors ``(..., 2)``, exactly."""
-    sq = d[..., 0] ** 2 + d[..., 1] ** 2
-    r2 = r * r
-    out = sq <= r2
-    unsure = np.abs(sq - r2) <= 1e-12 * r2
-    fr = Fraction(r) ** 2
-    for idx in zip(*np.nonzero(unsure), strict=True):
-        dx, dy = Fraction(float(d[idx][0])), Fraction(float(d[idx][1]))
-        out[idx] = dx * dx + dy * dy <= fr
-    return out

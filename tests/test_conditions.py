@@ -1,0 +1,169 @@
+"""Every condition kind of the table (:data:`visloc.core.conditions.KINDS`), tested the same
+way: a new kind gets these tests by being a row there and having its oracle here.
+
+For each kind and each of its example parameter rows: sampled soundness against the exact
+oracle (random boxes, points in them, a true heading in the compass interval; the condition
+decided exactly at each pair of points; every pair consistent with the reading survives),
+for the condition alone, its complement ``~c``, and its union ``c | d`` and intersection
+``c & d`` with the next kind of the table; the compiled path (one call for a conjunction of
+built-ins) equals the Python path (the parts one by one, in turn or hulled); and the
+simulated sensor's test of the kind agrees with the oracle.
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from oracle import crosses, sample_box
+
+from visloc.core.conditions import KINDS as _KINDS
+from visloc.core.conditions import ConditionSpec
+
+#: The table as the library defines it (a snapshot: a kind registered later at run time,
+#: e.g. by the docs' example, is not the library's).
+KINDS = dict(_KINDS)
+MARGIN = 1e-7  # samples this close (rad) to a cone's edge are ambiguous in floats: skipped
+WALL = np.array([[[0.0, -1.5], [0.5, 1.5]]])
+MAP = SimpleNamespace(inner=WALL, outer=WALL, name="wall")
+
+
+def _occlusion(p, q, heading, prm):
+    return not crosses(p, q, WALL[0, 0], WALL[0, 1]), True
+
+
+def _max_range(p, q, heading, prm):
+    d2 = sum((Fraction(float(a)) - Fraction(float(b))) ** 2 for a, b in zip(p, q, strict=True))
+    return d2 <= Fraction(prm["r"]) ** 2, True
+
+
+def _fov(p, q, heading, prm):
+    d = q - p
+    if math.hypot(d[0], d[1]) < 1e-9:
+        return True, False
+    axis = heading + math.radians(prm.get("mount", 0.0))
+    rel = (math.atan2(d[1], d[0]) - axis + math.pi) % (2 * math.pi) - math.pi
+    half = math.radians(prm["degrees"]) / 2
+    return abs(rel) <= half, abs(abs(rel) - half) > MARGIN
+
+
+#: kind -> (example parameter rows, the exact oracle ``(p, q, heading, params) ->
+#: (holds, decidable)``).
+ORACLES = {
+    "occlusion": ([{}], _occlusion),
+    "max_range": ([{"r": 0.7}, {"r": 2.5}], _max_range),
+    "fov": ([{"degrees": 60}, {"degrees": 250}, {"degrees": 90, "mount": 40}], _fov),
+}
+
+CASES = [(kind, prm) for kind in KINDS for prm in ORACLES.get(kind, ([{}], None))[0]]
+FORMS = ["plain", "not", "or", "and"]
+
+
+def _partner(kind: str) -> str:
+    names = list(KINDS)
+    return names[(names.index(kind) + 1) % len(names)]
+
+
+def _atom(kind: str, prm: dict):
+    sep = ConditionSpec.make(kind, **prm).separator(MAP)
+    truth = ORACLES[kind][1]
+    return sep, (lambda p, q, th: truth(p, q, th, prm))
+
+
+def _expression(kind: str, prm: dict, form: str):
+    sep, truth = _atom(kind, prm)
+    if form == "plain":
+        return sep, truth
+    if form == "not":
+        return ~sep, lambda p, q, th: (not truth(p, q, th)[0], truth(p, q, th)[1])
+    other = _partner(kind)
+    sep2, truth2 = _atom(other, ORACLES[other][0][0])
+
+    def both(p, q, th):
+        (a, ok_a), (b, ok_b) = truth(p, q, th), truth2(p, q, th)
+        return (a or b) if form == "or" else (a and b), ok_a and ok_b
+    return (sep | sep2) if form == "or" else (sep & sep2), both
+
+
+def test_every_kind_has_its_oracle():
+    assert set(ORACLES) == set(KINDS), "a new condition kind needs its oracle in ORACLES"
+    for kind, (examples, _) in ORACLES.items():
+        for prm in examples:
+            ConditionSpec.make(kind, **prm)  # the examples are valid rows
+
+
+def _box(c, w):
+    return np.array([[c[0] - w[0], c[0] + w[0]], [c[1] - w[1], c[1] + w[1]]], dtype=float)
+
+
+def _inside(box, p):
+    return box[0, 0] <= p[0] <= box[0, 1] and box[1, 0] <= p[1] <= box[1, 1]
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("kind, prm", CASES, ids=[f"{k}{p}" for k, p in CASES])
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=4, max_size=4),
+       st.lists(st.floats(0.05, 2.0), min_size=4, max_size=4),
+       st.floats(-4, 4), st.floats(0, 0.1), st.integers(0, 2**32 - 1))
+def test_every_consistent_sample_survives(kind, prm, form, c, w, h, herr, seed):
+    sep, truth = _expression(kind, prm, form)
+    X, Y = _box(c[:2], w[:2]), _box(c[2:], w[2:])
+    rng = np.random.default_rng(seed)
+    P, Q = sample_box(rng, X, 8), sample_box(rng, Y, 8)
+    # the observers' camera axes: the compass interval, turned by the camera's mount
+    kw = {"axes": sep.axes(np.array([[h - herr, h + herr]]))} if sep.directional else {}
+    out = {s: sep.contract(X[None], Y[None], np.array([s]), **kw) for s in (True, False)}
+    for p in P:
+        for q in Q:
+            holds, ok = truth(p, q, h - herr + rng.uniform() * 2 * herr)
+            if ok:
+                R1, R2 = out[holds]
+                assert _inside(R1[0], p) and _inside(R2[0], q), (kind, prm, form, X, Y, p, q)
+
+
+@pytest.mark.parametrize("kind, prm", CASES, ids=[f"{k}{p}" for k, p in CASES])
+def test_the_compiled_path_equals_the_python_path(kind, prm):
+    """A conjunction of this kind with the next one: one compiled call, and the Python
+    path (the parts one by one: in turn when seen, hulled when not), the same floats."""
+    from visloc.core.separators import All
+
+    parts = sorted([kind, _partner(kind)], key=list(KINDS).index)
+    seps = [_atom(k, prm if k == kind else ORACLES[k][0][0])[0] for k in parts]
+    model = All(seps)
+    if not all(s.compiled for s in seps):
+        pytest.skip("a kind written in Python has no compiled path")
+    assert model.compiled
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        X = _box(rng.uniform(-3, 3, 2), rng.uniform(0.05, 2, 2))[None]
+        Y = _box(rng.uniform(-3, 3, 2), rng.uniform(0.05, 2, 2))[None]
+        h = rng.uniform(-4, 4)
+        axes = np.array([[h - 0.02, h + 0.02]])
+        for seen in (True, False):
+            s = np.array([seen])
+            got = model.contract(X, Y, s, **({"axes": axes} if model.directional else {}))
+            want = model._one_way(X, Y, s, axes if model.directional else None)
+            assert all(np.array_equal(g, v) for g, v in zip(got, want, strict=True)), (
+                kind, prm, seen, X, Y)
+
+
+@pytest.mark.parametrize("kind, prm", CASES, ids=[f"{k}{p}" for k, p in CASES])
+def test_the_simulated_sensor_agrees_with_the_oracle(kind, prm):
+    rng = np.random.default_rng(5)
+    pos = rng.uniform(-3, 3, (12, 2))
+    headings = rng.uniform(-4, 4, 12)
+    d = pos[None, :, :] - pos[:, None, :]
+    clear = np.array([[not crosses(a, b, WALL[0, 0], WALL[0, 1]) for b in pos] for a in pos])
+    got = ConditionSpec.make(kind, **prm).sense(d, headings, clear)
+    truth = ORACLES[kind][1]
+    for i in range(12):
+        for j in range(12):
+            if i != j:
+                want, ok = truth(pos[i], pos[j], headings[i], prm)
+                assert not ok or got[i, j] == want, (kind, prm, i, j)
