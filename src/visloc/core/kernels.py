@@ -7,14 +7,15 @@ condition table ``table`` ``(c, ROW)`` float64, one row per condition (column 0 
 and outer segments (for the occlusion condition). Every condition is one kernel pair on one
 signature, :func:`condition`, the one dispatch point::
 
-    condition(kind, holds, X, Y, ax, row, rd, occ, nearest, scratch, stats, hints)
+    condition(kind, holds, X, Y, ax, table, c, rd, occ, nearest, scratch, stats, hints)
         -> (X1, Y1, hints)
 
 ``X``, ``Y``: the pair's boxes as tuples ``(xlo, xhi, ylo, yhi)``, ``X`` the observer's;
 ``holds``: contract to the points where the condition holds (else: where it fails);
 ``ax``: the observer's camera axis interval ``(lo, hi)`` (per-robot interval data);
-``row``: the condition's parameters; ``rd``: its per-reading parameters for this pair (a
-measured bearing or range, per pair and step; empty for the built-ins); ``occ``: the map's
+``table[c]``: the condition's row (its parameters ``table[c, 1:]``, read in place);
+``rd[c]``: its per-reading parameters for this pair (a measured bearing or range, per pair
+and step; empty for the built-ins); ``occ``: the map's
 segments and their grids and scratch (:func:`_occlusion_data`). A new condition is a new
 kind: its kernel pair, its row, a branch of :func:`condition`, and whether it is
 directional (:func:`directional`).
@@ -172,14 +173,14 @@ def directional(kind):
 
 
 @njit(**JIT)
-def condition(kind, holds, X, Y, ax, row, rd, occ, nearest, scratch, stats, hints):
+def condition(kind, holds, X, Y, ax, table, c, rd, occ, nearest, scratch, stats, hints):
     """The one dispatch point: the kernel pair of ``kind`` (module docstring), ``X`` the
     observer's box, contracted to "holds" or "fails". Returns ``(X1, Y1, hints)``, both
     boxes canonical-empty when the pair is inconsistent with it."""
     if kind == OCCLUSION:
         inner, outer, inmax, outmax, gin, gout, use_index, ws_in, ws_out = occ
-        prune = row[1] != 0.0
-        rounds = int(row[2])
+        prune = table[c, 1] != 0.0
+        rounds = int(table[c, 2])
         if holds:
             return occlusion_pair(X, Y, True, inner, inmax, gin[0], gin[1], gin[2], gin[3],
                                   gin[4], use_index, ws_in[0], ws_in[1], ws_in[2], prune,
@@ -188,9 +189,9 @@ def condition(kind, holds, X, Y, ax, row, rd, occ, nearest, scratch, stats, hint
                               gout[4], use_index, ws_out[0], ws_out[1], ws_out[2], prune,
                               rounds, nearest, stats, hints)
     if kind == RANGE:
-        X1, Y1 = _range(X, Y, holds, row[1], nearest, scratch)
+        X1, Y1 = _range(X, Y, holds, table[c, 1], nearest, scratch)
         return X1, Y1, hints
-    a, b = cone_angles(ax[0], ax[1], row[1], holds, nearest)  # FOV: the observer's cone
+    a, b = cone_angles(ax[0], ax[1], table[c, 1], holds, nearest)  # FOV: the observer's cone
     X1, Y1 = _fov(X, Y, holds, a, b, nearest, scratch)
     return X1, Y1, hints
 
@@ -238,8 +239,8 @@ def model_pair(X, Y, seen, which, table, cam, ax, rd, occ, nearest, scratch, sta
             kind = int(table[c, 0])
             if not _selected(kind, which, cam) or (kind != OCCLUSION and _empty(X1)):
                 continue
-            X1, Y1, _ = condition(kind, True, X1, Y1, ax, table[c], rd[c], occ, nearest,
-                                  scratch, stats, hints)
+            X1, Y1, _ = condition(kind, True, X1, Y1, ax, table, c, rd, occ, nearest, scratch,
+                                  stats, hints)
         return X1, Y1, hints
     # not seen: hull of the union of the conditions' "fails"; the cheap conditions first (the
     # table lists them last): when one keeps both boxes whole, so does the hull (every
@@ -249,8 +250,8 @@ def model_pair(X, Y, seen, which, table, cam, ax, rd, occ, nearest, scratch, sta
         kind = int(table[c, 0])
         if not _selected(kind, which, cam):
             continue
-        R1, R2, hints = condition(kind, False, X, Y, ax, table[c], rd[c], occ, nearest,
-                                  scratch, stats, hints)
+        R1, R2, hints = condition(kind, False, X, Y, ax, table, c, rd, occ, nearest, scratch,
+                                  stats, hints)
         if kind != OCCLUSION and R1 == X and R2 == Y:
             return X, Y, hints
         X1, Y1 = _hull(X1, R1), _hull(Y1, R2)
