@@ -6,12 +6,15 @@ line of sight) is a pair of complementary contractors on batches of box pairs:
 holds, :meth:`Separator.fails` to those for which it fails. A reading is a conjunction:
 "i sees j" ⇔ every condition holds, "i does not see j" ⇔ at least one fails; ``a & b`` builds
 it (:class:`All`), with ``holds`` applying each part's in turn and ``fails`` the hull of the
-union of the parts'.
+union of the parts'. The algebra has its two other operations: ``a | b`` (:class:`Any`: holds
+⇔ either holds; ``holds`` the hull of the union of the parts', ``fails`` each part's in
+turn) and ``~a`` (:class:`Not`: ``holds`` and ``fails`` swapped), composable with ``&``, for
+built-in and Python separators alike (on the Python path, each built-in part compiled).
 
 Built-in separators (:class:`Occlusion`, :class:`MaxRange`, :class:`FieldOfView`) carry a
-compiled
-:class:`Program`; a conjunction of built-ins is one program, so it runs in one compiled call
-per batch (:data:`COMPILED` counts them). A separator written in Python subclasses
+:class:`Compiled` form, rows of the compiled condition table (:mod:`visloc.core.kernels`); a
+conjunction of built-ins is one table, so it runs in one compiled call per batch
+(:data:`COMPILED` counts them). A separator written in Python subclasses
 :class:`Separator` and implements ``_holds`` and ``_fails`` on checked ``(p, 2, 2)`` arrays;
 it works anywhere a built-in does, on the (slower) Python path.
 
@@ -38,8 +41,8 @@ from visloc.core.boxes import as_segments, check_pairs, restore_shape
 from visloc.core.interval import add_down, add_up, empty_boxes, hull
 from visloc.core.rounding import rounds_to_nearest
 
-__all__ = ["Separator", "Condition", "Program", "Occlusion", "MaxRange", "FieldOfView", "All",
-           "VisibilityModel", "COMPILED"]
+__all__ = ["Separator", "Condition", "Compiled", "Occlusion", "MaxRange", "FieldOfView", "All",
+           "Any", "Not", "VisibilityModel", "COMPILED"]
 
 #: How often the compiled path ran: ``calls`` (batches) and ``pairs`` (pairs contracted).
 COMPILED = {"calls": 0, "pairs": 0}
@@ -47,64 +50,89 @@ COMPILED = {"calls": 0, "pairs": 0}
 _NO_SEGMENTS = np.zeros((0, 2, 2))
 
 
-@dataclass(frozen=True)
-class Program:
-    """The compiled form of a conjunction of built-in conditions (see :mod:`.kernels`).
+#: The order of the kinds in a compiled model's condition table: "seen" applies them in
+#: this order, "not seen" in the reverse one (the cheap conditions first).
+_KIND_ORDER = (kernels.OCCLUSION, kernels.RANGE, kernels.FOV)
 
-    ``occlusion``: whether a line-of-sight condition is present, over ``inner`` (seen) and
-    ``outer`` (not seen) segments; ``max_range``: the range limit (``inf``: none);
-    ``prune``: candidate-segment pruning (exact); ``rounds``: how often the occlusion
-    contractors repeat their two phases per pair; ``fov_half``: the field of view's
-    half-angle in radians (``inf``: none).
+
+@dataclass(frozen=True)
+class Compiled:
+    """The compiled form of a conjunction of built-in conditions: the rows of the condition
+    table (:mod:`.kernels`; a row ``(kind, parameters...)``, one per kind, in
+    :data:`_KIND_ORDER`) and the map's ``inner`` and ``outer`` segments (occlusion).
+
+    ``a & b`` merges the rows kind by kind: one occlusion over both segment sets (pruning if
+    both prune, the larger ``rounds``), the smaller range; at most one field of view.
     """
 
-    occlusion: bool = False
+    rows: tuple[tuple[float, ...], ...] = ()
     inner: np.ndarray = field(default_factory=lambda: _NO_SEGMENTS)
     outer: np.ndarray = field(default_factory=lambda: _NO_SEGMENTS)
-    max_range: float = math.inf
-    prune: bool = True
-    rounds: int = 1
-    fov_half: float = math.inf
 
-    def __and__(self, other: Program) -> Program:
-        if not (math.isinf(self.fov_half) or math.isinf(other.fov_half)):
-            raise ValueError("a model has at most one field of view")
-        return Program(
-            occlusion=self.occlusion or other.occlusion,
+    def row(self, kind: int) -> tuple[float, ...] | None:
+        """The row of ``kind``, or None."""
+        for r in self.rows:
+            if int(r[0]) == kind:
+                return r
+        return None
+
+    def __and__(self, other: Compiled) -> Compiled:
+        rows = []
+        for kind in _KIND_ORDER:
+            a, b = self.row(kind), other.row(kind)
+            if a is None or b is None:
+                if a is not None or b is not None:
+                    rows.append(a if b is None else b)
+                continue
+            if kind == kernels.FOV:
+                raise ValueError("a model has at most one field of view")
+            if kind == kernels.OCCLUSION:
+                rows.append((kind, float(a[1] and b[1]), max(a[2], b[2]), 0.0))
+            else:
+                rows.append((kind, min(a[1], b[1]), 0.0, 0.0))
+        return Compiled(
+            rows=tuple(rows),
             inner=np.ascontiguousarray(np.concatenate([self.inner, other.inner])),
-            outer=np.ascontiguousarray(np.concatenate([self.outer, other.outer])),
-            max_range=min(self.max_range, other.max_range),
-            prune=self.prune and other.prune,
-            rounds=max(self.rounds, other.rounds),
-            fov_half=min(self.fov_half, other.fov_half),
-        )
+            outer=np.ascontiguousarray(np.concatenate([self.outer, other.outer])))
+
+    @property
+    def model(self) -> kernels.Model:
+        """The kernels' :data:`~visloc.core.kernels.Model` ``(table, inner, outer)``."""
+        table = np.array(self.rows, dtype=np.float64).reshape(len(self.rows), kernels.ROW)
+        return table, self.inner, self.outer
 
     def args(self) -> tuple:
-        return (self.occlusion, self.inner, self.outer, float(self.max_range), self.prune,
-                int(self.rounds))
+        """The model arguments of the kernels' batch functions (``(model,)``)."""
+        return (self.model,)
+
+    @property
+    def fov_half(self) -> float:
+        """The field of view's half-angle (radians; ``inf``: none)."""
+        r = self.row(kernels.FOV)
+        return math.inf if r is None else r[1]
 
     @property
     def directional(self) -> bool:
         """Whether the readings depend on who observes whom (a field of view)."""
-        return not math.isinf(self.fov_half)
-
-    def fov(self, axes, back=None, axes2=None) -> tuple | None:
-        """The ``fov`` argument of :func:`visloc.core.kernels.contract_pairs`."""
-        return (self.fov_half, axes, axes2, back) if self.directional else None
+        return self.row(kernels.FOV) is not None
 
     def contract(self, X, Y, seen, fov=None):
-        """Compiled contraction of checked, finite pairs ``(p, 2, 2)`` by readings ``(p,)``."""
+        """Compiled contraction of checked, finite pairs ``(p, 2, 2)`` by readings ``(p,)``;
+        ``fov``: ``(axes, axes2, back)`` (:meth:`Separator._contract_checked`)."""
         COMPILED["calls"] += 1
         COMPILED["pairs"] += len(X)
+        if self.directional and fov is None:
+            raise ValueError("a field of view needs the observers' camera axes (axes=)")
         return kernels.contract_pairs(X, Y, np.ascontiguousarray(seen, dtype=np.bool_),
-                                      *self.args(), rounds_to_nearest(), fov=fov)
+                                      self.model, rounds_to_nearest(),
+                                      fov=fov if self.directional else None)
 
 
 class Separator:
     """Base of every separator: the pair of contractors of one condition for seeing."""
 
     #: The compiled form (built-in separators and their conjunctions), else ``None``.
-    program: Program | None = None
+    program: Compiled | None = None
 
     # -- to implement in a Python separator (checked, finite (p, 2, 2) arrays) -------------
     def _holds(self, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -124,6 +152,9 @@ class Separator:
         """Whether a reading depends on who observes whom (a field of view): then
         :meth:`contract` needs the observers' ``axes``."""
         return self.program is not None and self.program.directional
+
+    #: The separators a combination is made of (none for a single condition).
+    parts: tuple[Separator, ...] = ()
 
     def axes(self, headings: np.ndarray) -> np.ndarray:
         """The camera axes ``(n, 2)`` of robots whose heading intervals are ``headings``
@@ -146,9 +177,8 @@ class Separator:
         if len(f):
             part = None
             if fov is not None:
-                half, a1, a2, bk = fov
-                part = (half, a1[f], None if a2 is None else a2[f],
-                        None if bk is None else bk[f])
+                a1, a2, bk = fov
+                part = (a1[f], None if a2 is None else a2[f], None if bk is None else bk[f])
             r1, r2 = self._contract_checked(X[f], Y[f], seen[f], part)
             R1[f], R2[f] = r1, r2
         return restore_shape(R1, b1, b2), restore_shape(R2, b2, b1)
@@ -167,7 +197,7 @@ class Separator:
                 raise ValueError("back: the reverse readings need their observers' axes2")
             axes2 = None if axes2 is None else np.broadcast_to(
                 np.asarray(axes2, dtype=np.float64), (p, 2))
-        return self.program.fov_half, axes, axes2, back
+        return axes, axes2, back
 
     def holds(self, b1, b2) -> tuple[np.ndarray, np.ndarray]:
         """The pairs contracted to the points for which the condition holds."""
@@ -182,18 +212,49 @@ class Separator:
         return self.holds(b1, b2), self.fails(b1, b2)
 
     def __and__(self, other: Separator) -> All:
+        """Conjunction: holds ⇔ both hold (:class:`All`)."""
         return All([self, other])
+
+    def __or__(self, other: Separator) -> Any:
+        """Disjunction: holds ⇔ either holds (:class:`Any`)."""
+        return Any([self, other])
+
+    def __invert__(self) -> Separator:
+        """Complement: holds ⇔ this fails (:class:`Not`; ``~~s`` is ``s``)."""
+        return Not(self)
 
     # -- batch internals (checked, finite pairs) ------------------------------------------
     def _contract_checked(self, X, Y, seen, fov=None):
+        """Pairs ``(p, 2, 2)`` contracted by their readings ``seen`` ``(p,)``; ``fov``
+        (directional models): ``(axes, axes2, back)``, the observers' camera axes, and the
+        reverse readings (``back``, -1 none) with their observers' axes (or ``None``)."""
         if self.program is not None:
             return self.program.contract(X, Y, seen, fov)
+        axes = None if fov is None else fov[0]
+        R1, R2 = self._one_way(X, Y, seen, axes)
+        back = None if fov is None else fov[2]
+        if back is not None and np.any(back >= 0):  # both readings hold: then the reverse
+            b = np.flatnonzero(back >= 0)
+            r2, r1 = self._one_way(R2[b], R1[b], back[b] == 1, fov[1][b])
+            R1[b], R2[b] = r1, r2
+        return _canonical_pairs(R1, R2)
+
+    def _one_way(self, X, Y, seen, axes):
+        """The Python path: each pair by its reading (``X``'s robot about ``Y``'s; ``axes``
+        ``(p, 2)`` the observers' camera axes, or ``None``): :meth:`_holds` where seen,
+        :meth:`_fails` elsewhere. Combinations override it (their parts may be directional)."""
         R1, R2 = X.copy(), Y.copy()
         if seen.any():
             R1[seen], R2[seen] = self._holds(X[seen], Y[seen])
         if (~seen).any():
             R1[~seen], R2[~seen] = self._fails(X[~seen], Y[~seen])
         return _canonical_pairs(R1, R2)
+
+    def _part_contract(self, X, Y, seen, axes):
+        """This separator as a part of a combination: one-way readings, ``axes`` given to a
+        directional part only."""
+        return self._contract_checked(X, Y, seen, None if axes is None or not self.directional
+                                      else (axes, None, None))
 
     def sequential(self, boxes: np.ndarray, predicted: np.ndarray, I, J, seen,
                    frozen: np.ndarray, *, axes=None) -> list[tuple[int, int]]:
@@ -212,15 +273,16 @@ class Separator:
             COMPILED["calls"] += 1
             COMPILED["pairs"] += len(I)
             ev = np.zeros((2 * len(I), 2), dtype=np.int64)
-            fov = (self.program.fov_half, axes) if self.directional else None
-            ne = kernels.paper_pass(boxes, predicted, I, J, seen, *self.program.args(),
-                                    rounds_to_nearest(), frozen, ev, fov=fov)
+            ne = kernels.paper_pass(boxes, predicted, I, J, seen, self.program.model,
+                                    rounds_to_nearest(), frozen, ev,
+                                    heads=axes if self.directional else None)
             return [(int(k), int(r)) for k, r in ev[:ne].tolist()]
         events = []
         for k, (i, j, s) in enumerate(zip(I.tolist(), J.tolist(), seen.tolist(), strict=True)):
             if frozen[i] or frozen[j]:
                 continue
-            r1, r2 = self._contract_checked(boxes[[i]], boxes[[j]], np.array([s]))
+            fov = (axes[[i]], None, None) if self.directional else None
+            r1, r2 = self._contract_checked(boxes[[i]], boxes[[j]], np.array([s]), fov)
             dead = not (np.all(r1[0, :, 0] <= r1[0, :, 1]) and np.all(r2[0, :, 0] <= r2[0, :, 1]))
             for r, box in ((i, r1[0]), (j, r2[0])):
                 if dead:
@@ -261,8 +323,9 @@ class Occlusion(Separator):
         self.rounds = int(rounds)
         if self.rounds < 1:
             raise ValueError(f"rounds: expected an integer >= 1, got {rounds}")
-        self.program = Program(occlusion=True, inner=self.inner, outer=self.outer,
-                               prune=self.prune, rounds=self.rounds)
+        self.program = Compiled(rows=((kernels.OCCLUSION, float(self.prune),
+                                       float(self.rounds), 0.0),),
+                                inner=self.inner, outer=self.outer)
 
     def __repr__(self) -> str:
         return f"Occlusion(inner={len(self.inner)}, outer={len(self.outer)})"
@@ -277,7 +340,7 @@ class MaxRange(Separator):
         if not (r > 0 and math.isfinite(r)):
             raise ValueError(f"max range: expected a finite r > 0 metres, got {r}")
         self.r = r
-        self.program = Program(max_range=r)
+        self.program = Compiled(rows=((kernels.RANGE, r, 0.0, 0.0),))
 
     def __repr__(self) -> str:
         return f"MaxRange({self.r})"
@@ -289,7 +352,12 @@ class FieldOfView(Separator):
     compass interval of the step, plus ``mount``, in radians: one offset, or one per robot).
     Directional: :meth:`~Separator.contract` needs the observers' axes
     (:meth:`axes`). Exact per pair up to the hull, for cones wider than π too (their
-    complement is the convex one; :mod:`visloc.core.fov`)."""
+    complement is the convex one; :mod:`visloc.core.fov`).
+
+    A half-angle of at least ``math.pi`` (fl(π), a hair below π) is the whole circle, a
+    360° camera (as ``--fov 360`` and the simulated sensor, whose bearings never exceed
+    fl(π)): every bearing is inside, so "seen" removes nothing, "not seen" is impossible,
+    and the camera is not directional."""
 
     def __init__(self, half_angle: float, mount=0.0) -> None:
         half = float(half_angle)
@@ -299,9 +367,10 @@ class FieldOfView(Separator):
         if m.ndim > 1 or not np.all(np.isfinite(m)):
             raise ValueError(f"mount: expected a finite angle (radians) or one per robot, "
                              f"got {mount!r}")
-        self.half_angle = half
+        whole = half >= math.pi  # the whole circle: no condition at all
+        self.half_angle = math.pi if whole else half
         self.mount = m
-        self.program = Program(fov_half=half)
+        self.program = Compiled() if whole else Compiled(rows=((kernels.FOV, half, 0.0, 0.0),))
 
     def axes(self, headings: np.ndarray) -> np.ndarray:
         h = np.asarray(headings, dtype=np.float64)
@@ -338,62 +407,165 @@ class _Wrapped(Separator):
         return repr(self.cond)
 
 
-class All(Separator):
+def _camera(parts: list[Separator]) -> Separator | None:
+    """The one directional part (the camera whose axes a combination takes), or ``None``;
+    ValueError for two cameras of different mounts (a model has one camera axis per robot)."""
+    cams = [p for p in parts if p.directional]
+    for c in cams[1:]:
+        if not np.array_equal(np.asarray(c.axes(np.zeros((1, 2)))),
+                              np.asarray(cams[0].axes(np.zeros((1, 2))))):
+            raise ValueError("a model has one camera axis per robot: its fields of view "
+                             "need the same mount")
+    return cams[0] if cams else None
+
+
+class _Combination(Separator):
+    """A separator made of others (:attr:`parts`), on the Python path unless compiled."""
+
+    #: Whether a part of the same kind is flattened into this one (associativity).
+    _flat = True
+
+    def __init__(self, parts) -> None:
+        flat: list[Separator] = []
+        for c in parts:
+            c = _as_separator(c)
+            flat.extend(c.parts if self._flat and type(c) is type(self) else [c])
+        if not flat:
+            raise ValueError("a visibility model needs at least one condition")
+        self.parts = tuple(flat)
+        self._cam = _camera(flat)
+
+    @property
+    def directional(self) -> bool:
+        return self._cam is not None
+
+    def axes(self, headings: np.ndarray) -> np.ndarray:
+        if self._cam is not None:
+            return self._cam.axes(headings)
+        return np.asarray(headings, dtype=np.float64)
+
+
+def _alive(X, Y):
+    return np.all(X[:, :, 0] <= X[:, :, 1], axis=-1) & np.all(Y[:, :, 0] <= Y[:, :, 1], axis=-1)
+
+
+def _in_turn(parts, X, Y, seen, axes):
+    """Each part's contraction by ``seen`` (a bool) applied in turn (a conjunction of the
+    parts' sets), an emptied pair dropping out."""
+    X, Y = X.copy(), Y.copy()
+    alive = np.ones(len(X), dtype=bool)
+    for c in parts:
+        a = np.flatnonzero(alive)
+        if not len(a):
+            break
+        X[a], Y[a] = c._part_contract(X[a], Y[a], np.full(len(a), seen), _sub(axes, a))
+        alive[a] = _alive(X[a], Y[a])
+    return _canonical_pairs(X, Y)
+
+
+def _hull_of(parts, X, Y, seen, axes):
+    """The hull of the union of the parts' contractions by ``seen`` (a bool)."""
+    out1, out2 = empty_boxes(len(X)), empty_boxes(len(X))
+    for c in parts:
+        r1, r2 = c._part_contract(X, Y, np.full(len(X), seen), axes)
+        out1, out2 = hull(out1, r1), hull(out2, r2)
+    return _canonical_pairs(out1, out2)
+
+
+def _sub(axes, idx):
+    """``axes[idx]``, or ``None``."""
+    return None if axes is None else axes[idx]
+
+
+def _by_reading(X, Y, seen, axes, holds, fails):
+    """``holds(X, Y, axes)`` on the pairs seen, ``fails`` on the others."""
+    R1, R2 = X.copy(), Y.copy()
+    for want, fn in ((True, holds), (False, fails)):
+        k = np.flatnonzero(seen == want)
+        if len(k):
+            R1[k], R2[k] = fn(X[k], Y[k], _sub(axes, k))
+    return R1, R2
+
+
+class All(_Combination):
     """Conjunction: seen ⇔ every part holds; not seen ⇔ some part fails.
 
     ``holds`` applies each part's ``holds`` in turn; ``fails`` is the hull of the union of the
-    parts' ``fails``. A conjunction of built-ins is compiled as one :class:`Program`.
+    parts' ``fails``. A conjunction of built-ins is compiled as one :class:`Compiled` table.
     """
 
     def __init__(self, conditions) -> None:
-        parts: list[Separator] = []
-        for c in conditions:
-            c = _as_separator(c)
-            parts.extend(c.conditions if isinstance(c, All) else [c])
-        if not parts:
-            raise ValueError("a visibility model needs at least one condition")
-        self.conditions = parts
-        programs = [p.program for p in parts]
+        super().__init__(conditions)
+        programs = [p.program for p in self.parts]
+        self.program = None
         if all(p is not None for p in programs):
             prog = programs[0]
             for p in programs[1:]:
                 prog = prog & p
             self.program = prog
-        else:
-            if any(p is not None and p.directional for p in programs):
-                raise ValueError("a field of view composes with the built-in separators only "
-                                 "(Occlusion, MaxRange)")
-            self.program = None
 
-    def axes(self, headings: np.ndarray) -> np.ndarray:
-        for c in self.conditions:
-            if c.directional:
-                return c.axes(headings)
-        return np.asarray(headings, dtype=np.float64)
+    @property
+    def conditions(self) -> list[Separator]:
+        """The parts (the name used by visloc 0.1)."""
+        return list(self.parts)
+
+    @property
+    def directional(self) -> bool:
+        if self.program is not None:
+            return self.program.directional
+        return self._cam is not None
 
     @classmethod
     def occlusion(cls, inner, outer, *, prune: bool = True, rounds: int = 1) -> All:
         """The paper's model: visibility is a clear line of sight, nothing else."""
         return cls([Occlusion(inner, outer, prune=prune, rounds=rounds)])
 
-    def _holds(self, X, Y):
-        X, Y = X.copy(), Y.copy()
-        alive = np.ones(len(X), dtype=bool)
-        for c in self.conditions:
-            a = np.flatnonzero(alive)
-            X[a], Y[a] = c._contract_checked(X[a], Y[a], np.ones(len(a), dtype=bool))
-            alive[a] = np.all(X[a, :, 0] <= X[a, :, 1], axis=-1)
-        return _canonical_pairs(X, Y)
-
-    def _fails(self, X, Y):
-        out1, out2 = empty_boxes(len(X)), empty_boxes(len(X))
-        for c in self.conditions:
-            r1, r2 = c._contract_checked(X, Y, np.zeros(len(X), dtype=bool))
-            out1, out2 = hull(out1, r1), hull(out2, r2)
-        return out1, out2
+    def _one_way(self, X, Y, seen, axes):
+        return _by_reading(X, Y, seen, axes,
+                           lambda x, y, a: _in_turn(self.parts, x, y, True, a),
+                           lambda x, y, a: _hull_of(self.parts, x, y, False, a))
 
     def __repr__(self) -> str:
-        return " & ".join(repr(c) for c in self.conditions)
+        return " & ".join(repr(c) for c in self.parts)
+
+
+class Any(_Combination):
+    """Disjunction: holds ⇔ some part holds; fails ⇔ every part fails.
+
+    ``holds`` is the hull of the union of the parts' ``holds``; ``fails`` applies each part's
+    ``fails`` in turn (the dual of :class:`All`). Runs on the Python path (each part compiled
+    or not).
+    """
+
+    def _one_way(self, X, Y, seen, axes):
+        return _by_reading(X, Y, seen, axes,
+                           lambda x, y, a: _hull_of(self.parts, x, y, True, a),
+                           lambda x, y, a: _in_turn(self.parts, x, y, False, a))
+
+    def __repr__(self) -> str:
+        return "(" + " | ".join(repr(c) for c in self.parts) + ")"
+
+
+class Not(_Combination):
+    """Complement: holds ⇔ the part fails (its ``holds`` and ``fails`` swapped)."""
+
+    _flat = False
+
+    def __init__(self, part) -> None:
+        super().__init__([part])
+
+    @property
+    def part(self) -> Separator:
+        return self.parts[0]
+
+    def __invert__(self) -> Separator:
+        return self.part
+
+    def _one_way(self, X, Y, seen, axes):
+        return self.part._part_contract(X, Y, ~seen, axes)
+
+    def __repr__(self) -> str:
+        return f"~{self.part!r}"
 
 
 #: The observation model of a team: a conjunction of conditions (the name used by visloc 0.1).
