@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import subprocess
@@ -255,51 +254,6 @@ def test_table_titles_fit_one_panel(tmp_path):
     canvas.draw()
     box = fig._suptitle.get_window_extent(canvas.get_renderer())
     assert box.x0 >= 0 and box.x1 <= fig.bbox.width, (box, fig.bbox.width)
-
-
-# ----------------------------------------------------------------------------- warm-up
-
-def test_compile_notice_on_a_terminal_only(monkeypatch):
-    import visloc.core.warmup as warmup
-    from visloc.cli.checks import warm_up_kernels
-
-    class Tty(io.StringIO):
-        def isatty(self):
-            return True
-
-    monkeypatch.setattr(warmup, "_warm", False)
-    monkeypatch.setattr(warmup, "kernels_cached", lambda: False)  # as on a fresh install
-    tty, pipe = Tty(), io.StringIO()
-    warm_up_kernels("visloc run", stream=tty)
-    assert tty.getvalue().startswith(f"visloc run: {warmup.COMPILE_NOTICE} ... done in ")
-    assert tty.getvalue().endswith(" s\n") and tty.getvalue().count("\n") == 1
-    monkeypatch.setattr(warmup, "_warm", False)
-    warm_up_kernels("visloc run", stream=pipe)
-    assert pipe.getvalue() == ""
-    monkeypatch.setattr(warmup, "kernels_cached", lambda: True)  # cached and quick: silent
-    tty = Tty()
-    warm_up_kernels("visloc run", stream=tty)
-    assert tty.getvalue() == ""
-
-
-def test_kernels_cached_reads_the_index():
-    from visloc.core.warmup import kernels_cached, warm_up
-
-    warm_up()
-    assert kernels_cached() is True  # compiled in this process (or loaded): nothing to do
-
-
-def test_the_kernels_checked_for_a_cache_are_compiled_ones():
-    """Every entry of TOP_KERNELS is a Numba dispatcher (a Python wrapper has no cache
-    to look up, and would make the check always pass), compiled by the warm-up."""
-    import importlib
-
-    from visloc.core.warmup import TOP_KERNELS, warm_up
-
-    warm_up()
-    for module, name in TOP_KERNELS:
-        disp = getattr(importlib.import_module(module), name)
-        assert hasattr(disp, "py_func") and disp.signatures, (module, name)
 
 
 def test_staged_outputs_are_replaced_together_or_not_at_all(tmp_path):

@@ -12,15 +12,16 @@ Layers, each importing only those above it in this list:
 - :mod:`visloc.sim`: the simulator; :mod:`visloc.experiments`: sweeps, Table I, benchmark;
 - :mod:`visloc.plot`: figures; :mod:`visloc.cli`: the command line.
 
-The names below are loaded on first use (PEP 562), so that ``import visloc.cli`` (the
-``visloc`` command) does not import NumPy and Numba before its Ctrl-C handling is in place.
+The names below are loaded on first use (PEP 562, :mod:`visloc._lazy`; so are those of the
+sub-packages), so that ``import visloc.cli`` (the ``visloc`` command) imports neither NumPy
+nor Numba before its Ctrl-C handling is in place, and ``visloc --version`` none at all.
 """
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from visloc._lazy import lazy_exports
 from visloc._version import __version__
 
 #: Where each public name lives.
@@ -35,17 +36,7 @@ _EXPORTS = {
 __all__ = ["__version__", *_EXPORTS]
 
 
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'visloc' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs

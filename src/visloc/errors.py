@@ -7,3 +7,7 @@ class UserError(ValueError):
 
 class InconsistencyWarning(UserWarning):
     """Contraction emptied a box: the data contradict the model (map, sensors, bounds)."""
+
+
+class CacheWarning(UserWarning):
+    """The compiled kernels cannot be cached on disk: every process compiles them again."""

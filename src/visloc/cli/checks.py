@@ -1,7 +1,7 @@
 """Checks the commands make before any long work, and the kernel warm-up they share.
 
-- :func:`warm_up_kernels`: compile the kernels before the clock starts, saying so on a
-  terminal the first time (``visloc run: compiling the numerical kernels, once ...``).
+- :func:`warm_up_kernels`: compile the kernels a command uses before the clock starts,
+  saying so the first time (``visloc run: compiling the numerical kernels, once ...``).
 - :func:`check_run_memory`: a run keeps per-step arrays (truth, widths, containment, and
   with ``record`` every box and visibility matrix); refuse sizes that cannot fit in memory
   with one line, instead of a ``MemoryError`` from inside NumPy.
@@ -18,65 +18,110 @@ from typing import Any
 
 from visloc.errors import UserError
 
-__all__ = ["warm_up_kernels", "run_bytes", "available_memory", "check_run_memory",
-           "check_dpi", "check_frames_memory", "MAX_DPI", "format_bytes"]
+__all__ = ["warm_up_kernels", "kernel_groups", "COMPILE_NOTICE", "run_bytes",
+           "available_memory", "check_run_memory", "check_dpi", "check_frames_memory",
+           "MAX_DPI", "format_bytes"]
 
 #: Largest ``--dpi`` accepted: a 8.4 x 6.4 in map figure is then 10,080 x 7,680 pixels.
 MAX_DPI = 1200.0
 
 
+#: What the first line of a compilation says.
+COMPILE_NOTICE = "compiling the numerical kernels, once (they are cached on disk for later runs)"
+
+#: A group that was not known to need compiling is reported when it took this long (s).
+NOTICE_AFTER = 1.5
+
+#: The label of the rehearsal's line: what a command's first steps compile besides the
+#: estimator's groups (the simulator, the motion model).
+REHEARSAL = "the rest of the run (simulator, motion model)"
+
+
+def kernel_groups(estimator: Any, robots: int) -> list[str]:
+    """The kernel groups (:data:`visloc.core.warmup.GROUPS`) a team of ``robots`` robots
+    with ``estimator`` (an :class:`~visloc.estimate.config.Estimator`) uses."""
+    from visloc.core.warmup import groups_for
+
+    return groups_for(estimator.mode, estimator.outliers, estimator.priors != "none",
+                      robots * (robots - 1) // 2)
+
+
 def warm_up_kernels(prog: str, rehearse: Callable[[], Any] | None = None,
-                    stream=None) -> float:
+                    stream=None, groups: list[str] | None = None) -> float:
     """Compile or load the kernels now, before any clock starts; return the seconds.
 
-    :func:`visloc.core.warmup.warm_up` does the core's kernels; ``rehearse`` then runs a
+    :func:`visloc.core.warmup.warm_up` does the core's kernel ``groups`` (default: those of
+    the default estimator, :func:`visloc.core.warmup.groups_for`); ``rehearse`` then runs a
     tiny version of the command's own work (two steps of the same run), which compiles
-    whatever else it uses (the simulator's kernels, a parallel path) exactly. On a terminal
-    one line says so while compiling (``prog: compiling ... done in 41 s``): at once when
-    the disk cache is known to be missing (:func:`~visloc.core.warmup.kernels_cached`), or
-    once the warm-up has taken :data:`~visloc.core.warmup.NOTICE_AFTER` seconds (loading
-    from the cache takes a fraction of that). Warnings of the rehearsal are not shown (the
-    real work repeats them).
+    whatever else it uses (the simulator's kernels, the motion model) exactly. Loading from
+    the disk cache is quiet. Compiling is told on ``stream`` (default standard error): on a
+    terminal a line per group (``prog: compiling 1/4 the visibility model over pairs ...
+    12 s``), otherwise one line for all (``prog: compiling the numerical kernels, once ...
+    done in 25 s``). A group is announced before it compiles when its cache is known to be
+    missing (:func:`~visloc.core.warmup.group_cached`), or reported after it when it took
+    :data:`NOTICE_AFTER` seconds. Warnings of the rehearsal are not shown (the real work
+    repeats them).
     """
-    import threading
     import warnings
 
-    from visloc.core.warmup import COMPILE_NOTICE, NOTICE_AFTER, kernels_cached, warm_up
+    from visloc.core.warmup import groups_for, warm_up
 
     stream = stream if stream is not None else sys.stderr
     tty = bool(getattr(stream, "isatty", None) and stream.isatty())
-    lock = threading.Lock()
-    said: list[bool] = []
+    groups = groups_for() if groups is None else list(groups)
+    total = len(groups) + (rehearse is not None)
+    state = {"open": False, "any": False}  # a line is open; something was compiled
 
-    def notice() -> None:
-        with lock:
-            if tty and not said:
-                said.append(True)
-                stream.write(f"{prog}: {COMPILE_NOTICE} ...")
-                stream.flush()
+    def write(text: str) -> None:
+        try:
+            stream.write(text)
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+
+    def start(label: str, index: int) -> None:
+        if tty:
+            if not state["any"]:
+                write(f"{prog}: {COMPILE_NOTICE}\n")
+            write(f"{prog}: compiling {index + 1}/{total} {label} ...")
+            state["open"] = True
+        elif not state["any"]:
+            write(f"{prog}: {COMPILE_NOTICE} ...")
+        state["any"] = True
+
+    def done(label: str, index: int, seconds: float) -> None:
+        if not state["open"] and seconds >= NOTICE_AFTER:
+            start(label, index)  # not known to compile, but it did
+        if tty and state["open"]:
+            write(f" {seconds:.0f} s\n")
+        state["open"] = False
+
+    def progress(event: str, group: Any, _index: int, _count: int, seconds: float) -> None:
+        index = groups.index(group.name)
+        if event == "start":
+            start(group.label, index)
+        else:
+            done(group.label, index, seconds)
 
     t0 = time.perf_counter()
-    if kernels_cached() is False:
-        notice()
-    timer = threading.Timer(NOTICE_AFTER, notice)
-    timer.daemon = True
-    timer.start()
-    done = False
+    finished = False
     try:
-        warm_up()
+        warm_up(groups, progress)
         if rehearse is not None:
+            if state["any"]:
+                start(REHEARSAL, total - 1)
+            t = time.perf_counter()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 rehearse()
-        done = True
+            done(REHEARSAL, total - 1, time.perf_counter() - t)
+        finished = True
     finally:
-        timer.cancel()
         seconds = time.perf_counter() - t0
-        with lock:
-            if said:
-                stream.write(f" done in {seconds:.0f} s\n" if done else "\n")
-                stream.flush()
-            said.append(False)  # no notice after this point
+        if state["open"]:
+            write("\n")  # interrupted inside a group
+        elif state["any"] and not tty:
+            write(f" done in {seconds:.0f} s\n" if finished else "\n")
     return seconds
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 
 from visloc.errors import UserError
-from visloc.estimate.config import MODES, PRIORS, Estimator
+from visloc.estimate.names import MODES, PRIORS
 
 __all__ = ["add_estimator_options", "estimator_from_args", "add_sensor_options",
            "sensor_from_args", "nonnegative_int", "positive_float",
@@ -188,8 +188,11 @@ def faults_from_args(args: argparse.Namespace):
     return faults if faults.any else None
 
 
-def estimator_from_args(args: argparse.Namespace) -> Estimator:
-    """The :class:`Estimator` the parsed options describe (bad values: one-line errors)."""
+def estimator_from_args(args: argparse.Namespace):
+    """The :class:`~visloc.estimate.config.Estimator` the parsed options describe (bad
+    values: one-line errors)."""
+    from visloc.estimate.config import Estimator
+
     priors = args.priors if args.priors is not None else (
         "none" if args.mode == "paper" else "all")
     fields = dict(mode=args.mode, priors=priors, window=args.window)

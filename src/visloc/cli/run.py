@@ -25,9 +25,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
-from visloc.cli.checks import check_run_memory, warm_up_kernels
+from visloc.cli.checks import check_run_memory, kernel_groups, warm_up_kernels
 from visloc.cli.options import (
     add_estimator_options,
     add_fault_options,
@@ -214,6 +212,8 @@ def _witness_summary(w: Any) -> dict:
 def _widths_cm(widths) -> dict[str, float]:
     """The average (robots x steps) and final widths in cm of ``(K+1, n, 2)`` widths in m,
     keyed as in the run summary."""
+    import numpy as np
+
     w = np.asarray(widths) * 100.0
     return {"avg_width_x_cm": float(w[:, :, 0].mean()),
             "avg_width_y_cm": float(w[:, :, 1].mean()),
@@ -232,7 +232,7 @@ class _Baseline:
         self.env = env
         self.estimator = Estimator(priors="none")
         self.team: Any = None
-        self.widths: list[np.ndarray] = []
+        self.widths: list[Any] = []  # (n, 2) arrays
 
     def __call__(self, frame: Any) -> None:
         if frame.step == 0:
@@ -272,7 +272,7 @@ def run(args: argparse.Namespace) -> int:
 
     # Compile before the clock starts (and before the progress bar's ETA): two steps of the
     # same run compile everything it uses; the compilation is not the run's time.
-    warm_up_kernels("visloc run",
+    warm_up_kernels("visloc run", groups=kernel_groups(estimator, args.robots),
                     rehearse=lambda: run_for(min(args.steps, 2), _Baseline(env), False))
     baseline = None if args.no_visibility or args.no_baseline else _Baseline(env)
     witnesses = _witnesses(env, args, estimator) if args.witnesses else None

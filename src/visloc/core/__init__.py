@@ -15,21 +15,18 @@ Nothing here knows about robots, maps or files: plain arrays in, plain arrays ou
   functions.
 """
 
-from visloc.core.contractors import candidates, contract_hidden, contract_visible
-from visloc.core.interval import contains, hull, intersect, is_empty, width
-from visloc.core.separators import (
-    All,
-    Condition,
-    FieldOfView,
-    MaxRange,
-    Occlusion,
-    Program,
-    Separator,
-    VisibilityModel,
-)
+from visloc._lazy import lazy_exports
 
-__all__ = [
-    "contract_visible", "contract_hidden", "candidates", "Separator", "Condition", "Occlusion",
-    "MaxRange", "FieldOfView", "All", "VisibilityModel", "Program", "is_empty", "width", "hull",
-    "intersect", "contains",
-]
+#: Where each public name lives (loaded on first use: :mod:`visloc._lazy`).
+_EXPORTS = {
+    **dict.fromkeys(["contract_visible", "contract_hidden", "candidates"],
+                    "visloc.core.contractors"),
+    **dict.fromkeys(["is_empty", "width", "hull", "intersect", "contains"],
+                    "visloc.core.interval"),
+    **dict.fromkeys(["Separator", "Condition", "Occlusion", "MaxRange", "FieldOfView", "All",
+                     "VisibilityModel", "Program"], "visloc.core.separators"),
+}
+
+__all__ = list(_EXPORTS)
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -34,7 +34,8 @@ def orient_sign_scalar(px, py, qx, qy, rx, ry):
     return 0
 
 
-@vectorize(["int8(float64, float64, float64, float64, float64, float64)"], cache=True)
+@vectorize(["int8(float64, float64, float64, float64, float64, float64)"],
+           cache=JIT["cache"])
 def _orient_sign_v(px, py, qx, qy, rx, ry):
     return orient_sign_scalar(px, py, qx, qy, rx, ry)
 

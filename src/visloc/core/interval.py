@@ -22,9 +22,9 @@ import numpy as np
 from numba import vectorize
 
 from visloc.core import rounding as _r
-from visloc.core.rounding import INF, rounds_to_nearest
+from visloc.core.rounding import INF, JIT, rounds_to_nearest
 
-_UFUNC = dict(cache=True)
+_UFUNC = dict(cache=JIT["cache"])
 
 __all__ = [
     "down", "up", "add_down", "add_up", "sub_down", "sub_up",

@@ -25,7 +25,8 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 __all__ = [
-    "INF", "ORIENT_ERRBOUND", "TINY", "JIT", "rounds_to_nearest", "dn", "up", "next_dn",
+    "INF", "ORIENT_ERRBOUND", "TINY", "JIT", "KERNEL_FOLDERS", "disk_cache_available",
+    "rounds_to_nearest", "dn", "up", "next_dn",
     "next_up", "add_dn",
     "add_up", "mul_lo_hi", "min_product", "div_lo_hi", "cos_lo_hi", "sin_lo_hi", "TRIG_SLACK",
     "TURN_ERR", "nan_max",
@@ -44,9 +45,42 @@ ORIENT_ERRBOUND = 2.0 * (3.0 + 16.0 * 2.0**-53) * 2.0**-53
 #: so a determinant within it of zero is reported as of uncertain sign.
 TINY = 1e-290
 
-#: Options of every compiled function of the core: cached on disk, no fast-math (see above),
-#: NumPy's error model (division by zero gives inf/nan rather than raising).
-JIT = dict(cache=True, error_model="numpy", nogil=True, fastmath=False)
+#: The folders of visloc whose modules define compiled functions.
+KERNEL_FOLDERS = ("core", "estimate", "sim")
+
+
+def disk_cache_available() -> bool:
+    """Whether Numba can cache the compiled functions of every folder of
+    :data:`KERNEL_FOLDERS` on disk: ``NUMBA_CACHE_DIR``, else the ``__pycache__`` beside the
+    sources, else the user's cache directory must be writable (Numba's own order). If none
+    is (a read-only install and no writable home), Numba refuses to define a cached function
+    (``RuntimeError: cannot cache function``); visloc then compiles without the disk cache
+    and warns once (:class:`visloc.errors.CacheWarning`), naming the way out."""
+    import pathlib
+    import warnings
+
+    root = pathlib.Path(__file__).resolve().parent.parent
+    for folder in KERNEL_FOLDERS:
+        source = root / folder / "__init__.py"
+        probe: dict = {}
+        exec(compile("def probe():\n    return 0\n", str(source), "exec"), probe)
+        try:
+            njit(cache=True)(probe["probe"])  # Numba looks for a cache directory here
+        except RuntimeError:
+            from visloc.errors import CacheWarning
+
+            warnings.warn(f"no writable cache directory for the compiled kernels (beside "
+                          f"{root}, in the user's cache, or NUMBA_CACHE_DIR): they are "
+                          f"compiled again by every process; set NUMBA_CACHE_DIR to a "
+                          f"writable directory to keep them", CacheWarning, stacklevel=2)
+            return False
+    return True
+
+
+#: Options of every compiled function of the core: cached on disk (when a cache directory
+#: can be written: :func:`disk_cache_available`), no fast-math (see above), NumPy's error
+#: model (division by zero gives inf/nan rather than raising).
+JIT = dict(cache=disk_cache_available(), error_model="numpy", nogil=True, fastmath=False)
 
 _ONE = np.float64(1.0)
 _THREE = np.float64(3.0)

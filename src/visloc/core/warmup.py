@@ -1,47 +1,169 @@
-"""Compile the kernels once, on tiny inputs, before anything is timed.
+"""Compile the kernels a command uses, once, on tiny inputs, before anything is timed.
 
 Numba compiles each kernel on its first call and caches the machine code on disk
-(``__pycache__`` beside the sources, or ``NUMBA_CACHE_DIR``), so only the first run after
-installing (or after a change to the kernels) pays for it: about a minute on a small
-machine, against a tenth of a second to load the cache. :func:`warm_up` does it up front,
-so that a progress bar's ETA and a run's timing leave it out; with ``notice``, it says so
-when it is about to compile (:func:`kernels_cached` is False) or, when that cannot be told,
-as soon as the warm-up has taken more than :data:`NOTICE_AFTER` seconds.
+(``__pycache__`` beside the sources, or ``NUMBA_CACHE_DIR``; :mod:`visloc.core.cache` when
+neither can be written), so only the first run after installing (or after a change to the
+kernels) pays for it, against a fraction of a second to load the cache. The kernels come in
+*groups* (:data:`GROUPS`), and an estimator needs only some of them
+(:func:`groups_for`): the default fixpoint estimator never calls the paper's sequential pass
+nor the q-relaxed sweep, a team of a few robots never the threaded pair loop.
+:func:`warm_up` compiles (or loads) the groups asked for, each once per process, and tells
+``progress`` about each one it has to compile.
 """
 
 from __future__ import annotations
 
 import hashlib
-import threading
+import importlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["warm_up", "kernels_cached", "COMPILE_NOTICE", "NOTICE_AFTER", "TOP_KERNELS"]
+__all__ = ["KernelGroup", "GROUPS", "groups_for", "warm_up", "group_cached", "kernels_cached",
+           "TOP_KERNELS"]
 
-#: The compiled functions called from Python by a :class:`~visloc.estimate.team.Team`
-#: (module, name); their callees are compiled (and cached) with them.
-TOP_KERNELS: tuple[tuple[str, str], ...] = (
-    ("visloc.core.kernels", "_pairs_serial"),
-    ("visloc.core.kernels", "_pairs_parallel"),
-    ("visloc.core.kernels", "scatter"),
-    ("visloc.core.kernels", "_paper_pass"),
-    ("visloc.core.fixpoint", "_finish"),
-    ("visloc.core.fixpoint", "_finish_relaxed"),
-    ("visloc.core.fixpoint", "_combine_latest"),
-    ("visloc.core.fixpoint", "_prior_all"),
-    ("visloc.core.freespace", "contract_free"),
-)
 
-#: What :func:`warm_up` tells ``notice`` before compiling.
-COMPILE_NOTICE = ("compiling the numerical kernels, once (about a minute; they are cached on "
-                  "disk for later runs)")
+@dataclass(frozen=True)
+class KernelGroup:
+    """Kernels compiled together: ``kernels`` the compiled functions called from Python
+    (module, name; their callees are compiled and cached with them), ``compile`` calls each
+    of them once on tiny inputs of the types the estimator passes."""
 
-#: Seconds after which a warm-up of unknown cache state is reported as a compilation.
-NOTICE_AFTER = 1.5
+    name: str
+    label: str  #: what the group computes, for the progress lines
+    kernels: tuple[tuple[str, str], ...]
+    compile: Callable[[], None]
 
-_warm = False
+
+def _tiny():
+    """Two boxes apart, a wall between them, the FPU's rounding mode."""
+    from visloc.core.rounding import rounds_to_nearest
+
+    box = np.array([[[0.0, 1.0], [0.0, 1.0]]])
+    seg = np.array([[[2.0, -1.0], [2.0, 5.0]]])
+    return box, box + 3.0, seg, rounds_to_nearest()
+
+
+def _compile_model() -> None:
+    from visloc.core import kernels
+
+    box, far, seg, nearest = _tiny()
+    for seen in (True, False):
+        kernels.contract_pairs(box, far, np.array([seen]), True, seg, seg, 2.0, True, 1,
+                               nearest, parallel=False)
+
+
+def _prior_form():
+    from visloc.core.priors import FreeSpace, Region
+
+    ring = np.array([[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75]])
+    return (Region([0.0, 0.0, 9.0, 9.0]) & FreeSpace([ring])).form()
+
+
+def _fixpoint_call(q) -> None:
+    from visloc.core import fixpoint
+
+    box, far, seg, nearest = _tiny()
+    pairs = np.concatenate([box, far])
+    I, J = np.array([0]), np.array([1])
+    fixpoint.fixpoint(pairs, I, J, np.array([False]), np.ones(1, np.bool_),
+                      np.ones(1, np.bool_), (True, seg, seg, np.inf, True, 1), fixpoint.NO_PRIOR,
+                      tol=1e-6, max_sweeps=2, nearest=nearest,
+                      hints=np.full((1, 2), -1, np.int64), outliers=q, parallel=False)
+
+
+def _compile_fixpoint() -> None:
+    _fixpoint_call(None)
+
+
+def _compile_priors() -> None:
+    from visloc.core import fixpoint
+    from visloc.core.priors import FreeSpace
+
+    box, far, _, nearest = _tiny()
+    pairs = np.concatenate([box, far])
+    ring = np.array([[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75]])
+    FreeSpace([ring]).contract(pairs)
+    fixpoint.contract_prior(pairs, _prior_form(), nearest)
+
+
+def _compile_paper() -> None:
+    from visloc.core import kernels
+
+    box, far, seg, nearest = _tiny()
+    pairs = np.concatenate([box, far])
+    kernels.paper_pass(pairs.copy(), pairs.copy(), np.array([0, 1]), np.array([1, 0]),
+                       np.array([True, False]), True, seg, seg, np.inf, True, 1, nearest,
+                       np.zeros(2, np.bool_), np.zeros((4, 2), np.int64))
+
+
+def _compile_relaxed() -> None:
+    from visloc.core import fixpoint
+
+    _fixpoint_call(1)
+    box, far, _, _ = _tiny()
+    pairs = np.concatenate([box, far])
+    I, J = np.array([0]), np.array([1])
+    fixpoint.combine_latest(pairs, pairs, np.zeros(2, np.bool_), I, J, pairs[:1], pairs[1:], 1)
+
+
+def _compile_threads() -> None:
+    from visloc.core import kernels
+
+    box, far, seg, nearest = _tiny()
+    box, far = np.concatenate([box, box]), np.concatenate([far, far])
+    for seen in (True, False):
+        kernels.contract_pairs(box, far, np.array([seen, seen]), True, seg, seg, 2.0, True, 1,
+                               nearest, parallel=True)
+
+
+#: The kernel groups, in the order :func:`warm_up` compiles them.
+GROUPS: dict[str, KernelGroup] = {g.name: g for g in (
+    KernelGroup("model", "the visibility model over pairs",
+                (("visloc.core.kernels", "_pairs_serial"), ("visloc.core.index", "_fill")),
+                _compile_model),
+    KernelGroup("fixpoint", "the fixpoint sweeps",
+                (("visloc.core.fixpoint", "_finish"),), _compile_fixpoint),
+    KernelGroup("priors", "the priors (region, free space)",
+                (("visloc.core.fixpoint", "_prior_all"), ("visloc.core.freespace",
+                                                          "contract_free")),
+                _compile_priors),
+    KernelGroup("paper", "the paper's sequential pass",
+                (("visloc.core.kernels", "_paper_pass"),), _compile_paper),
+    KernelGroup("relaxed", "the q-relaxed sweeps",
+                (("visloc.core.fixpoint", "_finish_relaxed"),
+                 ("visloc.core.fixpoint", "_combine_latest")), _compile_relaxed),
+    KernelGroup("threads", "the threaded pair loops",
+                (("visloc.core.kernels", "_pairs_parallel"),), _compile_threads),
+)}
+
+#: Every group's kernels (module, name).
+TOP_KERNELS: tuple[tuple[str, str], ...] = tuple(k for g in GROUPS.values() for k in g.kernels)
+
+
+def groups_for(mode: str = "fixpoint", outliers: int = 0, priors: bool = True,
+               pairs: int = 0) -> list[str]:
+    """The groups an estimator uses: ``mode`` ``"fixpoint"`` or ``"paper"``, ``outliers``
+    ``q`` (the relaxed sweeps when ``q >= 1``), ``priors`` (any prior), ``pairs`` the
+    largest batch of pairs it contracts at once (the threaded loop when threads would run
+    it, :func:`visloc.core.threads.use_threads`). A kernel left out is still compiled on its
+    first call if it is ever needed: only the timing changes, never a result."""
+    from visloc.core.kernels import PARALLEL_MIN
+    from visloc.core.threads import use_threads
+
+    names = ["model", "paper" if mode == "paper" else "fixpoint"]
+    if priors:
+        names.append("priors")
+    if outliers and mode != "paper":
+        names.append("relaxed")
+    if use_threads(pairs, PARALLEL_MIN):
+        names.append("threads")
+    return names
+
+
+_warm: set[str] = set()
 
 
 def _dispatcher_cached(disp) -> bool:
@@ -53,14 +175,15 @@ def _dispatcher_cached(disp) -> bool:
     return any(key[1] == magic and key[2][0] == code for key in index)
 
 
-def kernels_cached() -> bool | None:
-    """True if every kernel of :data:`TOP_KERNELS` can be loaded from the disk cache, False
-    if one must be compiled, None if that cannot be told (Numba internals changed)."""
-    import importlib
-
+def group_cached(name: str) -> bool | None:
+    """True if every kernel of group ``name`` is compiled in this process or can be loaded
+    from the disk cache, False if one must be compiled, None if that cannot be told (Numba
+    internals changed)."""
+    if name in _warm:
+        return True
     try:
-        for module, name in TOP_KERNELS:
-            disp = getattr(importlib.import_module(module), name)
+        for module, attr in GROUPS[name].kernels:
+            disp = getattr(importlib.import_module(module), attr)
             if not hasattr(disp, "py_func"):
                 continue  # not compiled (plain Python): nothing to cache
             if disp.signatures:
@@ -72,62 +195,37 @@ def kernels_cached() -> bool | None:
     return True
 
 
-def _compile_all() -> None:
-    """Call every kernel a Team uses once, on tiny inputs of the types a Team passes."""
-    from visloc.core import fixpoint, kernels
-    from visloc.core.priors import FreeSpace, Region
-    from visloc.core.rounding import rounds_to_nearest
-
-    box = np.array([[[0.0, 1.0], [0.0, 1.0]]])
-    far = box + 3.0
-    seg = np.array([[[2.0, -1.0], [2.0, 5.0]]])
-    nearest = rounds_to_nearest()
-    for seen in (True, False):
-        kernels.contract_pairs(box, far, np.array([seen]), True, seg, seg, 2.0, True, 1, nearest)
-    pairs = np.concatenate([box, far])
-    kernels.paper_pass(pairs.copy(), pairs.copy(), np.array([0, 1]), np.array([1, 0]),
-                       np.array([True, False]), True, seg, seg, np.inf, True, 1, nearest,
-                       np.zeros(2, np.bool_), np.zeros((4, 2), np.int64))
-    ring = np.array([[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75]])
-    free = FreeSpace([ring])
-    free.contract(pairs)
-    I, J = np.array([0]), np.array([1])
-    for form in (fixpoint.NO_PRIOR, (Region([0.0, 0.0, 9.0, 9.0]) & free).form()):
-        fixpoint.contract_prior(pairs, form, nearest)
-        for q in (None, 1):
-            fixpoint.fixpoint(pairs, I, J, np.array([False]), np.ones(1, np.bool_),
-                              np.ones(1, np.bool_), (True, seg, seg, np.inf, True, 1), form,
-                              tol=1e-6, max_sweeps=2, nearest=nearest,
-                              hints=np.full((1, 2), -1, np.int64), outliers=q)
-    fixpoint.combine_latest(pairs, pairs, np.zeros(2, np.bool_), I, J, pairs[:1], pairs[1:], 1)
-    kernels.warm_parallel()
+def kernels_cached(groups: Iterable[str] | None = None) -> bool | None:
+    """:func:`group_cached` of every group of ``groups`` (default: all): False if one must
+    be compiled, else None if one cannot be told, else True."""
+    states = [group_cached(g) for g in (GROUPS if groups is None else groups)]
+    return False if False in states else None if None in states else True
 
 
-def warm_up(notice: Callable[[str], None] | None = None) -> float:
-    """Compile (or load from the on-disk cache) every kernel a Team uses; return the seconds
-    it took (0 if already done in this process).
+#: ``progress(event, group, index, total, seconds)``: ``event`` is ``"start"`` before a
+#: group known to need compiling, ``"done"`` after every group compiled or loaded.
+Progress = Callable[[str, KernelGroup, int, int, float], None]
 
-    ``notice(message)`` is called with :data:`COMPILE_NOTICE` before compiling when the
-    cache is known to be missing, or after :data:`NOTICE_AFTER` seconds when its state is
-    unknown; never when the kernels load from the cache.
-    """
-    global _warm
-    if _warm:
-        return 0.0
+
+def warm_up(groups: Iterable[str] | None = None, progress: Progress | None = None) -> float:
+    """Compile (or load from the on-disk cache) the kernel groups ``groups`` (default:
+    all of :data:`GROUPS`), each once per process; return the seconds it took.
+
+    ``progress`` (see :data:`Progress`) hears ``"start"`` before each group whose cache is
+    known to be missing (:func:`group_cached` False) and ``"done"`` after each group
+    compiled or loaded here."""
+    todo = [g for g in (GROUPS if groups is None else groups) if g not in _warm]
+    for name in todo:
+        if name not in GROUPS:
+            raise ValueError(f"kernel group: expected one of {list(GROUPS)}, got {name!r}")
     t0 = time.perf_counter()
-    timer = None
-    if notice is not None:
-        cached = kernels_cached()
-        if cached is False:
-            notice(COMPILE_NOTICE)
-        elif cached is None:
-            timer = threading.Timer(NOTICE_AFTER, notice, args=(COMPILE_NOTICE,))
-            timer.daemon = True
-            timer.start()
-    try:
-        _compile_all()
-    finally:
-        if timer is not None:
-            timer.cancel()
-    _warm = True
+    for i, name in enumerate(todo):
+        group = GROUPS[name]
+        if progress is not None and group_cached(name) is False:
+            progress("start", group, i, len(todo), 0.0)
+        t = time.perf_counter()
+        group.compile()
+        _warm.add(name)
+        if progress is not None:
+            progress("done", group, i, len(todo), time.perf_counter() - t)
     return time.perf_counter() - t0

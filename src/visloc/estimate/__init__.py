@@ -1,8 +1,12 @@
 """The team estimator: motion model, update schedules and inconsistency policy, composed by
 :class:`Team`."""
 
-from visloc.estimate.events import Inconsistency
-from visloc.estimate.motion import MotionModel
-from visloc.estimate.team import MODES, Team
+from visloc._lazy import lazy_exports
 
-__all__ = ["Team", "Inconsistency", "MODES", "MotionModel"]
+#: Where each public name lives (loaded on first use: :mod:`visloc._lazy`).
+_EXPORTS = {"Team": "visloc.estimate.team", "MODES": "visloc.estimate.team",
+            "Inconsistency": "visloc.estimate.events", "MotionModel": "visloc.estimate.motion"}
+
+__all__ = list(_EXPORTS)
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -16,14 +16,12 @@ import numpy as np
 
 from visloc.core.priors import FreeSpace, Prior, Region
 from visloc.core.separators import All, FieldOfView, MaxRange, Occlusion, Separator
+from visloc.estimate.names import MODES, PRIORS
 from visloc.maps.environment import Environment
 
 __all__ = ["Estimator", "PRIORS", "MODES", "ESTIMATOR_NAMES", "named_estimator",
            "estimator_name"]
 
-#: The priors: none (the paper), the region only, or the region and the free space.
-PRIORS = ("none", "region", "all")
-MODES = ("fixpoint", "paper")
 
 
 @dataclass(frozen=True)

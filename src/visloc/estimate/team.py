@@ -33,12 +33,12 @@ from visloc.core.separators import All, Separator
 from visloc.estimate import motion, robust, update
 from visloc.estimate.events import Event, Inconsistency
 from visloc.estimate.motion import MotionModel, check_vector
+from visloc.estimate.names import MODES
 from visloc.estimate.relocalize import Paving
 from visloc.estimate.smoothing import Window
 
 __all__ = ["Team", "Event", "Inconsistency", "MODES"]
 
-MODES = ("fixpoint", "paper")
 
 class Team:
     """The boxes of ``n`` robots and the estimator that tracks them.
@@ -111,10 +111,11 @@ class Team:
         self.window = Window(window, tol=tol) if window else None
         self._delta: np.ndarray | None = None  # displacement of the last prediction
         self._boxes = boxes
-        if model.compiled:
-            from visloc.core.warmup import warm_up
+        if model.compiled:  # compile the kernels it uses here, not in the first timed step
+            from visloc.core.warmup import groups_for, warm_up
 
-            warm_up()  # compile the kernels here, not inside the first timed iteration
+            warm_up(groups_for(mode, self.outliers, prior is not None,
+                               self.n * (self.n - 1) // 2))
         motion.warm_up()
         if self.outliers:
             robust.warm_up()

@@ -6,9 +6,16 @@
 See ``docs/logs.md``.
 """
 
-from visloc.logs.export import write_boxes_csv, write_tum
-from visloc.logs.format import FORMAT, VERSION, Log, LogWriter, read_log, write_log
-from visloc.logs.replay import log_environment, track
+from visloc._lazy import lazy_exports
 
-__all__ = ["FORMAT", "VERSION", "Log", "LogWriter", "read_log", "write_log", "track",
-           "log_environment", "write_boxes_csv", "write_tum"]
+#: Where each public name lives (loaded on first use: :mod:`visloc._lazy`).
+_EXPORTS = {
+    **dict.fromkeys(["FORMAT", "VERSION", "Log", "LogWriter", "read_log", "write_log"],
+                    "visloc.logs.format"),
+    **dict.fromkeys(["track", "log_environment"], "visloc.logs.replay"),
+    **dict.fromkeys(["write_boxes_csv", "write_tum"], "visloc.logs.export"),
+}
+
+__all__ = list(_EXPORTS)
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -1,8 +1,15 @@
 """Maps: the environment model (region, obstacles, ``E-`` and ``E+``), map files, built-ins."""
 
-from visloc.maps.builtins import BUILTIN_NAMES, builtin_environment
-from visloc.maps.environment import Environment
-from visloc.maps.files import load_environment, resolve_environment, save_environment
+from visloc._lazy import lazy_exports
 
-__all__ = ["Environment", "BUILTIN_NAMES", "builtin_environment", "load_environment",
-           "save_environment", "resolve_environment"]
+#: Where each public name lives (loaded on first use: :mod:`visloc._lazy`).
+_EXPORTS = {
+    "Environment": "visloc.maps.environment",
+    **dict.fromkeys(["BUILTIN_NAMES", "builtin_environment"], "visloc.maps.builtins"),
+    **dict.fromkeys(["load_environment", "save_environment", "resolve_environment"],
+                    "visloc.maps.files"),
+}
+
+__all__ = list(_EXPORTS)
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

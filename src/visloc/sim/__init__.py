@@ -4,16 +4,15 @@
 package re-exports them.
 """
 
-from visloc.sim.run import Frame, RunResult, iterate, simulate
-from visloc.sim.simulator import (
-    Measurement,
-    Simulator,
-    characterization_violations,
-    segments_hit_any,
-    true_visibility,
-)
+from visloc._lazy import lazy_exports
 
-__all__ = [
-    "Simulator", "Measurement", "Frame", "RunResult", "simulate", "iterate", "true_visibility",
-    "segments_hit_any", "characterization_violations",
-]
+#: Where each public name lives (loaded on first use: :mod:`visloc._lazy`).
+_EXPORTS = {
+    **dict.fromkeys(["Simulator", "Measurement", "true_visibility", "segments_hit_any",
+                     "characterization_violations"], "visloc.sim.simulator"),
+    **dict.fromkeys(["Frame", "RunResult", "simulate", "iterate"], "visloc.sim.run"),
+}
+
+__all__ = list(_EXPORTS)
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
