@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from visloc.core.geometry import orient_sign, orient_sign_scalar, segments_cross_exact
-from visloc.core.index import MARGIN, cell, column_bounds, grid_for, segment_yrange
+from visloc.core.index import MARGIN, cell, column_bounds, grid_for, segment_yrange, visit_column
 from visloc.core.rounding import JIT
 from visloc.core.threads import use_threads
 
@@ -44,10 +44,11 @@ def meets_certified(ax, ay, bx, by, cx, cy, dx, dy):
 
 
 @njit(**JIT)
-def first_hit(ax, ay, bx, by, segs, geo, dims, start, items, stamp, gen):
+def first_hit(ax, ay, bx, by, segs, geo, dims, start, items, stamp, gen, buf):
     """Walk the cells of ``[a, b]`` from ``a`` and test their segments: 1 at the first
     certain hit, else 2 if some test was uncertain, else 0. ``stamp`` ``(m,)`` never holds
-    ``gen`` on entry (each segment is tested once)."""
+    ``gen`` on entry (each segment is tested once: :func:`visloc.core.index.visit_column`);
+    ``buf`` ``(m,)`` int64 scratch."""
     x0, y0, h, inv_h = geo[0], geo[1], geo[2], geo[3]
     nx, ny = dims[0], dims[1]
     s = max(max(abs(ax), abs(ay)), max(abs(bx), abs(by)))
@@ -63,29 +64,25 @@ def first_hit(ax, ay, bx, by, segs, geo, dims, start, items, stamp, gen):
             continue
         r0 = cell(ylo - margin, y0, inv_h, ny)
         r1 = cell(yhi + margin, y0, inv_h, ny)
-        for j in range(r1 - r0 + 1):
-            cy = r0 + j if ay <= by else r1 - j
-            k = cx * ny + cy
-            for t in range(start[k], start[k + 1]):
-                e = items[t]
-                if stamp[e] == gen:
-                    continue
-                stamp[e] = gen
-                r = meets_certified(ax, ay, bx, by, segs[e, 0, 0], segs[e, 0, 1],
-                                    segs[e, 1, 0], segs[e, 1, 1])
-                if r == 1:
-                    return 1
-                if r == 2:
-                    unsure = True
+        for u in range(visit_column(cx, r0, r1, ay <= by, dims, start, items, stamp, gen, buf,
+                                    0)):
+            e = buf[u]
+            r = meets_certified(ax, ay, bx, by, segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0],
+                                segs[e, 1, 1])
+            if r == 1:
+                return 1
+            if r == 2:
+                unsure = True
     return 2 if unsure else 0
 
 
 @njit(**JIT)
 def _query_range(lo, hi, a, b, segs, geo, dims, start, items, out):
     stamp = np.zeros(segs.shape[0], np.int64)
+    buf = np.empty(segs.shape[0], np.int64)
     for k in range(lo, hi):
         out[k] = first_hit(a[k, 0], a[k, 1], b[k, 0], b[k, 1], segs, geo, dims, start, items,
-                           stamp, k - lo + 1)
+                           stamp, k - lo + 1, buf)
 
 
 @njit(**_PAR)
@@ -98,7 +95,7 @@ def _queries(a, b, segs, geo, dims, start, items, out):
 
 
 @njit(**JIT)
-def _rows(t, n, pos, segs, geo, dims, start, items, stamp, gen, out):
+def _rows(t, n, pos, segs, geo, dims, start, items, stamp, gen, buf, out):
     """Rows ``t`` and ``n - 1 - t`` of the upper triangle (as much work as any other pair
     of rows); returns the generation counter."""
     for q in range(2):
@@ -108,7 +105,7 @@ def _rows(t, n, pos, segs, geo, dims, start, items, stamp, gen, out):
         for j in range(i + 1, n):
             gen += 1
             out[i, j] = first_hit(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], segs, geo, dims,
-                                  start, items, stamp, gen)
+                                  start, items, stamp, gen, buf)
     return gen
 
 
@@ -116,9 +113,10 @@ def _rows(t, n, pos, segs, geo, dims, start, items, stamp, gen, out):
 def _all_pairs_serial(pos, segs, geo, dims, start, items, out):
     n = pos.shape[0]
     stamp = np.zeros(segs.shape[0], np.int64)
+    buf = np.empty(segs.shape[0], np.int64)
     gen = 0
     for t in range((n + 1) // 2):
-        gen = _rows(t, n, pos, segs, geo, dims, start, items, stamp, gen, out)
+        gen = _rows(t, n, pos, segs, geo, dims, start, items, stamp, gen, buf, out)
 
 
 @njit(**_PAR)
@@ -127,7 +125,8 @@ def _all_pairs(pos, segs, geo, dims, start, items, out):
     n = pos.shape[0]
     for task in prange((n + 1) // 2):
         stamp = np.zeros(segs.shape[0], np.int64)
-        _rows(np.int64(task), n, pos, segs, geo, dims, start, items, stamp, 0, out)
+        buf = np.empty(segs.shape[0], np.int64)
+        _rows(np.int64(task), n, pos, segs, geo, dims, start, items, stamp, 0, buf, out)
 
 
 #: Fewer queries (pairs) than this run on one thread.

@@ -36,7 +36,7 @@ from numba import njit
 from visloc.core.rounding import INF, JIT
 
 __all__ = ["MARGIN", "TINY_SEGMENT", "Grid", "build", "grid_for", "cell", "column_bounds",
-           "segment_yrange", "cells_of_segment"]
+           "segment_yrange", "cells_of_segment", "visit_column"]
 
 #: Relative margin of the cell ranges (times the scale ``1 + max |coordinate|``): far above
 #: the few ulps (``~1e-15`` relative) by which the float cell and range computations err.
@@ -108,6 +108,29 @@ def cells_of_segment(ax, ay, bx, by, geo, dims, out):
             out[count] = cx * ny + cy
             count += 1
     return count
+
+
+@njit(**JIT)
+def visit_column(cx, r0, r1, up, dims, start, items, stamp, gen, out, n):
+    """The grid walk every query shares: the segments registered in the cells of column
+    ``cx``, rows ``r0..r1`` (increasing when ``up``, else decreasing), each cell's in
+    increasing order, that were not visited yet in generation ``gen`` (``stamp[k] !=
+    gen``): each is marked visited and appended to ``out`` from ``out[n]``; returns the new
+    count. A segment is therefore listed once per generation, whatever the cells it is
+    registered in, and ``out`` needs one entry per segment of the set. The caller chooses
+    the columns, their order and their rows (the cells its region's points may fall in),
+    then tests ``out`` in order (stopping early changes nothing listed before)."""
+    ny = dims[1]
+    for j in range(r1 - r0 + 1):
+        cy = r0 + j if up else r1 - j
+        c = cx * ny + cy
+        for t in range(start[c], start[c + 1]):
+            k = items[t]
+            if stamp[k] != gen:
+                stamp[k] = gen
+                out[n] = k
+                n += 1
+    return n
 
 
 @njit(**JIT)

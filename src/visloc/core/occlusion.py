@@ -45,7 +45,7 @@ import numpy as np
 from numba import njit
 
 from visloc.core.geometry import orient_sign_scalar
-from visloc.core.index import cell, column_bounds
+from visloc.core.index import cell, column_bounds, visit_column
 from visloc.core.rounding import INF, JIT, nan_max, nan_min
 from visloc.core.ulp import (
     add_dn,
@@ -651,27 +651,22 @@ def _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen, ids, from_y
     c1 = cell(fr[1][1] + w, geo[0], geo[3], dims[0])
     right = (X[0] + X[1] <= Y[0] + Y[1]) != from_y
     up = (X[2] + X[3] <= Y[2] + Y[3]) != from_y
-    ny = dims[1]
     for i in range(c1 - c0 + 1):
         cx = c0 + i if right else c1 - i
         r0, r1 = _column_rows(cx, fr, geo, dims)
-        for j in range(r1 - r0 + 1):
-            cy = r0 + j if up else r1 - j
-            c = cx * ny + cy
-            for t in range(start[c], start[c + 1]):
-                k = items[t]
-                if stamp[k] == gen:
-                    continue
-                stamp[k] = gen
-                ax, ay, bx, by = segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1]
-                if not _keep(X, Y, ax, ay, bx, by, fr):
-                    continue
-                ids[n] = k
-                n += 1
-                if hidden:
-                    covered |= _hidden(A, B, ax, ay, bx, by, nearest, True)[0]
-                    if covered == 15:
-                        return n, False, covered
+        # the column's new segments go to ids[n:end], then the kept ones move down to ids[n:]
+        end = visit_column(cx, r0, r1, up, dims, start, items, stamp, gen, ids, n)
+        for u in range(n, end):
+            k = ids[u]
+            ax, ay, bx, by = segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1]
+            if not _keep(X, Y, ax, ay, bx, by, fr):
+                continue
+            ids[n] = k
+            n += 1
+            if hidden:
+                covered |= _hidden(A, B, ax, ay, bx, by, nearest, True)[0]
+                if covered == 15:
+                    return n, False, covered
     for t in range(tiny.shape[0]):
         k = tiny[t]
         if stamp[k] == gen:

@@ -52,7 +52,7 @@ from numba import njit
 
 from visloc.core.crossings import hits_any, pair_hits
 from visloc.core.geometry import orient_sign_scalar
-from visloc.core.index import cell, grid_for
+from visloc.core.index import cell, grid_for, visit_column
 from visloc.core.rounding import JIT
 from visloc.maps.environment import Environment
 
@@ -123,34 +123,26 @@ def _box_cells(xlo, xhi, ylo, yhi, geo, dims):
 
 
 @njit(**JIT)
-def _point_free(px, py, c, segs, geo, dims, start, items, stamp, gen):
-    """``p`` at least ``c`` from every edge, and outside the edges' polygons (even-odd)."""
-    ny = dims[1]
+def _point_free(px, py, c, segs, geo, dims, start, items, stamp, gen, buf):
+    """``p`` at least ``c`` from every edge, and outside the edges' polygons (even-odd).
+    The edges come from the grid walk (:func:`visloc.core.index.visit_column`; ``buf``
+    ``(m,)`` int64 scratch)."""
     mu = 2.0 * max(geo[4], 1e-9 * (1.0 + max(abs(px), abs(py))))
     c0, c1, r0, r1 = _box_cells(px - c - mu, px + c + mu, py - c - mu, py + c + mu, geo, dims)
     gen += 1
     for cx in range(c0, c1 + 1):
-        for cy in range(r0, r1 + 1):
-            k = cx * ny + cy
-            for t in range(start[k], start[k + 1]):
-                e = items[t]
-                if stamp[e] == gen:
-                    continue
-                stamp[e] = gen
-                if not (_point_segment_dist(px, py, segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0],
-                                            segs[e, 1, 1]) >= c):
-                    return False, gen
+        for u in range(visit_column(cx, r0, r1, True, dims, start, items, stamp, gen, buf, 0)):
+            e = buf[u]
+            if not (_point_segment_dist(px, py, segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0],
+                                        segs[e, 1, 1]) >= c):
+                return False, gen
     # even-odd: edges crossing the ray from p to +x
     gen += 1
-    cy = cell(py, geo[1], geo[3], ny)
+    cy = cell(py, geo[1], geo[3], dims[1])
     crossings = 0
     for cx in range(cell(px - mu, geo[0], geo[3], dims[0]), dims[0]):
-        k = cx * ny + cy
-        for t in range(start[k], start[k + 1]):
-            e = items[t]
-            if stamp[e] == gen:
-                continue
-            stamp[e] = gen
+        for u in range(visit_column(cx, cy, cy, True, dims, start, items, stamp, gen, buf, 0)):
+            e = buf[u]
             x1, y1, x2, y2 = segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0], segs[e, 1, 1]
             if (y1 > py) != (y2 > py):
                 xc = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
@@ -164,13 +156,14 @@ def _admissible(P, bounds, c, segs, geo, dims, start, items):
     """The compiled part of :meth:`Simulator.admissible` (all but the E+ region)."""
     ok = np.empty(P.shape[0], np.bool_)
     stamp = np.zeros(segs.shape[0], np.int64)
+    buf = np.empty(segs.shape[0], np.int64)
     gen = 0
     for k in range(P.shape[0]):
         px, py = P[k, 0], P[k, 1]
         ok[k] = (px >= bounds[0] + c and px <= bounds[2] - c and py >= bounds[1] + c
                  and py <= bounds[3] - c)
         if ok[k] and segs.shape[0]:
-            ok[k], gen = _point_free(px, py, c, segs, geo, dims, start, items, stamp, gen)
+            ok[k], gen = _point_free(px, py, c, segs, geo, dims, start, items, stamp, gen, buf)
     return ok
 
 
@@ -179,9 +172,9 @@ def _path_clear(A, B, c, segs, geo, dims, start, items):
     """``(k,)``: path ``[A_k, B_k]`` stays at least ``c`` from every edge (float distances
     of the endpoints to the edges and of the edges' endpoints to the path; 0 where the
     orientation signs say the two cross, or cannot tell)."""
-    ny = dims[1]
     ok = np.ones(A.shape[0], np.bool_)
     stamp = np.zeros(segs.shape[0], np.int64)
+    buf = np.empty(segs.shape[0], np.int64)
     gen = 0
     for k in range(A.shape[0]):
         ax, ay, bx, by = A[k, 0], A[k, 1], B[k, 0], B[k, 1]
@@ -191,29 +184,23 @@ def _path_clear(A, B, c, segs, geo, dims, start, items):
                                     min(ay, by) - c - mu, max(ay, by) + c + mu, geo, dims)
         gen += 1
         for cx in range(c0, c1 + 1):
-            for cy in range(r0, r1 + 1):
-                q = cx * ny + cy
-                for t in range(start[q], start[q + 1]):
-                    e = items[t]
-                    if stamp[e] == gen:
-                        continue
-                    stamp[e] = gen
-                    ex, ey, fx, fy = segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0], segs[e, 1, 1]
-                    cross = (orient_sign_scalar(ax, ay, bx, by, ex, ey)
-                             * orient_sign_scalar(ax, ay, bx, by, fx, fy) <= 0
-                             and orient_sign_scalar(ex, ey, fx, fy, ax, ay)
-                             * orient_sign_scalar(ex, ey, fx, fy, bx, by) <= 0)
-                    if cross:
-                        d = 0.0
-                    else:
-                        d = min(min(_point_segment_dist(ax, ay, ex, ey, fx, fy),
-                                    _point_segment_dist(bx, by, ex, ey, fx, fy)),
-                                min(_point_segment_dist(ex, ey, ax, ay, bx, by),
-                                    _point_segment_dist(fx, fy, ax, ay, bx, by)))
-                    if not (d >= c):
-                        ok[k] = False
-                        break
-                if not ok[k]:
+            for u in range(visit_column(cx, r0, r1, True, dims, start, items, stamp, gen, buf,
+                                        0)):
+                e = buf[u]
+                ex, ey, fx, fy = segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0], segs[e, 1, 1]
+                cross = (orient_sign_scalar(ax, ay, bx, by, ex, ey)
+                         * orient_sign_scalar(ax, ay, bx, by, fx, fy) <= 0
+                         and orient_sign_scalar(ex, ey, fx, fy, ax, ay)
+                         * orient_sign_scalar(ex, ey, fx, fy, bx, by) <= 0)
+                if cross:
+                    d = 0.0
+                else:
+                    d = min(min(_point_segment_dist(ax, ay, ex, ey, fx, fy),
+                                _point_segment_dist(bx, by, ex, ey, fx, fy)),
+                            min(_point_segment_dist(ex, ey, ax, ay, bx, by),
+                                _point_segment_dist(fx, fy, ax, ay, bx, by)))
+                if not (d >= c):
+                    ok[k] = False
                     break
             if not ok[k]:
                 break
