@@ -17,14 +17,12 @@ import numpy as np
 from visloc.core.conditions import SensorSpec
 from visloc.core.priors import FreeSpace, Prior, Region
 from visloc.core.separators import Separator
+from visloc.estimate.names import MODES, PRIORS
 from visloc.maps.environment import Environment
 
 __all__ = ["Estimator", "PRIORS", "MODES", "ESTIMATOR_NAMES", "named_estimator",
            "estimator_name", "settings_sensor"]
 
-#: The priors: none (the paper), the region only, or the region and the free space.
-PRIORS = ("none", "region", "all")
-MODES = ("fixpoint", "paper")
 #: The point estimators: none (boxes only) or particles confined to the boxes.
 POINTS = (None, "particles")
 
