@@ -17,7 +17,6 @@ from visloc.cli.options import (
     estimator_from_args,
     sensor_spec_from_args,
 )
-from visloc.core.conditions import SensorSpec
 from visloc.errors import UserError
 
 
@@ -128,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
 
     from visloc.cli.checklog import track_warnings
     from visloc.cli.checks import check_run_memory, warm_up_kernels
+    from visloc.core.conditions import SensorSpec
     from visloc.logs.export import boxes_csv_text, check_tum_dir, make_tum_dir, tum_texts
     from visloc.logs.format import read_log
     from visloc.logs.foxglove import check_mcap_output, mcap_bytes
