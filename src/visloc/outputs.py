@@ -257,7 +257,8 @@ def staged() -> Iterator[Callable[[str | os.PathLike], Path]]:
     ``stage(path)``, a temporary path beside ``path`` to write to. When the block ends
     normally every temporary file is renamed onto its path, with Ctrl-C (SIGINT) held back
     until the renames are done; on any exception (``KeyboardInterrupt`` included) every
-    temporary file is deleted and no output is touched."""
+    temporary file is deleted and no output is touched. A rename that fails (a full disk, a
+    vanished directory) deletes the temporary files not yet renamed and raises."""
     import signal
     import threading
 
@@ -288,6 +289,11 @@ def staged() -> Iterator[Callable[[str | os.PathLike], Path]]:
             else:
                 _give_mode(tmp, p)
                 os.replace(tmp, p)
+    except BaseException:  # a rename failed: no temporary file is left behind
+        for tmp, _ in temps:
+            with suppress(OSError):
+                tmp.unlink()
+        raise
     finally:
         if block:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
