@@ -33,6 +33,7 @@ COMMAND_MODULES = [
     "visloc.cli.run",
     "visloc.cli.simulate",
     "visloc.cli.track",
+    "visloc.cli.exportbag",
     "visloc.cli.checklog",
     "visloc.cli.envs",
     "visloc.cli.table",

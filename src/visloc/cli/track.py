@@ -30,7 +30,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "JSON (--json) and the box centres as TUM trajectories (--tum). When the "
                     "log's header states the sensor's limits (visloc simulate --max-range, "
                     "--fov), the estimator uses them, except those given as options.")
-    p.add_argument("log", metavar="LOG", help="the log file (e.g. run.jsonl)")
+    p.add_argument("log", metavar="LOG", help="the log file (e.g. run.jsonl), or a rosbag2 "
+                   "bag (a directory with a metadata.yaml; docs/ros.md)")
+    p.add_argument("--topics", metavar="YAML", default=None,
+                   help="a bag's topics file (default: BAG/topics.yaml)")
     p.add_argument("--env", metavar="E1|E2|E3|FILE", default=None,
                    help="the map (default: the log's 'env')")
     p.add_argument("--out", metavar="CSV",
@@ -130,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     from visloc.cli.checks import check_run_memory, warm_up_kernels
     from visloc.logs.export import boxes_csv_text, check_tum_dir, make_tum_dir, tum_texts
     from visloc.logs.format import read_log
-    from visloc.logs.foxglove import check_mcap_output, mcap_bytes
+    from visloc.logs.foxglove import check_mcap_output, mcap_bytes, require_ros_packages
     from visloc.logs.replay import log_environment, track
     from visloc.outputs import check_output, is_stdout, same_file, staged
     from visloc.sim.run import baseline_estimator
@@ -161,7 +164,13 @@ def run(args: argparse.Namespace) -> int:
         return csv, js, mc
 
     check_outputs(_inputs(args))
-    log = read_log(args.log)
+    from visloc.logs.rosbag import is_bag, read_bag
+
+    if is_bag(args.log):
+        require_ros_packages("track BAG")
+        log = read_bag(args.log, args.topics)
+    else:
+        log = read_log(args.log)
     if not args.no_visibility:  # the sensor's limits matter only to the readings
         estimator, line = with_log_sensor(estimator, args, log)
         if line:

@@ -1,0 +1,47 @@
+"""``visloc export-bag``: a visloc log written as a rosbag2 bag with its ``topics.yaml``."""
+
+from __future__ import annotations
+
+import argparse
+
+from visloc.errors import UserError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "export-bag", help="write a visloc log as a rosbag2 bag (MCAP or sqlite3)",
+        description="Write a visloc log (docs/logs.md) as a rosbag2 directory: per robot "
+                    "nav_msgs/Odometry, sensor_msgs/Imu, vision_msgs/Detection2DArray and, "
+                    "with the truth, geometry_msgs/PoseStamped topics, and BAG/topics.yaml "
+                    "naming them, which 'visloc track BAG' reads (docs/ros.md).")
+    p.add_argument("log", metavar="LOG", help="the log file (e.g. run.jsonl)")
+    p.add_argument("--out", required=True, metavar="BAG", help="the bag directory to write")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="the bag's storage plugin (default: mcap)")
+    p.add_argument("--force", action="store_true", help="replace BAG if it is a bag")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import os
+    from pathlib import Path
+
+    from visloc.logs.format import read_log
+    from visloc.logs.foxglove import require_ros_packages
+    from visloc.logs.rosbag import write_bag
+    from visloc.maps.builtins import BUILTIN_NAMES
+
+    require_ros_packages("export-bag")
+    out = Path(args.out)
+    if not out.parent.is_dir():
+        raise UserError(f"--out {out}: the directory {out.parent} does not exist")
+    log = read_log(args.log)
+    env = log.env
+    if env is not None and env.upper() not in BUILTIN_NAMES:  # relative to the bag's directory
+        env = Path(os.path.relpath(os.path.abspath(Path(args.log).parent / env),
+                                   os.path.abspath(out))).as_posix()
+    write_bag(out, log, storage=args.storage, env=env, force=args.force)
+    what = f"{log.robots} robots, {log.steps} steps" + (", with truth" if log.truth is not None
+                                                         else "")
+    print(f"wrote {out} ({args.storage}: {what}) and {out / 'topics.yaml'}")
+    return 0

@@ -1,0 +1,292 @@
+"""rosbag2 in and out: ``visloc export-bag LOG --out BAG`` and ``visloc track BAG``."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from visloc.cli.main import main
+from visloc.errors import UserError
+from visloc.logs.format import Log, read_log, write_log
+
+rosbag2 = pytest.importorskip("rosbags.rosbag2")
+rb = pytest.importorskip("visloc.logs.rosbag")
+
+#: How far the boxes of ``track BAG`` may be from those of ``track LOG`` (m). The bag holds
+#: the odometry as poses integrated from the log's distances and headings, and the compass
+#: as a quaternion; the distance read back (the norm of the pose change) and the yaw
+#: (atan2 of the quaternion) differ from the logged values by a few ulps (about 1e-15 m and
+#: rad at map coordinates of 10 m), and the boxes by the same order: 1e-9 m is a million
+#: times that, and far below any width that matters (cm).
+BOX_TOLERANCE = 1e-9
+
+
+def simulated(tmp_path, *extra):
+    log = tmp_path / "run.jsonl"
+    assert main(["simulate", "--env", "E1", "--robots", "4", "--steps", "30", "--seed", "3",
+                 *extra, "--out", str(log)]) == 0
+    return log
+
+
+def rows(path):
+    lines = path.read_text().splitlines()
+    return lines[0], [line.split(",") for line in lines[1:]]
+
+
+def assert_same_tracking(a_csv, b_csv):
+    """The CSVs of two replays: same header, steps, robots and ``inside``; boxes within
+    :data:`BOX_TOLERANCE`."""
+    ha, ra = rows(a_csv)
+    hb, rbs = rows(b_csv)
+    assert ha == hb and len(ra) == len(rbs)
+    assert [r[:2] for r in ra] == [r[:2] for r in rbs]
+    assert [r[6:] for r in ra] == [r[6:] for r in rbs]  # inside (containment), row by row
+    a = np.array([[float(v) for v in r[2:6]] for r in ra])
+    b = np.array([[float(v) for v in r[2:6]] for r in rbs])
+    assert np.abs(a - b).max() <= BOX_TOLERANCE
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_track_bag_gives_the_boxes_of_track_log(tmp_path, storage, capsys):
+    log = simulated(tmp_path, "--fov", "120")
+    bag = tmp_path / "run_bag"
+    assert main(["export-bag", str(log), "--out", str(bag), "--storage", storage]) == 0
+    assert (bag / "metadata.yaml").is_file() and (bag / "topics.yaml").is_file()
+    suffix = ".mcap" if storage == "mcap" else ".db3"
+    assert (bag / f"run_bag{suffix}").is_file()
+    for src, out in ((log, "a"), (bag, "b")):
+        assert main(["track", str(src), "--out", str(tmp_path / f"{out}.csv"),
+                     "--json", str(tmp_path / f"{out}.json")]) == 0
+    assert_same_tracking(tmp_path / "a.csv", tmp_path / "b.csv")
+    sa = json.loads((tmp_path / "a.json").read_text())
+    sb = json.loads((tmp_path / "b.json").read_text())
+    for key in ("containment", "lost_robot_steps", "inconsistencies", "success", "seed",
+                "steps", "robots", "env"):
+        if key in sa:
+            assert sa[key] == sb[key], key
+    for key in ("avg_width_x_cm", "avg_width_y_cm", "final_width_x_cm", "final_width_y_cm"):
+        assert sb[key] == pytest.approx(sa[key], abs=1e-7)
+    assert sa["containment"] == 1.0
+
+
+def test_the_bag_holds_the_log(tmp_path):
+    """Read back: readings, truth, times (step x 1 s), initial boxes, bounds and sensor
+    exactly; distances and headings to a few ulps; the messages' topics and counts."""
+    log_path = simulated(tmp_path, "--fov", "120")
+    log = read_log(log_path)
+    bag = tmp_path / "bag"
+    rb.write_bag(bag, log, env="E1")
+    back = rb.read_bag(bag)
+    assert np.array_equal(back.readings, log.readings)
+    assert np.array_equal(back.truth, log.truth)
+    assert np.array_equal(back.initial_boxes, log.initial_boxes)
+    assert np.array_equal(back.times, np.arange(log.steps + 1.0))
+    assert (back.distance_error, back.heading_error) == (log.distance_error, log.heading_error)
+    assert back.sensor == log.sensor and back.env == "E1"
+    assert back.metadata["seed"] == 3
+    np.testing.assert_allclose(back.distances, log.distances, rtol=0, atol=1e-13)
+    wrapped = np.angle(np.exp(1j * (back.headings - log.headings)))
+    assert np.abs(wrapped).max() < 1e-13
+    store = rb.typestore()
+    with rosbag2.Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        types = {c.topic: c.msgtype for c in reader.connections}
+        seen0 = None
+        for c, _, raw in reader.messages():
+            if c.topic == "/robot_00/detections" and seen0 is None:
+                msg = store.deserialize_cdr(raw, c.msgtype)
+                seen0 = [d.results[0].hypothesis.class_id for d in msg.detections]
+    k = log.steps
+    for name in ("robot_00", "robot_01", "robot_02", "robot_03"):
+        assert types[f"/{name}/odom"] == "nav_msgs/msg/Odometry"
+        assert types[f"/{name}/imu"] == "sensor_msgs/msg/Imu"
+        assert types[f"/{name}/detections"] == "vision_msgs/msg/Detection2DArray"
+        assert types[f"/{name}/ground_truth"] == "geometry_msgs/msg/PoseStamped"
+        assert counts[f"/{name}/odom"] == k + 1 and counts[f"/{name}/imu"] == k
+        assert counts[f"/{name}/detections"] == k and counts[f"/{name}/ground_truth"] == k + 1
+    assert seen0 == [f"robot_{j:02d}" for j in range(1, 4) if log.readings[0, 0, j] == 1]
+
+
+def small_log(readings, times=None):
+    """Three robots, two steps of 20 cm, the given readings ``(2, 3, 3)``."""
+    return Log(distance_error=0.01, heading_error=0.02,
+               initial_boxes=[[[0, 1], [0, 1]], [[2, 3], [0, 1]], [[4, 5], [0, 1]]],
+               distances=[[0.2, 0.2, 0.2]] * 2, headings=[[0.0, 1.0, -2.0]] * 2,
+               readings=readings, times=times, env="E1",
+               metadata={"robot_names": ["ada", "bob", "cy"]})
+
+
+def test_no_detection_and_no_reading_are_told_apart(tmp_path):
+    """A robot that sees no one writes an empty array (read back: all '0'); a robot without
+    readings writes no message (read back: all '.'); the log's times are the stamps."""
+    r = np.ones((2, 3, 3), dtype=np.int8)
+    r[0, 0] = [1, 0, 0]      # ada sees no one at step 1
+    r[0, 1] = [-1, 1, -1]    # bob has no reading at step 1
+    r[1, 2] = [0, 1, 1]
+    log = small_log(r, times=[0.5, 1.25, 2.0])
+    bag = tmp_path / "bag"
+    rb.write_bag(bag, log, storage="sqlite3", env="E1")
+    back = rb.read_bag(bag)
+    assert np.array_equal(back.readings, r)
+    assert np.array_equal(back.times, [0.5, 1.25, 2.0])
+    assert back.metadata["robot_names"] == ["ada", "bob", "cy"]
+    with rosbag2.Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/ada/detections"] == 2 and counts["/bob/detections"] == 1
+
+
+def test_a_partial_row_of_no_readings_is_refused(tmp_path):
+    r = np.ones((2, 3, 3), dtype=np.int8)
+    r[1, 0] = [1, -1, 0]     # ada: no reading about bob, 'not seen' of cy: no message says so
+    with pytest.raises(UserError, match=r"line 3: visibility: a robot with a '\.'"):
+        rb.write_bag(tmp_path / "bag", small_log(r))
+    assert not (tmp_path / "bag").exists()
+
+
+def test_existing_output_kept_without_force(tmp_path, capsys):
+    log = simulated(tmp_path)
+    bag = tmp_path / "bag"
+    assert main(["export-bag", str(log), "--out", str(bag)]) == 0
+    before = (bag / "topics.yaml").read_text()
+    assert main(["export-bag", str(log), "--out", str(bag)]) == 2
+    assert "--out " + str(bag) + ": exists; not overwriting it (use --force)" in \
+        capsys.readouterr().err
+    assert main(["export-bag", str(log), "--out", str(bag), "--storage", "sqlite3",
+                 "--force"]) == 0
+    assert (bag / "bag.db3").is_file() and not (bag / "bag.mcap").exists()
+    assert (bag / "topics.yaml").read_text() == before
+    plain = tmp_path / "notabag"
+    plain.mkdir()
+    assert main(["export-bag", str(log), "--out", str(plain), "--force"]) == 2
+    assert "it is not a bag" in capsys.readouterr().err
+
+
+def hand_bag(path, odom_stamps, imu_stamps):
+    """A bag written with rosbags alone: robot ``r1``'s odometry stamped ``odom_stamps``
+    (recorded at 1, 2, ... s, moving 10 cm east per message) and an Imu topic with
+    messages at ``imu_stamps``."""
+    store = rb.typestore()
+    T = store.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    with rosbag2.Writer(path, version=9, storage_plugin=rosbag2.StoragePlugin.MCAP) as w:
+        odom = w.add_connection("/r1/odom", rb.ODOMETRY, typestore=store)
+        imu = w.add_connection("/r1/imu", rb.IMU, typestore=store)
+        for k, t in enumerate(odom_stamps):
+            msg = T[rb.ODOMETRY](
+                header=Header(stamp=Time(sec=t, nanosec=0), frame_id="odom"),
+                child_frame_id="r1",
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=0.1 * k, y=0.0, z=0.0),
+                        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0,
+                                                                     w=1.0)),
+                    covariance=np.zeros(36)),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=T["geometry_msgs/msg/Twist"](
+                        linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                        angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)),
+                    covariance=np.zeros(36)))
+            # recorded in order; the header stamps as given
+            w.write(odom, (k + 1) * 10**9, store.serialize_cdr(msg, rb.ODOMETRY))
+        for t in imu_stamps:
+            z, qw = math.sin(0.25), math.cos(0.25)
+            msg = T[rb.IMU](header=Header(stamp=Time(sec=t, nanosec=0), frame_id="imu"),
+                            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z,
+                                                                         w=qw),
+                            orientation_covariance=np.zeros(9),
+                            angular_velocity=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0,
+                                                                           z=0.0),
+                            angular_velocity_covariance=np.zeros(9),
+                            linear_acceleration=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0,
+                                                                              z=0.0),
+                            linear_acceleration_covariance=np.zeros(9))
+            w.write(imu, t * 10**9, store.serialize_cdr(msg, rb.IMU))
+    topics = {"env": "E1", "bounds": {"distance_error": 0.01, "heading_error": 0.02},
+              "robots": [{"name": "r1", "odometry": "/r1/odom", "heading": "/r1/imu",
+                          "initial_box": [[1, 2], [1, 2]]}]}
+    (path / "topics.yaml").write_text(yaml.safe_dump(topics))
+    return topics
+
+
+def test_a_bag_written_by_rosbags_alone(tmp_path):
+    """Distances from the pose changes, headings from the Imu's yaw (0.5 rad)."""
+    hand_bag(tmp_path / "b", [1, 2, 3], [2, 3])
+    log = rb.read_bag(tmp_path / "b")
+    np.testing.assert_allclose(log.distances[:, 0], [0.1, 0.1], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(log.headings[:, 0], [0.5, 0.5], rtol=0, atol=1e-15)
+    assert np.array_equal(log.times, [1.0, 2.0, 3.0])
+    assert (log.readings == -1).sum() == 0  # one robot: no pair, no reading to miss
+
+
+@pytest.mark.parametrize("case, message", [
+    ("missing", "/r9/odom: no such topic in the bag"),
+    ("empty", "/r1/imu: no messages"),
+    ("unsorted", "/r1/odom: stamps not increasing (message 3: 2.0 s after 3.0 s)"),
+    ("gap", "/r1/imu: no message for step 2 (stamps in (2.0, 3.0] s)"),
+    ("type", "/r1/imu: expected nav_msgs/msg/Odometry, got sensor_msgs/msg/Imu"),
+])
+def test_bad_topics_are_one_line(tmp_path, capsys, case, message):
+    bag = tmp_path / "b"
+    odom, imu = ([1, 2, 3], [2, 3])
+    if case == "empty":
+        imu = []
+    if case == "unsorted":
+        odom = [1, 3, 2]
+    if case == "gap":
+        imu = [2]
+    topics = hand_bag(bag, odom, imu)
+    if case == "missing":
+        topics["robots"][0]["odometry"] = "/r9/odom"
+    if case == "type":
+        topics["robots"][0]["odometry"] = "/r1/imu"
+    (bag / "topics.yaml").write_text(yaml.safe_dump(topics))
+    assert main(["track", str(bag)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"visloc track: error: {bag}: {message}\n"
+
+
+def test_embedded_definitions_are_used(tmp_path, monkeypatch):
+    """Without visloc's packaged .msg files the bag's own definitions of vision_msgs
+    (embedded by the writer, MCAP and sqlite3) are enough."""
+    log = read_log(simulated(tmp_path))
+    for storage in ("mcap", "sqlite3"):
+        rb.write_bag(tmp_path / storage, log, storage=storage, env="E1")
+    empty = tmp_path / "no_msgs"
+    empty.mkdir()
+    monkeypatch.setattr(rb, "_MSG_DIR", empty)
+    assert "vision_msgs/msg/Detection2DArray" not in rb.typestore().types
+    for storage in ("mcap", "sqlite3"):
+        back = rb.read_bag(tmp_path / storage)
+        assert np.array_equal(back.readings, log.readings)
+
+
+def test_topics_file_errors(tmp_path, capsys):
+    log = simulated(tmp_path)
+    bag = tmp_path / "bag"
+    assert main(["export-bag", str(log), "--out", str(bag)]) == 0
+    doc = yaml.safe_load((bag / "topics.yaml").read_text())
+    del doc["robots"][1]["initial_box"]
+    other = tmp_path / "t.yaml"
+    other.write_text(yaml.safe_dump(doc))
+    assert main(["track", str(bag), "--topics", str(other)]) == 2
+    assert capsys.readouterr().err == \
+        f"visloc track: error: {other}: robots[1].initial_box: missing\n"
+    doc["robots"][1]["initial_box"] = [[1, 0], [0, 1]]
+    other.write_text(yaml.safe_dump(doc))
+    assert main(["track", str(bag), "--topics", str(other)]) == 2
+    assert "initial_boxes[1][0]: lower bound above upper bound" in capsys.readouterr().err
+
+
+def test_round_trip_through_a_log_file(tmp_path):
+    """The Log a bag gives is a valid visloc log: written and read back unchanged."""
+    log = read_log(simulated(tmp_path))
+    rb.write_bag(tmp_path / "bag", log, env="E1")
+    back = rb.read_bag(tmp_path / "bag")
+    write_log(tmp_path / "again.jsonl", back)
+    again = read_log(tmp_path / "again.jsonl")
+    assert np.array_equal(again.distances, back.distances)
+    assert np.array_equal(again.readings, back.readings)
