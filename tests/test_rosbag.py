@@ -165,16 +165,23 @@ def test_existing_output_kept_without_force(tmp_path, capsys):
     assert "it is not a bag" in capsys.readouterr().err
 
 
-def hand_bag(path, odom_stamps, imu_stamps):
+def hand_bag(path, odom_stamps, imu_stamps, bare_detections=False):
     """A bag written with rosbags alone: robot ``r1``'s odometry stamped ``odom_stamps``
     (recorded at 1, 2, ... s, moving 10 cm east per message) and an Imu topic with
-    messages at ``imu_stamps``."""
+    messages at ``imu_stamps``; with ``bare_detections``, a detections topic (one empty
+    array at 2 s) whose definition the bag does not embed."""
     store = rb.typestore()
     T = store.types
     Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
     with rosbag2.Writer(path, version=9, storage_plugin=rosbag2.StoragePlugin.MCAP) as w:
         odom = w.add_connection("/r1/odom", rb.ODOMETRY, typestore=store)
         imu = w.add_connection("/r1/imu", rb.IMU, typestore=store)
+        if bare_detections:
+            det = w.add_connection("/r1/detections", rb.DETECTIONS, msgdef="",
+                                   rihs01="RIHS01_" + "0" * 64)
+            empty = T[rb.DETECTIONS](header=Header(stamp=Time(sec=2, nanosec=0),
+                                                   frame_id="cam"), detections=[])
+            w.write(det, 2 * 10**9, store.serialize_cdr(empty, rb.DETECTIONS))
         for k, t in enumerate(odom_stamps):
             msg = T[rb.ODOMETRY](
                 header=Header(stamp=Time(sec=t, nanosec=0), frame_id="odom"),
@@ -208,6 +215,8 @@ def hand_bag(path, odom_stamps, imu_stamps):
     topics = {"env": "E1", "bounds": {"distance_error": 0.01, "heading_error": 0.02},
               "robots": [{"name": "r1", "odometry": "/r1/odom", "heading": "/r1/imu",
                           "initial_box": [[1, 2], [1, 2]]}]}
+    if bare_detections:
+        topics["robots"][0]["detections"] = "/r1/detections"
     (path / "topics.yaml").write_text(yaml.safe_dump(topics))
     return topics
 
@@ -290,3 +299,20 @@ def test_round_trip_through_a_log_file(tmp_path):
     again = read_log(tmp_path / "again.jsonl")
     assert np.array_equal(again.distances, back.distances)
     assert np.array_equal(again.readings, back.readings)
+
+
+
+def test_a_type_without_definition_is_one_line(tmp_path, capsys, monkeypatch):
+    """A bag that embeds no definition of vision_msgs: read with the packaged .msg text;
+    without it too, the detections topic's type is unknown, in one line naming the topic."""
+    bag = tmp_path / "b"
+    hand_bag(bag, [1, 2, 3], [2, 3], bare_detections=True)
+    log = rb.read_bag(bag)
+    assert log.readings.shape == (2, 1, 1)  # read: the packaged definition
+    empty = tmp_path / "no_msgs"
+    empty.mkdir()
+    monkeypatch.setattr(rb, "_MSG_DIR", empty)
+    assert main(["track", str(bag)]) == 2
+    assert capsys.readouterr().err == (f"visloc track: error: {bag}: /r1/detections: type "
+                                       "vision_msgs/msg/Detection2DArray unknown (no "
+                                       "definition in the bag)\n")
