@@ -316,3 +316,20 @@ def test_a_type_without_definition_is_one_line(tmp_path, capsys, monkeypatch):
     assert capsys.readouterr().err == (f"visloc track: error: {bag}: /r1/detections: type "
                                        "vision_msgs/msg/Detection2DArray unknown (no "
                                        "definition in the bag)\n")
+
+
+def test_a_log_of_no_steps_and_topics_without_a_bag(tmp_path, capsys):
+    """A 0-step log: a bag of step 0 only (no Imu, no detections message), read back.
+    ``--topics`` with a visloc log is an error, not ignored."""
+    log = read_log(simulated(tmp_path))
+    empty = Log(distance_error=log.distance_error, heading_error=log.heading_error,
+                initial_boxes=log.initial_boxes, distances=[], headings=[], readings=[],
+                truth=log.truth[:1], env="E1")
+    rb.write_bag(tmp_path / "bag", empty, env="E1")
+    back = rb.read_bag(tmp_path / "bag")
+    assert back.steps == 0 and np.array_equal(back.truth, log.truth[:1])
+    assert main(["track", str(tmp_path / "bag")]) == 0
+    capsys.readouterr()
+    assert main(["track", str(tmp_path / "run.jsonl"), "--topics", "t.yaml"]) == 2
+    assert capsys.readouterr().err.startswith(
+        f"visloc track: error: --topics: {tmp_path / 'run.jsonl'} is not a rosbag2 bag")

@@ -169,6 +169,9 @@ def run(args: argparse.Namespace) -> int:
     if is_bag(args.log):
         require_ros_packages("track BAG")
         log = read_bag(args.log, args.topics)
+    elif args.topics is not None:
+        raise UserError(f"--topics: {args.log} is not a rosbag2 bag (a directory with a "
+                        "metadata.yaml); a visloc log needs no topics file")
     else:
         log = read_log(args.log)
     if not args.no_visibility:  # the sensor's limits matter only to the readings

@@ -385,7 +385,9 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
                         from None
         store = typestore(embedded)
 
-        def messages(topic: Any, expected: str) -> list[tuple[float, Any]]:
+        def messages(topic: Any, expected: str, empty: bool = False) -> list[tuple[float, Any]]:
+            """The messages of ``topic`` (of type ``expected``) with their header stamps;
+            none only if ``empty``."""
             if not isinstance(topic, str) or topic not in by_topic:
                 raise fail(str(topic), "no such topic in the bag")
             conns = by_topic[topic]
@@ -401,7 +403,7 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
                 except Exception as exc:
                     raise fail(topic, f"cannot decode a message: {exc}") from None
                 out.append((_seconds(msg.header.stamp), msg))
-            if not out:
+            if not out and not empty:
                 raise fail(topic, "no messages")
             stamps = [t for t, _ in out]
             if any(b <= a for a, b in zip(stamps, stamps[1:], strict=False)):
@@ -444,7 +446,7 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
                            for _, m in odom[i]])
             dist[:, i] = np.hypot(*(xy[1:] - xy[:-1]).T)
             if r.get("heading") is not None:
-                imu = per_step(messages(r["heading"], IMU), r["heading"])
+                imu = per_step(messages(r["heading"], IMU, steps == 0), r["heading"])
                 for k in range(1, steps + 1):
                     if imu[k] is None:
                         raise fail(r["heading"], f"no message for step {k} (stamps in "
@@ -453,7 +455,7 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
             else:
                 head[:, i] = [_yaw(m.pose.pose.orientation) for _, m in odom[i][1:]]
             if r.get("detections") is not None:
-                det = per_step(messages(r["detections"], DETECTIONS), r["detections"])
+                det = per_step(messages(r["detections"], DETECTIONS, steps == 0), r["detections"])
                 for k in range(1, steps + 1):
                     if det[k] is None:
                         continue
