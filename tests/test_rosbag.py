@@ -88,6 +88,8 @@ def test_the_bag_holds_the_log(tmp_path):
     assert (back.distance_error, back.heading_error) == (log.distance_error, log.heading_error)
     assert back.sensor == log.sensor and back.env == "E1"
     assert back.metadata["seed"] == 3
+    assert rb.is_bag(bag / "bag.mcap") and not rb.is_bag(log_path)
+    assert np.array_equal(rb.read_bag(bag / "bag.mcap").distances, back.distances)
     np.testing.assert_allclose(back.distances, log.distances, rtol=0, atol=1e-13)
     wrapped = np.angle(np.exp(1j * (back.headings - log.headings)))
     assert np.abs(wrapped).max() < 1e-13
