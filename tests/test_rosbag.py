@@ -335,3 +335,31 @@ def test_a_log_of_no_steps_and_topics_without_a_bag(tmp_path, capsys):
     assert main(["track", str(tmp_path / "run.jsonl"), "--topics", "t.yaml"]) == 2
     assert capsys.readouterr().err.startswith(
         f"visloc track: error: --topics: {tmp_path / 'run.jsonl'} is not a rosbag2 bag")
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_apriltag_detections(tmp_path, storage, capsys):
+    """``--detections apriltag``: AprilTagDetectionArray topics, robot i wearing tag i (the
+    topics file's ``tag``); read back, the readings are the log's and the boxes those of the
+    vision_msgs bag, bit for bit (the same odometry messages)."""
+    log = simulated(tmp_path)
+    for kind in ("vision_msgs", "apriltag"):
+        assert main(["export-bag", str(log), "--out", str(tmp_path / kind), "--storage",
+                     storage, "--detections", kind]) == 0
+        assert main(["track", str(tmp_path / kind), "--out", str(tmp_path / f"{kind}.csv")]) \
+            == 0
+    assert (tmp_path / "apriltag.csv").read_text() == (tmp_path / "vision_msgs.csv").read_text()
+    back = rb.read_bag(tmp_path / "apriltag")
+    assert np.array_equal(back.readings, read_log(log).readings)
+    with rosbag2.Reader(tmp_path / "apriltag") as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+    assert types["/robot_00/detections"] == "apriltag_msgs/msg/AprilTagDetectionArray"
+    doc = yaml.safe_load((tmp_path / "apriltag" / "topics.yaml").read_text())
+    assert [r["tag"] for r in doc["robots"]] == [0, 1, 2, 3]
+    doc["robots"][3]["tag"] = 9
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump(doc))
+    capsys.readouterr()
+    assert main(["track", str(tmp_path / "apriltag"), "--topics", str(tmp_path / "t.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"visloc track: error: {tmp_path / 'apriltag'}: /robot_")
+    assert err.endswith(": tag id 3 is no robot's tag in the topics file\n")

@@ -18,6 +18,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="BAG", help="the bag directory to write")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                    help="the bag's storage plugin (default: mcap)")
+    p.add_argument("--detections", choices=("vision_msgs", "apriltag"), default="vision_msgs",
+                   help="the detections' type: vision_msgs/Detection2DArray (class_id = the "
+                        "robot's name; default) or apriltag_msgs/AprilTagDetectionArray "
+                        "(robot i wears tag i)")
     p.add_argument("--force", action="store_true", help="replace BAG if it is a bag")
     p.set_defaults(func=run)
 
@@ -40,7 +44,8 @@ def run(args: argparse.Namespace) -> int:
     if env is not None and env.upper() not in BUILTIN_NAMES:  # relative to the bag's directory
         env = Path(os.path.relpath(os.path.abspath(Path(args.log).parent / env),
                                    os.path.abspath(out))).as_posix()
-    write_bag(out, log, storage=args.storage, env=env, force=args.force)
+    write_bag(out, log, storage=args.storage, env=env, force=args.force,
+              detections=args.detections)
     what = f"{log.robots} robots, {log.steps} steps" + (", with truth" if log.truth is not None
                                                          else "")
     print(f"wrote {out} ({args.storage}: {what}) and {out / 'topics.yaml'}")

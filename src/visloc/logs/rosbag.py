@@ -36,12 +36,16 @@ import numpy as np
 from visloc.errors import UserError
 from visloc.logs.format import NO_READING, SEEN, Log
 
-__all__ = ["write_bag", "read_bag", "is_bag", "topics_document", "typestore", "STORAGES"]
+__all__ = ["write_bag", "read_bag", "is_bag", "topics_document", "typestore", "STORAGES",
+           "DETECTION_TYPES"]
 
 STORAGES = ("mcap", "sqlite3")
 ODOMETRY = "nav_msgs/msg/Odometry"
 IMU = "sensor_msgs/msg/Imu"
 DETECTIONS = "vision_msgs/msg/Detection2DArray"
+APRILTAGS = "apriltag_msgs/msg/AprilTagDetectionArray"
+#: ``export-bag --detections``: the message type of each kind of detections topic.
+DETECTION_TYPES = {"vision_msgs": DETECTIONS, "apriltag": APRILTAGS}
 TRUTH = "geometry_msgs/msg/PoseStamped"
 _MSG_DIR = Path(__file__).parent / "msg"
 
@@ -99,13 +103,17 @@ def _seconds(stamp: Any) -> float:
 
 # ----------------------------------------------------------------------------- writing
 
-def topics_document(log: Log, names: list[str], env: str | None) -> dict:
-    """The ``topics.yaml`` of a bag exported from ``log`` (docs/ros.md's schema)."""
+def topics_document(log: Log, names: list[str], env: str | None,
+                    apriltag: bool = False) -> dict:
+    """The ``topics.yaml`` of a bag exported from ``log`` (docs/ros.md's schema); with
+    ``apriltag`` robot ``i`` carries the tag id ``i``."""
     robots = []
     for i, name in enumerate(names):
         r: dict[str, Any] = {"name": name, "odometry": f"/{name}/odom",
                              "heading": f"/{name}/imu",
                              "detections": f"/{name}/detections"}
+        if apriltag:
+            r["tag"] = i
         if log.truth is not None:
             r["truth"] = f"/{name}/ground_truth"
         r["initial_box"] = log.initial_boxes[i].tolist()
@@ -126,11 +134,14 @@ def topics_document(log: Log, names: list[str], env: str | None) -> dict:
 
 
 def write_bag(path: str | os.PathLike, log: Log, *, storage: str = "mcap",
-              env: str | None = None, force: bool = False) -> Path:
+              env: str | None = None, force: bool = False,
+              detections: str = "vision_msgs") -> Path:
     """Write ``log`` as the rosbag2 directory ``path`` (module docstring) with its
     ``topics.yaml``; atomically (a temporary directory renamed at the end). ``env``: the
     map as ``topics.yaml`` names it. An existing ``path`` is replaced only with ``force``
-    and only if it is a bag."""
+    and only if it is a bag. ``detections``: ``"vision_msgs"`` (``Detection2DArray``, the
+    seen robot's name as ``class_id``) or ``"apriltag"`` (``AprilTagDetectionArray``, robot
+    ``i`` wearing the tag ``i`` of family ``36h11``)."""
     import yaml
     from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -161,10 +172,11 @@ def write_bag(path: str | os.PathLike, log: Log, *, storage: str = "mcap",
     tmp = stage / out.name  # the Writer makes it and names its storage file after it
     try:
         with Writer(tmp, version=9, storage_plugin=plugin) as w:
-            _write_messages(w, store, T, log, names, times)
+            _write_messages(w, store, T, log, names, times, detections == "apriltag")
         (tmp / "topics.yaml").write_text(
             "# visloc topics file (docs/ros.md): what track BAG reads\n"
-            + yaml.safe_dump(topics_document(log, names, env), sort_keys=False,
+            + yaml.safe_dump(topics_document(log, names, env, detections == "apriltag"),
+                           sort_keys=False,
                              default_flow_style=None),
             encoding="utf-8")
         if out.exists():
@@ -180,7 +192,7 @@ def write_bag(path: str | os.PathLike, log: Log, *, storage: str = "mcap",
 
 
 def _write_messages(w: Any, store: Any, T: dict, log: Log, names: list[str],
-                    times: np.ndarray) -> None:
+                    times: np.ndarray, apriltag: bool = False) -> None:
     """Every message of the bag, in time order (see the module docstring)."""
     Time = T["builtin_interfaces/msg/Time"]
     Header = T["std_msgs/msg/Header"]
@@ -190,10 +202,11 @@ def _write_messages(w: Any, store: Any, T: dict, log: Log, names: list[str],
     Twist, TwistCov = T["geometry_msgs/msg/Twist"], T["geometry_msgs/msg/TwistWithCovariance"]
     zeros36, zeros9 = np.zeros(36), np.zeros(9)
     conns = {}
+    det_type = APRILTAGS if apriltag else DETECTIONS
     for name in names:
         conns[name, "odom"] = w.add_connection(f"/{name}/odom", ODOMETRY, typestore=store)
         conns[name, "imu"] = w.add_connection(f"/{name}/imu", IMU, typestore=store)
-        conns[name, "det"] = w.add_connection(f"/{name}/detections", DETECTIONS,
+        conns[name, "det"] = w.add_connection(f"/{name}/detections", det_type,
                                               typestore=store)
         if log.truth is not None:
             conns[name, "truth"] = w.add_connection(f"/{name}/ground_truth", TRUTH,
@@ -241,9 +254,11 @@ def _write_messages(w: Any, store: Any, T: dict, log: Log, names: list[str],
                 row = log.readings[k - 1, i]
                 others = np.arange(n) != i
                 if (row[others] != NO_READING).any() or n == 1:
-                    det = _detections(T, header(t, f"{name}/camera"),
-                                      [names[j] for j in range(n) if j != i and row[j] == SEEN])
-                    put((name, "det"), t, det, DETECTIONS)
+                    seen = [j for j in range(n) if j != i and row[j] == SEEN]
+                    det = (_tags(T, header(t, f"{name}/camera"), seen) if apriltag else
+                           _detections(T, header(t, f"{name}/camera"),
+                                       [names[j] for j in seen]))
+                    put((name, "det"), t, det, det_type)
             if log.truth is not None and np.isfinite(log.truth[k, i]).all():
                 gt = T[TRUTH](header=header(t, "map"),
                               pose=pose(float(log.truth[k, i, 0]), float(log.truth[k, i, 1]),
@@ -269,6 +284,16 @@ def _detections(T: dict, header: Any, seen: list[str]) -> Any:
                              covariance=np.zeros(36)))],
         bbox=box, id=name) for name in seen]
     return T[DETECTIONS](header=header, detections=dets)
+
+
+def _tags(T: dict, header: Any, ids: list[int]) -> Any:
+    """An ``AprilTagDetectionArray`` with one detection of tag ``id`` per id in ``ids``."""
+    P = T["apriltag_msgs/msg/Point"]
+    dets = [T["apriltag_msgs/msg/AprilTagDetection"](
+        family="36h11", id=int(i), hamming=0, goodness=0.0, decision_margin=0.0,
+        centre=P(x=0.0, y=0.0), corners=[P(x=0.0, y=0.0) for _ in range(4)],
+        homography=np.zeros(9)) for i in ids]
+    return T[APRILTAGS](header=header, detections=dets)
 
 
 # ----------------------------------------------------------------------------- reading
@@ -344,6 +369,13 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
         specs.append(r)
     if len(set(names)) != len(names):
         raise UserError(f"{tpath}: robots: two robots are named the same")
+    tags: dict[int, int] = {}
+    for i, r in enumerate(specs):
+        if "tag" in r:
+            if type(r["tag"]) is not int or r["tag"] in tags:
+                raise UserError(f"{tpath}: robots[{i}].tag: expected an AprilTag id (an "
+                                f"integer, one per robot), got {r['tag']!r}")
+            tags[r["tag"]] = i
     de, he = _bounds(doc.get("bounds"), str(tpath), tpath.parent)
     env = doc.get("env")
     if isinstance(env, str) and env.upper() not in BUILTIN_NAMES:
@@ -385,15 +417,17 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
                         from None
         store = typestore(embedded)
 
-        def messages(topic: Any, expected: str, empty: bool = False) -> list[tuple[float, Any]]:
+        def messages(topic: Any, expected: str | tuple[str, ...],
+                     empty: bool = False) -> list[tuple[float, Any]]:
             """The messages of ``topic`` (of type ``expected``) with their header stamps;
             none only if ``empty``."""
             if not isinstance(topic, str) or topic not in by_topic:
                 raise fail(str(topic), "no such topic in the bag")
             conns = by_topic[topic]
+            allowed = (expected,) if isinstance(expected, str) else expected
             for c in conns:
-                if c.msgtype != expected:
-                    raise fail(topic, f"expected {expected}, got {c.msgtype}")
+                if c.msgtype not in allowed:
+                    raise fail(topic, f"expected {' or '.join(allowed)}, got {c.msgtype}")
                 if c.msgtype not in store.types:
                     raise fail(topic, f"type {c.msgtype} unknown (no definition in the bag)")
             out = []
@@ -455,11 +489,19 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
             else:
                 head[:, i] = [_yaw(m.pose.pose.orientation) for _, m in odom[i][1:]]
             if r.get("detections") is not None:
-                det = per_step(messages(r["detections"], DETECTIONS, steps == 0), r["detections"])
+                det = per_step(messages(r["detections"], (DETECTIONS, APRILTAGS), steps == 0),
+                               r["detections"])
                 for k in range(1, steps + 1):
                     if det[k] is None:
                         continue
                     reads[k - 1, i] = 0
+                    if det[k].__msgtype__ == APRILTAGS:
+                        for d in det[k].detections:
+                            if d.id not in tags:
+                                raise fail(r["detections"], f"step {k}: tag id {d.id} is no "
+                                                            "robot's tag in the topics file")
+                            reads[k - 1, i, tags[d.id]] = SEEN
+                        continue
                     for d in det[k].detections:
                         for res in d.results:
                             who = res.hypothesis.class_id

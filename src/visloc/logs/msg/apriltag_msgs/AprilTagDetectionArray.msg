@@ -1,0 +1,3 @@
+# apriltag_msgs 2.0.1 (github.com/christianrauch/apriltag_msgs), MIT License: interface definition, fields only
+std_msgs/Header header
+AprilTagDetection[] detections
