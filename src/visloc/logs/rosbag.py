@@ -10,7 +10,9 @@ Per robot ``NAME`` (docs/ros.md):
   ``θ_k`` (the compass);
 - ``/NAME/detections``, ``vision_msgs/msg/Detection2DArray``, one per step ``k = 1..K`` with
   readings: one detection per robot seen (``results[0].hypothesis.class_id`` its name); an
-  empty array when it sees none; no message when it has no reading;
+  empty array when it sees none; no message when it has no reading (or, with
+  ``detections="apriltag"``, ``apriltag_msgs/msg/AprilTagDetectionArray``: robot ``i``
+  wears the tag ``i``, the topics file's ``tag``);
 - ``/NAME/ground_truth``, ``geometry_msgs/msg/PoseStamped``, per step when the log has the
   truth.
 
@@ -18,8 +20,8 @@ The bag's ``topics.yaml`` (:func:`topics_document`) names the topics and carries
 message holds: the initial boxes, the error bounds, the map, the sensor. Reading a bag
 (:func:`read_bag`) gives back a :class:`~visloc.logs.format.Log`: steps at the odometry
 stamps, ``d_k = |p_k - p_{k-1}|``, ``θ_k`` the Imu's yaw (else the odometry's), checked with
-the log reader's own checks. ``vision_msgs`` is registered from the ``.msg`` text in
-``visloc/logs/msg``; definitions embedded in the bag win when present.
+the log reader's own checks. ``vision_msgs`` and ``apriltag_msgs`` are registered from the ``.msg``
+text in ``visloc/logs/msg``; definitions embedded in the bag win when present.
 """
 
 from __future__ import annotations
