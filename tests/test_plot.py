@@ -364,11 +364,14 @@ def test_plot_widths_baseline_is_the_run_no_visibility_baseline(tmp_path, capsys
 
 def test_figure_commands_share_the_run_defaults_but_steps():
     from visloc.cli import build_parser
+    from visloc.cli.plot import fill_simulation_defaults
 
     parser = build_parser()
     run = parser.parse_args(["run"])
     for cmd in ("plot", "animate", "plot-widths"):
         a = parser.parse_args([cmd, "--out", "x.png"])
+        assert a.log is None
+        fill_simulation_defaults(a)  # None at parsing: a LOG refuses them
         assert (a.env, a.robots, a.seed, a.errors) == (run.env, run.robots, run.seed,
                                                        run.errors) == ("E3", 8, 0, "uniform")
         assert a.steps == 300 and run.steps == 1500

@@ -1,7 +1,11 @@
 """``visloc plot``, ``visloc animate``, ``visloc plot-widths`` and ``visloc env show``.
 
-Each simulates once (recording boxes and visibility), then draws from the recorded run with
-:mod:`visloc.plot` on matplotlib's Agg backend (headless; nothing is shown on screen).
+Each simulates once (recording boxes and visibility), or, given a LOG, replays the log as
+``visloc track`` does (:func:`visloc.logs.replay.track`, the same estimator options and the
+log's sensor), then draws from the recorded run with :mod:`visloc.plot` on matplotlib's Agg
+backend (headless; nothing is shown on screen). A log's run is drawn with its readings as
+the lines of sight, its truth when it has one, and its robots' names (the header's
+``robot_names``, else their indices).
 """
 
 from __future__ import annotations
@@ -30,11 +34,21 @@ from visloc.text import plural
 _FIG_EXTS = ".png, .svg or .pdf"
 
 
+#: The simulation options, which a LOG replaces (their defaults are filled in only when
+#: simulating, so that giving one with a LOG is an error).
+_SIMULATION_OPTIONS = ("robots", "steps", "seed", "errors")
+
+
 def _run_options(p: argparse.ArgumentParser) -> None:
-    """The simulated run's options, with the defaults of ``visloc run``
-    (:data:`~visloc.cli.options.SIMULATION_DEFAULTS`) but
+    """The optional LOG, then the simulated run's options, with the defaults of ``visloc
+    run`` (:data:`~visloc.cli.options.SIMULATION_DEFAULTS`) but
     :data:`~visloc.cli.options.FIGURE_STEPS` steps."""
+    p.add_argument("log", nargs="?", default=None, metavar="LOG",
+                   help="draw this tracked log (JSON Lines, docs/logs.md) instead of a "
+                        "simulated run: replayed as 'visloc track' does, with --env when the "
+                        "log names no map")
     add_simulation_options(p, steps=FIGURE_STEPS)
+    p.set_defaults(env=None, **{dest: None for dest in _SIMULATION_OPTIONS})
     add_estimator_options(p)
 
 
@@ -42,13 +56,14 @@ def _run_options(p: argparse.ArgumentParser) -> None:
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "plot", help="draw the map, robots, boxes and lines of sight at one step",
-        description="Simulate a run, then draw the environment (obstacles, E- solid, E+ "
-                    "dashed), the true robot positions, their boxes and the lines of sight "
-                    "of the pairs that see each other, at one step (default: the last).")
+        description="Simulate a run (or replay a tracked LOG as 'visloc track' does), then "
+                    "draw the environment (obstacles, E- solid, E+ dashed), the true robot "
+                    "positions (when known), their boxes and the lines of sight of the pairs "
+                    "that see each other, at one step (default: the last).")
     _run_options(p)
     add_point_options(p)
-    p.add_argument("--at", type=int, default=None, metavar="STEP",
-                   help="step to draw, 0..--steps (default: the last)")
+    p.add_argument("--at", "--step", dest="at", type=int, default=None, metavar="STEP",
+                   help="step to draw, 0..--steps or 0..the log's steps (default: the last)")
     p.add_argument("--dpi", type=float, default=150, help="resolution (default: 150)")
     p.add_argument("--out", required=True, metavar="FILE", help=f"output file ({_FIG_EXTS})")
     add_force_option(p, "the --out file if it exists")
@@ -56,9 +71,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     a = subparsers.add_parser(
         "animate", help="animate a run (GIF, or MP4 with ffmpeg)",
-        description="Simulate a run once, then render one frame every --every steps (and the "
-                    "last step) with the step number and the mean box width. .gif is "
-                    "written with Pillow; .mp4 needs ffmpeg (e.g. apt-get install ffmpeg).")
+        description="Simulate a run once (or replay a tracked LOG), then render one frame "
+                    "every --every steps (and the last step) with the step number and the "
+                    "mean box width. .gif is written with Pillow; .mp4 needs ffmpeg (e.g. "
+                    "apt-get install ffmpeg).")
     _run_options(a)
     add_point_options(a)
     a.add_argument("--fps", type=float, default=20, help="frames per second (default: 20)")
@@ -72,9 +88,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     w = subparsers.add_parser(
         "plot-widths", help="plot box widths over time (cm)",
-        description="Simulate a run, then plot the x and y box widths over time: each robot "
-                    "thin, the team mean thick; --baseline adds the odometry-only mean "
-                    "(same seed and trajectories, no visibility).")
+        description="Simulate a run (or replay a tracked LOG), then plot the x and y box "
+                    "widths over time: each robot thin, the team mean thick; --baseline adds "
+                    "the odometry-only mean (same seed and trajectories, or the same log's "
+                    "readings, without visibility).")
     _run_options(w)
     w.add_argument("--baseline", action="store_true",
                    help="also run without visibility and draw its mean (dashed)")
@@ -99,12 +116,33 @@ def register_env(env_subparsers: argparse._SubParsersAction) -> None:
 
 # ----------------------------------------------------------------------------- helpers
 
+def fill_simulation_defaults(args: argparse.Namespace) -> None:
+    """Without a LOG, the simulation options not given take their defaults (those of
+    ``visloc run``, :data:`~visloc.cli.options.SIMULATION_DEFAULTS`, but
+    :data:`~visloc.cli.options.FIGURE_STEPS` steps); with a LOG, giving one is an error."""
+    from visloc.cli.options import SIMULATION_DEFAULTS
+
+    if args.log is not None:
+        given = [dest for dest in _SIMULATION_OPTIONS if getattr(args, dest) is not None]
+        if given:
+            raise UserError(f"--{given[0]}: applies to a simulated run, not to the log "
+                            f"{args.log} (its robots and steps are the log's)")
+        return
+    for dest in ("env", *_SIMULATION_OPTIONS):
+        if getattr(args, dest) is None:
+            setattr(args, dest, FIGURE_STEPS if dest == "steps" else SIMULATION_DEFAULTS[dest])
+
+
 def _check_common(args: argparse.Namespace) -> None:
+    """Check the options (after :func:`fill_simulation_defaults`)."""
+    check_dpi(args.dpi)
+    fill_simulation_defaults(args)
+    if args.log is not None:
+        return
     if args.robots < 1:
         raise UserError(f"--robots must be at least 1, got {args.robots}")
     if args.steps < 0:
         raise UserError(f"--steps must be >= 0, got {args.steps}")
-    check_dpi(args.dpi)
 
 
 def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> Any:
@@ -130,15 +168,92 @@ def _simulate(args: argparse.Namespace, env: Any, visibility: bool = True) -> An
     return run_for(args.steps)
 
 
-def _check_out(args: argparse.Namespace, extensions: Any) -> Any:
+def robot_labels(n: int, names: Any = None) -> list[str]:
+    """The robots' labels: ``names`` (a log header's ``robot_names``) when they are ``n``
+    strings, else the indices ``"0"``, ``"1"``, ..."""
+    if isinstance(names, (list, tuple)) and len(names) == n and all(
+            isinstance(name, str) for name in names):
+        return list(names)
+    return [str(i) for i in range(n)]
+
+
+class _Replay:
+    """A log replayed as ``visloc track`` replays it: ``log``, ``env``, ``result`` (a
+    :class:`~visloc.sim.run.RunResult` with the boxes of steps 0..K and, as
+    ``visibility``, the log's readings, none at step 0) and the robots' ``labels``."""
+
+    def __init__(self, log: Any, env: Any, result: Any, labels: list[str]):
+        self.log, self.env, self.result, self.labels = log, env, result, labels
+
+
+def _read_log(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The LOG and its map (``--env``, else the log's; :func:`visloc.logs.replay.log_environment`),
+    with ``track``'s warnings on stderr."""
+    import sys
+
+    from visloc.cli.checklog import track_warnings
+    from visloc.logs.format import read_log
+    from visloc.logs.replay import log_environment
+
+    log = read_log(args.log)
+    env = log_environment(log, args.env)
+    for line in track_warnings(log, args.env):
+        print(f"visloc {args.command}: warning: {line}", file=sys.stderr)
+    return log, env
+
+
+def _replay(args: argparse.Namespace, log: Any, env: Any, estimator: Any = None,
+            visibility: bool = True) -> _Replay:
+    """Replay ``log`` with the estimator options as ``visloc track`` (the sensor flags over
+    the log's, :func:`visloc.cli.track.with_log_sensor`; the point estimate with ``--point``),
+    or with ``estimator`` when given (the baseline, with ``visibility`` False)."""
+    import numpy as np
+
+    from visloc.cli.track import _follow_points, with_log_sensor
+    from visloc.core.conditions import SensorSpec
+    from visloc.logs.replay import track
+
+    if estimator is None:
+        estimator, line = with_log_sensor(estimator_from_args(args, sensor=SensorSpec()),
+                                          args, log)
+        if line:
+            print(line)
+    check_run_memory(log.robots, log.steps, record=True,
+                     segments=len(env.inner) + len(env.outer))
+    warm_up_kernels(f"visloc {args.command}")
+    result = track(log, env, estimator, visibility=visibility, progress=None)
+    if estimator.point is not None:
+        _follow_points(log, estimator, env, result, visibility)
+    none = -np.ones((1, log.robots, log.robots), dtype=np.int8)  # step 0: no reading
+    result.visibility = np.concatenate([none, log.readings])
+    return _Replay(log, env, result, robot_labels(log.robots, log.metadata.get("robot_names")))
+
+
+def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
+    """The files the command reads, never an output: the map (``--env``) and, with a LOG,
+    the log and the map its header names (as ``visloc track``)."""
+    from visloc.cli.track import _inputs as track_inputs
+
+    if getattr(args, "log", None) is None:  # a simulated run, or env show
+        return map_inputs(args.env)
+    return track_inputs(args, log) + map_inputs(args.env)
+
+
+def _check_out(args: argparse.Namespace, extensions: Any, log: Any = None) -> Any:
     """The ``--out`` path, checked before any work (the output policy: an existing file only
-    with ``--force``, never the map the command reads)."""
+    with ``--force``, never the map or the log the command reads)."""
     from visloc.outputs import check_output
     from visloc.plot import check_output_path
 
     out = check_output_path(args.out, extensions)
     return check_output(out, "--out", extensions=extensions, overwrite=args.force,
-                        inputs=map_inputs(args.env))
+                        inputs=_inputs(args, log))
+
+
+def _check_step(at: int | None, steps: int, what: str, option: str = "--step") -> None:
+    if at is not None and not 0 <= at <= steps:
+        raise UserError(f"{option} {at} is outside the run: choose a step between 0 and "
+                        f"{steps} ({what})")
 
 
 def _save(fig: Any, path: Any, dpi: float) -> None:
@@ -155,9 +270,15 @@ def plot_cmd(args: argparse.Namespace) -> int:
     from visloc.plot import FIGURE_EXTENSIONS, plot_run
 
     _check_common(args)
-    if args.at is not None and not 0 <= args.at <= args.steps:
-        raise UserError(f"--at {args.at} is outside the run: choose a step between 0 and "
-                        f"{args.steps} (--steps)")
+    if args.log is not None:
+        _check_out(args, FIGURE_EXTENSIONS)
+        log, env = _read_log(args)
+        _check_step(args.at, log.steps, f"the steps of {args.log}")
+        out = _check_out(args, FIGURE_EXTENSIONS, log)
+        r = _replay(args, log, env)
+        _save(plot_run(r.result, at=args.at, env=env, labels=r.labels), out, args.dpi)
+        return 0
+    _check_step(args.at, args.steps, "--steps", "--at")
     out = _check_out(args, FIGURE_EXTENSIONS)
     env = resolve_environment(args.env)
     result = _simulate(args, env)
@@ -180,16 +301,21 @@ def animate_cmd(args: argparse.Namespace) -> int:
     if args.every < 1:
         raise UserError(f"--every must be at least 1, got {args.every}")
     out = _check_out(args, ANIMATION_EXTENSIONS)
-    frames = len(animation_steps(args.steps, args.every))
-    check_frames_memory(frames, args.dpi, gif=out.suffix.lower() == ".gif")
     if out.suffix.lower() == ".mp4" and not ffmpeg_available():  # fail before simulating
         raise UserError(f"--out {out}: writing .mp4 needs ffmpeg, which was not found; use "
                         "--out with .gif instead, or install ffmpeg (e.g. `apt-get install "
                         "ffmpeg`) and put it on PATH")
-    env = resolve_environment(args.env)
-    result = _simulate(args, env)
+    if args.log is not None:
+        log, env = _read_log(args)
+        out = _check_out(args, ANIMATION_EXTENSIONS, log)
+        steps, labels = log.steps, robot_labels(log.robots, log.metadata.get("robot_names"))
+    else:
+        env, steps, labels = resolve_environment(args.env), args.steps, None
+    frames = len(animation_steps(steps, args.every))
+    check_frames_memory(frames, args.dpi, gif=out.suffix.lower() == ".gif")
+    result = _replay(args, log, env).result if args.log is not None else _simulate(args, env)
     p = animate_run(result, out, fps=args.fps, every=args.every, env=env, dpi=args.dpi,
-                    progress=None)
+                    progress=None, labels=labels)
     print(f"wrote {p} ({plural(frames, 'frame')} at {args.fps:g} fps)")
     return 0
 
@@ -200,6 +326,16 @@ def widths_cmd(args: argparse.Namespace) -> int:
 
     _check_common(args)
     out = _check_out(args, FIGURE_EXTENSIONS)
+    if args.log is not None:  # the baseline: track's odometry-only widths of the same log
+        from visloc.sim.run import baseline_estimator
+
+        log, env = _read_log(args)
+        out = _check_out(args, FIGURE_EXTENSIONS, log)
+        result = _replay(args, log, env).result
+        baseline = (_replay(args, log, env, baseline_estimator(), visibility=False).result
+                    if args.baseline else None)
+        _save(plot_widths(result, baseline), out, args.dpi)
+        return 0
     env = resolve_environment(args.env)
     result = _simulate(args, env)
     baseline = _simulate(args, env, visibility=False) if args.baseline else None

@@ -66,6 +66,7 @@ STYLE: dict[str, dict[str, Any]] = {
     "ellipse": dict(edgecolor="#0072B2", facecolor="none", linewidth=1.0),
     "lost": dict(marker="X", markersize=8.0, markerfacecolor="#CC79A7",
                  markeredgecolor="#000000", markeredgewidth=0.8, linestyle="none"),
+    "label": dict(fontsize=7, color="#000000", ha="left", va="bottom"),
 }
 
 _MAP_FIGSIZE = (8.4, 6.4)  # inches; map axes on the left, legend and scale bar on the right
@@ -250,11 +251,25 @@ def _contains(boxes: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return np.all((boxes[..., 0] <= truth) & (truth <= boxes[..., 1]), axis=-1)
 
 
-class _StateArtists:
-    """The moving parts of a state figure (boxes, robots, lines of sight), updatable in place."""
+def _known(truth: np.ndarray | None, n: int) -> np.ndarray:
+    """``(n,)`` bool: the robots whose true position is known (none without truth)."""
+    if truth is None:
+        return np.zeros(n, dtype=bool)
+    return np.isfinite(np.asarray(truth, dtype=np.float64).reshape(-1, 2)).all(axis=1)
 
-    def __init__(self, ax: Axes, n: int):
+
+class _StateArtists:
+    """The moving parts of a state figure (boxes, robots, lines of sight, labels), updatable
+    in place. ``labels``: one name per robot, written at its box's upper right corner."""
+
+    def __init__(self, ax: Axes, n: int, labels: Sequence[str] | None = None):
         self.ax = ax
+        if labels is not None and len(labels) != n:
+            raise ValueError(f"labels: expected {n} names, got {len(labels)}")
+        self.labels = [ax.text(0.0, 0.0, str(name), zorder=8, visible=False,
+                               clip_on=True, **STYLE["label"])
+                       for name in (labels or [])]
+        self.truth_known = True
         self.sight = LineCollection(np.zeros((0, 2, 2)), zorder=4, **STYLE["sight"])
         ax.add_collection(self.sight)
         self.boxes = [Rectangle((0.0, 0.0), 0.0, 0.0, zorder=5, **STYLE["box"])
@@ -291,10 +306,17 @@ class _StateArtists:
             e.set_angle(float(np.degrees(np.arctan2(v[1, 1], v[0, 1]))))
             e.set_visible(True)
 
-    def update(self, truth: np.ndarray, boxes: np.ndarray,
+    def update(self, truth: np.ndarray | None, boxes: np.ndarray,
                visibility: np.ndarray | None) -> None:
-        truth = np.asarray(truth, dtype=np.float64).reshape(-1, 2)
+        """Draw step's ``boxes`` ``(n, 2, 2)``, the ``truth`` ``(n, 2)`` where known (``None``
+        or NaN: unknown, no marker) and a line of sight for every pair that sees each other
+        (``visibility`` ``(n, n)``, 1 = seen), between the true positions when both are
+        known, else between the box centres."""
         boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
+        n = len(boxes)
+        known = _known(truth, n)
+        pos = (np.full((n, 2), np.nan) if truth is None
+               else np.asarray(truth, dtype=np.float64).reshape(-1, 2))
         for r, bx in zip(self.boxes, boxes, strict=True):
             ok = bool(np.all(np.isfinite(bx)) and np.all(bx[:, 1] >= bx[:, 0]))
             r.set_visible(ok)
@@ -302,24 +324,36 @@ class _StateArtists:
                 r.set_xy((bx[0, 0], bx[1, 0]))
                 r.set_width(bx[0, 1] - bx[0, 0])
                 r.set_height(bx[1, 1] - bx[1, 0])
-        inside = _contains(boxes, truth)
-        self.robots.set_data(truth[inside, 0], truth[inside, 1])
-        self.lost.set_data(truth[~inside, 0], truth[~inside, 1])
-        if visibility is not None and len(truth) > 1:
-            i, j = np.triu_indices(len(truth), 1)
-            seen = np.asarray(visibility, dtype=bool)[i, j]
-            segs = np.stack([truth[i[seen]], truth[j[seen]]], axis=1)
+        for t, bx in zip(self.labels, boxes, strict=False):
+            ok = bool(np.all(np.isfinite(bx)))
+            t.set_visible(ok)
+            if ok:
+                t.set_position((bx[0, 1], bx[1, 1]))
+        inside = known & _contains(boxes, np.where(known[:, None], pos, 0.0))
+        lost = known & ~inside
+        self.robots.set_data(pos[inside, 0], pos[inside, 1])
+        self.lost.set_data(pos[lost, 0], pos[lost, 1])
+        if visibility is not None and n > 1:
+            centres = np.where(known[:, None], pos, 0.5 * (boxes[..., 0] + boxes[..., 1]))
+            i, j = np.triu_indices(n, 1)
+            seen = (np.asarray(visibility) == 1)[i, j]
+            segs = np.stack([centres[i[seen]], centres[j[seen]]], axis=1)
+            segs = segs[np.isfinite(segs).all(axis=(1, 2))]
         else:
             segs = np.zeros((0, 2, 2))
         self.sight.set_segments(segs)
 
     def handles(self, lost: bool = False) -> list[Any]:
         """Legend handles; the "outside its box" entry only when ``lost``."""
-        out = [
-            Line2D([], [], label="robot (true position)", **STYLE["robot"]),
-            Patch(label="box estimate", **STYLE["box"]),
-            Line2D([], [], label="line of sight (pair sees)", **STYLE["sight"]),
-        ]
+        if self.truth_known:
+            out = [Line2D([], [], label="robot (true position)", **STYLE["robot"]),
+                   Patch(label="box estimate", **STYLE["box"]),
+                   Line2D([], [], label="line of sight (pair sees)", **STYLE["sight"])]
+        else:
+            out = [Line2D([], [], label="no truth (not in the log)", linestyle="none"),
+                   Patch(label="box estimate", **STYLE["box"]),
+                   Line2D([], [], label="line of sight (pair sees; box centres)",
+                          **STYLE["sight"])]
         if self.has_points:
             out.append(Line2D([], [], label="point estimate, 2σ (in its box)",
                               **STYLE["point"]))
@@ -339,20 +373,21 @@ def mean_widths_cm(boxes: np.ndarray) -> tuple[float, float]:
 
 
 def _state_title(env: Environment, n: int, boxes: np.ndarray, step: int | None,
-                 steps: int | None) -> str:
+                 steps: int | None, truth: bool = True) -> str:
     wx, wy = mean_widths_cm(boxes)
     where = "" if step is None else (f", step {step}" + ("" if steps is None else f"/{steps}"))
-    return (f"{env.name} — {plural(n, 'robot')}{where}\n"
+    return (f"{env.name} — {plural(n, 'robot')}{where}{'' if truth else ', no truth'}\n"
             f"mean box width x {wx:.0f} cm, y {wy:.0f} cm")
 
 
-def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
+def plot_state(env: Environment, truth: np.ndarray | None, boxes: np.ndarray,
                visibility: np.ndarray | None = None, *, ax: Axes | None = None,
                step: int | None = None, steps: int | None = None, title: str | None = None,
                legend: bool = True, scale_bar: bool = True, fit_boxes: bool = True,
                figsize: tuple[float, float] = _MAP_FIGSIZE, dpi: float = 100,
                points: np.ndarray | None = None,
-               covariances: np.ndarray | None = None) -> Figure:
+               covariances: np.ndarray | None = None,
+               labels: Sequence[str] | None = None) -> Figure:
     """The environment with robots: true positions ``(n, 2)``, boxes ``(n, 2, 2)`` (m) and,
     if ``visibility`` ``(n, n)`` is given, a line of sight for every pair that sees each other.
 
@@ -362,15 +397,20 @@ def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
     a little outside the region border); a grid map keeps its frame (:func:`map_frame`, the
     known free space), where boxes are clipped. ``points`` ``(n, 2)`` and ``covariances``
     ``(n, 2, 2)`` (a point estimate, ``--point particles``): a cross and its 2-sigma ellipse,
-    clipped to the box.
+    clipped to the box. ``truth`` ``None`` (a log without it): no robot markers, the lines of
+    sight join the box centres, and the title and legend say "no truth". ``labels``: a name
+    per robot, at its box's upper right corner.
     """
-    truth = np.asarray(truth, dtype=np.float64).reshape(-1, 2)
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
-    if len(truth) != len(boxes):
-        raise ValueError(f"truth has {len(truth)} robots but boxes has {len(boxes)}")
+    if truth is not None:
+        truth = np.asarray(truth, dtype=np.float64).reshape(-1, 2)
+        if len(truth) != len(boxes):
+            raise ValueError(f"truth has {len(truth)} robots but boxes has {len(boxes)}")
+    n = len(boxes)
     fig, ax = _map_axes(ax, figsize, dpi)
     handles = _draw_environment(ax, env)
-    art = _StateArtists(ax, len(truth))
+    art = _StateArtists(ax, n, labels)
+    art.truth_known = truth is not None
     art.update(truth, boxes, visibility)
     art.update_points(points, covariances)
     finite = boxes[np.all(np.isfinite(boxes), axis=(1, 2))]
@@ -378,13 +418,29 @@ def plot_state(env: Environment, truth: np.ndarray, boxes: np.ndarray,
         (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
         ax.set_xlim(min(x0, finite[:, 0, 0].min() - _PAD), max(x1, finite[:, 0, 1].max() + _PAD))
         ax.set_ylim(min(y0, finite[:, 1, 0].min() - _PAD), max(y1, finite[:, 1, 1].max() + _PAD))
-    ax.set_title(_state_title(env, len(truth), boxes, step, steps) if title is None else title,
-                 fontsize=10)
+    ax.set_title(_state_title(env, n, boxes, step, steps, truth is not None)
+                 if title is None else title, fontsize=10)
     if legend:
-        _legend(ax, handles + art.handles(lost=not _contains(boxes, truth).all()))
+        _legend(ax, handles + art.handles(lost=_any_lost(boxes, truth)))
     if scale_bar:
         _scale_bar(ax, env)
     return fig
+
+
+def _any_lost(boxes: np.ndarray, truth: np.ndarray | None) -> bool:
+    """Whether some known true position is outside its box (NaN or ``None``: unknown)."""
+    if truth is None:
+        return False
+    t = np.asarray(truth, dtype=np.float64)
+    known = np.isfinite(t).all(axis=-1)
+    return bool((known & ~_contains(boxes, np.where(known[..., None], t, 0.0))).any())
+
+
+def _run_truth(result: Any) -> np.ndarray | None:
+    """The run's truth ``(K + 1, n, 2)``, or None when it has none (a replayed log without
+    it has an empty ``truth``)."""
+    t = getattr(result, "truth", None)
+    return None if t is None or len(t) == 0 else t
 
 
 def _run_env(result: Any, env: Environment | str | None) -> Environment:
@@ -417,7 +473,9 @@ def plot_run(result: Any, at: int | None = None, env: Environment | str | None =
     """:func:`plot_state` at step ``at`` (default: the last) of a recorded run.
 
     ``env``: the run's :class:`Environment` or file path (default: the built-in named
-    ``result.env``; required for a run on another map). Keywords go to :func:`plot_state`.
+    ``result.env``; required for a run on another map). A run without truth (a replayed log
+    without it, :func:`visloc.logs.replay.track`) is drawn without truth markers. Keywords
+    go to :func:`plot_state`.
     """
     _check_recorded(result)
     k = _check_step(result, at)
@@ -425,8 +483,9 @@ def plot_run(result: Any, at: int | None = None, env: Environment | str | None =
     if getattr(result, "points", None) is not None:
         kwargs.setdefault("points", result.points[k])
         kwargs.setdefault("covariances", result.covariances[k])
-    return plot_state(_run_env(result, env), result.truth[k], result.boxes[k], vis, step=k,
-                      steps=int(result.steps), **kwargs)
+    truth = _run_truth(result)
+    return plot_state(_run_env(result, env), None if truth is None else truth[k],
+                      result.boxes[k], vis, step=k, steps=int(result.steps), **kwargs)
 
 
 # ----------------------------------------------------------------------------- widths
@@ -473,9 +532,9 @@ def plot_widths(result: Any, baseline: Any | None = None, *,
                               label=f"{threshold_cm:g} cm (paper: success)"))
     fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.53, 0.93),
                ncol=len(handles), fontsize=8, frameon=False)
+    seed = "" if result.seed is None else f", seed {result.seed}"
     fig.suptitle(f"{result.env} — {plural(result.robots, 'robot')}, "
-                 f"{plural(result.steps, 'step')}, "
-                 f"seed {result.seed}", fontsize=11, y=0.99)
+                 f"{plural(result.steps, 'step')}{seed}", fontsize=11, y=0.99)
     return fig
 
 
@@ -501,14 +560,15 @@ def animation_steps(steps: int, every: int = 1) -> list[int]:
 def animate_run(result: Any, path: str | os.PathLike, fps: float = 20, every: int = 1,
                 env: Environment | str | None = None, *, dpi: float = 80,
                 figsize: tuple[float, float] = _MAP_FIGSIZE,
-                progress: bool | None = None) -> Path:
+                progress: bool | None = None, labels: Sequence[str] | None = None) -> Path:
     """Write an animation of a recorded run to ``path`` (.gif with Pillow, .mp4 with ffmpeg).
 
     One frame per step in :func:`animation_steps` (``steps // every + 1`` frames, plus the
     last step when ``every`` does not divide ``steps``); each frame shows the step number and
     the team mean box width. The run is not re-simulated: frames come from
     ``result.truth``, ``result.boxes`` and ``result.visibility``. ``progress``: a bar on
-    stderr (``None``: only when stderr is a terminal). Returns the path written.
+    stderr (``None``: only when stderr is a terminal). ``labels``: a name per robot. A run
+    without truth is drawn as :func:`plot_run` draws it. Returns the path written.
     """
     from matplotlib.animation import FFMpegWriter, PillowWriter
 
@@ -533,11 +593,13 @@ def animate_run(result: Any, path: str | os.PathLike, fps: float = 20, every: in
     fig = new_figure(figsize, dpi)
     ax = fig.add_axes(_MAP_RECT)
     handles = _draw_environment(ax, e)
-    art = _StateArtists(ax, n)
+    art = _StateArtists(ax, n, labels)
+    truth = _run_truth(result)
+    art.truth_known = truth is not None
     title = ax.set_title("", fontsize=10)
     points = getattr(result, "points", None)
     art.has_points = points is not None
-    _legend(ax, handles + art.handles(lost=not _contains(result.boxes, result.truth).all()))
+    _legend(ax, handles + art.handles(lost=_any_lost(result.boxes, truth)))
     _scale_bar(ax, e)
     vis = result.visibility
     import matplotlib as mpl
@@ -552,11 +614,12 @@ def animate_run(result: Any, path: str | os.PathLike, fps: float = 20, every: in
             try:
                 for k in _progress(ks, total=len(ks), desc=f"frames {p.name}",
                                    enabled=progress):
-                    art.update(result.truth[k], result.boxes[k],
+                    art.update(None if truth is None else truth[k], result.boxes[k],
                                None if vis is None else vis[k])
                     if points is not None:
                         art.update_points(points[k], result.covariances[k])
-                    title.set_text(_state_title(e, n, result.boxes[k], k, int(result.steps)))
+                    title.set_text(_state_title(e, n, result.boxes[k], k, int(result.steps),
+                                                truth is not None))
                     writer.grab_frame()
             except BaseException:
                 if isinstance(writer, FFMpegWriter):  # stop ffmpeg; its file is discarded
