@@ -375,3 +375,184 @@ def test_figure_commands_share_the_run_defaults_but_steps():
         assert (a.env, a.robots, a.seed, a.errors) == (run.env, run.robots, run.seed,
                                                        run.errors) == ("E3", 8, 0, "uniform")
         assert a.steps == 300 and run.steps == 1500
+
+
+# ----------------------------------------------------------------------------- plots of a log
+
+@pytest.fixture(scope="module")
+def sim_log(tmp_path_factory):
+    """A log written by ``visloc simulate`` (E1, 3 robots, 9 steps, with truth)."""
+    path = tmp_path_factory.mktemp("log") / "run.jsonl"
+    assert main(["simulate", "--env", "E1", "--robots", "3", "--steps", "9", "--seed", "4",
+                 "--out", str(path)]) == 0
+    return path
+
+
+def _tracked(path, env=None):
+    """What ``visloc track`` computes on the log (its default estimator, the log's sensor)."""
+    import argparse
+
+    from visloc.cli.options import add_estimator_options, estimator_from_args
+    from visloc.cli.track import with_log_sensor
+    from visloc.core.conditions import SensorSpec
+    from visloc.logs.format import read_log
+    from visloc.logs.replay import log_environment, track
+
+    p = argparse.ArgumentParser()
+    add_estimator_options(p)
+    args = p.parse_args([])
+    log = read_log(path)
+    est, _ = with_log_sensor(estimator_from_args(args, sensor=SensorSpec()), args, log)
+    return log, track(log, log_environment(log, env), est)
+
+
+def _capture(monkeypatch, name):
+    """Record the arguments of ``visloc.plot.<name>`` and the figure it returns."""
+    import visloc.plot
+
+    seen = {}
+    real = getattr(visloc.plot, name)
+
+    def spy(*args, **kwargs):
+        seen["args"], seen["kwargs"] = args, kwargs
+        seen["out"] = real(*args, **kwargs)
+        return seen["out"]
+
+    monkeypatch.setattr(visloc.plot, name, spy)
+    return seen
+
+
+def _drawn_boxes(fig) -> np.ndarray:
+    """The boxes a state figure draws (its box rectangles, zorder 5), as ``(n, 2, 2)``."""
+    from matplotlib.patches import Rectangle
+
+    rects = [r for r in fig.axes[0].patches if isinstance(r, Rectangle) and r.zorder == 5]
+    return np.array([[[r.get_x(), r.get_x() + r.get_width()],
+                      [r.get_y(), r.get_y() + r.get_height()]] for r in rects])
+
+
+def _labels(fig) -> list[str]:
+    return [t.get_text() for t in fig.axes[0].texts if t.get_visible()]
+
+
+def test_plot_log_draws_the_boxes_track_computes(sim_log, tmp_path, monkeypatch, capsys):
+    seen = _capture(monkeypatch, "plot_run")
+    out = tmp_path / "p.png"
+    assert main(["plot", str(sim_log), "--step", "6", "--dpi", "30", "--out", str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    log, tracked = _tracked(sim_log)
+    result = seen["args"][0]
+    np.testing.assert_array_equal(result.boxes, tracked.boxes)  # the replay of track
+    np.testing.assert_array_equal(result.truth, log.truth)
+    fig = seen["out"]
+    np.testing.assert_allclose(_drawn_boxes(fig), tracked.boxes[6], rtol=0, atol=1e-12)
+    assert _labels(fig) == ["0", "1", "2"]  # no robot_names in the header: indices
+    robots = fig.axes[0].get_lines()[0]  # the true positions, all inside their boxes
+    np.testing.assert_array_equal(np.column_stack(robots.get_data()), log.truth[6])
+    # the lines of sight are the log's readings of step 6, between the true positions
+    seen_pairs = [(i, j) for i in range(3) for j in range(i + 1, 3) if log.readings[5, i, j] == 1]
+    segs = fig.axes[0].collections[-1].get_segments()
+    assert len(segs) == len(seen_pairs)
+    assert "step 6/9" in fig.axes[0].get_title()
+
+
+def test_plot_log_lines_of_sight_and_names(sim_log, tmp_path, monkeypatch):
+    """A log whose robots see each other and have names: one line per pair seen, the
+    names as labels."""
+    from dataclasses import replace
+
+    from visloc.logs.format import read_log, write_log
+
+    log = read_log(sim_log)
+    readings = log.readings.copy()
+    readings[:, 0, 2] = readings[:, 2, 0] = 1  # robot 0 and 2 see each other at every step
+    named = tmp_path / "named.jsonl"
+    write_log(named, replace(log, readings=readings,
+                             metadata={**log.metadata, "robot_names": ["ada", "bob", "cy"]}))
+    seen = _capture(monkeypatch, "plot_run")
+    assert main(["plot", str(named), "--step", "3", "--dpi", "30",
+                 "--out", str(tmp_path / "n.png")]) == 0
+    fig = seen["out"]
+    assert _labels(fig) == ["ada", "bob", "cy"]
+    truth = read_log(named).truth[3]
+    segs = [np.asarray(s) for s in fig.axes[0].collections[-1].get_segments()]
+    assert any(np.allclose(s, truth[[0, 2]]) for s in segs)
+    assert len(segs) == int((readings[2][np.triu_indices(3, 1)] == 1).sum())
+
+
+def _without_truth(sim_log, tmp_path, env=None):
+    from dataclasses import replace
+
+    from visloc.logs.format import read_log, write_log
+
+    bare = tmp_path / "bare.jsonl"
+    write_log(bare, replace(read_log(sim_log), truth=None, env=env))
+    return bare
+
+
+def test_plot_log_without_truth_or_env(sim_log, tmp_path, monkeypatch, capsys):
+    bare = _without_truth(sim_log, tmp_path)
+    out = tmp_path / "b.png"
+    assert main(["plot", str(bare), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "the header has no 'env'; give the map (e.g. --env E3" in err
+    assert "Traceback" not in err and not out.exists()
+    seen = _capture(monkeypatch, "plot_run")
+    assert main(["plot", str(bare), "--env", "E1", "--dpi", "30", "--out", str(out)]) == 0
+    fig = seen["out"]
+    _, tracked = _tracked(bare, "E1")
+    np.testing.assert_allclose(_drawn_boxes(fig), tracked.boxes[-1], rtol=0, atol=1e-12)
+    ax = fig.axes[0]
+    assert "no truth" in ax.get_title()
+    assert all(len(line.get_xdata()) == 0 for line in ax.get_lines())  # no truth markers
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "no truth (not in the log)" in legend and "robot (true position)" not in legend
+
+
+def test_animate_log_gif_frames(sim_log, tmp_path, capsys):
+    bare = _without_truth(sim_log, tmp_path, env="E1")
+    for log in (sim_log, bare):
+        out = tmp_path / f"{log.stem}.gif"
+        assert main(["animate", str(log), "--every", "4", "--fps", "5", "--dpi", "20",
+                     "--out", str(out)]) == 0
+        assert "4 frames" in capsys.readouterr().out
+        with Image.open(out) as im:
+            assert im.n_frames == 4  # steps 0, 4, 8 and the last, 9
+
+
+def test_plot_widths_log_and_baseline(sim_log, tmp_path, monkeypatch):
+    from visloc.logs.replay import log_environment, track
+    from visloc.sim.run import baseline_estimator
+
+    seen = _capture(monkeypatch, "plot_widths")
+    assert main(["plot-widths", str(sim_log), "--baseline",
+                 "--out", str(tmp_path / "w.png")]) == 0
+    log, tracked = _tracked(sim_log)
+    result, baseline = seen["args"]
+    np.testing.assert_array_equal(result.widths, tracked.widths)
+    # track's baseline: the same readings without visibility, baseline_estimator()
+    base = track(log, log_environment(log), baseline_estimator(), visibility=False)
+    np.testing.assert_array_equal(baseline.widths, base.widths)
+    assert not np.array_equal(baseline.widths, result.widths)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["plot", "{log}", "--robots", "4", "--out", "{tmp}/x.png"],
+     "--robots: applies to a simulated run, not to the log"),
+    (["plot", "{log}", "--step", "10", "--out", "{tmp}/x.png"],
+     "--step 10 is outside the run: choose a step between 0 and 9"),
+    (["plot", "{tmp}/missing.jsonl", "--out", "{tmp}/x.png"], "missing.jsonl"),
+    (["plot", "{log}", "--out", "{log}"], "unknown file type"),
+    (["animate", "{log}", "--out", "{tmp}/{name}.gif"], "file exists"),
+])
+def test_plot_log_bad_input(argv, message, sim_log, tmp_path, capsys):
+    import shutil
+
+    log = tmp_path / "run.jsonl"
+    shutil.copy(sim_log, log)
+    (tmp_path / "run.gif").write_bytes(b"x")  # an existing output: refused without --force
+    args = [a.format(log=log, tmp=tmp_path, name="run") for a in argv]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert log.read_bytes() == sim_log.read_bytes()
