@@ -304,3 +304,85 @@ def test_baseline_narrower_than_the_run_says_narrower():
     lines = _width_lines({**s, "final_width_x_cm": 30.0, "final_width_y_cm": 30.0},
                          {"baseline": base})
     assert lines[-1].endswith("(final without visibility: 11.0x wider)")
+
+
+# ----------------------------------------------------------------------------- --out, --tum
+
+RUN = ["--env", "E1", "--robots", "3", "--steps", "12", "--seed", "5"]
+
+
+def _files(d) -> dict[str, str]:
+    return {p.name: p.read_text() for p in sorted(d.iterdir())}
+
+
+def test_run_out_and_tum_equal_track_of_the_simulated_log(tmp_path, capsys):
+    """``run --out --tum`` writes the very files ``track`` writes on the log ``simulate``
+    writes with the same seed (the same readings, so the same boxes)."""
+    log = tmp_path / "run.jsonl"
+    assert main(["simulate", *RUN, "--out", str(log)]) == 0
+    assert main(["track", str(log), "--out", str(tmp_path / "track.csv"),
+                 "--tum", str(tmp_path / "track_tum")]) == 0
+    capsys.readouterr()
+    assert main(["run", *RUN, "--out", str(tmp_path / "run.csv"),
+                 "--tum", str(tmp_path / "run_tum"), "--json", str(tmp_path / "r.json")]) == 0
+    out = capsys.readouterr().out
+    assert f"wrote {tmp_path / 'run.csv'} (13 steps x 3 robots)" in out
+    assert "wrote 6 TUM trajectories" in out
+    csv = (tmp_path / "run.csv").read_text()
+    assert csv == (tmp_path / "track.csv").read_text()
+    assert csv.splitlines()[0] == "step,robot,x_lo,x_hi,y_lo,y_hi,inside"
+    assert len(csv.splitlines()) == 1 + 13 * 3
+    assert _files(tmp_path / "run_tum") == _files(tmp_path / "track_tum")
+    assert sorted(_files(tmp_path / "run_tum")) == [
+        *(f"robot_0{i}.tum" for i in range(3)), *(f"truth_0{i}.tum" for i in range(3))]
+    assert json.loads((tmp_path / "r.json").read_text())["steps"] == 12
+
+
+def test_run_out_tum_output_policy(tmp_path, capsys):
+    """Existing files are kept without --force (checked before the run), replaced with it;
+    the map file is never an output; --out and --json are two files."""
+    csv, tum = tmp_path / "b.csv", tmp_path / "tum"
+    csv.write_text("mine\n")
+    assert main(["run", *RUN, "--out", str(csv)]) == 2
+    err = capsys.readouterr().err
+    assert str(csv) in err and "--force" in err and "Traceback" not in err
+    assert csv.read_text() == "mine\n"
+    tum.mkdir()
+    (tum / "robot_00.tum").write_text("mine\n")
+    assert main(["run", *RUN, "--tum", str(tum)]) == 2
+    assert (tum / "robot_00.tum").read_text() == "mine\n"
+    capsys.readouterr()
+    assert main(["run", *RUN, "--out", str(csv), "--tum", str(tum), "--force"]) == 0
+    assert csv.read_text().startswith("step,robot,")
+    assert (tum / "robot_00.tum").read_text().startswith("# timestamp")
+    assert main(["run", *RUN, "--out", str(csv), "--json", str(csv), "--force"]) == 2
+    assert "is also the --json file" in capsys.readouterr().err
+    env = tmp_path / "e1.json"
+    assert main(["env", "export", "E1", str(env)]) == 0
+    before = env.read_bytes()
+    assert main(["run", "--env", str(env), "--robots", "3", "--steps", "2",
+                 "--out", str(env), "--force"]) == 2
+    assert env.read_bytes() == before
+
+
+def test_run_records_boxes_only_for_out_and_tum(monkeypatch, tmp_path):
+    """The run keeps every step's boxes (and checks their memory) only when --out or --tum
+    asks for them."""
+    import visloc.cli.run as cli_run
+    import visloc.sim as sim
+
+    calls = []
+    real = sim.simulate
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs["record"])
+        return real(*args, **kwargs)
+
+    memory = []
+    monkeypatch.setattr(sim, "simulate", spy)
+    monkeypatch.setattr(cli_run, "check_run_memory",
+                        lambda *a, **k: memory.append(k["record"]))
+    assert main(["run", *RUN, "--no-baseline"]) == 0
+    assert calls[-1] is False and memory[-1] is False
+    assert main(["run", *RUN, "--no-baseline", "--out", str(tmp_path / "b.csv")]) == 0
+    assert calls[-1] is True and memory[-1] is True

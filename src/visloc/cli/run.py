@@ -54,8 +54,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="odometry and compass only, without priors unless --priors is given "
                         "(the paper's baseline; no contraction)")
     p.add_argument("--json", metavar="PATH", help="also write the summary as JSON to PATH")
-    add_force_option(p, "the --json and --mcap files if they exist")
+    add_force_option(p, "the --json, --mcap, --out and --tum files if they exist")
     p.add_argument("--mcap", metavar="OUT.mcap", help="write the run for Foxglove (docs/ros.md)")
+    p.add_argument("--out", metavar="CSV",
+                   help="write the boxes of every step as 'visloc track' does: "
+                        "step,robot,x_lo,x_hi,y_lo,y_hi,inside")
+    p.add_argument("--tum", metavar="DIR",
+                   help="write box centres and true positions per robot as TUM trajectories "
+                        "in DIR (robot_<i>.tum, truth_<i>.tum), as 'visloc track' does")
     p.add_argument("--no-baseline", action="store_true",
                    help="do not compute the odometry-only widths shown for comparison (they "
                         "cost about a fifth of the run's time)")
@@ -301,8 +307,12 @@ class _Baseline:
 
 
 def run(args: argparse.Namespace) -> int:
+    import contextlib
+    from pathlib import Path
+
+    from visloc.logs.export import boxes_csv_text, make_tum_dir, tum_texts
     from visloc.maps.files import resolve_environment
-    from visloc.outputs import check_output, same_file, staged
+    from visloc.outputs import check_output, is_stdout, same_file, staged
     from visloc.sim import simulate
 
     check_simulation_args(args)
@@ -315,8 +325,16 @@ def run(args: argparse.Namespace) -> int:
     faults = faults_from_args(args)
     json_path = (check_output(args.json, "--json", overwrite=args.force,
                               inputs=map_inputs(args.env)) if args.json is not None else None)
+    boxes_out = args.out is not None or args.tum is not None  # every step's boxes kept
+    csv_path = (check_output(args.out, "--out", overwrite=args.force,
+                             inputs=map_inputs(args.env)) if args.out is not None else None)
+    if args.tum is not None:
+        from visloc.logs.export import check_tum_dir
+
+        check_tum_dir(args.tum, args.robots, True, "--tum", force=args.force,
+                      inputs=map_inputs(args.env), points=estimator.point is not None)
     env = resolve_environment(args.env)
-    check_run_memory(args.robots, args.steps, record=args.mcap is not None,
+    check_run_memory(args.robots, args.steps, record=args.mcap is not None or boxes_out,
                      segments=len(env.inner) + len(env.outer))
     mcap_path = None
     if args.mcap is not None:  # the packages and the path, before the run
@@ -324,15 +342,20 @@ def run(args: argparse.Namespace) -> int:
 
         mcap_path = check_mcap_output(args.mcap, overwrite=args.force,
                                       inputs=map_inputs(args.env))
-        if json_path is not None and same_file(json_path, mcap_path):
-            raise UserError(f"--mcap {mcap_path}: is also the --json file; give two files")
+    named = [(o, q) for o, q in (("--json", json_path), ("--mcap", mcap_path),
+                                 ("--out", csv_path)) if q is not None and not is_stdout(q)]
+    for k, (option, q) in enumerate(named):
+        for other, r in named[:k]:
+            if same_file(q, r):
+                raise UserError(f"{option} {q}: is also the {other} file; give two files")
     mcap = McapRecorder() if mcap_path is not None else None
 
     def run_for(steps: int, callback: Any = None, progress: bool | None = None) -> Any:
         try:
             return simulate(env, robots=args.robots, steps=steps, seed=args.seed,
                             estimator=estimator, visibility=not args.no_visibility,
-                            errors=args.errors, record=False, progress=progress, faults=faults,
+                            errors=args.errors, record=boxes_out, progress=progress,
+                            faults=faults,
                             callback=callback)
         except ValueError as exc:  # e.g. no room for the robots in a user map
             raise UserError(str(exc)) from None
@@ -362,6 +385,7 @@ def run(args: argparse.Namespace) -> int:
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])),
                "baseline": baseline.summary() if baseline is not None else None}
     print(format_summary(summary, args.errors, total, context))
+    created = make_tum_dir(args.tum) if args.tum is not None else False
     try:
         with staged() as stage:  # the outputs replaced together or not at all
             if json_path is not None:
@@ -369,8 +393,25 @@ def run(args: argparse.Namespace) -> int:
                                             encoding="utf-8")
             if mcap is not None:
                 stage(mcap_path).write_bytes(mcap.data(env, points=result.points))
-    except OSError as exc:  # a full disk, a vanished directory: one line
-        raise UserError(f"cannot write the outputs: {exc.strerror or exc}") from None
+            if csv_path is not None:  # what visloc track writes
+                stage(csv_path).write_text(
+                    boxes_csv_text(result.boxes, truth=result.truth, points=result.points,
+                                   covariances=result.covariances), encoding="utf-8")
+            tum = (tum_texts(args.tum, result.boxes, truth=result.truth, points=result.points)
+                   if args.tum is not None else [])
+            for path, text in tum:
+                stage(path).write_text(text, encoding="utf-8")
+    except BaseException as exc:
+        if created:
+            with contextlib.suppress(OSError):
+                Path(args.tum).rmdir()  # only if still empty
+        if isinstance(exc, OSError):  # a full disk, a vanished directory: one line
+            raise UserError(f"cannot write the outputs: {exc.strerror or exc}") from None
+        raise
     if mcap is not None:
         print(f"wrote {args.mcap}")
+    if csv_path is not None:
+        print(f"wrote {csv_path} ({args.steps + 1} steps x {args.robots} robots)")
+    if args.tum is not None:
+        print(f"wrote {len(tum)} TUM trajectories to {args.tum}")
     return 0
