@@ -556,3 +556,24 @@ def test_plot_log_bad_input(argv, message, sim_log, tmp_path, capsys):
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
     assert log.read_bytes() == sim_log.read_bytes()
+
+
+def test_plot_log_never_overwrites_its_grid_map_image(sim_log, tmp_path, capsys):
+    """The map a log's header names and, for an occupancy grid, its image are inputs: never
+    the --out file, even with --force."""
+    from dataclasses import replace
+
+    from visloc.logs.format import read_log, write_log
+
+    img = np.full((40, 40), 254, np.uint8)  # all free, 10 x 10 m at 0.25 m a cell
+    Image.fromarray(img).save(tmp_path / "map.png")
+    (tmp_path / "map.yaml").write_text("image: map.png\nresolution: 0.25\n"
+                                       "origin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+                                       "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    log = tmp_path / "grid.jsonl"
+    write_log(log, replace(read_log(sim_log), env="map.yaml"))
+    before = (tmp_path / "map.png").read_bytes()
+    assert main(["plot", str(log), "--out", str(tmp_path / "map.png"), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "is an input of this command" in err and "Traceback" not in err
+    assert (tmp_path / "map.png").read_bytes() == before

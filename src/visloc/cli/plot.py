@@ -231,12 +231,13 @@ def _replay(args: argparse.Namespace, log: Any, env: Any, estimator: Any = None,
 
 def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
     """The files the command reads, never an output: the map (``--env``) and, with a LOG,
-    the log and the map its header names (as ``visloc track``)."""
+    the log and the map its header names (as ``visloc track``), with a grid map's image."""
     from visloc.cli.track import _inputs as track_inputs
 
     if getattr(args, "log", None) is None:  # a simulated run, or env show
         return map_inputs(args.env)
-    return track_inputs(args, log) + map_inputs(args.env)
+    files = track_inputs(args, log)  # the log, --env, the log's map
+    return files + map_inputs(*files[1:])  # and an occupancy grid's image
 
 
 def _check_out(args: argparse.Namespace, extensions: Any, log: Any = None) -> Any:
