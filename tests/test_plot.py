@@ -577,3 +577,14 @@ def test_plot_log_never_overwrites_its_grid_map_image(sim_log, tmp_path, capsys)
     err = capsys.readouterr().err
     assert "is an input of this command" in err and "Traceback" not in err
     assert (tmp_path / "map.png").read_bytes() == before
+
+
+def test_plot_state_missing_reading_draws_no_line_of_sight(e1):
+    """A log's int8 readings: 1 seen draws a line, 0 not seen and -1 no reading draw none
+    (a -1 was once taken as seen)."""
+    truth = np.array([[2.0, 2.0], [3.0, 2.0], [2.0, 3.0]])
+    boxes = np.stack([np.column_stack([t - 0.2, t + 0.2]) for t in truth])
+    readings = np.array([[1, 1, -1], [1, 1, 0], [-1, 0, 1]], dtype=np.int8)
+    segs = plot.plot_state(e1, truth, boxes, readings).axes[0].collections[-1].get_segments()
+    assert len(segs) == 1
+    np.testing.assert_array_equal(segs[0], truth[[0, 1]])
