@@ -66,7 +66,7 @@ STYLE: dict[str, dict[str, Any]] = {
     "ellipse": dict(edgecolor="#0072B2", facecolor="none", linewidth=1.0),
     "lost": dict(marker="X", markersize=8.0, markerfacecolor="#CC79A7",
                  markeredgecolor="#000000", markeredgewidth=0.8, linestyle="none"),
-    "label": dict(fontsize=7, color="#000000", ha="left", va="bottom"),
+    "label": dict(fontsize=7, color="#000000", ha="left", va="top"),
 }
 
 _MAP_FIGSIZE = (8.4, 6.4)  # inches; map axes on the left, legend and scale bar on the right
@@ -260,7 +260,7 @@ def _known(truth: np.ndarray | None, n: int) -> np.ndarray:
 
 class _StateArtists:
     """The moving parts of a state figure (boxes, robots, lines of sight, labels), updatable
-    in place. ``labels``: one name per robot, written at its box's upper right corner."""
+    in place. ``labels``: one name per robot, written inside its box's upper left corner."""
 
     def __init__(self, ax: Axes, n: int, labels: Sequence[str] | None = None):
         self.ax = ax
@@ -328,7 +328,7 @@ class _StateArtists:
             ok = bool(np.all(np.isfinite(bx)))
             t.set_visible(ok)
             if ok:
-                t.set_position((bx[0, 1], bx[1, 1]))
+                t.set_position((bx[0, 0], bx[1, 1]))  # inside, at the upper left
         inside = known & _contains(boxes, np.where(known[:, None], pos, 0.0))
         lost = known & ~inside
         self.robots.set_data(pos[inside, 0], pos[inside, 1])
@@ -352,7 +352,7 @@ class _StateArtists:
         else:
             out = [Line2D([], [], label="no truth (not in the log)", linestyle="none"),
                    Patch(label="box estimate", **STYLE["box"]),
-                   Line2D([], [], label="line of sight (pair sees; box centres)",
+                   Line2D([], [], label="line of sight (box centres)",
                           **STYLE["sight"])]
         if self.has_points:
             out.append(Line2D([], [], label="point estimate, 2σ (in its box)",
@@ -399,7 +399,7 @@ def plot_state(env: Environment, truth: np.ndarray | None, boxes: np.ndarray,
     ``(n, 2, 2)`` (a point estimate, ``--point particles``): a cross and its 2-sigma ellipse,
     clipped to the box. ``truth`` ``None`` (a log without it): no robot markers, the lines of
     sight join the box centres, and the title and legend say "no truth". ``labels``: a name
-    per robot, at its box's upper right corner.
+    per robot, inside its box's upper left corner.
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
     if truth is not None:
