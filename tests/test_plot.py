@@ -558,9 +558,10 @@ def test_plot_log_bad_input(argv, message, sim_log, tmp_path, capsys):
     assert log.read_bytes() == sim_log.read_bytes()
 
 
-def test_plot_log_never_overwrites_its_grid_map_image(sim_log, tmp_path, capsys):
-    """The map a log's header names and, for an occupancy grid, its image are inputs: never
-    the --out file, even with --force."""
+@pytest.mark.parametrize("command", ["plot", "track"])
+def test_plot_log_never_overwrites_its_grid_map_image(command, sim_log, tmp_path, capsys):
+    """The map a log's header names and, for an occupancy grid, its image are inputs of
+    ``plot LOG`` and ``track LOG``: never the --out file, even with --force."""
     from dataclasses import replace
 
     from visloc.logs.format import read_log, write_log
@@ -573,7 +574,7 @@ def test_plot_log_never_overwrites_its_grid_map_image(sim_log, tmp_path, capsys)
     log = tmp_path / "grid.jsonl"
     write_log(log, replace(read_log(sim_log), env="map.yaml"))
     before = (tmp_path / "map.png").read_bytes()
-    assert main(["plot", str(log), "--out", str(tmp_path / "map.png"), "--force"]) == 2
+    assert main([command, str(log), "--out", str(tmp_path / "map.png"), "--force"]) == 2
     err = capsys.readouterr().err
     assert "is an input of this command" in err and "Traceback" not in err
     assert (tmp_path / "map.png").read_bytes() == before

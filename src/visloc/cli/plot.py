@@ -236,8 +236,7 @@ def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
 
     if getattr(args, "log", None) is None:  # a simulated run, or env show
         return map_inputs(args.env)
-    files = track_inputs(args, log)  # the log, --env, the log's map
-    return files + map_inputs(*files[1:])  # and an occupancy grid's image
+    return track_inputs(args, log)  # the log, --env, the log's map and a grid's image
 
 
 def _check_out(args: argparse.Namespace, extensions: Any, log: Any = None) -> Any:

@@ -112,17 +112,14 @@ def _follow_points(log: Any, estimator: Any, env: Any, result: Any, visibility: 
 
 def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
     """The files ``track`` reads (never an output): the log, the ``--env`` map file, and the
-    map file the log's header names."""
-    from pathlib import Path
+    map file the log's header names, with an occupancy grid's image
+    (:func:`~visloc.cli.checks.map_inputs`)."""
+    from visloc.cli.checks import map_inputs
 
-    files = [args.log]
-    if args.env is not None and Path(args.env).is_file():
-        files.append(args.env)
+    maps = [args.env]
     if log is not None and log.env is not None and log.path is not None:
-        mapped = log.path.parent / log.env
-        if mapped.is_file():
-            files.append(str(mapped))
-    return files
+        maps.append(str(log.path.parent / log.env))
+    return [args.log, *map_inputs(*maps)]
 
 
 def run(args: argparse.Namespace) -> int:
