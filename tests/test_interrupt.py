@@ -146,7 +146,7 @@ def _gif_frames(path: Path) -> int:
 @_once_more
 def test_ctrl_c_during_animate(tmp_path):
     args = ["animate", "--env", "E1", "--robots", "3", "--steps", "40", "--dpi", "30",
-            "--out", "keep.gif"]
+            "--force", "--out", "keep.gif"]  # --force: an interrupted replacement keeps it
     assert main(args[:-1] + [str(tmp_path / "keep.gif")]) == 0  # a good earlier file
     good = (tmp_path / "keep.gif").read_bytes()
     assert _gif_frames(tmp_path / "keep.gif") == 41
