@@ -417,3 +417,15 @@ def test_a_grid_with_limits_is_deterministic():
     a, b = run_grid(g, jobs=1), run_grid(g, jobs=1)
     strip = [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in (*a, *b)]
     assert strip[0] == strip[1] and strip[0]["sensor"]["max_range"] == 3.0
+
+
+def test_a_cell_whose_runs_lost_the_truth_does_not_track():
+    """The widths alone never make a cell of the table "tracked": a run with a robot-step
+    outside its box (containment below 1) fails the cell and is no successful seed."""
+    recs = run_grid(Grid(envs=["E1"], robots=[3], seeds=2, steps=3, mode="paper",
+                         baseline=False), jobs=1)
+    cell = make_table(recs).rows()[0]
+    assert cell["success"] and cell["seeds_success"] == 2  # three steps: boxes still small
+    lost = [dict(recs[0], containment=0.99), recs[1]]
+    cell = make_table(lost).rows()[0]
+    assert not cell["success"] and cell["seeds_success"] == 1

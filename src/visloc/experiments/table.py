@@ -14,6 +14,10 @@ own numbers: a run tracks successfully when
 - the average width is at least the final width, both summed over the two axes (the paper's
   second criterion, "the imprecision is maintained and does not increase").
 
+A cell of visloc's runs also needs every robot-step of every run inside its box
+(containment 1.0, :func:`visloc.sim.metrics.verdict`): the widths alone never make a cell
+"tracked"; a seed counts in ``seeds_success`` only when its own run meets both.
+
 Read this way the paper's own Table I gives exactly the minimal teams the paper states
 (8 robots in E3, 12 in E1, 16 in E2); requiring both criteria, or comparing the axes
 separately, would contradict it (E1 with 12 robots ends at 172 / 193 cm; its average
@@ -322,11 +326,19 @@ def _group(records: Iterable[dict[str, Any]]) -> dict[tuple[str, int, bool], lis
     return groups
 
 
+def _contained(record: dict) -> bool:
+    """Was the truth inside its box at every robot-step of the run (containment 1.0, and
+    no ``lost_robot_steps`` where the record has them)?"""
+    lost = record.get("lost_robot_steps")
+    return float(record["containment"]) == 1.0 and (lost in (None, "") or int(lost) == 0)
+
+
 def _cell(env: str, robots: int, recs: list[dict], baseline: bool) -> Cell:
     stats = {m: Stat.of([float(r[key]) for r in recs]) for m, key, _ in METRICS}
-    per_seed = sum(is_success(float(r["avg_width_x_cm"]), float(r["avg_width_y_cm"]),
-                              float(r["final_width_x_cm"]), float(r["final_width_y_cm"]))
-                   for r in recs)
+    kept = [_contained(r) for r in recs]  # no robot-step lost in the run
+    per_seed = sum(k and is_success(float(r["avg_width_x_cm"]), float(r["avg_width_y_cm"]),
+                                    float(r["final_width_x_cm"]), float(r["final_width_y_cm"]))
+                   for r, k in zip(recs, kept, strict=True))
     if baseline:
         paper = {m: PAPER_BASELINE.get(m) for m, _, _ in METRICS}
         psucc = None
@@ -335,8 +347,8 @@ def _cell(env: str, robots: int, recs: list[dict], baseline: bool) -> Cell:
         psucc = paper_success(env, robots)
     return Cell(env=env, robots=robots, seeds=sorted((r["seed"] for r in recs), key=str),
                 stats=stats, paper=paper,
-                success=is_success(stats["avg_x"].mean, stats["avg_y"].mean,
-                                   stats["final_x"].mean, stats["final_y"].mean),
+                success=all(kept) and is_success(stats["avg_x"].mean, stats["avg_y"].mean,
+                                                 stats["final_x"].mean, stats["final_y"].mean),
                 seeds_success=int(per_seed), paper_success=psucc, baseline=baseline,
                 containment=min(float(r["containment"]) for r in recs),
                 empty_boxes=sum(int(r["empty_boxes"]) for r in recs))
