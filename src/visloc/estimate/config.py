@@ -34,8 +34,9 @@ class Estimator:
     mode : ``"fixpoint"`` (default) or ``"paper"`` (the sequential pass of Algorithm 2).
     priors : ``"all"`` (region and free space, the default), ``"region"`` or ``"none"``.
     window : fixed-lag smoothing over the last ``window`` steps (0: off).
-    outliers : ``q``, the number of wrong readings per robot and step tolerated (0: the paper;
-        fixpoint mode only; docs/faults.md).
+    outliers : ``q``, the number of wrong pair results per robot and step tolerated (a pair
+        whose two readings are both wrong counts once; 0: the paper; fixpoint mode only;
+        docs/faults.md).
     sensor : the conditions for seeing (:class:`~visloc.core.conditions.SensorSpec`;
         default: occlusion by the map alone, the paper), e.g.
         ``SensorSpec.from_limits(max_range=3, fov=90)``: a range limit in metres and a
