@@ -52,12 +52,34 @@ def _fov(p, q, heading, prm):
     return abs(rel) <= half, abs(abs(rel) - half) > MARGIN
 
 
+def _bearing(p, q, heading, prm):
+    """The bearing of ``q − p`` within ``[lo, hi]`` of the axis (heading + mount), modulo 2π."""
+    d = q - p
+    if math.hypot(d[0], d[1]) < 1e-9:
+        return True, False
+    axis = heading + math.radians(prm.get("mount", 0.0))
+    rel = (math.atan2(d[1], d[0]) - axis - prm["lo"]) % (2 * math.pi)
+    width = prm["hi"] - prm["lo"]
+    near = min(abs(rel - width), rel, 2 * math.pi - rel)
+    return rel <= width, near > MARGIN
+
+
+def _ring(p, q, heading, prm):
+    d2 = sum((Fraction(float(a)) - Fraction(float(b))) ** 2 for a, b in zip(p, q, strict=True))
+    lo = max(prm["lo"], 0.0)
+    return Fraction(lo) ** 2 <= d2 <= Fraction(prm["hi"]) ** 2, True
+
+
 #: kind -> (example parameter rows, the exact oracle ``(p, q, heading, params) ->
-#: (holds, decidable)``).
+#: (holds, decidable)``). A per-reading kind's rows hold its reading's parameters too
+#: (``lo``, ``hi``: :attr:`visloc.core.conditions.Kind.reading`).
 ORACLES = {
     "occlusion": ([{}], _occlusion),
     "max_range": ([{"r": 0.7}, {"r": 2.5}], _max_range),
     "fov": ([{"degrees": 60}, {"degrees": 250}, {"degrees": 90, "mount": 40}], _fov),
+    "bearing": ([{"lo": -0.3, "hi": 0.2}, {"lo": 2.5, "hi": 3.6}, {"lo": -2.0, "hi": 2.1},
+                 {"lo": 0.4, "hi": 0.5, "mount": 40}], _bearing),
+    "range": ([{"lo": 0.5, "hi": 1.5}, {"lo": 0.0, "hi": 2.0}, {"lo": 2.0, "hi": 2.2}], _ring),
 }
 
 CASES = [(kind, prm) for kind in KINDS for prm in ORACLES.get(kind, ([{}], None))[0]]
@@ -70,31 +92,44 @@ def _partner(kind: str) -> str:
 
 
 def _atom(kind: str, prm: dict):
-    sep = ConditionSpec.make(kind, **prm).separator(MAP)
+    """The separator of a row, its oracle, and its per-reading parameters (name -> (1, 2))."""
+    reading = KINDS[kind].reading
+    spec = {k: v for k, v in prm.items() if k not in reading}
+    sep = ConditionSpec.make(kind, **spec).separator(MAP)
     truth = ORACLES[kind][1]
-    return sep, (lambda p, q, th: truth(p, q, th, prm))
+    params = {kind: np.array([[prm[k] for k in reading]])} if reading else {}
+    return sep, (lambda p, q, th: truth(p, q, th, prm)), params
+
+
+def _partner_row(kind: str, prm: dict) -> tuple[str, dict]:
+    """The next kind of the table and its first example row (the same camera mount)."""
+    other = _partner(kind)
+    row = dict(ORACLES[other][0][0])
+    if "mount" in prm and "mount" in [p.name for p in KINDS[other].params]:
+        row["mount"] = prm["mount"]
+    return other, row
 
 
 def _expression(kind: str, prm: dict, form: str):
-    sep, truth = _atom(kind, prm)
+    sep, truth, params = _atom(kind, prm)
     if form == "plain":
-        return sep, truth
+        return sep, truth, params
     if form == "not":
-        return ~sep, lambda p, q, th: (not truth(p, q, th)[0], truth(p, q, th)[1])
-    other = _partner(kind)
-    sep2, truth2 = _atom(other, ORACLES[other][0][0])
+        return ~sep, lambda p, q, th: (not truth(p, q, th)[0], truth(p, q, th)[1]), params
+    sep2, truth2, params2 = _atom(*_partner_row(kind, prm))
 
     def both(p, q, th):
         (a, ok_a), (b, ok_b) = truth(p, q, th), truth2(p, q, th)
         return (a or b) if form == "or" else (a and b), ok_a and ok_b
-    return (sep | sep2) if form == "or" else (sep & sep2), both
+    return (sep | sep2) if form == "or" else (sep & sep2), both, {**params, **params2}
 
 
 def test_every_kind_has_its_oracle():
     assert set(ORACLES) == set(KINDS), "a new condition kind needs its oracle in ORACLES"
     for kind, (examples, _) in ORACLES.items():
-        for prm in examples:
-            ConditionSpec.make(kind, **prm)  # the examples are valid rows
+        for prm in examples:  # the examples are valid rows
+            ConditionSpec.make(kind, **{k: v for k, v in prm.items()
+                                        if k not in KINDS[kind].reading})
 
 
 def _box(c, w):
@@ -112,12 +147,14 @@ def _inside(box, p):
        st.lists(st.floats(0.05, 2.0), min_size=4, max_size=4),
        st.floats(-4, 4), st.floats(0, 0.1), st.integers(0, 2**32 - 1))
 def test_every_consistent_sample_survives(kind, prm, form, c, w, h, herr, seed):
-    sep, truth = _expression(kind, prm, form)
+    sep, truth, params = _expression(kind, prm, form)
     X, Y = _box(c[:2], w[:2]), _box(c[2:], w[2:])
     rng = np.random.default_rng(seed)
     P, Q = sample_box(rng, X, 8), sample_box(rng, Y, 8)
     # the observers' camera axes: the compass interval, turned by the camera's mount
     kw = {"axes": sep.axes(np.array([[h - herr, h + herr]]))} if sep.directional else {}
+    if params:
+        kw["params"] = params
     out = {s: sep.contract(X[None], Y[None], np.array([s]), **kw) for s in (True, False)}
     for p in P:
         for q in Q:
@@ -133,8 +170,11 @@ def test_the_compiled_path_equals_the_python_path(kind, prm):
     path (the parts one by one: in turn when seen, hulled when not), the same floats."""
     from visloc.core.separators import All
 
-    parts = sorted([kind, _partner(kind)], key=list(KINDS).index)
-    seps = [_atom(k, prm if k == kind else ORACLES[k][0][0])[0] for k in parts]
+    other, row = _partner_row(kind, prm)
+    atoms = sorted([(kind, prm), (other, row)], key=lambda a: list(KINDS).index(a[0]))
+    built = [_atom(k, r) for k, r in atoms]
+    seps = [a[0] for a in built]
+    params = {k: v for a in built for k, v in a[2].items()}
     model = All(seps)
     if not all(s.compiled for s in seps):
         pytest.skip("a kind written in Python has no compiled path")
@@ -147,14 +187,19 @@ def test_the_compiled_path_equals_the_python_path(kind, prm):
         axes = np.array([[h - 0.02, h + 0.02]])
         for seen in (True, False):
             s = np.array([seen])
-            got = model.contract(X, Y, s, **({"axes": axes} if model.directional else {}))
-            want = model._one_way(X, Y, s, axes if model.directional else None)
+            kw = {"axes": axes} if model.directional else {}
+            got = model.contract(X, Y, s, **kw, params=params or None)
+            want = model._one_way(X, Y, s, axes if model.directional else None,
+                                  model._params_spec(1, params or None))
             assert all(np.array_equal(g, v) for g, v in zip(got, want, strict=True)), (
                 kind, prm, seen, X, Y)
 
 
 @pytest.mark.parametrize("kind, prm", CASES, ids=[f"{k}{p}" for k, p in CASES])
 def test_the_simulated_sensor_agrees_with_the_oracle(kind, prm):
+    if KINDS[kind].reading:
+        pytest.skip("a per-reading condition: the simulated sensor measures it from the "
+                    "truth (test_measured.py checks the simulated measurements)")
     rng = np.random.default_rng(5)
     pos = rng.uniform(-3, 3, (12, 2))
     headings = rng.uniform(-4, 4, 12)

@@ -46,7 +46,13 @@ class Kind:
     exact test (``(n, n)`` bool, ``[i, j]`` the condition holds for robot i about robot j,
     from ``d[i, j] = x_j − x_i`` ``(n, n, 2)``, the true headings ``(n,)`` and the clear lines
     of sight ``clear`` ``(n, n)``), and ``vacuous(params)`` True when it constrains nothing
-    (a 360° field of view): such a condition is dropped from the normal form."""
+    (a 360° field of view): such a condition is dropped from the normal form.
+
+    ``reading``: the names of its per-reading parameters (a measured bearing's or range's
+    ``lo``, ``hi``: given with each reading, per pair and step, not in the spec; empty for
+    a condition of the sensor alone). Such a condition holds for the measurement a reading
+    carries and is absent from a reading that carries none (:mod:`visloc.core.measured`);
+    the simulated sensor's test of it is True everywhere (it measures the truth)."""
 
     name: str
     params: tuple[Param, ...]
@@ -55,6 +61,7 @@ class Kind:
     text: Callable[[Mapping[str, float]], str]
     sense: Callable[..., np.ndarray]
     vacuous: Callable[[Mapping[str, float]], bool] = lambda p: False
+    reading: tuple[str, ...] = ()
 
 
 def _occlusion(p, env):
@@ -73,6 +80,23 @@ def _fov(p, env):
     from visloc.core.separators import FieldOfView
 
     return FieldOfView(math.radians(p["degrees"]) / 2.0, math.radians(p["mount"]))
+
+
+def _bearing(p, env):
+    from visloc.core.separators import MeasuredBearing
+
+    return MeasuredBearing(math.radians(p["mount"]))
+
+
+def _measured_range(p, env):
+    from visloc.core.separators import MeasuredRange
+
+    return MeasuredRange()
+
+
+def _always(d, headings, clear, p) -> np.ndarray:
+    """A per-reading condition's simulated test: a measurement of the truth holds."""
+    return np.ones(d.shape[:-1], dtype=bool)
 
 
 def within(d: np.ndarray, r: float) -> np.ndarray:
@@ -130,6 +154,14 @@ register(Kind("fov", (Param("degrees", None, lambda v: 0 < v <= 360,
                             "a field of view in (0, 360] degrees"),
                       Param("mount", 0.0, math.isfinite, "a finite angle in degrees")),
               False, _fov, _fov_text, _in_cone, vacuous=lambda p: p["degrees"] == 360))
+#: Per-reading conditions (DESIGN.md §10): a detection's measured bearing ``[lo, hi]``
+#: (radians from the camera axis, heading + ``mount`` degrees) and range ``[lo, hi]`` (metres).
+register(Kind("bearing", (Param("mount", 0.0, math.isfinite, "a finite angle in degrees"),),
+              False, _bearing, lambda p: "measured bearing" + (
+                  f" (mount {p['mount']:g} deg)" if p["mount"] else ""),
+              _always, reading=("lo", "hi")))
+register(Kind("range", (), True, _measured_range, lambda p: "measured range", _always,
+              reading=("lo", "hi")))
 
 
 def _number(v: Any, where: str) -> float:

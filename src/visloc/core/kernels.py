@@ -3,7 +3,8 @@
 A *model* is the compiled form of a conjunction of conditions for seeing
 (:class:`visloc.core.separators.Compiled`): :data:`Model` ``(table, inner, outer)``, the
 condition table ``table`` ``(c, ROW)`` float64, one row per condition (column 0 its kind,
-:data:`OCCLUSION`, :data:`RANGE` or :data:`FOV`, then its parameters), and the map's inner
+:data:`OCCLUSION`, :data:`RANGE`, :data:`FOV`, :data:`BEARING` or :data:`RING`, then its
+parameters), and the map's inner
 and outer segments (for the occlusion condition). Every condition is one kernel pair on one
 signature, :func:`condition`, the one dispatch point::
 
@@ -14,8 +15,9 @@ signature, :func:`condition`, the one dispatch point::
 ``holds``: contract to the points where the condition holds (else: where it fails);
 ``ax``: the observer's camera axis interval ``(lo, hi)`` (per-robot interval data);
 ``table[c]``: the condition's row (its parameters ``table[c, 1:]``, read in place);
-``rd[c]``: its per-reading parameters for this pair (a measured bearing or range, per pair
-and step; empty for the built-ins); ``occ``: the map's
+``rd[c]``: its per-reading parameters ``(lo, hi)`` for this reading (a measured bearing
+or range, per pair and step, :mod:`visloc.core.measured`; NaN: none, the condition is then
+absent; unread by the conditions of the sensor alone); ``occ``: the map's
 segments and their grids and scratch (:func:`_occlusion_data`). A new condition is a new
 kind: its kernel pair, its row, a branch of :func:`condition`, and whether it is
 directional (:func:`directional`).
@@ -56,12 +58,13 @@ from numba import get_num_threads, njit, prange, set_parallel_chunksize
 
 from visloc.core.fov import cone_angles, fov_pair
 from visloc.core.index import grid_for
+from visloc.core.measured import bearing_cone, measured
 from visloc.core.occlusion import occlusion_pair, segment_scale, workspace
 from visloc.core.range import range_pair
 from visloc.core.rounding import INF, JIT, nan_max, nan_min
 from visloc.core.threads import use_threads
 
-__all__ = ["Model", "model_of", "OCCLUSION", "RANGE", "FOV", "ROW", "condition",
+__all__ = ["Model", "model_of", "OCCLUSION", "RANGE", "FOV", "RING", "BEARING", "ROW", "condition",
            "directional", "model_pair", "model_both", "contract_pairs", "paper_pass",
            "pair_results", "sweep", "scatter", "intersect_at", "STATS", "PARALLEL_MIN",
            "warm_parallel"]
@@ -78,6 +81,10 @@ PARALLEL_MIN = 4096
 #: occlusion by the map (``prune`` 0/1, ``rounds``), a range ``r`` (metres), a field of view
 #: of half-angle ``half`` (radians; directional: needs the observers' camera axes).
 OCCLUSION, RANGE, FOV = 0, 1, 2
+#: The per-reading kinds (:mod:`visloc.core.measured`; no row parameter, their ``[lo, hi]``
+#: in the per-reading parameters ``rd[c]``): a measured range ring ``lo <= |x_j − x_i| <= hi``
+#: (symmetric) and a measured bearing (directional: the observer's camera axis + ``[lo, hi]``).
+RING, BEARING = 3, 4
 #: Columns of a table row: the kind, then up to three parameters.
 ROW = 4
 #: Which conditions of the table a call applies.
@@ -126,7 +133,7 @@ def _check_model(model) -> Model:
 
 
 def _is_directional(table) -> bool:
-    return bool(np.any(table[:, 0] == FOV))
+    return bool(np.any((table[:, 0] == FOV) | (table[:, 0] == BEARING)))
 
 
 @njit(**JIT)
@@ -169,7 +176,23 @@ def _fov(X, Y, holds, a, b, nearest, scratch):
 def directional(kind):
     """Whether a condition of ``kind`` depends on who observes whom (it takes the
     observer's camera axis)."""
-    return kind == FOV
+    return kind == FOV or kind == BEARING
+
+
+@njit(**JIT)
+def _ring(X, Y, holds, lo, hi, nearest, scratch):
+    """``lo <= |x_1 − x_2| <= hi`` (:mod:`visloc.core.measured`) by the range kernels: holds,
+    ``<= hi`` then ``>= lo``; fails, the hull of ``<= lo`` and ``>= hi``."""
+    if holds:
+        X1, Y1 = _range(X, Y, True, hi, nearest, scratch)
+        if lo > 0 and not _empty(X1):
+            X1, Y1 = _range(X1, Y1, False, lo, nearest, scratch)
+        return X1, Y1
+    X1, Y1 = _range(X, Y, False, hi, nearest, scratch)
+    if lo > 0:
+        A, B = _range(X, Y, True, lo, nearest, scratch)
+        X1, Y1 = _hull(X1, A), _hull(Y1, B)
+    return X1, Y1
 
 
 @njit(**JIT)
@@ -191,7 +214,15 @@ def condition(kind, holds, X, Y, ax, table, c, rd, occ, nearest, scratch, stats,
     if kind == RANGE:
         X1, Y1 = _range(X, Y, holds, table[c, 1], nearest, scratch)
         return X1, Y1, hints
-    a, b = cone_angles(ax[0], ax[1], table[c, 1], holds, nearest)  # FOV: the observer's cone
+    if kind == FOV:  # the observer's cone
+        a, b = cone_angles(ax[0], ax[1], table[c, 1], holds, nearest)
+    else:  # RING, BEARING: absent without a measurement (holds everywhere, never fails)
+        if not measured(rd, c):
+            return (X, Y, hints) if holds else (_EMPTY, _EMPTY, hints)
+        if kind == RING:
+            X1, Y1 = _ring(X, Y, holds, rd[c, 0], rd[c, 1], nearest, scratch)
+            return X1, Y1, hints
+        a, b = bearing_cone(ax[0], ax[1], rd[c, 0], rd[c, 1], holds, nearest)
     X1, Y1 = _fov(X, Y, holds, a, b, nearest, scratch)
     return X1, Y1, hints
 
@@ -267,11 +298,13 @@ def _has_directional(table):
 
 
 @njit(**JIT)
-def model_both(X, Y, seen, back, table, cam, ax, ay, rd, occ, nearest, scratch, stats, hints):
+def model_both(X, Y, seen, back, table, cam, ax, ay, rd, rdb, occ, nearest, scratch, stats,
+               hints):
     """:func:`model_pair` for a pair that may carry the reverse reading too (``back``: ``Y``'s
-    robot about ``X``'s, -1 none; ``ay`` the camera axis of ``Y``'s robot): both readings
-    hold, the result is contained in both contractions; the symmetric conditions' work is
-    shared when they agree."""
+    robot about ``X``'s, -1 none; ``ay`` the camera axis of ``Y``'s robot, ``rdb`` its
+    reading's per-reading parameters): both readings hold, the result is contained in both
+    contractions; the symmetric conditions' work is shared when they agree (a symmetric
+    per-reading condition, a range ring, takes the pair's ``rd``: both readings' in one)."""
     if not (cam and _has_directional(table)) or back < 0:
         return model_pair(X, Y, seen, _ALL, table, cam, ax, rd, occ, nearest, scratch, stats,
                           hints)
@@ -279,13 +312,13 @@ def model_both(X, Y, seen, back, table, cam, ax, ay, rd, occ, nearest, scratch, 
         X1, Y1, hints = model_pair(X, Y, True, _ALL, table, cam, ax, rd, occ, nearest,
                                    scratch, stats, hints)
         if not _empty(X1):
-            Y1, X1, _ = model_pair(Y1, X1, True, _DIRECTIONAL, table, cam, ay, rd, occ,
+            Y1, X1, _ = model_pair(Y1, X1, True, _DIRECTIONAL, table, cam, ay, rdb, occ,
                                    nearest, scratch, stats, hints)
         return X1, Y1, hints
     if not seen and back == 0:  # F = the symmetric conditions' "fails", once
         AX, AY, _ = model_pair(X, Y, False, _DIRECTIONAL, table, cam, ax, rd, occ, nearest,
                                scratch, stats, hints)
-        BY, BX, _ = model_pair(Y, X, False, _DIRECTIONAL, table, cam, ay, rd, occ, nearest,
+        BY, BX, _ = model_pair(Y, X, False, _DIRECTIONAL, table, cam, ay, rdb, occ, nearest,
                                scratch, stats, hints)
         if AX == X and AY == Y and BX == X and BY == Y:  # both cameras keep the boxes whole
             return X, Y, hints
@@ -304,10 +337,10 @@ def model_both(X, Y, seen, back, table, cam, ax, ay, rd, occ, nearest, scratch, 
                                    scratch, stats, hints)
         if _empty(X1):
             return X1, Y1, hints
-        Y2, X2, _ = model_pair(Y1, X1, False, _DIRECTIONAL, table, cam, ay, rd, occ, nearest,
+        Y2, X2, _ = model_pair(Y1, X1, False, _DIRECTIONAL, table, cam, ay, rdb, occ, nearest,
                                scratch, stats, hints)
     else:
-        Y1, X1, hints = model_pair(Y, X, True, _ALL, table, cam, ay, rd, occ, nearest,
+        Y1, X1, hints = model_pair(Y, X, True, _ALL, table, cam, ay, rdb, occ, nearest,
                                    scratch, stats, hints)
         if _empty(X1):
             return X1, Y1, hints
@@ -339,7 +372,10 @@ def _pairs_chunk(lo, hi, boxes, I, J, sel, seen, back, table, heads, params, inn
     scratch = np.empty((4, 2, 2))
     cam = heads.shape[0] > 0 and _has_directional(table)
     has_back = back.shape[0] > 0
-    none = np.zeros((table.shape[0], 0))
+    nc = table.shape[0]
+    rd = np.full((nc, 2), np.nan)  # this pair's per-reading parameters (NaN: none), and
+    rdb = np.full((nc, 2), np.nan)  # the reverse reading's
+    kp = params.shape[2] if params.shape[0] > 0 else 0
     ax = ay = (math.nan, math.nan)
     for q in range(lo, hi):
         k = sel[q]
@@ -350,9 +386,14 @@ def _pairs_chunk(lo, hi, boxes, I, J, sel, seen, back, table, heads, params, inn
         if cam:
             ax = (heads[i, 0], heads[i, 1])
             ay = (heads[j, 0], heads[j, 1])
-        rd = params[k] if params.shape[0] > 0 else none
+        for c in range(nc if kp else 0):  # a symmetric condition's: the pair's, both ways
+            rd[c, 0], rd[c, 1] = params[k, c, 0], params[k, c, 1]
+            if not directional(int(table[c, 0])):
+                rdb[c, 0], rdb[c, 1] = rd[c, 0], rd[c, 1]
+            elif kp == 4:
+                rdb[c, 0], rdb[c, 1] = params[k, c, 2], params[k, c, 3]
         h = (hints[k, 0], hints[k, 1]) if hints.shape[0] else (-1, -1)
-        X1, Y1, h = model_both(X, Y, seen[k], rev, table, cam, ax, ay, rd, occ, nearest,
+        X1, Y1, h = model_both(X, Y, seen[k], rev, table, cam, ax, ay, rd, rdb, occ, nearest,
                                scratch, stats, h)
         if hints.shape[0]:
             hints[k, 0], hints[k, 1] = h
@@ -427,9 +468,10 @@ def _params_args(params, table, p: int) -> np.ndarray:
     if params is None:
         return _NO_PARAMS
     params = np.ascontiguousarray(params, dtype=np.float64)
-    if params.ndim != 3 or params.shape[:2] != (p, table.shape[0]):
+    if params.ndim != 3 or params.shape[:2] != (p, table.shape[0]) or params.shape[2] not in (
+            2, 4):
         raise ValueError(f"params: expected the per-reading parameters ({p}, "
-                         f"{table.shape[0]}, k), got {params.shape}")
+                         f"{table.shape[0]}, 2 or 4), got {params.shape}")
     return params
 
 
@@ -483,17 +525,20 @@ def pair_results(boxes, I, J, sel, seen, model, nearest, *, hints=None, index: b
     faster). ``fov``: ``(heads, back)`` for a directional model: ``heads`` ``(n, 2)`` every
     robot's camera axis interval, ``back`` ``(len(I),)`` int8 the reverse readings (robot
     ``J[k]`` about ``I[k]``; -1 none) or ``None``. ``params``: ``(len(I), c, k)`` the
-    per-reading parameters of the table's conditions, or ``None``."""
+    per-reading parameters of the table's conditions (NaN: none), or ``None``: ``[..., 0:2]``
+    the ``(lo, hi)`` of robot ``I[k]``'s reading about ``J[k]`` (a symmetric condition's,
+    a measured range, for both readings of the pair), ``[..., 2:4]`` (when ``k = 4``) those
+    of ``J[k]``'s reading about ``I[k]`` (a directional condition's, a measured bearing)."""
     return _pairs(boxes, I, J, sel, seen, model, nearest, _checked_hints(hints, len(I)),
                   index, parallel, fov, params)
 
 
 def sweep(boxes, I, J, sel, seen, model, nearest, *, to_i=None, to_j=None, hints=None,
-          index: bool = True, parallel: bool | None = None, fov=None):
+          index: bool = True, parallel: bool | None = None, fov=None, params=None):
     """One sweep of the fixpoint update: :func:`pair_results`, then every robot's box
     intersected with its pairs' results. Returns ``(new, R1, R2)``: the new boxes and the
     results. ``to_i``, ``to_j`` (bool per pair, default all): whether a result is applied
-    to ``I[k]`` / ``J[k]``.
+    to ``I[k]`` / ``J[k]``; ``params``: as in :func:`pair_results`.
 
     The same floats as :func:`contract_pairs` on ``boxes[I[sel]], boxes[J[sel]]`` followed by
     ``numpy.maximum.at`` / ``numpy.minimum.at`` (see :func:`intersect_at`), without the
@@ -509,7 +554,7 @@ def sweep(boxes, I, J, sel, seen, model, nearest, *, to_i=None, to_j=None, hints
     to_j = ones if to_j is None else np.ascontiguousarray(to_j, dtype=np.bool_)
     seen = np.ascontiguousarray(seen, dtype=np.bool_)
     R1, R2 = pair_results(boxes, I, J, sel, seen, model, nearest, hints=hints, index=index,
-                          parallel=parallel, fov=fov)
+                          parallel=parallel, fov=fov, params=params)
     return scatter(boxes, I, J, sel, to_i, to_j, R1, R2), R1, R2
 
 
@@ -553,7 +598,7 @@ def _paper_pass(boxes, predicted, I, J, seen, table, heads, inner, outer, gin, g
     occ = _occlusion_data(inner, outer, gin, gout, use_index)
     scratch = np.empty((4, 2, 2))
     cam = heads.shape[0] > 0 and _has_directional(table)
-    none = np.zeros((table.shape[0], 0))
+    none = np.full((table.shape[0], 2), np.nan)  # no per-reading parameters
     ax = (math.nan, math.nan)
     ne = 0
     for k in range(I.shape[0]):

@@ -27,6 +27,10 @@ occlusion and range conditions are symmetric; a field of view is not (a *directi
 model): its contractions need the observers' camera axes, ``axes`` ``(p, 2)`` heading
 intervals, and a pair may carry the second robot's reading about the first too (``back``,
 -1 for none, with ``axes2``): both are applied.
+
+Per-reading conditions (:class:`MeasuredBearing`, :class:`MeasuredRange`; DESIGN.md §10)
+take their parameters with each pair: ``params`` (:meth:`Separator.contract`), a mapping
+name -> ``(p, 2)`` ``[lo, hi]``; NaN: no measurement, the condition is absent for that pair.
 """
 
 from __future__ import annotations
@@ -41,18 +45,23 @@ from visloc.core.boxes import as_segments, check_pairs, restore_shape
 from visloc.core.interval import add_down, add_up, empty_boxes, hull
 from visloc.core.rounding import rounds_to_nearest
 
-__all__ = ["Separator", "Condition", "Compiled", "Occlusion", "MaxRange", "FieldOfView", "All",
-           "Any", "Not", "VisibilityModel", "COMPILED"]
+__all__ = ["Separator", "Condition", "Compiled", "Occlusion", "MaxRange", "FieldOfView",
+           "MeasuredBearing", "MeasuredRange", "All", "Any", "Not", "VisibilityModel",
+           "COMPILED"]
 
 #: How often the compiled path ran: ``calls`` (batches) and ``pairs`` (pairs contracted).
 COMPILED = {"calls": 0, "pairs": 0}
 
 _NO_SEGMENTS = np.zeros((0, 2, 2))
+_NAMES = {0: "occlusion", 1: "range", 2: "field of view", 3: "measured range",
+          4: "measured bearing"}
 
 
 #: The order of the kinds in a compiled model's condition table: "seen" applies them in
 #: this order, "not seen" in the reverse one (the cheap conditions first).
-_KIND_ORDER = (kernels.OCCLUSION, kernels.RANGE, kernels.FOV)
+_KIND_ORDER = (kernels.OCCLUSION, kernels.RANGE, kernels.FOV, kernels.BEARING, kernels.RING)
+#: The per-reading kinds by the name their parameters are given under (``params=``).
+_READING = {kernels.RING: "range", kernels.BEARING: "bearing"}
 
 
 @dataclass(frozen=True)
@@ -62,7 +71,8 @@ class Compiled:
     :data:`_KIND_ORDER`) and the map's ``inner`` and ``outer`` segments (occlusion).
 
     ``a & b`` merges the rows kind by kind: one occlusion over both segment sets (pruning if
-    both prune, the larger ``rounds``), the smaller range; at most one field of view.
+    both prune, the larger ``rounds``), the smaller range; at most one field of view, one
+    measured bearing and one measured range.
     """
 
     rows: tuple[tuple[float, ...], ...] = ()
@@ -84,8 +94,8 @@ class Compiled:
                 if a is not None or b is not None:
                     rows.append(a if b is None else b)
                 continue
-            if kind == kernels.FOV:
-                raise ValueError("a model has at most one field of view")
+            if kind == kernels.FOV or kind in _READING:
+                raise ValueError(f"a model has at most one {_NAMES[kind]}")
             if kind == kernels.OCCLUSION:
                 rows.append((kind, float(a[1] and b[1]), max(a[2], b[2]), 0.0))
             else:
@@ -113,19 +123,39 @@ class Compiled:
 
     @property
     def directional(self) -> bool:
-        """Whether the readings depend on who observes whom (a field of view)."""
-        return self.row(kernels.FOV) is not None
+        """Whether the readings depend on who observes whom (a field of view, a bearing)."""
+        return self.row(kernels.FOV) is not None or self.row(kernels.BEARING) is not None
 
-    def contract(self, X, Y, seen, fov=None):
+    @property
+    def per_reading(self) -> tuple[str, ...]:
+        """The names of its per-reading conditions (``params=`` keys)."""
+        return tuple(_READING[int(r[0])] for r in self.rows if int(r[0]) in _READING)
+
+    def params_table(self, params, p: int) -> np.ndarray | None:
+        """The kernels' per-reading parameters ``(p, c, 4)`` (NaN: none) of ``params``, a
+        mapping name -> ``(p, 4)`` (:meth:`Separator.contract`); ``None`` without any."""
+        names = self.per_reading
+        if params is None or not names:
+            return None
+        out = np.full((p, len(self.rows), 4), np.nan)
+        for c, r in enumerate(self.rows):
+            name = _READING.get(int(r[0]))
+            if name in params:
+                out[:, c, :] = params[name]
+        return out
+
+    def contract(self, X, Y, seen, fov=None, params=None):
         """Compiled contraction of checked, finite pairs ``(p, 2, 2)`` by readings ``(p,)``;
-        ``fov``: ``(axes, axes2, back)`` (:meth:`Separator._contract_checked`)."""
+        ``fov``: ``(axes, axes2, back)``, ``params``: per-reading parameters
+        (:meth:`Separator._contract_checked`)."""
         COMPILED["calls"] += 1
         COMPILED["pairs"] += len(X)
         if self.directional and fov is None:
             raise ValueError("a field of view needs the observers' camera axes (axes=)")
         return kernels.contract_pairs(X, Y, np.ascontiguousarray(seen, dtype=np.bool_),
                                       self.model, rounds_to_nearest(),
-                                      fov=fov if self.directional else None)
+                                      fov=fov if self.directional else None,
+                                      params=self.params_table(params, len(X)))
 
 
 class Separator:
@@ -161,17 +191,31 @@ class Separator:
         ``(n, 2)`` (the mounting offsets of a field of view added, outward-rounded)."""
         return np.asarray(headings, dtype=np.float64)
 
-    def contract(self, b1, b2, seen, *, axes=None, back=None,
-                 axes2=None) -> tuple[np.ndarray, np.ndarray]:
+    @property
+    def per_reading(self) -> tuple[str, ...]:
+        """The names of its per-reading conditions (``"bearing"``, ``"range"``): the keys
+        of :meth:`contract`'s ``params``."""
+        if self.program is not None:
+            return self.program.per_reading
+        return tuple(dict.fromkeys(n for p in self.parts for n in p.per_reading))
+
+    def contract(self, b1, b2, seen, *, axes=None, back=None, axes2=None,
+                 params=None) -> tuple[np.ndarray, np.ndarray]:
         """Contract each pair by its reading: ``seen[k]`` True → :meth:`holds`, else
         :meth:`fails`. ``seen`` is a bool scalar or ``(p,)``.
 
         A directional model needs ``axes`` ``(p, 2)``, the camera axis intervals of
         ``b1``'s robots (the observers; :meth:`axes`), and may take ``back`` ``(p,)`` int,
-        ``b2``'s robots' readings about ``b1``'s (1, 0, -1 none), with their ``axes2``."""
+        ``b2``'s robots' readings about ``b1``'s (1, 0, -1 none), with their ``axes2``.
+        ``params``: the per-reading parameters of its per-reading conditions
+        (:attr:`per_reading`): a mapping name -> ``(p, 2)`` ``[lo, hi]`` of the reading of
+        ``b1``'s robot about ``b2``'s (a bearing: also ``(p, 4)``, then the reverse
+        reading's ``[lo, hi]``), or one such array when there is one such condition; NaN
+        (or a name left out): no measurement, the condition is absent for that reading."""
         X, Y, finite = check_pairs(b1, b2)
         seen = np.broadcast_to(np.asarray(seen, dtype=bool), (len(X),))
         fov = self._fov_spec(len(X), axes, back, axes2)
+        prm = self._params_spec(len(X), params)
         R1, R2 = X.copy(), Y.copy()
         f = np.flatnonzero(finite)
         if len(f):
@@ -179,7 +223,7 @@ class Separator:
             if fov is not None:
                 a1, a2, bk = fov
                 part = (a1[f], None if a2 is None else a2[f], None if bk is None else bk[f])
-            r1, r2 = self._contract_checked(X[f], Y[f], seen[f], part)
+            r1, r2 = self._contract_checked(X[f], Y[f], seen[f], part, _sub(prm, f))
             R1[f], R2[f] = r1, r2
         return restore_shape(R1, b1, b2), restore_shape(R2, b2, b1)
 
@@ -198,6 +242,32 @@ class Separator:
             axes2 = None if axes2 is None else np.broadcast_to(
                 np.asarray(axes2, dtype=np.float64), (p, 2))
         return axes, axes2, back
+
+    def _params_spec(self, p: int, params) -> dict[str, np.ndarray] | None:
+        """The checked ``params`` of :meth:`contract`: name -> float64 ``(p, 4)``."""
+        if params is None:
+            return None
+        names = self.per_reading
+        if not isinstance(params, dict):
+            if len(names) != 1:
+                raise ValueError(f"params: {self!r} has the per-reading conditions "
+                                 f"{names or 'none'}: give a mapping name -> (p, 2) array")
+            params = {names[0]: params}
+        out = {}
+        for name, v in params.items():
+            if name not in names:
+                raise ValueError(f"params.{name}: not a per-reading condition of {self!r} "
+                                 f"(expected {', '.join(names) or 'none'})")
+            a = np.asarray(v, dtype=np.float64)
+            if a.ndim == 1:
+                a = np.broadcast_to(a, (p, a.shape[0]))
+            if a.shape not in ((p, 2), (p, 4)) or (name == "range" and a.shape[1] != 2):
+                raise ValueError(f"params.{name}: expected ({p}, 2) [lo, hi]"
+                                 f"{' or (p, 4)' if name == 'bearing' else ''}, got {a.shape}")
+            full = np.full((p, 4), np.nan)
+            full[:, :a.shape[1]] = a
+            out[name] = full
+        return out
 
     def holds(self, b1, b2) -> tuple[np.ndarray, np.ndarray]:
         """The pairs contracted to the points for which the condition holds."""
@@ -224,22 +294,24 @@ class Separator:
         return Not(self)
 
     # -- batch internals (checked, finite pairs) ------------------------------------------
-    def _contract_checked(self, X, Y, seen, fov=None):
+    def _contract_checked(self, X, Y, seen, fov=None, params=None):
         """Pairs ``(p, 2, 2)`` contracted by their readings ``seen`` ``(p,)``; ``fov``
         (directional models): ``(axes, axes2, back)``, the observers' camera axes, and the
-        reverse readings (``back``, -1 none) with their observers' axes (or ``None``)."""
+        reverse readings (``back``, -1 none) with their observers' axes (or ``None``);
+        ``params``: name -> ``(p, 4)`` per-reading parameters (or ``None``)."""
         if self.program is not None:
-            return self.program.contract(X, Y, seen, fov)
+            return self.program.contract(X, Y, seen, fov, params)
         axes = None if fov is None else fov[0]
-        R1, R2 = self._one_way(X, Y, seen, axes)
+        R1, R2 = self._one_way(X, Y, seen, axes, params)
         back = None if fov is None else fov[2]
         if back is not None and np.any(back >= 0):  # both readings hold: then the reverse
             b = np.flatnonzero(back >= 0)
-            r2, r1 = self._one_way(R2[b], R1[b], back[b] == 1, fov[1][b])
+            r2, r1 = self._one_way(R2[b], R1[b], back[b] == 1, fov[1][b],
+                                   _sub(_reverse(params), b))
             R1[b], R2[b] = r1, r2
         return _canonical_pairs(R1, R2)
 
-    def _one_way(self, X, Y, seen, axes):
+    def _one_way(self, X, Y, seen, axes, params=None):
         """The Python path: each pair by its reading (``X``'s robot about ``Y``'s; ``axes``
         ``(p, 2)`` the observers' camera axes, or ``None``): :meth:`_holds` where seen,
         :meth:`_fails` elsewhere. Combinations override it (their parts may be directional)."""
@@ -250,11 +322,14 @@ class Separator:
             R1[~seen], R2[~seen] = self._fails(X[~seen], Y[~seen])
         return _canonical_pairs(R1, R2)
 
-    def _part_contract(self, X, Y, seen, axes):
+    def _part_contract(self, X, Y, seen, axes, params=None):
         """This separator as a part of a combination: one-way readings, ``axes`` given to a
-        directional part only."""
+        directional part only, ``params`` to a part with per-reading conditions only."""
+        names = self.per_reading
+        mine = None if params is None or not names else {
+            k: v for k, v in params.items() if k in names}
         return self._contract_checked(X, Y, seen, None if axes is None or not self.directional
-                                      else (axes, None, None))
+                                      else (axes, None, None), mine)
 
     def sequential(self, boxes: np.ndarray, predicted: np.ndarray, I, J, seen,
                    frozen: np.ndarray, *, axes=None) -> list[tuple[int, int]]:
@@ -363,24 +438,68 @@ class FieldOfView(Separator):
         half = float(half_angle)
         if not (0 < half <= math.pi):
             raise ValueError(f"half_angle: expected 0 < half_angle <= pi radians, got {half}")
-        m = np.asarray(mount, dtype=np.float64)
-        if m.ndim > 1 or not np.all(np.isfinite(m)):
-            raise ValueError(f"mount: expected a finite angle (radians) or one per robot, "
-                             f"got {mount!r}")
+        m = _mount(mount)
         whole = half >= math.pi  # the whole circle: no condition at all
         self.half_angle = math.pi if whole else half
         self.mount = m
         self.program = Compiled() if whole else Compiled(rows=((kernels.FOV, half, 0.0, 0.0),))
 
     def axes(self, headings: np.ndarray) -> np.ndarray:
-        h = np.asarray(headings, dtype=np.float64)
-        if not np.any(self.mount):
-            return h
-        m = np.broadcast_to(self.mount, h.shape[:-1])
-        return np.stack([add_down(h[..., 0], m), add_up(h[..., 1], m)], axis=-1)
+        return _turned(headings, self.mount)
 
     def __repr__(self) -> str:
         return f"FieldOfView({self.half_angle!r})"
+
+
+def _turned(headings, mount) -> np.ndarray:
+    """Heading intervals ``(..., 2)`` turned by ``mount`` (outward-rounded)."""
+    h = np.asarray(headings, dtype=np.float64)
+    if not np.any(mount):
+        return h
+    m = np.broadcast_to(mount, h.shape[:-1])
+    return np.stack([add_down(h[..., 0], m), add_up(h[..., 1], m)], axis=-1)
+
+
+def _mount(mount) -> np.ndarray:
+    m = np.asarray(mount, dtype=np.float64)
+    if m.ndim > 1 or not np.all(np.isfinite(m)):
+        raise ValueError(f"mount: expected a finite angle (radians) or one per robot, "
+                         f"got {mount!r}")
+    return m
+
+
+class MeasuredBearing(Separator):
+    """A measured bearing (DESIGN.md §10), a per-reading condition: robot i sees robot j at a
+    bearing within ``[lo, hi]`` (radians, per reading: ``params``) of i's camera axis (its
+    heading interval plus ``mount``). ``holds``: ``x_j − x_i`` in the cone
+    ``θ_lo + lo .. θ_hi + hi`` (the field-of-view kernels of :mod:`visloc.core.fov`, via
+    :mod:`visloc.core.measured`); ``fails``: outside ``θ_hi + lo .. θ_lo + hi``. A reading
+    without a measurement (NaN) leaves the condition out (holds: nothing removed, fails:
+    empty). The estimator applies it to "seen" readings only (a detection's bearing)."""
+
+    def __init__(self, mount=0.0) -> None:
+        self.mount = _mount(mount)
+        self.program = Compiled(rows=((kernels.BEARING, 0.0, 0.0, 0.0),))
+
+    def axes(self, headings: np.ndarray) -> np.ndarray:
+        return _turned(headings, self.mount)
+
+    def __repr__(self) -> str:
+        return "MeasuredBearing()"
+
+
+class MeasuredRange(Separator):
+    """A measured range (DESIGN.md §10), a per-reading condition: ``lo <= |x_j − x_i| <= hi``
+    (metres, per reading: ``params``), the holds side of a max range ``hi`` and the fails
+    side of a max range ``lo`` (the range kernels, :mod:`visloc.core.range`); ``fails``: the
+    hull of ``|x_j − x_i| <= lo`` and ``>= hi``. Symmetric. A reading without a measurement
+    (NaN) leaves the condition out. The estimator applies it to "seen" readings only."""
+
+    def __init__(self) -> None:
+        self.program = Compiled(rows=((kernels.RING, 0.0, 0.0, 0.0),))
+
+    def __repr__(self) -> str:
+        return "MeasuredRange()"
 
 
 def _as_separator(cond) -> Separator:
@@ -449,7 +568,15 @@ def _alive(X, Y):
     return np.all(X[:, :, 0] <= X[:, :, 1], axis=-1) & np.all(Y[:, :, 0] <= Y[:, :, 1], axis=-1)
 
 
-def _in_turn(parts, X, Y, seen, axes):
+def _reverse(params):
+    """The per-reading parameters of the reverse readings: a bearing's two halves swapped
+    (a range is the pair's, both ways)."""
+    if params is None:
+        return None
+    return {k: (v[:, [2, 3, 0, 1]] if k == "bearing" else v) for k, v in params.items()}
+
+
+def _in_turn(parts, X, Y, seen, axes, params=None):
     """Each part's contraction by ``seen`` (a bool) applied in turn (a conjunction of the
     parts' sets), an emptied pair dropping out."""
     X, Y = X.copy(), Y.copy()
@@ -458,32 +585,37 @@ def _in_turn(parts, X, Y, seen, axes):
         a = np.flatnonzero(alive)
         if not len(a):
             break
-        X[a], Y[a] = c._part_contract(X[a], Y[a], np.full(len(a), seen), _sub(axes, a))
+        X[a], Y[a] = c._part_contract(X[a], Y[a], np.full(len(a), seen), _sub(axes, a),
+                                      _sub(params, a))
         alive[a] = _alive(X[a], Y[a])
     return _canonical_pairs(X, Y)
 
 
-def _hull_of(parts, X, Y, seen, axes):
+def _hull_of(parts, X, Y, seen, axes, params=None):
     """The hull of the union of the parts' contractions by ``seen`` (a bool)."""
     out1, out2 = empty_boxes(len(X)), empty_boxes(len(X))
     for c in parts:
-        r1, r2 = c._part_contract(X, Y, np.full(len(X), seen), axes)
+        r1, r2 = c._part_contract(X, Y, np.full(len(X), seen), axes, params)
         out1, out2 = hull(out1, r1), hull(out2, r2)
     return _canonical_pairs(out1, out2)
 
 
 def _sub(axes, idx):
-    """``axes[idx]``, or ``None``."""
-    return None if axes is None else axes[idx]
+    """``axes[idx]`` (each array's, for a mapping), or ``None``."""
+    if axes is None:
+        return None
+    if isinstance(axes, dict):
+        return {k: v[idx] for k, v in axes.items()}
+    return axes[idx]
 
 
-def _by_reading(X, Y, seen, axes, holds, fails):
-    """``holds(X, Y, axes)`` on the pairs seen, ``fails`` on the others."""
+def _by_reading(X, Y, seen, axes, params, holds, fails):
+    """``holds(X, Y, axes, params)`` on the pairs seen, ``fails`` on the others."""
     R1, R2 = X.copy(), Y.copy()
     for want, fn in ((True, holds), (False, fails)):
         k = np.flatnonzero(seen == want)
         if len(k):
-            R1[k], R2[k] = fn(X[k], Y[k], _sub(axes, k))
+            R1[k], R2[k] = fn(X[k], Y[k], _sub(axes, k), _sub(params, k))
     return R1, R2
 
 
@@ -520,10 +652,10 @@ class All(_Combination):
         """The paper's model: visibility is a clear line of sight, nothing else."""
         return cls([Occlusion(inner, outer, prune=prune, rounds=rounds)])
 
-    def _one_way(self, X, Y, seen, axes):
-        return _by_reading(X, Y, seen, axes,
-                           lambda x, y, a: _in_turn(self.parts, x, y, True, a),
-                           lambda x, y, a: _hull_of(self.parts, x, y, False, a))
+    def _one_way(self, X, Y, seen, axes, params=None):
+        return _by_reading(X, Y, seen, axes, params,
+                           lambda x, y, a, m: _in_turn(self.parts, x, y, True, a, m),
+                           lambda x, y, a, m: _hull_of(self.parts, x, y, False, a, m))
 
     def __repr__(self) -> str:
         return " & ".join(repr(c) for c in self.parts)
@@ -537,10 +669,10 @@ class Any(_Combination):
     or not).
     """
 
-    def _one_way(self, X, Y, seen, axes):
-        return _by_reading(X, Y, seen, axes,
-                           lambda x, y, a: _hull_of(self.parts, x, y, True, a),
-                           lambda x, y, a: _in_turn(self.parts, x, y, False, a))
+    def _one_way(self, X, Y, seen, axes, params=None):
+        return _by_reading(X, Y, seen, axes, params,
+                           lambda x, y, a, m: _hull_of(self.parts, x, y, True, a, m),
+                           lambda x, y, a, m: _in_turn(self.parts, x, y, False, a, m))
 
     def __repr__(self) -> str:
         return "(" + " | ".join(repr(c) for c in self.parts) + ")"
@@ -561,8 +693,8 @@ class Not(_Combination):
     def __invert__(self) -> Separator:
         return self.part
 
-    def _one_way(self, X, Y, seen, axes):
-        return self.part._part_contract(X, Y, ~seen, axes)
+    def _one_way(self, X, Y, seen, axes, params=None):
+        return self.part._part_contract(X, Y, ~seen, axes, params)
 
     def __repr__(self) -> str:
         return f"~{self.part!r}"
