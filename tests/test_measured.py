@@ -153,3 +153,86 @@ def test_bad_params_are_named():
         sep.contract(X, X + 2, True, axes=np.array([[0.0, 0.1]]),
                      params={"fov": np.zeros((1, 2))})
 
+
+# ----------------------------------------------------------------------------- Team.update
+
+def measured_run(env_name: str, *, robots: int = 8, steps: int = 300, seed: int = 0,
+                 measure: bool = True, delta: float = math.radians(2.0),
+                 eps: float = 0.05) -> dict:
+    """A simulated run of the default estimator, given each detection's bearing and range
+    (the truth plus a uniform error within ``0.9 delta`` / ``0.9 eps``, as the intervals
+    ``± delta`` / ``± eps`` about the measurement) when ``measure``. Returns the
+    containment, the inconsistencies and the mean box widths (x, y) over robots and steps."""
+    from visloc import builtin_environment
+    from visloc.estimate.config import Estimator
+    from visloc.sim.sensor import Sensor
+    from visloc.sim.simulator import Simulator
+
+    env = builtin_environment(env_name)
+    est = Estimator()
+    sim = Simulator(env, robots=robots, seed=seed)
+    sensor = Sensor(est.sensor)
+    team = est.team(env, sim.initial_boxes(), distance_error=sim.distance_error,
+                    heading_error=sim.heading_error)
+    rng = np.random.default_rng(seed + 1000)
+    inside, widths = [], []
+    for _ in range(steps):
+        m = sim.step()
+        pos = sim.positions
+        vis = sensor.readings(pos, sim.headings_true, sim.visibility())
+        team.predict(m.distances, m.headings)
+        kw = {}
+        if measure:
+            d = pos[None, :, :] - pos[:, None, :]  # d[i, j] = x_j - x_i
+            beta = np.arctan2(d[..., 1], d[..., 0]) - sim.headings_true[:, None]
+            beta = (beta + math.pi) % (2 * math.pi) - math.pi
+            beta = beta + rng.uniform(-0.9, 0.9, beta.shape) * delta
+            rho = np.hypot(d[..., 0], d[..., 1]) + rng.uniform(-0.9, 0.9, beta.shape) * eps
+            none = (vis != 1) | np.eye(robots, dtype=bool)
+            bearings = np.stack([beta - delta, beta + delta], axis=-1)
+            ranges = np.stack([rho - eps, rho + eps], axis=-1)
+            bearings[none] = ranges[none] = np.nan
+            kw = {"bearings": bearings, "ranges": ranges}
+        team.update(vis, **kw)
+        b = team.boxes
+        inside.append(np.all((b[:, :, 0] <= pos) & (pos <= b[:, :, 1]), axis=1))
+        widths.append(b[:, :, 1] - b[:, :, 0])
+    w = np.array(widths)
+    return {"containment": float(np.mean(inside)),
+            "inconsistencies": sum(e.kind == "inconsistent" for e in team.events),
+            "width": w.mean(axis=(0, 1)).tolist(), "boxes": b}
+
+
+@pytest.mark.parametrize("env", ["E1", "E3"])
+def test_measured_bearings_and_ranges_narrow_the_boxes_soundly(env):
+    """The truth stays in its box at every step, and the boxes are narrower on both axes
+    than from the booleans alone (the same run, the same readings)."""
+    plain = measured_run(env, steps=60, measure=False)
+    both = measured_run(env, steps=60, measure=True)
+    assert plain["containment"] == 1.0 and both["containment"] == 1.0
+    assert both["inconsistencies"] == 0
+    assert both["width"][0] < plain["width"][0] and both["width"][1] < plain["width"][1]
+
+
+def test_measurements_are_checked():
+    from visloc import builtin_environment
+    from visloc.estimate.config import Estimator
+
+    env = builtin_environment("E1")
+    team = Estimator().team(env, np.array([[[1.0, 2.0], [1.0, 2.0]], [[3.0, 4.0], [1.0, 2.0]]]))
+    vis = np.array([[True, True], [True, True]])
+    nan = np.full((2, 2, 2), np.nan)
+    with pytest.raises(ValueError, match=r"ranges: expected an \(2, 2, 2\) array"):
+        team.update(vis, ranges=np.zeros((2, 2)))
+    bad = nan.copy()
+    bad[0, 1] = [2.0, 1.0]
+    with pytest.raises(ValueError, match=r"ranges\[0, 1\]: expected \[lo, hi\] with lo <= hi"):
+        team.update(vis, ranges=bad)
+    one = nan.copy()
+    one[1, 0] = [0.5, 0.6]
+    with pytest.raises(ValueError, match=r"bearings\[1, 0\]: a measurement needs a seen "
+                                         r"reading \(visibility\[1, 0\] is 0\)"):
+        team.update(np.array([[True, True], [False, True]]), bearings=one)
+    paper = Estimator(mode="paper").team(env, team.boxes)
+    with pytest.raises(ValueError, match="the paper's sequential pass"):
+        paper.update(vis, ranges=nan)

@@ -357,13 +357,14 @@ def _combine_latest(start, boxes, skip, I, J, C1, C2, q):
 
 def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorForm, *,
              tol: float, max_sweeps: int, nearest: bool, hints=None, index: bool = True,
-             parallel: bool | None = None, fov=None, outliers=None, latest=None):
+             parallel: bool | None = None, fov=None, outliers=None, latest=None, params=None):
     """Contract finite ``boxes`` ``(n, 2, 2)`` by readings ``seen[k]`` of pairs
     ``(I[k], J[k])`` (results applied to ``I[k]`` where ``to_i[k]``, to ``J[k]`` where
     ``to_j[k]``) to a fixpoint, the prior applied to every box that moved in a sweep.
 
     ``program_args``: :meth:`visloc.core.separators.Compiled.args`; ``prior``: a
-    :data:`PriorForm` (:data:`NO_PRIOR`: none); ``hints``, ``fov``: as in
+    :data:`PriorForm` (:data:`NO_PRIOR`: none); ``hints``, ``fov``, ``params`` (the
+    per-reading parameters of each pair, e.g. a measured bearing and range): as in
     :func:`visloc.core.kernels.pair_results`. ``outliers``: ``q`` (an int or one per robot;
     ``None`` or 0: the intersection): each robot's box is combined from its pairs' latest
     results by the q-relaxed hull (:func:`_finish_relaxed`; the guarantee is stated in
@@ -406,7 +407,8 @@ def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorFor
         if len(sel) == 0:
             break
         R1, R2 = kernels.pair_results(boxes, I, J, sel, seen, *program_args, nearest,
-                                      hints=hints, index=index, parallel=parallel, fov=fov)
+                                      hints=hints, index=index, parallel=parallel, fov=fov,
+                                      params=params)
         if relaxed:
             boxes, sel, active, nd = _finish_relaxed(
                 boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side, first, q,

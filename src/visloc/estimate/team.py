@@ -23,6 +23,7 @@ an :class:`~visloc.estimate.events.Event` in :attr:`Team.events`.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -30,7 +31,7 @@ from visloc.core.boxes import check_boxes
 from visloc.core.fixpoint import combine_latest
 from visloc.core.interval import boxes_around, iadd, intersect, is_empty, width
 from visloc.core.priors import AllPriors, Prior, Region
-from visloc.core.separators import All, Separator
+from visloc.core.separators import All, MeasuredBearing, MeasuredRange, Separator
 from visloc.estimate import motion, robust, update
 from visloc.estimate.events import Event, Inconsistency
 from visloc.estimate.motion import MotionModel, check_vector
@@ -143,6 +144,7 @@ class Team:
         # the occluding segment last found per ordered pair (update.fixpoint's hints; shared
         # with the companion boxes': hints change the speed only)
         self._hints = np.full((self.n * self.n, 2), -1, dtype=np.int64)
+        self._measuring: dict[tuple[str, ...], Separator] = {}  # model + measured conditions
         #: the tight companion boxes of the history detector (``_history``), q >= 1 only
         self._shadow = boxes.copy() if self.outliers and history else None
 
@@ -203,8 +205,9 @@ class Team:
         if self.window is not None:
             self._moved = self._delta if self._moved is None else iadd(self._moved,
                                                                         self._delta)
-        if self.model.directional:  # the cameras face the headings of this step's move
-            self._axes = self.model.axes(self.motion.headings(th))
+        # the cameras face the headings of this step's move (a field of view's, a measured
+        # bearing's axes)
+        self._axes = self.model.axes(self.motion.headings(th))
         self._boxes = iadd(self._boxes, self._delta)
         if self._shadow is not None:
             self._shadow = iadd(self._shadow, self._delta)
@@ -220,9 +223,18 @@ class Team:
         return self.boxes
 
     # ----------------------------------------------------------------------- update
-    def update(self, visibility) -> list[Event]:
+    def update(self, visibility, bearings=None, ranges=None) -> list[Event]:
         """Contract all boxes with an ``(n, n)`` visibility matrix (``[i, j]``: i about j):
         booleans (True = i sees j) or integers 1 (seen), 0 (not seen), -1 (no reading).
+
+        ``bearings``, ``ranges`` (optional, fixpoint mode): a detection's measured bearing
+        and range, ``(n, n, 2)`` ``[lo, hi]`` (``[i, j]``: robot i's measurement of robot j;
+        radians from i's camera axis, the heading of the last :meth:`predict` plus the
+        field of view's mount; metres), NaN for no measurement; only where ``[i, j]`` is
+        seen. Each adds its per-reading condition to the model for this update
+        (:class:`~visloc.core.separators.MeasuredBearing`, ``MeasuredRange``): "seen" then
+        also proves the bearing in that cone and the distance in that ring. A pair's two
+        ranges are intersected (both hold).
 
         A missing reading concludes nothing; a pair is applied with the reading it has (both
         equal, or one missing). A pair whose two readings differ holds one wrong reading and
@@ -234,14 +246,20 @@ class Team:
         :attr:`events`).
         """
         vis = update.readings_matrix(visibility, self.n)
-        if self.model.directional:
+        model = self.model
+        if bearings is not None or ranges is not None:
+            if self.mode == "paper":
+                raise ValueError("bearings, ranges: the paper's sequential pass takes no "
+                                 "measured bearing or range; use mode 'fixpoint'")
+            model, readings = self._measured_readings(vis, bearings, ranges)
+        elif self.model.directional:
             readings = update.ordered_readings(vis, self._axes)
         else:
             readings = update.pair_readings(vis)
         if self.mode == "paper":
             events = self._paper_update(vis)
         else:
-            events = self._fixpoint_update(readings)
+            events = self._fixpoint_update(readings, model)
         if self.window is not None:
             events += self._smooth(readings)
         self.events.extend(events)
@@ -255,15 +273,52 @@ class Team:
                                                 axes=self._axes)
         return events
 
-    def _fixpoint_update(self, readings: update.Readings) -> list[Event]:
+    def _measured_readings(self, vis: np.ndarray, bearings, ranges):
+        """The model with the measured conditions given (:meth:`update`) and the readings
+        ordered (an asymmetric pair of a symmetric model set aside, as without them), with
+        their per-reading parameters."""
+        given = {"bearing": bearings, "range": ranges}
+        names = tuple(k for k, v in given.items() if v is not None)
+        arrays = {k: _measurements(k, given[k], vis, self.n) for k in names}
+        if names not in self._measuring:
+            parts = self.model.parts or (self.model,)
+            cam = next((p for p in parts if p.directional), None)
+            new = {"bearing": lambda: MeasuredBearing(getattr(cam, "mount", 0.0)),
+                   "range": MeasuredRange}
+            self._measuring[names] = All([self.model] + [
+                new[k]() for k in names if k not in self.model.per_reading])
+        model = self._measuring[names]
+        if self.model.directional:
+            readings = update.ordered_readings(vis, self._axes)
+        else:  # symmetric: a pair whose readings differ is set aside, as without them
+            pairs = update.pair_readings(vis)
+            vis = vis.copy()
+            a = pairs.asymmetric
+            vis[a[:, 0], a[:, 1]] = vis[a[:, 1], a[:, 0]] = -1
+            readings = replace(update.ordered_readings(vis, self._axes), asymmetric=a)
+        I, J = readings.I, readings.J
+        measured = {}
+        if "bearing" in arrays:  # i's about j, then j's about i
+            measured["bearing"] = np.concatenate([arrays["bearing"][I, J],
+                                                  arrays["bearing"][J, I]], axis=1)
+        if "range" in arrays:  # both readings' rings hold: their intersection
+            r1, r2 = arrays["range"][I, J], arrays["range"][J, I]
+            measured["range"] = np.column_stack([np.fmax(r1[:, 0], r2[:, 0]),
+                                                 np.fmin(r1[:, 1], r2[:, 1])])
+        return model, replace(readings, measured=measured)
+
+    def _fixpoint_update(self, readings: update.Readings,
+                         model: Separator | None = None) -> list[Event]:
         """The fixpoint with fault recovery (:func:`~visloc.estimate.update.guarded`), then
-        the flagged robots' pavings, then the flags that can be cleared."""
+        the flagged robots' pavings, then the flags that can be cleared; ``model``: the
+        model of this update (default: :attr:`model`)."""
         events = [Event(self.step, int(i), (int(i), int(j)), bool(s), kind="asymmetric")
                   for i, j, s in readings.asymmetric]
         p = len(readings.I)
         latest = None if self._shadow is None else (np.empty((p, 2, 2)), np.empty((p, 2, 2)))
         self._boxes, found, self.sweeps, self._flagged = update.guarded(
-            self._boxes, readings, self.model, step=self.step, tol=self.tol,
+            self._boxes, readings, self.model if model is None else model, step=self.step,
+            tol=self.tol,
             max_sweeps=self.max_sweeps, prior=self.prior, outliers=self.outliers,
             flagged=self._flagged, reset=self._resets(), fresh=self._fresh,
             hints=self._hints, latest=latest)
@@ -436,6 +491,32 @@ class Team:
         self._rebuilt[ok] = False
         return [Event(self.step, int(r), (int(r), int(r)), False, kind="cleared")
                 for r in np.flatnonzero(ok)]
+
+
+def _measurements(name: str, values, vis: np.ndarray, n: int) -> np.ndarray:
+    """Checked ``(n, n, 2)`` ``[lo, hi]`` measurements (:meth:`Team.update`), NaN: none;
+    ValueError naming the entry otherwise."""
+    a = np.asarray(values, dtype=np.float64)
+    if a.shape != (n, n, 2):
+        raise ValueError(f"{name}s: expected an ({n}, {n}, 2) array of [lo, hi], got shape "
+                         f"{a.shape}")
+    nan = np.isnan(a)
+    bad = (nan[..., 0] != nan[..., 1]) | np.isinf(a).any(axis=-1)
+    bad |= ~nan[..., 0] & ~(a[..., 0] <= a[..., 1])
+    if name == "range":
+        bad |= ~nan[..., 1] & ~(a[..., 1] >= 0)
+    if name == "bearing":
+        bad |= ~nan[..., 0] & ~(np.abs(a).max(axis=-1) <= 4 * math.pi)
+    if bad.any():
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        raise ValueError(f"{name}s[{i}, {j}]: expected [lo, hi] with lo <= hi (both NaN: no "
+                         f"measurement), got {a[i, j].tolist()}")
+    extra = ~nan[..., 0] & (vis != 1)
+    if extra.any():
+        i, j = (int(v) for v in np.argwhere(extra)[0])
+        raise ValueError(f"{name}s[{i}, {j}]: a measurement needs a seen reading "
+                         f"(visibility[{i}, {j}] is {int(vis[i, j])})")
+    return a
 
 
 def _global_box(region, prior: Prior | None) -> np.ndarray | None:

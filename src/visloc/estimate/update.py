@@ -46,7 +46,11 @@ class Readings:
 
     For a directional model (:func:`ordered_readings`): ``seen[k]`` is robot ``I[k]``'s
     reading about ``J[k]``, ``back[k]`` ``J[k]``'s about ``I[k]`` (-1 none), and ``axes``
-    ``(n, 2)`` the robots' camera axes at that step; nothing is set aside."""
+    ``(n, 2)`` the robots' camera axes at that step; nothing is set aside.
+
+    ``measured``: the per-reading parameters of the pairs' readings, name (``"bearing"``,
+    ``"range"``) -> ``(p, 2)`` or ``(p, 4)`` (:meth:`visloc.core.separators.Separator.
+    contract`'s ``params``; NaN: no measurement), or ``None``."""
 
     I: np.ndarray
     J: np.ndarray
@@ -54,6 +58,7 @@ class Readings:
     asymmetric: np.ndarray
     back: np.ndarray | None = None
     axes: np.ndarray | None = None
+    measured: dict | None = None
 
 
 @functools.lru_cache(maxsize=8)
@@ -133,7 +138,7 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
              model: Separator, *, step: int, tol: float, max_sweeps: int,
              prior: Prior | None = None, outliers=0, apply=None, compiled: bool = True,
              hints: np.ndarray | None = None, axes: np.ndarray | None = None,
-             back: np.ndarray | None = None, latest=None):
+             back: np.ndarray | None = None, latest=None, params=None):
     """Contract ``boxes`` ``(n, 2, 2)`` by the readings ``seen[k]`` of pairs ``(I[k], J[k])``
     to a fixpoint, with ``prior`` applied to the boxes that changed after every sweep.
 
@@ -169,6 +174,7 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
     every pair's latest contraction (of ``I[k]``'s and ``J[k]``'s box; a pair never
     contracted: its boxes). Each one holds its robot's truth if the boxes it was contracted
     from did and the reading is right (the history detector's input, ``Team._history``).
+    ``params``: the pairs' per-reading parameters (:attr:`Readings.measured`), or ``None``.
     Returns ``(boxes, events, sweeps)``.
     """
     n = len(boxes)
@@ -182,7 +188,7 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
                                       max_sweeps=max_sweeps, apply=(to_i, to_j),
                                       table=hints, axes=axes, back=back,
                                       outliers=q if relaxed else None,
-                                      latest=latest if relaxed else None)
+                                      latest=latest if relaxed else None, params=params)
     predicted = boxes.copy()
     boxes = boxes.copy()
     frozen = np.zeros(n, dtype=bool)
@@ -203,7 +209,8 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
         if len(sel) == 0:
             break
         R1, R2 = model.contract(boxes[I[sel]], boxes[J[sel]], seen[sel], **_direction(
-            model, sel, I, J, axes, back))
+            model, sel, I, J, axes, back), params=None if params is None else {
+                k: v[sel] for k, v in params.items()})
         new = boxes.copy()
         if relaxed:
             C1[sel], C2[sel] = R1, R2
@@ -259,7 +266,8 @@ def _direction(model: Separator, sel, I, J, axes, back) -> dict:
 
 
 def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps, apply,
-                       table=None, axes=None, back=None, outliers=None, latest=None):
+                       table=None, axes=None, back=None, outliers=None, latest=None,
+                       params=None):
     """:func:`fixpoint` by :func:`visloc.core.fixpoint.fixpoint`."""
     _check_axes(model, axes)
     fov = (axes, back) if model.directional else None
@@ -272,7 +280,9 @@ def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps,
     out, sweeps, dead = core_fixpoint.fixpoint(
         boxes, I, J, seen, apply[0], apply[1], model.program.args(), form, tol=tol,
         max_sweeps=max_sweeps, nearest=rounds_to_nearest(), hints=hints, fov=fov,
-        outliers=outliers, latest=latest)
+        outliers=outliers, latest=latest,
+        params=None if params is None else model.program.params_table(
+            model._params_spec(len(I), params), len(I)))
     if table is not None:
         table[pid] = hints
     COMPILED["calls"] += sweeps
@@ -318,7 +328,8 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
         out, found, sweeps = fixpoint(start, I, J, seen, model, step=step, tol=tol,
                                       max_sweeps=max_sweeps, prior=prior, outliers=outliers,
                                       apply=apply, hints=hints, axes=readings.axes,
-                                      back=readings.back, latest=latest)
+                                      back=readings.back, latest=latest,
+                                      params=readings.measured)
         total += sweeps
         new = [e for e in found if not flagged[e.robot]]
         if not new:
