@@ -158,18 +158,20 @@ def test_bad_params_are_named():
 
 def measured_run(env_name: str, *, robots: int = 8, steps: int = 300, seed: int = 0,
                  measure: bool = True, delta: float = math.radians(2.0),
-                 eps: float = 0.05) -> dict:
+                 eps: float = 0.05, sensor=None) -> dict:
     """A simulated run of the default estimator, given each detection's bearing and range
     (the truth plus a uniform error within ``0.9 delta`` / ``0.9 eps``, as the intervals
     ``± delta`` / ``± eps`` about the measurement) when ``measure``. Returns the
-    containment, the inconsistencies and the mean box widths (x, y) over robots and steps."""
+    containment, the inconsistencies and the mean box widths (x, y) over robots and steps.
+    ``sensor``: the estimator's and the simulated sensor's
+    :class:`~visloc.core.conditions.SensorSpec` (default: the paper's)."""
     from visloc import builtin_environment
     from visloc.estimate.config import Estimator
     from visloc.sim.sensor import Sensor
     from visloc.sim.simulator import Simulator
 
     env = builtin_environment(env_name)
-    est = Estimator()
+    est = Estimator() if sensor is None else Estimator(sensor=sensor)
     sim = Simulator(env, robots=robots, seed=seed)
     sensor = Sensor(est.sensor)
     team = est.team(env, sim.initial_boxes(), distance_error=sim.distance_error,
@@ -184,7 +186,8 @@ def measured_run(env_name: str, *, robots: int = 8, steps: int = 300, seed: int 
         kw = {}
         if measure:
             d = pos[None, :, :] - pos[:, None, :]  # d[i, j] = x_j - x_i
-            beta = np.arctan2(d[..., 1], d[..., 0]) - sim.headings_true[:, None]
+            mount = math.radians(est.sensor.mount)  # bearings from the camera axis
+            beta = np.arctan2(d[..., 1], d[..., 0]) - sim.headings_true[:, None] - mount
             beta = (beta + math.pi) % (2 * math.pi) - math.pi
             beta = beta + rng.uniform(-0.9, 0.9, beta.shape) * delta
             rho = np.hypot(d[..., 0], d[..., 1]) + rng.uniform(-0.9, 0.9, beta.shape) * eps
@@ -209,6 +212,19 @@ def test_measured_bearings_and_ranges_narrow_the_boxes_soundly(env):
     than from the booleans alone (the same run, the same readings)."""
     plain = measured_run(env, steps=60, measure=False)
     both = measured_run(env, steps=60, measure=True)
+    assert plain["containment"] == 1.0 and both["containment"] == 1.0
+    assert both["inconsistencies"] == 0
+    assert both["width"][0] < plain["width"][0] and both["width"][1] < plain["width"][1]
+
+
+def test_measured_bearings_with_a_field_of_view():
+    """A camera of 120° mounted at 30° and 4 m: both readings of a pair, each with its own
+    bearing from its own camera axis; the truth stays in its box, the boxes narrow."""
+    from visloc.core.conditions import SensorSpec
+
+    sensor = SensorSpec.from_limits(max_range=4.0, fov=120, mount=30)
+    plain = measured_run("E1", steps=60, measure=False, sensor=sensor)
+    both = measured_run("E1", steps=60, measure=True, sensor=sensor)
     assert plain["containment"] == 1.0 and both["containment"] == 1.0
     assert both["inconsistencies"] == 0
     assert both["width"][0] < plain["width"][0] and both["width"][1] < plain["width"][1]
