@@ -199,7 +199,7 @@ def test_the_compiled_path_equals_the_python_path(kind, prm):
 def test_the_simulated_sensor_agrees_with_the_oracle(kind, prm):
     if KINDS[kind].reading:
         pytest.skip("a per-reading condition: the simulated sensor measures it from the "
-                    "truth (test_measured.py checks the simulated measurements)")
+                    "truth, so it always holds (test_measured.py runs simulations with them)")
     rng = np.random.default_rng(5)
     pos = rng.uniform(-3, 3, (12, 2))
     headings = rng.uniform(-4, 4, 12)
