@@ -10,9 +10,12 @@ Nothing here knows about robots, maps or files: plain arrays in, plain arrays ou
   built-in separators' kernels;
 - :mod:`~visloc.core.kernels`: the compiled model over batches of pairs;
   :mod:`~visloc.core.fixpoint`: the compiled fixpoint update;
+- :mod:`~visloc.core.conditions`: the condition table and :class:`SensorSpec` (a sensor's
+  conditions by kind, as data); :mod:`~visloc.core.measured`: the per-reading conditions;
 - :mod:`~visloc.core.separators`: :class:`Separator`, :class:`Occlusion`, :class:`MaxRange`,
-  :class:`FieldOfView`, :class:`All`; :mod:`~visloc.core.contractors`: C_V and C_notV as
-  functions.
+  :class:`FieldOfView`, :class:`MeasuredBearing`, :class:`MeasuredRange` and the algebra
+  :class:`All` (``&``), :class:`Any` (``|``), :class:`Not` (``~``);
+  :mod:`~visloc.core.contractors`: C_V and C_notV as functions.
 """
 
 from visloc._lazy import lazy_exports
@@ -24,7 +27,9 @@ _EXPORTS = {
     **dict.fromkeys(["is_empty", "width", "hull", "intersect", "contains"],
                     "visloc.core.interval"),
     **dict.fromkeys(["Separator", "Condition", "Occlusion", "MaxRange", "FieldOfView", "All",
-                     "VisibilityModel", "Compiled"], "visloc.core.separators"),
+                     "Any", "Not", "MeasuredBearing", "MeasuredRange", "VisibilityModel",
+                     "Compiled"], "visloc.core.separators"),
+    "SensorSpec": "visloc.core.conditions",
 }
 
 __all__ = list(_EXPORTS)
