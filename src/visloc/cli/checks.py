@@ -18,7 +18,8 @@ from typing import Any
 
 from visloc.errors import UserError
 
-__all__ = ["add_force_option", "map_inputs", "warm_up_kernels", "kernel_groups",
+__all__ = ["add_force_option", "map_inputs", "distinct_outputs", "write_together",
+           "warm_up_kernels", "kernel_groups",
            "COMPILE_NOTICE", "run_bytes", "PAIR_BYTES", "PAIR_SEGMENT_BYTES",
            "available_memory", "check_run_memory", "check_dpi", "check_frames_memory",
            "MAX_DPI", "format_bytes"]
@@ -63,6 +64,45 @@ NOTICE_AFTER = 1.5
 #: The label of the rehearsal's line: what a command's first steps compile besides the
 #: estimator's groups (the simulator, the motion model).
 REHEARSAL = "the rest of the run (simulator, motion model)"
+
+
+def distinct_outputs(named: list[tuple[str, Any]]) -> None:
+    """Refuse two output options (``(option, path)``, ``None`` paths skipped) naming one
+    file: each would replace the other (standard output may take several)."""
+    from visloc.outputs import is_stdout, same_file
+
+    given = [(o, p) for o, p in named if p is not None and not is_stdout(p)]
+    for k, (option, p) in enumerate(given):
+        for other, q in given[:k]:
+            if same_file(p, q):
+                raise UserError(f"{option} {p}: is also the {other} file; give two files")
+
+
+def write_together(outputs: list[tuple[Any, str | bytes]], tum_dir: Any = None) -> None:
+    """Write a command's outputs (``(path, text or bytes)``) together or not at all
+    (:func:`visloc.outputs.staged`): a Ctrl-C or a failed write changes none of them, and
+    a ``tum_dir`` this call created is removed again if still empty."""
+    import contextlib
+    from pathlib import Path
+
+    from visloc.logs.export import make_tum_dir
+    from visloc.outputs import staged
+
+    created = make_tum_dir(tum_dir) if tum_dir is not None else False
+    try:
+        with staged() as stage:
+            for path, data in outputs:
+                if isinstance(data, str):
+                    stage(path).write_text(data, encoding="utf-8")
+                else:
+                    stage(path).write_bytes(data)
+    except BaseException as exc:
+        if created:
+            with contextlib.suppress(OSError):
+                Path(tum_dir).rmdir()  # only if still empty
+        if isinstance(exc, OSError):  # a full disk, a vanished directory: one line
+            raise UserError(f"cannot write the outputs: {exc.strerror or exc}") from None
+        raise
 
 
 def kernel_groups(estimator: Any, robots: int) -> list[str]:

@@ -29,9 +29,11 @@ from typing import Any
 from visloc.cli.checks import (
     add_force_option,
     check_run_memory,
+    distinct_outputs,
     kernel_groups,
     map_inputs,
     warm_up_kernels,
+    write_together,
 )
 from visloc.cli.options import (
     add_estimator_options,
@@ -313,12 +315,9 @@ class _Baseline:
 
 
 def run(args: argparse.Namespace) -> int:
-    import contextlib
-    from pathlib import Path
-
-    from visloc.logs.export import boxes_csv_text, make_tum_dir, tum_texts
+    from visloc.logs.export import boxes_csv_text, tum_texts
     from visloc.maps.files import resolve_environment
-    from visloc.outputs import check_output, is_stdout, same_file, staged
+    from visloc.outputs import check_output
     from visloc.sim import simulate
 
     check_simulation_args(args)
@@ -348,12 +347,7 @@ def run(args: argparse.Namespace) -> int:
 
         mcap_path = check_mcap_output(args.mcap, overwrite=args.force,
                                       inputs=map_inputs(args.env))
-    named = [(o, q) for o, q in (("--json", json_path), ("--mcap", mcap_path),
-                                 ("--out", csv_path)) if q is not None and not is_stdout(q)]
-    for k, (option, q) in enumerate(named):
-        for other, r in named[:k]:
-            if same_file(q, r):
-                raise UserError(f"{option} {q}: is also the {other} file; give two files")
+    distinct_outputs([("--json", json_path), ("--mcap", mcap_path), ("--out", csv_path)])
     mcap = McapRecorder() if mcap_path is not None else None
 
     def run_for(steps: int, callback: Any = None, progress: bool | None = None) -> Any:
@@ -391,29 +385,18 @@ def run(args: argparse.Namespace) -> int:
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])),
                "baseline": baseline.summary() if baseline is not None else None}
     print(format_summary(summary, args.errors, total, context))
-    created = make_tum_dir(args.tum) if args.tum is not None else False
-    try:
-        with staged() as stage:  # the outputs replaced together or not at all
-            if json_path is not None:
-                stage(json_path).write_text(json.dumps(summary, indent=2) + "\n",
-                                            encoding="utf-8")
-            if mcap is not None:
-                stage(mcap_path).write_bytes(mcap.data(env, points=result.points))
-            if csv_path is not None:  # what visloc track writes
-                stage(csv_path).write_text(
-                    boxes_csv_text(result.boxes, truth=result.truth, points=result.points,
-                                   covariances=result.covariances), encoding="utf-8")
-            tum = (tum_texts(args.tum, result.boxes, truth=result.truth, points=result.points)
-                   if args.tum is not None else [])
-            for path, text in tum:
-                stage(path).write_text(text, encoding="utf-8")
-    except BaseException as exc:
-        if created:
-            with contextlib.suppress(OSError):
-                Path(args.tum).rmdir()  # only if still empty
-        if isinstance(exc, OSError):  # a full disk, a vanished directory: one line
-            raise UserError(f"cannot write the outputs: {exc.strerror or exc}") from None
-        raise
+    outputs: list[tuple[Any, str | bytes]] = []
+    if json_path is not None:
+        outputs.append((json_path, json.dumps(summary, indent=2) + "\n"))
+    if mcap is not None:
+        outputs.append((mcap_path, mcap.data(env, points=result.points)))
+    if csv_path is not None:  # what visloc track writes
+        outputs.append((csv_path, boxes_csv_text(result.boxes, truth=result.truth,
+                                                 points=result.points,
+                                                 covariances=result.covariances)))
+    tum = (tum_texts(args.tum, result.boxes, truth=result.truth, points=result.points)
+           if args.tum is not None else [])
+    write_together(outputs + tum, tum_dir=args.tum)
     if mcap is not None:
         print(f"wrote {args.mcap}")
     if csv_path is not None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import json
 import sys
@@ -123,16 +122,19 @@ def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from visloc.cli.checklog import track_warnings
-    from visloc.cli.checks import check_run_memory, warm_up_kernels
+    from visloc.cli.checks import (
+        check_run_memory,
+        distinct_outputs,
+        warm_up_kernels,
+        write_together,
+    )
     from visloc.core.conditions import SensorSpec
-    from visloc.logs.export import boxes_csv_text, check_tum_dir, make_tum_dir, tum_texts
+    from visloc.logs.export import boxes_csv_text, check_tum_dir, tum_texts
     from visloc.logs.format import read_log
     from visloc.logs.foxglove import check_mcap_output, mcap_bytes, require_ros_packages
     from visloc.logs.replay import log_environment, track
-    from visloc.outputs import check_output, is_stdout, same_file, staged
+    from visloc.outputs import check_output
     from visloc.sim.run import baseline_estimator
 
     if args.no_visibility and args.priors is None:
@@ -149,12 +151,7 @@ def run(args: argparse.Namespace) -> int:
               if args.json else None)
         mc = (check_mcap_output(args.mcap, overwrite=force, inputs=inputs)
               if args.mcap is not None else None)
-        files = [("--out", csv), ("--json", js), ("--mcap", mc)]
-        named = [(o, p) for o, p in files if p is not None and not is_stdout(p)]
-        for k, (option, p) in enumerate(named):
-            for other, q in named[:k]:
-                if same_file(p, q):
-                    raise UserError(f"{option} {p}: is also the {other} file; give two files")
+        distinct_outputs([("--out", csv), ("--json", js), ("--mcap", mc)])
         if args.tum:  # before reading: the directory; after: its files
             check_tum_dir(args.tum, robots, truth, "--tum", force=force or not tum_files,
                           inputs=inputs, points=estimator.point is not None)
@@ -195,33 +192,21 @@ def run(args: argparse.Namespace) -> int:
         context["baseline"] = track(log, env, baseline_estimator(),
                                     visibility=False).summary()
     print(summary_text(summary, result.errors, total, context))
-    # the outputs replaced together or not at all (a Ctrl-C while writing changes none)
-    created = make_tum_dir(args.tum) if args.tum else False
-    try:
-        with staged() as stage:
-            if csv_path is not None:
-                stage(csv_path).write_text(
-                    boxes_csv_text(result.boxes, truth=log.truth, points=result.points,
-                                   covariances=result.covariances), encoding="utf-8")
-            if json_path is not None:
-                stage(json_path).write_text(json.dumps(summary, indent=2) + "\n",
-                                            encoding="utf-8")
-            tum = (tum_texts(args.tum, result.boxes, times=log.times, truth=log.truth,
-                             points=result.points) if args.tum else [])
-            for path, text in tum:
-                stage(path).write_text(text, encoding="utf-8")
-            if mcap_path is not None:
-                stage(mcap_path).write_bytes(mcap_bytes(
-                    result.boxes, env, truth=log.truth, readings=log.readings,
-                    points=result.points, times=log.times,
-                    names=log.metadata.get("robot_names")))
-    except BaseException as exc:
-        if created:
-            with contextlib.suppress(OSError):
-                Path(args.tum).rmdir()  # only if still empty
-        if isinstance(exc, OSError):  # a full disk, a vanished directory: one line
-            raise UserError(f"cannot write the outputs: {exc.strerror or exc}") from None
-        raise
+    outputs: list[tuple[Any, str | bytes]] = []
+    if csv_path is not None:
+        outputs.append((csv_path, boxes_csv_text(result.boxes, truth=log.truth,
+                                                 points=result.points,
+                                                 covariances=result.covariances)))
+    if json_path is not None:
+        outputs.append((json_path, json.dumps(summary, indent=2) + "\n"))
+    tum = (tum_texts(args.tum, result.boxes, times=log.times, truth=log.truth,
+                     points=result.points) if args.tum else [])
+    if mcap_path is not None:
+        outputs.append((mcap_path, mcap_bytes(result.boxes, env, truth=log.truth,
+                                              readings=log.readings, points=result.points,
+                                              times=log.times,
+                                              names=log.metadata.get("robot_names"))))
+    write_together(outputs + tum, tum_dir=args.tum or None)
     if csv_path is not None:
         print(f"wrote {csv_path} ({log.steps + 1} steps x {log.robots} robots)")
     if args.tum:
