@@ -195,11 +195,13 @@ def test_the_compiled_path_equals_the_python_path(kind, prm):
                 kind, prm, seen, X, Y)
 
 
-@pytest.mark.parametrize("kind, prm", CASES, ids=[f"{k}{p}" for k, p in CASES])
+#: The kinds a simulated sensor decides (a per-reading condition is measured from the truth,
+#: so it always holds: tests/test_measured.py runs simulations with them).
+SENSED = [(k, p) for k, p in CASES if not KINDS[k].reading]
+
+
+@pytest.mark.parametrize("kind, prm", SENSED, ids=[f"{k}{p}" for k, p in SENSED])
 def test_the_simulated_sensor_agrees_with_the_oracle(kind, prm):
-    if KINDS[kind].reading:
-        pytest.skip("a per-reading condition: the simulated sensor measures it from the "
-                    "truth, so it always holds (test_measured.py runs simulations with them)")
     rng = np.random.default_rng(5)
     pos = rng.uniform(-3, 3, (12, 2))
     headings = rng.uniform(-4, 4, 12)
