@@ -141,12 +141,58 @@ def test_no_detection_and_no_reading_are_told_apart(tmp_path):
     assert counts["/ada/detections"] == 2 and counts["/bob/detections"] == 1
 
 
-def test_a_partial_row_of_no_readings_is_refused(tmp_path):
+def test_partial_rows_of_detections_only_round_trip(tmp_path):
+    """A robot whose rows hold '1' and '.' only (a detector that proves nothing by missing
+    a subject) is written with ``undetected: no_reading``: its detections list the seen,
+    the rest reads back '.'; the other robots keep 'not seen'."""
     r = np.ones((2, 3, 3), dtype=np.int8)
-    r[1, 0] = [1, -1, 0]     # ada: no reading about bob, 'not seen' of cy: no message says so
-    with pytest.raises(UserError, match=r"line 3: visibility: a robot with a '\.'"):
+    r[0, 0] = [1, 1, -1]     # ada: sees bob, no reading about cy
+    r[1, 0] = [1, -1, -1]    # ada: nothing detected (a message with no detection)
+    r[1, 2] = [0, 1, 1]      # cy: does not see ada
+    for kind in ("vision_msgs", "detection3d"):
+        bag = tmp_path / kind
+        rb.write_bag(bag, small_log(r), env="E1", detections=kind)
+        doc = yaml.safe_load((bag / "topics.yaml").read_text())
+        assert [rob.get("undetected") for rob in doc["robots"]] == ["no_reading", None, None]
+        back = rb.read_bag(bag)
+        assert np.array_equal(back.readings, r)
+        with rosbag2.Reader(bag) as reader:
+            counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts["/ada/detections"] == 1  # step 2's row has no reading: no message
+
+
+def test_not_seen_and_partial_rows_of_one_robot_are_refused(tmp_path):
+    r = np.ones((2, 3, 3), dtype=np.int8)
+    r[0, 0] = [1, 0, 1]      # ada: 'not seen' of bob at step 1
+    r[1, 0] = [1, -1, 1]     # ada: no reading about bob at step 2
+    with pytest.raises(UserError) as exc:
+        rb.write_bag(tmp_path / "bag", small_log(r))
+    assert str(exc.value) == (
+        "log: line 3: visibility[0]: '1.1': a detections message lists the subjects "
+        "detected, so the subjects a robot does not detect are all 'not seen' or all 'no "
+        "reading' (the topics file's undetected), not both; 'not seen' at line 2 "
+        "(docs/ros.md)")
+    r[1, 0] = [1, -1, 0]     # both in one row
+    with pytest.raises(UserError, match=r"^log: line 3: visibility\[0\]: '1\.0': .*not both "
+                                        r"\(docs/ros\.md\)$"):
         rb.write_bag(tmp_path / "bag", small_log(r))
     assert not (tmp_path / "bag").exists()
+
+
+def test_undetected_in_the_topics_file(tmp_path):
+    """``undetected`` at the top level is every robot's default; a robot's own wins."""
+    r = np.ones((2, 3, 3), dtype=np.int8)
+    r[0, 1] = [0, 1, 1]
+    bag = tmp_path / "bag"
+    rb.write_bag(bag, small_log(r), env="E1")
+    doc = yaml.safe_load((bag / "topics.yaml").read_text())
+    doc["undetected"] = "no_reading"
+    doc["robots"][2]["undetected"] = "not_seen"
+    (bag / "topics.yaml").write_text(yaml.safe_dump(doc))
+    back = rb.read_bag(bag)
+    expect = r.copy()
+    expect[0, 1] = [-1, 1, 1]  # bob: not listed is now no reading; cy keeps 'not seen'
+    assert np.array_equal(back.readings, expect)
 
 
 def test_existing_output_kept_without_force(tmp_path, capsys):
@@ -338,19 +384,31 @@ def test_a_log_of_no_steps_and_topics_without_a_bag(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
-def test_apriltag_detections(tmp_path, storage, capsys):
+def test_apriltag_and_detection3d(tmp_path, storage, capsys):
     """``--detections apriltag``: AprilTagDetectionArray topics, robot i wearing tag i (the
-    topics file's ``tag``); read back, the readings are the log's and the boxes those of the
-    vision_msgs bag, bit for bit (the same odometry messages)."""
+    topics file's ``tag``); ``--detections detection3d``: Detection3DArray topics. Read back,
+    the readings are the log's and the boxes those of the Detection2DArray bag, bit for bit
+    (the same odometry messages), which are those of the log (test above)."""
     log = simulated(tmp_path)
-    for kind in ("vision_msgs", "apriltag"):
+    kinds = ("vision_msgs", "detection3d", "apriltag")
+    for kind in kinds:
         assert main(["export-bag", str(log), "--out", str(tmp_path / kind), "--storage",
                      storage, "--detections", kind]) == 0
         assert main(["track", str(tmp_path / kind), "--out", str(tmp_path / f"{kind}.csv")]) \
             == 0
-    assert (tmp_path / "apriltag.csv").read_text() == (tmp_path / "vision_msgs.csv").read_text()
-    back = rb.read_bag(tmp_path / "apriltag")
-    assert np.array_equal(back.readings, read_log(log).readings)
+    for kind in kinds[1:]:
+        assert (tmp_path / f"{kind}.csv").read_text() == \
+            (tmp_path / "vision_msgs.csv").read_text()
+        assert np.array_equal(rb.read_bag(tmp_path / kind).readings, read_log(log).readings)
+    store = rb.typestore()
+    with rosbag2.Reader(tmp_path / "detection3d") as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        first = next(store.deserialize_cdr(raw, c.msgtype)
+                     for c, _, raw in reader.messages() if c.topic == "/robot_00/detections")
+    assert types["/robot_00/detections"] == "vision_msgs/msg/Detection3DArray"
+    seen = read_log(log).readings[0, 0]
+    assert [d.results[0].hypothesis.class_id for d in first.detections] == \
+        [f"robot_{j:02d}" for j in range(1, 4) if seen[j] == 1]
     with rosbag2.Reader(tmp_path / "apriltag") as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
     assert types["/robot_00/detections"] == "apriltag_msgs/msg/AprilTagDetectionArray"
@@ -362,4 +420,161 @@ def test_apriltag_detections(tmp_path, storage, capsys):
     assert main(["track", str(tmp_path / "apriltag"), "--topics", str(tmp_path / "t.yaml")]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"visloc track: error: {tmp_path / 'apriltag'}: /robot_")
-    assert err.endswith(": tag id 3 is no robot's tag in the topics file\n")
+    assert err.endswith(": tag id 3 is no robot's or landmark's tag in the topics file\n")
+
+
+def test_detection3d_definitions_are_those_of_vision_msgs():
+    """The packaged Detection3DArray, Detection3D and BoundingBox3D have the fields (names
+    and types, in order) of vision_msgs 4.1.1; a bag recorded by ROS embeds its own."""
+    T = rb.typestore().fielddefs
+
+    def kind(t):
+        node, arg = t
+        if node.name == "SEQUENCE":
+            return kind(arg[0]) + "[]"
+        return arg[0] if node.name == "BASE" else arg
+
+    def fields(name):
+        return [(f, kind(t)) for f, t in T[f"vision_msgs/msg/{name}"][1]]
+
+    assert fields("Detection3DArray") == [("header", "std_msgs/msg/Header"),
+                                          ("detections", "vision_msgs/msg/Detection3D[]")]
+    assert fields("Detection3D") == [
+        ("header", "std_msgs/msg/Header"),
+        ("results", "vision_msgs/msg/ObjectHypothesisWithPose[]"),
+        ("bbox", "vision_msgs/msg/BoundingBox3D"), ("id", "string")]
+    assert fields("BoundingBox3D") == [("center", "geometry_msgs/msg/Pose"),
+                                       ("size", "geometry_msgs/msg/Vector3")]
+
+
+# ----------------------------------------------------------------------------- topics file
+
+def topics_file(tmp_path, **changes):
+    """A topics file of two robots (``changes`` replace or, as None, drop its keys)."""
+    doc = {"robots": [{"name": "r1", "odometry": "/r1/odom", "initial_box": [[0, 1], [0, 1]]},
+                      {"name": "r2", "odometry": "/r2/odom", "initial_box": [[2, 3], [0, 1]]}],
+           "bounds": {"distance_error": 0.01, "heading_error": 0.02}, "env": "E1"}
+    doc.update(changes)
+    doc = {k: v for k, v in doc.items() if v is not None}
+    path = tmp_path / "topics.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_landmark_box_is_rounded_outward():
+    """``[x - w, x + w]``: holds the real interval, and is at most one ulp wider per bound
+    (exact when the float difference is)."""
+    from fractions import Fraction as F
+
+    for x, y, w in ((0.1, 0.7, 0.3), (1.0, 2.0, 0.01), (3.0, -4.5, 0.0), (1e5, 1e-3, 1e-9)):
+        box = rb.landmark_box(x, y, w)
+        for c, (lo, hi) in zip((x, y), box, strict=True):
+            assert F(lo) <= F(c) - F(w) and F(hi) >= F(c) + F(w)
+            assert math.nextafter(lo, math.inf) > F(c) - F(w) or F(lo) == F(c) - F(w)
+            assert math.nextafter(hi, -math.inf) < F(c) + F(w) or F(hi) == F(c) + F(w)
+    assert rb.landmark_box(3.0, -4.5, 0.0) == [[3.0, 3.0], [-4.5, -4.5]]
+    assert rb.landmark_box(1.0, 2.0, 0.5) == [[0.5, 1.5], [1.5, 2.5]]
+
+
+@pytest.mark.parametrize("rows, message", [
+    ("L1", "landmarks: expected a list of landmarks"),
+    (["L1"], "landmarks[0]: expected {name: L1, x: 1.0, y: 2.0, half_width: 0.01} or"),
+    ([{"name": "L1", "x": 1, "y": 2, "half_width": 0.1, "colour": 3}],
+     "landmarks[0].colour: unknown field (a landmark has name, x, y, half_width, box, tag)"),
+    ([{"x": 1, "y": 2, "half_width": 0.1}], "landmarks[0].name: missing"),
+    ([{"name": "r2", "x": 1, "y": 2, "half_width": 0.1}],
+     "landmarks[0].name: 'r2': two subjects (robots and landmarks) are named the same"),
+    ([{"name": "L1", "x": 1, "y": 2, "half_width": 0.1},
+      {"name": "L1", "x": 1, "y": 2, "half_width": 0.1}],
+     "landmarks[1].name: 'L1': two subjects (robots and landmarks) are named the same"),
+    ([{"name": "L1", "y": 2, "half_width": 0.1}],
+     "landmarks[0].x: missing (or give box: [[x_lo, x_hi], [y_lo, y_hi]])"),
+    ([{"name": "L1", "x": "1", "y": 2, "half_width": 0.1}],
+     "landmarks[0].x: expected a number, got \"1\""),
+    ([{"name": "L1", "x": 1, "y": float("nan"), "half_width": 0.1}],
+     "landmarks[0].y: expected a finite number, got NaN"),
+    ([{"name": "L1", "x": 1, "y": 2, "half_width": -0.1}],
+     "landmarks[0].half_width: expected a half-width >= 0 (m), got -0.1"),
+    ([{"name": "L1", "x": 1, "y": 2, "half_width": 0.1, "box": [[0, 1], [0, 1]]}],
+     "landmarks[0].x: give box or x, y, half_width, not both"),
+    ([{"name": "L1", "x": 1, "y": 2, "half_width": 0.1, "tag": 4},
+      {"name": "L2", "x": 1, "y": 2, "half_width": 0.1, "tag": 4}],
+     "landmarks[1].tag: expected an AprilTag id (an integer >= 0, one per subject), got 4"),
+])
+def test_bad_landmark_rows_are_one_line(tmp_path, rows, message):
+    path = topics_file(tmp_path, landmarks=rows)
+    with pytest.raises(UserError) as exc:
+        rb.read_topics(path)
+    assert str(exc.value).startswith(f"{path}: {message}")
+    assert "\n" not in str(exc.value)
+
+
+def test_a_landmark_tag_shared_with_a_robot_is_refused(tmp_path):
+    robots = [{"name": "r1", "odometry": "/r1/odom", "tag": 11, "initial_box": [[0, 1], [0, 1]]}]
+    path = topics_file(tmp_path, robots=robots,
+                       landmarks=[{"name": "L1", "x": 1, "y": 2, "half_width": 0, "tag": 11}])
+    with pytest.raises(UserError, match=r"topics.yaml: landmarks\[0\].tag: expected an AprilTag "
+                                        r"id \(an integer >= 0, one per subject\), got 11$"):
+        rb.read_topics(path)
+
+
+@pytest.mark.parametrize("bounds, message", [
+    (None, "bounds: missing (distance_error, heading_error: docs/ros.md)"),
+    (0.01, "bounds: expected {distance_error: e, heading_error: h} or the name of a JSON"),
+    ({"distance_error": 0.01}, "bounds.heading_error: missing"),
+    ({"distance_error": 0.01, "heading_error": 0.02, "turn": 1},
+     "bounds.turn: unknown field (bounds are distance_error, heading_error, "
+     "distance_absolute_error)"),
+    ({"distance_error": 1.5, "heading_error": 0.02},
+     "bounds.distance_error: expected a relative bound 0 <= e < 1, got 1.5"),
+    ({"distance_error": 0.01, "heading_error": "x"},
+     "bounds.heading_error: expected a number, got \"x\""),
+    ("nofile.json", "bounds: {dir}/nofile.json: no such file"),
+    ("list.json", "bounds: {dir}/list.json: expected a JSON object with distance_error, "
+                  "heading_error, distance_absolute_error"),
+    ("short.json", "bounds: {dir}/short.json: heading_error: missing"),
+    ("bad.json", "bounds: {dir}/bad.json: heading_error: expected a bound 0 <= h < pi "
+                 "(radians), got 4.0"),
+])
+def test_bad_bounds_are_one_line(tmp_path, bounds, message):
+    (tmp_path / "list.json").write_text("[0.01, 0.02]")
+    (tmp_path / "short.json").write_text('{"distance_error": 0.01}')
+    (tmp_path / "bad.json").write_text('{"distance_error": 0.01, "heading_error": 4.0}')
+    path = topics_file(tmp_path, bounds=bounds)  # None: no bounds
+    with pytest.raises(UserError) as exc:
+        rb.read_topics(path)
+    assert str(exc.value).startswith(f"{path}: " + message.replace("{dir}", str(tmp_path)))
+    assert "\n" not in str(exc.value)
+
+
+def test_bounds_from_a_json_file(tmp_path):
+    """A bounds file: the keys at its top level (relative to the topics file); its other
+    keys (what ``visloc calibrate`` reports besides) are ignored."""
+    (tmp_path / "cal").mkdir()
+    (tmp_path / "cal" / "bounds.json").write_text(json.dumps(
+        {"distance_error": 0.05, "heading_error": 0.03, "source": "run 1",
+         "samples": {"distance": 1200}}))
+    tp = rb.read_topics(topics_file(tmp_path, bounds="cal/bounds.json"))
+    assert (tp.header["distance_error"], tp.header["heading_error"]) == (0.05, 0.03)
+    assert "source" not in tp.header and "samples" not in tp.header
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"robots": []}, "robots: expected a list of robots (name, odometry, ...)"),
+    ({"colour": 1}, "colour: unknown field (a topics file has robots, landmarks, bounds"),
+    ({"undetected": "maybe"}, "undetected: expected not_seen or no_reading, got 'maybe'"),
+    ({"robots": [{"name": "r1", "odometry": "/r1/odom", "initial_box": [[0, 1], [0, 1]],
+                  "undetected": True}]},
+     "robots[0].undetected: expected not_seen or no_reading, got True"),
+    ({"robots": [{"name": "r1", "odometry": 3, "initial_box": [[0, 1], [0, 1]]}]},
+     "robots[0].odometry: expected a topic name, got 3"),
+    ({"robots": [{"name": "r1", "odometry": "/a", "initial_box": [[0, 1], [0, 1]]},
+                 {"name": "r1", "odometry": "/b", "initial_box": [[0, 1], [0, 1]]}]},
+     "robots[1].name: 'r1': two subjects (robots and landmarks) are named the same"),
+    ({"metadata": [1]}, "metadata: expected a mapping, got [1]"),
+])
+def test_bad_topics_fields_are_one_line(tmp_path, change, message):
+    path = topics_file(tmp_path, **change)
+    with pytest.raises(UserError) as exc:
+        rb.read_topics(path)
+    assert str(exc.value).startswith(f"{path}: {message}")

@@ -11,17 +11,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "export-bag", help="write a visloc log as a rosbag2 bag (MCAP or sqlite3)",
         description="Write a visloc log (docs/logs.md) as a rosbag2 directory: per robot "
-                    "nav_msgs/Odometry, sensor_msgs/Imu, vision_msgs/Detection2DArray and, "
-                    "with the truth, geometry_msgs/PoseStamped topics, and BAG/topics.yaml "
-                    "naming them, which 'visloc track BAG' reads (docs/ros.md).")
+                    "nav_msgs/Odometry, sensor_msgs/Imu, detections (vision_msgs/"
+                    "Detection2DArray, Detection3DArray or apriltag_msgs/"
+                    "AprilTagDetectionArray) and, with the truth, geometry_msgs/PoseStamped "
+                    "topics, and BAG/topics.yaml naming them with the log's landmarks and "
+                    "bounds, which 'visloc track BAG' reads (docs/ros.md).")
     p.add_argument("log", metavar="LOG", help="the log file (e.g. run.jsonl)")
     p.add_argument("--out", required=True, metavar="BAG", help="the bag directory to write")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                    help="the bag's storage plugin (default: mcap)")
-    p.add_argument("--detections", choices=("vision_msgs", "apriltag"), default="vision_msgs",
-                   help="the detections' type: vision_msgs/Detection2DArray (class_id = the "
-                        "robot's name; default) or apriltag_msgs/AprilTagDetectionArray "
-                        "(robot i wears tag i)")
+    p.add_argument("--detections", choices=("vision_msgs", "detection3d", "apriltag"),
+                   default="vision_msgs",
+                   help="the detections' type: vision_msgs/Detection2DArray (default) or, "
+                        "with detection3d, vision_msgs/Detection3DArray (class_id = the seen "
+                        "robot's or landmark's name); or apriltag_msgs/AprilTagDetectionArray "
+                        "(robot i wears tag i, landmark l tag n + l)")
     p.add_argument("--force", action="store_true", help="replace BAG if it is a bag")
     p.set_defaults(func=run)
 
@@ -46,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
                                    os.path.abspath(out))).as_posix()
     write_bag(out, log, storage=args.storage, env=env, force=args.force,
               detections=args.detections)
-    what = f"{log.robots} robots, {log.steps} steps" + (", with truth" if log.truth is not None
-                                                         else "")
+    landmarks = len(getattr(log, "landmarks", ()))
+    what = (f"{log.robots} robots, " + (f"{landmarks} landmarks, " if landmarks else "")
+            + f"{log.steps} steps" + (", with truth" if log.truth is not None else ""))
     print(f"wrote {out} ({args.storage}: {what}) and {out / 'topics.yaml'}")
     return 0

@@ -8,20 +8,23 @@ Per robot ``NAME`` (docs/ros.md):
   ``linear.x = d_k / Δt``;
 - ``/NAME/imu``, ``sensor_msgs/msg/Imu``, one per step ``k = 1..K``: orientation the yaw
   ``θ_k`` (the compass);
-- ``/NAME/detections``, ``vision_msgs/msg/Detection2DArray``, one per step ``k = 1..K`` with
-  readings: one detection per robot seen (``results[0].hypothesis.class_id`` its name); an
-  empty array when it sees none; no message when it has no reading (or, with
-  ``detections="apriltag"``, ``apriltag_msgs/msg/AprilTagDetectionArray``: robot ``i``
-  wears the tag ``i``, the topics file's ``tag``);
+- ``/NAME/detections``, one per step ``k = 1..K`` with readings, listing the subjects seen
+  (robots and landmarks): ``vision_msgs/msg/Detection2DArray`` or ``Detection3DArray``
+  (``results[0].hypothesis.class_id`` the subject's name) or
+  ``apriltag_msgs/msg/AprilTagDetectionArray`` (robot ``i`` wears the tag ``i``, landmark
+  ``l`` the tag ``n + l``: the topics file's ``tag``); no message when the robot has no
+  reading. A subject not listed is "not seen", or "no reading" for a robot whose topics
+  entry says ``undetected: no_reading``;
 - ``/NAME/ground_truth``, ``geometry_msgs/msg/PoseStamped``, per step when the log has the
   truth.
 
-The bag's ``topics.yaml`` (:func:`topics_document`) names the topics and carries what no
-message holds: the initial boxes, the error bounds, the map, the sensor. Reading a bag
-(:func:`read_bag`) gives back a :class:`~visloc.logs.format.Log`: steps at the odometry
-stamps, ``d_k = |p_k - p_{k-1}|``, ``θ_k`` the Imu's yaw (else the odometry's), checked with
-the log reader's own checks. ``vision_msgs`` and ``apriltag_msgs`` are registered from the ``.msg``
-text in ``visloc/logs/msg``; definitions embedded in the bag win when present.
+The bag's ``topics.yaml`` (:func:`topics_document`, read by :func:`read_topics`) names the
+topics and carries what no message holds: the initial boxes, the landmarks, the error
+bounds, the map, the sensor. Reading a bag (:func:`read_bag`) gives back a
+:class:`~visloc.logs.format.Log`: steps at the odometry stamps, ``d_k = |p_k - p_{k-1}|``,
+``θ_k`` the Imu's yaw (else the odometry's), checked with the log reader's own checks.
+``vision_msgs`` and ``apriltag_msgs`` are registered from the ``.msg`` text in
+``visloc/logs/msg``; definitions embedded in the bag win when present.
 """
 
 from __future__ import annotations
@@ -30,25 +33,39 @@ import math
 import os
 import shutil
 import tempfile
+from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from visloc.errors import UserError
-from visloc.logs.format import NO_READING, SEEN, Log
+from visloc.logs.format import NO_READING, NOT_SEEN, SEEN, Log
 
-__all__ = ["write_bag", "read_bag", "is_bag", "topics_document", "typestore", "STORAGES",
-           "DETECTION_TYPES"]
+__all__ = ["write_bag", "read_bag", "read_topics", "Topics", "is_bag", "topics_document",
+           "typestore", "undetected_modes", "landmark_box", "STORAGES", "DETECTION_TYPES",
+           "BOUND_KEYS", "UNDETECTED"]
 
 STORAGES = ("mcap", "sqlite3")
 ODOMETRY = "nav_msgs/msg/Odometry"
 IMU = "sensor_msgs/msg/Imu"
 DETECTIONS = "vision_msgs/msg/Detection2DArray"
+DETECTIONS_3D = "vision_msgs/msg/Detection3DArray"
 APRILTAGS = "apriltag_msgs/msg/AprilTagDetectionArray"
 #: ``export-bag --detections``: the message type of each kind of detections topic.
-DETECTION_TYPES = {"vision_msgs": DETECTIONS, "apriltag": APRILTAGS}
+DETECTION_TYPES = {"vision_msgs": DETECTIONS, "detection3d": DETECTIONS_3D,
+                   "apriltag": APRILTAGS}
 TRUTH = "geometry_msgs/msg/PoseStamped"
+#: The keys of ``bounds`` (inline, or at the top level of a bounds JSON file): the log
+#: header's error bounds; the first two are required.
+BOUND_KEYS = ("distance_error", "heading_error", "distance_absolute_error")
+#: What a subject a detections message does not list is: ``undetected`` of a robot.
+UNDETECTED = ("not_seen", "no_reading")
+TOPICS_FIELDS = ("robots", "landmarks", "bounds", "env", "sensor", "metadata", "undetected")
+ROBOT_FIELDS = ("name", "odometry", "heading", "detections", "truth", "initial_box", "tag",
+                "undetected")
+LANDMARK_FIELDS = ("name", "x", "y", "half_width", "box", "tag")
 _MSG_DIR = Path(__file__).parent / "msg"
 
 
@@ -103,12 +120,57 @@ def _seconds(stamp: Any) -> float:
     return stamp.sec + stamp.nanosec / 1e9
 
 
+def _landmarks_of(log: Log) -> tuple[np.ndarray, list[str]]:
+    """The log's landmark boxes ``(m, 2, 2)`` and names (none for a version 1 log)."""
+    boxes = np.asarray(getattr(log, "landmarks", np.zeros((0, 2, 2))), dtype=np.float64)
+    names = list(getattr(log, "landmark_names", None) or [])
+    return boxes.reshape(-1, 2, 2), names
+
+
+def _strings(m: np.ndarray) -> list[str]:
+    """The ``visibility`` strings of an ``(n, n + m)`` reading matrix (1 / 0 / -1)."""
+    from visloc.logs.format import _CHAR
+
+    w = m.shape[1]
+    raw = _CHAR[m.astype(np.int8) + 1].tobytes().decode("ascii")
+    return [raw[i * w:(i + 1) * w] for i in range(m.shape[0])]
+
+
 # ----------------------------------------------------------------------------- writing
 
+def undetected_modes(log: Log) -> list[str]:
+    """Per robot, what the subjects its detections do not list are (:data:`UNDETECTED`):
+    ``"no_reading"`` if one of its robot steps has both readings and ``"."``, else
+    ``"not_seen"``. A robot with both a ``"0"`` and such a partial row is refused (a
+    detections message lists the subjects detected, nothing else): one line naming the
+    log line."""
+    r = log.readings
+    n = log.robots
+    modes = []
+    for i in range(n):
+        others = np.delete(r[:, i, :], i, axis=1)  # (K, n + m - 1)
+        none = others == NO_READING
+        partial = np.flatnonzero(none.any(axis=1) & ~none.all(axis=1))
+        zeros = np.flatnonzero((others == NOT_SEEN).any(axis=1))
+        if len(partial) and len(zeros):
+            both = np.intersect1d(partial, zeros)
+            k = int(both[0]) if len(both) else int(partial[0])
+            also = "" if len(both) else f"; 'not seen' at line {int(zeros[0]) + 2}"
+            raise UserError(
+                f"{log.path or 'log'}: line {k + 2}: visibility[{i}]: {_strings(r[k])[i]!r}: "
+                "a detections message lists the subjects detected, so the subjects a robot "
+                "does not detect are all 'not seen' or all 'no reading' (the topics file's "
+                f"undetected), not both{also} (docs/ros.md)")
+        modes.append("no_reading" if len(partial) else "not_seen")
+    return modes
+
+
 def topics_document(log: Log, names: list[str], env: str | None,
-                    apriltag: bool = False) -> dict:
-    """The ``topics.yaml`` of a bag exported from ``log`` (docs/ros.md's schema); with
-    ``apriltag`` robot ``i`` carries the tag id ``i``."""
+                    apriltag: bool = False, undetected: list[str] | None = None) -> dict:
+    """The ``topics.yaml`` of a bag exported from ``log`` (docs/ros.md's schema): with
+    ``apriltag`` robot ``i`` carries the tag id ``i`` and landmark ``l`` the id ``n + l``;
+    ``undetected`` per robot (:func:`undetected_modes`), written when ``"no_reading"``."""
+    n = log.robots
     robots = []
     for i, name in enumerate(names):
         r: dict[str, Any] = {"name": name, "odometry": f"/{name}/odom",
@@ -116,13 +178,24 @@ def topics_document(log: Log, names: list[str], env: str | None,
                              "detections": f"/{name}/detections"}
         if apriltag:
             r["tag"] = i
+        if undetected is not None and undetected[i] != "not_seen":
+            r["undetected"] = undetected[i]
         if log.truth is not None:
             r["truth"] = f"/{name}/ground_truth"
         r["initial_box"] = log.initial_boxes[i].tolist()
         robots.append(r)
-    doc: dict[str, Any] = {"robots": robots,
-                           "bounds": {"distance_error": log.distance_error,
-                                      "heading_error": log.heading_error}}
+    doc: dict[str, Any] = {"robots": robots}
+    boxes, lnames = _landmarks_of(log)
+    if len(boxes):
+        doc["landmarks"] = [{"name": lnames[l], "box": boxes[l].tolist(),
+                             **({"tag": n + l} if apriltag else {})}
+                            for l in range(len(boxes))]
+    bounds: dict[str, Any] = {"distance_error": log.distance_error,
+                              "heading_error": log.heading_error}
+    a = float(getattr(log, "distance_absolute_error", 0.0) or 0.0)
+    if a:
+        bounds["distance_absolute_error"] = a
+    doc["bounds"] = bounds
     if log.sensor is not None:
         doc["sensor"] = log.sensor.to_dict()
     if env is not None:
@@ -130,6 +203,9 @@ def topics_document(log: Log, names: list[str], env: str | None,
     meta = {k: v for k, v in log.metadata.items() if k != "robot_names"}
     if log.faults is not None:
         meta["faults"] = log.faults
+    emulated = tuple(getattr(log, "emulated", ()) or ())
+    if emulated:
+        meta["emulated"] = list(emulated)
     if meta:
         doc["metadata"] = meta
     return doc
@@ -141,31 +217,34 @@ def write_bag(path: str | os.PathLike, log: Log, *, storage: str = "mcap",
     """Write ``log`` as the rosbag2 directory ``path`` (module docstring) with its
     ``topics.yaml``; atomically (a temporary directory renamed at the end). ``env``: the
     map as ``topics.yaml`` names it. An existing ``path`` is replaced only with ``force``
-    and only if it is a bag. ``detections``: ``"vision_msgs"`` (``Detection2DArray``, the
-    seen robot's name as ``class_id``) or ``"apriltag"`` (``AprilTagDetectionArray``, robot
-    ``i`` wearing the tag ``i`` of family ``36h11``)."""
+    and only if it is a bag. ``detections`` (:data:`DETECTION_TYPES`): ``"vision_msgs"``
+    (``Detection2DArray``) or ``"detection3d"`` (``Detection3DArray``), the seen subject's
+    name as ``class_id``; or ``"apriltag"`` (``AprilTagDetectionArray``, robot ``i``
+    wearing the tag ``i``, landmark ``l`` the tag ``n + l``, family ``36h11``)."""
     import yaml
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from visloc.logs.format import readings_to_strings
     from visloc.logs.foxglove import robot_names
 
+    if detections not in DETECTION_TYPES:
+        raise ValueError(f"detections: expected one of {', '.join(DETECTION_TYPES)}, "
+                         f"got {detections!r}")
     out = Path(path)
     if out.exists() and not (force and is_bag(out) and out.is_dir()):
         raise UserError(f"--out {out}: exists; not overwriting it"
                         + (" (use --force)" if is_bag(out) else
                            " (it is not a bag, --force does not replace it)"))
-    partial = [k for k in range(log.steps) for s in readings_to_strings(log.readings[k])
-               if "." in s and s.count(".") < log.robots - 1]
-    if partial:
-        raise UserError(f"{log.path or 'log'}: line {partial[0] + 2}: visibility: a robot with "
-                        "a '.' (no reading) among readings cannot be written as detections "
-                        "(a Detection2DArray says seen or not seen of every robot)")
+    undetected = undetected_modes(log)
     if log.times is not None and log.times[0] < 0:
         raise UserError(f"{log.path or 'log'}: line 1: time: a bag's stamps are >= 0, "
                         f"got {log.times[0]!r}")
     n, steps = log.robots, log.steps
-    names = robot_names(n, log.metadata.get("robot_names"))
+    names = robot_names(n, getattr(log, "names", None) or log.metadata.get("robot_names"))
+    _, lnames = _landmarks_of(log)
+    clash = sorted(set(names) & set(lnames))
+    if clash:
+        raise UserError(f"{log.path or 'log'}: line 1: landmarks: the name {clash[0]!r} is "
+                        "also a robot's in the bag (a detection's class_id names one subject)")
     times = log.times if log.times is not None else np.arange(steps + 1, dtype=np.float64)
     store = typestore()
     T = store.types
@@ -174,12 +253,12 @@ def write_bag(path: str | os.PathLike, log: Log, *, storage: str = "mcap",
     tmp = stage / out.name  # the Writer makes it and names its storage file after it
     try:
         with Writer(tmp, version=9, storage_plugin=plugin) as w:
-            _write_messages(w, store, T, log, names, times, detections == "apriltag")
+            _write_messages(w, store, T, log, names + lnames, times, detections)
         (tmp / "topics.yaml").write_text(
             "# visloc topics file (docs/ros.md): what track BAG reads\n"
-            + yaml.safe_dump(topics_document(log, names, env, detections == "apriltag"),
-                           sort_keys=False,
-                             default_flow_style=None),
+            + yaml.safe_dump(topics_document(log, names, env, detections == "apriltag",
+                                             undetected),
+                             sort_keys=False, default_flow_style=None),
             encoding="utf-8")
         if out.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
@@ -193,9 +272,10 @@ def write_bag(path: str | os.PathLike, log: Log, *, storage: str = "mcap",
     return out
 
 
-def _write_messages(w: Any, store: Any, T: dict, log: Log, names: list[str],
-                    times: np.ndarray, apriltag: bool = False) -> None:
-    """Every message of the bag, in time order (see the module docstring)."""
+def _write_messages(w: Any, store: Any, T: dict, log: Log, subjects: list[str],
+                    times: np.ndarray, detections: str) -> None:
+    """Every message of the bag, in time order (see the module docstring); ``subjects``:
+    the robots' names then the landmarks'."""
     Time = T["builtin_interfaces/msg/Time"]
     Header = T["std_msgs/msg/Header"]
     Point, Quat = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
@@ -203,8 +283,10 @@ def _write_messages(w: Any, store: Any, T: dict, log: Log, names: list[str],
     PoseCov = T["geometry_msgs/msg/PoseWithCovariance"]
     Twist, TwistCov = T["geometry_msgs/msg/Twist"], T["geometry_msgs/msg/TwistWithCovariance"]
     zeros36, zeros9 = np.zeros(36), np.zeros(9)
+    n = log.robots
+    names = subjects[:n]
     conns = {}
-    det_type = APRILTAGS if apriltag else DETECTIONS
+    det_type = DETECTION_TYPES[detections]
     for name in names:
         conns[name, "odom"] = w.add_connection(f"/{name}/odom", ODOMETRY, typestore=store)
         conns[name, "imu"] = w.add_connection(f"/{name}/imu", IMU, typestore=store)
@@ -225,8 +307,8 @@ def _write_messages(w: Any, store: Any, T: dict, log: Log, names: list[str],
     def put(key, t: float, msg, msgtype: str) -> None:
         w.write(conns[key], _ns(t), store.serialize_cdr(msg, msgtype))
 
-    n = log.robots
     pos = np.zeros((n, 2))
+    width = log.readings.shape[2] if log.readings.ndim == 3 else n
     for k in range(log.steps + 1):
         t = float(times[k])
         for i, name in enumerate(names):
@@ -254,12 +336,12 @@ def _write_messages(w: Any, store: Any, T: dict, log: Log, names: list[str],
                              linear_acceleration_covariance=np.r_[-1.0, np.zeros(8)])
                 put((name, "imu"), t, imu, IMU)
                 row = log.readings[k - 1, i]
-                others = np.arange(n) != i
-                if (row[others] != NO_READING).any() or n == 1:
-                    seen = [j for j in range(n) if j != i and row[j] == SEEN]
-                    det = (_tags(T, header(t, f"{name}/camera"), seen) if apriltag else
-                           _detections(T, header(t, f"{name}/camera"),
-                                       [names[j] for j in seen]))
+                others = np.arange(width) != i
+                if (row[others] != NO_READING).any() or width == 1:
+                    seen = [j for j in range(width) if j != i and row[j] == SEEN]
+                    cam = header(t, f"{name}/camera")
+                    det = (_tags(T, cam, seen) if detections == "apriltag" else
+                           _detections(T, cam, [subjects[j] for j in seen], det_type))
                     put((name, "det"), t, det, det_type)
             if log.truth is not None and np.isfinite(log.truth[k, i]).all():
                 gt = T[TRUTH](header=header(t, "map"),
@@ -268,24 +350,35 @@ def _write_messages(w: Any, store: Any, T: dict, log: Log, names: list[str],
                 put((name, "truth"), t, gt, TRUTH)
 
 
-def _detections(T: dict, header: Any, seen: list[str]) -> Any:
-    """A ``Detection2DArray`` with one detection per name in ``seen`` (score 1)."""
+def _detections(T: dict, header: Any, seen: list[str], msgtype: str = DETECTIONS) -> Any:
+    """A ``Detection2DArray`` (or ``Detection3DArray``) with one detection per name in
+    ``seen`` (score 1; the box and the pose are zero: the message says who is seen)."""
     Hyp = T["vision_msgs/msg/ObjectHypothesis"]
     HypPose = T["vision_msgs/msg/ObjectHypothesisWithPose"]
     Pose = T["geometry_msgs/msg/Pose"]
-    box = T["vision_msgs/msg/BoundingBox2D"](
-        center=T["vision_msgs/msg/Pose2D"](position=T["vision_msgs/msg/Point2D"](x=0.0, y=0.0),
-                                           theta=0.0), size_x=0.0, size_y=0.0)
-    dets = [T["vision_msgs/msg/Detection2D"](
-        header=header,
-        results=[HypPose(hypothesis=Hyp(class_id=name, score=1.0),
-                         pose=T["geometry_msgs/msg/PoseWithCovariance"](
-                             pose=Pose(position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
-                                       orientation=T["geometry_msgs/msg/Quaternion"](
-                                           x=0.0, y=0.0, z=0.0, w=1.0)),
-                             covariance=np.zeros(36)))],
-        bbox=box, id=name) for name in seen]
-    return T[DETECTIONS](header=header, detections=dets)
+    Point = T["geometry_msgs/msg/Point"]
+    Quat = T["geometry_msgs/msg/Quaternion"]
+
+    def identity():
+        return Pose(position=Point(x=0.0, y=0.0, z=0.0), orientation=Quat(x=0.0, y=0.0,
+                                                                          z=0.0, w=1.0))
+
+    if msgtype == DETECTIONS_3D:
+        Det = T["vision_msgs/msg/Detection3D"]
+        box = T["vision_msgs/msg/BoundingBox3D"](
+            center=identity(), size=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0))
+    else:
+        Det = T["vision_msgs/msg/Detection2D"]
+        box = T["vision_msgs/msg/BoundingBox2D"](
+            center=T["vision_msgs/msg/Pose2D"](
+                position=T["vision_msgs/msg/Point2D"](x=0.0, y=0.0), theta=0.0),
+            size_x=0.0, size_y=0.0)
+    dets = [Det(header=header,
+                results=[HypPose(hypothesis=Hyp(class_id=name, score=1.0),
+                                 pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                                     pose=identity(), covariance=np.zeros(36)))],
+                bbox=box, id=name) for name in seen]
+    return T[msgtype](header=header, detections=dets)
 
 
 def _tags(T: dict, header: Any, ids: list[int]) -> Any:
@@ -298,13 +391,13 @@ def _tags(T: dict, header: Any, ids: list[int]) -> Any:
     return T[APRILTAGS](header=header, detections=dets)
 
 
-# ----------------------------------------------------------------------------- reading
+# ----------------------------------------------------------------------------- the topics file
 
-def _load_topics(path: Path) -> dict:
+def _load_yaml(path: Path) -> Any:
     import yaml
 
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise UserError(f"{path}: no such file (the topics file: docs/ros.md)") from None
     except OSError as exc:
@@ -314,26 +407,233 @@ def _load_topics(path: Path) -> dict:
         where = f": line {mark.line + 1}" if mark is not None else ""
         raise UserError(f"{path}{where}: invalid YAML: {getattr(exc, 'problem', exc)}") \
             from None
-    if not isinstance(doc, dict):
-        raise UserError(f"{path}: expected a mapping with 'robots' (docs/ros.md)")
-    return doc
 
 
-def _bounds(value: Any, where: str, base: Path) -> tuple[Any, Any]:
-    """``bounds``: inline ``{distance_error, heading_error}`` or a JSON file holding them."""
+def _bounds(value: Any, where: str, base: Path) -> tuple[dict, str]:
+    """``bounds``: inline ``{distance_error, heading_error[, distance_absolute_error]}``
+    (no other key), or the name of a JSON file (relative to the topics file) holding them at
+    its top level (other keys there are ignored). Returns the bounds and how to name their
+    fields in errors (``"bounds."`` or ``"bounds: FILE: "``)."""
     if isinstance(value, str):
         import json
 
         p = base / value
         try:
-            value = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise UserError(f"{where}: bounds: cannot read {p}: {exc}") from None
-    if not isinstance(value, dict):
+            doc = json.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise UserError(f"{where}: bounds: {p}: no such file") from None
+        except OSError as exc:
+            raise UserError(f"{where}: bounds: {p}: cannot read: {exc.strerror or exc}") \
+                from None
+        except ValueError as exc:
+            raise UserError(f"{where}: bounds: {p}: invalid JSON: {exc}") from None
+        if not isinstance(doc, dict):
+            raise UserError(f"{where}: bounds: {p}: expected a JSON object with "
+                            f"{', '.join(BOUND_KEYS)}")
+        prefix = f"bounds: {p}: "
+        found = {k: doc[k] for k in BOUND_KEYS if k in doc}
+    elif isinstance(value, dict):
+        prefix = "bounds."
+        for key in value:
+            if key not in BOUND_KEYS:
+                raise UserError(f"{where}: bounds.{key}: unknown field (bounds are "
+                                f"{', '.join(BOUND_KEYS)})")
+        found = dict(value)
+    else:
         raise UserError(f"{where}: bounds: expected {{distance_error: e, heading_error: h}} "
-                        f"or a JSON file of them, got {value!r}")
-    return value.get("distance_error"), value.get("heading_error")
+                        f"or the name of a JSON file of them, got {value!r}")
+    for key in BOUND_KEYS[:2]:
+        if key not in found:
+            raise UserError(f"{where}: {prefix}{key}: missing")
+    return found, prefix
 
+
+def landmark_box(x: float, y: float, half_width: float) -> list[list[float]]:
+    """The box ``[x - w, x + w] x [y - w, y + w]`` rounded outward: each float bound moved
+    one ulp out only when the float difference or sum is not exact."""
+    out = []
+    for c in (x, y):
+        lo, hi = c - half_width, c + half_width
+        if Fraction(lo) > Fraction(c) - Fraction(half_width):
+            lo = math.nextafter(lo, -math.inf)
+        if Fraction(hi) < Fraction(c) + Fraction(half_width):
+            hi = math.nextafter(hi, math.inf)
+        out.append([lo, hi])
+    return out
+
+
+@dataclass
+class Topics:
+    """A parsed topics file (docs/ros.md): the robots' entries, the subjects' names (robots
+    then landmarks), the AprilTag ids (id -> subject index), each robot's ``undetected``,
+    and the visloc log header they give (without step 0's time and truth)."""
+
+    path: Path
+    robots: list[dict]
+    names: list[str]
+    landmark_names: list[str]
+    tags: dict[int, int]
+    undetected: list[str]
+    header: dict
+
+    @property
+    def subjects(self) -> list[str]:
+        return self.names + self.landmark_names
+
+
+def _fail(where: str, message: str) -> UserError:
+    return UserError(f"{where}: {message}")
+
+
+def _name(v: Any, where: str, taken: list[str]) -> str:
+    if not isinstance(v, str) or not v:
+        raise _fail(where, f"expected a name (a non-empty string), got {v!r}")
+    if v in taken:
+        raise _fail(where, f"{v!r}: two subjects (robots and landmarks) are named the same")
+    return v
+
+
+def _tag(v: Any, where: str, tags: dict[int, int], subject: int) -> None:
+    if type(v) is not int or v < 0 or v in tags:
+        raise _fail(where, f"expected an AprilTag id (an integer >= 0, one per subject), "
+                           f"got {v!r}")
+    tags[v] = subject
+
+
+def _undetected(v: Any, where: str) -> str:
+    if v not in UNDETECTED:
+        raise _fail(where, f"expected {' or '.join(UNDETECTED)}, got {v!r}")
+    return v
+
+
+def _landmark_entry(row: Any, where: str, n: int, l: int, taken: list[str],
+                    tags: dict[int, int]) -> dict:
+    """A ``landmarks`` row: ``{name, x, y, half_width[, tag]}`` or ``{name, box[, tag]}``;
+    the log header's ``{"name", "box"}``."""
+    from visloc.logs.format import _Bad, _number
+
+    if not isinstance(row, dict):
+        raise _fail(where, "expected {name: L1, x: 1.0, y: 2.0, half_width: 0.01} or "
+                           f"{{name: L1, box: [[x_lo, x_hi], [y_lo, y_hi]]}}, got {row!r}")
+    for key in row:
+        if key not in LANDMARK_FIELDS:
+            raise _fail(f"{where}.{key}", f"unknown field (a landmark has "
+                                          f"{', '.join(LANDMARK_FIELDS)})")
+    if "name" not in row:
+        raise _fail(f"{where}.name", "missing")
+    name = _name(row["name"], f"{where}.name", taken)
+    if "tag" in row:
+        _tag(row["tag"], f"{where}.tag", tags, n + l)
+    if "box" in row:
+        extra = [k for k in ("x", "y", "half_width") if k in row]
+        if extra:
+            raise _fail(f"{where}.{extra[0]}", "give box or x, y, half_width, not both")
+        return {"name": name, "box": row["box"]}  # checked by the log reader
+    vals = []
+    for key in ("x", "y", "half_width"):
+        if key not in row:
+            raise _fail(f"{where}.{key}", "missing (or give box: [[x_lo, x_hi], [y_lo, y_hi]])")
+        try:
+            vals.append(_number(row[key], key))
+        except _Bad as bad:
+            raise _fail(f"{where}.{key}", bad.message) from None
+    if vals[2] < 0:
+        raise _fail(f"{where}.half_width", f"expected a half-width >= 0 (m), got {vals[2]!r}")
+    return {"name": name, "box": landmark_box(*vals)}
+
+
+def read_topics(path: str | os.PathLike) -> Topics:
+    """Parse and check a topics file (docs/ros.md); errors: one line naming the file and the
+    field (``robots[1].tag``, ``landmarks[0].x``, ``bounds.heading_error``, ...)."""
+    from visloc.logs.format import HEADER_FIELDS, VERSION, _Bad, _parse_header
+    from visloc.maps.builtins import BUILTIN_NAMES
+
+    tpath = Path(path)
+    doc = _load_yaml(tpath)
+    where = str(tpath)
+    if not isinstance(doc, dict):
+        raise _fail(where, "expected a mapping with 'robots' (docs/ros.md)")
+    for key in doc:
+        if key not in TOPICS_FIELDS:
+            raise _fail(f"{where}: {key}", f"unknown field (a topics file has "
+                                           f"{', '.join(TOPICS_FIELDS)})")
+    robots = doc.get("robots")
+    if not isinstance(robots, list) or not robots:
+        raise _fail(f"{where}: robots", "expected a list of robots (name, odometry, ...)")
+    default = (_undetected(doc["undetected"], f"{where}: undetected")
+               if "undetected" in doc else "not_seen")
+    names: list[str] = []
+    tags: dict[int, int] = {}
+    undetected: list[str] = []
+    for i, r in enumerate(robots):
+        at = f"{where}: robots[{i}]"
+        if not isinstance(r, dict):
+            raise _fail(at, "expected {name: ..., odometry: ..., initial_box: ...}")
+        for key in r:
+            if key not in ROBOT_FIELDS:
+                raise _fail(f"{at}.{key}", "unknown field")
+        for key in ("name", "odometry", "initial_box"):
+            if key not in r:
+                raise _fail(f"{at}.{key}", "missing")
+        names.append(_name(r["name"], f"{at}.name", names))
+        for key in ("odometry", "heading", "detections", "truth"):
+            if key in r and r[key] is not None and not (isinstance(r[key], str) and r[key]):
+                raise _fail(f"{at}.{key}", f"expected a topic name, got {r[key]!r}")
+        if "tag" in r:
+            _tag(r["tag"], f"{at}.tag", tags, i)
+        undetected.append(_undetected(r["undetected"], f"{at}.undetected")
+                          if "undetected" in r else default)
+    n = len(names)
+    rows = doc.get("landmarks")
+    if rows is None:
+        rows = []
+    if not isinstance(rows, list):
+        raise _fail(f"{where}: landmarks", f"expected a list of landmarks ({{name: L1, x: 1.0, "
+                                           f"y: 2.0, half_width: 0.01}}), got {rows!r}")
+    taken = list(names)
+    landmarks = []
+    for l, row in enumerate(rows):
+        landmarks.append(_landmark_entry(row, f"{where}: landmarks[{l}]", n, l, taken, tags))
+        taken.append(landmarks[-1]["name"])
+    if "bounds" not in doc:
+        raise _fail(f"{where}: bounds", "missing (distance_error, heading_error: docs/ros.md)")
+    bounds, prefix = _bounds(doc["bounds"], where, tpath.parent)
+    env = doc.get("env")
+    if isinstance(env, str) and env.upper() not in BUILTIN_NAMES:
+        env = str((tpath.parent / env).resolve())
+    header: dict[str, Any] = {"format": "visloc-log", "version": VERSION, "robots": n,
+                              **bounds, "initial_boxes": [r["initial_box"] for r in robots]}
+    if landmarks:
+        header["landmarks"] = landmarks
+    if env is not None:
+        header["env"] = env
+    if doc.get("sensor") is not None:
+        header["sensor"] = doc["sensor"]
+    meta = doc.get("metadata") or {}
+    if not isinstance(meta, dict):
+        raise _fail(f"{where}: metadata", f"expected a mapping, got {meta!r}")
+    meta = dict(meta)
+    for key in ("faults", "emulated"):
+        if key in meta:
+            header[key] = meta.pop(key)
+    header.update({k: v for k, v in meta.items() if k not in header})
+    header["robot_names"] = names
+    for key in ("landmarks", "distance_absolute_error", "emulated"):
+        if key in header and key not in HEADER_FIELDS:  # a reader of log version 1
+            raise _fail(f"{where}: {key}", f"needs log version 2 (this visloc reads version "
+                                           f"{VERSION})")
+    try:
+        _parse_header(header)
+    except _Bad as bad:
+        field = bad.field or ""
+        if field in BOUND_KEYS:
+            field = prefix + field
+        raise _fail(where, f"{field}: {bad.message}" if field else bad.message) from None
+    return Topics(tpath, list(robots), names, [lm["name"] for lm in landmarks], tags,
+                  undetected, header)
+
+
+# ----------------------------------------------------------------------------- reading
 
 def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) -> Log:
     """The :class:`Log` a rosbag2 ``bag`` holds, as ``topics`` (default ``BAG/topics.yaml``)
@@ -341,63 +641,13 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_types_from_msg
 
-    from visloc.logs.format import (
-        _Bad,
-        _parse_header,
-        _parse_step,
-        readings_to_strings,
-    )
-    from visloc.maps.builtins import BUILTIN_NAMES
+    from visloc.logs.format import _Bad, _parse_header, _parse_step
 
     p = Path(bag)
     root = p if p.is_dir() else p.parent
-    tpath = Path(topics) if topics is not None else root / "topics.yaml"
-    doc = _load_topics(tpath)
-    robots = doc.get("robots")
-    if not isinstance(robots, list) or not robots:
-        raise UserError(f"{tpath}: robots: expected a list of robots (name, odometry, ...)")
-    names, specs = [], []
-    for i, r in enumerate(robots):
-        if not isinstance(r, dict) or not isinstance(r.get("name"), str):
-            raise UserError(f"{tpath}: robots[{i}]: expected {{name: ..., odometry: ...}}")
-        for key in r:
-            if key not in ("name", "odometry", "heading", "detections", "truth",
-                           "initial_box", "tag"):
-                raise UserError(f"{tpath}: robots[{i}].{key}: unknown field")
-        for key in ("odometry", "initial_box"):
-            if key not in r:
-                raise UserError(f"{tpath}: robots[{i}].{key}: missing")
-        names.append(r["name"])
-        specs.append(r)
-    if len(set(names)) != len(names):
-        raise UserError(f"{tpath}: robots: two robots are named the same")
-    tags: dict[int, int] = {}
-    for i, r in enumerate(specs):
-        if "tag" in r:
-            if type(r["tag"]) is not int or r["tag"] in tags:
-                raise UserError(f"{tpath}: robots[{i}].tag: expected an AprilTag id (an "
-                                f"integer, one per robot), got {r['tag']!r}")
-            tags[r["tag"]] = i
-    de, he = _bounds(doc.get("bounds"), str(tpath), tpath.parent)
-    env = doc.get("env")
-    if isinstance(env, str) and env.upper() not in BUILTIN_NAMES:
-        env = str((tpath.parent / env).resolve())
-    header: dict[str, Any] = {"format": "visloc-log", "version": 1, "robots": len(names),
-                              "distance_error": de, "heading_error": he,
-                              "initial_boxes": [r["initial_box"] for r in specs]}
-    if env is not None:
-        header["env"] = env
-    if doc.get("sensor") is not None:
-        header["sensor"] = doc["sensor"]
-    meta = dict(doc.get("metadata") or {})
-    if "faults" in meta:
-        header["faults"] = meta.pop("faults")
-    header.update({k: v for k, v in meta.items() if k not in header})
-    header["robot_names"] = names
-    try:
-        hd = _parse_header(header)
-    except _Bad as bad:
-        raise UserError(f"{tpath}: {bad.field}: {bad.message}") from None
+    tp = read_topics(Path(topics) if topics is not None else root / "topics.yaml")
+    specs, names, subjects, tags = tp.robots, tp.names, tp.subjects, tp.tags
+    header = dict(tp.header)
 
     def fail(topic: str, message: str) -> UserError:
         return UserError(f"{p}: {topic}: {message}")
@@ -455,9 +705,9 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
             if [t for t, _ in o] != times:
                 raise fail(r["odometry"], f"stamps differ from {specs[0]['odometry']}'s (visloc "
                                           "needs one odometry message per robot per step)")
-        steps, n = len(times) - 1, len(names)
+        steps, n, width = len(times) - 1, len(names), len(subjects)
 
-        def per_step(msgs: list[tuple[float, Any]], topic: str, first: int = 1) -> list:
+        def per_step(msgs: list[tuple[float, Any]], topic: str) -> list:
             """The last message of each step ``k`` (stamp in ``(t_{k-1}, t_k]``), or None."""
             out: list = [None] * (steps + 1)
             lo = -math.inf
@@ -475,7 +725,7 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
 
         dist = np.zeros((steps, n))
         head = np.zeros((steps, n))
-        reads = np.full((steps, n, n), NO_READING, dtype=np.int8)
+        reads = np.full((steps, n, width), NO_READING, dtype=np.int8)
         truth = None
         for i, r in enumerate(specs):
             xy = np.array([[m.pose.pose.position.x, m.pose.pose.position.y]
@@ -491,30 +741,32 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
             else:
                 head[:, i] = [_yaw(m.pose.pose.orientation) for _, m in odom[i][1:]]
             if r.get("detections") is not None:
-                det = per_step(messages(r["detections"], (DETECTIONS, APRILTAGS), steps == 0),
-                               r["detections"])
+                topic = r["detections"]
+                det = per_step(messages(topic, (DETECTIONS, DETECTIONS_3D, APRILTAGS),
+                                        steps == 0), topic)
+                undetected = NOT_SEEN if tp.undetected[i] == "not_seen" else NO_READING
                 for k in range(1, steps + 1):
                     if det[k] is None:
                         continue
-                    reads[k - 1, i] = 0
+                    reads[k - 1, i] = undetected
                     if det[k].__msgtype__ == APRILTAGS:
                         for d in det[k].detections:
                             if d.id not in tags:
-                                raise fail(r["detections"], f"step {k}: tag id {d.id} is no "
-                                                            "robot's tag in the topics file")
+                                raise fail(topic, f"step {k}: tag id {d.id} is no robot's or "
+                                                  "landmark's tag in the topics file")
                             reads[k - 1, i, tags[d.id]] = SEEN
                         continue
                     for d in det[k].detections:
                         for res in d.results:
                             who = res.hypothesis.class_id
-                            if who not in names:
-                                raise fail(r["detections"], f"step {k}: class_id {who!r} is "
-                                                            "not a robot of the topics file")
-                            reads[k - 1, i, names.index(who)] = SEEN
+                            if who not in subjects:
+                                raise fail(topic, f"step {k}: class_id {who!r} is not a robot "
+                                                  "or landmark of the topics file")
+                            reads[k - 1, i, subjects.index(who)] = SEEN
         have_truth = [r.get("truth") is not None for r in specs]
         if any(have_truth):
             if not all(have_truth):
-                raise UserError(f"{tpath}: truth: give it for every robot or for none")
+                raise UserError(f"{tp.path}: truth: give it for every robot or for none")
             truth = np.full((steps + 1, n, 2), np.nan)
             for i, r in enumerate(specs):
                 gt = per_step(messages(r["truth"], TRUTH), r["truth"])
@@ -523,8 +775,8 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
                         truth[k, i] = (gt[k].pose.position.x, gt[k].pose.position.y)
                     elif k:
                         raise fail(r["truth"], f"no message for step {k}")
-    for k in range(steps):
-        np.fill_diagonal(reads[k], SEEN)
+    for i in range(n):
+        reads[:, i, i] = SEEN
     # the log reader's own checks, step by step (naming the step)
     if truth is not None and np.isfinite(truth[0]).all():
         header["truth"] = truth[0].tolist()
@@ -534,9 +786,9 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
     except _Bad as bad:
         raise UserError(f"{p}: step 0: {bad.field}: {bad.message}") from None
     for k in range(1, steps + 1):
+        rows = _strings(reads[k - 1])
         step: dict[str, Any] = {"step": k, "distance": dist[k - 1].tolist(),
-                                "heading": head[k - 1].tolist(),
-                                "visibility": readings_to_strings(reads[k - 1]),
+                                "heading": head[k - 1].tolist(), "visibility": rows,
                                 "time": times[k]}
         if truth is not None:
             step["truth"] = truth[k].tolist()
@@ -544,8 +796,7 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
             _parse_step(step, k, hd, times[k - 1], None if k == 1 else truth is not None)
         except _Bad as bad:
             raise UserError(f"{p}: step {k}: {bad.field}: {bad.message}") from None
-    meta = dict(hd.metadata)
     return Log(distance_error=hd.distance_error, heading_error=hd.heading_error,
                initial_boxes=hd.initial_boxes, distances=dist, headings=head, readings=reads,
-               truth=truth, times=np.array(times), env=hd.env, metadata=meta,
+               truth=truth, times=np.array(times), env=hd.env, metadata=dict(hd.metadata),
                faults=hd.faults, path=p, sensor=hd.sensor)
