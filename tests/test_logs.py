@@ -252,7 +252,8 @@ MALFORMED = [
     ("no-format", edit(1, format=None), 1, "format: missing"),
     ("wrong-format", edit(1, format="rosbag"), 1, "format: expected 'visloc-log'"),
     ("no-version", edit(1, version=None), 1, "version: missing"),
-    ("version-2", edit(1, version=2), 1, "version: unsupported version 2"),
+    ("version-3", edit(1, version=3), 1, "version: unsupported version 3 (this visloc reads "
+     "version 1 or 2)"),
     ("version-string", edit(1, version="1"), 1, "version: unsupported version"),
     ("no-robots", edit(1, robots=None), 1, "robots: missing"),
     ("robots-0", edit(1, robots=0), 1, "robots: expected an integer >= 1"),
@@ -879,3 +880,271 @@ def test_check_log_compass_region_and_distance(tmp_path, capsys):
         "(first: step 1, robot 0)",
         f"{path}: 1 kind of finding: 3 robots, 2 steps, map E1, no truth (the bounds that "
         "need the truth are not checked)"]
+
+
+# ----------------------------------------------------------------------------- version 2
+
+@st.composite
+def logs_v2(draw) -> Log:
+    """A version 1 log of :func:`logs` with version 2 parts: landmarks, names, emulated,
+    an absolute odometry bound, interval headings, bearings and ranges."""
+    base = draw(logs())
+    n, k = base.robots, base.steps
+    m = draw(st.integers(0, 3))
+    lo = np.array(draw(st.lists(coordinate, min_size=2 * m, max_size=2 * m))).reshape(m, 2)
+    wid = np.array(draw(st.lists(st.floats(0, 10), min_size=2 * m, max_size=2 * m)))
+    landmarks = np.stack([lo, lo + wid.reshape(m, 2)], axis=-1).reshape(m, 2, 2)
+    reads = np.array(draw(st.lists(st.sampled_from([-1, 0, 1]), min_size=k * n * m,
+                                   max_size=k * n * m)), dtype=np.int8).reshape(k, n, m)
+    reads = np.concatenate([base.readings, reads], axis=2)
+    head = base.headings
+    if draw(st.booleans()):
+        width = np.array(draw(st.lists(st.floats(0, 2 * math.pi), min_size=k * n,
+                                       max_size=k * n))).reshape(k, n)
+        head = np.stack([head, head + width], axis=-1)
+        head[..., 1] = np.where(head[..., 1] - head[..., 0] <= 2 * math.pi, head[..., 1],
+                                head[..., 0])
+    measured = {}
+    seen = reads == 1
+    seen[:, np.arange(n), np.arange(n)] = False
+    for name, low, high in (("bearings", -3.0, 3.0), ("ranges", 0.0, 50.0)):
+        if draw(st.booleans()):
+            a = np.array(draw(st.lists(st.floats(low, high), min_size=k * n * (n + m),
+                                       max_size=k * n * (n + m)))).reshape(k, n, n + m)
+            b = np.stack([a, a + 0.25], axis=-1)
+            b[~seen] = np.nan
+            measured[name] = b
+    names = tuple(f"robot {i}" for i in range(n)) if draw(st.booleans()) else None
+    emulated = tuple(draw(st.lists(st.sampled_from(["compass: motion capture ± 3°",
+                                                    "range: simulated"]), max_size=2)))
+    return Log(base.distance_error, base.heading_error, base.initial_boxes, base.distances,
+               head, reads, truth=base.truth, times=base.times, env=base.env,
+               metadata=base.metadata, landmarks=landmarks,
+               landmark_names=tuple(f"L{j + 6}" for j in range(m)), names=names,
+               emulated=emulated, distance_absolute_error=draw(st.floats(0, 1)),
+               version=2, **measured)
+
+
+@settings(max_examples=40, deadline=None)
+@given(logs_v2())
+def test_version_2_writes_then_reads_the_same_log(tmp_path_factory, log):
+    path = tmp_path_factory.mktemp("w") / "log.jsonl"
+    write_log(path, log)
+    back = read_log(path)
+    assert back.version == 2
+    interval = log.headings.ndim == 3 and bool((log.headings[..., 0] < log.headings[..., 1])
+                                               .any())
+    assert back.headings.ndim == (3 if interval else 2)
+    want_headings = log.headings if interval or log.headings.ndim == 2 else log.headings[..., 0]
+    assert back.headings.tobytes() == want_headings.tobytes()
+    for name in ("initial_boxes", "distances", "readings", "truth", "times", "landmarks"):
+        a, b = getattr(log, name), getattr(back, name)
+        assert (a is None and b is None) or a.tobytes() == b.tobytes(), name
+    for name in ("bearings", "ranges"):  # a step with nothing measured reads as NaN
+        a, b = getattr(log, name), getattr(back, name)
+        if a is None or np.isnan(a).all():
+            assert b is None, name
+        else:
+            assert np.array_equal(a, b, equal_nan=True), name
+    for name in ("distance_error", "heading_error", "distance_absolute_error", "env",
+                 "metadata", "landmark_names", "names", "emulated"):
+        assert getattr(back, name) == getattr(log, name), name
+    write_log(path.with_name("again.jsonl"), back)  # and it rewrites byte for byte
+    assert path.with_name("again.jsonl").read_bytes() == path.read_bytes()
+
+
+def tiny_v2_lines() -> list[dict]:
+    """:func:`tiny_lines` as version 2: one landmark L9 (seen by robot 2 with its bearing and
+    range), names, an absolute odometry bound, an interval heading and what is emulated."""
+    header, s1, s2 = tiny_lines()
+    header.update(version=2, distance_absolute_error=0.01, names=["ada", "bob", "cy"],
+                  landmarks=[{"name": "L9", "box": [[3.0, 3.2], [1.0, 1.2]]}],
+                  emulated=["compass: motion capture + uniform noise within ±1°"])
+    s1.update(heading=[[1.5, 1.6], 3.1416, 0.0], visibility=["1010", "0110", "1111"])
+    s2.update(visibility=["101.", "0110", "1111"],
+              bearing=[[None] * 4, [None] * 4, [None, None, None, [-1.7, -1.5]]],
+              range=[[None] * 4, [None] * 4, [None, None, None, [1.2, 1.4]]])
+    return [header, s1, s2]
+
+
+def test_tiny_version_2_log_reads_exactly(tmp_path):
+    path = tmp_path / "v2.jsonl"
+    path.write_text(dump(tiny_v2_lines()), encoding="utf-8")
+    lg = read_log(path)
+    assert lg.version == 2 and lg.robots == 3 and lg.landmark_count == 1
+    assert lg.landmarks.tolist() == [[[3.0, 3.2], [1.0, 1.2]]]
+    assert lg.landmark_names == ("L9",) and lg.names == ("ada", "bob", "cy")
+    assert lg.emulated == ("compass: motion capture + uniform noise within ±1°",)
+    assert lg.distance_absolute_error == 0.01 and lg.metadata == {}
+    assert lg.headings.tolist() == [[[1.5, 1.6], [3.1416, 3.1416], [0.0, 0.0]],
+                                    [[1.5705, 1.5705], [3.1412, 3.1412], [0.0003, 0.0003]]]
+    assert lg.readings.tolist() == [[[1, 0, 1, 0], [0, 1, 1, 0], [1, 1, 1, 1]],
+                                    [[1, 0, 1, -1], [0, 1, 1, 0], [1, 1, 1, 1]]]
+    assert lg.visibility(1).dtype == bool and lg.visibility(2).dtype == np.int8
+    want = np.full((2, 3, 4, 2), np.nan)
+    want[1, 2, 3] = [-1.7, -1.5]
+    assert np.array_equal(lg.bearings, want, equal_nan=True)
+    want[1, 2, 3] = [1.2, 1.4]
+    assert np.array_equal(lg.ranges, want, equal_nan=True)
+
+
+def test_version_1_keeps_its_meaning():
+    """Version 1 is read as before: v2 keys are metadata, v2 step fields and interval
+    headings are refused, ``Log``'s new attributes are empty."""
+    header, s1, s2 = tiny_lines()
+    header["names"] = ["x"]  # free metadata in version 1 (any length)
+    path = Path(pytest.importorskip("tempfile").mkdtemp()) / "v1.jsonl"
+    path.write_text(dump([header, s1, s2]))
+    lg = read_log(path)
+    assert lg.version == 1 and lg.metadata == {"names": ["x"]} and lg.names is None
+    assert lg.landmarks.shape == (0, 2, 2) and lg.landmark_names == () and lg.emulated == ()
+    assert lg.distance_absolute_error == 0.0 and lg.bearings is None and lg.ranges is None
+    assert lg.headings.shape == (2, 3) and lg.readings.shape == (2, 3, 3)
+    out = path.with_name("again.jsonl")
+    write_log(out, lg)  # still version 1, the metadata kept
+    assert out.read_bytes() == path.read_bytes()
+
+
+def test_writer_chooses_the_version(tmp_path):
+    kw = dict(distance_error=0.01, heading_error=0.01, initial_boxes=np.zeros((2, 2, 2)))
+    ones = np.ones((2, 2), bool)
+    with LogWriter(tmp_path / "v1.jsonl", **kw) as w:  # nothing of version 2: version 1
+        w.write_step([0.1, 0.1], [0.0, 0.0], ones)
+        assert w.version == 1
+    with LogWriter(tmp_path / "up.jsonl", **kw) as w:  # an interval on step 2: upgraded
+        w.write_step([0.1, 0.1], [0.0, 0.0], ones)
+        w.write_step([0.1, 0.1], [[0.0, 0.2], 0.0], ones)
+        assert w.version == 2
+    v1, up = (tmp_path / "v1.jsonl").read_text(), (tmp_path / "up.jsonl").read_text()
+    assert up.splitlines()[0] == v1.splitlines()[0].replace('"version": 1', '"version": 2')
+    assert up.splitlines()[1] == v1.splitlines()[1]
+    assert read_log(tmp_path / "up.jsonl").headings[1].tolist() == [[0.0, 0.2], [0.0, 0.0]]
+    with LogWriter(tmp_path / "one.jsonl", version=1, **kw) as w:
+        with pytest.raises(ValueError, match="step 1: an interval heading needs version 2"):
+            w.write_step([0.1, 0.1], [[0.0, 0.2], 0.0], ones)
+    with pytest.raises(ValueError, match="landmarks: needs version 2"):
+        LogWriter(tmp_path / "x.jsonl", version=1, landmarks=np.zeros((1, 2, 2)), **kw)
+    with pytest.raises(ValueError, match="metadata: 'names' is a header field"):
+        LogWriter(tmp_path / "x.jsonl", metadata={"names": ["a", "b"]}, **kw)
+    with LogWriter(tmp_path / "two.jsonl", version=2, **kw) as w:
+        w.write_step([0.1, 0.1], [0.0, 0.0], ones)
+    assert read_log(tmp_path / "two.jsonl").version == 2
+    with LogWriter(tmp_path / "lm.jsonl", landmarks=np.zeros((1, 2, 2)), **kw) as w:
+        with pytest.raises(ValueError, match=r"visibility\[0\]: expected 3 characters \(one "
+                                             r"per robot, then one per landmark\)"):
+            w.write_step([0.1, 0.1], [0.0, 0.0], ones)
+        b = np.full((2, 3, 2), np.nan)
+        b[1, 2] = [0.0, 0.1]
+        with pytest.raises(ValueError, match=r"bearing\[1\]\[2\]: a measurement needs a '1' "
+                                             r"\(seen\) reading \(visibility\[1\]\[2\] is '0'\)"):
+            w.write_step([0.1, 0.1], [0.0, 0.0], [[1, 1, 1], [1, 1, 0]], bearings=b)
+        w.write_step([0.1, 0.1], [0.0, 0.0], [[1, 1, 1], [1, 1, 1]], bearings=b)
+    lg = read_log(tmp_path / "lm.jsonl")
+    assert lg.landmark_names == ("L0",) and lg.bearings[0, 1, 2].tolist() == [0.0, 0.1]
+
+
+def _v2(line: int, **changes):
+    """A mutation of tiny_v2_lines() (as :func:`edit`)."""
+    def f(_lines):
+        return edit(line, **changes)(tiny_v2_lines())
+    return f
+
+
+def _v2_landmark(**item):
+    return _v2(1, landmarks=[item])
+
+
+_NONE4 = [None] * 4
+MALFORMED_V2 = [
+    ("v2-abs-error-neg", _v2(1, distance_absolute_error=-0.1), 1,
+     "distance_absolute_error: expected a bound 0 <= a"),
+    ("v2-abs-error-str", _v2(1, distance_absolute_error="1cm"), 1,
+     "distance_absolute_error: expected a number"),
+    ("v2-landmarks-object", _v2(1, landmarks={"L9": [[0, 1], [0, 1]]}), 1,
+     "landmarks: expected a list of"),
+    ("v2-landmark-list", _v2(1, landmarks=[[[0, 1], [0, 1]]]), 1,
+     "landmarks[0]: expected an object"),
+    ("v2-landmark-no-box", _v2_landmark(name="L9"), 1, "landmarks[0].box: missing"),
+    ("v2-landmark-no-name", _v2_landmark(box=[[0, 1], [0, 1]]), 1,
+     "landmarks[0].name: missing"),
+    ("v2-landmark-extra", _v2_landmark(name="L9", box=[[0, 1], [0, 1]], sd=0.1), 1,
+     "landmarks[0].sd: unknown field"),
+    ("v2-landmark-name-empty", _v2_landmark(name=" ", box=[[0, 1], [0, 1]]), 1,
+     "landmarks[0].name: expected a non-empty string"),
+    ("v2-landmark-box-inverted", _v2_landmark(name="L9", box=[[0, 1], [3.0, 2.0]]), 1,
+     "landmarks[0].box[1]: lower bound above upper bound: [3.0, 2.0]"),
+    ("v2-landmark-box-nan", patch(1, "3.2", "NaN"), 1, None),  # replaced below
+    ("v2-names-short", _v2(1, names=["ada", "bob"]), 1, "names: expected 3 robot names"),
+    ("v2-names-number", _v2(1, names=["ada", 2, "cy"]), 1,
+     "names[1]: expected a non-empty string, got 2"),
+    ("v2-names-duplicate", _v2(1, names=["ada", "bob", "ada"]), 1,
+     "names[2]: duplicate name 'ada'"),
+    ("v2-landmark-named-as-robot", _v2(1, names=["ada", "bob", "L9"]), 1,
+     "landmarks[0].name: duplicate name 'L9'"),
+    ("v2-emulated-string", _v2(1, emulated="compass"), 1, "emulated: expected a list of"),
+    ("v2-emulated-empty", _v2(1, emulated=[""]), 1,
+     "emulated[0]: expected a non-empty string"),
+    ("v2-heading-inverted", _v2(2, heading=[[1.6, 1.5], 3.1416, 0.0]), 2,
+     "heading[0]: lower bound above upper bound: [1.6, 1.5]"),
+    ("v2-heading-three", _v2(2, heading=[[1.5, 1.6, 1.7], 3.1416, 0.0]), 2,
+     "heading[0]: expected a number or an interval [lo, hi]"),
+    ("v2-heading-wide", _v2(2, heading=[[0.0, 7.0], 3.1416, 0.0]), 2,
+     "heading[0]: an interval wider than 2 pi"),
+    ("v2-heading-str", _v2(2, heading=[[1.5, 1.6], "3.1", 0.0]), 2,
+     "heading[1]: expected a number"),
+    ("v2-heading-short", _v2(2, heading=[[1.5, 1.6], 3.1416]), 2,
+     "heading: expected 3 headings"),
+    ("v2-vis-robots-only", _v2(2, visibility=["101", "011", "111"]), 2,
+     "visibility[0]: expected 4 characters (one per robot, then one per landmark)"),
+    ("v2-vis-landmark-char", _v2(2, visibility=["1010", "0112", "1111"]), 2,
+     "visibility[1][3]: expected '1' (seen)"),
+    ("v2-bearing-rows", _v2(3, bearing=[_NONE4, _NONE4]), 3, "bearing: expected 3 lists"),
+    ("v2-bearing-row-short", _v2(3, bearing=[_NONE4, [None] * 3, _NONE4]), 3,
+     "bearing[1]: expected a list of 4 entries"),
+    ("v2-bearing-number", _v2(3, bearing=[_NONE4, _NONE4, [None, None, None, 0.1]]), 3,
+     "bearing[2][3]: expected null or [lo, hi] radians"),
+    ("v2-bearing-inverted", _v2(3, bearing=[_NONE4, _NONE4, [None, None, None, [0.2, 0.1]]]),
+     3, "bearing[2][3]: lower bound above upper bound"),
+    ("v2-bearing-huge", _v2(3, bearing=[_NONE4, _NONE4, [None, None, None, [0.2, 20.0]]]), 3,
+     "bearing[2][3]: a bearing beyond 4 pi radians"),
+    ("v2-bearing-not-seen", _v2(3, bearing=[[None, [0.1, 0.2], None, None], _NONE4, _NONE4]),
+     3, "bearing[0][1]: a measurement needs a '1' (seen) reading (visibility[0][1] is '0')"),
+    ("v2-bearing-missing-reading", _v2(3, bearing=[[None, None, None, [0.1, 0.2]], _NONE4,
+                                                   _NONE4]),
+     3, "bearing[0][3]: a measurement needs a '1' (seen) reading (visibility[0][3] is '.')"),
+    ("v2-bearing-diagonal", _v2(3, bearing=[[[0.1, 0.2], None, None, None], _NONE4, _NONE4]),
+     3, "bearing[0][0]: a measurement needs a '1' (seen) reading (the robot itself)"),
+    ("v2-range-negative", _v2(3, range=[_NONE4, _NONE4, [None, None, None, [-0.1, 1.0]]]), 3,
+     "range[2][3]: a range must be >= 0 metres"),
+    ("v2-range-nan", _v2(3, range=[_NONE4, _NONE4, [None, None, None, [1.0, "x"]]]), 3,
+     "range[2][3][1]: expected a number"),
+    ("v1-bearing", edit(3, bearing=[[None] * 3] * 3), 3,
+     "bearing: needs a version 2 log (\"version\": 2 in the header)"),
+    ("v1-interval-heading", edit(2, heading=[[1.5, 1.6], 3.1416, 0.0]), 2,
+     "heading[0]: expected a number, got [1.5, 1.6]"),
+]
+MALFORMED_V2[9] = ("v2-landmark-box-nan",
+                   lambda _ls: patch(1, "3.2", "NaN")(tiny_v2_lines()), 1,
+                   "landmarks[0].box[0][1]: expected a finite number")
+
+
+@pytest.mark.parametrize("mutation,line,expected", [m[1:] for m in MALFORMED_V2],
+                         ids=[m[0] for m in MALFORMED_V2])
+def test_malformed_version_2_field_is_named(tmp_path, mutation, line, expected):
+    path = tmp_path / "bad.jsonl"
+    path.write_text(mutation(tiny_lines()), encoding="utf-8")
+    with pytest.raises(UserError) as exc:
+        read_log(path)
+    msg = str(exc.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"{path}: line {line}: {expected}"), msg
+
+
+def test_docs_version_2_example_prints_its_step_line(tmp_path, monkeypatch, capsys):
+    text = DOCS.read_text(encoding="utf-8")
+    section = text[text.index("## Version 2"):text.index("## `visloc simulate`")]
+    code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    shown = re.search(r"```jsonl\n(.*?)```", section, flags=re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "docs/logs.md", "exec"), {})
+    assert capsys.readouterr().out == shown

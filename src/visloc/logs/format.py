@@ -30,6 +30,21 @@ in its ``initial_boxes``; coordinates and distances are at most :data:`MAX_COORD
 or unknown fields, wrong lengths or characters, steps out of order, non-finite numbers,
 negative distances, an unknown format or version); nothing is skipped. :class:`LogWriter`
 writes a log atomically and validates what it writes with the reader's own checks.
+
+Version 2 is a strict superset (version 1 files read unchanged; their other header keys stay
+metadata). The header may also have::
+
+     "distance_absolute_error": a,                        # |d - d~| <= a + ...: metres per step
+     "landmarks": [{"name": "L6", "box": [[x_lo, x_hi], [y_lo, y_hi]]}, ...],  # m fixed subjects
+     "names": ["r1", ...],                                # n robot names
+     "emulated": ["compass: motion capture + noise within ±3°", ...]   # what was not measured
+
+landmarks (DESIGN section 10) are subjects ``n .. n + m - 1``: they move by zero, are seen, see
+nothing. A step line's ``heading`` entries may be intervals ``[lo, hi]`` (the chord's direction
+is in ``[lo - h, hi + h]``), its ``visibility`` has ``n`` strings of ``n + m`` characters, and
+``"bearing"`` / ``"range"`` (optional) are ``n`` lists of ``n + m`` entries, ``null`` or
+``[lo, hi]`` (radians from the observer's camera axis; metres), given only where the reading
+is ``"1"``. :class:`LogWriter` writes version 1 unless a version 2 feature is used.
 """
 
 from __future__ import annotations
@@ -50,16 +65,24 @@ from visloc.outputs import atomic_path, check_output
 if TYPE_CHECKING:
     from visloc.core.conditions import SensorSpec
 
-__all__ = ["FORMAT", "VERSION", "HEADER_FIELDS", "STEP_FIELDS", "Log", "LogWriter", "read_log",
-           "write_log", "readings_to_strings"]
+__all__ = ["FORMAT", "VERSION", "VERSIONS", "HEADER_FIELDS", "STEP_FIELDS", "Log", "LogWriter",
+           "read_log", "write_log", "readings_to_strings"]
 
 FORMAT = "visloc-log"
-VERSION = 1
-#: Header fields with a meaning; any other header key is free metadata.
-HEADER_FIELDS = ("format", "version", "robots", "distance_error", "heading_error",
-                 "initial_boxes", "env", "truth", "time", "faults", "sensor")
-#: The fields of a step line (no others are allowed).
-STEP_FIELDS = ("step", "distance", "heading", "visibility", "truth", "time")
+#: The newest version (this visloc reads :data:`VERSIONS`).
+VERSION = 2
+VERSIONS = (1, 2)
+#: Header fields of version 1 with a meaning; any other header key is free metadata.
+HEADER_FIELDS_V1 = ("format", "version", "robots", "distance_error", "heading_error",
+                    "initial_boxes", "env", "truth", "time", "faults", "sensor")
+#: The header fields version 2 adds (in a version 1 log these keys are metadata).
+HEADER_FIELDS_V2 = ("distance_absolute_error", "landmarks", "names", "emulated")
+#: Header fields with a meaning (in the newest version).
+HEADER_FIELDS = HEADER_FIELDS_V1 + HEADER_FIELDS_V2
+#: The fields of a step line of version 1 (no others are allowed).
+STEP_FIELDS_V1 = ("step", "distance", "heading", "visibility", "truth", "time")
+#: The fields of a step line (version 2 adds the measured bearing and range).
+STEP_FIELDS = STEP_FIELDS_V1 + ("bearing", "range")
 
 #: Reading codes: 1 seen, 0 not seen, -1 no reading.
 SEEN, NOT_SEEN, NO_READING = 1, 0, -1
@@ -160,32 +183,41 @@ def _boxes(v: Any, n: int, name: str) -> np.ndarray:
         raise _Bad(name, f"expected {n} boxes (one per robot), got {len(v)}")
     out = np.empty((n, 2, 2))
     for i, b in enumerate(v):
-        where = f"{name}[{i}]"
-        if not (isinstance(b, list) and len(b) == 2):
-            raise _Bad(where, f"expected a box [[x_lo, x_hi], [y_lo, y_hi]], got {_short(b)}")
-        for a in range(2):
-            iv = b[a]
-            if not (isinstance(iv, list) and len(iv) == 2):
-                raise _Bad(f"{where}[{a}]", f"expected an interval [lo, hi], got {_short(iv)}")
-            out[i, a] = _numbers(iv, 2, f"{where}[{a}]", "bounds")
-            if out[i, a, 0] > out[i, a, 1]:
-                raise _Bad(f"{where}[{a}]", f"lower bound above upper bound: {_short(iv)}")
+        out[i] = _box(b, f"{name}[{i}]")
     return _bounded(out, name, "a bound")
 
 
-def _visibility(v: Any, n: int, name: str = "visibility") -> np.ndarray:
-    """``n`` strings of ``n`` reading characters as an int8 ``(n, n)`` matrix (diagonal 1)."""
+def _box(b: Any, where: str) -> np.ndarray:
+    """One box ``[[x_lo, x_hi], [y_lo, y_hi]]`` as ``(2, 2)``, ``lo <= hi``."""
+    if not (isinstance(b, list) and len(b) == 2):
+        raise _Bad(where, f"expected a box [[x_lo, x_hi], [y_lo, y_hi]], got {_short(b)}")
+    out = np.empty((2, 2))
+    for a in range(2):
+        iv = b[a]
+        if not (isinstance(iv, list) and len(iv) == 2):
+            raise _Bad(f"{where}[{a}]", f"expected an interval [lo, hi], got {_short(iv)}")
+        out[a] = _numbers(iv, 2, f"{where}[{a}]", "bounds")
+        if out[a, 0] > out[a, 1]:
+            raise _Bad(f"{where}[{a}]", f"lower bound above upper bound: {_short(iv)}")
+    return out
+
+
+def _visibility(v: Any, n: int, name: str = "visibility", m: int = 0) -> np.ndarray:
+    """``n`` strings of ``n + m`` reading characters (robots, then ``m`` landmarks) as an
+    int8 ``(n, n + m)`` matrix (the robots' diagonal 1)."""
+    c = n + m
+    per = "one per robot" if not m else "one per robot, then one per landmark"
     if not isinstance(v, list):
-        raise _Bad(name, f"expected a list of {n} strings of {n} characters '1', '0' or '.', "
+        raise _Bad(name, f"expected a list of {n} strings of {c} characters '1', '0' or '.', "
                          f"got {_short(v)}")
     if len(v) != n:
         raise _Bad(name, f"expected {n} strings (one per robot), got {len(v)}")
     for i, s in enumerate(v):
         if not isinstance(s, str):
-            raise _Bad(f"{name}[{i}]", f"expected a string of {n} characters '1', '0' or '.', "
+            raise _Bad(f"{name}[{i}]", f"expected a string of {c} characters '1', '0' or '.', "
                                        f"got {_short(s)}")
-        if len(s) != n:
-            raise _Bad(f"{name}[{i}]", f"expected {n} characters (one per robot), "
+        if len(s) != c:
+            raise _Bad(f"{name}[{i}]", f"expected {c} characters ({per}), "
                                        f"got {len(s)}: {_short(s)}")
     text = "".join(v)
     if text.isascii():
@@ -193,45 +225,119 @@ def _visibility(v: Any, n: int, name: str = "visibility") -> np.ndarray:
         bad = codes == 2
         k = int(np.argmax(bad)) if bad.any() else -1
     else:
-        k = next(k for k, c in enumerate(text) if not c.isascii() or c not in "10.")
+        k = next(k for k, ch in enumerate(text) if not ch.isascii() or ch not in "10.")
     if k >= 0:
-        i, j = divmod(k, n)
+        i, j = divmod(k, c)
         raise _Bad(f"{name}[{i}][{j}]", f"expected '1' (seen), '0' (not seen) or '.' "
                                         f"(no reading), got {text[k]!r}")
-    m = codes.reshape(n, n).copy()
-    np.fill_diagonal(m, SEEN)
-    return m
+    out = codes.reshape(n, c).copy()
+    np.fill_diagonal(out[:, :n], SEEN)
+    return out
 
 
 def readings_to_strings(readings: np.ndarray) -> list[str]:
-    """The ``visibility`` strings of an ``(n, n)`` bool or int (1 / 0 / -1) reading matrix."""
-    m = np.asarray(readings)
-    if m.ndim != 2 or m.shape[0] != m.shape[1]:
-        raise ValueError(f"visibility: expected an (n, n) matrix, got shape {m.shape}")
-    if m.dtype != bool and not np.isin(m, (SEEN, NOT_SEEN, NO_READING)).all():
+    """The ``visibility`` strings of an ``(n, n + m)`` bool or int (1 / 0 / -1) reading matrix
+    (robots, then ``m >= 0`` landmarks)."""
+    mat = np.asarray(readings)
+    if mat.ndim != 2 or mat.shape[0] > mat.shape[1]:
+        raise ValueError(f"visibility: expected an (n, n + m) matrix, got shape {mat.shape}")
+    if mat.dtype != bool and not np.isin(mat, (SEEN, NOT_SEEN, NO_READING)).all():
         raise ValueError("visibility: entries must be booleans or 1 (seen), 0 (not seen), "
                          "-1 (no reading)")
-    n = m.shape[0]
-    raw = _CHAR[m.astype(np.int8) + 1].tobytes().decode("ascii")
-    return [raw[i * n:(i + 1) * n] for i in range(n)]
+    n, c = mat.shape
+    raw = _CHAR[mat.astype(np.int8) + 1].tobytes().decode("ascii")
+    return [raw[i * c:(i + 1) * c] for i in range(n)]
+
+
+def _heading_entries(v: Any, n: int, name: str = "heading") -> np.ndarray:
+    """Version 2 ``heading``: ``n`` entries, each a number or an interval ``[lo, hi]``
+    (``lo <= hi``, ``hi - lo <= 2π``), as ``(n,)`` when all are numbers, else ``(n, 2)``
+    (a number ``θ`` as ``[θ, θ]``)."""
+    if not isinstance(v, list):
+        raise _Bad(name, f"expected a list of {n} headings (one per robot: a number or "
+                         f"[lo, hi], radians), got {_short(v)}")
+    if not any(isinstance(x, list) for x in v):
+        return _numbers(v, n, name)
+    if len(v) != n:
+        raise _Bad(name, f"expected {n} headings (one per robot), got {len(v)}")
+    out = np.empty((n, 2))
+    for i, x in enumerate(v):
+        where = f"{name}[{i}]"
+        if isinstance(x, list):
+            if len(x) != 2:
+                raise _Bad(where, f"expected a number or an interval [lo, hi] (radians), "
+                                  f"got {_short(x)}")
+            out[i] = _numbers(x, 2, where, "bounds")
+            if not out[i, 0] <= out[i, 1]:
+                raise _Bad(where, f"lower bound above upper bound: {_short(x)}")
+            if out[i, 1] - out[i, 0] > 2 * math.pi:
+                raise _Bad(where, f"an interval wider than 2 pi says nothing: {_short(x)}")
+        else:
+            out[i] = _number(x, where)
+    return out
+
+
+def _measured(v: Any, n: int, c: int, name: str, reads: np.ndarray) -> np.ndarray:
+    """Version 2 ``bearing`` / ``range``: ``n`` lists of ``c = n + m`` entries, ``null`` or
+    ``[lo, hi]`` (``lo <= hi``; a bearing ``|.| <= 4π`` radians, a range ``lo >= 0``
+    metres), only where ``reads`` is seen (off the diagonal); ``(n, c, 2)``, NaN: none."""
+    what = "[lo, hi] radians" if name == "bearing" else "[lo, hi] metres"
+    if not isinstance(v, list):
+        raise _Bad(name, f"expected a list of {n} lists (one per robot) of {c} entries, "
+                         f"null or {what}, got {_short(v)}")
+    if len(v) != n:
+        raise _Bad(name, f"expected {n} lists (one per robot), got {len(v)}")
+    out = np.full((n, c, 2), np.nan)
+    for i, row in enumerate(v):
+        if not isinstance(row, list) or len(row) != c:
+            got = f"{len(row)} entries" if isinstance(row, list) else _short(row)
+            raise _Bad(f"{name}[{i}]", f"expected a list of {c} entries (null or {what}), "
+                                       f"got {got}")
+        for j, x in enumerate(row):
+            if x is None:
+                continue
+            where = f"{name}[{i}][{j}]"
+            if not (isinstance(x, list) and len(x) == 2):
+                raise _Bad(where, f"expected null or {what}, got {_short(x)}")
+            lo, hi = _numbers(x, 2, where, "bounds")
+            if not lo <= hi:
+                raise _Bad(where, f"lower bound above upper bound: {_short(x)}")
+            if name == "bearing" and max(abs(lo), abs(hi)) > 4 * math.pi:
+                raise _Bad(where, f"a bearing beyond 4 pi radians, got {_short(x)}")
+            if name == "range":
+                if lo < 0:
+                    raise _Bad(where, f"a range must be >= 0 metres, got {_short(x)}")
+                if hi > MAX_COORD:
+                    raise _Bad(where, f"a range beyond 1,000 km ({MAX_COORD:g} m), got "
+                                      f"{_short(x)}")
+            if i == j or reads[i, j] != SEEN:
+                state = "the robot itself" if i == j else f"visibility[{i}][{j}] is " + \
+                    repr(".01"[int(reads[i, j]) + 1])
+                raise _Bad(where, f"a measurement needs a '1' (seen) reading ({state})")
+            out[i, j] = lo, hi
+    return out
 
 
 # ----------------------------------------------------------------------------- the log
 
 @dataclass
 class Log:
-    """A recorded run: ``K`` steps of ``n`` robots (see the module docstring).
+    """A recorded run: ``K`` steps of ``n`` robots and ``m >= 0`` landmarks (module docstring).
 
-    ``readings[k - 1]`` is the int8 matrix of step ``k``: 1 seen, 0 not seen, -1 no reading
-    (diagonal 1). ``truth`` ``(K + 1, n, 2)`` and ``times`` ``(K + 1,)`` include step 0.
+    ``readings[k - 1]`` is the int8 matrix of step ``k``, ``(n, n + m)`` (columns: robots,
+    then landmarks): 1 seen, 0 not seen, -1 no reading (the robots' diagonal 1). ``truth``
+    ``(K + 1, n, 2)`` and ``times`` ``(K + 1,)`` include step 0. ``headings`` is ``(K, n)``
+    (measured headings ``θ~``) or, when a step of the log gives intervals, ``(K, n, 2)``
+    (``[lo, hi]``; a number ``θ~`` as ``[θ~, θ~]``). ``bearings`` / ``ranges``: ``(K, n,
+    n + m, 2)`` ``[lo, hi]``, NaN where not measured, or None when no step has any.
     """
 
     distance_error: float
     heading_error: float
     initial_boxes: np.ndarray  #: (n, 2, 2)
     distances: np.ndarray  #: (K, n) measured distances (m)
-    headings: np.ndarray  #: (K, n) measured headings (rad)
-    readings: np.ndarray  #: (K, n, n) int8: 1 seen, 0 not seen, -1 no reading
+    headings: np.ndarray  #: (K, n) measured headings, or (K, n, 2) intervals (rad)
+    readings: np.ndarray  #: (K, n, n + m) int8: 1 seen, 0 not seen, -1 no reading
     truth: np.ndarray | None = None  #: (K + 1, n, 2), step 0 first
     times: np.ndarray | None = None  #: (K + 1,) seconds, step 0 first
     env: str | None = None  #: a built-in name or a map path relative to the log
@@ -239,6 +345,15 @@ class Log:
     faults: dict | None = None  #: the faults injected by ``visloc simulate`` (settings, counts)
     path: Path | None = None  #: the file it was read from
     sensor: SensorSpec | None = None  #: the sensor that took the readings, if stated
+    #: (m, 2, 2) the landmarks' boxes (fixed subjects n .. n + m - 1); (0, 2, 2): none
+    landmarks: np.ndarray | None = None
+    landmark_names: tuple[str, ...] = ()  #: m names (default ``"L0"``, ``"L1"``, ...)
+    names: tuple[str, ...] | None = None  #: n robot names, if the header gives them
+    emulated: tuple[str, ...] = ()  #: what the log emulates (one line each), for every output
+    distance_absolute_error: float = 0.0  #: ``a``, metres per step (MotionModel)
+    bearings: np.ndarray | None = None  #: (K, n, n + m, 2) radians from the camera axis
+    ranges: np.ndarray | None = None  #: (K, n, n + m, 2) metres
+    version: int | None = None  #: the version read (None: the writer chooses)
 
     def __post_init__(self) -> None:
         b = np.asarray(self.initial_boxes, dtype=np.float64)
@@ -246,6 +361,31 @@ class Log:
             raise ValueError(f"initial_boxes: expected shape (n, 2, 2), got {b.shape}")
         n = len(b)
         self.initial_boxes = b
+        lm = np.zeros((0, 2, 2)) if self.landmarks is None else \
+            np.asarray(self.landmarks, dtype=np.float64)
+        if lm.size == 0:
+            lm = lm.reshape(0, 2, 2)
+        if lm.ndim != 3 or lm.shape[1:] != (2, 2):
+            raise ValueError(f"landmarks: expected shape (m, 2, 2), got {lm.shape}")
+        if not (np.isfinite(lm).all() and (lm[..., 0] <= lm[..., 1]).all()):
+            raise ValueError("landmarks: expected finite boxes with lo <= hi")
+        self.landmarks = lm
+        m = len(lm)
+        names = tuple(self.landmark_names) or tuple(f"L{j}" for j in range(m))
+        if len(names) != m or not all(isinstance(x, str) for x in names):
+            raise ValueError(f"landmark_names: expected {m} strings, got {self.landmark_names!r}")
+        self.landmark_names = names
+        if self.names is not None:
+            self.names = tuple(self.names)
+            if len(self.names) != n or not all(isinstance(x, str) for x in self.names):
+                raise ValueError(f"names: expected {n} strings, got {self.names!r}")
+        self.emulated = tuple(self.emulated)
+        if not all(isinstance(x, str) for x in self.emulated):
+            raise ValueError(f"emulated: expected strings, got {self.emulated!r}")
+        a = float(self.distance_absolute_error)
+        if not (math.isfinite(a) and a >= 0):
+            raise ValueError(f"distance_absolute_error: expected a finite a >= 0, got {a!r}")
+        self.distance_absolute_error = a
         self.distances = np.asarray(self.distances, dtype=np.float64)
         if self.distances.size == 0:
             self.distances = self.distances.reshape(0, n)
@@ -254,12 +394,20 @@ class Log:
         k = len(self.distances)
         self.headings = np.asarray(self.headings, dtype=np.float64)
         self.readings = np.asarray(self.readings)
-        for name, shape in (("headings", (k, n)), ("readings", (k, n, n))):
+        shapes = [("headings", (k, n, 2) if self.headings.ndim == 3 else (k, n)),
+                  ("readings", (k, n, n + m))]
+        for name in ("bearings", "ranges"):
+            if getattr(self, name) is not None:
+                setattr(self, name, np.asarray(getattr(self, name), dtype=np.float64))
+                shapes.append((name, (k, n, n + m, 2)))
+        for name, shape in shapes:
             arr = getattr(self, name)
             if k == 0 and arr.size == 0:
                 setattr(self, name, arr.reshape(shape))
             elif arr.shape != shape:
                 raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+        if self.headings.ndim == 3 and not (self.headings[..., 0] <= self.headings[..., 1]).all():
+            raise ValueError("headings: expected intervals [lo, hi] with lo <= hi")
         if self.readings.dtype != np.int8:
             if self.readings.dtype != bool and not np.isin(self.readings, (-1, 0, 1)).all():
                 raise ValueError("readings: entries must be 1 (seen), 0 (not seen) or -1 "
@@ -284,8 +432,18 @@ class Log:
         return len(self.initial_boxes)
 
     @property
+    def landmark_count(self) -> int:
+        """``m``, the number of landmarks (fixed subjects ``n .. n + m - 1``)."""
+        return len(self.landmarks)
+
+    @property
     def steps(self) -> int:
         return len(self.distances)
+
+    @property
+    def heading_intervals(self) -> bool:
+        """Whether :attr:`headings` holds intervals ``(K, n, 2)``."""
+        return self.headings.ndim == 3
 
     @property
     def missing(self) -> np.ndarray:
@@ -293,10 +451,10 @@ class Log:
         return (self.readings == NO_READING).any(axis=(1, 2))
 
     def visibility(self, k: int) -> np.ndarray:
-        """The readings of step ``k`` (1..K) for ``Team.update``: a bool matrix when complete,
-        the int8 matrix (-1 = no reading) when a reading is missing."""
-        m = self.readings[k - 1]
-        return m if (m == NO_READING).any() else m == SEEN
+        """The readings of step ``k`` (1..K) for ``Team.update``, ``(n, n + m)``: a bool
+        matrix when complete, the int8 matrix (-1 = no reading) when a reading is missing."""
+        mat = self.readings[k - 1]
+        return mat if (mat == NO_READING).any() else mat == SEEN
 
 
 # ----------------------------------------------------------------------------- reading
@@ -329,6 +487,67 @@ class _Header:
     metadata: dict
     faults: dict | None
     sensor: SensorSpec | None
+    version: int = 1
+    distance_absolute_error: float = 0.0
+    landmarks: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    landmark_names: tuple[str, ...] = ()
+    names: tuple[str, ...] | None = None
+    emulated: tuple[str, ...] = ()
+
+    @property
+    def subjects(self) -> int:
+        """``n + m``: the robots, then the landmarks."""
+        return self.robots + len(self.landmarks)
+
+
+def _texts(v: Any, name: str, what: str, n: int | None = None) -> tuple[str, ...]:
+    """A list of non-empty strings (``n`` of them when given)."""
+    count = f"{n} " if n is not None else ""
+    if not isinstance(v, list):
+        raise _Bad(name, f"expected a list of {count}{what} (strings), got {_short(v)}")
+    if n is not None and len(v) != n:
+        raise _Bad(name, f"expected {n} {what} (one per robot), got {len(v)}")
+    for i, x in enumerate(v):
+        if not (isinstance(x, str) and x.strip()):
+            raise _Bad(f"{name}[{i}]", f"expected a non-empty string, got {_short(x)}")
+    return tuple(v)
+
+
+def _landmarks(v: Any) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Version 2 ``landmarks``: ``[{"name": str, "box": [[x_lo, x_hi], [y_lo, y_hi]]}, ...]``
+    as boxes ``(m, 2, 2)`` and names."""
+    if not isinstance(v, list):
+        raise _Bad("landmarks", f"expected a list of {{\"name\": ..., \"box\": [[x_lo, x_hi], "
+                                f"[y_lo, y_hi]]}}, got {_short(v)}")
+    boxes = np.empty((len(v), 2, 2))
+    names = []
+    for j, item in enumerate(v):
+        where = f"landmarks[{j}]"
+        if not isinstance(item, dict):
+            raise _Bad(where, f"expected an object {{\"name\": ..., \"box\": ...}}, "
+                              f"got {_short(item)}")
+        for key in item:
+            if key not in ("name", "box"):
+                raise _Bad(f"{where}.{key}", "unknown field (a landmark has name, box)")
+        for key in ("name", "box"):
+            if key not in item:
+                raise _Bad(f"{where}.{key}", "missing (required for every landmark)")
+        name = item["name"]
+        if not (isinstance(name, str) and name.strip()):
+            raise _Bad(f"{where}.name", f"expected a non-empty string, got {_short(name)}")
+        names.append(name)
+        boxes[j] = _bounded(_box(item["box"], f"{where}.box"), f"{where}.box", "a bound")
+    return boxes, tuple(names)
+
+
+def _distinct(names: tuple[str, ...], field_of) -> None:
+    """Every subject's name is its own: a repeated name is a :class:`_Bad` naming it."""
+    seen: set[str] = set()
+    for k, x in enumerate(names):
+        if x in seen:
+            raise _Bad(field_of(k), f"duplicate name {x!r} (every robot and landmark needs "
+                                    "its own)")
+        seen.add(x)
 
 
 def _sensor(v: Any) -> SensorSpec | None:
@@ -371,12 +590,13 @@ def _parse_header(h: Any) -> _Header:
                              f"with \"format\": \"{FORMAT}\")")
     if h["format"] != FORMAT:
         raise _Bad("format", f"expected {FORMAT!r}, got {_short(h['format'])}")
+    readable = " or ".join(str(x) for x in VERSIONS)
     if "version" not in h:
-        raise _Bad("version", f"missing (this visloc reads version {VERSION})")
+        raise _Bad("version", f"missing (this visloc reads version {readable})")
     v = h["version"]
-    if type(v) is not int or v != VERSION:
+    if type(v) is not int or v not in VERSIONS:
         raise _Bad("version", f"unsupported version {_short(v)} (this visloc reads version "
-                              f"{VERSION})")
+                              f"{readable})")
     for key in ("robots", "distance_error", "heading_error", "initial_boxes"):
         if key not in h:
             raise _Bad(key, "missing (required in the header)")
@@ -405,17 +625,45 @@ def _parse_header(h: Any) -> _Header:
     t0 = _number(h["time"], "time") if "time" in h else None
     faults = _faults(h.get("faults"), n)
     sensor = _sensor(h.get("sensor"))
-    meta = {k: val for k, val in h.items() if k not in HEADER_FIELDS}
-    return _Header(n, e, he, boxes, env, truth, t0, meta, faults, sensor)
+    fields = HEADER_FIELDS if v >= 2 else HEADER_FIELDS_V1
+    meta = {k: val for k, val in h.items() if k not in fields}
+    hd = _Header(n, e, he, boxes, env, truth, t0, meta, faults, sensor, version=v)
+    if v >= 2:
+        _header_v2(h, hd)
+    return hd
+
+
+def _header_v2(h: dict, hd: _Header) -> None:
+    """The fields version 2 adds (module docstring), into ``hd``."""
+    if "distance_absolute_error" in h:
+        a = _number(h["distance_absolute_error"], "distance_absolute_error")
+        if not 0 <= a <= MAX_COORD:
+            raise _Bad("distance_absolute_error", f"expected a bound 0 <= a (metres per step, "
+                                                  f"at most {MAX_COORD:g}), got {a!r}")
+        hd.distance_absolute_error = a
+    if "landmarks" in h:
+        hd.landmarks, hd.landmark_names = _landmarks(h["landmarks"])
+    if "names" in h:
+        hd.names = _texts(h["names"], "names", "robot names", hd.robots)
+    if "emulated" in h:
+        hd.emulated = _texts(h["emulated"], "emulated", "lines saying what is emulated")
+    robot_names = hd.names or ()
+    if robot_names:
+        _distinct(robot_names, lambda k: f"names[{k}]")
+    _distinct(robot_names + hd.landmark_names,
+              lambda k: f"names[{k}]" if k < len(robot_names)
+              else f"landmarks[{k - len(robot_names)}].name")
 
 
 @dataclass
 class _Step:
     distance: np.ndarray
-    heading: np.ndarray
-    readings: np.ndarray
+    heading: np.ndarray  #: (n,) or (n, 2)
+    readings: np.ndarray  #: (n, n + m)
     truth: np.ndarray | None
     time: float | None
+    bearing: np.ndarray | None = None  #: (n, n + m, 2), NaN: none
+    range: np.ndarray | None = None
 
 
 def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
@@ -426,9 +674,12 @@ def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
     n = hd.robots
     if not isinstance(s, dict):
         raise _Bad(None, f"expected a step object {{\"step\": {k}, ...}}, got {_short(s)}")
+    allowed = STEP_FIELDS if hd.version >= 2 else STEP_FIELDS_V1
     for key in s:
-        if key not in STEP_FIELDS:
-            raise _Bad(key, f"unknown field (a step line has {', '.join(STEP_FIELDS)})")
+        if key not in allowed:
+            if key in STEP_FIELDS:
+                raise _Bad(key, "needs a version 2 log (\"version\": 2 in the header)")
+            raise _Bad(key, f"unknown field (a step line has {', '.join(allowed)})")
     for key in ("step", "distance", "heading", "visibility"):
         if key not in s:
             raise _Bad(key, "missing (required on every step line)")
@@ -441,8 +692,11 @@ def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
         i = int(np.argmax(neg))
         raise _Bad(f"distance[{i}]", f"a measured distance must be >= 0, got {float(d[i])!r}")
     _bounded(d, "distance", "a measured distance")
-    th = _numbers(s["heading"], n, "heading")
-    m = _visibility(s["visibility"], n)
+    th = _heading_entries(s["heading"], n) if hd.version >= 2 else \
+        _numbers(s["heading"], n, "heading")
+    m = _visibility(s["visibility"], n, m=hd.subjects - n)
+    measured = {key: _measured(s[key], n, hd.subjects, key, m) if key in s else None
+                for key in ("bearing", "range")}
     truth = None
     if "truth" in s:
         if hd.truth is None and step_truth is False:
@@ -465,7 +719,7 @@ def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
                                f"{prev_time!r}")
     elif hd.time is not None:
         raise _Bad("time", "missing: the header has 'time', so every step line needs it")
-    return _Step(d, th, m, truth, t)
+    return _Step(d, th, m, truth, t, measured["bearing"], measured["range"])
 
 
 def _user_error(path: Path | str, line: int, bad: _Bad) -> UserError:
@@ -491,6 +745,7 @@ def read_log(path: str | os.PathLike) -> Log:
     reads: list[np.ndarray] = []
     truth: list[np.ndarray] = []
     times: list[float] = []
+    measured: dict[str, list] = {"bearing": [], "range": []}
     line = 0
     with f:
         try:
@@ -515,6 +770,8 @@ def read_log(path: str | os.PathLike) -> Log:
                 dist.append(st.distance)
                 head.append(st.heading)
                 reads.append(st.readings)
+                measured["bearing"].append(st.bearing)
+                measured["range"].append(st.range)
                 if st.truth is not None:
                     truth.append(st.truth)
                 if st.time is not None:
@@ -525,16 +782,40 @@ def read_log(path: str | os.PathLike) -> Log:
             raise UserError(f"{p}: cannot read: {exc.strerror or exc}") from None
     if hd is None:
         raise UserError(f"{p}: line 1: empty file; expected the header "
-                        f"{{\"format\": \"{FORMAT}\", \"version\": {VERSION}, ...}}")
-    n = hd.robots
+                        f"{{\"format\": \"{FORMAT}\", \"version\": 1 or 2, ...}}")
+    n, c = hd.robots, hd.subjects
     return Log(distance_error=hd.distance_error, heading_error=hd.heading_error,
                initial_boxes=hd.initial_boxes,
-               distances=np.array(dist).reshape(-1, n), headings=np.array(head).reshape(-1, n),
-               readings=np.array(reads, dtype=np.int8).reshape(-1, n, n),
+               distances=np.array(dist).reshape(-1, n), headings=_stack_headings(head, n),
+               readings=np.array(reads, dtype=np.int8).reshape(-1, n, c),
                truth=(np.array(truth) if hd.truth is not None else
                       _unknown_first(truth, n) if truth else None),
                times=np.array(times) if hd.time is not None else None,
-               env=hd.env, metadata=hd.metadata, faults=hd.faults, path=p, sensor=hd.sensor)
+               env=hd.env, metadata=hd.metadata, faults=hd.faults, path=p, sensor=hd.sensor,
+               landmarks=hd.landmarks, landmark_names=hd.landmark_names, names=hd.names,
+               emulated=hd.emulated, distance_absolute_error=hd.distance_absolute_error,
+               bearings=_stack_measured(measured["bearing"], n, c),
+               ranges=_stack_measured(measured["range"], n, c), version=hd.version)
+
+
+def _stack_headings(head: list[np.ndarray], n: int) -> np.ndarray:
+    """The steps' headings as ``(K, n)``, or ``(K, n, 2)`` when a step has intervals (a
+    number ``θ`` as ``[θ, θ]``)."""
+    if not any(h.ndim == 2 for h in head):
+        return np.array(head).reshape(-1, n)
+    return np.array([h if h.ndim == 2 else np.stack([h, h], axis=-1) for h in head])
+
+
+def _stack_measured(steps: list[np.ndarray | None], n: int, c: int) -> np.ndarray | None:
+    """The steps' measurements as ``(K, n, c, 2)`` (NaN where none), None when no step has
+    any."""
+    if all(x is None for x in steps):
+        return None
+    out = np.full((len(steps), n, c, 2), np.nan)
+    for k, x in enumerate(steps):
+        if x is not None:
+            out[k] = x
+    return out
 
 
 def _unknown_first(steps: list[np.ndarray], n: int) -> np.ndarray:
@@ -558,16 +839,27 @@ class LogWriter:
     Every line is checked with the reader's own checks before it is written (``ValueError``
     naming the field), so a written log always reads back. An existing file is replaced
     only with ``force``.
+
+    ``version``: ``None`` (default) writes version 1 unless a version 2 feature is used: in
+    the header (``distance_absolute_error > 0``, ``landmarks``, ``names``, ``emulated``), or
+    on a step (interval headings, ``bearings``, ``ranges``: the header's version is then
+    changed to 2 in place, the other bytes unchanged). ``1`` refuses version 2 features,
+    ``2`` always writes version 2.
     """
 
     def __init__(self, path: str | os.PathLike, *, distance_error: float,
                  heading_error: float, initial_boxes, env: str | None = None,
                  truth=None, time: float | None = None, faults: dict | None = None,
                  metadata: dict | None = None, force: bool = False,
-                 option: str | None = None, sensor: SensorSpec | None = None) -> None:
+                 option: str | None = None, sensor: SensorSpec | None = None,
+                 distance_absolute_error: float = 0.0, landmarks=None,
+                 landmark_names=None, names=None, emulated=None,
+                 version: int | None = None) -> None:
+        if version is not None and version not in VERSIONS:
+            raise ValueError(f"version: expected one of {VERSIONS} or None, got {version!r}")
         boxes = np.asarray(initial_boxes, dtype=np.float64)
         header: dict[str, Any] = {
-            "format": FORMAT, "version": VERSION, "robots": len(boxes),
+            "format": FORMAT, "version": 1, "robots": len(boxes),
             "distance_error": float(distance_error), "heading_error": float(heading_error),
             "initial_boxes": boxes.tolist(),
         }
@@ -581,10 +873,36 @@ class LogWriter:
             header["faults"] = faults
         if sensor is not None:
             header["sensor"] = sensor.to_dict()
+        v2: dict[str, Any] = {}
+        if distance_absolute_error:
+            v2["distance_absolute_error"] = float(distance_absolute_error)
+        lm = np.zeros((0, 2, 2)) if landmarks is None else np.asarray(landmarks, np.float64)
+        if lm.size or landmarks is not None and version == 2:
+            lm = lm.reshape(-1, 2, 2)
+            lnames = (list(landmark_names) if landmark_names is not None
+                      else [f"L{j}" for j in range(len(lm))])
+            if len(lnames) != len(lm):
+                raise ValueError(f"landmark_names: expected {len(lm)} names, got "
+                                 f"{len(lnames)}")
+            v2["landmarks"] = [{"name": x, "box": b.tolist()}
+                               for x, b in zip(lnames, lm, strict=True)]
+        elif landmark_names:
+            raise ValueError("landmark_names: given without landmarks")
+        if names is not None:
+            v2["names"] = list(names)
+        if emulated is not None and (len(emulated) or version == 2):
+            v2["emulated"] = list(emulated)
+        if v2 and version == 1:
+            raise ValueError(f"{next(iter(v2))}: needs version 2 (version=1 was asked for)")
+        self._auto = version is None
+        fields = HEADER_FIELDS if version != 1 else HEADER_FIELDS_V1
         for key, value in (metadata or {}).items():
-            if key in HEADER_FIELDS:
+            if key in fields:
                 raise ValueError(f"metadata: {key!r} is a header field, not metadata")
             header[key] = value
+        if v2 or version == 2:
+            header["version"] = 2
+            header.update(v2)
         self._header = self._check(_parse_header, header)
         self._text = self._dumps(header)
         self.path = check_output(path, option or "log", overwrite=force)
@@ -600,6 +918,28 @@ class LogWriter:
             self.abort()
             raise UserError(f"{self._where}: cannot write: {exc.strerror or exc}") from None
         self._write(self._text)
+
+    @property
+    def version(self) -> int:
+        """The version being written (1 may still become 2: class docstring)."""
+        return self._header.version
+
+    def _upgrade(self) -> None:
+        """Make the log version 2 in place: the header's ``"version": 1`` becomes ``2``
+        (same length; the header, valid as version 1 without metadata named as a version 2
+        field, is valid as version 2)."""
+        at = self._text.index('"version": 1') + len('"version": ')
+        hd = self._check(_parse_header, {**json.loads(self._text), "version": 2})
+        try:
+            self._f.flush()
+            self._f.seek(at)
+            self._f.write("2")
+            self._f.seek(0, os.SEEK_END)
+        except OSError as exc:
+            self.abort()
+            raise UserError(f"{self._where}: cannot write: {exc.strerror or exc}") from None
+        self._header = hd
+        self._text = self._text[:at] + "2" + self._text[at + 1:]
 
     def _write(self, text: str) -> None:
         try:
@@ -624,17 +964,31 @@ class LogWriter:
             raise ValueError(f"log line is not plain JSON: {exc}") from None
 
     def write_step(self, distances, headings, visibility, truth=None,
-                   time: float | None = None) -> None:
+                   time: float | None = None, bearings=None, ranges=None) -> None:
         """Append step ``self.steps + 1``: the motion readings, then the visibility readings
-        (an ``(n, n)`` bool matrix, or int with -1 = no reading)."""
+        (an ``(n, n + m)`` bool matrix, or int with -1 = no reading). ``headings``: ``(n,)``
+        numbers or ``(n, 2)`` intervals (an interval ``[θ, θ]`` is written as the number
+        ``θ``); ``bearings``, ``ranges``: ``(n, n + m, 2)`` ``[lo, hi]``, NaN where not
+        measured (version 2)."""
         k = self.steps + 1
         step: dict[str, Any] = {"step": k, "distance": _as_list(distances),
-                                "heading": _as_list(headings),
+                                "heading": _heading_list(headings),
                                 "visibility": readings_to_strings(visibility)}
         if truth is not None:
             step["truth"] = _as_list(truth)
         if time is not None:
             step["time"] = float(time)
+        for key, value in (("bearing", bearings), ("range", ranges)):
+            if value is not None:
+                step[key] = _measured_list(value, key)
+        needs_v2 = (any(isinstance(x, list) for x in step["heading"])
+                    or "bearing" in step or "range" in step)
+        if needs_v2 and self._header.version < 2:
+            if not self._auto:
+                what = "an interval heading" if "bearing" not in step and \
+                    "range" not in step else "a measured bearing or range"
+                raise ValueError(f"step {k}: {what} needs version 2 (version=1 was asked for)")
+            self._upgrade()
         st = self._check(_parse_step, step, k, self._header, self._time,
                          None if k == 1 else self._step_truth)
         self._write(self._dumps(step))
@@ -682,19 +1036,53 @@ class LogWriter:
             self.abort()
 
 
+def _heading_list(headings) -> list:
+    """A step's ``heading`` entries: numbers, and ``[lo, hi]`` for intervals with
+    ``lo < hi`` (``[θ, θ]`` is the number ``θ``)."""
+    if isinstance(headings, (list, tuple)) and any(np.ndim(x) == 1 for x in headings):
+        headings = [x if np.ndim(x) == 1 else [x, x] for x in headings]  # mixed entries
+    th = np.asarray(headings, dtype=np.float64)
+    if th.ndim != 2:
+        return th.tolist()
+    if th.shape[-1] != 2:
+        raise ValueError(f"heading: expected shape (n,) or (n, 2), got {th.shape}")
+    return [lo if lo == hi else [lo, hi] for lo, hi in th.tolist()]
+
+
+def _measured_list(values, name: str) -> list:
+    """``(n, c, 2)`` ``[lo, hi]`` (NaN: none) as the step's lists of ``null`` or ``[lo, hi]``."""
+    a = np.asarray(values, dtype=np.float64)
+    if a.ndim != 3 or a.shape[-1] != 2:
+        raise ValueError(f"{name}: expected shape (n, n + m, 2), got {a.shape}")
+    return [[None if math.isnan(lo) and math.isnan(hi) else [lo, hi] for lo, hi in row]
+            for row in a.tolist()]
+
+
+def _measured_step(values: np.ndarray | None, k: int) -> np.ndarray | None:
+    """Step ``k``'s measurements of a :class:`Log`, None when it has none."""
+    return None if values is None or np.isnan(values[k - 1]).all() else values[k - 1]
+
+
 def write_log(path: str | os.PathLike, log: Log, force: bool = False,
               option: str | None = None) -> Path:
     """Write ``log`` to ``path`` (atomically; an existing file only with ``force``).
-    ``option`` names the path in error messages (e.g. ``"--out"``)."""
+    ``option`` names the path in error messages (e.g. ``"--out"``). The version is the
+    log's :attr:`~Log.version` (None: :class:`LogWriter` chooses)."""
     truth, times = log.truth, log.times
+    bearings, ranges = log.bearings, log.ranges
     with LogWriter(path, distance_error=log.distance_error, heading_error=log.heading_error,
                    initial_boxes=log.initial_boxes, env=log.env,
                    truth=None if truth is None or not np.isfinite(truth[0]).all() else truth[0],
                    time=None if times is None else times[0], faults=log.faults,
                    metadata=log.metadata, force=force, option=option,
-                   sensor=log.sensor) as w:
+                   sensor=log.sensor, distance_absolute_error=log.distance_absolute_error,
+                   landmarks=log.landmarks if log.landmark_count else None,
+                   landmark_names=log.landmark_names if log.landmark_count else None,
+                   names=log.names, emulated=log.emulated or None,
+                   version=log.version) as w:
         for k in range(1, log.steps + 1):
             w.write_step(log.distances[k - 1], log.headings[k - 1], log.readings[k - 1],
                          truth=None if truth is None else truth[k],
-                         time=None if times is None else times[k])
+                         time=None if times is None else times[k],
+                         bearings=_measured_step(bearings, k), ranges=_measured_step(ranges, k))
     return Path(path)
