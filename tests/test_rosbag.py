@@ -578,3 +578,95 @@ def test_bad_topics_fields_are_one_line(tmp_path, change, message):
     with pytest.raises(UserError) as exc:
         rb.read_topics(path)
     assert str(exc.value).startswith(f"{path}: {message}")
+
+
+# ----------------------------------------------------------------------------- landmarks (log v2)
+
+def landmark_log(readings=None, **extra):
+    """``small_log`` with two landmarks (subjects 3 and 4) and log v2 fields."""
+    if readings is None:
+        readings = np.ones((2, 3, 5), dtype=np.int8)
+        readings[0, 0] = [1, 0, 1, 1, 0]   # ada sees cy and L1
+        readings[0, 2] = [0, 0, 1, 0, 1]   # cy sees L2 only
+        readings[1, 1] = [0, 1, 0, 0, 0]   # bob sees no one
+    base = small_log(np.ones((2, 3, 3), dtype=np.int8))
+    return Log(distance_error=base.distance_error, heading_error=base.heading_error,
+               initial_boxes=base.initial_boxes, distances=base.distances,
+               headings=base.headings, readings=readings, env="E1",
+               landmarks=[[[0.99, 1.01], [1.99, 2.01]], [[4.5, 4.5], [3.0, 3.25]]],
+               landmark_names=("L1", "L2"), names=("ada", "bob", "cy"),
+               distance_absolute_error=0.002,
+               emulated=("compass: the logged heading",), **extra)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+@pytest.mark.parametrize("kind", ["vision_msgs", "detection3d", "apriltag"])
+def test_landmarks_round_trip(tmp_path, storage, kind):
+    """A v2 log with landmarks: the bag's detections name (or tag) the landmarks seen, its
+    topics file lists their boxes (and tags n + l); read back, the log's landmarks, readings
+    (n + m columns), names, absolute distance error and emulated lines are the log's."""
+    log = landmark_log()
+    bag = tmp_path / "bag"
+    rb.write_bag(bag, log, storage=storage, env="E1", detections=kind)
+    doc = yaml.safe_load((bag / "topics.yaml").read_text())
+    tags = [{"tag": 3}, {"tag": 4}] if kind == "apriltag" else [{}, {}]
+    assert doc["landmarks"] == [{"name": "L1", "box": [[0.99, 1.01], [1.99, 2.01]], **tags[0]},
+                                {"name": "L2", "box": [[4.5, 4.5], [3.0, 3.25]], **tags[1]}]
+    assert doc["bounds"] == {"distance_error": 0.01, "heading_error": 0.02,
+                             "distance_absolute_error": 0.002}
+    back = rb.read_bag(bag)
+    assert back.version == 2
+    assert np.array_equal(back.readings, log.readings)
+    assert np.array_equal(back.landmarks, log.landmarks)
+    assert back.landmark_names == ("L1", "L2") and back.names == ("ada", "bob", "cy")
+    assert back.distance_absolute_error == 0.002
+    assert back.emulated == ("compass: the logged heading",)
+    write_log(tmp_path / "again.jsonl", back)
+    again = read_log(tmp_path / "again.jsonl")
+    assert np.array_equal(again.readings, log.readings)
+    assert np.array_equal(again.landmarks, log.landmarks)
+
+
+def test_landmark_rows_of_the_topics_file(tmp_path):
+    """A topics file written by hand: landmarks as ``{name, x, y, half_width, tag}``; a
+    detection of the landmark's name or of its tag is a 'seen' reading of that landmark."""
+    log = landmark_log()
+    rb.write_bag(tmp_path / "names", log, env="E1")
+    rb.write_bag(tmp_path / "tags", log, env="E1", detections="apriltag")
+    for sub in ("names", "tags"):
+        doc = yaml.safe_load((tmp_path / sub / "topics.yaml").read_text())
+        doc["landmarks"] = [{"name": "L1", "x": 1.0, "y": 2.0, "half_width": 0.01, "tag": 3},
+                            {"name": "L2", "x": 4.5, "y": 3.125, "half_width": 0.125,
+                             "tag": 4}]
+        (tmp_path / sub / "topics.yaml").write_text(yaml.safe_dump(doc))
+        back = rb.read_bag(tmp_path / sub)
+        assert np.array_equal(back.readings, log.readings)
+        assert back.landmarks.tolist() == [rb.landmark_box(1.0, 2.0, 0.01),
+                                           [[4.375, 4.625], [3.0, 3.25]]]
+
+
+def test_a_detection_of_no_subject_is_one_line(tmp_path, capsys):
+    log = landmark_log()
+    bag = tmp_path / "bag"
+    rb.write_bag(bag, log, env="E1")
+    doc = yaml.safe_load((bag / "topics.yaml").read_text())
+    doc["landmarks"] = doc["landmarks"][:1]  # L2, seen by ada at step 2, no longer in it
+    (bag / "topics.yaml").write_text(yaml.safe_dump(doc))
+    assert main(["track", str(bag)]) == 2
+    assert capsys.readouterr().err == (f"visloc track: error: {bag}: /ada/detections: step 2: "
+                                       "class_id 'L2' is not a robot or landmark of the "
+                                       "topics file\n")
+
+
+def test_what_a_bag_cannot_hold_is_refused(tmp_path):
+    """Interval headings (one Imu orientation per step) and measured bearings or ranges
+    (the detections say who is seen): one line naming the log line."""
+    heads = np.array(landmark_log().headings)[:, :, None].repeat(2, axis=2)
+    heads[1, 2, 1] += 0.1
+    with pytest.raises(UserError, match=r"^log: line 3: heading: an interval heading cannot"):
+        rb.write_bag(tmp_path / "b", Log(**{**vars(landmark_log()), "headings": heads}))
+    bearings = np.full((2, 3, 5, 2), np.nan)
+    bearings[0, 0, 3] = [0.1, 0.2]
+    with pytest.raises(UserError, match=r"^log: line 2: bearing: a bag's detections carry no"):
+        rb.write_bag(tmp_path / "b", landmark_log(bearings=bearings))
+    assert not (tmp_path / "b").exists()

@@ -121,19 +121,8 @@ def _seconds(stamp: Any) -> float:
 
 
 def _landmarks_of(log: Log) -> tuple[np.ndarray, list[str]]:
-    """The log's landmark boxes ``(m, 2, 2)`` and names (none for a version 1 log)."""
-    boxes = np.asarray(getattr(log, "landmarks", np.zeros((0, 2, 2))), dtype=np.float64)
-    names = list(getattr(log, "landmark_names", None) or [])
-    return boxes.reshape(-1, 2, 2), names
-
-
-def _strings(m: np.ndarray) -> list[str]:
-    """The ``visibility`` strings of an ``(n, n + m)`` reading matrix (1 / 0 / -1)."""
-    from visloc.logs.format import _CHAR
-
-    w = m.shape[1]
-    raw = _CHAR[m.astype(np.int8) + 1].tobytes().decode("ascii")
-    return [raw[i * w:(i + 1) * w] for i in range(m.shape[0])]
+    """The log's landmark boxes ``(m, 2, 2)`` and names."""
+    return log.landmarks, list(log.landmark_names)
 
 
 # ----------------------------------------------------------------------------- writing
@@ -144,6 +133,8 @@ def undetected_modes(log: Log) -> list[str]:
     ``"not_seen"``. A robot with both a ``"0"`` and such a partial row is refused (a
     detections message lists the subjects detected, nothing else): one line naming the
     log line."""
+    from visloc.logs.format import readings_to_strings
+
     r = log.readings
     n = log.robots
     modes = []
@@ -156,8 +147,9 @@ def undetected_modes(log: Log) -> list[str]:
             both = np.intersect1d(partial, zeros)
             k = int(both[0]) if len(both) else int(partial[0])
             also = "" if len(both) else f"; 'not seen' at line {int(zeros[0]) + 2}"
+            row = readings_to_strings(r[k])[i]
             raise UserError(
-                f"{log.path or 'log'}: line {k + 2}: visibility[{i}]: {_strings(r[k])[i]!r}: "
+                f"{log.path or 'log'}: line {k + 2}: visibility[{i}]: {row!r}: "
                 "a detections message lists the subjects detected, so the subjects a robot "
                 "does not detect are all 'not seen' or all 'no reading' (the topics file's "
                 f"undetected), not both{also} (docs/ros.md)")
@@ -192,9 +184,8 @@ def topics_document(log: Log, names: list[str], env: str | None,
                             for l in range(len(boxes))]
     bounds: dict[str, Any] = {"distance_error": log.distance_error,
                               "heading_error": log.heading_error}
-    a = float(getattr(log, "distance_absolute_error", 0.0) or 0.0)
-    if a:
-        bounds["distance_absolute_error"] = a
+    if log.distance_absolute_error:
+        bounds["distance_absolute_error"] = log.distance_absolute_error
     doc["bounds"] = bounds
     if log.sensor is not None:
         doc["sensor"] = log.sensor.to_dict()
@@ -203,9 +194,8 @@ def topics_document(log: Log, names: list[str], env: str | None,
     meta = {k: v for k, v in log.metadata.items() if k != "robot_names"}
     if log.faults is not None:
         meta["faults"] = log.faults
-    emulated = tuple(getattr(log, "emulated", ()) or ())
-    if emulated:
-        meta["emulated"] = list(emulated)
+    if log.emulated:
+        meta["emulated"] = list(log.emulated)
     if meta:
         doc["metadata"] = meta
     return doc
@@ -234,12 +224,24 @@ def write_bag(path: str | os.PathLike, log: Log, *, storage: str = "mcap",
         raise UserError(f"--out {out}: exists; not overwriting it"
                         + (" (use --force)" if is_bag(out) else
                            " (it is not a bag, --force does not replace it)"))
+    where = log.path or "log"
+    if log.headings.ndim == 3:
+        spread = (log.headings[:, :, 0] != log.headings[:, :, 1]).any(axis=1)
+        if spread.any():
+            k = int(np.argmax(spread))
+            raise UserError(f"{where}: line {k + 2}: heading: an interval heading cannot be "
+                            "written as a bag's compass (one Imu orientation per step)")
+    for key, arr in (("bearing", log.bearings), ("range", log.ranges)):
+        if arr is not None and np.isfinite(arr).any():
+            k = int(np.flatnonzero(np.isfinite(arr).any(axis=(1, 2, 3)))[0])
+            raise UserError(f"{where}: line {k + 2}: {key}: a bag's detections carry no "
+                            f"measured {key} (visloc reads who is seen only; docs/ros.md)")
     undetected = undetected_modes(log)
     if log.times is not None and log.times[0] < 0:
         raise UserError(f"{log.path or 'log'}: line 1: time: a bag's stamps are >= 0, "
                         f"got {log.times[0]!r}")
     n, steps = log.robots, log.steps
-    names = robot_names(n, getattr(log, "names", None) or log.metadata.get("robot_names"))
+    names = robot_names(n, log.names or log.metadata.get("robot_names"))
     _, lnames = _landmarks_of(log)
     clash = sorted(set(names) & set(lnames))
     if clash:
@@ -308,12 +310,13 @@ def _write_messages(w: Any, store: Any, T: dict, log: Log, subjects: list[str],
         w.write(conns[key], _ns(t), store.serialize_cdr(msg, msgtype))
 
     pos = np.zeros((n, 2))
-    width = log.readings.shape[2] if log.readings.ndim == 3 else n
+    width = log.readings.shape[2]
+    headings = log.headings[:, :, 0] if log.headings.ndim == 3 else log.headings  # [θ~, θ~]
     for k in range(log.steps + 1):
         t = float(times[k])
         for i, name in enumerate(names):
             d = float(log.distances[k - 1, i]) if k else 0.0
-            th = float(log.headings[k - 1, i]) if k else 0.0
+            th = float(headings[k - 1, i]) if k else 0.0
             if k:
                 pos[i] += (d * math.cos(th), d * math.sin(th))
             speed = d / (t - float(times[k - 1])) if k else 0.0
@@ -545,7 +548,7 @@ def _landmark_entry(row: Any, where: str, n: int, l: int, taken: list[str],
 def read_topics(path: str | os.PathLike) -> Topics:
     """Parse and check a topics file (docs/ros.md); errors: one line naming the file and the
     field (``robots[1].tag``, ``landmarks[0].x``, ``bounds.heading_error``, ...)."""
-    from visloc.logs.format import HEADER_FIELDS, VERSION, _Bad, _parse_header
+    from visloc.logs.format import HEADER_FIELDS_V2, _Bad, _parse_header
     from visloc.maps.builtins import BUILTIN_NAMES
 
     tpath = Path(path)
@@ -601,7 +604,7 @@ def read_topics(path: str | os.PathLike) -> Topics:
     env = doc.get("env")
     if isinstance(env, str) and env.upper() not in BUILTIN_NAMES:
         env = str((tpath.parent / env).resolve())
-    header: dict[str, Any] = {"format": "visloc-log", "version": VERSION, "robots": n,
+    header: dict[str, Any] = {"format": "visloc-log", "version": 1, "robots": n,
                               **bounds, "initial_boxes": [r["initial_box"] for r in robots]}
     if landmarks:
         header["landmarks"] = landmarks
@@ -618,10 +621,9 @@ def read_topics(path: str | os.PathLike) -> Topics:
             header[key] = meta.pop(key)
     header.update({k: v for k, v in meta.items() if k not in header})
     header["robot_names"] = names
-    for key in ("landmarks", "distance_absolute_error", "emulated"):
-        if key in header and key not in HEADER_FIELDS:  # a reader of log version 1
-            raise _fail(f"{where}: {key}", f"needs log version 2 (this visloc reads version "
-                                           f"{VERSION})")
+    if any(key in header for key in HEADER_FIELDS_V2):  # version 1 when it is enough
+        header["version"] = 2
+        header["names"] = names
     try:
         _parse_header(header)
     except _Bad as bad:
@@ -641,7 +643,7 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_types_from_msg
 
-    from visloc.logs.format import _Bad, _parse_header, _parse_step
+    from visloc.logs.format import _Bad, _parse_header, _parse_step, readings_to_strings
 
     p = Path(bag)
     root = p if p.is_dir() else p.parent
@@ -786,7 +788,7 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
     except _Bad as bad:
         raise UserError(f"{p}: step 0: {bad.field}: {bad.message}") from None
     for k in range(1, steps + 1):
-        rows = _strings(reads[k - 1])
+        rows = readings_to_strings(reads[k - 1])
         step: dict[str, Any] = {"step": k, "distance": dist[k - 1].tolist(),
                                 "heading": head[k - 1].tolist(), "visibility": rows,
                                 "time": times[k]}
@@ -799,4 +801,6 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
     return Log(distance_error=hd.distance_error, heading_error=hd.heading_error,
                initial_boxes=hd.initial_boxes, distances=dist, headings=head, readings=reads,
                truth=truth, times=np.array(times), env=hd.env, metadata=dict(hd.metadata),
-               faults=hd.faults, path=p, sensor=hd.sensor)
+               faults=hd.faults, path=p, sensor=hd.sensor, landmarks=hd.landmarks,
+               landmark_names=hd.landmark_names, names=hd.names, emulated=hd.emulated,
+               distance_absolute_error=hd.distance_absolute_error, version=hd.version)
