@@ -201,3 +201,32 @@ def test_missing_package(tmp_path, capsys, monkeypatch, module):
                             f"(missing: {dist}): pip install 'visloc[ros]'\n")
     assert not out.exists()
     assert main(["run", "--env", "E1", "--robots", "2", "--steps", "2"]) == 0
+
+
+def test_landmarks_in_the_map_and_lines_of_sight(tmp_path):
+    """Landmarks: one gold cube per landmark (its box, its name) in the map update; a line
+    of sight from a robot's box centre to the centre of each landmark it read "seen"."""
+    env = visloc.builtin_environment("E1")
+    boxes = np.array([[[[1.0, 2.0], [5.0, 6.0]], [[6.0, 7.0], [5.0, 5.5]]]] * 3)  # 3 steps
+    marks = np.array([[[3.0, 3.5], [5.0, 5.25]], [[8.0, 8.0], [1.0, 1.0]]])
+    readings = np.array([[[1, 0, 1, 0], [0, 1, 1, 1]],      # step 1: 0 sees L1, 1 sees L1, L2
+                         [[1, 1, -1, -1], [1, 1, 0, 0]]])   # step 2: the robots' pair only
+    path = write_mcap(tmp_path / "lm.mcap", boxes, env, readings=readings, names=["a", "b"],
+                      landmarks=marks, landmark_names=["L1", "L2"])
+    _, _, messages = read_back(path)
+    (_, m), = messages[MAP_TOPIC]
+    ids = {e.id: e for e in m.entities}
+    for name, box in (("L1", marks[0]), ("L2", marks[1])):
+        cube = ids[f"landmark/{name}"].cubes[0]
+        assert (cube.pose.position.x, cube.pose.position.y) == tuple(box.mean(axis=1))
+        assert (cube.size.x, cube.size.y) == tuple(box[:, 1] - box[:, 0])
+        assert ids[f"landmark/{name}"].texts[0].text == name
+    lines = [[(p.x, p.y) for p in {e.id: e for e in u.entities}["sight"].lines[0].points]
+             for _, u in messages[SCENE_TOPIC]]
+    assert lines[0] == []
+    assert lines[1] == [(1.5, 5.5), (3.25, 5.125), (6.5, 5.25), (3.25, 5.125),
+                        (6.5, 5.25), (8.0, 1.0)]
+    assert lines[2] == [(1.5, 5.5), (6.5, 5.25)]
+    with pytest.raises(ValueError, match=r"readings: expected shape \(2, 2, 4\)"):
+        write_mcap(tmp_path / "bad.mcap", boxes, env, readings=readings[:, :, :3],
+                   landmarks=marks)

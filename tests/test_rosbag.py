@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
+import visloc
 from visloc.cli.main import main
 from visloc.errors import UserError
 from visloc.logs.format import Log, read_log, write_log
@@ -670,3 +671,61 @@ def test_what_a_bag_cannot_hold_is_refused(tmp_path):
     with pytest.raises(UserError, match=r"^log: line 2: bearing: a bag's detections carry no"):
         rb.write_bag(tmp_path / "b", landmark_log(bearings=bearings))
     assert not (tmp_path / "b").exists()
+
+
+#: Two fixed landmarks in the free space of E1 (m), each in a box of half-width 1 cm.
+LANDMARKS_E1 = ((3.0, 5.0), (7.0, 5.0))
+
+
+def with_landmarks(log, max_range, margin=0.05):
+    """``log`` (simulated on E1 with ``max_range``) as a v2 log with :data:`LANDMARKS_E1`,
+    readings a detector could give that proves nothing by a miss: "1" where the true
+    position sees the landmark with room to spare (within ``max_range - margin``, the sight
+    line ``margin`` away from every segment of the map's inner and outer obstacles), "."
+    elsewhere; the robots' "0" made "." too (weaker, still true)."""
+    from shapely.geometry import LineString, MultiLineString
+
+    env = visloc.builtin_environment("E1")
+    walls = MultiLineString([s.tolist() for s in (*env.inner, *env.outer)])
+    n, k = log.robots, log.steps
+    marks = np.array(LANDMARKS_E1)
+    reads = np.full((k, n, n + len(marks)), -1, dtype=np.int8)
+    reads[:, :, :n] = np.where(log.readings == 1, 1, -1)
+    for s in range(k):
+        for i in range(n):
+            p = log.truth[s + 1, i]
+            for l, q in enumerate(marks):
+                clear = LineString([p, q]).distance(walls) > margin
+                if np.hypot(*(q - p)) <= max_range - margin and clear:
+                    reads[s, i, n + l] = 1
+    boxes = [rb.landmark_box(x, y, 0.01) for x, y in LANDMARKS_E1]
+    return Log(**{**vars(log), "readings": reads, "landmarks": boxes,
+                  "landmark_names": ("L1", "L2"), "path": None, "version": 2})
+
+
+@pytest.mark.xfail(strict=True, reason="track of a log with landmarks: the Team support of "
+                   "log v2 (branch h5) is not merged yet; the bag side passes up to track")
+def test_a_bag_with_landmark_detections_tracks_as_its_log(tmp_path):
+    """A v2 log with landmark readings and the bag export-bag makes of it (Detection2DArray
+    naming the landmarks): ``track`` gives containment 1.0 and the same boxes (to
+    :data:`BOX_TOLERANCE`); the landmark readings narrow the boxes (the same log with its
+    landmarks never seen is wider)."""
+    sim = read_log(simulated(tmp_path, "--max-range", "4"))
+    log = with_landmarks(sim, 4.0)
+    seen = (log.readings[:, :, 4:] == 1).sum()
+    assert seen > 20  # the landmarks are seen often enough to matter
+    write_log(tmp_path / "lm.jsonl", log)
+    unseen = Log(**{**vars(log), "readings": np.concatenate(
+        [log.readings[:, :, :4], np.full((log.steps, 4, 2), -1, dtype=np.int8)], axis=2)})
+    write_log(tmp_path / "unseen.jsonl", unseen)
+    assert main(["export-bag", str(tmp_path / "lm.jsonl"), "--out", str(tmp_path / "bag")]) == 0
+    doc = yaml.safe_load((tmp_path / "bag" / "topics.yaml").read_text())
+    assert [r["undetected"] for r in doc["robots"]] == ["no_reading"] * 4
+    for src, out in (("lm.jsonl", "a"), ("bag", "b"), ("unseen.jsonl", "c")):
+        assert main(["track", str(tmp_path / src), "--out", str(tmp_path / f"{out}.csv"),
+                     "--json", str(tmp_path / f"{out}.json")]) == 0
+    assert_same_tracking(tmp_path / "a.csv", tmp_path / "b.csv")
+    sa, sb, sc = (json.loads((tmp_path / f"{o}.json").read_text()) for o in "abc")
+    assert sa["containment"] == sb["containment"] == 1.0
+    assert sb["avg_width_x_cm"] + sb["avg_width_y_cm"] < \
+        sc["avg_width_x_cm"] + sc["avg_width_y_cm"]

@@ -205,7 +205,10 @@ def run(args: argparse.Namespace) -> int:
         outputs.append((mcap_path, mcap_bytes(result.boxes, env, truth=log.truth,
                                               readings=log.readings, points=result.points,
                                               times=log.times,
-                                              names=log.metadata.get("robot_names"))))
+                                              names=log.names
+                                              or log.metadata.get("robot_names"),
+                                              landmarks=log.landmarks,
+                                              landmark_names=log.landmark_names)))
     write_together(outputs + tum, tum_dir=args.tum or None)
     if csv_path is not None:
         print(f"wrote {csv_path} ({log.steps + 1} steps x {log.robots} robots)")

@@ -3,12 +3,13 @@
 Topics (docs/ros.md):
 
 - ``/visloc/map``: one ``foxglove.SceneUpdate`` at the first step: the region's border and
-  the edges of the true obstacles, as line lists;
+  the edges of the true obstacles, as line lists, and each landmark's box as a flat gold
+  cube labelled with its name (``landmark/NAME``);
 - ``/visloc/scene``: one ``foxglove.SceneUpdate`` per step ``k = 0..K``: each robot's box
   ``[x] x [y]`` as a flat cube (centre, size = widths) with its name as a label, the truth
   (small green spheres) when known, the point estimates (orange spheres) when given, and the
   lines of sight of the step (a segment between the box centres of every pair of which at
-  least one robot read "seen");
+  least one robot read "seen", and from a robot to each landmark it read "seen");
 - ``/<robot>/pose``: one ``geometry_msgs/msg/PoseWithCovarianceStamped`` (ROS 2, CDR) per
   robot and step: position = box centre ``c`` (or the point estimate ``p``), identity
   orientation, covariance = the second moments about that position of the *uniform*
@@ -120,11 +121,14 @@ def _stamps(steps: int, times: Any, period: float) -> list[int]:
     return [int(round(x * 1e9)) for x in t.tolist()]
 
 
-def _map_update(env: Any, stamp: Any) -> Any:
+def _map_update(env: Any, stamp: Any, landmarks: np.ndarray | None = None,
+                landmark_names: list[str] | None = None) -> Any:
     from foxglove_schemas_protobuf.Color_pb2 import Color
     from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
     from foxglove_schemas_protobuf.Point3_pb2 import Point3
+    from foxglove_schemas_protobuf.Pose_pb2 import Pose
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 
     update = SceneUpdate()
     x0, y0, x1, y1 = (float(v) for v in env.bounds)
@@ -141,12 +145,24 @@ def _map_update(env: Any, stamp: Any) -> Any:
             pts += [Point3(x=a[0], y=a[1]), Point3(x=b[0], y=b[1])]
     walls.lines.add(type=LinePrimitive.LINE_LIST, thickness=0.05,
                     color=Color(r=0.1, g=0.1, b=0.1, a=1.0), points=pts)
+    for box, name in zip(landmarks if landmarks is not None else [], landmark_names or [],
+                         strict=True):
+        (xl, xh), (yl, yh) = box.tolist()
+        cx, cy = 0.5 * (xl + xh), 0.5 * (yl + yh)
+        e = update.entities.add(id=f"landmark/{name}", frame_id=FRAME, timestamp=stamp)
+        e.cubes.add(pose=Pose(position=Vector3(x=cx, y=cy)),
+                    size=Vector3(x=xh - xl, y=yh - yl, z=0.02),
+                    color=Color(r=0.9, g=0.7, b=0.1, a=0.9))
+        e.texts.add(pose=Pose(position=Vector3(x=cx, y=cy, z=0.3)), billboard=True,
+                    font_size=14.0, scale_invariant=True, text=name,
+                    color=Color(r=0, g=0, b=0, a=1))
     return update
 
 
 def _scene_update(stamp: Any, names: list[str], boxes: np.ndarray, truth: Any,
-                  points: Any, seen: Any) -> Any:
-    """One step's SceneUpdate (module docstring)."""
+                  points: Any, seen: Any, marks: np.ndarray | None = None) -> Any:
+    """One step's SceneUpdate (module docstring); ``seen`` ``(n, n + m)``, ``marks`` the
+    ``m`` landmarks' box centres."""
     from foxglove_schemas_protobuf.Color_pb2 import Color
     from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
     from foxglove_schemas_protobuf.Point3_pb2 import Point3
@@ -180,10 +196,14 @@ def _scene_update(stamp: Any, names: list[str], boxes: np.ndarray, truth: Any,
     sight = update.entities.add(id="sight", frame_id=FRAME, timestamp=stamp)
     pts = []
     if seen is not None:
-        pair = np.triu(seen | seen.T, 1)
+        n = len(names)
+        pair = np.triu(seen[:, :n] | seen[:, :n].T, 1)
         for i, j in np.argwhere(pair).tolist():
             pts += [Point3(x=centres[i, 0], y=centres[i, 1]),
                     Point3(x=centres[j, 0], y=centres[j, 1])]
+        for i, l in np.argwhere(seen[:, n:]).tolist():
+            pts += [Point3(x=centres[i, 0], y=centres[i, 1]),
+                    Point3(x=marks[l, 0], y=marks[l, 1])]
     sight.lines.add(type=LinePrimitive.LINE_LIST, thickness=0.02,
                     color=Color(r=0.9, g=0.1, b=0.1, a=0.8), points=pts)
     return update
@@ -192,21 +212,25 @@ def _scene_update(stamp: Any, names: list[str], boxes: np.ndarray, truth: Any,
 def write_mcap(path: str | os.PathLike, boxes: Any, env: Any, *, truth: Any = None,
                readings: Any = None, points: Any = None, times: Any = None,
                period: float = 1.0, names: Any = None, force: bool = False,
-               option: str | None = "--mcap") -> Path:
+               option: str | None = "--mcap", landmarks: Any = None,
+               landmark_names: Any = None) -> Path:
     """Write a run as MCAP (module docstring): ``boxes`` ``(K + 1, n, 2, 2)`` of steps
     ``0..K``; ``truth`` and ``points`` ``(K + 1, n, 2)`` when known; ``readings`` of steps
-    ``1..K``, ``(K, n, n)`` (1 or True = seen; anything else, no line of sight);
+    ``1..K``, ``(K, n, n + m)`` (1 or True = seen; anything else, no line of sight);
     ``times`` ``(K + 1,)`` seconds, else step ``k`` at ``k x period``; ``names`` the robots'
-    (ROS names, see :func:`robot_names`). Atomic; an existing file is replaced only with
-    ``force``."""
+    (ROS names, see :func:`robot_names`); ``landmarks`` ``(m, 2, 2)`` the fixed subjects'
+    boxes, ``landmark_names`` theirs (default ``L0``, ``L1``, ...). Atomic; an existing file
+    is replaced only with ``force``."""
     data = mcap_bytes(boxes, env, truth=truth, readings=readings, points=points, times=times,
-                      period=period, names=names, option=option)
+                      period=period, names=names, option=option, landmarks=landmarks,
+                      landmark_names=landmark_names)
     return write_bytes(path, data, option=option, overwrite=force)
 
 
 def mcap_bytes(boxes: Any, env: Any, *, truth: Any = None, readings: Any = None,
                points: Any = None, times: Any = None, period: float = 1.0, names: Any = None,
-               option: str | None = "--mcap") -> bytes:
+               option: str | None = "--mcap", landmarks: Any = None,
+               landmark_names: Any = None) -> bytes:
     """The MCAP file :func:`write_mcap` writes, as bytes (the same arguments)."""
     require_ros_packages(option or "write_mcap")
     from mcap.writer import Writer
@@ -224,11 +248,21 @@ def mcap_bytes(boxes: Any, env: Any, *, truth: Any = None, readings: Any = None,
             if value.shape != (steps, n, 2):
                 raise ValueError(f"{key}: expected shape {(steps, n, 2)}, got {value.shape}")
         arrays[key] = value
+    marks = (np.zeros((0, 2, 2)) if landmarks is None
+             else np.asarray(landmarks, dtype=np.float64))
+    if marks.ndim != 3 or marks.shape[1:] != (2, 2):
+        raise ValueError(f"landmarks: expected shape (m, 2, 2), got {marks.shape}")
+    m = len(marks)
+    lnames = ([f"L{j}" for j in range(m)] if landmark_names is None
+              else [str(x) for x in landmark_names])
+    if len(lnames) != m:
+        raise ValueError(f"landmark_names: expected {m} names, got {len(lnames)}")
     seen = None
     if readings is not None:
         r = np.asarray(readings)
-        if r.shape != (steps - 1, n, n):
-            raise ValueError(f"readings: expected shape {(steps - 1, n, n)}, got {r.shape}")
+        if r.shape != (steps - 1, n, n + m):
+            raise ValueError(f"readings: expected shape {(steps - 1, n, n + m)}, "
+                             f"got {r.shape}")
         seen = r == 1
     stamps = _stamps(steps, times, period)
     labels = robot_names(n, names)
@@ -261,12 +295,13 @@ def mcap_bytes(boxes: Any, env: Any, *, truth: Any = None, readings: Any = None,
         ns = stamps[k]
         stamp = Timestamp(seconds=ns // 10**9, nanos=ns % 10**9)
         if k == 0:
-            data = _map_update(env, stamp).SerializeToString()
+            data = _map_update(env, stamp, marks, lnames).SerializeToString()
             writer.add_message(map_channel, log_time=ns, data=data, publish_time=ns)
         update = _scene_update(stamp, labels, b[k],
                                None if arrays["truth"] is None else arrays["truth"][k],
                                None if arrays["points"] is None else arrays["points"][k],
-                               None if seen is None or k == 0 else seen[k - 1])
+                               None if seen is None or k == 0 else seen[k - 1],
+                               0.5 * (marks[:, :, 0] + marks[:, :, 1]))
         writer.add_message(scene, log_time=ns, data=update.SerializeToString(),
                            publish_time=ns, sequence=k)
         header = Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=FRAME)
