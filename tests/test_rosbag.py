@@ -214,15 +214,17 @@ def test_existing_output_kept_without_force(tmp_path, capsys):
     assert "it is not a bag" in capsys.readouterr().err
 
 
-def hand_bag(path, odom_stamps, imu_stamps, bare_detections=False):
+def hand_bag(path, odom_stamps, imu_stamps, bare_detections=False, extra=None):
     """A bag written with rosbags alone: robot ``r1``'s odometry stamped ``odom_stamps``
     (recorded at 1, 2, ... s, moving 10 cm east per message) and an Imu topic with
     messages at ``imu_stamps``; with ``bare_detections``, a detections topic (one empty
-    array at 2 s) whose definition the bag does not embed."""
+    array at 2 s) whose definition the bag does not embed; ``extra(writer)`` writes more."""
     store = rb.typestore()
     T = store.types
     Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
     with rosbag2.Writer(path, version=9, storage_plugin=rosbag2.StoragePlugin.MCAP) as w:
+        if extra is not None:
+            extra(w)
         odom = w.add_connection("/r1/odom", rb.ODOMETRY, typestore=store)
         imu = w.add_connection("/r1/imu", rb.IMU, typestore=store)
         if bare_detections:
@@ -729,3 +731,44 @@ def test_a_bag_with_landmark_detections_tracks_as_its_log(tmp_path):
     assert sa["containment"] == sb["containment"] == 1.0
     assert sb["avg_width_x_cm"] + sb["avg_width_y_cm"] < \
         sc["avg_width_x_cm"] + sc["avg_width_y_cm"]
+
+
+def test_detections_of_vision_msgs_2_embedded_in_the_bag(tmp_path):
+    """A bag whose embedded vision_msgs is the older one (ROS 2 Foxy's vision_msgs 2: the
+    result's subject is ``id``, no ``hypothesis``): its definitions win, the ``id`` names
+    the subject seen (here a landmark)."""
+    from rosbags.typesys import get_types_from_msg
+
+    old = get_types_from_msg("string id\nfloat64 score\ngeometry_msgs/PoseWithCovariance pose\n",
+                             "vision_msgs/msg/ObjectHypothesisWithPose")
+    store = rb.typestore(old)
+    T = store.types
+
+    def detections(w):
+        c = w.add_connection("/r1/detections", rb.DETECTIONS, typestore=store)
+        for t, who in ((2, ["L1"]), (3, [])):
+            pose = T["geometry_msgs/msg/PoseWithCovariance"](
+                pose=T["geometry_msgs/msg/Pose"](
+                    position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
+                    orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
+                covariance=np.zeros(36))
+            box = T["vision_msgs/msg/BoundingBox2D"](
+                center=T["vision_msgs/msg/Pose2D"](
+                    position=T["vision_msgs/msg/Point2D"](x=0.0, y=0.0), theta=0.0),
+                size_x=0.0, size_y=0.0)
+            head = T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=t, nanosec=0), frame_id="cam")
+            dets = [T["vision_msgs/msg/Detection2D"](
+                header=head, results=[T["vision_msgs/msg/ObjectHypothesisWithPose"](
+                    id=name, score=1.0, pose=pose)], bbox=box, id=name) for name in who]
+            msg = T[rb.DETECTIONS](header=head, detections=dets)
+            w.write(c, t * 10**9, store.serialize_cdr(msg, rb.DETECTIONS))
+
+    bag = tmp_path / "b"
+    topics = hand_bag(bag, [1, 2, 3], [2, 3], extra=detections)
+    topics["robots"][0]["detections"] = "/r1/detections"
+    topics["landmarks"] = [{"name": "L1", "x": 1.5, "y": 3.0, "half_width": 0.1}]
+    (bag / "topics.yaml").write_text(yaml.safe_dump(topics))
+    log = rb.read_bag(bag)
+    assert log.readings[:, 0].tolist() == [[1, 1], [1, 0]]
+    assert log.landmark_names == ("L1",)

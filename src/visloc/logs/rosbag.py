@@ -637,6 +637,15 @@ def read_topics(path: str | os.PathLike) -> Topics:
 
 # ----------------------------------------------------------------------------- reading
 
+def _class_id(result: Any) -> str | None:
+    """The subject a ``vision_msgs/ObjectHypothesisWithPose`` names: ``hypothesis.class_id``
+    (vision_msgs 3 and later), or ``id`` (vision_msgs 2, ROS 2 Foxy, when the bag embeds that
+    definition); None if it has neither."""
+    hyp = getattr(result, "hypothesis", None)
+    who = getattr(hyp, "class_id", None) if hyp is not None else getattr(result, "id", None)
+    return who if isinstance(who, str) else None
+
+
 def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) -> Log:
     """The :class:`Log` a rosbag2 ``bag`` holds, as ``topics`` (default ``BAG/topics.yaml``)
     names its topics (module docstring). Errors: one line naming the bag and the topic."""
@@ -760,7 +769,11 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
                         continue
                     for d in det[k].detections:
                         for res in d.results:
-                            who = res.hypothesis.class_id
+                            who = _class_id(res)
+                            if who is None:
+                                raise fail(topic, f"step {k}: a result with neither "
+                                                  "hypothesis.class_id nor id (not a "
+                                                  "vision_msgs ObjectHypothesisWithPose)")
                             if who not in subjects:
                                 raise fail(topic, f"step {k}: class_id {who!r} is not a robot "
                                                   "or landmark of the topics file")
