@@ -575,6 +575,8 @@ def test_bounds_from_a_json_file(tmp_path):
                  {"name": "r1", "odometry": "/b", "initial_box": [[0, 1], [0, 1]]}]},
      "robots[1].name: 'r1': two subjects (robots and landmarks) are named the same"),
     ({"metadata": [1]}, "metadata: expected a mapping, got [1]"),
+    ({"metadata": {"landmarks": []}},
+     "metadata.landmarks: a log header field, not free metadata (the topics file gives it"),
 ])
 def test_bad_topics_fields_are_one_line(tmp_path, change, message):
     path = topics_file(tmp_path, **change)

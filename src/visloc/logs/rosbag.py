@@ -191,7 +191,11 @@ def topics_document(log: Log, names: list[str], env: str | None,
         doc["sensor"] = log.sensor.to_dict()
     if env is not None:
         doc["env"] = env
-    meta = {k: v for k, v in log.metadata.items() if k != "robot_names"}
+    from visloc.logs.format import HEADER_FIELDS
+
+    # a version 1 log's metadata named as a version 2 field cannot be metadata again
+    meta = {k: v for k, v in log.metadata.items()
+            if k != "robot_names" and k not in HEADER_FIELDS}
     if log.faults is not None:
         meta["faults"] = log.faults
     if log.emulated:
@@ -548,7 +552,7 @@ def _landmark_entry(row: Any, where: str, n: int, l: int, taken: list[str],
 def read_topics(path: str | os.PathLike) -> Topics:
     """Parse and check a topics file (docs/ros.md); errors: one line naming the file and the
     field (``robots[1].tag``, ``landmarks[0].x``, ``bounds.heading_error``, ...)."""
-    from visloc.logs.format import HEADER_FIELDS_V2, _Bad, _parse_header
+    from visloc.logs.format import HEADER_FIELDS, HEADER_FIELDS_V2, _Bad, _parse_header
     from visloc.maps.builtins import BUILTIN_NAMES
 
     tpath = Path(path)
@@ -619,7 +623,11 @@ def read_topics(path: str | os.PathLike) -> Topics:
     for key in ("faults", "emulated"):
         if key in meta:
             header[key] = meta.pop(key)
-    header.update({k: v for k, v in meta.items() if k not in header})
+    for key in meta:
+        if key in HEADER_FIELDS:
+            raise _fail(f"{where}: metadata.{key}", "a log header field, not free metadata "
+                                                    "(the topics file gives it: docs/ros.md)")
+    header.update(meta)
     header["robot_names"] = names
     if any(key in header for key in HEADER_FIELDS_V2):  # version 1 when it is enough
         header["version"] = 2
