@@ -65,10 +65,14 @@ def run(args: argparse.Namespace) -> int:
 
     log = read_log(args.log)
     env, found = findings_for(log, args.env, cheap=False)
-    what = (f"{log.robots} robot{'s' if log.robots != 1 else ''}, {log.steps} step"
-            f"{'s' if log.steps != 1 else ''}, map {env.name}, "
+    m = log.landmark_count
+    what = (f"{log.robots} robot{'s' if log.robots != 1 else ''}, "
+            + (f"{m} landmark{'s' if m != 1 else ''}, " if m else "")
+            + f"{log.steps} step{'s' if log.steps != 1 else ''}, map {env.name}, "
             + ("with truth" if log.truth is not None else "no truth (the bounds that need "
                "the truth are not checked)"))
+    for line in log.emulated:  # what the log did not measure (a version 2 header)
+        print(f"{args.log}: emulated: {line}")
     for f in found:
         print(f"{args.log}: {f.line()}")
     if not found:

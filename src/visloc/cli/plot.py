@@ -199,6 +199,8 @@ def _read_log(args: argparse.Namespace) -> tuple[Any, Any]:
     env = log_environment(log, args.env)
     for line in track_warnings(log, args.env):
         print(f"visloc {args.command}: warning: {line}", file=sys.stderr)
+    for line in log.emulated:  # what the log did not measure (a version 2 header)
+        print(f"emulated: {line}")
     return log, env
 
 
@@ -224,9 +226,24 @@ def _replay(args: argparse.Namespace, log: Any, env: Any, estimator: Any = None,
     result = track(log, env, estimator, visibility=visibility, progress=None)
     if estimator.point is not None:
         _follow_points(log, estimator, env, result, visibility)
-    none = -np.ones((1, log.robots, log.robots), dtype=np.int8)  # step 0: no reading
+    # step 0: no reading; the columns: robots, then landmarks (a version 2 log)
+    none = -np.ones((1,) + log.readings.shape[1:], dtype=np.int8)
     result.visibility = np.concatenate([none, log.readings])
-    return _Replay(log, env, result, robot_labels(log.robots, log.metadata.get("robot_names")))
+    return _Replay(log, env, result, log_labels(log))
+
+
+def log_labels(log: Any) -> list[str]:
+    """The robots' labels of a log: its ``names`` (version 2), else its ``robot_names``
+    metadata (:func:`robot_labels`)."""
+    return robot_labels(log.robots, list(log.names) if log.names is not None
+                        else log.metadata.get("robot_names"))
+
+
+def landmark_keywords(log: Any) -> dict:
+    """The keywords that draw a log's landmarks (none without any)."""
+    if not log.landmark_count:
+        return {}
+    return {"landmarks": log.landmarks, "landmark_labels": list(log.landmark_names)}
 
 
 def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
@@ -276,7 +293,8 @@ def plot_cmd(args: argparse.Namespace) -> int:
         _check_step(args.at, log.steps, f"the steps of {args.log}")
         out = _check_out(args, FIGURE_EXTENSIONS, log)
         r = _replay(args, log, env)
-        _save(plot_run(r.result, at=args.at, env=env, labels=r.labels), out, args.dpi)
+        _save(plot_run(r.result, at=args.at, env=env, labels=r.labels,
+                       **landmark_keywords(log)), out, args.dpi)
         return 0
     _check_step(args.at, args.steps, "--steps", "--at")
     out = _check_out(args, FIGURE_EXTENSIONS)
@@ -308,14 +326,15 @@ def animate_cmd(args: argparse.Namespace) -> int:
     if args.log is not None:
         log, env = _read_log(args)
         out = _check_out(args, ANIMATION_EXTENSIONS, log)
-        steps, labels = log.steps, robot_labels(log.robots, log.metadata.get("robot_names"))
+        steps, labels = log.steps, log_labels(log)
     else:
         env, steps, labels = resolve_environment(args.env), args.steps, None
     frames = len(animation_steps(steps, args.every))
     check_frames_memory(frames, args.dpi, gif=out.suffix.lower() == ".gif")
     result = _replay(args, log, env).result if args.log is not None else _simulate(args, env)
     p = animate_run(result, out, fps=args.fps, every=args.every, env=env, dpi=args.dpi,
-                    progress=None, labels=labels)
+                    progress=None, labels=labels,
+                    **(landmark_keywords(log) if args.log is not None else {}))
     print(f"wrote {p} ({plural(frames, 'frame')} at {args.fps:g} fps)")
     return 0
 

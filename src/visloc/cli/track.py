@@ -45,6 +45,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-visibility", action="store_true",
                    help="odometry and compass only, without priors unless --priors is given "
                         "(ignore the visibility readings)")
+    p.add_argument("--use-bearing", action="store_true",
+                   help="also use the log's measured bearings (a version 2 log's 'bearing': "
+                        "each detection's bearing interval from the camera axis)")
+    p.add_argument("--use-range", action="store_true",
+                   help="also use the log's measured ranges (a version 2 log's 'range')")
     add_estimator_options(p)
     add_point_options(p)
     p.set_defaults(func=run)
@@ -102,9 +107,14 @@ def _follow_points(log: Any, estimator: Any, env: Any, result: Any, visibility: 
     point = estimator.point_estimator(env, result.boxes[0], seed=seed,
                                       distance_error=log.distance_error,
                                       heading_error=log.heading_error)
-    none = -np.ones((log.robots, log.robots), dtype=np.int8)
-    fields = follow(point, result.boxes, log.distances, log.headings,
-                    log.visibility if visibility else (lambda k: none), result.flagged)
+    n = log.robots
+    none = -np.ones((n, n), dtype=np.int8)
+    headings = log.headings  # the particles take one heading: an interval's middle
+    if headings.ndim == 3:
+        headings = 0.5 * (headings[..., 0] + headings[..., 1])
+    fields = follow(point, result.boxes, log.distances, headings,
+                    (lambda k: log.visibility(k)[:, :n]) if visibility else (lambda k: none),
+                    result.flagged)
     for name, value in fields.items():
         setattr(result, name, value)
 
@@ -168,6 +178,14 @@ def run(args: argparse.Namespace) -> int:
                         "metadata.yaml); a visloc log needs no topics file")
     else:
         log = read_log(args.log)
+    for flag, values in (("--use-bearing", log.bearings), ("--use-range", log.ranges)):
+        if getattr(args, flag[2:].replace("-", "_")):
+            if args.no_visibility:
+                raise UserError(f"{flag}: needs the visibility readings (not with "
+                                "--no-visibility)")
+            if values is None:
+                raise UserError(f"{flag}: {args.log} has no measured {flag[6:]} (no step "
+                                f"line has '{flag[6:]}')")
     if not args.no_visibility:  # the sensor's limits matter only to the readings
         estimator, line = with_log_sensor(estimator, args, log)
         if line:
@@ -181,17 +199,22 @@ def run(args: argparse.Namespace) -> int:
                      segments=len(env.inner) + len(env.outer))
     warm_up_kernels("visloc track")  # before the clock: compilation is not the replay's time
     t0 = time.perf_counter()
-    result = track(log, env, estimator, visibility=not args.no_visibility, progress=None)
+    result = track(log, env, estimator, visibility=not args.no_visibility, progress=None,
+                   use_bearing=args.use_bearing, use_range=args.use_range)
     total = time.perf_counter() - t0
     if estimator.point is not None:  # the particles after the boxes (they do not change them)
         _follow_points(log, estimator, env, result, not args.no_visibility)
     summary = result.summary()
+    if log.emulated:
+        summary["emulated"] = list(log.emulated)
     b = env.bounds
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])), "baseline": None}
     if not args.no_visibility:  # the odometry-only widths of the same readings, as visloc run
         context["baseline"] = track(log, env, baseline_estimator(),
                                     visibility=False).summary()
     print(summary_text(summary, result.errors, total, context))
+    for line in log.emulated:  # what the log did not measure, under the figures it qualifies
+        print(f"emulated: {line}")
     outputs: list[tuple[Any, str | bytes]] = []
     if csv_path is not None:
         outputs.append((csv_path, boxes_csv_text(result.boxes, truth=log.truth,
@@ -203,9 +226,11 @@ def run(args: argparse.Namespace) -> int:
                      points=result.points) if args.tum else [])
     if mcap_path is not None:
         outputs.append((mcap_path, mcap_bytes(result.boxes, env, truth=log.truth,
-                                              readings=log.readings, points=result.points,
+                                              readings=log.readings[:, :, :log.robots],
+                                              points=result.points,
                                               times=log.times,
-                                              names=log.metadata.get("robot_names"))))
+                                              names=(list(log.names) if log.names
+                                                     else log.metadata.get("robot_names")))))
     write_together(outputs + tum, tum_dir=args.tum or None)
     if csv_path is not None:
         print(f"wrote {csv_path} ({log.steps + 1} steps x {log.robots} robots)")

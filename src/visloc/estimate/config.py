@@ -127,9 +127,11 @@ class Estimator:
         return prior
 
     def team(self, env: Environment, boxes, *, distance_error: float = 0.01,
-             heading_error: float = math.radians(1.0), distance_absolute_error: float = 0.0):
+             heading_error: float = math.radians(1.0), distance_absolute_error: float = 0.0,
+             landmarks=None):
         """A :class:`~visloc.estimate.team.Team` for ``env`` with these settings (the motion
-        bounds ``e``, ``h``, ``a``: :class:`~visloc.estimate.motion.MotionModel`)."""
+        bounds ``e``, ``h``, ``a``: :class:`~visloc.estimate.motion.MotionModel`;
+        ``landmarks`` ``(m, 2, 2)``: fixed subjects after the robots, ``Team``'s)."""
         from visloc.estimate.team import Team
 
         return Team(boxes, model=self.model(env), mode=self.mode,
@@ -137,7 +139,7 @@ class Estimator:
                     distance_absolute_error=distance_absolute_error,
                     max_sweeps=self.max_sweeps, tol=self.tol, prior=self.prior(env),
                     window=self.window, outliers=self.outliers, region=env.bounds,
-                    history=self.history)
+                    history=self.history, landmarks=landmarks)
 
     def point_estimator(self, env: Environment, boxes, *, seed: int | None = 0,
                         distance_error: float = 0.01, heading_error: float = math.radians(1.0),

@@ -9,6 +9,11 @@ cannot express (a robot commanded to stand still moves): ``d = d~ / (1 + ε) + �
 gives ``d ∈ [max(0, d~ / (1 + e) - a), d~ / (1 - e) + a]``. It covers the bound
 ``|d - d~| <= a + e' d~`` of DESIGN section 10 with ``e = e' / (1 - e')`` (``e' < 1/2``): then
 ``d~ / (1 + e) = d~ (1 - e')`` and ``d~ / (1 - e) >= d~ (1 + e')``.
+
+A heading may also be read as an interval ``[lo, hi]`` (``(n, 2)`` instead of ``(n,)``): the
+chord of a step during which the robot turned has its direction in the hull of the headings
+read at its start and end (DESIGN section 10, "Turning within a step"), so ``θ ∈ [lo - h,
+hi + h]``; ``[θ~, θ~]`` gives the very bounds of the number ``θ~``.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from numba import njit
 from visloc.core import rounding as _r
 from visloc.core.rounding import JIT, rounds_to_nearest
 
-__all__ = ["MotionModel", "check_vector", "warm_up"]
+__all__ = ["MotionModel", "check_vector", "check_headings", "warm_up"]
 
 
 def check_vector(name: str, value, n: int) -> np.ndarray:
@@ -36,6 +41,24 @@ def check_vector(name: str, value, n: int) -> np.ndarray:
         raise ValueError(f"{name}: expected shape ({n},) (one value per robot), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: values must be finite, got {arr.tolist()}")
+    return arr
+
+
+def check_headings(value, n: int) -> np.ndarray:
+    """Measured headings: ``(n,)`` numbers (:func:`check_vector`) or ``(n, 2)`` finite
+    intervals ``[lo, hi]``, ``lo <= hi``, else ``ValueError``."""
+    arr = np.asarray(value, dtype=np.float64) if np.ndim(value) == 2 else None
+    if arr is None:
+        return check_vector("headings", value, n)
+    if arr.shape != (n, 2):
+        raise ValueError(f"headings: expected shape ({n},) or ({n}, 2) (one heading or "
+                         f"interval [lo, hi] per robot), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"headings: values must be finite, got {arr.tolist()}")
+    if not np.all(arr[:, 0] <= arr[:, 1]):
+        i = int(np.argmax(arr[:, 0] > arr[:, 1]))
+        raise ValueError(f"headings[{i}]: expected an interval [lo, hi] with lo <= hi, got "
+                         f"{arr[i].tolist()}")
     return arr
 
 
@@ -58,8 +81,12 @@ class MotionModel:
         self.distance_absolute_error = float(distance_absolute_error)
 
     def headings(self, headings: np.ndarray) -> np.ndarray:
-        """The heading intervals ``[θ~ - h, θ~ + h]`` ``(n, 2)``, outward-rounded."""
+        """The heading intervals ``[θ~ - h, θ~ + h]`` ``(n, 2)`` of headings ``(n,)``, or
+        ``[lo - h, hi + h]`` of heading intervals ``(n, 2)``, outward-rounded."""
         th = np.asarray(headings, dtype=np.float64)
+        if th.ndim == 2:
+            return _heading_hulls(np.ascontiguousarray(th), self.heading_error,
+                                  rounds_to_nearest())
         return _headings(th.reshape(-1), self.heading_error,
                          rounds_to_nearest()).reshape(th.shape + (2,))
 
@@ -73,11 +100,17 @@ class MotionModel:
                           rounds_to_nearest()).reshape(d.shape + (2,))
 
     def displacement(self, distances: np.ndarray, headings: np.ndarray) -> np.ndarray:
-        """The displacement boxes ``[d] (cos [θ], sin [θ])`` ``(n, 2, 2)`` of one step."""
+        """The displacement boxes ``[d] (cos [θ], sin [θ])`` ``(n, 2, 2)`` of one step;
+        ``headings`` ``(n,)`` (``[θ] = [θ~ - h, θ~ + h]``) or ``(n, 2)`` intervals
+        (``[θ] = [lo - h, hi + h]``)."""
         d = np.ascontiguousarray(distances, dtype=np.float64)
         if np.any(d < 0):
             raise ValueError("distances: measured distances must be >= 0")
         th = np.ascontiguousarray(headings, dtype=np.float64)
+        if th.ndim == 2:
+            return _displacement_hulls(d, th, self.distance_error,
+                                       self.distance_absolute_error, self.heading_error,
+                                       rounds_to_nearest())
         return _displacement(d, th, self.distance_error, self.distance_absolute_error,
                              self.heading_error, rounds_to_nearest())
 
@@ -90,7 +123,9 @@ def warm_up() -> None:
     global _warm
     if not _warm:
         MotionModel().displacement(np.zeros(1), np.zeros(1))
+        MotionModel().displacement(np.zeros(1), np.zeros((1, 2)))
         MotionModel().headings(np.zeros(1))
+        MotionModel().headings(np.zeros((1, 2)))
         MotionModel().distances(np.zeros(1))
         _warm = True
 
@@ -138,6 +173,36 @@ def _displacement(d, th, e, a, h, nearest):
     for i in range(d.shape[0]):
         dlo, dhi = _distance(d[i], e, a, nearest)
         tlo, thi = _heading(th[i], h, nearest)
+        clo, chi = _r.cos_lo_hi(tlo, thi)
+        slo, shi = _r.sin_lo_hi(tlo, thi)
+        out[i, 0, 0], out[i, 0, 1] = _r.mul_lo_hi(dlo, dhi, clo, chi)
+        out[i, 1, 0], out[i, 1, 1] = _r.mul_lo_hi(dlo, dhi, slo, shi)
+    return out
+
+
+@njit(**JIT)
+def _heading_hull(lo, hi, h, nearest):
+    """``[lo - h, hi + h]``, outward-rounded (``lo = hi = θ~``: :func:`_heading`'s bounds)."""
+    return _r.add_dn(lo, -h, nearest), _r.add_up(hi, h, nearest)
+
+
+@njit(**JIT)
+def _heading_hulls(th, h, nearest):
+    out = np.empty((th.shape[0], 2))
+    for i in range(th.shape[0]):
+        out[i, 0], out[i, 1] = _heading_hull(th[i, 0], th[i, 1], h, nearest)
+    return out
+
+
+@njit(**JIT)
+def _displacement_hulls(d, th, e, a, h, nearest):
+    """:func:`_displacement` with heading intervals ``th`` ``(n, 2)``: ``[θ] = [lo - h,
+    hi + h]`` (DESIGN section 10: the chord's direction is in the hull of the step's
+    headings)."""
+    out = np.empty((d.shape[0], 2, 2))
+    for i in range(d.shape[0]):
+        dlo, dhi = _distance(d[i], e, a, nearest)
+        tlo, thi = _heading_hull(th[i, 0], th[i, 1], h, nearest)
         clo, chi = _r.cos_lo_hi(tlo, thi)
         slo, shi = _r.sin_lo_hi(tlo, thi)
         out[i, 0, 0], out[i, 0, 1] = _r.mul_lo_hi(dlo, dhi, clo, chi)

@@ -18,6 +18,17 @@ whose two readings are wrong counts once: docs/faults.md); a robot whose box
 empties anyway is *flagged*, re-initialised to global uncertainty and re-localizes from its
 team-mates' readings while its own readings contract no trusted box; every step of this is
 an :class:`~visloc.estimate.events.Event` in :attr:`Team.events`.
+
+Landmarks (DESIGN section 10; ``landmarks=``): ``m`` fixed subjects with known boxes, after
+the ``n`` robots (subjects ``n .. n + m - 1``). They move by zero (their boxes are not
+predicted, nor touched by the map's priors: a landmark may stand on a wall), they are seen
+(the readings' columns ``n .. n + m - 1``), they see nothing (no rows), and every pair
+condition applies to a robot-landmark pair unchanged. A landmark's box is its stated box for
+the whole run: a pair's result is applied to the robot only (sound: the landmark's truth is
+in its box by assumption, and a contraction of a box that holds the truth keeps it; the
+survey box is already as tight as the readings could make it in practice). So a landmark is
+never emptied, flagged, re-initialised or re-localized; a robot whose box a landmark
+sighting empties is flagged as usual.
 """
 
 from __future__ import annotations
@@ -34,7 +45,7 @@ from visloc.core.priors import AllPriors, Prior, Region
 from visloc.core.separators import All, MeasuredBearing, MeasuredRange, Separator
 from visloc.estimate import motion, robust, update
 from visloc.estimate.events import Event, Inconsistency
-from visloc.estimate.motion import MotionModel, check_vector
+from visloc.estimate.motion import MotionModel, check_headings, check_vector
 from visloc.estimate.names import MODES
 from visloc.estimate.relocalize import Paving
 from visloc.estimate.smoothing import Window
@@ -76,6 +87,9 @@ class Team:
         companion box, tracked with ``q - 1`` tolerated wrong readings per step, empties: a
         faster kidnap detector (:meth:`_history`). A heuristic, but sound: a suspect's box
         is unchanged and only its readings stop contracting trusted boxes.
+    landmarks : ``(m, 2, 2)`` boxes of fixed subjects (module docstring; default none).
+        The readings of :meth:`update` are then ``(n, n + m)``; fixpoint mode without a
+        window only.
     """
 
     def __init__(self, boxes, inner=None, outer=None, *, model: Separator | None = None,
@@ -84,10 +98,20 @@ class Team:
                  tol: float = 1e-6, prior: Prior | None = None, window: int = 0,
                  outliers: int = 0, region=None, clear_after: int = 10,
                  paving_cells: int = 24, history: bool = True,
-                 distance_absolute_error: float = 0.0) -> None:
+                 distance_absolute_error: float = 0.0, landmarks=None) -> None:
         boxes = check_boxes(boxes, "boxes", finite=True)
         if boxes.ndim != 3:
             raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
+        self._robots = len(boxes)
+        fixed = _landmark_boxes(landmarks)
+        if len(fixed):
+            if mode != "fixpoint":
+                raise ValueError("landmarks: the paper's sequential pass has no landmarks; "
+                                 "use mode 'fixpoint'")
+            if window:
+                raise ValueError("landmarks: not supported with a smoothing window (window=0)")
+            boxes = np.concatenate([boxes, fixed])
+        self._landmarks = fixed
         if mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
         if model is None:
@@ -121,11 +145,13 @@ class Team:
         # then: a dropped frame is two moves between updates); None: no move since
         self._moved: np.ndarray | None = None
         self._boxes = boxes
+        N = self.subjects
+        #: the landmarks (fixed subjects); None without any, so that nothing changes then
+        self._fixed = None if not len(fixed) else np.arange(N) >= self._robots
         if model.compiled:  # compile the kernels it uses here, not in the first timed step
             from visloc.core.warmup import groups_for, warm_up
 
-            warm_up(groups_for(mode, self.outliers, prior is not None,
-                               self.n * (self.n - 1) // 2))
+            warm_up(groups_for(mode, self.outliers, prior is not None, N * (N - 1) // 2))
         motion.warm_up()
         if self.outliers:
             robust.warm_up()
@@ -133,18 +159,19 @@ class Team:
         self.sweeps = 0  # sweeps used by the last fixpoint update
         #: every event so far (:mod:`visloc.estimate.events`), in order
         self.events: list[Event] = []
-        self._flagged = np.zeros(self.n, dtype=bool)
-        self._streak = np.zeros(self.n, dtype=np.int64)  # consistent steps while flagged
+        self._flagged = np.zeros(N, dtype=bool)
+        self._streak = np.zeros(N, dtype=np.int64)  # consistent steps while flagged
         # flagged robots re-initialised since their flag: their boxes are rebuilt from
         # global uncertainty by sound contractions only (``_clear``)
-        self._rebuilt = np.zeros(self.n, dtype=bool)
+        self._rebuilt = np.zeros(N, dtype=bool)
         self._pavings: dict[int, Paving] = {}  # flagged robots' cells (relocalize.Paving)
-        self._fresh = np.zeros(self.n, dtype=bool)  # robots re-initialised in this step
-        #: the camera axes (n, 2) of a directional model: unknown before the first move
-        self._axes = np.tile([-math.inf, math.inf], (self.n, 1))
+        self._fresh = np.zeros(N, dtype=bool)  # robots re-initialised in this step
+        #: the camera axes (n + m, 2) of a directional model: unknown before the first move
+        #: (a landmark's stay unknown: it sees nothing)
+        self._axes = np.tile([-math.inf, math.inf], (N, 1))
         # the occluding segment last found per ordered pair (update.fixpoint's hints; shared
         # with the companion boxes': hints change the speed only)
-        self._hints = np.full((self.n * self.n, 2), -1, dtype=np.int64)
+        self._hints = np.full((N * N, 2), -1, dtype=np.int64)
         self._measuring: dict[tuple[str, ...], Separator] = {}  # model + measured conditions
         #: the tight companion boxes of the history detector (``_history``), q >= 1 only
         self._shadow = boxes.copy() if self.outliers and history else None
@@ -156,17 +183,28 @@ class Team:
 
     @property
     def n(self) -> int:
+        """The number of robots."""
+        return self._robots
+
+    @property
+    def subjects(self) -> int:
+        """``n + m``: the robots, then the landmarks."""
         return len(self._boxes)
 
     @property
     def boxes(self) -> np.ndarray:
-        """Current boxes ``(n, 2, 2)`` (a copy)."""
-        return self._boxes.copy()
+        """Current boxes of the robots ``(n, 2, 2)`` (a copy)."""
+        return self._boxes[:self._robots].copy()
+
+    @property
+    def landmarks(self) -> np.ndarray:
+        """The landmarks' boxes ``(m, 2, 2)`` (a copy; ``(0, 2, 2)`` without any)."""
+        return self._landmarks.copy()
 
     @property
     def flagged(self) -> np.ndarray:
         """``(n,)`` bool: the robots currently flagged as suspect (a copy)."""
-        return self._flagged.copy()
+        return self._flagged[:self._robots].copy()
 
     @property
     def inconsistencies(self) -> list[Event]:
@@ -195,28 +233,41 @@ class Team:
         """Interval motion step ``[x] + [d] (cos [θ], sin [θ])`` (Algorithm 2, line 2).
 
         ``distances`` ``(n,)``: measured distances ``d~ >= 0``; ``headings`` ``(n,)``: measured
-        headings ``θ~`` (radians). Returns the predicted boxes. Its events (a box the
+        headings ``θ~`` (radians), or ``(n, 2)`` intervals ``[lo, hi]`` holding the direction
+        of each step's chord up to the compass error (``[θ] = [lo - h, hi + h]``, DESIGN
+        section 10; the cameras' axes of the step are the same intervals). Landmarks do not
+        move. Returns the predicted boxes. Its events (a box the
         priors or a paving's prediction empty, the re-initialisation that follows) go to
         :attr:`events` only: a step's events are ``events[len_before_predict:]``, not just
         what :meth:`update` returns.
         """
         d = check_vector("distances", distances, self.n)
-        th = check_vector("headings", headings, self.n)
+        th = check_headings(headings, self.n)
         self._delta = self.motion.displacement(d, th)
         if self.window is not None:
             self._moved = self._delta if self._moved is None else iadd(self._moved,
                                                                         self._delta)
         # the cameras face the headings of this step's move (a field of view's, a measured
         # bearing's axes)
-        self._axes = self.model.axes(self.motion.headings(th))
-        self._boxes = iadd(self._boxes, self._delta)
-        if self._shadow is not None:
-            self._shadow = iadd(self._shadow, self._delta)
+        axes = self.model.axes(self.motion.headings(th))
+        if self._fixed is None:
+            self._axes = axes
+            self._boxes = iadd(self._boxes, self._delta)
+            if self._shadow is not None:
+                self._shadow = iadd(self._shadow, self._delta)
+        else:  # the robots move, the landmarks do not (their boxes are left as they are)
+            n = self.n
+            self._axes = np.concatenate([axes, self._axes[n:]])
+            self._boxes[:n] = iadd(self._boxes[:n], self._delta)
+            if self._shadow is not None:
+                self._shadow[:n] = iadd(self._shadow[:n], self._delta)
         self.step += 1
-        self._fresh = np.zeros(self.n, dtype=bool)  # re-initialised in this step
+        self._fresh = np.zeros(self.subjects, dtype=bool)  # re-initialised in this step
         events = self._move_pavings()
-        if self.prior is not None:
-            self._boxes, found = update.apply_prior(self._boxes, self.prior, self.step)
+        if self.prior is not None:  # the map's priors hold for robots, not for landmarks
+            self._boxes, found = update.apply_prior(
+                self._boxes, self.prior, self.step,
+                only=None if self._fixed is None else ~self._fixed)
             events += found
         if self.mode == "fixpoint":
             events += self._flag([e.robot for e in events])
@@ -246,7 +297,7 @@ class Team:
         fixpoint alone (no paving). Returns this update's events (also appended to
         :attr:`events`).
         """
-        vis = update.readings_matrix(visibility, self.n)
+        vis = self._readings(visibility)
         model = self.model
         if bearings is not None or ranges is not None:
             if self.mode == "paper":
@@ -266,6 +317,14 @@ class Team:
         self.events.extend(events)
         return events
 
+    def _readings(self, visibility) -> np.ndarray:
+        """The ``(n + m, n + m)`` int8 reading matrix of :meth:`update`'s ``(n, n + m)``
+        visibility: the landmarks' rows are "no reading" (they see nothing)."""
+        if self._fixed is None:
+            return update.readings_matrix(visibility, self.n)
+        vis = update.readings_matrix(visibility, self.n, cols=self.subjects)
+        return _with_landmark_rows(vis, self.subjects, -1)
+
     def _paper_update(self, vis: np.ndarray) -> list[Event]:
         """The paper's sequential pass over every ordered pair with a reading."""
         I, J = np.nonzero(~np.eye(self.n, dtype=bool) & (vis >= 0))
@@ -280,7 +339,7 @@ class Team:
         their per-reading parameters."""
         given = {"bearing": bearings, "range": ranges}
         names = tuple(k for k, v in given.items() if v is not None)
-        arrays = {k: _measurements(k, given[k], vis, self.n) for k in names}
+        arrays = {k: _measurements(k, given[k], vis, self.n, self.subjects) for k in names}
         if names not in self._measuring:
             parts = self.model.parts or (self.model,)
             cam = next((p for p in parts if p.directional), None)
@@ -322,7 +381,7 @@ class Team:
             tol=self.tol,
             max_sweeps=self.max_sweeps, prior=self.prior, outliers=self.outliers,
             flagged=self._flagged, reset=self._resets(), fresh=self._fresh,
-            hints=self._hints, latest=latest)
+            hints=self._hints, latest=latest, fixed=self._fixed)
         for e in found:
             if e.kind == "reinitialised":
                 self._restart(e.robot)
@@ -354,6 +413,8 @@ class Team:
         if self._shadow is None:
             return []
         B, f = self._boxes, self._flagged | self._fresh
+        if self._fixed is not None:  # no companion for a landmark: its pairs are left out
+            f = f | self._fixed
         I, J = readings.I, readings.J
         self._shadow, blame = combine_latest(self._shadow, B, f, I, J, *latest,
                                              self.outliers - 1)
@@ -391,7 +452,8 @@ class Team:
 
     # ----------------------------------------------------------------------- faults
     def _resets(self) -> np.ndarray | None:
-        return None if self._reset is None else np.broadcast_to(self._reset, (self.n, 2, 2))
+        return None if self._reset is None else np.broadcast_to(self._reset,
+                                                                (self.subjects, 2, 2))
 
     def _flag(self, robots) -> list[Event]:
         """Flag ``robots`` and re-initialise their boxes and pavings (when a region is
@@ -463,6 +525,8 @@ class Team:
         (``inf`` when there are none)."""
         trusted = ~self._flagged
         trusted[list(self._pavings)] = False
+        if self._fixed is not None:  # the robots' boxes, not the landmarks'
+            trusted &= ~self._fixed
         return width(self._boxes[trusted]).max(axis=0) if trusted.any() else np.full(2, np.inf)
 
     def _clear(self, inconsistent: set[int]) -> list[Event]:
@@ -478,7 +542,7 @@ class Team:
         if not self._flagged.any():  # nothing to count or clear
             self._streak[:] = 0
             return []
-        bad = np.zeros(self.n, dtype=bool)
+        bad = np.zeros(self.subjects, dtype=bool)
         bad[list(inconsistent)] = True
         self._streak = np.where(self._flagged & ~bad, self._streak + 1, 0)
         narrow = np.all(width(self._boxes) <= self._trusted_width(), axis=1)
@@ -494,13 +558,41 @@ class Team:
                 for r in np.flatnonzero(ok)]
 
 
-def _measurements(name: str, values, vis: np.ndarray, n: int) -> np.ndarray:
-    """Checked ``(n, n, 2)`` ``[lo, hi]`` measurements (:meth:`Team.update`), NaN: none;
-    ValueError naming the entry otherwise."""
+def _landmark_boxes(landmarks) -> np.ndarray:
+    """The ``landmarks`` of :class:`Team` as ``(m, 2, 2)`` (``(0, 2, 2)`` for None)."""
+    if landmarks is None:
+        return np.zeros((0, 2, 2))
+    b = check_boxes(landmarks, "landmarks", finite=True)
+    if b.size == 0:
+        return np.zeros((0, 2, 2))
+    if b.ndim != 3:
+        raise ValueError(f"landmarks: expected shape (m, 2, 2), got {b.shape}")
+    return b.copy()
+
+
+def _with_landmark_rows(a: np.ndarray, subjects: int, fill) -> np.ndarray:
+    """An ``(n, n + m, ...)`` array of the robots' rows, completed to ``(n + m, n + m, ...)``
+    with the landmarks' rows of ``fill`` (the diagonal of an int8 reading matrix 1)."""
+    out = np.full((subjects,) + a.shape[1:], fill, dtype=a.dtype)
+    out[:len(a)] = a
+    if a.ndim == 2:
+        idx = np.arange(len(a), subjects)
+        out[idx, idx] = 1
+    return out
+
+
+def _measurements(name: str, values, vis: np.ndarray, n: int,
+                  subjects: int | None = None) -> np.ndarray:
+    """Checked ``(n, n + m, 2)`` ``[lo, hi]`` measurements (:meth:`Team.update`), NaN: none,
+    as ``(n + m, n + m, 2)`` (the landmarks' rows NaN); ValueError naming the entry
+    otherwise."""
+    N = n if subjects is None else subjects
     a = np.asarray(values, dtype=np.float64)
-    if a.shape != (n, n, 2):
-        raise ValueError(f"{name}s: expected an ({n}, {n}, 2) array of [lo, hi], got shape "
+    if a.shape != (n, N, 2):
+        raise ValueError(f"{name}s: expected an ({n}, {N}, 2) array of [lo, hi], got shape "
                          f"{a.shape}")
+    if N != n:
+        a = _with_landmark_rows(a, N, np.nan)
     nan = np.isnan(a)
     bad = (nan[..., 0] != nan[..., 1]) | np.isinf(a).any(axis=-1)
     bad |= ~nan[..., 0] & ~(a[..., 0] <= a[..., 1])

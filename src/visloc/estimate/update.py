@@ -69,13 +69,16 @@ def _upper(n: int) -> tuple[np.ndarray, np.ndarray]:
     return I, J
 
 
-def readings_matrix(visibility, n: int, name: str = "visibility") -> np.ndarray:
-    """An ``(n, n)`` reading matrix (``[i, j]``: i about j) as int8: booleans (True = i
-    sees j), or integers ``1`` seen, ``0`` not seen, ``-1`` no reading; else a
+def readings_matrix(visibility, n: int, name: str = "visibility",
+                    cols: int | None = None) -> np.ndarray:
+    """An ``(n, n)`` reading matrix (``[i, j]``: i about j; ``(n, cols)`` when ``cols`` is
+    given: the robots about the robots, then about the landmarks) as int8: booleans (True
+    = i sees j), or integers ``1`` seen, ``0`` not seen, ``-1`` no reading; else a
     ``ValueError`` naming ``name``."""
     vis = np.asarray(visibility)
-    if vis.shape != (n, n):
-        raise ValueError(f"{name}: expected an ({n}, {n}) matrix, got shape {vis.shape}")
+    c = n if cols is None else cols
+    if vis.shape != (n, c):
+        raise ValueError(f"{name}: expected an ({n}, {c}) matrix, got shape {vis.shape}")
     if vis.dtype != bool and not np.all(np.isin(vis, (-1, 0, 1))):
         raise ValueError(f"{name}: entries must be booleans (True = i sees j) or integers "
                          "1 (seen), 0 (not seen), -1 (no reading)")
@@ -300,7 +303,7 @@ def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps,
 def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: int,
             tol: float, max_sweeps: int, prior: Prior | None, outliers: int,
             flagged: np.ndarray, reset: np.ndarray | None, fresh: np.ndarray | None = None,
-            hints: np.ndarray | None = None, latest=None):
+            hints: np.ndarray | None = None, latest=None, fixed: np.ndarray | None = None):
     """:func:`fixpoint` with fault detection and recovery, from the predicted ``boxes``.
 
     A pair's result is applied to a robot unless the robot is trusted and its partner is
@@ -312,7 +315,9 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
     contracted. A flagged robot whose box empties is re-initialised. A robot re-initialised
     in this step (or before it, ``fresh``) takes no part in it: its readings of this step
     are the suspects. ``hints``, ``latest``: see :func:`fixpoint` (``latest`` ends holding
-    the results of the update returned).
+    the results of the update returned). ``fixed``: bool ``(n,)``, the subjects whose boxes
+    are given and never contracted (landmarks): a pair's result is not applied to them, so
+    they never empty.
     Returns ``(boxes, events, sweeps, flagged)``.
     """
     I, J, seen = readings.I, readings.J, readings.seen
@@ -325,6 +330,8 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
     while True:
         idle = fresh[I] | fresh[J]
         apply = ((flagged[I] | ~flagged[J]) & ~idle, (flagged[J] | ~flagged[I]) & ~idle)
+        if fixed is not None:
+            apply = (apply[0] & ~fixed[I], apply[1] & ~fixed[J])
         out, found, sweeps = fixpoint(start, I, J, seen, model, step=step, tol=tol,
                                       max_sweeps=max_sweeps, prior=prior, outliers=outliers,
                                       apply=apply, hints=hints, axes=readings.axes,

@@ -10,11 +10,15 @@ these checks find where, with the truth when the log has it:
   (inside E+ when the map says robots stay outside it, else inside an obstacle): robot-steps
   the priors would wrongly exclude;
 - **odometry beyond its bound**: ``|d~ - d| > e d`` with ``d = |p_k - p_(k-1)|`` the true
-  move; **compass beyond its bound**: the heading of a true move ``d > 0`` more than ``h``
-  away from the measured one (angles compared modulo 2π);
+  move (with an absolute part ``a``, a version 2 log: ``d`` outside ``[d~ / (1 + e) - a,
+  d~ / (1 - e) + a]``); **compass beyond its bound**: the heading of a true move ``d > 0``
+  more than ``h`` away from the measured one, or from a measured interval ``[lo, hi]``
+  (angles compared modulo 2π);
 - **readings contradicting exact visibility**: a "seen" reading where the segment between
   the true positions meets an obstacle edge, or (for a sensor without range or field-of-view
-  limits) a "not seen" reading where it meets none;
+  limits) a "not seen" reading where it meets none (the robots' readings of each other: a
+  landmark's true position is only known to be in its box, so its readings are not
+  checked);
 
 and, truth or not: **distances longer than the map's diagonal** (no move inside the map is
 that long), **initial boxes outside the region**, and a **map that differs from the log's
@@ -120,7 +124,8 @@ def check_log(log: Log, env: Environment, log_env: Environment | None = None,
     _count(out, "initial boxes", outside[None, :], "initial box",
            f"outside the map's region {env.bounds.tolist()}")
     diag = math.hypot(xhi - xlo, yhi - ylo)
-    _count(out, "distance", log.distances > diag * (1 + log.distance_error) * (1 + _TOL),
+    a = log.distance_absolute_error
+    _count(out, "distance", log.distances > (diag * (1 + log.distance_error) + a) * (1 + _TOL),
            "robot-step", f"a distance longer than the map's diagonal ({diag:g} m)", offset=1)
     if log.truth is None:
         return out
@@ -143,25 +148,36 @@ def check_log(log: Log, env: Environment, log_env: Environment | None = None,
         d = np.hypot(move[..., 0], move[..., 1])
         e, h = log.distance_error, log.heading_error
         with np.errstate(invalid="ignore"):
-            odo = both & (np.abs(log.distances - d) > e * d + scale)
+            if a == 0:
+                odo = both & (np.abs(log.distances - d) > e * d + scale)
+            else:  # the motion model's [d] (visloc.estimate.motion)
+                dm = log.distances
+                odo = both & ((d < dm / (1 + e) - a - scale) | (d > dm / (1 - e) + a + scale))
             theta = np.arctan2(move[..., 1], move[..., 0])
-            diff = np.abs((log.headings - theta + math.pi) % (2 * math.pi) - math.pi)
+            if log.heading_intervals:  # the distance from theta to [lo, hi], modulo 2 pi
+                lo, hi = log.headings[..., 0], log.headings[..., 1]
+                mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+                diff = np.abs((mid - theta + math.pi) % (2 * math.pi) - math.pi) - half
+            else:
+                diff = np.abs((log.headings - theta + math.pi) % (2 * math.pi) - math.pi)
             compass = both & (d > scale) & (diff > h + _TOL)
+        bound = f"distance_error {e:g}" + (f", distance_absolute_error {a:g} m" if a else "")
         _count(out, "odometry", odo, "robot-step",
-               f"odometry beyond its declared bound (distance_error {e:g})", offset=1)
+               f"odometry beyond its declared bound ({bound})", offset=1)
         _count(out, "compass", compass, "robot-step",
                f"compass beyond its declared bound (heading_error {h:g} rad)", offset=1)
     if not cheap and log.steps:
         edges = env.obstacle_edges
         n = log.robots
         off_diag = ~np.eye(n, dtype=bool)
-        seen_bad = np.zeros(log.readings.shape, dtype=bool)
-        hidden_bad = np.zeros(log.readings.shape, dtype=bool)
+        shape = (log.steps, n, n)  # the robots' readings of each other
+        seen_bad = np.zeros(shape, dtype=bool)
+        hidden_bad = np.zeros(shape, dtype=bool)
         for k in range(1, log.steps + 1):  # one exact visibility matrix per step
             if not known[k].all():
                 continue
             vis = true_visibility(t[k], edges)
-            r = log.readings[k - 1]
+            r = log.readings[k - 1][:, :n]
             seen_bad[k - 1] = (r == SEEN) & ~vis & off_diag
             hidden_bad[k - 1] = (r == NOT_SEEN) & vis & off_diag
         _count(out, "seen", seen_bad, "reading",

@@ -1067,9 +1067,15 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
               option: str | None = None) -> Path:
     """Write ``log`` to ``path`` (atomically; an existing file only with ``force``).
     ``option`` names the path in error messages (e.g. ``"--out"``). The version is the
-    log's :attr:`~Log.version` (None: :class:`LogWriter` chooses)."""
+    log's :attr:`~Log.version` (None, or a version 1 log given version 2 parts:
+    :class:`LogWriter` chooses)."""
     truth, times = log.truth, log.times
     bearings, ranges = log.bearings, log.ranges
+    version = log.version
+    if version == 1 and (log.distance_absolute_error or log.landmark_count or log.names
+                         or log.emulated or log.heading_intervals or bearings is not None
+                         or ranges is not None):
+        version = None  # a version 1 log given version 2 parts: the writer chooses
     with LogWriter(path, distance_error=log.distance_error, heading_error=log.heading_error,
                    initial_boxes=log.initial_boxes, env=log.env,
                    truth=None if truth is None or not np.isfinite(truth[0]).all() else truth[0],
@@ -1079,7 +1085,7 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
                    landmarks=log.landmarks if log.landmark_count else None,
                    landmark_names=log.landmark_names if log.landmark_count else None,
                    names=log.names, emulated=log.emulated or None,
-                   version=log.version) as w:
+                   version=version) as w:
         for k in range(1, log.steps + 1):
             w.write_step(log.distances[k - 1], log.headings[k - 1], log.readings[k - 1],
                          truth=None if truth is None else truth[k],

@@ -6,6 +6,13 @@ simulator replaced by the log, so a log written by ``visloc simulate`` replays t
 boxes of :func:`visloc.sim.simulate` with the same settings. The result is a
 :class:`~visloc.sim.run.RunResult`: its :meth:`~visloc.sim.run.RunResult.summary` is the
 ``visloc run --json`` record (``containment`` is ``None`` when the log has no truth).
+
+A version 2 log (:mod:`visloc.logs.format`) replays with what it adds: its landmarks are the
+team's fixed subjects (:class:`~visloc.estimate.team.Team`'s ``landmarks``), its
+``distance_absolute_error`` the motion model's ``a``, its heading intervals the prediction's
+``[θ]`` (and the cameras' axes), and, when asked for (``use_bearing``, ``use_range``), its measured
+bearings and ranges the per-reading conditions of :meth:`~visloc.estimate.team.Team.update`.
+Boxes, containment and widths are the robots' only.
 """
 
 from __future__ import annotations
@@ -55,7 +62,8 @@ def log_sensor(log: Log):
 
 
 def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
-          visibility: bool = True, progress: bool | None = False) -> RunResult:
+          visibility: bool = True, progress: bool | None = False, use_bearing: bool = False,
+          use_range: bool = False) -> RunResult:
     """Replay ``log`` in ``env`` with ``estimator`` (default: :class:`Estimator`()).
 
     The team starts from the log's initial boxes with its distance / heading error bounds;
@@ -67,15 +75,27 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
     with truth, ``result.contained[k, i]`` says whether robot ``i``'s true position is in
     its box. The header's ``faults`` (written by ``visloc simulate``) go to
     ``result.faults``, so that the summary reports them as ``visloc run`` does.
+    ``use_bearing``, ``use_range``: also use the log's measured bearings / ranges (a
+    ``ValueError`` when it has none).
     """
     est = resolve_estimator(estimator, None)
     if estimator is None and not visibility:  # the paper's baseline, as in simulate()
         est = replace(est, priors="none")
     n, steps = log.robots, log.steps
     where = log.path or "<log>"
+    measured = {}
+    for name, wanted, values in (("bearings", use_bearing, log.bearings),
+                                 ("ranges", use_range, log.ranges)):
+        if wanted and visibility:
+            if values is None:
+                raise ValueError(f"{name}: the log has no measured {name[:-1]} (no step line "
+                                 f"has '{name[:-1]}')")
+            measured[name] = values
     try:
         team = est.team(env, log.initial_boxes, distance_error=log.distance_error,
-                        heading_error=log.heading_error)
+                        heading_error=log.heading_error,
+                        distance_absolute_error=log.distance_absolute_error,
+                        landmarks=log.landmarks if visibility and log.landmark_count else None)
     except ValueError as exc:
         raise UserError(f"{where}: line 1: {exc}") from None
     boxes = np.empty((steps + 1, n, 2, 2))
@@ -93,7 +113,7 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
         team.predict(log.distances[k - 1], log.headings[k - 1])
         if visibility:
             try:
-                team.update(vis)
+                team.update(vis, **{key: v[k - 1] for key, v in measured.items()})
             except ValueError as exc:  # readings this estimator cannot use
                 raise UserError(f"{where}: line {k + 1}: visibility: {exc}") from None
         secs[k - 1] = time.perf_counter() - t0

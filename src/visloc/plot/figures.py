@@ -67,6 +67,10 @@ STYLE: dict[str, dict[str, Any]] = {
     "lost": dict(marker="X", markersize=8.0, markerfacecolor="#CC79A7",
                  markeredgecolor="#000000", markeredgewidth=0.8, linestyle="none"),
     "label": dict(fontsize=7, color="#000000", ha="left", va="top"),
+    "landmark": dict(edgecolor="#56B4E9", facecolor=(0.337, 0.706, 0.914, 0.25),
+                     linewidth=1.2),
+    "landmark_marker": dict(marker="*", markersize=9.0, markerfacecolor="#56B4E9",
+                            markeredgecolor="#000000", markeredgewidth=0.6, linestyle="none"),
 }
 
 _MAP_FIGSIZE = (8.4, 6.4)  # inches; map axes on the left, legend and scale bar on the right
@@ -262,8 +266,13 @@ class _StateArtists:
     """The moving parts of a state figure (boxes, robots, lines of sight, labels), updatable
     in place. ``labels``: one name per robot, written inside its box's upper left corner."""
 
-    def __init__(self, ax: Axes, n: int, labels: Sequence[str] | None = None):
+    def __init__(self, ax: Axes, n: int, labels: Sequence[str] | None = None,
+                 landmarks: np.ndarray | None = None,
+                 landmark_labels: Sequence[str] | None = None):
         self.ax = ax
+        self.landmarks = (np.zeros((0, 2, 2)) if landmarks is None
+                          else np.asarray(landmarks, dtype=np.float64).reshape(-1, 2, 2))
+        self._draw_landmarks(landmark_labels)
         if labels is not None and len(labels) != n:
             raise ValueError(f"labels: expected {n} names, got {len(labels)}")
         self.labels = [ax.text(0.0, 0.0, str(name), zorder=8, visible=False,
@@ -284,6 +293,23 @@ class _StateArtists:
         for e in self.ellipses:
             ax.add_patch(e)
         self.has_points = False
+
+    def _draw_landmarks(self, labels: Sequence[str] | None) -> None:
+        """The landmarks (fixed subjects, DESIGN section 10): each box, a star at its centre
+        and its name; drawn once (they do not move)."""
+        lm = self.landmarks
+        if not len(lm):
+            return
+        if labels is not None and len(labels) != len(lm):
+            raise ValueError(f"landmark_labels: expected {len(lm)} names, got {len(labels)}")
+        for b in lm:
+            self.ax.add_patch(Rectangle((b[0, 0], b[1, 0]), b[0, 1] - b[0, 0],
+                                        b[1, 1] - b[1, 0], zorder=3, **STYLE["landmark"]))
+        c = 0.5 * (lm[..., 0] + lm[..., 1])
+        self.ax.plot(c[:, 0], c[:, 1], zorder=3, **STYLE["landmark_marker"])
+        for name, b in zip(labels or [], lm, strict=False):
+            self.ax.text(b[0, 1], b[1, 0], f" {name}", zorder=8, clip_on=True,
+                         **{**STYLE["label"], "va": "bottom", "color": "#1f5f8b"})
 
     def update_points(self, points: np.ndarray | None, covariances: np.ndarray | None) -> None:
         """The point estimates ``(n, 2)`` and their 2-sigma ellipses (from the covariances
@@ -311,7 +337,8 @@ class _StateArtists:
         """Draw step's ``boxes`` ``(n, 2, 2)``, the ``truth`` ``(n, 2)`` where known (``None``
         or NaN: unknown, no marker) and a line of sight for every pair that sees each other
         (``visibility`` ``(n, n)``, 1 = seen), between the true positions when both are
-        known, else between the box centres."""
+        known, else between the box centres; with landmarks (``visibility`` ``(n, n + m)``)
+        also from each robot to each landmark it sees (the landmark box's centre)."""
         boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
         n = len(boxes)
         known = _known(truth, n)
@@ -338,9 +365,14 @@ class _StateArtists:
             i, j = np.triu_indices(n, 1)
             seen = (np.asarray(visibility) == 1)[i, j]
             segs = np.stack([centres[i[seen]], centres[j[seen]]], axis=1)
-            segs = segs[np.isfinite(segs).all(axis=(1, 2))]
         else:
             segs = np.zeros((0, 2, 2))
+        if visibility is not None and len(self.landmarks):
+            centres = np.where(known[:, None], pos, 0.5 * (boxes[..., 0] + boxes[..., 1]))
+            marks = 0.5 * (self.landmarks[..., 0] + self.landmarks[..., 1])
+            r, j = np.nonzero(np.asarray(visibility)[:, n:] == 1)
+            segs = np.concatenate([segs, np.stack([centres[r], marks[j]], axis=1)])
+        segs = segs[np.isfinite(segs).all(axis=(1, 2))]
         self.sight.set_segments(segs)
 
     def handles(self, lost: bool = False) -> list[Any]:
@@ -354,6 +386,9 @@ class _StateArtists:
                    Patch(label="box estimate", **STYLE["box"]),
                    Line2D([], [], label="line of sight (box centres)",
                           **STYLE["sight"])]
+        if len(self.landmarks):
+            out.append(Line2D([], [], label="landmark (fixed, its box)",
+                              **STYLE["landmark_marker"]))
         if self.has_points:
             out.append(Line2D([], [], label="point estimate, 2σ (in its box)",
                               **STYLE["point"]))
@@ -387,7 +422,8 @@ def plot_state(env: Environment, truth: np.ndarray | None, boxes: np.ndarray,
                figsize: tuple[float, float] = _MAP_FIGSIZE, dpi: float = 100,
                points: np.ndarray | None = None,
                covariances: np.ndarray | None = None,
-               labels: Sequence[str] | None = None) -> Figure:
+               labels: Sequence[str] | None = None, landmarks: np.ndarray | None = None,
+               landmark_labels: Sequence[str] | None = None) -> Figure:
     """The environment with robots: true positions ``(n, 2)``, boxes ``(n, 2, 2)`` (m) and,
     if ``visibility`` ``(n, n)`` is given, a line of sight for every pair that sees each other.
 
@@ -399,7 +435,9 @@ def plot_state(env: Environment, truth: np.ndarray | None, boxes: np.ndarray,
     ``(n, 2, 2)`` (a point estimate, ``--point particles``): a cross and its 2-sigma ellipse,
     clipped to the box. ``truth`` ``None`` (a log without it): no robot markers, the lines of
     sight join the box centres, and the title and legend say "no truth". ``labels``: a name
-    per robot, inside its box's upper left corner.
+    per robot, inside its box's upper left corner. ``landmarks`` ``(m, 2, 2)`` (a version 2
+    log's fixed subjects): drawn as marked boxes, named by ``landmark_labels``; then
+    ``visibility`` is ``(n, n + m)``.
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 2)
     if truth is not None:
@@ -409,7 +447,7 @@ def plot_state(env: Environment, truth: np.ndarray | None, boxes: np.ndarray,
     n = len(boxes)
     fig, ax = _map_axes(ax, figsize, dpi)
     handles = _draw_environment(ax, env)
-    art = _StateArtists(ax, n, labels)
+    art = _StateArtists(ax, n, labels, landmarks, landmark_labels)
     art.truth_known = truth is not None
     art.update(truth, boxes, visibility)
     art.update_points(points, covariances)
@@ -560,14 +598,17 @@ def animation_steps(steps: int, every: int = 1) -> list[int]:
 def animate_run(result: Any, path: str | os.PathLike, fps: float = 20, every: int = 1,
                 env: Environment | str | None = None, *, dpi: float = 80,
                 figsize: tuple[float, float] = _MAP_FIGSIZE,
-                progress: bool | None = None, labels: Sequence[str] | None = None) -> Path:
+                progress: bool | None = None, labels: Sequence[str] | None = None,
+                landmarks: np.ndarray | None = None,
+                landmark_labels: Sequence[str] | None = None) -> Path:
     """Write an animation of a recorded run to ``path`` (.gif with Pillow, .mp4 with ffmpeg).
 
     One frame per step in :func:`animation_steps` (``steps // every + 1`` frames, plus the
     last step when ``every`` does not divide ``steps``); each frame shows the step number and
     the team mean box width. The run is not re-simulated: frames come from
     ``result.truth``, ``result.boxes`` and ``result.visibility``. ``progress``: a bar on
-    stderr (``None``: only when stderr is a terminal). ``labels``: a name per robot. A run
+    stderr (``None``: only when stderr is a terminal). ``labels``: a name per robot;
+    ``landmarks``, ``landmark_labels``: as :func:`plot_state`. A run
     without truth is drawn as :func:`plot_run` draws it. Returns the path written.
     """
     from matplotlib.animation import FFMpegWriter, PillowWriter
@@ -593,7 +634,7 @@ def animate_run(result: Any, path: str | os.PathLike, fps: float = 20, every: in
     fig = new_figure(figsize, dpi)
     ax = fig.add_axes(_MAP_RECT)
     handles = _draw_environment(ax, e)
-    art = _StateArtists(ax, n, labels)
+    art = _StateArtists(ax, n, labels, landmarks, landmark_labels)
     truth = _run_truth(result)
     art.truth_known = truth is not None
     title = ax.set_title("", fontsize=10)
