@@ -707,8 +707,6 @@ def with_landmarks(log, max_range, margin=0.05):
                   "landmark_names": ("L1", "L2"), "path": None, "version": 2})
 
 
-@pytest.mark.xfail(strict=True, reason="track of a log with landmarks: the Team support of "
-                   "log v2 (branch h5) is not merged yet; the bag side passes up to track")
 def test_a_bag_with_landmark_detections_tracks_as_its_log(tmp_path):
     """A v2 log with landmark readings and the bag export-bag makes of it (Detection2DArray
     naming the landmarks): ``track`` gives containment 1.0 and the same boxes (to
@@ -727,12 +725,28 @@ def test_a_bag_with_landmark_detections_tracks_as_its_log(tmp_path):
     assert [r["undetected"] for r in doc["robots"]] == ["no_reading"] * 4
     for src, out in (("lm.jsonl", "a"), ("bag", "b"), ("unseen.jsonl", "c")):
         assert main(["track", str(tmp_path / src), "--out", str(tmp_path / f"{out}.csv"),
-                     "--json", str(tmp_path / f"{out}.json")]) == 0
+                     "--json", str(tmp_path / f"{out}.json"),
+                     "--mcap", str(tmp_path / f"{out}.mcap")]) == 0
     assert_same_tracking(tmp_path / "a.csv", tmp_path / "b.csv")
     sa, sb, sc = (json.loads((tmp_path / f"{o}.json").read_text()) for o in "abc")
     assert sa["containment"] == sb["containment"] == 1.0
     assert sb["avg_width_x_cm"] + sb["avg_width_y_cm"] < \
         sc["avg_width_x_cm"] + sc["avg_width_y_cm"]
+    # the Foxglove file of track BAG shows the landmarks, and lines of sight to them
+    mcap_reader = pytest.importorskip("mcap.reader")
+    decoder = pytest.importorskip("mcap_protobuf.decoder")
+    with open(tmp_path / "b.mcap", "rb") as f:
+        scenes = [(c.topic, m) for _, c, _, m in mcap_reader.make_reader(
+            f, decoder_factories=[decoder.DecoderFactory()]).iter_decoded_messages(
+                topics=["/visloc/map", "/visloc/scene"])]
+    (_, the_map), = [(t, m) for t, m in scenes if t == "/visloc/map"]
+    assert sorted(e.id for e in the_map.entities if e.id.startswith("landmark/")) == \
+        ["landmark/L1", "landmark/L2"]
+    sights = [len({e.id: e for e in m.entities}["sight"].lines[0].points) // 2
+              for t, m in scenes if t == "/visloc/scene"]
+    robot_pairs = [0] + [int(np.triu((r == 1) | (r == 1).T, 1).sum())
+                         for r in log.readings[:, :, :4]]
+    assert sum(sights) == sum(robot_pairs) + seen
 
 
 def test_detections_of_vision_msgs_2_embedded_in_the_bag(tmp_path):

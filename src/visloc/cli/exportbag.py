@@ -50,8 +50,8 @@ def run(args: argparse.Namespace) -> int:
                                    os.path.abspath(out))).as_posix()
     write_bag(out, log, storage=args.storage, env=env, force=args.force,
               detections=args.detections)
-    landmarks = len(getattr(log, "landmarks", ()))
-    what = (f"{log.robots} robots, " + (f"{landmarks} landmarks, " if landmarks else "")
+    m = len(log.landmarks)
+    what = (f"{log.robots} robots, " + (f"{m} landmark{'s' if m > 1 else ''}, " if m else "")
             + f"{log.steps} steps" + (", with truth" if log.truth is not None else ""))
     print(f"wrote {out} ({args.storage}: {what}) and {out / 'topics.yaml'}")
     return 0

@@ -226,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
                      points=result.points) if args.tum else [])
     if mcap_path is not None:
         outputs.append((mcap_path, mcap_bytes(result.boxes, env, truth=log.truth,
-                                              readings=log.readings[:, :, :log.robots],
+                                              readings=log.readings,
                                               points=result.points,
                                               times=log.times,
                                               names=(list(log.names) if log.names
