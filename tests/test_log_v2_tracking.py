@@ -129,13 +129,17 @@ def simulated(tmp_path: Path, env: str = "E1", robots: int = 4, steps: int = 30,
 
 def to_v2(v1: Path, out: Path, landmarks_xy=None, half: float = 0.02, *,
           bearing_delta: float | None = None, range_eps: float | None = None,
-          widen: float = 0.0, emulated=(), landmark_columns: bool = True) -> Path:
+          widen: float = 0.0, emulated=(), landmark_columns: bool = True,
+          camera: tuple[float, float] | None = None) -> Path:
     """A version 2 log of a simulated log: landmarks at ``landmarks_xy`` (boxes ± ``half``)
     with the exact readings of the robots about them (the robots' own readings kept),
     measured bearings (from the measured heading, ± ``bearing_delta`` + the compass bound:
     sound, see below) and ranges (± ``range_eps``), headings widened to ``[θ~ - widen,
     θ~ + widen]``. ``landmark_columns=False``: the landmarks' columns are all "." (no
-    reading), the log otherwise the same."""
+    reading), the log otherwise the same. ``camera``: ``(half-angle rad, range m)`` of the
+    log's sensor: a landmark is then "1" where it is visible, in range and inside the cone
+    about every heading within ``h`` of the measured one (so inside the true cone), else
+    "." (a "0" of a limited sensor proves nothing about occlusion)."""
     lg = read_log(v1)
     env = builtin_environment(lg.env)
     n = lg.robots
@@ -150,12 +154,19 @@ def to_v2(v1: Path, out: Path, landmarks_xy=None, half: float = 0.02, *,
         for k in range(1, lg.steps + 1):
             pos = np.concatenate([lg.truth[k], lm_xy])
             exact = true_visibility(pos, env.obstacle_edges)
-            reads = np.concatenate([lg.readings[k - 1],
-                                    exact[:n, n:].astype(np.int8) if landmark_columns
+            rel = pos[None, :, :] - lg.truth[k][:, None, :]  # (n, n + m, 2)
+            cols = exact[:n, n:].astype(np.int8)
+            if camera is not None:
+                half, reach = camera
+                off = np.arctan2(rel[:, n:, 1], rel[:, n:, 0]) - lg.headings[k - 1][:, None]
+                off = np.abs((off + math.pi) % (2 * math.pi) - math.pi)
+                sure = (exact[:n, n:] & (off <= half - lg.heading_error - 1e-9)
+                        & (np.hypot(rel[:, n:, 0], rel[:, n:, 1]) <= reach - 1e-9))
+                cols = np.where(sure, 1, -1).astype(np.int8)
+            reads = np.concatenate([lg.readings[k - 1], cols if landmark_columns
                                     else -np.ones((n, m), np.int8)], axis=1)
             seen = reads == 1
             seen[np.arange(n), np.arange(n)] = False
-            rel = pos[None, :, :] - lg.truth[k][:, None, :]  # (n, n + m, 2)
             bearings = ranges = None
             if bearing_delta is not None:
                 # the bearing from the measured heading θ~: the camera axis is in θ~ ± h, so
@@ -205,6 +216,29 @@ def test_landmark_sightings_tighten_the_boxes_and_keep_the_truth(e1_log, tmp_pat
     assert mean_width(a) < 0.9 * mean_width(b)
     assert (a.widths <= b.widths + 1e-12).all()  # never wider (more sound contractions)
     assert a.summary()["containment"] == 1.0 and not a.summary()["empty_boxes"]
+
+
+@pytest.mark.parametrize("kind", ["outliers", "fov"])
+def test_landmarks_with_tolerated_outliers_and_a_camera(kind, e1_log, tmp_path):
+    """With ``outliers=1`` (the history detector on) and with a field of view (ordered
+    readings, the cameras' axes): sound, tighter, the landmarks unchanged."""
+    env = builtin_environment("E1")
+    if kind == "fov":
+        v1 = DATA / "track_v1_fov.jsonl"  # E1, fov 120 degrees, range 6 m
+        est = Estimator(sensor=read_log(v1).sensor)
+        camera = (math.radians(60), 6.0)
+    else:
+        v1, est, camera = e1_log, Estimator(outliers=1), None
+    with_lm = read_log(to_v2(v1, tmp_path / "lm.jsonl", E1_LANDMARKS, camera=camera))
+    without = read_log(to_v2(v1, tmp_path / "none.jsonl", E1_LANDMARKS, camera=camera,
+                             landmark_columns=False))
+    n = with_lm.robots
+    assert (with_lm.readings[:, :, n:] == 1).sum() >= 10
+    a, b = track(with_lm, env, est), track(without, env, est)
+    assert a.contained.all() and b.contained.all()
+    assert b.boxes.tobytes() == track(read_log(v1), env, est).boxes.tobytes()
+    assert mean_width(a) < mean_width(b)
+    assert not a.flagged.any() and not a.summary()["empty_boxes"]
 
 
 def test_landmarks_do_not_move_take_no_prior_and_see_nothing(e1_log, tmp_path):
