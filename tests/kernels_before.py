@@ -9,9 +9,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from visloc.core.geometry import orient_sign_scalar
-from visloc.core.hc4 import halfplane, polygon
-from visloc.core.rounding import INF, JIT, add_dn, add_up, div_lo_hi, mul_lo_hi, nan_max, nan_min
+from visloc.core.compiled.geometry import orient_sign_scalar
+from visloc.core.compiled.hc4 import halfplane, polygon
+from visloc.core.compiled.rounding import (
+    INF,
+    JIT,
+    add_dn,
+    add_up,
+    div_lo_hi,
+    mul_lo_hi,
+    nan_max,
+    nan_min,
+)
 
 PRUNE_MARGIN = 1e-9
 

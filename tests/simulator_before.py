@@ -10,7 +10,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from visloc.core.geometry import orient_sign, segments_cross
+from visloc.core.compiled.geometry import orient_sign, segments_cross
 from visloc.maps.environment import Environment
 
 __all__ = ["Simulator", "Measurement", "true_visibility", "segments_hit_any",

@@ -14,7 +14,7 @@ from visloc import Team, contains, is_empty, width
 from visloc.cli import main
 from visloc.cli.main import build_parser
 from visloc.cli.options import faults_from_args
-from visloc.core.fixpoint import combine_latest
+from visloc.core.compiled.fixpoint import combine_latest
 from visloc.core.interval import boxes_around, intersect
 from visloc.estimate.config import Estimator
 from visloc.estimate.relocalize import Paving

@@ -12,7 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from visloc.core import fixpoint as core_fixpoint
+from visloc.core.compiled import fixpoint as core_fixpoint
+from visloc.core.compiled.rounding import rounds_to_nearest
 from visloc.core.conditions import SensorSpec
 from visloc.core.interval import (
     add_down,
@@ -26,7 +27,6 @@ from visloc.core.interval import (
     sub_up,
 )
 from visloc.core.priors import FreeSpace, Region
-from visloc.core.rounding import rounds_to_nearest
 from visloc.core.separators import MaxRange
 from visloc.estimate import update
 from visloc.estimate.config import Estimator

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from oracle import sample_box
 
-from visloc.core.fov import cone_angles, fov_pair
+from visloc.core.compiled.fov import cone_angles, fov_pair
 
 MARGIN = 1e-7  # samples this close (rad) to a cone edge are ambiguous in floats: skipped
 
@@ -103,8 +103,8 @@ def test_fov_is_tight_against_sampling():
 
 def _in_cone_with_hc4(P, B, a, b):
     """The cone contraction as first written: hc4.polygon with a zero third constraint."""
-    from visloc.core import fov
-    from visloc.core.hc4 import polygon
+    from visloc.core.compiled import fov
+    from visloc.core.compiled.hc4 import polygon
 
     lo, hi = [P[0, 0], P[1, 0]], [P[0, 1], P[1, 1]]
     axl, axh, ayl, ayh = fov._unit(a)
@@ -136,8 +136,8 @@ def _in_cone_with_hc4(P, B, a, b):
 def test_cone_hulls_are_the_hc4_ones(c, w, a, width):
     """The allocation-free hulls of the cone contractions give hc4's floats: the cone
     (hc4.polygon with a zero third constraint) and its complement (two hc4.halfplane)."""
-    from visloc.core import fov
-    from visloc.core.hc4 import halfplane
+    from visloc.core.compiled import fov
+    from visloc.core.compiled.hc4 import halfplane
 
     P, B = _box(c[:2], w[:2]), _box(c[2:], w[2:])
     out = np.empty((2, 2))

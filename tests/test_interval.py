@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from visloc.core.hc4 import contract_add
+from visloc.core.compiled.hc4 import contract_add
 from visloc.core.interval import (
     boxes_around,
     canonical,

@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from visloc import builtin_environment
-from visloc.core import hc4, index, kernels, occlusion, rounding, ulp
-from visloc.core.rounding import rounds_to_nearest
+from visloc.core.compiled import hc4, index, kernels, occlusion, rounding
+from visloc.core.compiled.rounding import rounds_to_nearest
 from visloc.estimate.config import Estimator
 from visloc.experiments.bench import generated_environment
 from visloc.sim import Simulator
@@ -45,17 +45,17 @@ def same_bits(a, b) -> bool:
 @settings(max_examples=2000, deadline=None)
 def test_bit_steps_are_nextafter(x):
     with np.errstate(over="ignore"):
-        assert same_bits(ulp.next_up(x), np.nextafter(x, np.inf))
-        assert same_bits(ulp.next_dn(x), np.nextafter(x, -np.inf))
+        assert same_bits(rounding.next_up(x), np.nextafter(x, np.inf))
+        assert same_bits(rounding.next_dn(x), np.nextafter(x, -np.inf))
 
 
 def test_bit_steps_at_the_edges():
     top = np.finfo(np.float64).max
     cases = [(0.0, 5e-324), (-0.0, 5e-324), (-5e-324, -0.0), (top, np.inf), (-np.inf, -top)]
     for x, want in cases:
-        assert same_bits(ulp.next_up(x), want), x
-    assert np.signbit(ulp.next_up(-5e-324)) and ulp.next_dn(5e-324) == 0.0
-    assert ulp.next_up(np.inf) == np.inf and ulp.next_dn(-np.inf) == -np.inf
+        assert same_bits(rounding.next_up(x), want), x
+    assert np.signbit(rounding.next_up(-5e-324)) and rounding.next_dn(5e-324) == 0.0
+    assert rounding.next_up(np.inf) == np.inf and rounding.next_dn(-np.inf) == -np.inf
 
 
 def _nx_dn(x):
@@ -100,7 +100,7 @@ def test_scalar_operations_match_nextafter_versions_bit_for_bit(a, b, c, d, near
         assert same_bits(rounding.add_up(a, b, nearest), _old_add(a, b, nearest, False))
         r, q = rounding.mul_lo_hi(lo1, hi1, lo2, hi2), _old_mul(lo1, hi1, lo2, hi2)
         assert same_bits(r[0], q[0]) and same_bits(r[1], q[1])
-    assert ulp.next_up is rounding.up and ulp.next_dn is rounding.dn
+    assert rounding.next_up is rounding.up and rounding.next_dn is rounding.dn
 
 
 coef = st.floats(-1e3, 1e3)
@@ -435,7 +435,7 @@ def test_visibility_of_many_robots_with_exact_ties():
 
 
 def test_threaded_crossing_loops_equal_the_serial_ones():
-    from visloc.core import crossings
+    from visloc.core.compiled import crossings
 
     env = generated_environment(100)
     edges = np.ascontiguousarray(env.obstacle_edges)
@@ -459,7 +459,7 @@ def test_use_threads_policy():
 
     from numba import get_num_threads
 
-    from visloc.core import threads
+    from visloc.core.compiled import threads
 
     assert not threads.use_threads(10, 100)
     with mock.patch.object(threads, "running_elsewhere", return_value=5.0):

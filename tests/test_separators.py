@@ -148,16 +148,17 @@ def test_pruning_changes_nothing_on_real_states():
 
 def test_kernels_are_compiled_without_fast_math():
     """fastmath would let the compiler reassociate sums and break outward rounding."""
-    import visloc.core.geometry
-    import visloc.core.hc4
+    import visloc.core.compiled.geometry
+    import visloc.core.compiled.hc4
+    import visloc.core.compiled.kernels
+    import visloc.core.compiled.occlusion
+    import visloc.core.compiled.range
+    import visloc.core.compiled.rounding
     import visloc.core.interval
-    import visloc.core.kernels
-    import visloc.core.occlusion
-    import visloc.core.range
-    import visloc.core.rounding
 
-    mods = [visloc.core.rounding, visloc.core.interval, visloc.core.geometry, visloc.core.hc4,
-            visloc.core.occlusion, visloc.core.range, visloc.core.kernels]
+    compiled = visloc.core.compiled
+    mods = [compiled.rounding, visloc.core.interval, compiled.geometry, compiled.hc4,
+            compiled.occlusion, compiled.range, compiled.kernels]
     found = 0
     for mod in mods:
         assert "fastmath=True" not in inspect.getsource(mod)
@@ -166,7 +167,7 @@ def test_kernels_are_compiled_without_fast_math():
                 found += 1
                 assert not obj.targetoptions.get("fastmath"), obj
     assert found >= 20
-    assert visloc.core.rounding.JIT["fastmath"] is False
+    assert visloc.core.compiled.rounding.JIT["fastmath"] is False
 
 
 # ----------------------------------------------------------------------- boundary checks

@@ -10,7 +10,7 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from visloc.core.geometry import segments_cross_exact as segments_intersect_exact
+from visloc.core.compiled.geometry import segments_cross_exact as segments_intersect_exact
 from visloc.estimate.config import Estimator
 from visloc.maps.builtins import BUILTIN_NAMES, PAPER_COUNTS, builtin_environment
 from visloc.sim import (

@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from visloc.core import index
+from visloc.core.compiled import index
 
 
 def _walk(grid, cells, order_x, up, stamp, gen):

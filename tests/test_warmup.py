@@ -75,17 +75,19 @@ def test_package_names_load_on_first_use():
         assert set(mod.__all__) <= set(dir(mod))
         with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
             mod.no_such_name  # noqa: B018
-    from visloc.core import Occlusion, kernels
+    from visloc.core import Occlusion, compiled
+    from visloc.core.compiled import kernels
     from visloc.core.separators import Occlusion as defined
 
-    assert Occlusion is defined and kernels.__name__ == "visloc.core.kernels"
+    assert Occlusion is defined and compiled.__name__ == "visloc.core.compiled"
+    assert kernels.__name__ == "visloc.core.compiled.kernels"
     assert visloc.Team is importlib.import_module("visloc.estimate.team").Team
 
 
 # ----------------------------------------------------------------------------- kernel groups
 
 def test_groups_for_each_estimator(monkeypatch):
-    import visloc.core.threads as threads
+    import visloc.core.compiled.threads as threads
     from visloc.cli.checks import kernel_groups
     from visloc.core.warmup import GROUPS, groups_for
     from visloc.estimate.config import Estimator
@@ -273,7 +275,7 @@ def test_no_writable_cache_directory_compiles_without_the_cache(tmp_path):
     sources, nor a user cache, and no ``NUMBA_CACHE_DIR``): Numba refuses cached functions
     (``RuntimeError: cannot cache function``, issue 26); visloc warns once and compiles
     without the disk cache."""
-    from visloc.core.rounding import KERNEL_FOLDERS
+    from visloc.core.compiled.rounding import KERNEL_FOLDERS
 
     copy = tmp_path / "site" / "visloc"
     shutil.copytree(SRC / "visloc", copy, ignore=shutil.ignore_patterns("__pycache__"))
@@ -284,7 +286,7 @@ def test_no_writable_cache_directory_compiles_without_the_cache(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env.update(PYTHONPATH=str(copy.parent), HOME=str(home), XDG_CACHE_HOME=str(home / "c"))
     r = subprocess.run([sys.executable, "-c",
-                        "from visloc.core import rounding\n"
+                        "from visloc.core.compiled import rounding\n"
                         "print(rounding.JIT['cache'], rounding.next_up(1.0) > 1.0)"],
                        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
     assert r.returncode == 0, r.stderr

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from visloc.core import occlusion
 from visloc.core.boxes import as_segments, check_pairs
+from visloc.core.compiled import occlusion
 from visloc.core.separators import Occlusion
 
 __all__ = ["contract_visible", "contract_hidden", "candidates"]

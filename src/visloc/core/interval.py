@@ -21,8 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numba import vectorize
 
-from visloc.core import rounding as _r
-from visloc.core.rounding import INF, JIT, rounds_to_nearest
+from visloc.core.compiled import rounding as _r
+from visloc.core.compiled.rounding import INF, JIT, rounds_to_nearest
 
 _UFUNC = dict(cache=JIT["cache"])
 

@@ -60,7 +60,7 @@ class Region(Prior):
         return out
 
     def form(self) -> tuple:
-        from visloc.core.fixpoint import NO_PRIOR
+        from visloc.core.compiled.fixpoint import NO_PRIOR
 
         return (self.box,) + NO_PRIOR[1:]
 
@@ -79,22 +79,22 @@ class FreeSpace(Prior):
     polygons would drop their crossings (unsound), so only exact unions should claim it."""
 
     def __init__(self, polygons, disjoint: bool = False) -> None:
-        from visloc.core import freespace
+        from visloc.core.compiled import freespace
 
         self.polygons = freespace.as_polygons(polygons)
         self.disjoint = bool(disjoint)
         self._data = freespace.pack(self.polygons, self.disjoint)
 
     def _contract(self, boxes):
-        from visloc.core import freespace
-        from visloc.core.rounding import rounds_to_nearest
+        from visloc.core.compiled import freespace
+        from visloc.core.compiled.rounding import rounds_to_nearest
 
         if not self.polygons:
             return boxes.copy()
         return freespace.contract_free(boxes, *self._data, rounds_to_nearest())
 
     def form(self) -> tuple:
-        from visloc.core.fixpoint import NO_PRIOR
+        from visloc.core.compiled.fixpoint import NO_PRIOR
 
         return (NO_PRIOR[0],) + self._data
 

@@ -40,10 +40,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from visloc.core import kernels
 from visloc.core.boxes import as_segments, check_pairs, restore_shape
+from visloc.core.compiled import kernels
+from visloc.core.compiled.rounding import rounds_to_nearest
 from visloc.core.interval import add_down, add_up, empty_boxes, hull
-from visloc.core.rounding import rounds_to_nearest
 
 __all__ = ["Separator", "Condition", "Compiled", "Occlusion", "MaxRange", "FieldOfView",
            "MeasuredBearing", "MeasuredRange", "All", "Any", "Not", "VisibilityModel",

@@ -39,7 +39,7 @@ class KernelGroup:
 
 def _tiny():
     """Two boxes apart, a wall between them, the FPU's rounding mode."""
-    from visloc.core.rounding import rounds_to_nearest
+    from visloc.core.compiled.rounding import rounds_to_nearest
 
     box = np.array([[[0.0, 1.0], [0.0, 1.0]]])
     seg = np.array([[[2.0, -1.0], [2.0, 5.0]]])
@@ -47,7 +47,7 @@ def _tiny():
 
 
 def _compile_model() -> None:
-    from visloc.core import kernels
+    from visloc.core.compiled import kernels
 
     box, far, seg, nearest = _tiny()
     for seen in (True, False):
@@ -63,7 +63,7 @@ def _prior_form():
 
 
 def _fixpoint_call(q) -> None:
-    from visloc.core import fixpoint, kernels
+    from visloc.core.compiled import fixpoint, kernels
 
     box, far, seg, nearest = _tiny()
     pairs = np.concatenate([box, far])
@@ -79,7 +79,7 @@ def _compile_fixpoint() -> None:
 
 
 def _compile_priors() -> None:
-    from visloc.core import fixpoint
+    from visloc.core.compiled import fixpoint
     from visloc.core.priors import FreeSpace
 
     box, far, _, nearest = _tiny()
@@ -90,7 +90,7 @@ def _compile_priors() -> None:
 
 
 def _compile_paper() -> None:
-    from visloc.core import kernels
+    from visloc.core.compiled import kernels
 
     box, far, seg, nearest = _tiny()
     pairs = np.concatenate([box, far])
@@ -100,7 +100,7 @@ def _compile_paper() -> None:
 
 
 def _compile_relaxed() -> None:
-    from visloc.core import fixpoint
+    from visloc.core.compiled import fixpoint
 
     _fixpoint_call(1)
     box, far, _, _ = _tiny()
@@ -110,7 +110,7 @@ def _compile_relaxed() -> None:
 
 
 def _compile_threads() -> None:
-    from visloc.core import kernels
+    from visloc.core.compiled import kernels
 
     box, far, seg, nearest = _tiny()
     box, far = np.concatenate([box, box]), np.concatenate([far, far])
@@ -122,21 +122,22 @@ def _compile_threads() -> None:
 #: The kernel groups, in the order :func:`warm_up` compiles them.
 GROUPS: dict[str, KernelGroup] = {g.name: g for g in (
     KernelGroup("model", "the visibility model over pairs",
-                (("visloc.core.kernels", "_pairs_serial"), ("visloc.core.index", "_fill")),
+                (("visloc.core.compiled.kernels", "_pairs_serial"),
+                 ("visloc.core.compiled.index", "_fill")),
                 _compile_model),
     KernelGroup("fixpoint", "the fixpoint sweeps",
-                (("visloc.core.fixpoint", "_finish"),), _compile_fixpoint),
+                (("visloc.core.compiled.fixpoint", "_finish"),), _compile_fixpoint),
     KernelGroup("priors", "the priors (region, free space)",
-                (("visloc.core.fixpoint", "_prior_all"), ("visloc.core.freespace",
+                (("visloc.core.compiled.fixpoint", "_prior_all"), ("visloc.core.compiled.freespace",
                                                           "contract_free")),
                 _compile_priors),
     KernelGroup("paper", "the paper's sequential pass",
-                (("visloc.core.kernels", "_paper_pass"),), _compile_paper),
+                (("visloc.core.compiled.kernels", "_paper_pass"),), _compile_paper),
     KernelGroup("relaxed", "the q-relaxed sweeps",
-                (("visloc.core.fixpoint", "_finish_relaxed"),
-                 ("visloc.core.fixpoint", "_combine_latest")), _compile_relaxed),
+                (("visloc.core.compiled.fixpoint", "_finish_relaxed"),
+                 ("visloc.core.compiled.fixpoint", "_combine_latest")), _compile_relaxed),
     KernelGroup("threads", "the threaded pair loops",
-                (("visloc.core.kernels", "_pairs_parallel"),), _compile_threads),
+                (("visloc.core.compiled.kernels", "_pairs_parallel"),), _compile_threads),
 )}
 
 #: Every group's kernels (module, name).
@@ -150,8 +151,8 @@ def groups_for(mode: str = "fixpoint", outliers: int = 0, priors: bool = True,
     largest batch of pairs it contracts at once (the threaded loop when threads would run
     it, :func:`visloc.core.threads.use_threads`). A kernel left out is still compiled on its
     first call if it is ever needed: only the timing changes, never a result."""
-    from visloc.core.kernels import PARALLEL_MIN
-    from visloc.core.threads import use_threads
+    from visloc.core.compiled.kernels import PARALLEL_MIN
+    from visloc.core.compiled.threads import use_threads
 
     names = ["model", "paper" if mode == "paper" else "fixpoint"]
     if priors:

@@ -18,8 +18,8 @@ import math
 import numpy as np
 from numba import njit
 
-from visloc.core import rounding as _r
-from visloc.core.rounding import JIT, rounds_to_nearest
+from visloc.core.compiled import rounding as _r
+from visloc.core.compiled.rounding import JIT, rounds_to_nearest
 
 __all__ = ["MotionModel", "check_vector", "warm_up"]
 

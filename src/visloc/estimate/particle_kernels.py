@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from visloc.core.rounding import JIT
+from visloc.core.compiled.rounding import JIT
 
 __all__ = ["propagate", "paired", "weigh", "confine", "resample", "moments"]
 

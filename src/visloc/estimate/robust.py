@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from visloc.core.compiled.relaxed import exact_hull, per_axis_hull
+from visloc.core.compiled.rounding import INF
 from visloc.core.interval import intersect, is_empty
-from visloc.core.relaxed import exact_hull, per_axis_hull
-from visloc.core.rounding import INF
 
 __all__ = ["relaxed_intersection", "relaxed_hull", "combine", "warm_up"]
 
@@ -113,7 +113,7 @@ def warm_up() -> None:
     (:func:`relaxed_intersection` compiles on its first call)."""
     b = np.array([[[0.0, 1.0], [0.0, 1.0]]] * 2)
     relaxed_hull(b, np.array([0, 0]), 1, 1)
-    from visloc.core.fixpoint import combine_latest
+    from visloc.core.compiled.fixpoint import combine_latest
 
     one = np.zeros(1, np.int64)
     combine_latest(b, b, np.zeros(2, np.bool_), one, one + 1, b[:1], b[:1], 1)

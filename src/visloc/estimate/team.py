@@ -28,7 +28,7 @@ from dataclasses import replace
 import numpy as np
 
 from visloc.core.boxes import check_boxes
-from visloc.core.fixpoint import combine_latest
+from visloc.core.compiled.fixpoint import combine_latest
 from visloc.core.interval import boxes_around, iadd, intersect, is_empty, width
 from visloc.core.priors import AllPriors, Prior, Region
 from visloc.core.separators import All, MeasuredBearing, MeasuredRange, Separator

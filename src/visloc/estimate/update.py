@@ -25,10 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from visloc.core import fixpoint as core_fixpoint
+from visloc.core.compiled import fixpoint as core_fixpoint
+from visloc.core.compiled.rounding import rounds_to_nearest
 from visloc.core.interval import is_empty
 from visloc.core.priors import Prior
-from visloc.core.rounding import rounds_to_nearest
 from visloc.core.separators import COMPILED, Separator
 from visloc.estimate.events import Event
 from visloc.estimate.robust import combine

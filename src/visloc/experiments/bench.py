@@ -368,7 +368,7 @@ def peak_rss_mib() -> float:
 
 def _timed_iteration(team: Team, m, vis) -> dict:
     """``team.predict`` + ``team.update``: wall seconds, kernel seconds, sweeps, work."""
-    from visloc.core import kernels
+    from visloc.core.compiled import kernels
 
     before = dict(kernels.STATS)
     t0 = time.perf_counter()
@@ -401,7 +401,7 @@ def scaling_cell(robots: int, segments: int, *, seed: int = 0, warmup: int = 20,
     """
     from numba import get_num_threads
 
-    from visloc.core import kernels
+    from visloc.core.compiled import kernels
     from visloc.core.warmup import warm_up
     from visloc.sim import Simulator
 

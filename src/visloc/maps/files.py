@@ -55,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from visloc.core.geometry import orient_exact, segments_cross_exact
+from visloc.core.compiled.geometry import orient_exact, segments_cross_exact
 from visloc.errors import UserError
 from visloc.maps.builtins import BUILTIN_NAMES, builtin_environment
 from visloc.maps.environment import Environment

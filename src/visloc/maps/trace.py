@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from visloc.core.rounding import JIT
+from visloc.core.compiled.rounding import JIT
 
 __all__ = ["cell_polygons", "cell_rings"]
 

@@ -52,10 +52,10 @@ from fractions import Fraction
 import numpy as np
 from numba import njit
 
-from visloc.core.crossings import hits_any, pair_hits
-from visloc.core.geometry import orient_sign_scalar
-from visloc.core.index import cell, grid_for, visit_column
-from visloc.core.rounding import JIT
+from visloc.core.compiled.crossings import hits_any, pair_hits
+from visloc.core.compiled.geometry import orient_sign_scalar
+from visloc.core.compiled.index import cell, grid_for, visit_column
+from visloc.core.compiled.rounding import JIT
 from visloc.maps.environment import Environment
 
 #: The sensor error models (``errors=``): see the module docstring.

@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from visloc.core.crossings import hits_any
+from visloc.core.compiled.crossings import hits_any
 from visloc.estimate import update
 from visloc.estimate.motion import check_vector
 from visloc.maps.environment import Environment
@@ -201,7 +201,7 @@ class Witnesses:
 
 def _pair_hits(pos: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """``(n, n)`` bool: the segment between robots i and j meets an edge (diagonal False)."""
-    from visloc.core.crossings import pair_hits
+    from visloc.core.compiled.crossings import pair_hits
 
     out = pair_hits(pos, edges)
     np.fill_diagonal(out, False)

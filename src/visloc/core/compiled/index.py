@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from visloc.core.rounding import INF, JIT
+from visloc.core.compiled.rounding import INF, JIT
 
 __all__ = ["MARGIN", "TINY_SEGMENT", "Grid", "build", "grid_for", "cell", "column_bounds",
            "segment_yrange", "cells_of_segment", "visit_column"]

@@ -20,10 +20,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from visloc.core.geometry import orient_sign, orient_sign_scalar, segments_cross_exact
-from visloc.core.index import MARGIN, cell, column_bounds, grid_for, segment_yrange, visit_column
-from visloc.core.rounding import JIT
-from visloc.core.threads import use_threads
+from visloc.core.compiled.geometry import orient_sign, orient_sign_scalar, segments_cross_exact
+from visloc.core.compiled.index import (
+    MARGIN,
+    cell,
+    column_bounds,
+    grid_for,
+    segment_yrange,
+    visit_column,
+)
+from visloc.core.compiled.rounding import JIT
+from visloc.core.compiled.threads import use_threads
 
 __all__ = ["meets_certified", "first_hit", "hits_any", "pair_hits"]
 

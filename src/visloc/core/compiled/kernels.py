@@ -56,13 +56,13 @@ import time
 import numpy as np
 from numba import get_num_threads, njit, prange, set_parallel_chunksize
 
-from visloc.core.fov import cone_angles, fov_pair
-from visloc.core.index import grid_for
-from visloc.core.measured import bearing_cone, measured
-from visloc.core.occlusion import occlusion_pair, segment_scale, workspace
-from visloc.core.range import range_pair
-from visloc.core.rounding import INF, JIT, nan_max, nan_min
-from visloc.core.threads import use_threads
+from visloc.core.compiled.fov import cone_angles, fov_pair
+from visloc.core.compiled.index import grid_for
+from visloc.core.compiled.measured import bearing_cone, measured
+from visloc.core.compiled.occlusion import occlusion_pair, segment_scale, workspace
+from visloc.core.compiled.range import range_pair
+from visloc.core.compiled.rounding import INF, JIT, nan_max, nan_min
+from visloc.core.compiled.threads import use_threads
 
 __all__ = ["Model", "model_of", "OCCLUSION", "RANGE", "FOV", "RING", "BEARING", "ROW", "condition",
            "directional", "model_pair", "model_both", "contract_pairs", "paper_pass",
@@ -661,7 +661,7 @@ def warm_parallel() -> None:
     """Compile (or load) the threaded pair loops now (batches below :data:`PARALLEL_MIN`
     pairs, as in a warm-up on tiny inputs, use the one-thread loop only), and
     :func:`sweep`'s."""
-    from visloc.core.rounding import rounds_to_nearest
+    from visloc.core.compiled.rounding import rounds_to_nearest
 
     box = np.array([[[0.0, 1.0], [0.0, 1.0]]] * 2)
     seg = np.array([[[2.0, -1.0], [2.0, 5.0]]])

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from visloc.core.rounding import INF, JIT
+from visloc.core.compiled.rounding import INF, JIT
 
 __all__ = ["per_axis_hull", "exact_hull", "exact_hull_one"]
 

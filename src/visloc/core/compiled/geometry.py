@@ -16,7 +16,7 @@ from fractions import Fraction
 import numpy as np
 from numba import njit, vectorize
 
-from visloc.core.rounding import JIT, ORIENT_ERRBOUND, TINY
+from visloc.core.compiled.rounding import JIT, ORIENT_ERRBOUND, TINY
 
 __all__ = ["orient_sign_scalar", "orient_sign", "orient_exact", "segments_cross_exact",
            "segments_cross", "vertices", "segment_boxes"]

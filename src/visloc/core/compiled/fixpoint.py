@@ -23,11 +23,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from visloc.core import kernels
-from visloc.core.freespace import free_one
-from visloc.core.kernels import scatter
-from visloc.core.relaxed import exact_hull_one
-from visloc.core.rounding import INF, JIT
+from visloc.core.compiled import kernels
+from visloc.core.compiled.freespace import free_one
+from visloc.core.compiled.kernels import scatter
+from visloc.core.compiled.relaxed import exact_hull_one
+from visloc.core.compiled.rounding import INF, JIT
 
 __all__ = ["PriorForm", "fixpoint", "contract_prior", "NO_PRIOR"]
 

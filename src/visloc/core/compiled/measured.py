@@ -24,8 +24,8 @@ from __future__ import annotations
 
 from numba import njit
 
-from visloc.core.fov import cone_angles
-from visloc.core.rounding import JIT, add_dn, add_up
+from visloc.core.compiled.fov import cone_angles
+from visloc.core.compiled.rounding import JIT, add_dn, add_up
 
 __all__ = ["bearing_cone", "measured"]
 

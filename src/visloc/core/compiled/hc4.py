@@ -20,8 +20,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from visloc.core.compiled.rounding import (
+    INF,
+    JIT,
+    add_dn,
+    add_up,
+    dn,
+    min_product,
+    nan_max,
+    nan_min,
+    up,
+)
 from visloc.core.interval import iadd, intersect, isub
-from visloc.core.rounding import INF, JIT, add_dn, add_up, dn, min_product, nan_max, nan_min, up
 
 __all__ = ["contract_add", "halfplane", "polygon"]
 

@@ -44,15 +44,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from visloc.core.geometry import orient_sign_scalar
-from visloc.core.index import cell, column_bounds, visit_column
-from visloc.core.rounding import INF, JIT, nan_max, nan_min
-from visloc.core.ulp import (
+from visloc.core.compiled.geometry import orient_sign_scalar
+from visloc.core.compiled.index import cell, column_bounds, visit_column
+from visloc.core.compiled.rounding import (
+    INF,
+    JIT,
     add_dn,
     add_up,
     div_lo_hi,
     min_product,
     mul_lo_hi,
+    nan_max,
+    nan_min,
     next_dn,
     next_up,
 )

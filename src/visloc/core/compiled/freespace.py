@@ -35,8 +35,8 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit
 
-from visloc.core.geometry import orient_sign_scalar
-from visloc.core.rounding import INF, JIT, add_dn, add_up, div_lo_hi, mul_lo_hi
+from visloc.core.compiled.geometry import orient_sign_scalar
+from visloc.core.compiled.rounding import INF, JIT, add_dn, add_up, div_lo_hi, mul_lo_hi
 
 __all__ = ["CHUNK", "as_polygons", "pack", "free_one", "contract_free"]
 

@@ -22,10 +22,9 @@ import math
 
 from numba import njit
 
-from visloc.core.rounding import INF, JIT
-from visloc.core.ulp import add_dn, add_up
-from visloc.core.ulp import next_dn as dn
-from visloc.core.ulp import next_up as up
+from visloc.core.compiled.rounding import INF, JIT, add_dn, add_up
+from visloc.core.compiled.rounding import next_dn as dn
+from visloc.core.compiled.rounding import next_up as up
 
 __all__ = ["range_pair"]
 

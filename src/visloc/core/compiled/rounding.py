@@ -46,7 +46,7 @@ ORIENT_ERRBOUND = 2.0 * (3.0 + 16.0 * 2.0**-53) * 2.0**-53
 TINY = 1e-290
 
 #: The folders of visloc whose modules define compiled functions.
-KERNEL_FOLDERS = ("core", "estimate", "sim")
+KERNEL_FOLDERS = ("core", "core/compiled", "estimate", "sim")
 
 
 def disk_cache_available() -> bool:
@@ -59,7 +59,7 @@ def disk_cache_available() -> bool:
     import pathlib
     import warnings
 
-    root = pathlib.Path(__file__).resolve().parent.parent
+    root = pathlib.Path(__file__).resolve().parents[2]
     for folder in KERNEL_FOLDERS:
         source = root / folder / "__init__.py"
         probe: dict = {}

@@ -31,9 +31,9 @@ import math
 
 from numba import njit
 
-from visloc.core.occlusion import halfplane as box_halfplane
-from visloc.core.occlusion import polygon as box_polygon
-from visloc.core.rounding import INF, JIT, TRIG_SLACK, add_dn, add_up, dn, mul_lo_hi, up
+from visloc.core.compiled.occlusion import halfplane as box_halfplane
+from visloc.core.compiled.occlusion import polygon as box_polygon
+from visloc.core.compiled.rounding import INF, JIT, TRIG_SLACK, add_dn, add_up, dn, mul_lo_hi, up
 
 __all__ = ["cone_angles", "fov_pair"]
 
