@@ -8,11 +8,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from visloc.core.compiled.hc4 import contract_add
 from visloc.core.interval import (
     boxes_around,
     canonical,
     contains,
+    contract_add,
     empty_boxes,
     hull,
     hull_reduce,

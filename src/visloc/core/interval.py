@@ -30,7 +30,7 @@ __all__ = [
     "down", "up", "add_down", "add_up", "sub_down", "sub_up",
     "interval", "iadd", "isub", "ineg", "imul", "idiv", "icos", "isin", "iscale",
     "width", "is_empty", "hull", "hull_reduce", "intersect", "empty_boxes", "contains",
-    "boxes_around", "canonical",
+    "boxes_around", "canonical", "contract_add",
 ]
 
 
@@ -256,3 +256,18 @@ def boxes_around(points, half_width) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64)
     h = np.asarray(half_width, dtype=np.float64)
     return np.stack([sub_down(points, h), add_up(points, h)], axis=-1)
+
+
+def contract_add(x1, x2, x3):
+    """HC4 on ``x1 = x2 + x3`` (the paper's CSP example, Section II-A).
+
+    Forward ``[x1] ∩= [x2] + [x3]``, then backward ``[x2] ∩= [x1] - [x3]`` and
+    ``[x3] ∩= [x1] - [x2]``. Intervals are ``(..., 2)`` arrays; returns the three contracted.
+    """
+    x1 = np.asarray(x1, dtype=np.float64)
+    x2 = np.asarray(x2, dtype=np.float64)
+    x3 = np.asarray(x3, dtype=np.float64)
+    x1 = intersect(x1, iadd(x2, x3))
+    x2 = intersect(x2, isub(x1, x3))
+    x3 = intersect(x3, isub(x1, x2))
+    return x1, x2, x3

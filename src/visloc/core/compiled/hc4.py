@@ -1,4 +1,4 @@
-"""Forward/backward (HC4) contraction of affine constraints, and the paper's CSP example.
+"""Forward/backward (HC4) contraction of affine constraints, compiled.
 
 The visibility contractors reduce to affine constraints ``a x + b y + c <= 0`` on a box
 ``[x] x [y]``: ``orient(p, q, x)`` is affine in ``x`` for fixed points ``p, q`` (paper
@@ -12,7 +12,9 @@ sound for the exact constraint. In the compiled functions a constraint is a ``(3
 - :func:`polygon`: HC4 alone is not exact on an intersection of half-planes (a corner cut by
   two constraints together is missed); adding the pairwise Fourier-Motzkin eliminations
   (the exact projection of a 2-D polygon on each axis) first makes it exact.
-- :func:`contract_add`: HC4 on ``x1 = x2 + x3`` over arrays (paper Section II-A).
+
+The paper's CSP example over arrays, HC4 on ``x1 = x2 + x3``, is
+:func:`visloc.core.interval.contract_add`.
 """
 
 from __future__ import annotations
@@ -31,24 +33,8 @@ from visloc.core.compiled.rounding import (
     nan_min,
     up,
 )
-from visloc.core.interval import iadd, intersect, isub
 
-__all__ = ["contract_add", "halfplane", "polygon"]
-
-
-def contract_add(x1, x2, x3):
-    """HC4 on ``x1 = x2 + x3`` (the paper's CSP example, Section II-A).
-
-    Forward ``[x1] ∩= [x2] + [x3]``, then backward ``[x2] ∩= [x1] - [x3]`` and
-    ``[x3] ∩= [x1] - [x2]``. Intervals are ``(..., 2)`` arrays; returns the three contracted.
-    """
-    x1 = np.asarray(x1, dtype=np.float64)
-    x2 = np.asarray(x2, dtype=np.float64)
-    x3 = np.asarray(x3, dtype=np.float64)
-    x1 = intersect(x1, iadd(x2, x3))
-    x2 = intersect(x2, isub(x1, x3))
-    x3 = intersect(x3, isub(x1, x2))
-    return x1, x2, x3
+__all__ = ["halfplane", "polygon"]
 
 
 @njit(**JIT)
