@@ -2,7 +2,7 @@
 
 Run ``python tests/coldstart.py [ROBOTS]``: in a new process with an empty
 ``NUMBA_CACHE_DIR`` it times, one after the other, the imports (the eagerly compiled
-ufuncs of :mod:`visloc.core.interval` and :mod:`visloc.core.geometry`), each kernel group
+ufuncs of :mod:`visloc.core.interval` and :mod:`visloc.core.compiled.geometry`), each kernel group
 of the default estimator (:data:`visloc.core.warmup.GROUPS`), then two steps of the default
 run (the simulator and the motion model), then the other groups; prints one line each and
 the CPU seconds (user + system), which do not depend on the machine's load the way the wall

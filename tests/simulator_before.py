@@ -19,7 +19,7 @@ __all__ = ["Simulator", "Measurement", "true_visibility", "segments_hit_any",
 def segments_hit_any(a: np.ndarray, b: np.ndarray, segs: np.ndarray) -> np.ndarray:
     """For each query segment ``[a_k, b_k]`` (``(p, 2)`` each): does it meet any of ``segs``?
 
-    Closed-segment intersection, exact (:func:`visloc.core.geometry.segments_cross`).
+    Closed-segment intersection, exact (:func:`visloc.core.compiled.geometry.segments_cross`).
     """
     return segments_cross(a, b, segs).any(axis=1)
 

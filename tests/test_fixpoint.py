@@ -1,4 +1,4 @@
-"""The compiled fixpoint (visloc.core.fixpoint) against the NumPy loop of update.fixpoint,
+"""The compiled fixpoint (visloc.core.compiled.fixpoint) against the NumPy loop of update.fixpoint,
 the compiled prior form against Prior.contract, the compiled motion step against the
 interval formula: the same floats, and the same events."""
 

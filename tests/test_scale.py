@@ -1,6 +1,7 @@
 """The speed-ups of issue 15 change no result: bit steps, rows, grid candidates, threads.
 
-Oracles: ``numpy.nextafter`` and the functions of ``visloc.core.rounding`` / ``hc4`` (for the
+Oracles: ``numpy.nextafter`` and the functions of ``visloc.core.compiled.rounding`` /
+``hc4`` (for the
 scalar steps), the row kernels and candidate scan as they were before (``kernels_before``,
 kept verbatim in the test tree), and kernel batches of short real runs recorded with the
 code before the change (``data/kernels_before.npz``).
@@ -67,7 +68,7 @@ def _nx_up(x):
 
 
 def _old_add(a, b, nearest, lower):
-    """The sums of ``visloc.core.rounding`` as they were, on ``numpy.nextafter``."""
+    """The sums of ``visloc.core.compiled.rounding`` as they were, on ``numpy.nextafter``."""
     a, b = np.float64(a), np.float64(b)
     s = a + b
     if np.isinf(a) or np.isinf(b):

@@ -167,7 +167,7 @@ def test_the_kernels_checked_for_a_cache_are_compiled_ones():
         for module, attr in group.kernels:
             disp = getattr(importlib.import_module(module), attr)
             assert hasattr(disp, "py_func") and disp.signatures, (module, attr)
-    disp = importlib.import_module("visloc.core.kernels")._pairs_parallel
+    disp = importlib.import_module("visloc.core.compiled.kernels")._pairs_parallel
     assert hasattr(disp, "py_func")
     assert kernels_cached([g for g in GROUPS if g != "threads"]) is True
 

@@ -2,16 +2,16 @@
 
 Nothing here knows about robots, maps or files: plain arrays in, plain arrays out.
 
-- :mod:`~visloc.core.rounding`: outward-rounded scalar arithmetic and the error bounds;
+- :mod:`~visloc.core.compiled.rounding`: outward-rounded scalar arithmetic and the error bounds;
 - :mod:`~visloc.core.interval`: interval arithmetic over arrays (boxes ``(..., 2, 2)``);
-- :mod:`~visloc.core.geometry`: the orientation predicate and segment crossings;
-- :mod:`~visloc.core.hc4`: forward/backward contraction of affine constraints;
-- :mod:`~visloc.core.occlusion`, :mod:`~visloc.core.range`, :mod:`~visloc.core.fov`: the
-  built-in separators' kernels;
-- :mod:`~visloc.core.kernels`: the compiled model over batches of pairs;
-  :mod:`~visloc.core.fixpoint`: the compiled fixpoint update;
+- :mod:`~visloc.core.compiled.geometry`: the orientation predicate and segment crossings;
+- :mod:`~visloc.core.compiled.hc4`: forward/backward contraction of affine constraints;
+- :mod:`~visloc.core.compiled.occlusion`, :mod:`~visloc.core.compiled.range`,
+  :mod:`~visloc.core.compiled.fov`: the built-in separators' kernels;
+- :mod:`~visloc.core.compiled.kernels`: the compiled model over batches of pairs;
+  :mod:`~visloc.core.compiled.fixpoint`: the compiled fixpoint update;
 - :mod:`~visloc.core.conditions`: the condition table and :class:`SensorSpec` (a sensor's
-  conditions by kind, as data); :mod:`~visloc.core.measured`: the per-reading conditions;
+  conditions by kind, as data); :mod:`~visloc.core.compiled.measured`: the per-reading conditions;
 - :mod:`~visloc.core.separators`: :class:`Separator`, :class:`Occlusion`, :class:`MaxRange`,
   :class:`FieldOfView`, :class:`MeasuredBearing`, :class:`MeasuredRange` and the algebra
   :class:`All` (``&``), :class:`Any` (``|``), :class:`Not` (``~``);

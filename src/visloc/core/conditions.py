@@ -51,7 +51,7 @@ class Kind:
     ``reading``: the names of its per-reading parameters (a measured bearing's or range's
     ``lo``, ``hi``: given with each reading, per pair and step, not in the spec; empty for
     a condition of the sensor alone). Such a condition holds for the measurement a reading
-    carries and is absent from a reading that carries none (:mod:`visloc.core.measured`);
+    carries and is absent from a reading that carries none (:mod:`visloc.core.compiled.measured`);
     the simulated sensor's test of it is True everywhere (it measures the truth)."""
 
     name: str

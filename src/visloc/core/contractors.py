@@ -7,7 +7,7 @@ the new ``[x1]``. :func:`contract_hidden` (Algorithm 2, line 9): ``x1`` does not
 the segment between them crosses some segment: ``[x1]`` becomes the hull of its points in the
 penumbra of ``[x2]`` behind some segment. Both repeat their two phases while the pair
 changes, at most ``rounds`` times. The maths and the exactness argument are in
-:mod:`visloc.core.occlusion`; these are the one compiled implementation, through
+:mod:`visloc.core.compiled.occlusion`; these are the one compiled implementation, through
 :class:`visloc.core.separators.Occlusion`.
 
 Shapes: ``b1``, ``b2`` are ``(2, 2)`` or ``(p, 2, 2)`` (leading shapes broadcast; each output
@@ -54,7 +54,8 @@ def candidates(b1, b2, segments) -> np.ndarray:
     """Boolean ``(p, m)``: segment ``k`` may meet the convex hull of ``[x1_i] ∪ [x2_i]``.
 
     False only when a separating axis is found with a margin far above rounding error
-    (:data:`visloc.core.occlusion.PRUNE_MARGIN`), so a segment that meets the hull is always
+    (:data:`visloc.core.compiled.occlusion.PRUNE_MARGIN`), so a segment that meets the hull is
+    always
     kept. Pairs with an infinite bound keep every segment.
     """
     X, Y, finite = check_pairs(b1, b2)

@@ -35,7 +35,7 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------- rounding
-# The array forms of the scalar rules of :mod:`visloc.core.rounding` (one implementation).
+# The array forms of the scalar rules of :mod:`visloc.core.compiled.rounding` (one implementation).
 @vectorize(["float64(float64)"], **_UFUNC)
 def down(x):
     """The next float below ``x`` (``-inf`` stays ``-inf``)."""
@@ -173,14 +173,14 @@ def _sin_hi(lo, hi):
 
 def icos(a) -> np.ndarray:
     """Enclosure of ``{cos t : t in [a]}`` (maximum at ``2k pi``, minimum at ``(2k+1) pi``;
-    :func:`visloc.core.rounding.cos_lo_hi`)."""
+    :func:`visloc.core.compiled.rounding.cos_lo_hi`)."""
     a = np.asarray(a, dtype=np.float64)
     return np.stack([_cos_lo(a[..., 0], a[..., 1]), _cos_hi(a[..., 0], a[..., 1])], axis=-1)
 
 
 def isin(a) -> np.ndarray:
     """Enclosure of ``{sin t : t in [a]}`` (maximum at ``pi/2 + 2k pi``, minimum at
-    ``-pi/2``; :func:`visloc.core.rounding.sin_lo_hi`)."""
+    ``-pi/2``; :func:`visloc.core.compiled.rounding.sin_lo_hi`)."""
     a = np.asarray(a, dtype=np.float64)
     return np.stack([_sin_lo(a[..., 0], a[..., 1]), _sin_hi(a[..., 0], a[..., 1])], axis=-1)
 

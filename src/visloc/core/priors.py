@@ -6,7 +6,7 @@ can be. Priors compose with ``&`` (:class:`AllPriors`: applied in turn).
 - :class:`Region`: robots stay inside the map's rectangle ``bounds``: ``[x] ∩ bounds``.
 - :class:`FreeSpace`: robots never enter the interiors of some closed polygons, possibly
   with holes (the solid region bounded by E+: the "not seen" contractor already assumes
-  it): the exact hull of ``[x] \\ ∪ int(P)``, compiled (:mod:`visloc.core.freespace`).
+  it): the exact hull of ``[x] \\ ∪ int(P)``, compiled (:mod:`visloc.core.compiled.freespace`).
 
 An emptied box means the robot cannot be anywhere the prior allows: the data contradict the
 model (the estimator reports it, never hides it).
@@ -34,7 +34,7 @@ class Prior:
         raise NotImplementedError
 
     def form(self) -> tuple | None:
-        """The compiled form (:data:`visloc.core.fixpoint.PriorForm`: a region, then free
+        """The compiled form (:data:`visloc.core.compiled.fixpoint.PriorForm`: a region, then free
         space), giving the same floats as :meth:`contract`; ``None`` when this prior has
         none (a Python prior, or built-in ones in another order)."""
         return None

@@ -12,7 +12,8 @@ turn) and ``~a`` (:class:`Not`: ``holds`` and ``fails`` swapped), composable wit
 built-in and Python separators alike (on the Python path, each built-in part compiled).
 
 Built-in separators (:class:`Occlusion`, :class:`MaxRange`, :class:`FieldOfView`) carry a
-:class:`Compiled` form, rows of the compiled condition table (:mod:`visloc.core.kernels`); a
+:class:`Compiled` form, rows of the compiled condition table
+(:mod:`visloc.core.compiled.kernels`); a
 conjunction of built-ins is one table, so it runs in one compiled call per batch
 (:data:`COMPILED` counts them). A separator written in Python subclasses
 :class:`Separator` and implements ``_holds`` and ``_fails`` on checked ``(p, 2, 2)`` arrays;
@@ -107,7 +108,7 @@ class Compiled:
 
     @property
     def model(self) -> kernels.Model:
-        """The kernels' :data:`~visloc.core.kernels.Model` ``(table, inner, outer)``."""
+        """The kernels' :data:`~visloc.core.compiled.kernels.Model` ``(table, inner, outer)``."""
         table = np.array(self.rows, dtype=np.float64).reshape(len(self.rows), kernels.ROW)
         return table, self.inner, self.outer
 
@@ -408,7 +409,7 @@ class Occlusion(Separator):
 
 class MaxRange(Separator):
     """A limited visibility range: ``holds`` ⇔ ``|x1 - x2| <= r`` (exact per pair up to the
-    hull; :mod:`visloc.core.range`)."""
+    hull; :mod:`visloc.core.compiled.range`)."""
 
     def __init__(self, r: float) -> None:
         r = float(r)
@@ -427,7 +428,7 @@ class FieldOfView(Separator):
     compass interval of the step, plus ``mount``, in radians: one offset, or one per robot).
     Directional: :meth:`~Separator.contract` needs the observers' axes
     (:meth:`axes`). Exact per pair up to the hull, for cones wider than π too (their
-    complement is the convex one; :mod:`visloc.core.fov`).
+    complement is the convex one; :mod:`visloc.core.compiled.fov`).
 
     A half-angle of at least ``math.pi`` (fl(π), a hair below π) is the whole circle, a
     360° camera (as ``--fov 360`` and the simulated sensor, whose bearings never exceed
@@ -472,8 +473,8 @@ class MeasuredBearing(Separator):
     """A measured bearing (DESIGN.md §10), a per-reading condition: robot i sees robot j at a
     bearing within ``[lo, hi]`` (radians, per reading: ``params``) of i's camera axis (its
     heading interval plus ``mount``). ``holds``: ``x_j − x_i`` in the cone
-    ``θ_lo + lo .. θ_hi + hi`` (the field-of-view kernels of :mod:`visloc.core.fov`, via
-    :mod:`visloc.core.measured`); ``fails``: outside ``θ_hi + lo .. θ_lo + hi``. A reading
+    ``θ_lo + lo .. θ_hi + hi`` (the field-of-view kernels of :mod:`visloc.core.compiled.fov`, via
+    :mod:`visloc.core.compiled.measured`); ``fails``: outside ``θ_hi + lo .. θ_lo + hi``. A reading
     without a measurement (NaN) leaves the condition out (holds: nothing removed, fails:
     empty). The estimator applies it to "seen" readings only (a detection's bearing)."""
 
@@ -491,7 +492,8 @@ class MeasuredBearing(Separator):
 class MeasuredRange(Separator):
     """A measured range (DESIGN.md §10), a per-reading condition: ``lo <= |x_j − x_i| <= hi``
     (metres, per reading: ``params``), the holds side of a max range ``hi`` and the fails
-    side of a max range ``lo`` (the range kernels, :mod:`visloc.core.range`); ``fails``: the
+    side of a max range ``lo`` (the range kernels, :mod:`visloc.core.compiled.range`);
+    ``fails``: the
     hull of ``|x_j − x_i| <= lo`` and ``>= hi``. Symmetric. A reading without a measurement
     (NaN) leaves the condition out. The estimator applies it to "seen" readings only."""
 

@@ -149,7 +149,8 @@ def groups_for(mode: str = "fixpoint", outliers: int = 0, priors: bool = True,
     """The groups an estimator uses: ``mode`` ``"fixpoint"`` or ``"paper"``, ``outliers``
     ``q`` (the relaxed sweeps when ``q >= 1``), ``priors`` (any prior), ``pairs`` the
     largest batch of pairs it contracts at once (the threaded loop when threads would run
-    it, :func:`visloc.core.threads.use_threads`). A kernel left out is still compiled on its
+    it, :func:`visloc.core.compiled.threads.use_threads`). A kernel left out is still
+    compiled on its
     first call if it is ever needed: only the timing changes, never a result."""
     from visloc.core.compiled.kernels import PARALLEL_MIN
     from visloc.core.compiled.threads import use_threads

@@ -12,7 +12,8 @@ covered by ``m`` intervals). ``q = 0`` is the plain intersection ``∩ B_k``.
 ``S_m = {x ∈ R^2 : #{k : x ∈ B_k} >= m}``, ``m = N − q``, which holds the truth (at most
 ``q`` boxes miss it) and lies inside the per-axis box of :func:`relaxed_intersection`. The
 kernels, and why the hull's sides are found among the boxes' endpoints, are in
-:mod:`visloc.core.relaxed` (the compiled fixpoint calls them directly). On the built-in maps
+:mod:`visloc.core.compiled.relaxed` (the compiled fixpoint calls them directly). On the
+built-in maps
 the two give the same boxes: one robot's contractions mostly cut single sides of its box.
 """
 

@@ -338,7 +338,8 @@ class Team:
         intersected with the robot's box, and at every step is combined with the robot's
         pair contractions of this step's update (``latest``: each pair's last result in the
         fixpoint, trusted pairs only) tolerating ``q - 1`` wrong readings, in one compiled
-        pass (:func:`visloc.core.fixpoint.combine_latest`): no contraction of its own. While
+        pass (:func:`visloc.core.compiled.fixpoint.combine_latest`): no contraction of its
+        own. While
         no robot has more than ``q - 1`` wrong readings at a step since the companions were reset,
         every ``S`` contains its truth (each result holds its robot's truth when the reading
         is right, the boxes holding theirs; by induction over steps); so an empty ``S`` proves

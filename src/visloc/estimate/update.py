@@ -163,11 +163,11 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
     ``apply``: ``(to_I, to_J)`` bool ``(p,)``: whether pair ``k``'s result is applied to
     ``I[k]`` / ``J[k]`` (default: both); a result not applied does not count in ``N``.
     ``compiled``: with a built-in model and prior and finite boxes, the whole fixpoint runs
-    compiled (:func:`visloc.core.fixpoint.fixpoint`: the same boxes and events as this
+    compiled (:func:`visloc.core.compiled.fixpoint.fixpoint`: the same boxes and events as this
     function's NumPy loop, which runs otherwise or with ``False``);
     ``hints``: for it, an int64 ``(n * n, 2)`` table kept by the caller from step to step
     (``-1`` at first; the occluding segment found for pair ``(i, j)`` in row ``i * n + j``:
-    the same boxes, faster; :func:`visloc.core.kernels.pair_results`).
+    the same boxes, faster; :func:`visloc.core.compiled.kernels.pair_results`).
     ``axes`` ``(n, 2)``, ``back``: a directional model's camera axes and reverse readings
     (:func:`ordered_readings`).
     ``latest``: ``(C1, C2)``, two float64 arrays ``(p, 2, 2)`` that receive, for ``q >= 1``,
@@ -268,7 +268,7 @@ def _direction(model: Separator, sel, I, J, axes, back) -> dict:
 def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps, apply,
                        table=None, axes=None, back=None, outliers=None, latest=None,
                        params=None):
-    """:func:`fixpoint` by :func:`visloc.core.fixpoint.fixpoint`."""
+    """:func:`fixpoint` by :func:`visloc.core.compiled.fixpoint.fixpoint`."""
     _check_axes(model, axes)
     fov = (axes, back) if model.directional else None
     n = len(boxes)

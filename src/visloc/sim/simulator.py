@@ -16,9 +16,9 @@ lemma needs (``E- ⊆ E`` gives the "seen" one for any positions outside the obs
 True visibility: robots ``i`` and ``j`` see each other iff the closed segment between them
 meets no obstacle edge (both are outside every obstacle, so this is "meets no obstacle").
 Exact: certified float orientation signs, and rational arithmetic where a sign is within its
-rounding bound of 0 (:mod:`visloc.core.crossings`).
+rounding bound of 0 (:mod:`visloc.core.compiled.crossings`).
 
-Cost: the edges are put in a grid once (:mod:`visloc.core.index`); each line of sight tests
+Cost: the edges are put in a grid once (:mod:`visloc.core.compiled.index`); each line of sight tests
 only the edges of the cells it passes through (from one robot towards the other, stopping at
 the first edge it certainly crosses), each move only the edges near its path, in compiled
 loops over pairs (two threads) with memory linear in the number of pairs. The answers are
@@ -67,7 +67,7 @@ __all__ = ["ERRORS", "Simulator", "Measurement", "true_visibility", "segments_hi
 def segments_hit_any(a: np.ndarray, b: np.ndarray, segs: np.ndarray) -> np.ndarray:
     """For each query segment ``[a_k, b_k]`` (``(p, 2)`` each): does it meet any of ``segs``?
 
-    Closed-segment intersection, exact (:func:`visloc.core.crossings.hits_any`).
+    Closed-segment intersection, exact (:func:`visloc.core.compiled.crossings.hits_any`).
     """
     return hits_any(a, b, segs)
 
@@ -75,7 +75,7 @@ def segments_hit_any(a: np.ndarray, b: np.ndarray, segs: np.ndarray) -> np.ndarr
 def true_visibility(positions: np.ndarray, obstacle_edges: np.ndarray) -> np.ndarray:
     """``(n, n)`` bool, True where the closed segment between robots meets no obstacle edge.
 
-    Symmetric, with a True diagonal. Exact (:func:`visloc.core.crossings.pair_hits`).
+    Symmetric, with a True diagonal. Exact (:func:`visloc.core.compiled.crossings.pair_hits`).
     """
     pos = np.asarray(positions, dtype=np.float64)
     vis = ~pair_hits(pos, obstacle_edges)
@@ -130,7 +130,7 @@ def _box_cells(xlo, xhi, ylo, yhi, geo, dims):
 @njit(**JIT)
 def _point_free(px, py, c, segs, geo, dims, start, items, stamp, gen, buf):
     """``p`` at least ``c`` from every edge, and outside the edges' polygons (even-odd).
-    The edges come from the grid walk (:func:`visloc.core.index.visit_column`; ``buf``
+    The edges come from the grid walk (:func:`visloc.core.compiled.index.visit_column`; ``buf``
     ``(m,)`` int64 scratch)."""
     mu = 2.0 * max(geo[4], 1e-9 * (1.0 + max(abs(px), abs(py))))
     c0, c1, r0, r1 = _box_cells(px - c - mu, px + c + mu, py - c - mu, py + c + mu, geo, dims)

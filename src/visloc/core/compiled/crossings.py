@@ -2,16 +2,16 @@
 
 Closed segments ``[a, b]`` and ``[c, d]`` meet iff the signs of ``orient(a, b, c)``,
 ``orient(a, b, d)`` and of ``orient(c, d, a)``, ``orient(c, d, b)`` are not both strict and
-equal (:mod:`visloc.core.geometry`). Here a query is first decided with the certified float
+equal (:mod:`visloc.core.compiled.geometry`). Here a query is first decided with the certified float
 signs: a proper crossing with four certain signs is a hit; four certain signs otherwise a
 miss; an uncertain sign leaves the pair to the exact rational test
-(:func:`visloc.core.geometry.segments_cross_exact`), run in Python on those few pairs only.
+(:func:`visloc.core.compiled.geometry.segments_cross_exact`), run in Python on those few pairs only.
 
 Only the segments registered in the grid cells that the query segment's points may fall in
-are tested (:func:`visloc.core.index.cells_of_segment`): a segment meeting the query at
+are tested (:func:`visloc.core.compiled.index.cells_of_segment`): a segment meeting the query at
 ``P`` is registered in ``P``'s cell, which the query visits, so every hit is found; the
 others cannot meet the query. The answers are therefore exactly those of
-:func:`visloc.core.geometry.segments_cross` (``.any(axis=1)``), without its ``(p, m)``
+:func:`visloc.core.compiled.geometry.segments_cross` (``.any(axis=1)``), without its ``(p, m)``
 arrays.
 """
 
@@ -54,7 +54,7 @@ def meets_certified(ax, ay, bx, by, cx, cy, dx, dy):
 def first_hit(ax, ay, bx, by, segs, geo, dims, start, items, stamp, gen, buf):
     """Walk the cells of ``[a, b]`` from ``a`` and test their segments: 1 at the first
     certain hit, else 2 if some test was uncertain, else 0. ``stamp`` ``(m,)`` never holds
-    ``gen`` on entry (each segment is tested once: :func:`visloc.core.index.visit_column`);
+    ``gen`` on entry (each segment is tested once: :func:`visloc.core.compiled.index.visit_column`);
     ``buf`` ``(m,)`` int64 scratch."""
     x0, y0, h, inv_h = geo[0], geo[1], geo[2], geo[3]
     nx, ny = dims[0], dims[1]
@@ -159,7 +159,7 @@ def _resolve(a, b, segs, status) -> np.ndarray:
 
 def _segments(segs) -> np.ndarray:
     """``segs`` as float64 ``(m, 2, 2)`` C-contiguous: the same object when it already is (so
-    that its grid is found in the cache of :func:`visloc.core.index.grid_for`)."""
+    that its grid is found in the cache of :func:`visloc.core.compiled.index.grid_for`)."""
     if (isinstance(segs, np.ndarray) and segs.dtype == np.float64 and segs.ndim == 3
             and segs.shape[1:] == (2, 2) and segs.flags.c_contiguous):
         return segs

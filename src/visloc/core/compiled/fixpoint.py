@@ -7,13 +7,13 @@ which it replaces for built-in separators and priors)::
     [x_i]  = P([x_i])            for the boxes that moved (the prior: region, free space)
 
 or, with ``q`` tolerated wrong readings per robot, ``[x_i] ∩= hull{x : x in all but q of the
-latest C_i([x_i], [x_j])}`` (:mod:`visloc.core.relaxed`).
+latest C_i([x_i], [x_j])}`` (:mod:`visloc.core.compiled.relaxed`).
 
 A box emptied is reset to its predicted box and *frozen* (it takes no further part; the
 caller reports it); the pairs of the robots that moved by more than ``tol`` are active in
 the next sweep. Sweeps repeat until none is active or ``max_sweeps`` is reached.
 
-The pair contractions are :func:`visloc.core.kernels.pair_results` (threads for large
+The pair contractions are :func:`visloc.core.compiled.kernels.pair_results` (threads for large
 batches); everything else of a sweep is one compiled call (:func:`_finish`), so that a
 step costs a few calls per sweep, whatever the team size.
 """
@@ -32,7 +32,8 @@ from visloc.core.compiled.rounding import INF, JIT
 __all__ = ["PriorForm", "fixpoint", "contract_prior", "NO_PRIOR"]
 
 #: A prior in compiled form: ``(region, edges, index, bbox)``: the region box ``(2, 2)``
-#: (``±inf``: none) and the free-space polygons packed by :func:`visloc.core.freespace.pack`
+#: (``±inf``: none) and the free-space polygons packed by
+#: :func:`visloc.core.compiled.freespace.pack`
 #: (no polygon, ``bbox`` empty: no free-space prior). The region is applied first.
 PriorForm = tuple
 
@@ -189,7 +190,7 @@ def _relax_one(x, r, C1, C2, own_k, own_side, first, q, cut, live):
     """Robot ``r``'s box ``x`` ``(2, 2)``, in place, combined with its latest results
     (``C1[own_k[t]]`` if ``own_side[t] == 0``, else ``C2[own_k[t]]``, ``first[r] <= t <
     first[r + 1]``) tolerating ``q`` of them: the exact hull of the points of ``x`` covered
-    by all but ``q`` of those that meet it (:func:`visloc.core.relaxed.exact_hull_one`), or
+    by all but ``q`` of those that meet it (:func:`visloc.core.compiled.relaxed.exact_hull_one`), or
     empty when no point of it is covered by all but ``q`` of all of them. ``cut``, ``live``:
     scratch of at least the robot's number of results.
 
@@ -229,7 +230,7 @@ def _finish_relaxed(boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side
     """:func:`_finish` with ``q[r]`` tolerated wrong readings per robot: the latest result
     of every pair is kept (``C1``, ``C2``, updated here from ``R1, R2``), and robot ``r``'s
     box ``[x_r]`` becomes the exact hull of the points of ``[x_r]`` covered by all but
-    ``q[r]`` of its latest results that meet ``[x_r]`` (:func:`visloc.core.relaxed.
+    ``q[r]`` of its latest results that meet ``[x_r]`` (:func:`visloc.core.compiled.relaxed.
     exact_hull_one`), or empty when no point of it is covered by all but ``q[r]`` of all of
     them. Its results are ``C1[own_k[t]]`` (``own_side[t] == 0``) or ``C2[own_k[t]]``,
     ``first[r] <= t < first[r + 1]`` (:func:`_relax_one`). The same floats as the NumPy
@@ -365,7 +366,7 @@ def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorFor
     ``program_args``: :meth:`visloc.core.separators.Compiled.args`; ``prior``: a
     :data:`PriorForm` (:data:`NO_PRIOR`: none); ``hints``, ``fov``, ``params`` (the
     per-reading parameters of each pair, e.g. a measured bearing and range): as in
-    :func:`visloc.core.kernels.pair_results`. ``outliers``: ``q`` (an int or one per robot;
+    :func:`visloc.core.compiled.kernels.pair_results`. ``outliers``: ``q`` (an int or one per robot;
     ``None`` or 0: the intersection): each robot's box is combined from its pairs' latest
     results by the q-relaxed hull (:func:`_finish_relaxed`; the guarantee is stated in
     :func:`visloc.estimate.update.fixpoint`); ``latest``: ``(C1, C2)``, two float64 arrays

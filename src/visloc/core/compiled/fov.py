@@ -17,9 +17,10 @@ Building blocks, exact up to the hull and outward-rounded: ``[x_i] ⊕ H`` for a
 ``H = {v : det(u, v) >= 0}`` is ``{p : det(u, p) >= min over the corners c of det(u, c)}``;
 ``[x_i] ⊕ K`` for a convex cone is the intersection of its two ray half-planes and of the
 box's own edge half-planes whose outward normals ``n`` satisfy ``n · v <= 0`` on all of ``K``;
-the hull of a box cut by two half-planes is exact (:func:`visloc.core.hc4.polygon`, in its
-allocation-free form :func:`visloc.core.occlusion.polygon`; one half-plane:
-:func:`visloc.core.occlusion.halfplane`, the floats of :func:`visloc.core.hc4.halfplane`). The
+the hull of a box cut by two half-planes is exact (:func:`visloc.core.compiled.hc4.polygon`, in its
+allocation-free form :func:`visloc.core.compiled.occlusion.polygon`; one half-plane:
+:func:`visloc.core.compiled.occlusion.halfplane`, the floats of
+:func:`visloc.core.compiled.hc4.halfplane`). The
 direction ``u = (cos a, sin a)`` is an interval vector, so each half-plane is the union of
 those of all directions in it (a superset: sound). ``[x_i]`` is contracted from ``[x_j]``
 through ``x_i ∈ [x_j] ⊕ (−C)``.
@@ -137,7 +138,7 @@ def _in_cone(P, B, a, b, nearest, out):
     c0 = _left_of(a, 1, B, nearest)
     c1 = _left_of(b, -1, B, nearest)
     # the exact hull of the box cut by the two half-planes: hc4.polygon's floats (with its
-    # third constraint absent), without allocations (visloc.core.occlusion.polygon)
+    # third constraint absent), without allocations (visloc.core.compiled.occlusion.polygon)
     r = box_polygon(lo0, hi0, lo1, hi1, c0, c1, c1, True, False, nearest)
     if r[0] > r[1] or r[2] > r[3] or r[0] != r[0] or r[2] != r[2]:
         out[0, 0], out[0, 1], out[1, 0], out[1, 1] = INF, -INF, INF, -INF

@@ -25,7 +25,7 @@ __all__ = ["orient_sign_scalar", "orient_sign", "orient_exact", "segments_cross_
 @njit(**JIT)
 def orient_sign_scalar(px, py, qx, qy, rx, ry):
     """Certified sign of ``orient(p, q, r)``: ``+1``, ``-1``, or ``0`` where the float value is
-    within its error bound (:data:`~visloc.core.rounding.ORIENT_ERRBOUND`) of zero."""
+    within its error bound (:data:`~visloc.core.compiled.rounding.ORIENT_ERRBOUND`) of zero."""
     t1 = (qx - px) * (ry - py)
     t2 = (qy - py) * (rx - px)
     det = t1 - t2

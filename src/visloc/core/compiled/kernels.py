@@ -16,7 +16,7 @@ signature, :func:`condition`, the one dispatch point::
 ``ax``: the observer's camera axis interval ``(lo, hi)`` (per-robot interval data);
 ``table[c]``: the condition's row (its parameters ``table[c, 1:]``, read in place);
 ``rd[c]``: its per-reading parameters ``(lo, hi)`` for this reading (a measured bearing
-or range, per pair and step, :mod:`visloc.core.measured`; NaN: none, the condition is then
+or range, per pair and step, :mod:`visloc.core.compiled.measured`; NaN: none, the condition is then
 absent; unread by the conditions of the sensor alone); ``occ``: the map's
 segments and their grids and scratch (:func:`_occlusion_data`). A new condition is a new
 kind: its kernel pair, its row, a branch of :func:`condition`, and whether it is
@@ -42,7 +42,8 @@ fixpoint update); :func:`paper_pass` is the paper's sequential Algorithm 2, each
 the boxes already contracted.
 
 Speed (same results): the candidate segments of a pair come from a grid built once per
-segment set (:mod:`visloc.core.index`, :func:`visloc.core.occlusion.query`) instead of a scan;
+segment set (:mod:`visloc.core.compiled.index`, :func:`visloc.core.compiled.occlusion.query`)
+instead of a scan;
 the pairs of a batch are split into chunks contracted by parallel threads (each pair depends
 on its own boxes only, so the results do not depend on the split or the thread count); no
 array is allocated per pair (each chunk has its scratch). :data:`STATS` counts the work.
@@ -81,7 +82,7 @@ PARALLEL_MIN = 4096
 #: occlusion by the map (``prune`` 0/1, ``rounds``), a range ``r`` (metres), a field of view
 #: of half-angle ``half`` (radians; directional: needs the observers' camera axes).
 OCCLUSION, RANGE, FOV = 0, 1, 2
-#: The per-reading kinds (:mod:`visloc.core.measured`; no row parameter, their ``[lo, hi]``
+#: The per-reading kinds (:mod:`visloc.core.compiled.measured`; no row parameter, their ``[lo, hi]``
 #: in the per-reading parameters ``rd[c]``): a measured range ring ``lo <= |x_j − x_i| <= hi``
 #: (symmetric) and a measured bearing (directional: the observer's camera axis + ``[lo, hi]``).
 RING, BEARING = 3, 4
@@ -158,7 +159,8 @@ def _results(scratch):
 
 @njit(**JIT)
 def _range(X, Y, holds, rmax, nearest, scratch):
-    """:func:`visloc.core.range.range_pair` on box tuples (through ``scratch`` (4, 2, 2))."""
+    """:func:`visloc.core.compiled.range.range_pair` on box tuples (through ``scratch``
+    (4, 2, 2))."""
     _load(X, Y, scratch)
     range_pair(scratch[0], scratch[1], holds, rmax, nearest, scratch[2], scratch[3])
     return _results(scratch)
@@ -166,7 +168,7 @@ def _range(X, Y, holds, rmax, nearest, scratch):
 
 @njit(**JIT)
 def _fov(X, Y, holds, a, b, nearest, scratch):
-    """:func:`visloc.core.fov.fov_pair` on box tuples (``X`` the observer's box)."""
+    """:func:`visloc.core.compiled.fov.fov_pair` on box tuples (``X`` the observer's box)."""
     _load(X, Y, scratch)
     fov_pair(scratch[0], scratch[1], holds, a, b, nearest, scratch[2], scratch[3])
     return _results(scratch)
@@ -181,7 +183,8 @@ def directional(kind):
 
 @njit(**JIT)
 def _ring(X, Y, holds, lo, hi, nearest, scratch):
-    """``lo <= |x_1 − x_2| <= hi`` (:mod:`visloc.core.measured`) by the range kernels: holds,
+    """``lo <= |x_1 − x_2| <= hi`` (:mod:`visloc.core.compiled.measured`) by the range
+    kernels: holds,
     ``<= hi`` then ``>= lo``; fails, the hull of ``<= lo`` and ``>= hi``."""
     if holds:
         X1, Y1 = _range(X, Y, True, hi, nearest, scratch)
@@ -257,7 +260,7 @@ def model_pair(X, Y, seen, which, table, cam, ax, rd, occ, nearest, scratch, sta
     """One pair (boxes as tuples ``(xlo, xhi, ylo, yhi)``), one reading of ``X``'s robot
     about ``Y``'s, the conditions of ``table`` that ``which`` selects (all, the symmetric
     ones, the directional ones): returns ``(X1, Y1, hints)`` (``hints``: see
-    :func:`visloc.core.occlusion.occlusion_pair`, for the "not seen" contractions).
+    :func:`visloc.core.compiled.occlusion.occlusion_pair`, for the "not seen" contractions).
 
     ``cam``: whether the observer's camera axis ``ax`` ``(lo, hi)`` is given (without it a
     directional condition is not applied); ``rd`` ``(c, k)``: the pair's per-reading
@@ -354,7 +357,7 @@ def model_both(X, Y, seen, back, table, cam, ax, ay, rd, rdb, occ, nearest, scra
 @njit(**JIT)
 def _occlusion_data(inner, outer, gin, gout, use_index):
     """The map's data of a chunk of pairs (:func:`condition`'s ``occ``): the segments, their
-    scales, grids (``gin``, ``gout``: :meth:`visloc.core.index.Grid.args`; used with
+    scales, grids (``gin``, ``gout``: :meth:`visloc.core.compiled.index.Grid.args`; used with
     ``use_index``) and workspaces."""
     return (inner, outer, segment_scale(inner), segment_scale(outer), gin, gout, use_index,
             workspace(inner.shape[0]), workspace(outer.shape[0]))
@@ -521,7 +524,7 @@ def pair_results(boxes, I, J, sel, seen, model, nearest, *, hints=None, index: b
     for ``J[sel[q]]``, canonical-empty pairs where inconsistent. ``hints``: int64
     ``(len(I), 2)``, -1 at first, kept by the caller from sweep to sweep (and step to step,
     for the same pairs), updated in place: the segment that hid each box of a pair whole,
-    tried first next time (:func:`visloc.core.occlusion.occlusion_pair`; the same results,
+    tried first next time (:func:`visloc.core.compiled.occlusion.occlusion_pair`; the same results,
     faster). ``fov``: ``(heads, back)`` for a directional model: ``heads`` ``(n, 2)`` every
     robot's camera axis interval, ``back`` ``(len(I),)`` int8 the reverse readings (robot
     ``J[k]`` about ``I[k]``; -1 none) or ``None``. ``params``: ``(len(I), c, k)`` the
@@ -567,7 +570,7 @@ def contract_pairs(B1, B2, seen, model, nearest, *, index: bool = True,
     ``index``: candidate segments from the segment sets' grids (built once per array), else
     from a scan (the same results); ``parallel``: threads for the batch (default: when it
     has at least :data:`PARALLEL_MIN` pairs and a core is free,
-    :func:`visloc.core.threads.use_threads`; the same results either way). ``fov``:
+    :func:`visloc.core.compiled.threads.use_threads`; the same results either way). ``fov``:
     ``(h1, h2, back)`` for a directional model: ``h1``, ``h2`` ``(p, 2)`` the camera axes of
     the robots of ``B1`` (the observers) and ``B2`` (``None`` when ``back`` is), ``back``
     ``(p,)`` the readings of ``B2``'s robots about ``B1``'s or ``None``. ``params``: the

@@ -15,20 +15,21 @@ the final hull:
   ``[x2] ∩ side σ``; on the far side only one extreme vertex matters per condition (least angle
   from ``e1 -> e2`` for ``q``, greatest seen from ``e2`` for ``q'``; a chord of ``[x2]`` along
   ``L`` can make a condition hold outright), so each side gives about one convex piece, clipped
-  exactly (:func:`polygon`, the allocation-free form of :func:`visloc.core.hc4.polygon`). A
+  exactly (:func:`polygon`, the allocation-free form of :func:`visloc.core.compiled.hc4.polygon`). A
   segment that ``[x2]`` touches blocks every ``x1``; the points of ``[x1]`` on the segment are
   kept. Results are hulled over segments.
 
 Pruning (exact): a segment that misses the convex hull of ``[x1] ∪ [x2]`` leaves C_V's result
 unchanged and gives C_notV nothing; :func:`candidates` drops only segments separated from that
 hull by an axis with a margin of :data:`PRUNE_MARGIN` (relative), so it only ever keeps too many.
-:func:`query` finds the same candidates from the segments' grid (:mod:`visloc.core.index`)
+:func:`query` finds the same candidates from the segments' grid (:mod:`visloc.core.compiled.index`)
 instead of testing all of them (the argument is in its docstring).
 
 Cost (the results are those of the straightforward evaluation, value for value): inside, a
 box is a tuple ``(xlo, xhi, ylo, yhi)`` and every per-row function takes and returns scalars
 (no array is allocated, and none is passed, which would cost reference counting per call);
-one-ulp steps are bit operations (:mod:`visloc.core.ulp`); a row stops as soon as its hull is
+one-ulp steps are bit operations (:mod:`visloc.core.compiled.rounding`); a row stops as soon
+as its hull is
 the whole box ``[x1]`` (later pieces can only lie inside it); of a C_V row's 12 half-planes,
 the ``σ o(e1, e2, x) >= 0`` one is the same for vertices of the same side and is clipped once
 per side; C_notV tests whether ``[x1]`` lies inside one convex piece before clipping any (the
@@ -84,7 +85,8 @@ def _zero_nan(p):
 
 @njit(**JIT)
 def _mul_point(lo, hi, p):
-    """``[lo, hi] * [p, p]``: :func:`visloc.core.rounding.mul_lo_hi` with ``blo = bhi = p``,
+    """``[lo, hi] * [p, p]``: :func:`visloc.core.compiled.rounding.mul_lo_hi` with
+    ``blo = bhi = p``,
     whose four products are then two (each twice; ``min(u, u) = u``)."""
     p0 = _zero_nan(lo * p)
     p2 = _zero_nan(hi * p)
@@ -121,7 +123,7 @@ def _orient_coef(px, py, qx, qy, sign, nearest):
 
 @njit(**JIT)
 def _solve_le(alo, ahi, r, lo, hi):
-    """:func:`visloc.core.hc4._solve_le` (each bound is computed only where it is used)."""
+    """:func:`visloc.core.compiled.hc4._solve_le` (each bound is computed only where it is used)."""
     rpos = r >= 0
     if ahi < 0:
         lo = nan_max(lo, next_dn(r / (ahi if rpos else alo)))
@@ -133,7 +135,7 @@ def _solve_le(alo, ahi, r, lo, hi):
 @njit(**JIT)
 def halfplane(x0, x1, y0, y1, alo, ahi, blo, bhi, clo, nearest):
     """HC4 of ``a x + b y + c <= 0`` on ``[x0, x1] x [y0, y1]``: returns the new bounds
-    (:func:`visloc.core.hc4.halfplane`, operation for operation)."""
+    (:func:`visloc.core.compiled.hc4.halfplane`, operation for operation)."""
     rx = -add_dn(min_product(blo, bhi, y0, y1), clo, nearest)
     x0, x1 = _solve_le(alo, ahi, rx, x0, x1)
     ry = -add_dn(min_product(alo, ahi, x0, x1), clo, nearest)
@@ -149,7 +151,7 @@ def halfplane(x0, x1, y0, y1, alo, ahi, blo, bhi, clo, nearest):
 
 @njit(**JIT)
 def _fm(b, ci, cj, li, hi_, lj, hj, nearest):
-    """One Fourier-Motzkin combination of :func:`visloc.core.hc4.polygon` applied to ``b``.
+    """One Fourier-Motzkin combination of :func:`visloc.core.compiled.hc4.polygon` applied to ``b``.
 
     Where the multipliers are 0 (no elimination) the combination has coefficients
     ``[-1e-323, 1e-323]`` (``0 * c`` rounded outward, twice), which contain 0 strictly, and a
@@ -174,7 +176,7 @@ def polygon(x0, x1, y0, y1, c0, c1, c2, has1, has2, nearest):
     """Exact hull of ``[x0, x1] x [y0, y1] ∩`` the half-planes ``c0`` and (if ``has1``,
     ``has2``) ``c1``, ``c2`` (each ``(a_lo, a_hi, b_lo, b_hi, c_lo, ...)``): the
     Fourier-Motzkin pairs, eliminating y then x, then the constraints themselves, in the
-    order of :func:`visloc.core.hc4.polygon`. An absent constraint is that function's zero
+    order of :func:`visloc.core.compiled.hc4.polygon`. An absent constraint is that function's zero
     constraint, under which :func:`halfplane` changes nothing (all coefficients 0: no
     division branch, ``fmin = -1e-323 < 0``) and no combination applies: skipped."""
     b = (x0, x1, y0, y1)
@@ -690,7 +692,7 @@ def _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen, ids, from_y
 @njit(**JIT)
 def query(X, Y, segs, geo, dims, start, items, tiny, stamp, gen, out):
     """The segments :func:`candidates` keeps (boxes ``(2, 2)``), found from the grid of
-    ``segs`` (:mod:`visloc.core.index`), into ``out`` in the order met walking the cells
+    ``segs`` (:mod:`visloc.core.compiled.index`), into ``out`` in the order met walking the cells
     from ``[X]`` towards ``[Y]``; returns their number. ``stamp`` ``(m,)`` int64 scratch,
     never holding ``gen`` on entry.
 
@@ -708,7 +710,7 @@ def query(X, Y, segs, geo, dims, start, items, tiny, stamp, gen, out):
     ``P``'s cell, and the query visits a superset of the cells of ``R``'s points: per grid
     column, the y-range allowed by the bounding box and by each slab with a usable slope
     (``|ny| >= 1e-3 |n|_1``, so that the division errs by far less than ``tol``) over the
-    column's x-range, widened by ``tol`` (:mod:`visloc.core.index`).
+    column's x-range, widened by ``tol`` (:mod:`visloc.core.compiled.index`).
 
     The error bounds above need moderate magnitudes: coordinates below ``1e150`` (no
     product overflows), tangents with ``|n|_1 >= 1e-280`` (else that slab is not used) and
@@ -839,7 +841,7 @@ def occlusion_pair(X, Y, visible, segs, smax, geo, dims, start, items, tiny, use
     canonical-empty when the reading is inconsistent.
 
     The candidate segments come from the grid (``geo, dims, start, items, tiny`` of
-    :mod:`visloc.core.index`) with ``use_index``, else from a scan of all segments (the
+    :mod:`visloc.core.compiled.index`) with ``use_index``, else from a scan of all segments (the
     same set, the same results). With the grid and one round, C_notV takes the candidates
     as a walk meets them, from the side of the box that casts the shadow, and stops when
     all four corners of the box are hidden: most pairs that do not see each other are

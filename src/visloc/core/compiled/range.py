@@ -12,8 +12,8 @@
 
 Both are applied to ``[x1]`` from ``[x2]``, then to ``[x2]`` from the new ``[x1]``. Square
 roots are correctly rounded (IEEE 754), so one ulp outward after each encloses the reals.
-(The one-ulp steps and sums are those of :mod:`visloc.core.ulp`, bit for bit the functions of
-:mod:`visloc.core.rounding` without a library call; the bounds travel as tuples.)
+(The one-ulp steps and sums are the bit operations of :mod:`visloc.core.compiled.rounding`,
+without a library call; the bounds travel as tuples.)
 """
 
 from __future__ import annotations
