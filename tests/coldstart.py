@@ -31,7 +31,7 @@ import numpy as np
 report("import numpy")
 import numba
 report("import numba")
-import visloc.core.compiled.kernels, visloc.core.compiled.fixpoint, visloc.core.compiled.freespace
+import visloc.core.compiled.kernels, visloc.core.compiled.sweeps, visloc.core.compiled.freespace
 report("import the kernel modules (eager ufuncs)")
 from visloc.core.warmup import GROUPS, groups_for, warm_up
 robots = int(sys.argv[1])

@@ -14,7 +14,7 @@ from visloc import Team, contains, is_empty, width
 from visloc.cli import main
 from visloc.cli.main import build_parser
 from visloc.cli.options import faults_from_args
-from visloc.core.compiled.fixpoint import combine_latest
+from visloc.core.compiled.sweeps import combine_latest
 from visloc.core.interval import boxes_around, intersect
 from visloc.estimate.config import Estimator
 from visloc.estimate.relocalize import Paving
@@ -195,7 +195,7 @@ def test_combine_is_the_hull_of_the_box_points_covered_by_all_but_q(n, per, q, s
 @settings(max_examples=150, deadline=None)
 @given(st.integers(2, 7), st.integers(0, 2**31 - 1))
 def test_the_compiled_companion_step_is_the_numpy_one(n, seed):
-    """The history detector's step (``core.compiled.fixpoint.combine_latest``, q of 0, 1 or 2 per
+    """The history detector's step (``core.compiled.sweeps.combine_latest``, q of 0, 1 or 2 per
     robot) gives the floats of ``robust.combine`` from the start boxes (companion ∩ box,
     the box where that is empty or the robot is skipped), and the pair ``update._blame``
     names for every emptied robot."""

@@ -92,12 +92,12 @@ def test_groups_for_each_estimator(monkeypatch):
     from visloc.core.warmup import GROUPS, groups_for
     from visloc.estimate.config import Estimator
 
-    assert groups_for() == ["model", "fixpoint", "priors"]
+    assert groups_for() == ["model", "sweeps", "priors"]
     assert groups_for("paper", priors=False) == ["model", "paper"]
-    assert groups_for("fixpoint", 1, False) == ["model", "fixpoint", "relaxed"]
-    assert kernel_groups(Estimator(), 8) == ["model", "fixpoint", "priors"]
+    assert groups_for("fixpoint", 1, False) == ["model", "sweeps", "relaxed"]
+    assert kernel_groups(Estimator(), 8) == ["model", "sweeps", "priors"]
     assert kernel_groups(Estimator.paper(), 8) == ["model", "paper"]
-    assert kernel_groups(Estimator(outliers=2), 8) == ["model", "fixpoint", "priors",
+    assert kernel_groups(Estimator(outliers=2), 8) == ["model", "sweeps", "priors",
                                                        "relaxed"]
     # the threaded loop only for batches threads would run (1000 robots: 499,500 pairs)
     monkeypatch.setattr(threads, "use_threads", lambda work, minimum: work >= minimum)
@@ -105,7 +105,7 @@ def test_groups_for_each_estimator(monkeypatch):
     assert kernel_groups(Estimator(), 1000)[-1] == "threads"
     monkeypatch.setattr(threads, "use_threads", lambda work, minimum: False)
     assert "threads" not in kernel_groups(Estimator(), 1000)
-    assert set(GROUPS) == {"model", "fixpoint", "priors", "paper", "relaxed", "threads"}
+    assert set(GROUPS) == {"model", "sweeps", "priors", "paper", "relaxed", "threads"}
 
 
 _SIGNATURES = """
@@ -126,9 +126,9 @@ print(json.dumps(used))
 
 
 @pytest.mark.parametrize("settings, groups", [
-    ({}, {"model", "fixpoint", "priors"}),
+    ({}, {"model", "sweeps", "priors"}),
     ({"mode": "paper", "priors": "none"}, {"model", "paper"}),
-    ({"outliers": 1, "priors": "none"}, {"model", "fixpoint", "relaxed"}),
+    ({"outliers": 1, "priors": "none"}, {"model", "sweeps", "relaxed"}),
 ])
 def test_a_team_compiles_only_the_groups_it_uses(settings, groups):
     """In a fresh process, building a team compiles (or loads) exactly its estimator's

@@ -9,7 +9,7 @@ Nothing here knows about robots, maps or files: plain arrays in, plain arrays ou
 - :mod:`~visloc.core.compiled.occlusion`, :mod:`~visloc.core.compiled.range`,
   :mod:`~visloc.core.compiled.fov`: the built-in separators' kernels;
 - :mod:`~visloc.core.compiled.kernels`: the compiled model over batches of pairs;
-  :mod:`~visloc.core.compiled.fixpoint`: the compiled fixpoint update;
+  :mod:`~visloc.core.compiled.sweeps`: the compiled sweeps to a fixpoint;
 - :mod:`~visloc.core.conditions`: the condition table and :class:`SensorSpec` (a sensor's
   conditions by kind, as data); :mod:`~visloc.core.compiled.measured`: the per-reading conditions;
 - :mod:`~visloc.core.separators`: :class:`Separator`, :class:`Occlusion`, :class:`MaxRange`,

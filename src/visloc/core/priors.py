@@ -34,7 +34,7 @@ class Prior:
         raise NotImplementedError
 
     def form(self) -> tuple | None:
-        """The compiled form (:data:`visloc.core.compiled.fixpoint.PriorForm`: a region, then free
+        """The compiled form (:data:`visloc.core.compiled.sweeps.PriorForm`: a region, then free
         space), giving the same floats as :meth:`contract`; ``None`` when this prior has
         none (a Python prior, or built-in ones in another order)."""
         return None
@@ -60,7 +60,7 @@ class Region(Prior):
         return out
 
     def form(self) -> tuple:
-        from visloc.core.compiled.fixpoint import NO_PRIOR
+        from visloc.core.compiled.sweeps import NO_PRIOR
 
         return (self.box,) + NO_PRIOR[1:]
 
@@ -94,7 +94,7 @@ class FreeSpace(Prior):
         return freespace.contract_free(boxes, *self._data, rounds_to_nearest())
 
     def form(self) -> tuple:
-        from visloc.core.compiled.fixpoint import NO_PRIOR
+        from visloc.core.compiled.sweeps import NO_PRIOR
 
         return (NO_PRIOR[0],) + self._data
 

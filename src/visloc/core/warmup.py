@@ -5,7 +5,8 @@ Numba compiles each kernel on its first call and caches the machine code on disk
 neither can be written), so only the first run after installing (or after a change to the
 kernels) pays for it, against a fraction of a second to load the cache. The kernels come in
 *groups* (:data:`GROUPS`), and an estimator needs only some of them
-(:func:`groups_for`): the default fixpoint estimator never calls the paper's sequential pass
+(:func:`groups_for`): the default estimator (sweeps to a fixpoint) never calls the paper's
+sequential pass
 nor the q-relaxed sweep, a team of a few robots never the threaded pair loop.
 :func:`warm_up` compiles (or loads) the groups asked for, each once per process, and tells
 ``progress`` about each one it has to compile.
@@ -62,31 +63,31 @@ def _prior_form():
     return (Region([0.0, 0.0, 9.0, 9.0]) & FreeSpace([ring])).form()
 
 
-def _fixpoint_call(q) -> None:
-    from visloc.core.compiled import fixpoint, kernels
+def _sweeps_call(q) -> None:
+    from visloc.core.compiled import kernels, sweeps
 
     box, far, seg, nearest = _tiny()
     pairs = np.concatenate([box, far])
     I, J = np.array([0]), np.array([1])
-    fixpoint.fixpoint(pairs, I, J, np.array([False]), np.ones(1, np.bool_),
-                      np.ones(1, np.bool_), (kernels.model_of(seg, seg),), fixpoint.NO_PRIOR,
+    sweeps.run_sweeps(pairs, I, J, np.array([False]), np.ones(1, np.bool_),
+                      np.ones(1, np.bool_), (kernels.model_of(seg, seg),), sweeps.NO_PRIOR,
                       tol=1e-6, max_sweeps=2, nearest=nearest,
                       hints=np.full((1, 2), -1, np.int64), outliers=q, parallel=False)
 
 
-def _compile_fixpoint() -> None:
-    _fixpoint_call(None)
+def _compile_sweeps() -> None:
+    _sweeps_call(None)
 
 
 def _compile_priors() -> None:
-    from visloc.core.compiled import fixpoint
+    from visloc.core.compiled import sweeps
     from visloc.core.priors import FreeSpace
 
     box, far, _, nearest = _tiny()
     pairs = np.concatenate([box, far])
     ring = np.array([[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75]])
     FreeSpace([ring]).contract(pairs)
-    fixpoint.contract_prior(pairs, _prior_form(), nearest)
+    sweeps.contract_prior(pairs, _prior_form(), nearest)
 
 
 def _compile_paper() -> None:
@@ -100,13 +101,13 @@ def _compile_paper() -> None:
 
 
 def _compile_relaxed() -> None:
-    from visloc.core.compiled import fixpoint
+    from visloc.core.compiled import sweeps
 
-    _fixpoint_call(1)
+    _sweeps_call(1)
     box, far, _, _ = _tiny()
     pairs = np.concatenate([box, far])
     I, J = np.array([0]), np.array([1])
-    fixpoint.combine_latest(pairs, pairs, np.zeros(2, np.bool_), I, J, pairs[:1], pairs[1:], 1)
+    sweeps.combine_latest(pairs, pairs, np.zeros(2, np.bool_), I, J, pairs[:1], pairs[1:], 1)
 
 
 def _compile_threads() -> None:
@@ -125,17 +126,17 @@ GROUPS: dict[str, KernelGroup] = {g.name: g for g in (
                 (("visloc.core.compiled.kernels", "_pairs_serial"),
                  ("visloc.core.compiled.index", "_fill")),
                 _compile_model),
-    KernelGroup("fixpoint", "the fixpoint sweeps",
-                (("visloc.core.compiled.fixpoint", "_finish"),), _compile_fixpoint),
+    KernelGroup("sweeps", "the sweeps to a fixpoint",
+                (("visloc.core.compiled.sweeps", "_finish"),), _compile_sweeps),
     KernelGroup("priors", "the priors (region, free space)",
-                (("visloc.core.compiled.fixpoint", "_prior_all"), ("visloc.core.compiled.freespace",
+                (("visloc.core.compiled.sweeps", "_prior_all"), ("visloc.core.compiled.freespace",
                                                           "contract_free")),
                 _compile_priors),
     KernelGroup("paper", "the paper's sequential pass",
                 (("visloc.core.compiled.kernels", "_paper_pass"),), _compile_paper),
     KernelGroup("relaxed", "the q-relaxed sweeps",
-                (("visloc.core.compiled.fixpoint", "_finish_relaxed"),
-                 ("visloc.core.compiled.fixpoint", "_combine_latest")), _compile_relaxed),
+                (("visloc.core.compiled.sweeps", "_finish_relaxed"),
+                 ("visloc.core.compiled.sweeps", "_combine_latest")), _compile_relaxed),
     KernelGroup("threads", "the threaded pair loops",
                 (("visloc.core.compiled.kernels", "_pairs_parallel"),), _compile_threads),
 )}
@@ -155,7 +156,7 @@ def groups_for(mode: str = "fixpoint", outliers: int = 0, priors: bool = True,
     from visloc.core.compiled.kernels import PARALLEL_MIN
     from visloc.core.compiled.threads import use_threads
 
-    names = ["model", "paper" if mode == "paper" else "fixpoint"]
+    names = ["model", "paper" if mode == "paper" else "sweeps"]
     if priors:
         names.append("priors")
     if outliers and mode != "paper":

@@ -88,7 +88,8 @@ def relaxed_intersection(boxes: np.ndarray, owner: np.ndarray, n: int, q) -> np.
 def combine(boxes: np.ndarray, results: np.ndarray, owner: np.ndarray, q) -> np.ndarray:
     """Each box ``boxes[r]`` ``(n, 2, 2)`` combined with its pair contractions
     ``results[owner == r]`` as one sweep of the tolerant fixpoint does
-    (:func:`visloc.estimate.update.fixpoint`): the results are clipped to the box, the empty
+    (:func:`visloc.estimate.update.contract_to_fixpoint`): the results are clipped to the
+    box, the empty
     ones (readings proven wrong) are set aside, and the box becomes the exact hull of its
     points covered by all but ``q_r`` of the others (:func:`relaxed_hull`); it is empty when
     none of its points is covered by all but ``q_r`` of all of them, the empty ones counted.
@@ -114,7 +115,7 @@ def warm_up() -> None:
     (:func:`relaxed_intersection` compiles on its first call)."""
     b = np.array([[[0.0, 1.0], [0.0, 1.0]]] * 2)
     relaxed_hull(b, np.array([0, 0]), 1, 1)
-    from visloc.core.compiled.fixpoint import combine_latest
+    from visloc.core.compiled.sweeps import combine_latest
 
     one = np.zeros(1, np.int64)
     combine_latest(b, b, np.zeros(2, np.bool_), one, one + 1, b[:1], b[:1], 1)

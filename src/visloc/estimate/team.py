@@ -28,7 +28,7 @@ from dataclasses import replace
 import numpy as np
 
 from visloc.core.boxes import check_boxes
-from visloc.core.compiled.fixpoint import combine_latest
+from visloc.core.compiled.sweeps import combine_latest
 from visloc.core.interval import boxes_around, iadd, intersect, is_empty, width
 from visloc.core.priors import AllPriors, Prior, Region
 from visloc.core.separators import All, MeasuredBearing, MeasuredRange, Separator
@@ -142,7 +142,8 @@ class Team:
         self._fresh = np.zeros(self.n, dtype=bool)  # robots re-initialised in this step
         #: the camera axes (n, 2) of a directional model: unknown before the first move
         self._axes = np.tile([-math.inf, math.inf], (self.n, 1))
-        # the occluding segment last found per ordered pair (update.fixpoint's hints; shared
+        # the occluding segment last found per ordered pair (update.contract_to_fixpoint's
+        # hints; shared
         # with the companion boxes': hints change the speed only)
         self._hints = np.full((self.n * self.n, 2), -1, dtype=np.int64)
         self._measuring: dict[tuple[str, ...], Separator] = {}  # model + measured conditions
@@ -260,7 +261,7 @@ class Team:
         if self.mode == "paper":
             events = self._paper_update(vis)
         else:
-            events = self._fixpoint_update(readings, model)
+            events = self._sweeps_update(readings, model)
         if self.window is not None:
             events += self._smooth(readings)
         self.events.extend(events)
@@ -308,7 +309,7 @@ class Team:
                                                  np.fmin(r1[:, 1], r2[:, 1])])
         return model, replace(readings, measured=measured)
 
-    def _fixpoint_update(self, readings: update.Readings,
+    def _sweeps_update(self, readings: update.Readings,
                          model: Separator | None = None) -> list[Event]:
         """The fixpoint with fault recovery (:func:`~visloc.estimate.update.guarded`), then
         the flagged robots' pavings, then the flags that can be cleared; ``model``: the
@@ -338,7 +339,7 @@ class Team:
         intersected with the robot's box, and at every step is combined with the robot's
         pair contractions of this step's update (``latest``: each pair's last result in the
         fixpoint, trusted pairs only) tolerating ``q - 1`` wrong readings, in one compiled
-        pass (:func:`visloc.core.compiled.fixpoint.combine_latest`): no contraction of its
+        pass (:func:`visloc.core.compiled.sweeps.combine_latest`): no contraction of its
         own. While
         no robot has more than ``q - 1`` wrong readings at a step since the companions were reset,
         every ``S`` contains its truth (each result holds its robot's truth when the reading
@@ -383,7 +384,8 @@ class Team:
         to its own box only); returns ``(boxes, consistent)``."""
         f = self._flagged
         I, J = readings.I, readings.J
-        out, found, _ = update.fixpoint(boxes, I, J, readings.seen, self.model, step=self.step,
+        out, found, _ = update.contract_to_fixpoint(boxes, I, J, readings.seen, self.model,
+                                                    step=self.step,
                                         tol=self.tol, max_sweeps=self.max_sweeps,
                                         prior=self.prior, outliers=self.outliers,
                                         apply=(f[I] | ~f[J], f[J] | ~f[I]),

@@ -1,18 +1,20 @@
 """Update schedules: how the pair contractions of one step are ordered and repeated.
 
-- :func:`fixpoint` (default): all pairs are contracted at once from the same boxes by the
+- :func:`contract_to_fixpoint` (default): all pairs are contracted at once from the same
+  boxes by the
   model (one compiled call per sweep for built-in separators), the results are combined
   per robot (intersected, or with ``outliers=q`` the hull of the points covered by all
   but ``q`` of them: :func:`visloc.estimate.robust.relaxed_hull`), and sweeps repeat over the pairs
   whose boxes changed until no bound moves by more than ``tol`` or ``max_sweeps`` is reached.
   Sound (every pair contraction is), and at least as tight as one sequential pass.
-- :func:`guarded`: :func:`fixpoint` with fault recovery (what :class:`~visloc.estimate.team.
-  Team` runs): a robot whose box empties is flagged and re-initialised, and the step is
+- :func:`guarded`: :func:`contract_to_fixpoint` with fault recovery (what
+  :class:`~visloc.estimate.team.Team` runs): a robot whose box empties is flagged and
+  re-initialised, and the step is
   redone without letting the flagged robots' readings contract anyone else.
 - :func:`sequential`: the paper's single pass over the ordered pairs (Algorithm 2, lines
   4-9), each contraction seeing the boxes already contracted.
 
-Inconsistency policy of :func:`fixpoint` and :func:`sequential`: a box emptied by a
+Inconsistency policy of :func:`contract_to_fixpoint` and :func:`sequential`: a box emptied by a
 contraction is reset to its box at the start of the update (the *predicted* box), the robot
 takes no further part in this update, and an ``"inconsistent"``
 :class:`~visloc.estimate.events.Event` is recorded.
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from visloc.core.compiled import fixpoint as core_fixpoint
+from visloc.core.compiled import sweeps as compiled_sweeps
 from visloc.core.compiled.rounding import rounds_to_nearest
 from visloc.core.interval import is_empty
 from visloc.core.priors import Prior
@@ -33,7 +35,8 @@ from visloc.core.separators import COMPILED, Separator
 from visloc.estimate.events import Event
 from visloc.estimate.robust import combine
 
-__all__ = ["Readings", "readings_matrix", "pair_readings", "ordered_readings", "fixpoint",
+__all__ = ["Readings", "readings_matrix", "pair_readings", "ordered_readings",
+           "contract_to_fixpoint",
            "guarded", "sequential", "apply_prior"]
 
 
@@ -134,7 +137,7 @@ def _blame(step, dead, owner, which, res, I, J, seen, by_prior):
     return events
 
 
-def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
+def contract_to_fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
              model: Separator, *, step: int, tol: float, max_sweeps: int,
              prior: Prior | None = None, outliers=0, apply=None, compiled: bool = True,
              hints: np.ndarray | None = None, axes: np.ndarray | None = None,
@@ -163,7 +166,7 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
     ``apply``: ``(to_I, to_J)`` bool ``(p,)``: whether pair ``k``'s result is applied to
     ``I[k]`` / ``J[k]`` (default: both); a result not applied does not count in ``N``.
     ``compiled``: with a built-in model and prior and finite boxes, the whole fixpoint runs
-    compiled (:func:`visloc.core.compiled.fixpoint.fixpoint`: the same boxes and events as this
+    compiled (:func:`visloc.core.compiled.sweeps.run_sweeps`: the same boxes and events as this
     function's NumPy loop, which runs otherwise or with ``False``);
     ``hints``: for it, an int64 ``(n * n, 2)`` table kept by the caller from step to step
     (``-1`` at first; the occluding segment found for pair ``(i, j)`` in row ``i * n + j``:
@@ -184,7 +187,7 @@ def fixpoint(boxes: np.ndarray, I: np.ndarray, J: np.ndarray, seen: np.ndarray,
     if compiled:
         form = _compiled_form(model, prior, boxes)
         if form is not None:
-            return _compiled_fixpoint(boxes, I, J, seen, model, form, step=step, tol=tol,
+            return _compiled_sweeps(boxes, I, J, seen, model, form, step=step, tol=tol,
                                       max_sweeps=max_sweeps, apply=(to_i, to_j),
                                       table=hints, axes=axes, back=back,
                                       outliers=q if relaxed else None,
@@ -246,7 +249,7 @@ def _compiled_form(model: Separator, prior: Prior | None, boxes: np.ndarray):
     """The compiled prior form when the whole fixpoint can run compiled, else ``None``."""
     if not model.compiled or not np.isfinite(boxes).all():
         return None
-    return core_fixpoint.NO_PRIOR if prior is None else prior.form()
+    return compiled_sweeps.NO_PRIOR if prior is None else prior.form()
 
 
 def _check_axes(model: Separator, axes) -> None:
@@ -265,10 +268,10 @@ def _direction(model: Separator, sel, I, J, axes, back) -> dict:
     return out
 
 
-def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps, apply,
+def _compiled_sweeps(boxes, I, J, seen, model, form, *, step, tol, max_sweeps, apply,
                        table=None, axes=None, back=None, outliers=None, latest=None,
                        params=None):
-    """:func:`fixpoint` by :func:`visloc.core.compiled.fixpoint.fixpoint`."""
+    """:func:`contract_to_fixpoint` by :func:`visloc.core.compiled.sweeps.run_sweeps`."""
     _check_axes(model, axes)
     fov = (axes, back) if model.directional else None
     n = len(boxes)
@@ -277,7 +280,7 @@ def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps,
     pid = np.asarray(I, dtype=np.int64) * n + np.asarray(J, dtype=np.int64)
     hints = (np.full((len(I), 2), -1, dtype=np.int64) if table is None
              else np.ascontiguousarray(table[pid], dtype=np.int64))
-    out, sweeps, dead = core_fixpoint.fixpoint(
+    out, sweeps, dead = compiled_sweeps.run_sweeps(
         boxes, I, J, seen, apply[0], apply[1], model.program.args(), form, tol=tol,
         max_sweeps=max_sweeps, nearest=rounds_to_nearest(), hints=hints, fov=fov,
         outliers=outliers, latest=latest,
@@ -289,10 +292,10 @@ def _compiled_fixpoint(boxes, I, J, seen, model, form, *, step, tol, max_sweeps,
     COMPILED["pairs"] += len(I)
     events: list[Event] = []
     for r, k, cause in dead.tolist():
-        if cause == core_fixpoint.BY_PAIR:
+        if cause == compiled_sweeps.BY_PAIR:
             events.append(Event(step, r, (int(I[k]), int(J[k])), bool(seen[k])))
         else:
-            by_prior = cause == core_fixpoint.BY_PRIOR
+            by_prior = cause == compiled_sweeps.BY_PRIOR
             events.append(Event(step, r, (r, r), False, "prior" if by_prior else "reading"))
     return out, events, sweeps
 
@@ -301,7 +304,7 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
             tol: float, max_sweeps: int, prior: Prior | None, outliers: int,
             flagged: np.ndarray, reset: np.ndarray | None, fresh: np.ndarray | None = None,
             hints: np.ndarray | None = None, latest=None):
-    """:func:`fixpoint` with fault detection and recovery, from the predicted ``boxes``.
+    """:func:`contract_to_fixpoint` with fault detection and recovery, from the predicted ``boxes``.
 
     A pair's result is applied to a robot unless the robot is trusted and its partner is
     flagged (a flagged robot's readings contract only flagged boxes). Each robot tolerates
@@ -311,7 +314,8 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
     update is redone from the predicted boxes, so that nothing it contracted this step stays
     contracted. A flagged robot whose box empties is re-initialised. A robot re-initialised
     in this step (or before it, ``fresh``) takes no part in it: its readings of this step
-    are the suspects. ``hints``, ``latest``: see :func:`fixpoint` (``latest`` ends holding
+    are the suspects. ``hints``, ``latest``: see :func:`contract_to_fixpoint` (``latest``
+    ends holding
     the results of the update returned).
     Returns ``(boxes, events, sweeps, flagged)``.
     """
@@ -325,7 +329,7 @@ def guarded(boxes: np.ndarray, readings: Readings, model: Separator, *, step: in
     while True:
         idle = fresh[I] | fresh[J]
         apply = ((flagged[I] | ~flagged[J]) & ~idle, (flagged[J] | ~flagged[I]) & ~idle)
-        out, found, sweeps = fixpoint(start, I, J, seen, model, step=step, tol=tol,
+        out, found, sweeps = contract_to_fixpoint(start, I, J, seen, model, step=step, tol=tol,
                                       max_sweeps=max_sweeps, prior=prior, outliers=outliers,
                                       apply=apply, hints=hints, axes=readings.axes,
                                       back=readings.back, latest=latest,
@@ -381,7 +385,7 @@ def apply_prior(boxes: np.ndarray, prior: Prior, step: int, *, only=None, fallba
         return boxes, events
     form = prior.form() if np.isfinite(boxes[sel]).all() else None
     if form is not None:
-        out = core_fixpoint.contract_prior(boxes[sel], form, rounds_to_nearest())
+        out = compiled_sweeps.contract_prior(boxes[sel], form, rounds_to_nearest())
     else:
         out = prior.contract(boxes[sel])
     dead = is_empty(out)

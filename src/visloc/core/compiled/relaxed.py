@@ -10,7 +10,7 @@ one ``x0`` at which the boxes whose ``x``-interval holds ``x0`` have ``m`` ``y``
 sharing a point; likewise for the other three sides. ``O(N^2 log N)`` per robot.
 
 No arithmetic is done (bounds are selected among the inputs), so nothing needs rounding.
-The public forms are in :mod:`visloc.estimate.robust`; :mod:`visloc.core.compiled.fixpoint` calls
+The public forms are in :mod:`visloc.estimate.robust`; :mod:`visloc.core.compiled.sweeps` calls
 these kernels inside the compiled sweep.
 """
 

@@ -1,6 +1,6 @@
 """The fixpoint update, compiled: sweeps of the model over the pairs, to a fixpoint.
 
-One sweep (the same floats as the NumPy loop of :func:`visloc.estimate.update.fixpoint`,
+One sweep (the same floats as the NumPy loop of :func:`visloc.estimate.update.contract_to_fixpoint`,
 which it replaces for built-in separators and priors)::
 
     [x_i] ∩= C_i([x_i], [x_j])   for the active pairs (i, j), all from the same boxes
@@ -29,7 +29,7 @@ from visloc.core.compiled.kernels import scatter
 from visloc.core.compiled.relaxed import exact_hull_one
 from visloc.core.compiled.rounding import INF, JIT
 
-__all__ = ["PriorForm", "fixpoint", "contract_prior", "NO_PRIOR"]
+__all__ = ["PriorForm", "run_sweeps", "contract_prior", "NO_PRIOR"]
 
 #: A prior in compiled form: ``(region, edges, index, bbox)``: the region box ``(2, 2)``
 #: (``±inf``: none) and the free-space polygons packed by
@@ -40,7 +40,7 @@ PriorForm = tuple
 NO_PRIOR: PriorForm = (np.array([[-INF, INF], [-INF, INF]]), np.zeros((0, 4)),
                        np.zeros(3, dtype=np.int64), np.zeros((0, 4)))
 
-#: Causes of a dead robot, in the records :func:`fixpoint` returns.
+#: Causes of a dead robot, in the records :func:`run_sweeps` returns.
 BY_PAIR, BY_PRIOR, NO_PAIR = 0, 1, 2
 
 
@@ -234,7 +234,7 @@ def _finish_relaxed(boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side
     exact_hull_one`), or empty when no point of it is covered by all but ``q[r]`` of all of
     them. Its results are ``C1[own_k[t]]`` (``own_side[t] == 0``) or ``C2[own_k[t]]``,
     ``first[r] <= t < first[r + 1]`` (:func:`_relax_one`). The same floats as the NumPy
-    loop of :func:`visloc.estimate.update.fixpoint`."""
+    loop of :func:`visloc.estimate.update.contract_to_fixpoint`."""
     n = boxes.shape[0]
     for t in range(sel.shape[0]):
         C1[sel[t]] = R1[t]
@@ -356,7 +356,7 @@ def _combine_latest(start, boxes, skip, I, J, C1, C2, q):
     return out, blame
 
 
-def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorForm, *,
+def run_sweeps(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorForm, *,
              tol: float, max_sweeps: int, nearest: bool, hints=None, index: bool = True,
              parallel: bool | None = None, fov=None, outliers=None, latest=None, params=None):
     """Contract finite ``boxes`` ``(n, 2, 2)`` by readings ``seen[k]`` of pairs
@@ -369,7 +369,8 @@ def fixpoint(boxes, I, J, seen, to_i, to_j, program_args: tuple, prior: PriorFor
     :func:`visloc.core.compiled.kernels.pair_results`. ``outliers``: ``q`` (an int or one per robot;
     ``None`` or 0: the intersection): each robot's box is combined from its pairs' latest
     results by the q-relaxed hull (:func:`_finish_relaxed`; the guarantee is stated in
-    :func:`visloc.estimate.update.fixpoint`); ``latest``: ``(C1, C2)``, two float64 arrays
+    :func:`visloc.estimate.update.contract_to_fixpoint`); ``latest``: ``(C1, C2)``, two
+    float64 arrays
     ``(p, 2, 2)`` that receive these latest results (relaxed mode only; a pair never contracted:
     its boxes). Returns ``(boxes, sweeps, dead)``: ``dead`` ``(d, 3)``
     int64 records ``(robot, pair, cause)`` in the order found (sweep by sweep, robots in

@@ -1,4 +1,5 @@
-"""The compiled fixpoint (visloc.core.compiled.fixpoint) against the NumPy loop of update.fixpoint,
+"""The compiled sweeps (visloc.core.compiled.sweeps) against the NumPy loop of
+update.contract_to_fixpoint,
 the compiled prior form against Prior.contract, the compiled motion step against the
 interval formula: the same floats, and the same events."""
 
@@ -12,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from visloc.core.compiled import fixpoint as core_fixpoint
+from visloc.core.compiled import sweeps
 from visloc.core.compiled.rounding import rounds_to_nearest
 from visloc.core.conditions import SensorSpec
 from visloc.core.interval import (
@@ -31,6 +32,7 @@ from visloc.core.separators import MaxRange
 from visloc.estimate import update
 from visloc.estimate.config import Estimator
 from visloc.estimate.motion import MotionModel
+from visloc.estimate.update import contract_to_fixpoint as to_fixpoint
 from visloc.maps.files import resolve_environment
 from visloc.sim import Simulator
 
@@ -77,9 +79,9 @@ def test_compiled_fixpoint_is_the_numpy_loop(name, priors):
         for model in models:
             kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
                       apply=apply)
-            fast = update.fixpoint(team.boxes, r.I, r.J, seen, model, **kw)
-            slow = update.fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False, **kw)
-            hinted = update.fixpoint(team.boxes, r.I, r.J, seen, model, hints=table, **kw)
+            fast = to_fixpoint(team.boxes, r.I, r.J, seen, model, **kw)
+            slow = to_fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False, **kw)
+            hinted = to_fixpoint(team.boxes, r.I, r.J, seen, model, hints=table, **kw)
             assert _same(fast, slow), (name, priors, k)
             assert _same(hinted, slow), (name, priors, k)
             events += len(slow[1])
@@ -105,13 +107,13 @@ def test_compiled_relaxed_fixpoint_is_the_numpy_loop(name):
             kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
                       apply=apply, outliers=q)
             got = [tuple(np.full((len(r.I), 2, 2), np.nan) for _ in "ab") for _ in "fs"]
-            fast = update.fixpoint(team.boxes, r.I, r.J, seen, model, latest=got[0], **kw)
-            slow = update.fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False,
+            fast = to_fixpoint(team.boxes, r.I, r.J, seen, model, latest=got[0], **kw)
+            slow = to_fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False,
                                    latest=got[1], **kw)
             assert _same(fast, slow), (name, q, k)
             assert all(np.array_equal(a, b) for a, b in zip(*got, strict=True)), (name, q, k)
             assert not np.isnan(got[0][0]).any()
-            exact = update.fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False,
+            exact = to_fixpoint(team.boxes, r.I, r.J, seen, model, compiled=False,
                                     **{**kw, "outliers": 0})
             relaxed += not np.array_equal(exact[0], slow[0])
             events += len(slow[1])
@@ -144,9 +146,9 @@ def test_compiled_relaxed_fixpoint_with_a_field_of_view_is_the_numpy_loop():
             kw = dict(step=k, tol=team.tol, max_sweeps=team.max_sweeps, prior=team.prior,
                       outliers=q, axes=r.axes, back=r.back)
             got = [tuple(np.full((len(r.I), 2, 2), np.nan) for _ in "ab") for _ in "fs"]
-            fast = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, latest=got[0],
+            fast = to_fixpoint(team.boxes, r.I, r.J, seen, team.model, latest=got[0],
                                    **kw)
-            slow = update.fixpoint(team.boxes, r.I, r.J, seen, team.model, compiled=False,
+            slow = to_fixpoint(team.boxes, r.I, r.J, seen, team.model, compiled=False,
                                    latest=got[1], **kw)
             assert _same(fast, slow), (q, k)
             assert all(np.array_equal(a, b) for a, b in zip(*got, strict=True)), (q, k)
@@ -166,16 +168,16 @@ def test_compiled_fixpoint_stops_at_max_sweeps_like_the_loop():
         vis = sim.visibility()
         team.predict(m.distances, m.headings)
         r = update.pair_readings(vis.astype(np.int8))
-        done = update.fixpoint(team.boxes, r.I, r.J, r.seen, team.model, step=k,
+        done = to_fixpoint(team.boxes, r.I, r.J, r.seen, team.model, step=k,
                                max_sweeps=50, **kw)[2]
         if done > 3:
             break
         team.update(vis)
     assert done > 3
     for cap in (1, 2, 3, done):
-        fast = update.fixpoint(team.boxes, r.I, r.J, r.seen, team.model, step=k,
+        fast = to_fixpoint(team.boxes, r.I, r.J, r.seen, team.model, step=k,
                                max_sweeps=cap, **kw)
-        slow = update.fixpoint(team.boxes, r.I, r.J, r.seen, team.model, step=k,
+        slow = to_fixpoint(team.boxes, r.I, r.J, r.seen, team.model, step=k,
                                max_sweeps=cap, compiled=False, **kw)
         assert _same(fast, slow) and fast[2] == cap
 
@@ -207,7 +209,7 @@ def test_compiled_prior_is_the_prior(b, which):
     region, free = Region([0.0, 0.0, 10.0, 10.0]), FreeSpace(RINGS)
     prior = {"region": region, "free": free, "both": region & free}[which]
     empty = np.array([[[1.0, 0.0], [0.0, 1.0]]])
-    out = core_fixpoint.contract_prior(np.concatenate([b, empty]), prior.form(),
+    out = sweeps.contract_prior(np.concatenate([b, empty]), prior.form(),
                                        rounds_to_nearest())
     assert np.array_equal(out[:-1], prior.contract(b))
     assert np.array_equal(out[-1], empty[0])  # an empty box is left as it is
