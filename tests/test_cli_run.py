@@ -28,7 +28,7 @@ def test_run_json_keys_exactly(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert list(data) == KEYS
     assert data["env"] == "E1" and data["robots"] == 3 and data["steps"] == 6
-    assert data["seed"] == 4 and data["mode"] == "fixpoint"
+    assert data["seed"] == 4 and data["mode"] == "sweeps"
     assert data["containment"] == 1.0 and data["empty_boxes"] == 0
     assert data["version"] == visloc.__version__
     assert data["iteration_ms"] > 0

@@ -79,7 +79,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-reference", action="store_true", help="skip the reference")
     p.add_argument("--scaling", action="store_true",
                    help="also time teams of --scaling-robots on generated maps of "
-                        "--scaling-segments segments (fixpoint mode, no prior)")
+                        "--scaling-segments segments (sweeps mode, no prior)")
     p.add_argument("--segments", default=None, metavar="LIST",
                    help="generated map sizes: run only the scaling study, on these maps")
     p.add_argument("--scaling-robots", default="10,100,500,1000",
@@ -166,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
                       f"{r['outliers_ms']:.2f} ms, {r['ratio_outliers_default']:.2f}x default",
                       flush=True)
     if args.scaling or only_scaling:
-        print(("\n" if envs else "") + "scaling (fixpoint mode, no prior, generated maps; "
+        print(("\n" if envs else "") + "scaling (sweeps mode, no prior, generated maps; "
               "first: from the initial boxes; steady: after the warm-up)", flush=True)
         print(SCALING_HEADER, flush=True)
         for m in seg_list:

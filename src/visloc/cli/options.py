@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 
 from visloc.errors import UserError
-from visloc.estimate.names import MODES, PRIORS
+from visloc.estimate.names import MODE_ALIASES, MODES, PRIORS
 
 __all__ = ["add_estimator_options", "estimator_from_args", "add_sensor_options",
            "sensor_from_args", "sensor_spec_from_args", "nonnegative_int", "positive_float",
@@ -75,9 +75,11 @@ def nonnegative_int(option: str):
 def add_estimator_options(p: argparse.ArgumentParser) -> None:
     """The estimator's options (see :class:`~visloc.estimate.config.Estimator`)."""
     g = p.add_argument_group("estimator")
-    g.add_argument("--mode", choices=list(MODES), default="fixpoint",
-                   help="update: vectorized fixpoint (default) or the paper's sequential pass "
-                        "(with --mode paper the default priors are none: the paper's method)")
+    g.add_argument("--mode", choices=[*MODES, *MODE_ALIASES], default="sweeps",
+                   type=lambda v: MODE_ALIASES.get(v, v),
+                   help="update: sweeps over all pairs to a fixpoint (default; 'fixpoint' is "
+                        "its former name) or the paper's sequential pass (with --mode paper "
+                        "the default priors are none: the paper's method)")
     g.add_argument("--priors", choices=list(PRIORS), default=None,
                    help="sound priors: none (the paper), region (robots stay in the map's "
                         "bounds) or all (region and free space: robots stay outside E+); "
@@ -86,7 +88,7 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
                    help="fixed-lag smoothing over the last W steps (default 0: off)")
     g.add_argument("--outliers", type=nonnegative_int("--outliers"), default=0, metavar="Q",
                    help="tolerate up to Q wrong readings per robot and step (q-relaxed "
-                        "intersection; default 0: the paper; fixpoint mode only)")
+                        "intersection; default 0: the paper; sweeps mode only)")
     g.add_argument("--no-history", dest="history", action="store_false",
                    help="with --outliers: no history detector (robots whose readings over "
                         "time contradict their box are not made suspects; docs/faults.md)")

@@ -145,9 +145,9 @@ GROUPS: dict[str, KernelGroup] = {g.name: g for g in (
 TOP_KERNELS: tuple[tuple[str, str], ...] = tuple(k for g in GROUPS.values() for k in g.kernels)
 
 
-def groups_for(mode: str = "fixpoint", outliers: int = 0, priors: bool = True,
+def groups_for(mode: str = "sweeps", outliers: int = 0, priors: bool = True,
                pairs: int = 0) -> list[str]:
-    """The groups an estimator uses: ``mode`` ``"fixpoint"`` or ``"paper"``, ``outliers``
+    """The groups an estimator uses: ``mode`` ``"sweeps"`` or ``"paper"``, ``outliers``
     ``q`` (the relaxed sweeps when ``q >= 1``), ``priors`` (any prior), ``pairs`` the
     largest batch of pairs it contracts at once (the threaded loop when threads would run
     it, :func:`visloc.core.compiled.threads.use_threads`). A kernel left out is still

@@ -17,7 +17,7 @@ import numpy as np
 from visloc.core.conditions import SensorSpec
 from visloc.core.priors import FreeSpace, Prior, Region
 from visloc.core.separators import Separator
-from visloc.estimate.names import MODES, PRIORS
+from visloc.estimate.names import MODES, PRIORS, mode_name
 from visloc.maps.environment import Environment
 
 __all__ = ["Estimator", "PRIORS", "MODES", "ESTIMATOR_NAMES", "named_estimator",
@@ -31,11 +31,13 @@ POINTS = (None, "particles")
 class Estimator:
     """Estimator settings.
 
-    mode : ``"fixpoint"`` (default) or ``"paper"`` (the sequential pass of Algorithm 2).
+    mode : ``"sweeps"`` (default: sweeps over all pairs to a fixpoint) or ``"paper"`` (the
+        sequential pass of Algorithm 2); ``"fixpoint"``, the former name of ``"sweeps"``, is
+        accepted and stored as ``"sweeps"``.
     priors : ``"all"`` (region and free space, the default), ``"region"`` or ``"none"``.
     window : fixed-lag smoothing over the last ``window`` steps (0: off).
     outliers : ``q``, the number of wrong pair results per robot and step tolerated (a pair
-        whose two readings are both wrong counts once; 0: the paper; fixpoint mode only;
+        whose two readings are both wrong counts once; 0: the paper; sweeps mode only;
         docs/faults.md).
     sensor : the conditions for seeing (:class:`~visloc.core.conditions.SensorSpec`;
         default: occlusion by the map alone, the paper), e.g.
@@ -50,7 +52,7 @@ class Estimator:
     particles : particles per robot of the point estimator.
     """
 
-    mode: str = "fixpoint"
+    mode: str = "sweeps"
     priors: str = "all"
     window: int = 0
     outliers: int = 0
@@ -66,8 +68,7 @@ class Estimator:
             raise ValueError(f"point: expected one of {POINTS}, got {self.point!r}")
         if not isinstance(self.particles, (int, np.integer)) or self.particles < 1:
             raise ValueError(f"particles: expected an integer >= 1, got {self.particles!r}")
-        if self.mode not in MODES:
-            raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
+        object.__setattr__(self, "mode", mode_name(self.mode))
         if self.priors not in PRIORS:
             raise ValueError(f"priors: expected one of {PRIORS}, got {self.priors!r}")
         for name in ("window", "outliers"):
@@ -78,7 +79,7 @@ class Estimator:
             raise ValueError(f"sensor: expected a SensorSpec, got {self.sensor!r}")
         if self.outliers and self.mode == "paper":
             raise ValueError("outliers: the paper's sequential pass does not tolerate wrong "
-                             "readings; use mode fixpoint")
+                             "readings; use mode sweeps")
         if self.max_sweeps < 1:
             raise ValueError(f"max_sweeps: expected >= 1, got {self.max_sweeps}")
 
@@ -200,6 +201,11 @@ def estimator_name(settings: dict, *, ignore_sensor: bool = False) -> str | None
             return None
         settings = {**settings, "sensor": sensor}
     settings = {k: v for k, v in settings.items() if k not in LEGACY_SENSOR_FIELDS}
+    if "mode" in settings:  # a record of an earlier version may name a mode by a former name
+        try:
+            settings["mode"] = mode_name(settings["mode"])
+        except ValueError:
+            return None
     if ignore_sensor:
         settings.pop("sensor", None)
     for name in ESTIMATOR_NAMES:

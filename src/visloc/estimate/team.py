@@ -9,7 +9,7 @@
 :class:`Team` composes small pieces: a :class:`~visloc.estimate.motion.MotionModel`, an
 observation model (a :class:`~visloc.core.separators.Separator`; the paper's is
 :class:`~visloc.core.separators.Occlusion`), and an update schedule
-(:mod:`visloc.estimate.update`: ``"fixpoint"``, the default, or the paper's sequential
+(:mod:`visloc.estimate.update`: ``"sweeps"``, the default, or the paper's sequential
 ``"paper"`` pass). It calls only the model's contractors and never looks inside it.
 
 Faults (the fixpoint update; docs/faults.md): readings may be missing (``-1``); with
@@ -35,7 +35,7 @@ from visloc.core.separators import All, MeasuredBearing, MeasuredRange, Separato
 from visloc.estimate import motion, robust, update
 from visloc.estimate.events import Event, Inconsistency
 from visloc.estimate.motion import MotionModel, check_vector
-from visloc.estimate.names import MODES
+from visloc.estimate.names import MODES, mode_name
 from visloc.estimate.relocalize import Paving
 from visloc.estimate.smoothing import Window
 
@@ -50,7 +50,8 @@ class Team:
     boxes : ``(n, 2, 2)`` initial boxes (each must contain the robot's true position).
     inner, outer : ``(m, 2, 2)`` segments of ``E-`` and ``E+`` (or pass ``model``).
     model : a :class:`~visloc.core.separators.Separator` (default: occlusion by the map).
-    mode : ``"fixpoint"`` (default) or ``"paper"``.
+    mode : ``"sweeps"`` (default) or ``"paper"`` (``"fixpoint"``: the former name of
+        ``"sweeps"``).
     distance_error : relative odometry bound ``e`` (default 0.01, ±1 %).
     distance_absolute_error : absolute odometry bound ``a`` in metres per step (default 0;
         :class:`~visloc.estimate.motion.MotionModel`).
@@ -62,7 +63,7 @@ class Team:
         :mod:`visloc.estimate.smoothing`); ``Team.window.smoothed`` holds the lagged boxes.
     outliers : ``q``, the wrong pair results tolerated per robot and step (0: the paper).
         Sound while, at each step, at most ``q`` of each robot's applied pairs (one per
-        team-mate, with one or both of its readings) hold a wrong reading; fixpoint mode only.
+        team-mate, with one or both of its readings) hold a wrong reading; sweeps mode only.
     region : ``[xmin, ymin, xmax, ymax]`` the robots never leave: the global uncertainty a
         flagged robot is re-initialised to (contracted by ``prior``); default: the
         ``Region`` of ``prior``, if any; without one a flagged robot keeps its predicted box.
@@ -79,7 +80,7 @@ class Team:
     """
 
     def __init__(self, boxes, inner=None, outer=None, *, model: Separator | None = None,
-                 mode: str = "fixpoint", distance_error: float = 0.01,
+                 mode: str = "sweeps", distance_error: float = 0.01,
                  heading_error: float = math.radians(1.0), max_sweeps: int = 50,
                  tol: float = 1e-6, prior: Prior | None = None, window: int = 0,
                  outliers: int = 0, region=None, clear_after: int = 10,
@@ -88,8 +89,7 @@ class Team:
         boxes = check_boxes(boxes, "boxes", finite=True)
         if boxes.ndim != 3:
             raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
-        if mode not in MODES:
-            raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
+        mode = mode_name(mode)
         if model is None:
             if inner is None or outer is None:
                 raise ValueError("give inner and outer segments, or a model")
@@ -108,7 +108,7 @@ class Team:
             raise ValueError(f"outliers: expected an integer >= 0, got {outliers!r}")
         if outliers and mode == "paper":
             raise ValueError("outliers: the paper's sequential pass does not tolerate wrong "
-                             "readings; use mode 'fixpoint'")
+                             "readings; use mode 'sweeps'")
         if not isinstance(clear_after, (int, np.integer)) or clear_after < 1:
             raise ValueError(f"clear_after: expected an integer >= 1, got {clear_after!r}")
         self.outliers = int(outliers)
@@ -219,7 +219,7 @@ class Team:
         if self.prior is not None:
             self._boxes, found = update.apply_prior(self._boxes, self.prior, self.step)
             events += found
-        if self.mode == "fixpoint":
+        if self.mode == "sweeps":
             events += self._flag([e.robot for e in events])
         self.events.extend(events)
         return self.boxes
@@ -229,7 +229,7 @@ class Team:
         """Contract all boxes with an ``(n, n)`` visibility matrix (``[i, j]``: i about j):
         booleans (True = i sees j) or integers 1 (seen), 0 (not seen), -1 (no reading).
 
-        ``bearings``, ``ranges`` (optional, fixpoint mode): a detection's measured bearing
+        ``bearings``, ``ranges`` (optional, sweeps mode): a detection's measured bearing
         and range, ``(n, n, 2)`` ``[lo, hi]`` (``[i, j]``: robot i's measurement of robot j;
         radians from i's camera axis, the heading of the last :meth:`predict` plus the
         field of view's mount; metres), NaN for no measurement; only where ``[i, j]`` is
@@ -252,7 +252,7 @@ class Team:
         if bearings is not None or ranges is not None:
             if self.mode == "paper":
                 raise ValueError("bearings, ranges: the paper's sequential pass takes no "
-                                 "measured bearing or range; use mode 'fixpoint'")
+                                 "measured bearing or range; use mode 'sweeps'")
             model, readings = self._measured_readings(vis, bearings, ranges)
         elif self.model.directional:
             readings = update.ordered_readings(vis, self._axes)

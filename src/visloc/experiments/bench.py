@@ -167,7 +167,7 @@ def _iterate(team: Team, state: State) -> np.ndarray:
 #: ``default`` is visloc's default estimator (fixpoint, region and free-space priors),
 #: timed on states captured from its own run.
 TEAMS: dict[str, Callable[[State, Environment], Team]] = {
-    "fixpoint": _team_for("fixpoint"), "paper": _team_for("paper"),
+    "fixpoint": _team_for("sweeps"), "paper": _team_for("paper"),
     "default": _team_for("default"), "limited": _team_for("limited"),
     "outliers": _team_for("outliers")}
 

@@ -347,7 +347,8 @@ def record_key(rec: dict[str, Any]) -> tuple:
     limits = None
     if mode != "odometry" and isinstance(settings, dict):
         limits = spec_limits(settings_sensor(settings))
-        # a `visloc run --json` record: its mode is "fixpoint" or "paper"; find the name
+        # a `visloc run --json` record: its mode is "sweeps" ("fixpoint" before) or "paper";
+        # find the name
         mode = estimator_name(settings, ignore_sensor=True) or mode
     key = (rec["env"], int(rec["robots"]), rec["seed"], int(rec["steps"]), mode,
            rec.get("errors", "uniform"))

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from visloc.estimate.config import Estimator
+from visloc.estimate.names import mode_name
 from visloc.maps.environment import Environment
 from visloc.progress import progress as _progress
 from visloc.sim.faults import FaultInjector, Faults
@@ -86,7 +87,7 @@ def resolve_estimator(estimator: Estimator | None, mode: str | None) -> Estimato
     """The estimator of a run: ``estimator`` if given, else the default one, or the paper's
     method for ``mode="paper"`` (its sequential pass, no prior, no window)."""
     if estimator is not None:
-        if mode is not None and mode != estimator.mode:
+        if mode is not None and mode_name(mode) != estimator.mode:
             raise ValueError(f"mode {mode!r} contradicts the estimator's mode "
                              f"{estimator.mode!r}; give one of them")
         return estimator
