@@ -629,6 +629,20 @@ def _column_rows(cx, fr, geo, dims):
 
 
 @njit(**JIT)
+def _take(X, Y, fr, segs, k, ids, n, covered, hidden, A, B, nearest):
+    """One candidate of :func:`_walk`: segment ``k``, if :func:`_keep` keeps it, is listed at
+    ``ids[n]`` and, with ``hidden``, the corners of ``[A]`` it hides from ``[B]`` are added
+    to the bit set ``covered`` (:func:`_hidden`). Returns ``(n, covered)`` after it."""
+    ax, ay, bx, by = segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1]
+    if not _keep(X, Y, ax, ay, bx, by, fr):
+        return n, covered
+    ids[n] = k
+    if hidden:
+        covered |= _hidden(A, B, ax, ay, bx, by, nearest, True)[0]
+    return n + 1, covered
+
+
+@njit(**JIT)
 def _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen, ids, from_y, hidden,
           A, B, nearest):
     """Walk the candidates of the pair ``(X, Y)`` (``fr`` its :func:`frame`): each kept
@@ -642,14 +656,9 @@ def _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen, ids, from_y
     tol = fr[0]
     if not (tol <= _QUERY_MAX_SCALE * PRUNE_MARGIN):  # also NaN: scan every segment
         for k in range(segs.shape[0]):
-            if _keep(X, Y, segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1], fr):
-                ids[n] = k
-                n += 1
-                if hidden:
-                    covered |= _hidden(A, B, segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0],
-                                       segs[k, 1, 1], nearest, True)[0]
-                    if covered == 15:
-                        return n, False, covered
+            n, covered = _take(X, Y, fr, segs, k, ids, n, covered, hidden, A, B, nearest)
+            if covered == 15:
+                return n, False, covered
         return n, True, covered
     w = 3.0 * tol
     c0 = cell(fr[1][0] - w, geo[0], geo[3], dims[0])
@@ -662,30 +671,17 @@ def _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen, ids, from_y
         # the column's new segments go to ids[n:end], then the kept ones move down to ids[n:]
         end = visit_column(cx, r0, r1, up, dims, start, items, stamp, gen, ids, n)
         for u in range(n, end):
-            k = ids[u]
-            ax, ay, bx, by = segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1]
-            if not _keep(X, Y, ax, ay, bx, by, fr):
-                continue
-            ids[n] = k
-            n += 1
-            if hidden:
-                covered |= _hidden(A, B, ax, ay, bx, by, nearest, True)[0]
-                if covered == 15:
-                    return n, False, covered
+            n, covered = _take(X, Y, fr, segs, ids[u], ids, n, covered, hidden, A, B, nearest)
+            if covered == 15:
+                return n, False, covered
     for t in range(tiny.shape[0]):
         k = tiny[t]
         if stamp[k] == gen:
             continue
         stamp[k] = gen
-        ax, ay, bx, by = segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1]
-        if not _keep(X, Y, ax, ay, bx, by, fr):
-            continue
-        ids[n] = k
-        n += 1
-        if hidden:
-            covered |= _hidden(A, B, ax, ay, bx, by, nearest, True)[0]
-            if covered == 15:
-                return n, False, covered
+        n, covered = _take(X, Y, fr, segs, k, ids, n, covered, hidden, A, B, nearest)
+        if covered == 15:
+            return n, False, covered
     return n, True, covered
 
 
