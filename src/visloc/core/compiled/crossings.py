@@ -23,10 +23,9 @@ from numba import njit, prange
 from visloc.core.compiled.geometry import orient_sign, orient_sign_scalar, segments_cross_exact
 from visloc.core.compiled.index import (
     MARGIN,
-    cell,
-    column_bounds,
     grid_for,
-    segment_yrange,
+    segment_columns,
+    segment_rows,
     visit_column,
 )
 from visloc.core.compiled.rounding import JIT
@@ -56,21 +55,15 @@ def first_hit(ax, ay, bx, by, segs, geo, dims, start, items, stamp, gen, buf):
     certain hit, else 2 if some test was uncertain, else 0. ``stamp`` ``(m,)`` never holds
     ``gen`` on entry (each segment is tested once: :func:`visloc.core.compiled.index.visit_column`);
     ``buf`` ``(m,)`` int64 scratch."""
-    x0, y0, h, inv_h = geo[0], geo[1], geo[2], geo[3]
-    nx, ny = dims[0], dims[1]
     s = max(max(abs(ax), abs(ay)), max(abs(bx), abs(by)))
     margin = max(geo[4], MARGIN * (1.0 + s))
-    c0 = cell(min(ax, bx) - margin, x0, inv_h, nx)
-    c1 = cell(max(ax, bx) + margin, x0, inv_h, nx)
+    c0, c1 = segment_columns(ax, bx, geo, dims, margin)
     unsure = False
     for i in range(c1 - c0 + 1):
         cx = c0 + i if ax <= bx else c1 - i
-        xa, xb = column_bounds(cx, x0, h, nx, margin)
-        ylo, yhi = segment_yrange(ax, ay, bx, by, xa, xb)
-        if ylo > yhi:
+        r0, r1 = segment_rows(cx, ax, ay, bx, by, geo, dims, margin)
+        if r0 > r1:
             continue
-        r0 = cell(ylo - margin, y0, inv_h, ny)
-        r1 = cell(yhi + margin, y0, inv_h, ny)
         for u in range(visit_column(cx, r0, r1, ay <= by, dims, start, items, stamp, gen, buf,
                                     0)):
             e = buf[u]

@@ -36,7 +36,8 @@ from numba import njit
 from visloc.core.compiled.rounding import INF, JIT
 
 __all__ = ["MARGIN", "TINY_SEGMENT", "Grid", "build", "grid_for", "cell", "column_bounds",
-           "segment_yrange", "cells_of_segment", "visit_column"]
+           "segment_yrange", "segment_columns", "segment_rows", "cells_of_segment",
+           "visit_column"]
 
 #: Relative margin of the cell ranges (times the scale ``1 + max |coordinate|``): far above
 #: the few ulps (``~1e-15`` relative) by which the float cell and range computations err.
@@ -89,21 +90,35 @@ def segment_yrange(ax, ay, bx, by, xa, xb):
 
 
 @njit(**JIT)
+def segment_columns(ax, bx, geo, dims, margin):
+    """The columns ``c0 .. c1`` that the points of segment ``[a, b]`` may fall in (its
+    x-range widened by ``margin``)."""
+    return (cell(min(ax, bx) - margin, geo[0], geo[3], dims[0]),
+            cell(max(ax, bx) + margin, geo[0], geo[3], dims[0]))
+
+
+@njit(**JIT)
+def segment_rows(cx, ax, ay, bx, by, geo, dims, margin):
+    """The rows ``r0 .. r1`` of column ``cx`` that the points of segment ``[a, b]`` may fall
+    in (the column and the segment's y-range over it widened by ``margin``); ``r0 > r1``
+    where the segment misses the column."""
+    xa, xb = column_bounds(cx, geo[0], geo[2], dims[0], margin)
+    ylo, yhi = segment_yrange(ax, ay, bx, by, xa, xb)
+    if ylo > yhi:
+        return 1, 0
+    return (cell(ylo - margin, geo[1], geo[3], dims[1]),
+            cell(yhi + margin, geo[1], geo[3], dims[1]))
+
+
+@njit(**JIT)
 def cells_of_segment(ax, ay, bx, by, geo, dims, out):
     """The cells ``cx * ny + cy`` that the points of segment ``[a, b]`` may fall in, into
     ``out``; returns their number (``out`` needs ``nx * ny`` entries at most)."""
-    x0, y0, h, inv_h, margin = geo[0], geo[1], geo[2], geo[3], geo[4]
-    nx, ny = dims[0], dims[1]
-    c0 = cell(min(ax, bx) - margin, x0, inv_h, nx)
-    c1 = cell(max(ax, bx) + margin, x0, inv_h, nx)
+    margin, ny = geo[4], dims[1]
+    c0, c1 = segment_columns(ax, bx, geo, dims, margin)
     count = 0
     for cx in range(c0, c1 + 1):
-        xa, xb = column_bounds(cx, x0, h, nx, margin)
-        ylo, yhi = segment_yrange(ax, ay, bx, by, xa, xb)
-        if ylo > yhi:
-            continue
-        r0 = cell(ylo - margin, y0, inv_h, ny)
-        r1 = cell(yhi + margin, y0, inv_h, ny)
+        r0, r1 = segment_rows(cx, ax, ay, bx, by, geo, dims, margin)
         for cy in range(r0, r1 + 1):
             out[count] = cx * ny + cy
             count += 1
