@@ -252,6 +252,8 @@ class SensorSpec:
     the map alone). Built checked (ValueError naming the field and value); a vacuous
     condition (a 360° field of view) is dropped; each kind appears at most once.
 
+    Examples
+    --------
     >>> s = SensorSpec.from_limits(max_range=3, fov=90)
     >>> s.to_dict()
     {'conditions': [{'kind': 'occlusion'}, {'kind': 'max_range', 'r': 3.0}, \

@@ -33,6 +33,17 @@ def contract_visible(b1, b2, segments, *, prune: bool = True, rounds: int = 8):
 
     ``segments``: the inner segments ``E-`` ``(m, 2, 2)``. Returns the contracted
     ``(b1, b2)``; empty boxes mean no point of ``[x1]`` sees any point of ``[x2]``.
+
+    Examples
+    --------
+    A wall ``x = 2`` up to ``y = 0.9``: ``x1`` sees ``x2`` only over its top.
+
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> wall = np.array([[[2.0, -5.0], [2.0, 0.9]]])
+    >>> contract_visible(b1, b2, wall)
+    (array([[0. , 1. ],
+           [0.7, 1. ]]), array([[3. , 4. ],
+           [0.7, 1. ]]))
     """
     segs = as_segments(segments)
     return Occlusion(segs, np.zeros((0, 2, 2)), prune=prune, rounds=rounds).holds(b1, b2)
@@ -45,6 +56,17 @@ def contract_hidden(b1, b2, segments, *, prune: bool = True, rounds: int = 8):
     union of the per-segment results, then ``[x2]`` likewise from the new ``[x1]``. Empty boxes
     mean no segment can block any pair of points of the boxes. ``prune`` has no effect on the
     result (the union runs over the candidate segments by definition).
+
+    Examples
+    --------
+    A post ``x = 2``, ``0 <= y <= 0.2``: ``x1`` does not see ``x2`` only from below.
+
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> post = np.array([[[2.0, 0.0], [2.0, 0.2]]])
+    >>> contract_hidden(b1, b2, post)
+    (array([[0. , 1. ],
+           [0. , 0.6]]), array([[3. , 4. ],
+           [0. , 0.6]]))
     """
     segs = as_segments(segments)
     return Occlusion(np.zeros((0, 2, 2)), segs, prune=prune, rounds=rounds).fails(b1, b2)
@@ -57,6 +79,13 @@ def candidates(b1, b2, segments) -> np.ndarray:
     (:data:`visloc.core.compiled.occlusion.PRUNE_MARGIN`), so a segment that meets the hull is
     always
     kept. Pairs with an infinite bound keep every segment.
+
+    Examples
+    --------
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> segments = np.array([[[2.0, -5.0], [2.0, 0.9]], [[9.0, 9.0], [9.0, 10.0]]])
+    >>> candidates(b1, b2, segments)  # the far segment cannot meet the hull
+    array([[ True, False]])
     """
     X, Y, finite = check_pairs(b1, b2)
     segs = as_segments(segments)

@@ -188,14 +188,28 @@ def isin(a) -> np.ndarray:
 # --------------------------------------------------------------------------- boxes
 def width(boxes) -> np.ndarray:
     """``w([a, b]) = b - a`` per axis: shape ``(..., 2)`` for boxes ``(..., 2, 2)``
-    (rounded up; 0 for empty intervals)."""
+    (rounded up; 0 for empty intervals).
+
+    Examples
+    --------
+    >>> width([[0.0, 2.0], [0.0, 1.0]])
+    array([2., 1.])
+    >>> width([[1.0, 0.0], [0.0, 1.0]])  # an empty x interval
+    array([0., 1.])
+    """
     boxes = np.asarray(boxes, dtype=np.float64)
     w = sub_up(boxes[..., 1], boxes[..., 0])
     return np.where(boxes[..., 1] >= boxes[..., 0], w, 0.0)
 
 
 def is_empty(boxes) -> np.ndarray:
-    """True where a box (``(..., 2, 2)``) is empty: some axis has ``lo > hi`` or a NaN bound."""
+    """True where a box (``(..., 2, 2)``) is empty: some axis has ``lo > hi`` or a NaN bound.
+
+    Examples
+    --------
+    >>> is_empty([[[0.0, 2.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]]])
+    array([False,  True])
+    """
     boxes = np.asarray(boxes, dtype=np.float64)
     return ~np.all(boxes[..., 0] <= boxes[..., 1], axis=-1)
 
@@ -222,7 +236,14 @@ def empty_boxes(shape: int | tuple[int, ...] = ()) -> np.ndarray:
 
 
 def hull(a, b) -> np.ndarray:
-    """Smallest box containing ``[a] ∪ [b]`` (empty operands are neutral if canonical)."""
+    """Smallest box containing ``[a] ∪ [b]`` (empty operands are neutral if canonical).
+
+    Examples
+    --------
+    >>> hull([[0.0, 2.0], [0.0, 1.0]], [[1.0, 3.0], [0.5, 4.0]])
+    array([[0., 3.],
+           [0., 4.]])
+    """
     a = canonical(a)
     b = canonical(b)
     return np.stack([np.minimum(a[..., 0], b[..., 0]), np.maximum(a[..., 1], b[..., 1])], axis=-1)
@@ -238,14 +259,30 @@ def hull_reduce(boxes, axis: int = 0) -> np.ndarray:
 
 
 def intersect(a, b) -> np.ndarray:
-    """``[a] ∩ [b]`` (may be empty; check with :func:`is_empty`)."""
+    """``[a] ∩ [b]`` (may be empty; check with :func:`is_empty`).
+
+    Examples
+    --------
+    >>> a = np.array([[0.0, 2.0], [0.0, 1.0]])
+    >>> intersect(a, [[1.0, 3.0], [0.5, 4.0]])
+    array([[1. , 2. ],
+           [0.5, 1. ]])
+    >>> bool(is_empty(intersect(a, [[5.0, 6.0], [0.0, 1.0]])))
+    True
+    """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     return np.stack([np.maximum(a[..., 0], b[..., 0]), np.minimum(a[..., 1], b[..., 1])], axis=-1)
 
 
 def contains(boxes, points) -> np.ndarray:
-    """True where point ``(..., 2)`` lies in the closed box ``(..., 2, 2)``."""
+    """True where point ``(..., 2)`` lies in the closed box ``(..., 2, 2)``.
+
+    Examples
+    --------
+    >>> contains([[0.0, 2.0], [0.0, 1.0]], [[1.0, 1.0], [2.5, 0.5]])  # one box, two points
+    array([ True, False])
+    """
     boxes = np.asarray(boxes, dtype=np.float64)
     points = np.asarray(points, dtype=np.float64)
     return np.all((boxes[..., 0] <= points) & (points <= boxes[..., 1]), axis=-1)

@@ -74,6 +74,16 @@ class Compiled:
     ``a & b`` merges the rows kind by kind: one occlusion over both segment sets (pruning if
     both prune, the larger ``rounds``), the smaller range; at most one field of view, one
     measured bearing and one measured range.
+
+    Examples
+    --------
+    The rows of the condition table: a kind and its parameters (a conjunction keeps the
+    smaller range).
+
+    >>> Occlusion(np.zeros((0, 2, 2)), np.zeros((0, 2, 2))).program.rows
+    ((0, 1.0, 1.0, 0.0),)
+    >>> (MaxRange(2.0) & MaxRange(3.0)).program.rows
+    ((1, 2.0, 0.0, 0.0),)
     """
 
     rows: tuple[tuple[float, ...], ...] = ()
@@ -160,7 +170,36 @@ class Compiled:
 
 
 class Separator:
-    """Base of every separator: the pair of contractors of one condition for seeing."""
+    """Base of every separator: the pair of contractors of one condition for seeing.
+
+    Examples
+    --------
+    A separator written in Python: "robot i sees robot j only if ``x_i <= x_j``" (its
+    ``_holds`` and ``_fails`` get checked, finite ``(p, 2, 2)`` arrays; the closure of the
+    strict ``x_i > x_j`` is a sound ``fails``).
+
+    >>> class RightOf(Separator):
+    ...     def _holds(self, X, Y):
+    ...         X, Y = X.copy(), Y.copy()
+    ...         X[:, 0, 1] = np.minimum(X[:, 0, 1], Y[:, 0, 1])
+    ...         Y[:, 0, 0] = np.maximum(Y[:, 0, 0], X[:, 0, 0])
+    ...         return X, Y
+    ...     def _fails(self, X, Y):
+    ...         X, Y = X.copy(), Y.copy()
+    ...         X[:, 0, 0] = np.maximum(X[:, 0, 0], Y[:, 0, 0])
+    ...         Y[:, 0, 1] = np.minimum(Y[:, 0, 1], X[:, 0, 1])
+    ...         return X, Y
+    >>> b1, b2 = [[0.0, 4.0], [0.0, 1.0]], [[1.0, 2.0], [0.0, 1.0]]
+    >>> RightOf().holds(b1, b2)
+    (array([[0., 2.],
+           [0., 1.]]), array([[1., 2.],
+           [0., 1.]]))
+    >>> RightOf().fails(b1, b2)[0]
+    array([[1., 4.],
+           [0., 1.]])
+    >>> RightOf().compiled, (RightOf() & MaxRange(2.5)).compiled
+    (False, False)
+    """
 
     #: The compiled form (built-in separators and their conjunctions), else ``None``.
     program: Compiled | None = None
@@ -390,6 +429,21 @@ class Occlusion(Separator):
     crosses some outer segment (C_notV). ``rounds``: how often each contractor repeats its two
     phases per pair (1: the tracker's fixpoint sweeps repeat the contractions anyway; the
     paper makes one pass). ``prune`` (exact) only saves work.
+
+    Examples
+    --------
+    A wall ``x = 2`` up to ``y = 0.9`` between two boxes:
+
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> wall = np.array([[[2.0, -5.0], [2.0, 0.9]]])
+    >>> Occlusion(wall, wall).holds(b1, b2)  # seen: over the wall's top
+    (array([[0. , 1. ],
+           [0.7, 1. ]]), array([[3. , 4. ],
+           [0.7, 1. ]]))
+    >>> Occlusion(wall, wall).fails(b1, b2)  # not seen: nothing to remove
+    (array([[0., 1.],
+           [0., 1.]]), array([[3., 4.],
+           [0., 1.]]))
     """
 
     def __init__(self, inner, outer, *, prune: bool = True, rounds: int = 1) -> None:
@@ -409,7 +463,16 @@ class Occlusion(Separator):
 
 class MaxRange(Separator):
     """A limited visibility range: ``holds`` ⇔ ``|x1 - x2| <= r`` (exact per pair up to the
-    hull; :mod:`visloc.core.compiled.range`)."""
+    hull; :mod:`visloc.core.compiled.range`).
+
+    Examples
+    --------
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> MaxRange(2.5).holds(b1, b2)
+    (array([[0.5, 1. ],
+           [0. , 1. ]]), array([[3. , 3.5],
+           [0. , 1. ]]))
+    """
 
     def __init__(self, r: float) -> None:
         r = float(r)
@@ -433,7 +496,23 @@ class FieldOfView(Separator):
     A half-angle of at least ``math.pi`` (fl(π), a hair below π) is the whole circle, a
     360° camera (as ``--fov 360`` and the simulated sensor, whose bearings never exceed
     fl(π)): every bearing is inside, so "seen" removes nothing, "not seen" is impossible,
-    and the camera is not directional."""
+    and the camera is not directional.
+
+    Examples
+    --------
+    A camera of half-angle 0.1 rad whose axis is 0.3 rad (the observer's heading interval
+    plus ``mount``): ``x_j`` is seen between 0.2 and 0.4 rad from ``x_i``.
+
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> x1, x2 = FieldOfView(0.1).contract(b1, b2, True, axes=[0.3, 0.3])
+    >>> x1.round(4), x2.round(4)
+    (array([[0.    , 1.    ],
+           [0.    , 0.5946]]), array([[3.    , 4.    ],
+           [0.4054, 1.    ]]))
+    >>> FieldOfView(0.1).contract(b1, b2, True, axes=[0.8, 0.8])[0]  # no such pair: empty
+    array([[ inf, -inf],
+           [ inf, -inf]])
+    """
 
     def __init__(self, half_angle: float, mount=0.0) -> None:
         half = float(half_angle)
@@ -476,7 +555,20 @@ class MeasuredBearing(Separator):
     ``θ_lo + lo .. θ_hi + hi`` (the field-of-view kernels of :mod:`visloc.core.compiled.fov`, via
     :mod:`visloc.core.compiled.measured`); ``fails``: outside ``θ_hi + lo .. θ_lo + hi``. A reading
     without a measurement (NaN) leaves the condition out (holds: nothing removed, fails:
-    empty). The estimator applies it to "seen" readings only (a detection's bearing)."""
+    empty). The estimator applies it to "seen" readings only (a detection's bearing).
+
+    Examples
+    --------
+    A detection at a bearing in ``[0.2, 0.4]`` rad from a camera axis in ``[-0.01, 0.01]``:
+
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> x1, x2 = MeasuredBearing().contract(b1, b2, True, axes=[-0.01, 0.01],
+    ...                                     params=[0.2, 0.4])
+    >>> x1.round(4), x2.round(4)
+    (array([[0.    , 1.    ],
+           [0.    , 0.6154]]), array([[3.    , 4.    ],
+           [0.3846, 1.    ]]))
+    """
 
     def __init__(self, mount=0.0) -> None:
         self.mount = _mount(mount)
@@ -495,7 +587,19 @@ class MeasuredRange(Separator):
     side of a max range ``lo`` (the range kernels, :mod:`visloc.core.compiled.range`);
     ``fails``: the
     hull of ``|x_j − x_i| <= lo`` and ``>= hi``. Symmetric. A reading without a measurement
-    (NaN) leaves the condition out. The estimator applies it to "seen" readings only."""
+    (NaN) leaves the condition out. The estimator applies it to "seen" readings only.
+
+    Examples
+    --------
+    A detection at a range in ``[3.5, 4]`` metres:
+
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> x1, x2 = MeasuredRange().contract(b1, b2, True, params=[3.5, 4.0])
+    >>> x1.round(4), x2.round(4)
+    (array([[0.    , 0.6459],
+           [0.    , 1.    ]]), array([[3.3541, 4.    ],
+           [0.    , 1.    ]]))
+    """
 
     def __init__(self) -> None:
         self.program = Compiled(rows=((kernels.RING, 0.0, 0.0, 0.0),))
@@ -626,6 +730,18 @@ class All(_Combination):
 
     ``holds`` applies each part's ``holds`` in turn; ``fails`` is the hull of the union of the
     parts' ``fails``. A conjunction of built-ins is compiled as one :class:`Compiled` table.
+
+    Examples
+    --------
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> wall = np.array([[[2.0, -5.0], [2.0, 0.9]]])
+    >>> model = MaxRange(2.5) & Occlusion(wall, wall)  # All([MaxRange(2.5), Occlusion(...)])
+    >>> model, model.compiled
+    (MaxRange(2.5) & Occlusion(inner=1, outer=1), True)
+    >>> model.holds(b1, b2)
+    (array([[0.5, 1. ],
+           [0.7, 1. ]]), array([[3. , 3.5],
+           [0.7, 1. ]]))
     """
 
     def __init__(self, conditions) -> None:
@@ -669,6 +785,20 @@ class Any(_Combination):
     ``holds`` is the hull of the union of the parts' ``holds``; ``fails`` applies each part's
     ``fails`` in turn (the dual of :class:`All`). Runs on the Python path (each part compiled
     or not).
+
+    Examples
+    --------
+    Seen within 2.5 m *or* over the wall: the hull of ``[0.5, 1] x [0, 1]`` (in range) and
+    ``[0, 1] x [0.7, 1]`` (over the wall) removes nothing from ``[x1]``.
+
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> wall = np.array([[[2.0, -5.0], [2.0, 0.9]]])
+    >>> either = MaxRange(2.5) | Occlusion(wall, wall)
+    >>> either, either.compiled
+    ((MaxRange(2.5) | Occlusion(inner=1, outer=1)), False)
+    >>> either.holds(b1, b2)[0]
+    array([[0., 1.],
+           [0., 1.]])
     """
 
     def _one_way(self, X, Y, seen, axes, params=None):
@@ -681,7 +811,19 @@ class Any(_Combination):
 
 
 class Not(_Combination):
-    """Complement: holds ⇔ the part fails (its ``holds`` and ``fails`` swapped)."""
+    """Complement: holds ⇔ the part fails (its ``holds`` and ``fails`` swapped).
+
+    Examples
+    --------
+    >>> b1, b2 = np.array([[0.0, 1.0], [0.0, 1.0]]), np.array([[3.0, 4.0], [0.0, 1.0]])
+    >>> far = ~MaxRange(2.5)  # seen only beyond 2.5 m
+    >>> far.fails(b1, b2)  # MaxRange(2.5).holds
+    (array([[0.5, 1. ],
+           [0. , 1. ]]), array([[3. , 3.5],
+           [0. , 1. ]]))
+    >>> ~far
+    MaxRange(2.5)
+    """
 
     _flat = False
 

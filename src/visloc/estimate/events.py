@@ -29,7 +29,16 @@ KINDS = ("inconsistent", "asymmetric", "reinitialised", "cleared")
 @dataclass(frozen=True)
 class Event:
     """One event at ``step`` for ``robot``; ``pair`` and ``seen`` name the reading involved
-    (``pair == (robot, robot)`` and ``seen=False`` when no single reading is involved)."""
+    (``pair == (robot, robot)`` and ``seen=False`` when no single reading is involved).
+
+    Examples
+    --------
+    >>> e = Event(step=3, robot=1, pair=(1, 2), seen=True)  # robot 1's reading about 2
+    >>> e.kind, e.cause
+    ('inconsistent', 'reading')
+    >>> e.reason
+    "step 3: robot 1's box became empty (1 sees 2 contradicts the boxes and the map); robot flagged"
+    """
 
     step: int
     robot: int

@@ -42,7 +42,19 @@ def check_vector(name: str, value, n: int) -> np.ndarray:
 class MotionModel:
     """Bounded odometry and compass errors: ``distance_error`` ``e`` (relative, default 1 %),
     ``heading_error`` ``h`` (radians, default 1°) and ``distance_absolute_error`` ``a``
-    (metres per step, default 0)."""
+    (metres per step, default 0).
+
+    Examples
+    --------
+    A step of 1 m at heading 0 with 1 % and 1° bounds:
+
+    >>> m = MotionModel(distance_error=0.01, heading_error=math.radians(1.0))
+    >>> m.distances([1.0])  # [d / (1 + e), d / (1 - e)]
+    array([[0.99009901, 1.01010101]])
+    >>> m.displacement(np.array([1.0]), np.array([0.0]))  # [d] (cos [θ], sin [θ])
+    array([[[ 0.98994821,  1.01010101],
+            [-0.01762869,  0.01762869]]])
+    """
 
     def __init__(self, distance_error: float = 0.01, heading_error: float = math.radians(1.0),
                  distance_absolute_error: float = 0.0):

@@ -77,6 +77,29 @@ class Team:
         companion box, tracked with ``q - 1`` tolerated wrong readings per step, empties: a
         faster kidnap detector (:meth:`_history`). A heuristic, but sound: a suspect's box
         is unchanged and only its readings stop contracting trusted boxes.
+
+    Examples
+    --------
+    Two robots with a wall ``x = 3`` up to ``y = 0.9`` between them: each moves 1 m along
+    ``x`` (the boxes grow by the motion bounds), then they see each other, over the wall.
+
+    >>> boxes = np.array([[[0.0, 1.0], [0.0, 1.0]], [[4.0, 5.0], [0.0, 1.0]]])
+    >>> wall = np.array([[[3.0, -5.0], [3.0, 0.9]]])
+    >>> team = Team(boxes, wall, wall)
+    >>> team.predict([1.0, 1.0], [0.0, 0.0]).round(3)
+    array([[[ 0.99 ,  2.01 ],
+            [-0.018,  1.018]],
+    <BLANKLINE>
+           [[ 4.99 ,  6.01 ],
+            [-0.018,  1.018]]])
+    >>> team.update([[False, True], [True, False]])  # no inconsistency
+    []
+    >>> team.boxes.round(3)
+    array([[[0.99 , 2.01 ],
+            [0.781, 1.018]],
+    <BLANKLINE>
+           [[4.99 , 6.01 ],
+            [0.542, 1.018]]])
     """
 
     def __init__(self, boxes, inner=None, outer=None, *, model: Separator | None = None,
