@@ -31,6 +31,9 @@ __all__ = ["contract_visible", "contract_hidden", "candidates"]
 def contract_visible(b1, b2, segments, *, prune: bool = True, rounds: int = 8):
     """C_V: contract ``([x1], [x2])`` knowing ``x1`` sees ``x2`` (no segment is crossed).
 
+    Per segment, ``[x1]`` is cut to the outside of the umbra ``∩_v NV(v)`` of ``[x2]``'s
+    vertices (paper Algorithm 1, eqs. 22-23), intersected over segments.
+
     ``segments``: the inner segments ``E-`` ``(m, 2, 2)``. Returns the contracted
     ``(b1, b2)``; empty boxes mean no point of ``[x1]`` sees any point of ``[x2]``.
 
@@ -51,6 +54,9 @@ def contract_visible(b1, b2, segments, *, prune: bool = True, rounds: int = 8):
 
 def contract_hidden(b1, b2, segments, *, prune: bool = True, rounds: int = 8):
     """C_notV: contract ``([x1], [x2])`` knowing ``x1`` does not see ``x2``.
+
+    ``[x1]`` becomes the hull of its points in the penumbra ``∪_{b ∈ [x2]} NV(b)`` behind
+    some segment (paper Lemma 5, eq. 20; Algorithm 2, line 9).
 
     ``segments``: the outer segments ``E+`` ``(m, 2, 2)``; ``[x1]`` becomes the hull of the
     union of the per-segment results, then ``[x2]`` likewise from the new ``[x1]``. Empty boxes
