@@ -75,27 +75,29 @@ def test_package_names_load_on_first_use():
         assert set(mod.__all__) <= set(dir(mod))
         with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
             mod.no_such_name  # noqa: B018
-    from visloc.core import Occlusion, kernels
+    from visloc.core import Occlusion, compiled
+    from visloc.core.compiled import kernels
     from visloc.core.separators import Occlusion as defined
 
-    assert Occlusion is defined and kernels.__name__ == "visloc.core.kernels"
+    assert Occlusion is defined and compiled.__name__ == "visloc.core.compiled"
+    assert kernels.__name__ == "visloc.core.compiled.kernels"
     assert visloc.Team is importlib.import_module("visloc.estimate.team").Team
 
 
 # ----------------------------------------------------------------------------- kernel groups
 
 def test_groups_for_each_estimator(monkeypatch):
-    import visloc.core.threads as threads
+    import visloc.core.compiled.threads as threads
     from visloc.cli.checks import kernel_groups
     from visloc.core.warmup import GROUPS, groups_for
     from visloc.estimate.config import Estimator
 
-    assert groups_for() == ["model", "fixpoint", "priors"]
+    assert groups_for() == ["model", "sweeps", "priors"]
     assert groups_for("paper", priors=False) == ["model", "paper"]
-    assert groups_for("fixpoint", 1, False) == ["model", "fixpoint", "relaxed"]
-    assert kernel_groups(Estimator(), 8) == ["model", "fixpoint", "priors"]
+    assert groups_for("fixpoint", 1, False) == ["model", "sweeps", "relaxed"]
+    assert kernel_groups(Estimator(), 8) == ["model", "sweeps", "priors"]
     assert kernel_groups(Estimator.paper(), 8) == ["model", "paper"]
-    assert kernel_groups(Estimator(outliers=2), 8) == ["model", "fixpoint", "priors",
+    assert kernel_groups(Estimator(outliers=2), 8) == ["model", "sweeps", "priors",
                                                        "relaxed"]
     # the threaded loop only for batches threads would run (1000 robots: 499,500 pairs)
     monkeypatch.setattr(threads, "use_threads", lambda work, minimum: work >= minimum)
@@ -103,7 +105,7 @@ def test_groups_for_each_estimator(monkeypatch):
     assert kernel_groups(Estimator(), 1000)[-1] == "threads"
     monkeypatch.setattr(threads, "use_threads", lambda work, minimum: False)
     assert "threads" not in kernel_groups(Estimator(), 1000)
-    assert set(GROUPS) == {"model", "fixpoint", "priors", "paper", "relaxed", "threads"}
+    assert set(GROUPS) == {"model", "sweeps", "priors", "paper", "relaxed", "threads"}
 
 
 _SIGNATURES = """
@@ -124,9 +126,9 @@ print(json.dumps(used))
 
 
 @pytest.mark.parametrize("settings, groups", [
-    ({}, {"model", "fixpoint", "priors"}),
+    ({}, {"model", "sweeps", "priors"}),
     ({"mode": "paper", "priors": "none"}, {"model", "paper"}),
-    ({"outliers": 1, "priors": "none"}, {"model", "fixpoint", "relaxed"}),
+    ({"outliers": 1, "priors": "none"}, {"model", "sweeps", "relaxed"}),
 ])
 def test_a_team_compiles_only_the_groups_it_uses(settings, groups):
     """In a fresh process, building a team compiles (or loads) exactly its estimator's
@@ -165,7 +167,7 @@ def test_the_kernels_checked_for_a_cache_are_compiled_ones():
         for module, attr in group.kernels:
             disp = getattr(importlib.import_module(module), attr)
             assert hasattr(disp, "py_func") and disp.signatures, (module, attr)
-    disp = importlib.import_module("visloc.core.kernels")._pairs_parallel
+    disp = importlib.import_module("visloc.core.compiled.kernels")._pairs_parallel
     assert hasattr(disp, "py_func")
     assert kernels_cached([g for g in GROUPS if g != "threads"]) is True
 
@@ -273,7 +275,7 @@ def test_no_writable_cache_directory_compiles_without_the_cache(tmp_path):
     sources, nor a user cache, and no ``NUMBA_CACHE_DIR``): Numba refuses cached functions
     (``RuntimeError: cannot cache function``, issue 26); visloc warns once and compiles
     without the disk cache."""
-    from visloc.core.rounding import KERNEL_FOLDERS
+    from visloc.core.compiled.rounding import KERNEL_FOLDERS
 
     copy = tmp_path / "site" / "visloc"
     shutil.copytree(SRC / "visloc", copy, ignore=shutil.ignore_patterns("__pycache__"))
@@ -284,7 +286,7 @@ def test_no_writable_cache_directory_compiles_without_the_cache(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env.update(PYTHONPATH=str(copy.parent), HOME=str(home), XDG_CACHE_HOME=str(home / "c"))
     r = subprocess.run([sys.executable, "-c",
-                        "from visloc.core import rounding\n"
+                        "from visloc.core.compiled import rounding\n"
                         "print(rounding.JIT['cache'], rounding.next_up(1.0) > 1.0)"],
                        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
     assert r.returncode == 0, r.stderr

@@ -51,7 +51,7 @@ class Kind:
     ``reading``: the names of its per-reading parameters (a measured bearing's or range's
     ``lo``, ``hi``: given with each reading, per pair and step, not in the spec; empty for
     a condition of the sensor alone). Such a condition holds for the measurement a reading
-    carries and is absent from a reading that carries none (:mod:`visloc.core.measured`);
+    carries and is absent from a reading that carries none (:mod:`visloc.core.compiled.measured`);
     the simulated sensor's test of it is True everywhere (it measures the truth)."""
 
     name: str
@@ -252,6 +252,8 @@ class SensorSpec:
     the map alone). Built checked (ValueError naming the field and value); a vacuous
     condition (a 360° field of view) is dropped; each kind appears at most once.
 
+    Examples
+    --------
     >>> s = SensorSpec.from_limits(max_range=3, fov=90)
     >>> s.to_dict()
     {'conditions': [{'kind': 'occlusion'}, {'kind': 'max_range', 'r': 3.0}, \

@@ -21,8 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numba import vectorize
 
-from visloc.core import rounding as _r
-from visloc.core.rounding import INF, JIT, rounds_to_nearest
+from visloc.core.compiled import rounding as _r
+from visloc.core.compiled.rounding import INF, JIT, rounds_to_nearest
 
 _UFUNC = dict(cache=JIT["cache"])
 
@@ -30,12 +30,12 @@ __all__ = [
     "down", "up", "add_down", "add_up", "sub_down", "sub_up",
     "interval", "iadd", "isub", "ineg", "imul", "idiv", "icos", "isin", "iscale",
     "width", "is_empty", "hull", "hull_reduce", "intersect", "empty_boxes", "contains",
-    "boxes_around", "canonical",
+    "boxes_around", "canonical", "contract_add",
 ]
 
 
 # --------------------------------------------------------------------------- rounding
-# The array forms of the scalar rules of :mod:`visloc.core.rounding` (one implementation).
+# The array forms of the scalar rules of :mod:`visloc.core.compiled.rounding` (one implementation).
 @vectorize(["float64(float64)"], **_UFUNC)
 def down(x):
     """The next float below ``x`` (``-inf`` stays ``-inf``)."""
@@ -173,14 +173,14 @@ def _sin_hi(lo, hi):
 
 def icos(a) -> np.ndarray:
     """Enclosure of ``{cos t : t in [a]}`` (maximum at ``2k pi``, minimum at ``(2k+1) pi``;
-    :func:`visloc.core.rounding.cos_lo_hi`)."""
+    :func:`visloc.core.compiled.rounding.cos_lo_hi`)."""
     a = np.asarray(a, dtype=np.float64)
     return np.stack([_cos_lo(a[..., 0], a[..., 1]), _cos_hi(a[..., 0], a[..., 1])], axis=-1)
 
 
 def isin(a) -> np.ndarray:
     """Enclosure of ``{sin t : t in [a]}`` (maximum at ``pi/2 + 2k pi``, minimum at
-    ``-pi/2``; :func:`visloc.core.rounding.sin_lo_hi`)."""
+    ``-pi/2``; :func:`visloc.core.compiled.rounding.sin_lo_hi`)."""
     a = np.asarray(a, dtype=np.float64)
     return np.stack([_sin_lo(a[..., 0], a[..., 1]), _sin_hi(a[..., 0], a[..., 1])], axis=-1)
 
@@ -188,14 +188,28 @@ def isin(a) -> np.ndarray:
 # --------------------------------------------------------------------------- boxes
 def width(boxes) -> np.ndarray:
     """``w([a, b]) = b - a`` per axis: shape ``(..., 2)`` for boxes ``(..., 2, 2)``
-    (rounded up; 0 for empty intervals)."""
+    (rounded up; 0 for empty intervals).
+
+    Examples
+    --------
+    >>> width([[0.0, 2.0], [0.0, 1.0]])
+    array([2., 1.])
+    >>> width([[1.0, 0.0], [0.0, 1.0]])  # an empty x interval
+    array([0., 1.])
+    """
     boxes = np.asarray(boxes, dtype=np.float64)
     w = sub_up(boxes[..., 1], boxes[..., 0])
     return np.where(boxes[..., 1] >= boxes[..., 0], w, 0.0)
 
 
 def is_empty(boxes) -> np.ndarray:
-    """True where a box (``(..., 2, 2)``) is empty: some axis has ``lo > hi`` or a NaN bound."""
+    """True where a box (``(..., 2, 2)``) is empty: some axis has ``lo > hi`` or a NaN bound.
+
+    Examples
+    --------
+    >>> is_empty([[[0.0, 2.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]]])
+    array([False,  True])
+    """
     boxes = np.asarray(boxes, dtype=np.float64)
     return ~np.all(boxes[..., 0] <= boxes[..., 1], axis=-1)
 
@@ -222,7 +236,14 @@ def empty_boxes(shape: int | tuple[int, ...] = ()) -> np.ndarray:
 
 
 def hull(a, b) -> np.ndarray:
-    """Smallest box containing ``[a] ∪ [b]`` (empty operands are neutral if canonical)."""
+    """Smallest box containing ``[a] ∪ [b]`` (empty operands are neutral if canonical).
+
+    Examples
+    --------
+    >>> hull([[0.0, 2.0], [0.0, 1.0]], [[1.0, 3.0], [0.5, 4.0]])
+    array([[0., 3.],
+           [0., 4.]])
+    """
     a = canonical(a)
     b = canonical(b)
     return np.stack([np.minimum(a[..., 0], b[..., 0]), np.maximum(a[..., 1], b[..., 1])], axis=-1)
@@ -238,14 +259,30 @@ def hull_reduce(boxes, axis: int = 0) -> np.ndarray:
 
 
 def intersect(a, b) -> np.ndarray:
-    """``[a] ∩ [b]`` (may be empty; check with :func:`is_empty`)."""
+    """``[a] ∩ [b]`` (may be empty; check with :func:`is_empty`).
+
+    Examples
+    --------
+    >>> a = np.array([[0.0, 2.0], [0.0, 1.0]])
+    >>> intersect(a, [[1.0, 3.0], [0.5, 4.0]])
+    array([[1. , 2. ],
+           [0.5, 1. ]])
+    >>> bool(is_empty(intersect(a, [[5.0, 6.0], [0.0, 1.0]])))
+    True
+    """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     return np.stack([np.maximum(a[..., 0], b[..., 0]), np.minimum(a[..., 1], b[..., 1])], axis=-1)
 
 
 def contains(boxes, points) -> np.ndarray:
-    """True where point ``(..., 2)`` lies in the closed box ``(..., 2, 2)``."""
+    """True where point ``(..., 2)`` lies in the closed box ``(..., 2, 2)``.
+
+    Examples
+    --------
+    >>> contains([[0.0, 2.0], [0.0, 1.0]], [[1.0, 1.0], [2.5, 0.5]])  # one box, two points
+    array([ True, False])
+    """
     boxes = np.asarray(boxes, dtype=np.float64)
     points = np.asarray(points, dtype=np.float64)
     return np.all((boxes[..., 0] <= points) & (points <= boxes[..., 1]), axis=-1)
@@ -256,3 +293,18 @@ def boxes_around(points, half_width) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64)
     h = np.asarray(half_width, dtype=np.float64)
     return np.stack([sub_down(points, h), add_up(points, h)], axis=-1)
+
+
+def contract_add(x1, x2, x3):
+    """HC4 on ``x1 = x2 + x3`` (the paper's CSP example, Section II-A).
+
+    Forward ``[x1] ∩= [x2] + [x3]``, then backward ``[x2] ∩= [x1] - [x3]`` and
+    ``[x3] ∩= [x1] - [x2]``. Intervals are ``(..., 2)`` arrays; returns the three contracted.
+    """
+    x1 = np.asarray(x1, dtype=np.float64)
+    x2 = np.asarray(x2, dtype=np.float64)
+    x3 = np.asarray(x3, dtype=np.float64)
+    x1 = intersect(x1, iadd(x2, x3))
+    x2 = intersect(x2, isub(x1, x3))
+    x3 = intersect(x3, isub(x1, x2))
+    return x1, x2, x3

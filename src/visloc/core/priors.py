@@ -6,7 +6,7 @@ can be. Priors compose with ``&`` (:class:`AllPriors`: applied in turn).
 - :class:`Region`: robots stay inside the map's rectangle ``bounds``: ``[x] ∩ bounds``.
 - :class:`FreeSpace`: robots never enter the interiors of some closed polygons, possibly
   with holes (the solid region bounded by E+: the "not seen" contractor already assumes
-  it): the exact hull of ``[x] \\ ∪ int(P)``, compiled (:mod:`visloc.core.freespace`).
+  it): the exact hull of ``[x] \\ ∪ int(P)``, compiled (:mod:`visloc.core.compiled.freespace`).
 
 An emptied box means the robot cannot be anywhere the prior allows: the data contradict the
 model (the estimator reports it, never hides it).
@@ -34,7 +34,7 @@ class Prior:
         raise NotImplementedError
 
     def form(self) -> tuple | None:
-        """The compiled form (:data:`visloc.core.fixpoint.PriorForm`: a region, then free
+        """The compiled form (:data:`visloc.core.compiled.sweeps.PriorForm`: a region, then free
         space), giving the same floats as :meth:`contract`; ``None`` when this prior has
         none (a Python prior, or built-in ones in another order)."""
         return None
@@ -60,7 +60,7 @@ class Region(Prior):
         return out
 
     def form(self) -> tuple:
-        from visloc.core.fixpoint import NO_PRIOR
+        from visloc.core.compiled.sweeps import NO_PRIOR
 
         return (self.box,) + NO_PRIOR[1:]
 
@@ -79,22 +79,22 @@ class FreeSpace(Prior):
     polygons would drop their crossings (unsound), so only exact unions should claim it."""
 
     def __init__(self, polygons, disjoint: bool = False) -> None:
-        from visloc.core import freespace
+        from visloc.core.compiled import freespace
 
         self.polygons = freespace.as_polygons(polygons)
         self.disjoint = bool(disjoint)
         self._data = freespace.pack(self.polygons, self.disjoint)
 
     def _contract(self, boxes):
-        from visloc.core import freespace
-        from visloc.core.rounding import rounds_to_nearest
+        from visloc.core.compiled import freespace
+        from visloc.core.compiled.rounding import rounds_to_nearest
 
         if not self.polygons:
             return boxes.copy()
         return freespace.contract_free(boxes, *self._data, rounds_to_nearest())
 
     def form(self) -> tuple:
-        from visloc.core.fixpoint import NO_PRIOR
+        from visloc.core.compiled.sweeps import NO_PRIOR
 
         return (NO_PRIOR[0],) + self._data
 

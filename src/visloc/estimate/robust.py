@@ -12,7 +12,8 @@ covered by ``m`` intervals). ``q = 0`` is the plain intersection ``∩ B_k``.
 ``S_m = {x ∈ R^2 : #{k : x ∈ B_k} >= m}``, ``m = N − q``, which holds the truth (at most
 ``q`` boxes miss it) and lies inside the per-axis box of :func:`relaxed_intersection`. The
 kernels, and why the hull's sides are found among the boxes' endpoints, are in
-:mod:`visloc.core.relaxed` (the compiled fixpoint calls them directly). On the built-in maps
+:mod:`visloc.core.compiled.relaxed` (the compiled fixpoint calls them directly). On the
+built-in maps
 the two give the same boxes: one robot's contractions mostly cut single sides of its box.
 """
 
@@ -20,9 +21,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from visloc.core.compiled.relaxed import exact_hull, per_axis_hull
+from visloc.core.compiled.rounding import INF
 from visloc.core.interval import intersect, is_empty
-from visloc.core.relaxed import exact_hull, per_axis_hull
-from visloc.core.rounding import INF
 
 __all__ = ["relaxed_intersection", "relaxed_hull", "combine", "warm_up"]
 
@@ -87,7 +88,8 @@ def relaxed_intersection(boxes: np.ndarray, owner: np.ndarray, n: int, q) -> np.
 def combine(boxes: np.ndarray, results: np.ndarray, owner: np.ndarray, q) -> np.ndarray:
     """Each box ``boxes[r]`` ``(n, 2, 2)`` combined with its pair contractions
     ``results[owner == r]`` as one sweep of the tolerant fixpoint does
-    (:func:`visloc.estimate.update.fixpoint`): the results are clipped to the box, the empty
+    (:func:`visloc.estimate.update.contract_to_fixpoint`): the results are clipped to the
+    box, the empty
     ones (readings proven wrong) are set aside, and the box becomes the exact hull of its
     points covered by all but ``q_r`` of the others (:func:`relaxed_hull`); it is empty when
     none of its points is covered by all but ``q_r`` of all of them, the empty ones counted.
@@ -113,7 +115,7 @@ def warm_up() -> None:
     (:func:`relaxed_intersection` compiles on its first call)."""
     b = np.array([[[0.0, 1.0], [0.0, 1.0]]] * 2)
     relaxed_hull(b, np.array([0, 0]), 1, 1)
-    from visloc.core.fixpoint import combine_latest
+    from visloc.core.compiled.sweeps import combine_latest
 
     one = np.zeros(1, np.int64)
     combine_latest(b, b, np.zeros(2, np.bool_), one, one + 1, b[:1], b[:1], 1)

@@ -9,7 +9,7 @@
 :class:`Team` composes small pieces: a :class:`~visloc.estimate.motion.MotionModel`, an
 observation model (a :class:`~visloc.core.separators.Separator`; the paper's is
 :class:`~visloc.core.separators.Occlusion`), and an update schedule
-(:mod:`visloc.estimate.update`: ``"fixpoint"``, the default, or the paper's sequential
+(:mod:`visloc.estimate.update`: ``"sweeps"``, the default, or the paper's sequential
 ``"paper"`` pass). It calls only the model's contractors and never looks inside it.
 
 Faults (the fixpoint update; docs/faults.md): readings may be missing (``-1``); with
@@ -39,14 +39,14 @@ from dataclasses import replace
 import numpy as np
 
 from visloc.core.boxes import check_boxes
-from visloc.core.fixpoint import combine_latest
+from visloc.core.compiled.sweeps import combine_latest
 from visloc.core.interval import boxes_around, iadd, intersect, is_empty, width
 from visloc.core.priors import AllPriors, Prior, Region
 from visloc.core.separators import All, MeasuredBearing, MeasuredRange, Separator
 from visloc.estimate import motion, robust, update
 from visloc.estimate.events import Event, Inconsistency
 from visloc.estimate.motion import MotionModel, check_headings, check_vector
-from visloc.estimate.names import MODES
+from visloc.estimate.names import MODES, mode_name
 from visloc.estimate.relocalize import Paving
 from visloc.estimate.smoothing import Window
 
@@ -61,7 +61,8 @@ class Team:
     boxes : ``(n, 2, 2)`` initial boxes (each must contain the robot's true position).
     inner, outer : ``(m, 2, 2)`` segments of ``E-`` and ``E+`` (or pass ``model``).
     model : a :class:`~visloc.core.separators.Separator` (default: occlusion by the map).
-    mode : ``"fixpoint"`` (default) or ``"paper"``.
+    mode : ``"sweeps"`` (default) or ``"paper"`` (``"fixpoint"``: the former name of
+        ``"sweeps"``).
     distance_error : relative odometry bound ``e`` (default 0.01, ±1 %).
     distance_absolute_error : absolute odometry bound ``a`` in metres per step (default 0;
         :class:`~visloc.estimate.motion.MotionModel`).
@@ -73,7 +74,7 @@ class Team:
         :mod:`visloc.estimate.smoothing`); ``Team.window.smoothed`` holds the lagged boxes.
     outliers : ``q``, the wrong pair results tolerated per robot and step (0: the paper).
         Sound while, at each step, at most ``q`` of each robot's applied pairs (one per
-        team-mate, with one or both of its readings) hold a wrong reading; fixpoint mode only.
+        team-mate, with one or both of its readings) hold a wrong reading; sweeps mode only.
     region : ``[xmin, ymin, xmax, ymax]`` the robots never leave: the global uncertainty a
         flagged robot is re-initialised to (contracted by ``prior``); default: the
         ``Region`` of ``prior``, if any; without one a flagged robot keeps its predicted box.
@@ -90,10 +91,33 @@ class Team:
     landmarks : ``(m, 2, 2)`` boxes of fixed subjects (module docstring; default none).
         The readings of :meth:`update` are then ``(n, n + m)``; fixpoint mode without a
         window only.
+
+    Examples
+    --------
+    Two robots with a wall ``x = 3`` up to ``y = 0.9`` between them: each moves 1 m along
+    ``x`` (the boxes grow by the motion bounds), then they see each other, over the wall.
+
+    >>> boxes = np.array([[[0.0, 1.0], [0.0, 1.0]], [[4.0, 5.0], [0.0, 1.0]]])
+    >>> wall = np.array([[[3.0, -5.0], [3.0, 0.9]]])
+    >>> team = Team(boxes, wall, wall)
+    >>> team.predict([1.0, 1.0], [0.0, 0.0]).round(3)
+    array([[[ 0.99 ,  2.01 ],
+            [-0.018,  1.018]],
+    <BLANKLINE>
+           [[ 4.99 ,  6.01 ],
+            [-0.018,  1.018]]])
+    >>> team.update([[False, True], [True, False]])  # no inconsistency
+    []
+    >>> team.boxes.round(3)
+    array([[[0.99 , 2.01 ],
+            [0.781, 1.018]],
+    <BLANKLINE>
+           [[4.99 , 6.01 ],
+            [0.542, 1.018]]])
     """
 
     def __init__(self, boxes, inner=None, outer=None, *, model: Separator | None = None,
-                 mode: str = "fixpoint", distance_error: float = 0.01,
+                 mode: str = "sweeps", distance_error: float = 0.01,
                  heading_error: float = math.radians(1.0), max_sweeps: int = 50,
                  tol: float = 1e-6, prior: Prior | None = None, window: int = 0,
                  outliers: int = 0, region=None, clear_after: int = 10,
@@ -102,18 +126,17 @@ class Team:
         boxes = check_boxes(boxes, "boxes", finite=True)
         if boxes.ndim != 3:
             raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
+        mode = mode_name(mode)
         self._robots = len(boxes)
         fixed = _landmark_boxes(landmarks)
         if len(fixed):
-            if mode != "fixpoint":
+            if mode != "sweeps":
                 raise ValueError("landmarks: the paper's sequential pass has no landmarks; "
-                                 "use mode 'fixpoint'")
+                                 "use mode 'sweeps'")
             if window:
                 raise ValueError("landmarks: not supported with a smoothing window (window=0)")
             boxes = np.concatenate([boxes, fixed])
         self._landmarks = fixed
-        if mode not in MODES:
-            raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
         if model is None:
             if inner is None or outer is None:
                 raise ValueError("give inner and outer segments, or a model")
@@ -132,7 +155,7 @@ class Team:
             raise ValueError(f"outliers: expected an integer >= 0, got {outliers!r}")
         if outliers and mode == "paper":
             raise ValueError("outliers: the paper's sequential pass does not tolerate wrong "
-                             "readings; use mode 'fixpoint'")
+                             "readings; use mode 'sweeps'")
         if not isinstance(clear_after, (int, np.integer)) or clear_after < 1:
             raise ValueError(f"clear_after: expected an integer >= 1, got {clear_after!r}")
         self.outliers = int(outliers)
@@ -169,7 +192,8 @@ class Team:
         #: the camera axes (n + m, 2) of a directional model: unknown before the first move
         #: (a landmark's stay unknown: it sees nothing)
         self._axes = np.tile([-math.inf, math.inf], (N, 1))
-        # the occluding segment last found per ordered pair (update.fixpoint's hints; shared
+        # the occluding segment last found per ordered pair (update.contract_to_fixpoint's
+        # hints; shared
         # with the companion boxes': hints change the speed only)
         self._hints = np.full((N * N, 2), -1, dtype=np.int64)
         self._measuring: dict[tuple[str, ...], Separator] = {}  # model + measured conditions
@@ -269,7 +293,7 @@ class Team:
                 self._boxes, self.prior, self.step,
                 only=None if self._fixed is None else ~self._fixed)
             events += found
-        if self.mode == "fixpoint":
+        if self.mode == "sweeps":
             events += self._flag([e.robot for e in events])
         self.events.extend(events)
         return self.boxes
@@ -279,7 +303,7 @@ class Team:
         """Contract all boxes with an ``(n, n)`` visibility matrix (``[i, j]``: i about j):
         booleans (True = i sees j) or integers 1 (seen), 0 (not seen), -1 (no reading).
 
-        ``bearings``, ``ranges`` (optional, fixpoint mode): a detection's measured bearing
+        ``bearings``, ``ranges`` (optional, sweeps mode): a detection's measured bearing
         and range, ``(n, n, 2)`` ``[lo, hi]`` (``[i, j]``: robot i's measurement of robot j;
         radians from i's camera axis, the heading of the last :meth:`predict` plus the
         field of view's mount; metres), NaN for no measurement; only where ``[i, j]`` is
@@ -302,7 +326,7 @@ class Team:
         if bearings is not None or ranges is not None:
             if self.mode == "paper":
                 raise ValueError("bearings, ranges: the paper's sequential pass takes no "
-                                 "measured bearing or range; use mode 'fixpoint'")
+                                 "measured bearing or range; use mode 'sweeps'")
             model, readings = self._measured_readings(vis, bearings, ranges)
         elif self.model.directional:
             readings = update.ordered_readings(vis, self._axes)
@@ -311,7 +335,7 @@ class Team:
         if self.mode == "paper":
             events = self._paper_update(vis)
         else:
-            events = self._fixpoint_update(readings, model)
+            events = self._sweeps_update(readings, model)
         if self.window is not None:
             events += self._smooth(readings)
         self.events.extend(events)
@@ -367,7 +391,7 @@ class Team:
                                                  np.fmin(r1[:, 1], r2[:, 1])])
         return model, replace(readings, measured=measured)
 
-    def _fixpoint_update(self, readings: update.Readings,
+    def _sweeps_update(self, readings: update.Readings,
                          model: Separator | None = None) -> list[Event]:
         """The fixpoint with fault recovery (:func:`~visloc.estimate.update.guarded`), then
         the flagged robots' pavings, then the flags that can be cleared; ``model``: the
@@ -397,7 +421,8 @@ class Team:
         intersected with the robot's box, and at every step is combined with the robot's
         pair contractions of this step's update (``latest``: each pair's last result in the
         fixpoint, trusted pairs only) tolerating ``q - 1`` wrong readings, in one compiled
-        pass (:func:`visloc.core.fixpoint.combine_latest`): no contraction of its own. While
+        pass (:func:`visloc.core.compiled.sweeps.combine_latest`): no contraction of its
+        own. While
         no robot has more than ``q - 1`` wrong readings at a step since the companions were reset,
         every ``S`` contains its truth (each result holds its robot's truth when the reading
         is right, the boxes holding theirs; by induction over steps); so an empty ``S`` proves
@@ -443,7 +468,8 @@ class Team:
         to its own box only); returns ``(boxes, consistent)``."""
         f = self._flagged
         I, J = readings.I, readings.J
-        out, found, _ = update.fixpoint(boxes, I, J, readings.seen, self.model, step=self.step,
+        out, found, _ = update.contract_to_fixpoint(boxes, I, J, readings.seen, self.model,
+                                                    step=self.step,
                                         tol=self.tol, max_sweeps=self.max_sweeps,
                                         prior=self.prior, outliers=self.outliers,
                                         apply=(f[I] | ~f[J], f[J] | ~f[I]),

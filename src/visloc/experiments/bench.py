@@ -167,7 +167,7 @@ def _iterate(team: Team, state: State) -> np.ndarray:
 #: ``default`` is visloc's default estimator (fixpoint, region and free-space priors),
 #: timed on states captured from its own run.
 TEAMS: dict[str, Callable[[State, Environment], Team]] = {
-    "fixpoint": _team_for("fixpoint"), "paper": _team_for("paper"),
+    "fixpoint": _team_for("sweeps"), "paper": _team_for("paper"),
     "default": _team_for("default"), "limited": _team_for("limited"),
     "outliers": _team_for("outliers")}
 
@@ -368,7 +368,7 @@ def peak_rss_mib() -> float:
 
 def _timed_iteration(team: Team, m, vis) -> dict:
     """``team.predict`` + ``team.update``: wall seconds, kernel seconds, sweeps, work."""
-    from visloc.core import kernels
+    from visloc.core.compiled import kernels
 
     before = dict(kernels.STATS)
     t0 = time.perf_counter()
@@ -401,7 +401,7 @@ def scaling_cell(robots: int, segments: int, *, seed: int = 0, warmup: int = 20,
     """
     from numba import get_num_threads
 
-    from visloc.core import kernels
+    from visloc.core.compiled import kernels
     from visloc.core.warmup import warm_up
     from visloc.sim import Simulator
 
