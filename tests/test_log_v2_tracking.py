@@ -418,3 +418,18 @@ def test_check_log_odometry_with_an_absolute_part(e1_log, tmp_path, capsys):
            "step 4, robot 1)" in capsys.readouterr().out
     assert main(["check-log", str(loose)]) == 0
     capsys.readouterr()
+
+
+def test_track_outputs_of_a_version_2_log_are_the_robots(e1_log, tmp_path, capsys):
+    """CSV, TUM and the point estimate (its readings: the robots' of each other; its heading:
+    an interval's middle) of a log with landmarks and heading intervals."""
+    log = to_v2(e1_log, tmp_path / "v2.jsonl", E1_LANDMARKS, widen=0.02)
+    csv, tum = tmp_path / "b.csv", tmp_path / "tum"
+    assert main(["track", str(log), "--out", str(csv), "--tum", str(tum), "--point",
+                 "particles", "--particles", "50"]) == 0
+    capsys.readouterr()
+    rows = csv.read_text().splitlines()
+    assert len(rows) == 1 + 31 * 4 and rows[-1].startswith("30,3,")
+    assert sorted(p.name for p in tum.iterdir()) == sorted(
+        [f"robot_0{i}.tum" for i in range(4)] + [f"truth_0{i}.tum" for i in range(4)]
+        + [f"point_0{i}.tum" for i in range(4)])
