@@ -278,9 +278,11 @@ class Team:
     def update(self, visibility, bearings=None, ranges=None) -> list[Event]:
         """Contract all boxes with an ``(n, n)`` visibility matrix (``[i, j]``: i about j):
         booleans (True = i sees j) or integers 1 (seen), 0 (not seen), -1 (no reading).
+        With ``m`` landmarks it is ``(n, n + m)``: the robots about the robots, then about
+        the landmarks (which see nothing; a result is applied to the robot only).
 
         ``bearings``, ``ranges`` (optional, fixpoint mode): a detection's measured bearing
-        and range, ``(n, n, 2)`` ``[lo, hi]`` (``[i, j]``: robot i's measurement of robot j;
+        and range, ``(n, n + m, 2)`` ``[lo, hi]`` (``[i, j]``: robot i's measurement of j;
         radians from i's camera axis, the heading of the last :meth:`predict` plus the
         field of view's mount; metres), NaN for no measurement; only where ``[i, j]`` is
         seen. Each adds its per-reading condition to the model for this update
