@@ -433,3 +433,30 @@ def test_track_outputs_of_a_version_2_log_are_the_robots(e1_log, tmp_path, capsy
     assert sorted(p.name for p in tum.iterdir()) == sorted(
         [f"robot_0{i}.tum" for i in range(4)] + [f"truth_0{i}.tum" for i in range(4)]
         + [f"point_0{i}.tum" for i in range(4)])
+
+
+def test_check_log_finds_ranges_and_bearings_the_truth_contradicts(e1_log, tmp_path, capsys):
+    from visloc.logs import write_log
+
+    lg = read_log(to_v2(e1_log, tmp_path / "v2.jsonl", E1_LANDMARKS, bearing_delta=0.05,
+                        range_eps=0.05))
+    n = lg.robots
+    k, i = np.argwhere(~np.isnan(lg.ranges[:, :, :n, 0]))[0][:2]  # a robot's range of a robot
+    j = int(np.flatnonzero(~np.isnan(lg.ranges[k, i, :n, 0]))[0])
+    kl, il, jl = np.argwhere(~np.isnan(lg.ranges[:, :, n:, 0]))[0]  # of a landmark
+    lg.ranges = lg.ranges.copy()
+    lg.bearings = lg.bearings.copy()
+    lg.ranges[k, i, j] += 0.2  # 20 cm too far: beyond the truth
+    lg.ranges[kl, il, n + jl] -= 0.2  # too near the landmark's box
+    lg.bearings[k, i, j] += 0.3  # 0.3 rad off, more than 0.05 + h
+    bad = tmp_path / "bad.jsonl"
+    write_log(bad, lg)
+    assert main(["check-log", str(bad)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    fk, fi, fj = min((int(k), int(i), j), (int(kl), int(il), n + int(jl)))
+    assert out[0] == (f"{bad}: 2 readings: a measured range the truth is outside of (first: step "
+                      f"{fk + 1}, robot {fi} about robot {fj})")
+    assert out[1] == (f"{bad}: 1 reading: a measured bearing the truth is outside of (first: "
+                      f"step {k + 1}, robot {i} about robot {j})")
+    assert out[2] == f"{bad}: 2 kinds of finding: 4 robots, 4 landmarks, 30 steps, map E1, " \
+                     "with truth"

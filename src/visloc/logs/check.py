@@ -20,6 +20,12 @@ these checks find where, with the truth when the log has it:
   landmark's true position is only known to be in its box, so its readings are not
   checked);
 
+- **measured ranges and bearings** (a version 2 log): a range ``[lo, hi]`` the true distance
+  is outside of (to a landmark: the distances from the robot's truth to the landmark's box),
+  a bearing ``[lo, hi]`` whose cone ``[θ~ - h + lo, θ~ + h + hi]`` (plus the camera's mount;
+  a heading interval's ``[lo - h, hi + h]``) misses the true direction to a robot (a
+  landmark's bearing is not checked);
+
 and, truth or not: **distances longer than the map's diagonal** (no move inside the map is
 that long), **initial boxes outside the region**, and a **map that differs from the log's
 ``env``** (the ``--env`` given is not the map the log names).
@@ -43,7 +49,7 @@ __all__ = ["Finding", "check_log", "KINDS"]
 
 #: The kinds of finding, in the order they are reported.
 KINDS = ("map", "initial boxes", "distance", "truth region", "truth solid", "odometry",
-         "compass", "seen", "not seen")
+         "compass", "seen", "not seen", "range", "bearing")
 
 #: Relative slack of the comparisons (floats written with ~17 digits, recomputed moves).
 _TOL = 1e-9
@@ -185,4 +191,46 @@ def check_log(log: Log, env: Environment, log_env: Environment | None = None,
         if not sensor_limited:
             _count(out, "not seen", hidden_bad, "reading",
                    "'not seen' where nothing is between the true positions", offset=1)
+    if log.steps and (log.ranges is not None or log.bearings is not None):
+        _measured_findings(out, log, known, scale)
     return out
+
+
+def _measured_findings(out: list, log: Log, known: np.ndarray, scale: float) -> None:
+    """The measured ranges and bearings the truth contradicts (module docstring)."""
+    n, t = log.robots, log.truth
+    ok = known[1:]  # (K, n): the observers' truth known
+    rel = t[1:, None, :, :] - t[1:, :, None, :]  # (K, n, n, 2): from i to j
+    if log.ranges is not None:
+        r = log.ranges
+        dist = np.hypot(rel[..., 0], rel[..., 1])
+        with np.errstate(invalid="ignore"):
+            bad = np.zeros(r.shape[:3], dtype=bool)
+            bad[:, :, :n] = (ok[:, :, None] & ok[:, None, :]
+                             & ((dist < r[:, :, :n, 0] - scale) | (dist > r[:, :, :n, 1] + scale)))
+            if log.landmark_count:  # the distances from the truth to a landmark's box
+                lm = log.landmarks  # (m, 2, 2)
+                p = t[1:, :, None, :]  # (K, n, 1, 2)
+                gap = np.maximum(0.0, np.maximum(lm[None, None, :, :, 0] - p,
+                                                 p - lm[None, None, :, :, 1]))
+                far = np.maximum(np.abs(p - lm[None, None, :, :, 0]),
+                                 np.abs(p - lm[None, None, :, :, 1]))
+                near, reach = np.hypot(*np.moveaxis(gap, -1, 0)), np.hypot(*np.moveaxis(far, -1, 0))
+                bad[:, :, n:] = ok[:, :, None] & ((reach < r[:, :, n:, 0] - scale)
+                                                  | (near > r[:, :, n:, 1] + scale))
+        _count(out, "range", bad, "reading", "a measured range the truth is outside of",
+               offset=1)
+    if log.bearings is not None:
+        b = log.bearings[:, :, :n]
+        h = log.heading_error
+        mount = math.radians(log.sensor.mount) if log.sensor is not None else 0.0
+        th = log.headings if log.heading_intervals else np.stack([log.headings] * 2, axis=-1)
+        lo = th[..., 0][:, :, None] - h + mount + b[..., 0]  # (K, n, n)
+        hi = th[..., 1][:, :, None] + h + mount + b[..., 1]
+        phi = np.arctan2(rel[..., 1], rel[..., 0])
+        with np.errstate(invalid="ignore"):
+            off = np.abs((0.5 * (lo + hi) - phi + math.pi) % (2 * math.pi) - math.pi)
+            bad = (ok[:, :, None] & ok[:, None, :] & (off > 0.5 * (hi - lo) + _TOL)
+                   & (hi - lo < 2 * math.pi))
+        _count(out, "bearing", bad, "reading", "a measured bearing the truth is outside of",
+               offset=1)
