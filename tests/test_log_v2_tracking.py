@@ -460,3 +460,13 @@ def test_check_log_finds_ranges_and_bearings_the_truth_contradicts(e1_log, tmp_p
                       f"step {k + 1}, robot {i} about robot {j})")
     assert out[2] == f"{bad}: 2 kinds of finding: 4 robots, 4 landmarks, 30 steps, map E1, " \
                      "with truth"
+
+
+def test_export_bag_refuses_what_a_bag_cannot_hold(e1_log, tmp_path, capsys):
+    pytest.importorskip("rosbags")
+    log = to_v2(e1_log, tmp_path / "v2.jsonl", E1_LANDMARKS, widen=0.02)
+    assert main(["export-bag", str(log), "--out", str(tmp_path / "bag")]) == 2
+    assert capsys.readouterr().err == (
+        f"visloc export-bag: error: {log}: a bag cannot hold this log's landmarks, heading "
+        "intervals (version 2); export-bag writes what version 1 says\n")
+    assert not (tmp_path / "bag").exists()
