@@ -90,6 +90,43 @@ def test_bench_cell_times_the_outlier_tolerant_estimator():
     assert np.array_equal(first.boxes, states[0].boxes)  # the capture is left as it was
 
 
+def test_bench_cell_times_the_boxes_with_the_point_estimator():
+    """``particles=P``: the default estimator and its point estimator in one timed
+    iteration, continuing their own run: the first timed iteration gives the run's next boxes
+    (the particles do not change them) and moves the captured particles' copy, never the
+    capture; the point stays inside the boxes."""
+    from visloc.estimate.config import Estimator
+    from visloc.experiments.bench import TEAMS, TeamWithPoint
+
+    env = builtin_environment("E3")
+    r = bench_cell(env, 5, methods=("default",), count=2, repeat=1, warmup=10, particles=20)
+    assert r["default_ms"] > 0 and r["point_ms"] > 0 and r["particles"] == 20
+    assert r["ratio_point_default"] == r["point_ms"] / r["default_ms"]
+    est = Estimator(point="particles", particles=20)
+    states = capture_states(env, 5, count=3, warmup=15, estimator=est)
+    plain = capture_states(env, 5, count=3, warmup=15, estimator=Estimator())
+    for s, p in zip(states, plain, strict=True):
+        assert np.array_equal(s.boxes, p.boxes)
+    first = states[0].point
+    assert first is not None and first.P == 20 and all(s.point is None for s in states[1:])
+    before = first.X.copy()
+    team = TEAMS["point"](states[0], env)
+    assert isinstance(team, TeamWithPoint)
+    team.predict(states[0].distances, states[0].headings)
+    team.update(states[0].visibility)
+    assert np.array_equal(team.boxes, states[1].boxes)
+    assert np.array_equal(first.X, before) and not np.array_equal(team.point.X, before)
+    assert contains(team.boxes, team.point.mean).all()
+
+
+def test_cli_bench_point(capsys):
+    assert main(["bench", "--envs", "E1", "--robots", "3", "--states", "2", "--repeat", "1",
+                 "--warmup", "3", "--no-reference", "--point", "particles",
+                 "--particles", "10"]) == 0
+    text = capsys.readouterr().out
+    assert "boxes + point (10 particles):" in text and "for the boxes alone" in text
+
+
 def test_generated_environment_counts_and_validity():
     env = generated_environment(100)
     assert len(env.outer) == 100 and len(env.inner) == 100
@@ -123,6 +160,7 @@ def test_cli_bench_small(tmp_path, capsys):
     (["--repeat", "0"], "--repeat"),
     (["--envs", "E9"], "E9"),
     (["--outliers", "0"], "--outliers"),
+    (["--point", "particles", "--particles", "0"], "--particles"),
 ])
 def test_cli_bench_bad_options(args, message, capsys):
     assert main(["bench", *args]) == 2

@@ -305,6 +305,43 @@ def test_cli_track_point_csv_tum_and_same_as_the_run(tmp_path, capsys):
     assert data["point_inside_box"] == 1.0
 
 
+def test_cli_track_compare_is_the_runs_peer_filter(tmp_path, capsys):
+    """``track --compare particles``: the unconstrained filter on the log's readings, from
+    its initial boxes and seed: the same figures as ``run --compare`` of the same run; a log
+    without the truth gives its time alone; ``--no-visibility`` is refused before any work."""
+    import json
+
+    from visloc.cli import main
+
+    log, js, ran = (tmp_path / n for n in ("run.jsonl", "t.json", "r.json"))
+    assert main(["simulate", "--env", "E2", "--robots", "3", "--steps", "12", "--seed", "2",
+                 "--out", str(log)]) == 0
+    assert main(["track", str(log), "--compare", "particles", "--particles", "30", "--json",
+                 str(js)]) == 0
+    assert "peer filter     RMSE" in capsys.readouterr().out
+    assert main(["run", "--env", "E2", "--robots", "3", "--steps", "12", "--seed", "2",
+                 "--no-baseline", "--compare", "particles", "--particles", "30", "--json",
+                 str(ran)]) == 0
+    tracked, run = json.loads(js.read_text()), json.loads(ran.read_text())
+    for k in ("peer_rmse_cm", "peer_p95_cm", "peer_hull_containment"):
+        assert tracked[k] == run[k], k
+    assert tracked["peer_ms"] > 0 and "point_rmse_cm" not in tracked
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    for line in lines:
+        line.pop("truth", None)
+    blind = tmp_path / "blind.jsonl"
+    blind.write_text("".join(json.dumps(line) + "\n" for line in lines))
+    capsys.readouterr()
+    assert main(["track", str(blind), "--compare", "particles", "--particles", "30", "--json",
+                 str(tmp_path / "b.json")]) == 0
+    assert "no truth: no RMSE, no containment" in capsys.readouterr().out
+    data = json.loads((tmp_path / "b.json").read_text())
+    assert data["peer_ms"] > 0 and "peer_rmse_cm" not in data
+    assert main(["track", str(log), "--no-visibility", "--compare", "particles"]) == 2
+    assert ("visloc track: error: --compare particles: needs visibility"
+            in capsys.readouterr().err)
+
+
 def test_plot_draws_the_point_and_its_2_sigma_ellipse_clipped_to_the_box():
     from matplotlib.patches import Ellipse
 

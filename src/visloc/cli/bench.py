@@ -7,7 +7,7 @@ import json
 import sys
 
 from visloc.cli.checks import add_force_option, map_inputs
-from visloc.cli.options import positive_float
+from visloc.cli.options import add_point_options, positive_float
 from visloc.errors import UserError
 
 HEADER = (f"{'env':>5} {'robots':>6} {'pairs':>6} {'in/out':>8} {'fixpoint ms':>12} "
@@ -57,7 +57,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "--scaling adds the scaling study: teams up to 1,000 robots on generated "
                     "maps up to 5,000 segments, first and steady iterations timed apart; "
                     "--segments runs the scaling study alone (with --robots as its team "
-                    "sizes), e.g. --robots 1000 --segments 5000 for one cell.")
+                    "sizes), e.g. --robots 1000 --segments 5000 for one cell. --point "
+                    "particles also times the default estimator with its point estimator "
+                    "(the boxes and the particles in one iteration), beside the boxes alone.")
     p.add_argument("--envs", default="E1,E2,E3", help="built-ins or files (default: E1,E2,E3)")
     p.add_argument("--robots", default=None,
                    help="team sizes (default: the paper's 4,...,24; with --segments: "
@@ -86,6 +88,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="team sizes of the scaling study (default 10,100,500,1000)")
     p.add_argument("--scaling-segments", default="100,1000,5000",
                    help="map sizes of the scaling study (default 100,1000,5000)")
+    add_point_options(p)  # times the boxes with the point estimate beside the boxes alone
     p.add_argument("--json", metavar="PATH", help="write all records as JSON to PATH")
     add_force_option(p, "the --json file if it exists")
     p.set_defaults(func=run)
@@ -125,6 +128,8 @@ def run(args: argparse.Namespace) -> int:
     if args.outliers is not None and args.outliers < 1:
         raise UserError(f"--outliers must be >= 1 (0 is the default column), got "
                         f"{args.outliers}")
+    if args.particles < 1:
+        raise UserError(f"--particles must be >= 1, got {args.particles}")
     only_scaling = args.segments is not None
     robots = _ints(args.robots or "4,8,12,16,20,24", "--robots")
     envs = ([] if only_scaling else
@@ -154,7 +159,8 @@ def run(args: argparse.Namespace) -> int:
         for n in robots:
             r = bench_cell(env, n, methods=methods, count=args.states, repeat=args.repeat,
                            warmup=args.warmup, reference_count=args.reference_states,
-                           limits=limits, outliers=args.outliers)
+                           limits=limits, outliers=args.outliers,
+                           particles=args.particles if args.point else None)
             records.append(r)
             print(_row(r), flush=True)
             if limits:
@@ -165,6 +171,10 @@ def run(args: argparse.Namespace) -> int:
                 print(f"{'':>5} {'':>6} {'':>6} {'':>8} outliers {args.outliers}: "
                       f"{r['outliers_ms']:.2f} ms, {r['ratio_outliers_default']:.2f}x default",
                       flush=True)
+            if args.point:
+                print(f"{'':>5} {'':>6} {'':>6} {'':>8} boxes + point ({r['particles']} "
+                      f"particles): {r['point_ms']:.2f} ms against {r['default_ms']:.2f} ms "
+                      f"for the boxes alone, {r['ratio_point_default']:.2f}x", flush=True)
     if args.scaling or only_scaling:
         print(("\n" if envs else "") + "scaling (fixpoint mode, no prior, generated maps; "
               "first: from the initial boxes; steady: after the warm-up)", flush=True)

@@ -13,7 +13,8 @@ from visloc.errors import UserError
 from visloc.estimate.names import MODES, PRIORS
 
 __all__ = ["add_estimator_options", "estimator_from_args", "add_sensor_options",
-           "sensor_from_args", "sensor_spec_from_args", "nonnegative_int", "positive_float",
+           "sensor_from_args", "sensor_spec_from_args", "add_compare_option", "check_compare",
+           "nonnegative_int", "positive_float",
            "add_fault_options", "faults_from_args", "add_simulation_options",
            "check_simulation_args", "add_point_options", "SIMULATION_DEFAULTS", "FIGURE_STEPS"]
 
@@ -111,6 +112,22 @@ def add_point_options(p: argparse.ArgumentParser) -> None:
                         "particles confined to them (default: boxes only)")
     g.add_argument("--particles", type=nonnegative_int("--particles"), default=500,
                    metavar="P", help="particles per robot of --point particles (default 500)")
+
+
+def add_compare_option(p: argparse.ArgumentParser) -> None:
+    """``--compare particles``: the peer baseline (:mod:`visloc.sim.peer`) on the same
+    readings, beside the boxes (``visloc run`` and ``visloc track``)."""
+    p.add_argument("--compare", choices=["particles"], default=None,
+                   help="also run an unconstrained cooperative particle filter on the same "
+                        "readings (--particles per robot) and print its RMSE, its hull's "
+                        "containment (both need the truth) and its time (docs/estimator.md)")
+
+
+def check_compare(args: argparse.Namespace) -> None:
+    """``--compare`` needs the readings: a one-line error before any work."""
+    if args.compare is not None and args.no_visibility:
+        raise UserError(f"--compare {args.compare}: needs visibility (the filter weighs the "
+                        "readings)")
 
 
 def add_sensor_options(p: argparse.ArgumentParser) -> None:

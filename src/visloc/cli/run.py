@@ -20,7 +20,6 @@ lines``, printed in order after the widths; append to it.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -36,10 +35,12 @@ from visloc.cli.checks import (
     write_together,
 )
 from visloc.cli.options import (
+    add_compare_option,
     add_estimator_options,
     add_fault_options,
     add_point_options,
     add_simulation_options,
+    check_compare,
     check_simulation_args,
     estimator_from_args,
     faults_from_args,
@@ -79,10 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "box's (docs/faults.md)")
     add_estimator_options(p)
     add_point_options(p)
-    p.add_argument("--compare", choices=["particles"], default=None,
-                   help="also run an unconstrained cooperative particle filter on the same "
-                        "readings (--particles per robot) and print its RMSE, its hull's "
-                        "containment and its time (docs/estimator.md)")
+    add_compare_option(p)
     add_fault_options(p)
     p.set_defaults(func=run)
 
@@ -195,6 +193,9 @@ def _point_lines(s: dict) -> list[str]:
                      f"{s['peer_p95_cm']:.1f} cm, hull containment "
                      f"{100 * s['peer_hull_containment']:.3f} % of robot-steps, "
                      f"{s['peer_ms']:.2f} ms a step (the same particles without the boxes)")
+    elif "peer_ms" in s:  # a log without the truth
+        lines.append(f"  peer filter     {s['peer_ms']:.2f} ms a step (the same particles "
+                     f"without the boxes; no truth: no RMSE, no containment)")
     return lines
 
 
@@ -321,9 +322,7 @@ def run(args: argparse.Namespace) -> int:
     from visloc.sim import simulate
 
     check_simulation_args(args)
-    if args.compare is not None and args.no_visibility:
-        raise UserError(f"--compare {args.compare}: needs visibility (the filter weighs the "
-                        "readings)")
+    check_compare(args)
     if args.no_visibility and args.priors is None:
         args.priors = "none"  # the paper's baseline: odometry and compass alone
     estimator = estimator_from_args(args)
@@ -370,8 +369,7 @@ def run(args: argparse.Namespace) -> int:
     if args.compare == "particles":
         from visloc.sim.peer import PeerFilter
 
-        peer = PeerFilter(env, estimator if estimator.point else
-                          dataclasses.replace(estimator, particles=args.particles), args.seed)
+        peer = PeerFilter(env, estimator, args.seed, particles=args.particles)
     follow = [c for c in (baseline, witnesses, peer, mcap) if c is not None]
     t0 = time.perf_counter()
     result = run_for(args.steps, (lambda f: [c(f) for c in follow]) if follow else None)

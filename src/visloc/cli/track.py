@@ -11,8 +11,10 @@ from typing import Any
 
 from visloc.cli.options import (
     SENSOR_FLAGS,
+    add_compare_option,
     add_estimator_options,
     add_point_options,
+    check_compare,
     estimator_from_args,
     sensor_spec_from_args,
 )
@@ -47,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "(ignore the visibility readings)")
     add_estimator_options(p)
     add_point_options(p)
+    add_compare_option(p)
     p.set_defaults(func=run)
 
 
@@ -109,6 +112,19 @@ def _follow_points(log: Any, estimator: Any, env: Any, result: Any, visibility: 
         setattr(result, name, value)
 
 
+def _compare(log: Any, estimator: Any, env: Any, result: Any, particles: int) -> dict:
+    """The peer filter's summary keys (``--compare particles``): the unconstrained filter
+    over the log's odometry, compass and readings, from the replay's initial boxes, seeded
+    as the point estimate; judged against the log's truth when it has one."""
+    from visloc.sim.peer import PeerFilter
+
+    peer = PeerFilter(env, estimator, result.seed if result.seed is not None else 0,
+                      distance_error=log.distance_error, heading_error=log.heading_error,
+                      particles=particles)
+    peer.replay(result.boxes[0], log.distances, log.headings, log.visibility, log.truth)
+    return peer.summary()
+
+
 def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
     """The files ``track`` reads (never an output): the log, the ``--env`` map file, and the
     map file the log's header names, with an occupancy grid's image
@@ -137,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
     from visloc.outputs import check_output
     from visloc.sim.run import baseline_estimator
 
+    check_compare(args)
     if args.no_visibility and args.priors is None:
         args.priors = "none"  # as visloc run: odometry and compass alone
     # the sensor flags are read over the log's sensor (with_log_sensor), once it is read
@@ -186,6 +203,8 @@ def run(args: argparse.Namespace) -> int:
     if estimator.point is not None:  # the particles after the boxes (they do not change them)
         _follow_points(log, estimator, env, result, not args.no_visibility)
     summary = result.summary()
+    if args.compare == "particles":
+        summary.update(_compare(log, estimator, env, result, args.particles))
     b = env.bounds
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])), "baseline": None}
     if not args.no_visibility:  # the odometry-only widths of the same readings, as visloc run

@@ -30,12 +30,16 @@ import time
 import tracemalloc
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from visloc.errors import UserError
 from visloc.estimate.team import Team
 from visloc.maps.environment import Environment
+
+if TYPE_CHECKING:
+    from visloc.estimate.particles import PointEstimator
 
 __all__ = ["State", "capture_states", "load_reference", "reference_iteration", "time_method",
            "time_methods", "bench_cell", "scaling_cell", "peak_rss_mib", "reset_peak_rss",
@@ -60,12 +64,15 @@ class State:
     headings: np.ndarray    #: (n,)
     visibility: np.ndarray  #: (n, n)
     team: Team | None = None
+    #: with the team, its point estimator before the iteration (an estimator with ``point``)
+    point: PointEstimator | None = None
 
 
 def capture_states(env: Environment, robots: int, count: int = 5, warmup: int = 100,
                    seed: int = 0, estimator=None) -> list[State]:
     """Simulate ``warmup`` steps (fixpoint tracker without prior, or ``estimator``, an
-    :class:`~visloc.estimate.config.Estimator`), then capture the next ``count`` steps."""
+    :class:`~visloc.estimate.config.Estimator`, with its point estimator if it has one,
+    stepped after the team as in a run), then capture the next ``count`` steps."""
     from visloc.sim import Simulator
     from visloc.sim.sensor import Sensor
 
@@ -73,15 +80,23 @@ def capture_states(env: Environment, robots: int, count: int = 5, warmup: int = 
     team = (Team(sim.initial_boxes(), env.inner, env.outer) if estimator is None
             else estimator.team(env, sim.initial_boxes()))
     sensor = Sensor() if estimator is None else Sensor(estimator.sensor)
+    point = (None if estimator is None else
+             estimator.point_estimator(env, team.boxes, seed=seed,
+                                       distance_error=sim.distance_error,
+                                       heading_error=sim.heading_error))
     states = []
     for k in range(warmup + count):
         m = sim.step()
         vis = sensor.readings(sim.positions, sim.headings_true, sim.visibility())
         if k >= warmup:
-            snapshot = copy.deepcopy(team) if estimator is not None and k == warmup else None
-            states.append(State(team.boxes, m.distances, m.headings, vis, snapshot))
+            first = estimator is not None and k == warmup
+            states.append(State(team.boxes, m.distances, m.headings, vis,
+                                copy.deepcopy(team) if first else None,
+                                copy.deepcopy(point) if first and point is not None else None))
         team.predict(m.distances, m.headings)
         team.update(vis)
+        if point is not None:
+            point.step(m.distances, m.headings, vis, team.boxes, team.flagged)
     return states
 
 
@@ -131,17 +146,48 @@ LIMITS: dict = {"max_range": None, "fov": None}
 #: The tolerated wrong readings of the ``outliers`` method (:func:`bench_cell`'s
 #: ``outliers``).
 OUTLIERS: dict = {"outliers": 1}
+#: The point estimator of the ``point`` method (:func:`bench_cell`'s ``particles``).
+POINT: dict = {"point": "particles", "particles": 500}
 
 #: The default estimator's variants: method name -> its :class:`Estimator` options.
-_VARIANTS = {"default": {}, "limited": LIMITS, "outliers": OUTLIERS}
+_VARIANTS = {"default": {}, "limited": LIMITS, "outliers": OUTLIERS, "point": POINT}
 
 
-def _team_for(mode: str) -> Callable[[State, Environment], Team]:
-    def build(state: State, env: Environment) -> Team:
+class TeamWithPoint:
+    """A team and its point estimator as one iteration of the ``point`` method: the team's
+    predict and update, then the particles' step on the same odometry, compass and readings,
+    confined to the updated boxes (as :func:`visloc.sim.run` steps them)."""
+
+    def __init__(self, team: Team, point: PointEstimator):
+        self.team, self.point = team, point
+        self._motion: tuple = ()
+
+    @property
+    def boxes(self) -> np.ndarray:
+        return self.team.boxes
+
+    def predict(self, distances, headings) -> None:
+        self.team.predict(distances, headings)
+        self._motion = (distances, headings)
+
+    def update(self, readings) -> None:
+        self.team.update(readings)
+        self.point.step(*self._motion, readings, self.team.boxes, self.team.flagged)
+
+
+def _team_for(mode: str) -> Callable[[State, Environment], Team | TeamWithPoint]:
+    def build(state: State, env: Environment) -> Team | TeamWithPoint:
         if mode in _VARIANTS:
+            est = _estimator(mode)
             if state.team is not None:
-                return copy.deepcopy(state.team)
-            return _estimator(mode).team(env, state.boxes)
+                team = copy.deepcopy(state.team)
+            else:
+                team = est.team(env, state.boxes)
+            if est.point is None:
+                return team
+            point = (copy.deepcopy(state.point) if state.point is not None
+                     else est.point_estimator(env, state.boxes))
+            return TeamWithPoint(team, point)
         return Team(state.boxes, env.inner, env.outer, mode=mode)
     return build
 
@@ -156,7 +202,7 @@ def _estimator(mode: str):
     return Estimator(**options)
 
 
-def _iterate(team: Team, state: State) -> np.ndarray:
+def _iterate(team: Team | TeamWithPoint, state: State) -> np.ndarray:
     """One iteration: ``predict`` then ``update`` (what is timed)."""
     team.predict(state.distances, state.headings)
     team.update(state.visibility)
@@ -169,7 +215,7 @@ def _iterate(team: Team, state: State) -> np.ndarray:
 TEAMS: dict[str, Callable[[State, Environment], Team]] = {
     "fixpoint": _team_for("fixpoint"), "paper": _team_for("paper"),
     "default": _team_for("default"), "limited": _team_for("limited"),
-    "outliers": _team_for("outliers")}
+    "outliers": _team_for("outliers"), "point": _team_for("point")}
 
 
 def _visloc_iteration(mode: str) -> Callable[[State, Environment], np.ndarray]:
@@ -184,6 +230,7 @@ METHODS: dict[str, Callable[[State, Environment], np.ndarray]] = {
     "default": _visloc_iteration("default"),
     "limited": _visloc_iteration("limited"),
     "outliers": _visloc_iteration("outliers"),
+    "point": _visloc_iteration("point"),
     "reference": reference_iteration,
 }
 
@@ -248,7 +295,8 @@ def time_methods(methods: list[str], states: dict[str, list[State]], env: Enviro
 def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoint", "paper",
                "default", "reference"), count: int = 5, repeat: int = 3, warmup: int = 100,
                seed: int = 0, reference_count: int | None = None,
-               limits: dict | None = None, outliers: int | None = None) -> dict:
+               limits: dict | None = None, outliers: int | None = None,
+               particles: int | None = None) -> dict:
     """Time every method on the same captured states of one (environment, team) cell.
 
     ``limits`` (``{"max_range": R, "fov": degrees}``) adds the ``limited`` method: the
@@ -256,11 +304,14 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
     trajectory, the limited sensor's readings), and ``ratio_limited_default``; ``outliers``
     (``q >= 1``) the ``outliers`` method: the default estimator tolerating ``q`` wrong readings
     per robot and step (history detector on, no sensor limits), on states of its own run, and
-    ``ratio_outliers_default``.
+    ``ratio_outliers_default``; ``particles`` (``P >= 1``) the ``point`` method: the default
+    estimator and its point estimator (``point="particles"``, ``P`` particles per robot),
+    both in the timed iteration, on states of its own run (the same boxes as the default's:
+    the particles do not change them), and ``ratio_point_default``.
 
     Returns a plain record: ``env, robots, pairs, inner, outer``, per method ``<key>_ms`` and
     ``<key>_peak_mib`` with key ``fixpoint``, ``paper_mode``, ``default``, ``limited``,
-    ``outliers`` or ``reference``,
+    ``outliers``, ``point`` or ``reference``,
     ``ratio_reference_fixpoint`` / ``ratio_reference_paper_mode`` when both were timed,
     ``paper_2013_ms`` (the paper's Table I value, if any).
     """
@@ -272,6 +323,9 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
     if outliers:
         OUTLIERS["outliers"] = int(outliers)
         methods = tuple(methods) + ("outliers",)
+    if particles:
+        POINT["particles"] = int(particles)
+        methods = tuple(methods) + ("point",)
     for mode in _VARIANTS:  # each on states of its own run (same trajectory)
         if mode in methods:
             own[mode] = capture_states(env, robots, count=count, warmup=warmup, seed=seed,
@@ -298,11 +352,15 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
     if "outliers_ms" in rec and "default_ms" in rec:
         rec["outliers"] = OUTLIERS["outliers"]
         rec["ratio_outliers_default"] = rec["outliers_ms"] / rec["default_ms"]
+    if "point_ms" in rec and "default_ms" in rec:
+        rec["particles"] = POINT["particles"]
+        rec["ratio_point_default"] = rec["point_ms"] / rec["default_ms"]
     return rec
 
 
 _KEYS = {"fixpoint": "fixpoint", "paper": "paper_mode", "default": "default",
-         "limited": "limited", "outliers": "outliers", "reference": "reference"}
+         "limited": "limited", "outliers": "outliers", "point": "point",
+         "reference": "reference"}
 
 
 def generated_environment(segments: int = 1000, seed: int = 0, obstacle: float = 0.6,
