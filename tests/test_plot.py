@@ -11,6 +11,7 @@ import pytest
 from PIL import Image
 
 from visloc.cli import main
+from visloc.core.interval import contains
 from visloc.errors import UserError
 from visloc.maps.builtins import builtin_environment
 from visloc.plot import figures as plot
@@ -589,3 +590,52 @@ def test_plot_state_missing_reading_draws_no_line_of_sight(e1):
     segs = plot.plot_state(e1, truth, boxes, readings).axes[0].collections[-1].get_segments()
     assert len(segs) == 1
     np.testing.assert_array_equal(segs[0], truth[[0, 1]])
+
+
+def _ellipses(fig) -> list:
+    from matplotlib.patches import Ellipse
+
+    return [p for p in fig.axes[0].patches if isinstance(p, Ellipse) and p.get_visible()]
+
+
+def _check_points_drawn(fig, result, k: int) -> None:
+    """The figure of step ``k`` draws each robot's point estimate (a cross) and its 2-sigma
+    ellipse centred on it, inside the robot's drawn box, with a legend entry."""
+    pts = result.points[k]
+    assert all(contains(result.boxes[k], pts))
+    ells = _ellipses(fig)
+    assert len(ells) == result.robots
+    np.testing.assert_allclose([e.get_center() for e in ells], pts, rtol=0, atol=1e-12)
+    lam = np.linalg.eigvalsh(result.covariances[k])
+    np.testing.assert_allclose(sorted(e.get_width() for e in ells),
+                               sorted(4 * np.sqrt(np.maximum(lam[:, 1], 0))), atol=1e-9)
+    crosses = [ln for ln in fig.axes[0].get_lines() if ln.get_marker() == "+"]
+    assert len(crosses) == 1
+    np.testing.assert_allclose(np.column_stack(crosses[0].get_data()), pts, atol=1e-12)
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any("point estimate" in t for t in legend)
+
+
+def test_cli_plot_and_animate_point_particles(sim_log, tmp_path, monkeypatch, capsys):
+    """``--point particles`` on plot and animate, simulated or a LOG: the estimate and its
+    ellipse of the step drawn, inside the boxes; without it, none."""
+    seen = _capture(monkeypatch, "plot_run")
+    out = tmp_path / "p.png"
+    assert main(["plot", *SMALL, "--at", "4", "--dpi", "20", "--point", "particles",
+                 "--particles", "20", "--out", str(out)]) == 0
+    result = seen["args"][0]
+    assert result.points.shape == (7, 3, 2) and result.point_inside.all()
+    _check_points_drawn(seen["out"], result, 4)
+    assert main(["plot", str(sim_log), "--step", "6", "--dpi", "20", "--point", "particles",
+                 "--particles", "20", "--out", str(tmp_path / "log.png")]) == 0
+    _check_points_drawn(seen["out"], seen["args"][0], 6)
+    assert main(["plot", str(sim_log), "--dpi", "20", "--out", str(tmp_path / "no.png")]) == 0
+    assert seen["args"][0].points is None and not _ellipses(seen["out"])
+    anim = _capture(monkeypatch, "animate_run")
+    gif = tmp_path / "a.gif"
+    assert main(["animate", str(sim_log), "--every", "4", "--dpi", "20", "--point",
+                 "particles", "--particles", "20", "--out", str(gif)]) == 0
+    assert "4 frames" in capsys.readouterr().out
+    r = anim["args"][0]
+    assert r.points.shape == (10, 3, 2) and r.covariances.shape == (10, 3, 2, 2)
+    assert r.point_inside.all()
