@@ -129,6 +129,37 @@ def test_consistent_mass_after_an_update():
     assert 0.95 < np.sum(pe.W[0] * (np.abs(y) > 2.0 - x)) < 0.98
 
 
+def test_a_flagged_robots_readings_weigh_no_one():
+    """docs/estimator.md: the readings of a robot the team flags are not used for anyone's
+    particles: flagging robot 1 gives exactly the update with every reading about or by
+    robot 1 missing (-1); its own particles keep equal weights and stay where they were."""
+    env = visloc.builtin_environment("E3")
+    sim = Simulator(env, robots=3, seed=5)
+    boxes = sim.initial_boxes()
+    m = sim.step()
+    vis = sim.visibility().astype(np.int8)
+    grown = boxes.copy()
+    grown[:, :, 0] -= 0.3
+    grown[:, :, 1] += 0.3  # holds every moved particle: no confinement moves
+    missing = vis.copy()
+    missing[1, :] = missing[:, 1] = -1
+    flagged = np.array([False, True, False])
+    runs = []
+    for readings, f in ((vis, flagged), (missing, None), (vis, None)):
+        pe = Estimator(point="particles", particles=200).point_estimator(env, boxes, seed=9)
+        pe.predict(m.distances, m.headings)
+        X = pe.X.copy()
+        pe.update(readings, grown, f)
+        runs.append((X, pe))
+    (X, a), (_, b), (_, c) = runs
+    np.testing.assert_array_equal(a.X, b.X)
+    np.testing.assert_array_equal(a.W, b.W)
+    assert a.resamples == 0
+    np.testing.assert_allclose(a.W[1], 1.0 / 200, rtol=1e-12)
+    np.testing.assert_array_equal(a.X[1], X[1])
+    assert not np.array_equal(c.W, a.W)  # unflagged, robot 1's readings do weigh
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_point_and_particles_inside_box_every_robot_step_e1(seed):
     env = visloc.builtin_environment("E1")
