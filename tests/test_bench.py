@@ -119,12 +119,37 @@ def test_bench_cell_times_the_boxes_with_the_point_estimator():
     assert contains(team.boxes, team.point.mean).all()
 
 
-def test_cli_bench_point(capsys):
+def test_cli_bench_point(tmp_path, capsys):
+    out = tmp_path / "b.json"
     assert main(["bench", "--envs", "E1", "--robots", "3", "--states", "2", "--repeat", "1",
                  "--warmup", "3", "--no-reference", "--point", "particles",
-                 "--particles", "10"]) == 0
+                 "--particles", "10", "--clock", "cpu", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "boxes + point (10 particles):" in text and "for the boxes alone" in text
+    assert "CPU time" in text
+    (r,) = json.loads(out.read_text())
+    assert r["clock"] == "cpu" and r["point_ms"] > 0 and r["particles"] == 10
+
+
+def test_the_cpu_clock_counts_work_not_waiting(monkeypatch):
+    """``clock="cpu"``: an iteration that sleeps costs (almost) nothing by the CPU clock and
+    its whole sleep by the wall clock."""
+    import time
+
+    from visloc.experiments import bench
+
+    env = builtin_environment("E1")
+    states = capture_states(env, 3, count=3, warmup=2)
+    real = bench._iterate
+
+    def slow(team, state):
+        time.sleep(0.02)
+        return real(team, state)
+
+    monkeypatch.setattr(bench, "_iterate", slow)
+    wall = bench._pass("fixpoint", states, env, "wall")
+    cpu = bench._pass("fixpoint", states, env, "cpu")
+    assert min(wall) >= 0.02 and max(cpu) < 0.015
 
 
 def test_generated_environment_counts_and_validity():

@@ -88,6 +88,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="team sizes of the scaling study (default 10,100,500,1000)")
     p.add_argument("--scaling-segments", default="100,1000,5000",
                    help="map sizes of the scaling study (default 100,1000,5000)")
+    p.add_argument("--clock", choices=["wall", "cpu"], default="wall",
+                   help="time each iteration by the wall clock (default) or by the process's "
+                        "CPU time, which other processes on a busy machine inflate far less")
     add_point_options(p)  # times the boxes with the point estimate beside the boxes alone
     p.add_argument("--json", metavar="PATH", help="write all records as JSON to PATH")
     add_force_option(p, "the --json file if it exists")
@@ -154,13 +157,16 @@ def run(args: argparse.Namespace) -> int:
         limits = {"max_range": args.max_range, "fov": args.fov}
     records = []
     if envs:
+        if args.clock == "cpu":
+            print("times: the process's CPU time per iteration (--clock cpu)", flush=True)
         print(HEADER, flush=True)
     for env in envs:
         for n in robots:
             r = bench_cell(env, n, methods=methods, count=args.states, repeat=args.repeat,
                            warmup=args.warmup, reference_count=args.reference_states,
                            limits=limits, outliers=args.outliers,
-                           particles=args.particles if args.point else None)
+                           particles=args.particles if args.point else None,
+                           clock=args.clock)
             records.append(r)
             print(_row(r), flush=True)
             if limits:

@@ -235,19 +235,27 @@ METHODS: dict[str, Callable[[State, Environment], np.ndarray]] = {
 }
 
 
+#: The clocks an iteration is timed by: the wall clock, or the process's CPU time (user and
+#: system, every thread), which a machine shared with other processes inflates far less.
+CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
+
+
 def time_method(method: str, states: list[State], env: Environment,
-                repeat: int = 1) -> tuple[float, float]:
+                repeat: int = 1, clock: str = "wall") -> tuple[float, float]:
     """Median seconds of one iteration over ``states`` x ``repeat`` and peak memory (bytes).
 
     A visloc team is built from the first state before its clock starts and runs the
     consecutive captured steps as in a run (the first iteration not timed, as the team
     learns its occluding segments there; with one state it is the one timed)."""
-    sec, peak = time_methods([method], {method: states}, env, repeat=repeat)
+    sec, peak = time_methods([method], {method: states}, env, repeat=repeat, clock=clock)
     return sec[method], peak[method]
 
 
-def _pass(method: str, states: list[State], env: Environment) -> list[float]:
-    """One timed pass of ``method`` over ``states`` (seconds per iteration)."""
+def _pass(method: str, states: list[State], env: Environment,
+          clock: str = "wall") -> list[float]:
+    """One timed pass of ``method`` over ``states`` (seconds per iteration, by ``clock``,
+    one of :data:`CLOCKS`)."""
+    now = CLOCKS[clock]
     if method in TEAMS:  # one team over the consecutive states, the first one untimed
         team = TEAMS[method](states[0], env)
         if len(states) > 1:
@@ -263,14 +271,15 @@ def _pass(method: str, states: list[State], env: Environment) -> list[float]:
             METHODS[method](s, env)
     times = []
     for s in timed:
-        t0 = time.perf_counter()
+        t0 = now()
         one(s)
-        times.append(time.perf_counter() - t0)
+        times.append(now() - t0)
     return times
 
 
 def time_methods(methods: list[str], states: dict[str, list[State]], env: Environment,
-                 repeat: int = 1) -> tuple[dict[str, float], dict[str, float]]:
+                 repeat: int = 1, clock: str = "wall"
+                 ) -> tuple[dict[str, float], dict[str, float]]:
     """:func:`time_method` for several methods, side by side: ``repeat`` rounds, each one
     pass of every method in turn (method ``m`` on ``states[m]``), so that a change in the
     machine's load falls on all of them alike. Returns the median seconds and the peak
@@ -280,7 +289,7 @@ def time_methods(methods: list[str], states: dict[str, list[State]], env: Enviro
     times: dict[str, list[float]] = {m: [] for m in methods}
     for _ in range(repeat):
         for m in methods:
-            times[m] += _pass(m, states[m], env)
+            times[m] += _pass(m, states[m], env, clock)
     peak = {}
     for m in methods:  # memory in a separate pass: tracing allocations slows them down
         tracemalloc.start()
@@ -296,7 +305,7 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
                "default", "reference"), count: int = 5, repeat: int = 3, warmup: int = 100,
                seed: int = 0, reference_count: int | None = None,
                limits: dict | None = None, outliers: int | None = None,
-               particles: int | None = None) -> dict:
+               particles: int | None = None, clock: str = "wall") -> dict:
     """Time every method on the same captured states of one (environment, team) cell.
 
     ``limits`` (``{"max_range": R, "fov": degrees}``) adds the ``limited`` method: the
@@ -307,7 +316,8 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
     ``ratio_outliers_default``; ``particles`` (``P >= 1``) the ``point`` method: the default
     estimator and its point estimator (``point="particles"``, ``P`` particles per robot),
     both in the timed iteration, on states of its own run (the same boxes as the default's:
-    the particles do not change them), and ``ratio_point_default``.
+    the particles do not change them), and ``ratio_point_default``. ``clock``: every method
+    is timed by that clock of :data:`CLOCKS` (recorded under ``clock``).
 
     Returns a plain record: ``env, robots, pairs, inner, outer``, per method ``<key>_ms`` and
     ``<key>_peak_mib`` with key ``fixpoint``, ``paper_mode``, ``default``, ``limited``,
@@ -332,13 +342,14 @@ def bench_cell(env: Environment, robots: int, methods: Iterable[str] = ("fixpoin
                                        estimator=_estimator(mode))
     rec: dict = {"env": env.name, "robots": robots, "pairs": robots * (robots - 1) // 2,
                  "inner": len(env.inner), "outer": len(env.outer),
-                 "paper_2013_ms": PAPER_MS.get(env.name, {}).get(robots)}
+                 "paper_2013_ms": PAPER_MS.get(env.name, {}).get(robots), "clock": clock}
     visloc = [m for m in methods if m != "reference"]  # timed side by side
     sec, peak = time_methods(visloc, {m: own.get(m, states) for m in visloc}, env,
-                             repeat=repeat)
+                             repeat=repeat, clock=clock)
     if "reference" in methods:
         st = states[:reference_count] if reference_count else states
-        sec["reference"], peak["reference"] = time_method("reference", st, env, repeat=1)
+        sec["reference"], peak["reference"] = time_method("reference", st, env, repeat=1,
+                                                          clock=clock)
     for m in methods:
         key = _KEYS[m]
         rec[f"{key}_ms"] = sec[m] * 1e3
