@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -129,35 +131,66 @@ def test_consistent_mass_after_an_update():
     assert 0.95 < np.sum(pe.W[0] * (np.abs(y) > 2.0 - x)) < 0.98
 
 
-def test_a_flagged_robots_readings_weigh_no_one():
-    """docs/estimator.md: the readings of a robot the team flags are not used for anyone's
-    particles: flagging robot 1 gives exactly the update with every reading about or by
-    robot 1 missing (-1); its own particles keep equal weights and stay where they were."""
-    env = visloc.builtin_environment("E3")
-    sim = Simulator(env, robots=3, seed=5)
-    boxes = sim.initial_boxes()
-    m = sim.step()
-    vis = sim.visibility().astype(np.int8)
-    grown = boxes.copy()
-    grown[:, :, 0] -= 0.3
-    grown[:, :, 1] += 0.3  # holds every moved particle: no confinement moves
+def test_a_flagged_robots_readings_weigh_only_its_own_particles():
+    """docs/estimator.md: the readings of a robot the team flags no longer weigh its
+    team-mates' particles (flagging robot 1 gives them exactly the update with every reading
+    about or by robot 1 missing), but they weigh its own against its trusted team-mates'
+    (as its paving re-localizes its box): its weights are those of the unflagged update."""
+    # a wall x = 1, y in [-1, 1]; robot 0 at (2, 0); robots 1 and 2 spread over
+    # [0, 0.9] x [-2, 2] (as in test_weights_are_the_reading_likelihoods); all seen
+    wall = np.array([[[1.0, -1.0], [1.0, 1.0]]])
+    boxes = np.array([[[2.0, 2.0], [0.0, 0.0]], [[0.0, 0.9], [-2.0, 2.0]],
+                      [[0.0, 0.9], [-2.0, 2.0]]])
+    vis = np.ones((3, 3), dtype=np.int8)
     missing = vis.copy()
     missing[1, :] = missing[:, 1] = -1
-    flagged = np.array([False, True, False])
     runs = []
-    for readings, f in ((vis, flagged), (missing, None), (vis, None)):
-        pe = Estimator(point="particles", particles=200).point_estimator(env, boxes, seed=9)
-        pe.predict(m.distances, m.headings)
-        X = pe.X.copy()
-        pe.update(readings, grown, f)
-        runs.append((X, pe))
-    (X, a), (_, b), (_, c) = runs
-    np.testing.assert_array_equal(a.X, b.X)
-    np.testing.assert_array_equal(a.W, b.W)
-    assert a.resamples == 0
-    np.testing.assert_allclose(a.W[1], 1.0 / 200, rtol=1e-12)
-    np.testing.assert_array_equal(a.X[1], X[1])
-    assert not np.array_equal(c.W, a.W)  # unflagged, robot 1's readings do weigh
+    for readings, f in ((vis, np.array([False, True, False])), (missing, None), (vis, None)):
+        pe = PointEstimator(boxes, wall, particles=200, seed=9, threshold=0.0)  # no resampling
+        pe.update(readings, boxes, f)
+        runs.append(pe)
+    flagged, without, plain = runs
+    for i in (0, 2):
+        np.testing.assert_array_equal(flagged.X[i], without.X[i])
+        np.testing.assert_array_equal(flagged.W[i], without.W[i])
+    np.testing.assert_array_equal(flagged.W[1], plain.W[1])
+    assert np.ptp(flagged.W[1]) > 0  # robot 1's readings do weigh its own particles
+    assert not np.array_equal(plain.W[0], flagged.W[0])  # and, unflagged, robot 0's
+
+
+@pytest.mark.parametrize("seen", [1, 0])
+def test_a_set_the_readings_keep_contradicting_is_re_seeded(seen):
+    """Robot 0's particles all at (0.5, 0), hidden from robot 1 at (2, 0) by the wall
+    x = 1: every "seen" reading contradicts the whole set (likelihood alpha per reading), so
+    its average likelihood per reading, log(1 - alpha) at first and then
+    FIT_DECAY * fit + (1 - FIT_DECAY) * log(alpha), falls below log(FIT_FLOOR) after t
+    updates, and the set is re-seeded uniformly in its box at that update (and so is robot
+    1's); "not seen" readings agree with both: never re-seeded."""
+    from visloc.estimate import particles
+
+    wall = np.array([[[1.0, -1.0], [1.0, 1.0]]])
+    boxes = np.array([[[0.0, 0.9], [-2.0, 2.0]], [[2.0, 2.0], [0.0, 0.0]]])
+    pe = PointEstimator(boxes, wall, particles=300, seed=4)
+    pe.X[0] = [0.5, 0.0]
+    a, d, floor = pe.alpha, particles.FIT_DECAY, math.log(particles.FIT_FLOOR)
+    fit, expected = math.log(1 - a), None
+    for t in range(1, 30):
+        fit = d * fit + (1 - d) * math.log(a)
+        if fit < floor:
+            expected = t
+            break
+    assert expected is not None and expected > 1
+    vis = np.full((2, 2), seen, dtype=np.int8)
+    for t in range(1, 21):
+        pe.update(vis, boxes)
+        if seen and t < expected or not seen:
+            assert pe.reseeds == 0 and np.all(pe.X[0] == [0.5, 0.0]), t
+        if seen and t == expected:
+            # robot 1's set (all at its point box) is contradicted alike: re-seeded there
+            assert pe.reseeds == 2 and pe.last_reseeded.tolist() == [True, True]
+            assert _inside(boxes, pe.X).all() and np.ptp(pe.X[0, :, 1]) > 2.0
+            np.testing.assert_array_equal(pe.X[1], np.broadcast_to([2.0, 0.0], (300, 2)))
+            break
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

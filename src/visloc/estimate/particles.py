@@ -17,8 +17,9 @@ and update of the same step):
    ``j``'s stand-in is one of its particles paired at random (``partner="particles"``, the
    default: a one-sample average over ``j``'s distribution) or its mean
    (``partner="mean"``); either way ``n (n - 1) P`` segments a step, each tested only
-   against the edges that may meet the hull of the two sets. Readings involving a robot the
-   team flags as a suspect are not used.
+   against the edges that may meet the hull of the two sets. A robot the team flags as a
+   suspect weighs no team-mate's particles; its own are weighed by its readings with its
+   trusted team-mates (as its paving re-localizes its box, :mod:`visloc.estimate.relocalize`).
 
    ``α`` = :data:`ALPHA` = 10 %, not 1 %: every reading weighs the particles of both robots,
    each against the other's particles as if the two sets were independent, so the same
@@ -32,7 +33,13 @@ and update of the same step):
    update) is impossible under the assumptions (DESIGN.md §10: conditioning on a certain
    event): its weight becomes 0 and it is moved onto a copy of an inside particle, so no
    particle is ever outside the box. A robot left with no weight is **re-seeded** uniformly
-   in its box.
+   in its box; so is a set the readings keep contradicting: its likelihood per reading
+   (``Σ w · likelihood`` of the step, the weights summing to 1 before it, to the power
+   ``1 / k`` for its ``k`` readings), averaged over the steps (``fit ← FIT_DECAY · fit +
+   (1 - FIT_DECAY) · log``), below :data:`FIT_FLOOR` (more than about a quarter of its
+   readings contradicted, step after step: a set left in the wrong place, for example inside
+   a box the team re-initialised after it lost its robot). On clean readings it never fired
+   (E1-E3 and a forest map, 8 robots, 1500 steps, seed 0).
 4. **Resampling**: systematic, when the effective sample size ``1 / Σ w²`` falls below
    ``P / 2``.
 
@@ -61,6 +68,22 @@ ALPHA = 0.1
 
 #: How robot j stands in for robot i's particles: its mean, or a particle paired at random.
 PARTNERS = ("mean", "particles")
+
+
+#: A set whose likelihood per reading, averaged over the steps (weight ``1 - FIT_DECAY`` on
+#: the last), falls below ``FIT_FLOOR`` is re-seeded uniformly in its box.
+FIT_DECAY, FIT_FLOOR = 0.8, 0.5
+
+
+def _reading_counts(vis: np.ndarray, use: np.ndarray, once: bool) -> np.ndarray:
+    """The readings weighing each robot's particles (:func:`particle_kernels.weigh`)."""
+    rij, rji = vis >= 0, vis.T >= 0
+    both = rij & rji
+    c = rij.astype(np.int64) + rji
+    if once:
+        c = np.where(both & (vis == vis.T), 1, c)
+    np.fill_diagonal(c, 0)
+    return np.where(use, c, 0).sum(axis=1)
 
 
 _warm = False
@@ -112,6 +135,7 @@ class PointEstimator:
         self.edges = np.ascontiguousarray(obstacle_edges, dtype=np.float64).reshape(-1, 2, 2)
         self._rng = np.random.default_rng(np.random.SeedSequence(seed))
         self._headings = np.zeros(self.n)
+        self._fit = np.full(self.n, math.log(1.0 - self.alpha))
         self.X = self._uniform(boxes)
         self.W = np.full((self.n, self.P), 1.0 / self.P)
         self.reseeds = 0  #: robot-steps re-seeded (the set had collapsed)
@@ -143,9 +167,9 @@ class PointEstimator:
         the point estimates ``(n, 2)`` (also :attr:`mean`, :attr:`covariance`)."""
         vis = readings_matrix(readings, self.n, "readings")
         use = np.ones((self.n, self.n), dtype=bool)
-        if flagged is not None:
+        if flagged is not None:  # use[i, j]: the pair weighs robot i's particles
             f = np.asarray(flagged, dtype=bool)
-            use &= ~f[:, None] & ~f[None, :]
+            use &= ~f[None, :]  # never by a suspect partner; a suspect by trusted ones
         if self.partner == "mean":
             stand_in = np.broadcast_to(_k.moments(self.X, self.W)[0][:, None, :],
                                        self.X.shape).copy()
@@ -161,12 +185,23 @@ class PointEstimator:
                 raise ValueError(f"boxes: expected shape ({self.n}, 2, 2), got {b.shape}")
         else:
             b = np.zeros((0, 2, 2))
+        # the set's likelihood per reading (its weights summed to 1 before the weighing),
+        # averaged over the last steps: a set the readings keep contradicting is re-seeded
+        k = _reading_counts(vis, use, self.half_fov >= math.pi)
+        L = self.W.sum(axis=1)
+        on = k > 0
+        self._fit[on] = (FIT_DECAY * self._fit[on] + (1.0 - FIT_DECAY)
+                         * np.log(np.maximum(L[on], 1e-300)) / k[on])
+        stale = self._fit < math.log(FIT_FLOOR)
         self.last_reseeded = _k.confine(self.X, self.W, b, self._rng.random((self.n, self.P)))
+        if self.confine and stale.any():
+            self.last_reseeded |= stale
         gone = np.flatnonzero(self.last_reseeded)
         if len(gone):  # uniform in the box; without a box, the particles with equal weights
             if self.confine:
                 self.X[gone] = self._uniform(b[gone])
             self.W[gone] = 1.0 / self.P
+        self._fit[gone] = math.log(1.0 - self.alpha)
         self.reseeds += len(gone)
         self._moments()  # before resampling: the weighted set is the less noisy estimate
         self.resamples += int(_k.resample(self.X, self.W, self._rng.random(self.n),
