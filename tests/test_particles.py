@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -127,6 +129,68 @@ def test_consistent_mass_after_an_update():
     x, y = pe.X[0, :, 0], pe.X[0, :, 1]
     # prior mass 0.225 -> 0.225 * 0.99 / (0.225 * 0.99 + 0.775 * 0.01) = 0.966
     assert 0.95 < np.sum(pe.W[0] * (np.abs(y) > 2.0 - x)) < 0.98
+
+
+def test_a_flagged_robots_readings_weigh_only_its_own_particles():
+    """docs/estimator.md: the readings of a robot the team flags no longer weigh its
+    team-mates' particles (flagging robot 1 gives them exactly the update with every reading
+    about or by robot 1 missing), but they weigh its own against its trusted team-mates'
+    (as its paving re-localizes its box): its weights are those of the unflagged update."""
+    # a wall x = 1, y in [-1, 1]; robot 0 at (2, 0); robots 1 and 2 spread over
+    # [0, 0.9] x [-2, 2] (as in test_weights_are_the_reading_likelihoods); all seen
+    wall = np.array([[[1.0, -1.0], [1.0, 1.0]]])
+    boxes = np.array([[[2.0, 2.0], [0.0, 0.0]], [[0.0, 0.9], [-2.0, 2.0]],
+                      [[0.0, 0.9], [-2.0, 2.0]]])
+    vis = np.ones((3, 3), dtype=np.int8)
+    missing = vis.copy()
+    missing[1, :] = missing[:, 1] = -1
+    runs = []
+    for readings, f in ((vis, np.array([False, True, False])), (missing, None), (vis, None)):
+        pe = PointEstimator(boxes, wall, particles=200, seed=9, threshold=0.0)  # no resampling
+        pe.update(readings, boxes, f)
+        runs.append(pe)
+    flagged, without, plain = runs
+    for i in (0, 2):
+        np.testing.assert_array_equal(flagged.X[i], without.X[i])
+        np.testing.assert_array_equal(flagged.W[i], without.W[i])
+    np.testing.assert_array_equal(flagged.W[1], plain.W[1])
+    assert np.ptp(flagged.W[1]) > 0  # robot 1's readings do weigh its own particles
+    assert not np.array_equal(plain.W[0], flagged.W[0])  # and, unflagged, robot 0's
+
+
+@pytest.mark.parametrize("seen", [1, 0])
+def test_a_set_the_readings_keep_contradicting_is_re_seeded(seen):
+    """Robot 0's particles all at (0.5, 0), hidden from robot 1 at (2, 0) by the wall
+    x = 1: every "seen" reading contradicts the whole set (likelihood alpha per reading), so
+    its average likelihood per reading, log(1 - alpha) at first and then
+    FIT_DECAY * fit + (1 - FIT_DECAY) * log(alpha), falls below log(FIT_FLOOR) after t
+    updates, and the set is re-seeded uniformly in its box at that update (and so is robot
+    1's); "not seen" readings agree with both: never re-seeded."""
+    from visloc.estimate import particles
+
+    wall = np.array([[[1.0, -1.0], [1.0, 1.0]]])
+    boxes = np.array([[[0.0, 0.9], [-2.0, 2.0]], [[2.0, 2.0], [0.0, 0.0]]])
+    pe = PointEstimator(boxes, wall, particles=300, seed=4)
+    pe.X[0] = [0.5, 0.0]
+    a, d, floor = pe.alpha, particles.FIT_DECAY, math.log(particles.FIT_FLOOR)
+    fit, expected = math.log(1 - a), None
+    for t in range(1, 30):
+        fit = d * fit + (1 - d) * math.log(a)
+        if fit < floor:
+            expected = t
+            break
+    assert expected is not None and expected > 1
+    vis = np.full((2, 2), seen, dtype=np.int8)
+    for t in range(1, 21):
+        pe.update(vis, boxes)
+        if seen and t < expected or not seen:
+            assert pe.reseeds == 0 and np.all(pe.X[0] == [0.5, 0.0]), t
+        if seen and t == expected:
+            # robot 1's set (all at its point box) is contradicted alike: re-seeded there
+            assert pe.reseeds == 2 and pe.last_reseeded.tolist() == [True, True]
+            assert _inside(boxes, pe.X).all() and np.ptp(pe.X[0, :, 1]) > 2.0
+            np.testing.assert_array_equal(pe.X[1], np.broadcast_to([2.0, 0.0], (300, 2)))
+            break
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -303,6 +367,43 @@ def test_cli_track_point_csv_tum_and_same_as_the_run(tmp_path, capsys):
                  estimator=Estimator(point="particles", particles=30)).summary()
     assert data["point_rmse_cm"] == r["point_rmse_cm"]
     assert data["point_inside_box"] == 1.0
+
+
+def test_cli_track_compare_is_the_runs_peer_filter(tmp_path, capsys):
+    """``track --compare particles``: the unconstrained filter on the log's readings, from
+    its initial boxes and seed: the same figures as ``run --compare`` of the same run; a log
+    without the truth gives its time alone; ``--no-visibility`` is refused before any work."""
+    import json
+
+    from visloc.cli import main
+
+    log, js, ran = (tmp_path / n for n in ("run.jsonl", "t.json", "r.json"))
+    assert main(["simulate", "--env", "E2", "--robots", "3", "--steps", "12", "--seed", "2",
+                 "--out", str(log)]) == 0
+    assert main(["track", str(log), "--compare", "particles", "--particles", "30", "--json",
+                 str(js)]) == 0
+    assert "peer filter     RMSE" in capsys.readouterr().out
+    assert main(["run", "--env", "E2", "--robots", "3", "--steps", "12", "--seed", "2",
+                 "--no-baseline", "--compare", "particles", "--particles", "30", "--json",
+                 str(ran)]) == 0
+    tracked, run = json.loads(js.read_text()), json.loads(ran.read_text())
+    for k in ("peer_rmse_cm", "peer_p95_cm", "peer_hull_containment"):
+        assert tracked[k] == run[k], k
+    assert tracked["peer_ms"] > 0 and "point_rmse_cm" not in tracked
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    for line in lines:
+        line.pop("truth", None)
+    blind = tmp_path / "blind.jsonl"
+    blind.write_text("".join(json.dumps(line) + "\n" for line in lines))
+    capsys.readouterr()
+    assert main(["track", str(blind), "--compare", "particles", "--particles", "30", "--json",
+                 str(tmp_path / "b.json")]) == 0
+    assert "no truth: no RMSE, no containment" in capsys.readouterr().out
+    data = json.loads((tmp_path / "b.json").read_text())
+    assert data["peer_ms"] > 0 and "peer_rmse_cm" not in data
+    assert main(["track", str(log), "--no-visibility", "--compare", "particles"]) == 2
+    assert ("visloc track: error: --compare particles: needs visibility"
+            in capsys.readouterr().err)
 
 
 def test_plot_draws_the_point_and_its_2_sigma_ellipse_clipped_to_the_box():

@@ -11,8 +11,10 @@ from typing import Any
 
 from visloc.cli.options import (
     SENSOR_FLAGS,
+    add_compare_option,
     add_estimator_options,
     add_point_options,
+    check_compare,
     estimator_from_args,
     sensor_spec_from_args,
 )
@@ -52,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="also use the log's measured ranges (a version 2 log's 'range')")
     add_estimator_options(p)
     add_point_options(p)
+    add_compare_option(p)
     p.set_defaults(func=run)
 
 
@@ -109,14 +112,36 @@ def _follow_points(log: Any, estimator: Any, env: Any, result: Any, visibility: 
                                       heading_error=log.heading_error)
     n = log.robots
     none = -np.ones((n, n), dtype=np.int8)
-    headings = log.headings  # the particles take one heading: an interval's middle
-    if headings.ndim == 3:
-        headings = 0.5 * (headings[..., 0] + headings[..., 1])
+    headings, readings = _robot_readings(log)
     fields = follow(point, result.boxes, log.distances, headings,
-                    (lambda k: log.visibility(k)[:, :n]) if visibility else (lambda k: none),
-                    result.flagged)
+                    readings if visibility else (lambda k: none), result.flagged)
     for name, value in fields.items():
         setattr(result, name, value)
+
+
+def _compare(log: Any, estimator: Any, env: Any, result: Any, particles: int) -> dict:
+    """The peer filter's summary keys (``--compare particles``): the unconstrained filter
+    over the log's odometry, compass and readings, from the replay's initial boxes, seeded
+    as the point estimate; judged against the log's truth when it has one."""
+    from visloc.sim.peer import PeerFilter
+
+    peer = PeerFilter(env, estimator, result.seed if result.seed is not None else 0,
+                      distance_error=log.distance_error, heading_error=log.heading_error,
+                      particles=particles)
+    headings, readings = _robot_readings(log)
+    peer.replay(result.boxes[0], log.distances, headings, readings, log.truth)
+    return peer.summary()
+
+
+def _robot_readings(log: Any):
+    """What a particle filter takes of a log: one heading per robot and step ``(K, n)`` (a
+    heading interval's middle) and the readings about robots ``readings(k)`` ``(n, n)`` (a
+    version 2 log's landmark columns left out: the particles do not use landmarks)."""
+    headings = log.headings
+    if headings.ndim == 3:
+        headings = 0.5 * (headings[..., 0] + headings[..., 1])
+    n = log.robots
+    return headings, (lambda k: log.visibility(k)[:, :n])
 
 
 def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
@@ -147,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
     from visloc.outputs import check_output
     from visloc.sim.run import baseline_estimator
 
+    check_compare(args)
     if args.no_visibility and args.priors is None:
         args.priors = "none"  # as visloc run: odometry and compass alone
     # the sensor flags are read over the log's sensor (with_log_sensor), once it is read
@@ -207,6 +233,8 @@ def run(args: argparse.Namespace) -> int:
     summary = result.summary()
     if log.emulated:
         summary["emulated"] = list(log.emulated)
+    if args.compare == "particles":
+        summary.update(_compare(log, estimator, env, result, args.particles))
     b = env.bounds
     context = {"size": (100.0 * (b[2] - b[0]), 100.0 * (b[3] - b[1])), "baseline": None}
     if not args.no_visibility:  # the odometry-only widths of the same readings, as visloc run
