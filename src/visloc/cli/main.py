@@ -35,6 +35,8 @@ COMMAND_MODULES = [
     "visloc.cli.track",
     "visloc.cli.exportbag",
     "visloc.cli.checklog",
+    "visloc.cli.importdata",
+    "visloc.cli.calibrate",
     "visloc.cli.envs",
     "visloc.cli.table",
     "visloc.cli.minteam",

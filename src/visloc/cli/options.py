@@ -180,6 +180,20 @@ def positive_float(option: str):
     return parse
 
 
+def nonnegative_float(option: str):
+    """An argparse type: a finite number >= 0 (the message as :func:`positive_float`'s)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not (v >= 0 and v < float("inf")):
+            raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
+        return v
+    parse.__name__ = option
+    return parse
+
+
 def _probability(option: str):
     """An argparse type: a probability in [0, 1], with an error naming ``option``."""
     def parse(text: str) -> float:

@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from visloc.estimate.motion import MotionModel
-from visloc.logs.mrclam import MrclamRun
+from visloc.logs.mrclam import MrclamRun, commanded_path, truth_at
 
 __all__ = ["calibrate", "RELATIVE_ERRORS"]
 
@@ -100,19 +100,6 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sin(angle), np.cos(angle))
 
 
-def _truth_at(gt: np.ndarray, t: np.ndarray, gap: float):
-    """The true ``x, y`` and unwrapped heading at times ``t`` (linear interpolation of the
-    motion capture), and ``ok``: ``t`` within the samples and its two neighbours at most
-    ``gap`` apart (or ``t`` a sample time)."""
-    tg = gt[:, 0]
-    j = np.clip(np.searchsorted(tg, t, side="left"), 1, max(len(tg) - 1, 1))
-    near = (tg[j] - tg[j - 1] <= gap) | (tg[j] == t) | (tg[j - 1] == t)
-    ok = (t >= tg[0]) & (t <= tg[-1]) & near
-    heading = np.unwrap(gt[:, 3])
-    return (np.interp(t, tg, gt[:, 1]), np.interp(t, tg, gt[:, 2]),
-            np.interp(t, tg, heading), ok)
-
-
 def _steps(odo: np.ndarray, gt: np.ndarray, step: float, gap: float):
     """Per step ``[t_k, t_k + step]`` of one robot (from the later of its first command and
     first truth to the earlier of their last): the commanded path ``∫ |v| dt``, the true
@@ -124,11 +111,8 @@ def _steps(odo: np.ndarray, gt: np.ndarray, step: float, gap: float):
         return empty, empty, empty, np.zeros(0, dtype=bool)
     ends = t0 + step * np.arange(k + 1)
     # ∫ |v| dt with each command held until the next one (zero-order hold)
-    to, speed = odo[:, 0], np.abs(odo[:, 1])
-    cum = np.concatenate([[0.0], np.cumsum(speed[:-1] * np.diff(to))])
-    i = np.clip(np.searchsorted(to, ends, side="right") - 1, 0, len(to) - 1)
-    path = cum[i] + speed[i] * (ends - to[i])
-    x, y, th, ok = _truth_at(gt, ends, gap)
+    path = commanded_path(odo, ends)[0]
+    x, y, th, ok = truth_at(gt, ends, gap)
     chord = np.hypot(np.diff(x), np.diff(y))
     # heading spread: the ends and every motion-capture sample strictly inside the step
     heading = np.unwrap(gt[:, 3])
@@ -154,14 +138,14 @@ def _detections(run: MrclamRun, gap: float) -> dict:
     left_out = 0
     for i, meas in enumerate(run.measurements):
         t, subject = meas[:, 0], meas[:, 1].astype(np.int64)
-        ox, oy, oth, ok = _truth_at(run.groundtruth[i], t, gap)
+        ox, oy, oth, ok = truth_at(run.groundtruth[i], t, gap)
         sx, sy = np.full(len(t), np.nan), np.full(len(t), np.nan)
         for s in np.unique(subject):
             rows = subject == s
             if int(s) in where:
                 sx[rows], sy[rows] = where[int(s)]
             elif int(s) in robot_index:
-                x, y, _, sok = _truth_at(run.groundtruth[robot_index[int(s)]], t[rows], gap)
+                x, y, _, sok = truth_at(run.groundtruth[robot_index[int(s)]], t[rows], gap)
                 sx[rows], sy[rows] = np.where(sok, x, np.nan), np.where(sok, y, np.nan)
         ok &= np.isfinite(sx)
         left_out += int(np.count_nonzero(~ok))
@@ -229,3 +213,187 @@ def _odometry(d_cmd: np.ndarray, d_true: np.ndarray, es: tuple[float, ...], marg
         out["chosen"] = dict(chosen, with_margin={"e": e_m if e_m < 1 else chosen["e"],
                                                   "a": a_m})
     return out
+
+
+# ------------------------------------------------- calibration on the steps of an import
+
+def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: float = 1.0,
+                     relative_errors: tuple[float, ...] = RELATIVE_ERRORS) -> dict:
+    """The smallest bounds that hold on the steps ``visloc import mrclam`` makes of ``run``
+    (:func:`visloc.logs.mrclam_import.mrclam_steps` with ``options``), as plain data.
+
+    Measured exactly as the estimator assumes (DESIGN section 10): per robot and step, the
+    true chord between the interpolated true positions at the step's ends against
+    ``[max(0, d~/(1+e) - a), d~/(1-e) + a]`` (length) and the step's emulated-compass
+    interval ``[lo - h, hi + h]`` (direction); the heading margin is the largest excursion of
+    the true heading beyond its values at the step's ends (so ``h`` = compass bound + it);
+    per detection, the camera half-angle and range and the bearing and range errors.
+    ``cover``: the detection bounds are the ``cover`` quantile (1: the largest value, a bound
+    holding on every detection); the readings beyond are counted (wrong readings for an
+    estimator that tolerates them). ``"bounds"``: every bound times ``1 + margin``, what
+    ``visloc import mrclam --bounds`` reads.
+    """
+    from visloc.logs.mrclam_import import ImportOptions, mrclam_steps
+
+    opt = options if options is not None else ImportOptions()
+    if not (margin >= 0 and math.isfinite(margin)):
+        raise ValueError(f"margin: expected a finite margin >= 0, got {margin!r}")
+    if not 0 < cover <= 1:
+        raise ValueError(f"cover: expected a fraction 0 < cover <= 1, got {cover!r}")
+    es = tuple(float(e) for e in relative_errors)
+    steps = mrclam_steps(run, opt)
+    ok = steps.truth_ok[:-1] & steps.truth_ok[1:]  # (K, n)
+    chord = np.diff(steps.truth, axis=0)  # (K, n, 2)
+    length = np.hypot(chord[..., 0], chord[..., 1])
+    left_out = int(np.count_nonzero(~ok))
+    reverse = int(sum(np.count_nonzero(o[:, 1] < 0) for o in run.odometry))
+    odometry = _odometry(steps.distances[ok], length[ok], es, margin, left_out, reverse)
+    excursion = _excursions(run, steps)[ok]
+    turn = _bound(excursion, margin, left_out, "rad per step")
+    det = _detections(run, opt.max_gap)
+    half = np.abs(det["bearing"])
+    bearing_error = np.abs(_wrap(det["measured_bearing"] - det["bearing"]))
+    range_error = np.abs(det["measured_range"] - det["range"])
+    detection = {name: _covering(values, cover, margin, det["left_out"], unit, cap)
+                 for name, values, unit, cap in (
+                     ("camera_half_angle", half, "rad", math.pi),
+                     ("camera_range", det["range"], "m", math.inf),
+                     ("bearing_error", bearing_error, "rad", math.pi),
+                     ("range_error", range_error, "m", math.inf))}
+    chosen = odometry["chosen"]
+    bounds = {
+        "distance_error": chosen["with_margin"]["e"],
+        "distance_absolute_error": chosen["with_margin"]["a"],
+        "heading_margin": turn["with_margin"] or 0.0,
+        **{name: detection[name]["with_margin"] for name in detection},
+    }
+    h = opt.compass_error + bounds["heading_margin"]
+    direction = _direction_check(steps, ok, length, chord, bounds["distance_error"],
+                                 bounds["distance_absolute_error"], h)
+    beyond = {name: detection[name]["beyond"] for name in detection}
+    return {
+        "source": run.directory,
+        "robots": run.robots.tolist(),
+        "steps": steps.steps,
+        "max_step": opt.max_step,
+        "compass_error": opt.compass_error,
+        "seed": opt.seed,
+        "margin": float(margin),
+        "cover": float(cover),
+        "max_gap": opt.max_gap,
+        "odometry": odometry,
+        "heading_margin": turn,
+        **detection,
+        "direction": direction,
+        "wrong_readings": beyond,
+        "unknown_barcodes": int(run.unknown_barcodes.sum()),
+        "bounds": bounds,
+        "heading_error": h,
+    }
+
+
+def _covering(values: np.ndarray, cover: float, margin: float, left_out: int, unit: str,
+              cap: float) -> dict:
+    """:func:`_bound` with the bound the ``cover`` quantile (1: the largest value)."""
+    out = _bound(values, margin, left_out, unit, cap)
+    if out["value"] is None or cover >= 1:
+        out["beyond"] = 0
+        return out
+    value = float(np.quantile(values, cover, method="higher"))
+    out["largest"] = out["value"]
+    out["value"] = value
+    out["with_margin"] = min(value * (1.0 + margin), cap)
+    out["covered"] = float(np.count_nonzero(values <= value)) / len(values)
+    out["beyond"] = int(np.count_nonzero(values > out["with_margin"]))
+    return out
+
+
+def _excursions(run: MrclamRun, steps) -> np.ndarray:
+    """``(K, n)``: how far the true heading leaves the hull of its values at a step's ends,
+    at the motion-capture samples strictly inside the step (rad, >= 0)."""
+    t = steps.times
+    out = np.zeros((len(t) - 1, run.n))
+    for i, gt in enumerate(run.groundtruth):
+        th = steps.true_heading[:, i]
+        lo, hi = np.minimum(th[:-1], th[1:]), np.maximum(th[:-1], th[1:])
+        heading = np.unwrap(gt[:, 3])
+        first = np.searchsorted(gt[:, 0], t[:-1], side="right")
+        last = np.searchsorted(gt[:, 0], t[1:], side="left")
+        inside = last > first
+        if not np.any(inside):
+            continue
+        padded = np.append(heading, heading[-1])
+        cuts = np.stack([first[inside], last[inside]], axis=1).reshape(-1)
+        top = np.maximum.reduceat(padded, cuts)[::2]
+        bottom = np.minimum.reduceat(padded, cuts)[::2]
+        out[inside, i] = np.maximum(np.maximum(top - hi[inside], lo[inside] - bottom), 0.0)
+    return out
+
+
+def _cos_range(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The range of ``cos`` over ``[lo, hi]`` (elementwise; not rounded: a measurement)."""
+    def reaches(c: float) -> np.ndarray:  # some c + 2 pi k in [lo, hi]
+        return c + 2 * math.pi * np.ceil((lo - c) / (2 * math.pi)) <= hi
+
+    c_lo, c_hi = np.cos(lo), np.cos(hi)
+    return (np.where(reaches(math.pi), -1.0, np.minimum(c_lo, c_hi)),
+            np.where(reaches(0.0), 1.0, np.maximum(c_lo, c_hi)))
+
+
+def _direction_check(steps, ok: np.ndarray, length: np.ndarray, chord: np.ndarray,
+                     e: float, a: float, h: float) -> dict:
+    """Where the true chord leaves the displacement the estimator predicts: the sector
+    ``[d] × [lo - h, hi + h]`` and its box ``[d] (cos, sin)([lo - h, hi + h])`` (the box the
+    motion model adds); counts, by chord length, and how far outside the box."""
+    from visloc.estimate.motion import MotionModel
+
+    d = MotionModel(e, 0.0, a).distances(steps.distances)  # (K, n, 2)
+    lo, hi = steps.headings[..., 0] - h, steps.headings[..., 1] + h
+    angle = np.arctan2(chord[..., 1], chord[..., 0])
+    mid = 0.5 * (lo + hi)
+    off = np.abs(_wrap(angle - mid)) - 0.5 * (hi - lo)  # > 0: the direction is outside
+    in_length = (d[..., 0] <= length) & (length <= d[..., 1])
+    in_sector = in_length & ((off <= 0) | (length == 0))
+    outside = _outside_box(steps.headings, d, chord, h)
+    samples = int(np.count_nonzero(ok))
+    bins = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05, math.inf)
+    by_length = []
+    for b0, b1 in zip(bins[:-1], bins[1:], strict=True):
+        sel = ok & (length >= b0) & (length < b1)
+        by_length.append({"chord_from": b0, "chord_to": None if b1 == math.inf else b1,
+                          "samples": int(np.count_nonzero(sel)),
+                          "outside_sector": int(np.count_nonzero(sel & ~in_sector)),
+                          "outside_box": int(np.count_nonzero(sel & (outside > 0)))})
+    worst = outside[ok]
+    return {
+        "model": "chord in [d] x directions [lo - h, hi + h] (sector); the motion model adds "
+                 "its box [d] (cos, sin)([lo - h, hi + h])",
+        "e": e, "a": a, "heading_error": h,
+        "samples": samples,
+        "outside_length": int(np.count_nonzero(ok & ~in_length)),
+        "outside_sector": int(np.count_nonzero(ok & ~in_sector)),
+        "outside_box": int(np.count_nonzero(worst > 0)),
+        "largest_outside_box": float(worst.max()) if worst.size else 0.0,
+        "quantiles_outside_box": ({str(q): float(np.quantile(worst, q)) for q in QUANTILES}
+                                  if worst.size else {}),
+        "by_chord_length": by_length,
+        "grown_a": [{"a": a * f, "outside_box": int(np.count_nonzero(ok & (_outside_box(
+            steps.headings, MotionModel(e, 0.0, a * f).distances(steps.distances), chord, h)
+            > 0)))} for f in (1.5, 2.0, 3.0, 5.0, 10.0)],
+    }
+
+
+def _outside_box(headings: np.ndarray, d: np.ndarray, chord: np.ndarray, h: float
+                 ) -> np.ndarray:
+    """``(K, n)``: the distance of each true chord from the displacement box
+    ``[d] (cos, sin)([lo - h, hi + h])`` (0 inside)."""
+    lo, hi = headings[..., 0] - h, headings[..., 1] + h
+    c_lo, c_hi = _cos_range(lo, hi)
+    s_lo, s_hi = _cos_range(lo - math.pi / 2, hi - math.pi / 2)
+    box = np.stack([np.stack([np.minimum(d[..., 0] * c_lo, d[..., 1] * c_lo),
+                              np.maximum(d[..., 0] * c_hi, d[..., 1] * c_hi)], -1),
+                    np.stack([np.minimum(d[..., 0] * s_lo, d[..., 1] * s_lo),
+                              np.maximum(d[..., 0] * s_hi, d[..., 1] * s_hi)], -1)], axis=-2)
+    below = np.maximum(box[..., 0] - chord, 0.0)
+    above = np.maximum(chord - box[..., 1], 0.0)
+    return np.hypot(*np.moveaxis(np.maximum(below, above), -1, 0))

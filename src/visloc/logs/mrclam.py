@@ -16,18 +16,19 @@ fails is the file scanned line by line, to name the line and field of the first 
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from visloc.errors import UserError
 
-__all__ = ["MrclamRun", "MrclamError", "read_mrclam", "ODOMETRY", "MEASUREMENT",
-           "GROUNDTRUTH", "LANDMARKS", "BARCODES"]
+__all__ = ["MrclamRun", "MrclamError", "read_mrclam", "commanded_path", "truth_at", "window",
+           "ODOMETRY", "MEASUREMENT", "GROUNDTRUTH", "LANDMARKS", "BARCODES"]
 
 #: The columns of each kind of file, in order.
 BARCODES = ("subject", "barcode")
@@ -131,6 +132,57 @@ def read_mrclam(directory: str | os.PathLike) -> MrclamRun:
                      odometry=tuple(odometry), measurements=tuple(measurements),
                      groundtruth=tuple(groundtruth), landmarks=landmarks, barcodes=barcodes,
                      unknown_barcodes=np.array(unknown, dtype=np.int64))
+
+
+def window(run: MrclamRun, start: float | None = None, end: float | None = None) -> MrclamRun:
+    """The part of ``run`` from ``start`` to ``end`` seconds after its first time (the
+    earliest odometry or motion-capture time of any robot); None: the run's own end. Every
+    record outside is dropped (calibrate on one part of a run, track another)."""
+    times = [a[:, 0] for a in (*run.odometry, *run.groundtruth) if len(a)]
+    first = min(float(t[0]) for t in times)
+    lo = -math.inf if start is None else first + float(start)
+    hi = math.inf if end is None else first + float(end)
+    if not hi > lo:
+        raise MrclamError(f"{run.directory}: the window from {start!r} to {end!r} s is empty")
+
+    def cut(arrays: tuple[np.ndarray, ...], what: str) -> tuple[np.ndarray, ...]:
+        out = tuple(a[(a[:, 0] >= lo) & (a[:, 0] <= hi)] for a in arrays)
+        if what and any(len(a) == 0 for a in out):
+            raise MrclamError(f"{run.directory}: a robot has no {what} from {start!r} to "
+                              f"{end!r} s after the run's first time")
+        return out
+
+    return replace(run, odometry=cut(run.odometry, "odometry"),
+                   groundtruth=cut(run.groundtruth, "motion capture"),
+                   measurements=cut(run.measurements, ""))
+
+
+def commanded_path(odo: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The commanded path from the first command to each time ``t``: ``(∫ |v| dt, ∫ v dt)``,
+    each command ``(t_j, v_j, w_j)`` held until the next (zero-order hold; before the first
+    command, 0; after the last, the last held). Differences of it are the ``d~`` of steps."""
+    to, v = odo[:, 0], odo[:, 1]
+    t = np.asarray(t, dtype=np.float64)
+    dt = np.diff(to)
+    absolute = np.concatenate([[0.0], np.cumsum(np.abs(v[:-1]) * dt)])
+    signed = np.concatenate([[0.0], np.cumsum(v[:-1] * dt)])
+    i = np.clip(np.searchsorted(to, t, side="right") - 1, 0, len(to) - 1)
+    held = np.maximum(t - to[i], 0.0)
+    return absolute[i] + np.abs(v[i]) * held, signed[i] + v[i] * held
+
+
+def truth_at(gt: np.ndarray, t: np.ndarray, gap: float):
+    """The true ``x, y`` and unwrapped heading at times ``t`` (linear interpolation of the
+    motion capture ``gt``), and ``ok``: ``t`` within the samples and its two neighbours at
+    most ``gap`` seconds apart (or ``t`` a sample time)."""
+    tg = gt[:, 0]
+    t = np.asarray(t, dtype=np.float64)
+    j = np.clip(np.searchsorted(tg, t, side="left"), 1, max(len(tg) - 1, 1))
+    near = (tg[j] - tg[j - 1] <= gap) | (tg[j] == t) | (tg[j - 1] == t)
+    ok = (t >= tg[0]) & (t <= tg[-1]) & near
+    heading = np.unwrap(gt[:, 3])
+    return (np.interp(t, tg, gt[:, 1]), np.interp(t, tg, gt[:, 2]),
+            np.interp(t, tg, heading), ok)
 
 
 def _table(path: Path, fields: tuple[str, ...], *, times: bool = False,

@@ -1,0 +1,138 @@
+"""``visloc calibrate DIR --out bounds.json``: the smallest error bounds that hold on a run
+with truth, measured on the steps ``visloc import`` makes of it (docs/real-data.md).
+
+It reads the dataset's directory, not an imported log: a log holds the true positions but
+not the true headings, which the camera's half-angle and the bearing errors need. It builds
+exactly the steps (and the emulated compass) that ``visloc import mrclam`` with the same
+``--max-step``, ``--compass-error`` and ``--seed`` writes, so each bound is measured on what
+the estimator will assume (:func:`visloc.logs.calibrate.calibrate_import`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from visloc.cli.checks import add_force_option
+from visloc.cli.importdata import add_window_options
+from visloc.cli.options import nonnegative_float, nonnegative_int, positive_float
+from visloc.errors import UserError
+
+
+def _fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0 < v <= 1:
+        raise argparse.ArgumentTypeError(f"expected a fraction 0 < q <= 1, got {text}")
+    return v
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "calibrate", help="the smallest error bounds that hold on a run with truth",
+        description="Measure, on a run of the MRCLAM dataset (its directory; a log holds no "
+                    "true headings), the smallest bounds that hold on the steps 'visloc "
+                    "import mrclam' makes of it: odometry (a, e), the heading excursion "
+                    "within a step, the camera's half-angle and range, the bearing and range "
+                    "errors; each printed with how much of the data it covers, then times "
+                    "1 + --margin into --out (the 'bounds' that import --bounds and track "
+                    "--bounds read). Also checks the direction of every true chord against "
+                    "the displacement the estimator predicts.")
+    p.add_argument("directory", metavar="DIR", help="the MRCLAM run's directory")
+    p.add_argument("--out", metavar="JSON", required=True, help="the bounds file to write")
+    p.add_argument("--margin", type=nonnegative_float("--margin"), default=0.2,
+                   help="the stated safety margin: every bound times 1 + this (default 0.2)")
+    p.add_argument("--cover", type=_fraction, default=1.0, metavar="Q",
+                   help="the detection bounds cover this fraction of the detections (default "
+                        "1: all; below 1 the others are wrong readings, counted)")
+    p.add_argument("--max-step", type=positive_float("--max-step"), default=0.25,
+                   metavar="SECONDS", help="as for visloc import mrclam (default 0.25 s)")
+    p.add_argument("--compass-error", type=nonnegative_float("--compass-error"), default=3.0,
+                   metavar="DEGREES", help="as for visloc import mrclam (default 3 deg)")
+    p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
+                   help="as for visloc import mrclam (default 0)")
+    add_window_options(p)
+    add_force_option(p)
+    p.set_defaults(func=run)
+
+
+def report_lines(c: dict) -> list[str]:
+    """The lines ``visloc calibrate`` prints for the result ``c`` of
+    :func:`~visloc.logs.calibrate.calibrate_import`."""
+    odo, ch = c["odometry"], c["odometry"]["chosen"]
+    m = c["margin"]
+    lines = [f"{c['steps']} steps, {odo['samples']} robot-steps with truth at both ends "
+             f"({odo['left_out']} left out: motion-capture gaps over {c['max_gap']:g} s)",
+             f"odometry: e = {ch['e']:g}, a = {100 * ch['a']:.3g} cm per step (the grid's "
+             f"narrowest mean [d], {100 * ch['mean_width']:.3g} cm) covers {ch['covered']:g} "
+             f"of {odo['samples']}; times {1 + m:g}: e = {ch['with_margin']['e']:.3g}, "
+             f"a = {100 * ch['with_margin']['a']:.3g} cm"]
+    hm = c["heading_margin"]
+    lines.append(f"heading margin (excursion within a step): {math.degrees(hm['value']):.3g} "
+                 f"deg covers {hm['covered']:g} of {hm['samples']}; times {1 + m:g}: "
+                 f"{math.degrees(hm['with_margin']):.3g} deg; heading error = compass "
+                 f"{math.degrees(c['compass_error']):g} deg + it = "
+                 f"{math.degrees(c['heading_error']):.3g} deg")
+    for key, unit, scale in (("camera_half_angle", "deg", 180 / math.pi),
+                             ("camera_range", "m", 1.0),
+                             ("bearing_error", "deg", 180 / math.pi),
+                             ("range_error", "m", 1.0)):
+        b = c[key]
+        if b["value"] is None:
+            lines.append(f"{key.replace('_', ' ')}: no detection with truth")
+            continue
+        q = b["quantiles"]
+        text = (f"{key.replace('_', ' ')}: {scale * b['value']:.4g} {unit} covers "
+                f"{b['covered']:.6g} of {b['samples']} detections ({b['left_out']} left out)")
+        if "largest" in b:
+            text += f" (all: {scale * b['largest']:.4g} {unit})"
+        text += (f"; 99%: {scale * q['0.99']:.4g}, 99.9%: {scale * q['0.999']:.4g}; times "
+                 f"{1 + m:g}: {scale * b['with_margin']:.4g} {unit}")
+        if b.get("beyond"):
+            text += f"; {b['beyond']} detections beyond it (wrong readings)"
+        lines.append(text)
+    d = c["direction"]
+    lines.append(f"direction: {d['outside_box']} of {d['samples']} true chords outside the "
+                 f"displacement box the estimator adds (largest "
+                 f"{1000 * d['largest_outside_box']:.3g} mm), {d['outside_sector']} outside "
+                 f"the exact sector, {d['outside_length']} outside [d]")
+    for row in d["by_chord_length"]:
+        if row["samples"]:
+            to = "" if row["chord_to"] is None else f"{1000 * row['chord_to']:g}"
+            lines.append(f"  chords {1000 * row['chord_from']:g}-{to} mm: "
+                         f"{row['outside_box']} of {row['samples']} outside the box, "
+                         f"{row['outside_sector']} outside the sector")
+    grown = ", ".join(f"a = {100 * g['a']:.3g} cm: {g['outside_box']}" for g in d["grown_a"])
+    lines.append(f"  growing a: {grown} outside the box")
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from visloc.logs.calibrate import calibrate_import
+    from visloc.logs.mrclam import read_mrclam, window
+    from visloc.logs.mrclam_import import ImportOptions
+    from visloc.outputs import check_output, write_text
+
+    directory = Path(args.directory)
+    inputs = list(directory.glob("*.dat")) if directory.is_dir() else []
+    if directory.is_file():
+        raise UserError(f"{directory}: a file; calibrate reads an MRCLAM run's directory (a "
+                        "visloc log holds no true headings, which the camera bounds need)")
+    out = check_output(args.out, "--out", overwrite=args.force, inputs=inputs)
+    run_ = read_mrclam(directory)
+    run_ = window(run_, args.start, args.end)
+    options = ImportOptions(max_step=args.max_step,
+                            compass_error=math.radians(args.compass_error), seed=args.seed)
+    c = calibrate_import(run_, options, margin=args.margin, cover=args.cover)
+    c["window"] = [args.start, args.end]
+    for line in report_lines(c):
+        print(line)
+    write_text(out, json.dumps(c, indent=1) + "\n", option="--out", overwrite=args.force)
+    print(f"{out}: the bounds times {1 + args.margin:g} (import mrclam --bounds, track "
+          "--bounds)")
+    return 0

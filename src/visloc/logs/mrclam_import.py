@@ -1,0 +1,371 @@
+"""An MRCLAM run (:mod:`visloc.logs.mrclam`) as a visloc log of version 2 (docs/real-data.md).
+
+What the log says, and the assumptions each part needs (DESIGN section 10):
+
+- **Steps at the reading times.** A step at every distinct detection time of any robot (a
+  reading at time ``t`` constrains the positions at ``t``: the sound treatment of
+  asynchronous readings), at every command time where a robot's forward velocity changes
+  sign to or from backward, and as many evenly spaced steps as make no step longer than
+  ``max_step`` seconds. Steps run from the latest first command or motion-capture sample
+  of any robot to the earliest last one.
+- **Odometry.** Per robot and step, ``d~ = ∫ |v| dt`` of the commands, each held until the
+  next. Assumed: the true chord ``d`` between the step's end positions satisfies
+  ``d ∈ [max(0, d~/(1+e) - a), d~/(1-e) + a]`` (``e``, ``a``: the bounds).
+- **Heading: a compass emulated from the motion capture.** At every step time the true
+  heading (interpolated) plus seeded uniform noise within ``± compass_error``; per step the
+  interval ``[lo, hi]`` is the hull of the emulated headings at its start and end; the
+  header's ``heading_error`` ``h`` is the compass bound plus ``heading_margin`` (the largest
+  excursion of the heading beyond its end values within a step, measured by calibration).
+  Assumed: the chord's direction lies in ``[lo - h, hi + h]``. A step commanded backward
+  (``∫ v dt < 0``) moves against the heading: its interval is the heading's plus π. The
+  truth and the compass come from the same motion capture.
+- **Landmarks.** Fixed subjects, each a box of ``± landmark_sigmas`` standard deviations of
+  its survey (Landmark_Groundtruth.dat) around its surveyed position.
+- **Camera.** A detection is a "seen" reading (``"1"``) of that subject by that robot at
+  that step; no detection is no reading (``"."``, never ``"0"``: a camera misses subjects in
+  its cone). The header's ``sensor``: field of view ``2 α`` (camera facing the heading) and
+  range ``R``. Each detection's measured bearing ``β`` and range ``ρ`` become
+  ``[β - δ, β + δ]`` and ``[max(0, ρ - ε), ρ + ε]``.
+- **Start and arena.** The initial boxes are the motion capture at step 0 ``± initial_error``
+  (emulated: a team whose start is known that well); the open area's map is the bounding
+  box of the motion capture and the landmarks grown by ``arena_margin`` metres.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from visloc.errors import UserError
+from visloc.logs.mrclam import MrclamRun, commanded_path, truth_at
+
+__all__ = ["ImportBounds", "ImportOptions", "MrclamSteps", "mrclam_steps", "mrclam_log_lines",
+           "read_bounds", "arena_map", "emulated_lines", "BOUND_FIELDS"]
+
+#: The bounds an import needs, with what each means (the keys of a bounds file's "bounds").
+BOUND_FIELDS = {
+    "distance_error": "relative odometry bound e (0 <= e < 1)",
+    "distance_absolute_error": "absolute odometry bound a (metres per step)",
+    "heading_margin": "largest heading excursion beyond a step's end values (rad)",
+    "camera_half_angle": "camera half-angle alpha (rad), the camera facing the heading",
+    "camera_range": "camera range R (m)",
+    "bearing_error": "bearing error delta (rad)",
+    "range_error": "range error epsilon (m)",
+}
+
+
+@dataclass(frozen=True)
+class ImportBounds:
+    """The error bounds an import states (each ``>= 0``; DESIGN section 10)."""
+
+    distance_error: float
+    distance_absolute_error: float
+    heading_margin: float
+    camera_half_angle: float
+    camera_range: float
+    bearing_error: float
+    range_error: float
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
+                    or v < 0:
+                raise ValueError(f"{f.name}: expected a finite number >= 0 "
+                                 f"({BOUND_FIELDS[f.name]}), got {v!r}")
+        if not self.distance_error < 1:
+            raise ValueError(f"distance_error: expected 0 <= e < 1, got {self.distance_error!r}")
+        if not 0 < self.camera_half_angle <= math.pi:
+            raise ValueError(f"camera_half_angle: expected 0 < alpha <= pi radians, got "
+                             f"{self.camera_half_angle!r}")
+        if not self.camera_range > 0:
+            raise ValueError(f"camera_range: expected R > 0 metres, got {self.camera_range!r}")
+
+
+def read_bounds(path: str | os.PathLike) -> dict[str, float]:
+    """The ``"bounds"`` object of a bounds file (written by ``visloc calibrate``): a mapping
+    of some of :data:`BOUND_FIELDS` to numbers. UserError naming the file and field."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"{p}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{p}: cannot read: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{p}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+    b = data.get("bounds") if isinstance(data, dict) else None
+    if not isinstance(b, dict):
+        raise UserError(f"{p}: bounds: missing (expected the object visloc calibrate writes, "
+                        "with a \"bounds\" object)")
+    out = {}
+    for key, v in b.items():
+        if key not in BOUND_FIELDS and key not in ("heading_error", "compass_error"):
+            raise UserError(f"{p}: bounds.{key}: unknown bound (expected "
+                            f"{', '.join(BOUND_FIELDS)})")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
+                or v < 0:
+            raise UserError(f"{p}: bounds.{key}: expected a finite number >= 0, got {v!r}")
+        out[key] = float(v)
+    return out
+
+
+@dataclass(frozen=True)
+class ImportOptions:
+    """How an import builds its steps and what it emulates (module docstring)."""
+
+    max_step: float = 0.25
+    compass_error: float = math.radians(3.0)
+    landmark_sigmas: float = 5.0
+    initial_error: float = 0.1
+    arena_margin: float = 1.0
+    seed: int = 0
+    max_gap: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("max_step", "max_gap"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"{name}: expected a duration > 0 seconds, got {v!r}")
+        for name in ("compass_error", "landmark_sigmas", "initial_error", "arena_margin"):
+            v = getattr(self, name)
+            if not (v >= 0 and math.isfinite(v)):
+                raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
+        if not self.compass_error < math.pi / 2:
+            raise ValueError(f"compass_error: expected less than pi/2 radians, got "
+                             f"{self.compass_error!r}")
+
+
+@dataclass
+class MrclamSteps:
+    """The steps of an import, as arrays (``K`` steps, ``n`` robots, ``m`` landmarks).
+
+    times ``(K + 1,)``; distances ``(K, n)`` the commanded ``d~``; backward ``(K, n)`` bool;
+    compass ``(K + 1, n)`` the emulated headings (unwrapped); headings ``(K, n, 2)`` the
+    intervals (backward steps turned by π, each shifted by a multiple of 2π so ``lo`` is in
+    ``(-π, π]``); truth ``(K + 1, n, 2)`` and true_heading ``(K + 1, n)`` (unwrapped) of the
+    motion capture; truth_ok ``(K + 1, n)``: the truth there interpolates samples at most
+    ``max_gap`` apart; detections: ``(step, robot, column, range, bearing)`` rows (column:
+    robots then landmarks), and the counts of detections outside the steps' time span.
+    """
+
+    times: np.ndarray
+    distances: np.ndarray
+    backward: np.ndarray
+    compass: np.ndarray
+    headings: np.ndarray
+    truth: np.ndarray
+    true_heading: np.ndarray
+    truth_ok: np.ndarray
+    detections: np.ndarray
+    outside: int
+    landmark_boxes: np.ndarray
+    names: list[str]
+    landmark_names: list[str]
+
+    @property
+    def steps(self) -> int:
+        return len(self.distances)
+
+
+def _step_times(run: MrclamRun, max_step: float) -> np.ndarray:
+    """The step times (module docstring): detections, backward-sign changes, fillers."""
+    t0 = max(max(float(o[0, 0]) for o in run.odometry),
+             max(float(g[0, 0]) for g in run.groundtruth))
+    t1 = min(min(float(o[-1, 0]) for o in run.odometry),
+             min(float(g[-1, 0]) for g in run.groundtruth))
+    if not t1 > t0:
+        raise UserError(f"{run.directory}: the robots' odometry and motion capture share no "
+                        f"time span (from {t0!r} to {t1!r})")
+    parts = [np.array([t0, t1])]
+    parts += [m[:, 0] for m in run.measurements]
+    for odo in run.odometry:  # a step where v turns to or from backward
+        v = odo[:, 1]
+        change = (np.sign(v[1:]) != np.sign(v[:-1])) & (np.minimum(v[1:], v[:-1]) < 0)
+        parts.append(odo[1:, 0][change])
+    t = np.unique(np.concatenate(parts))
+    t = t[(t >= t0) & (t <= t1)]
+    gaps = np.diff(t)
+    pieces = np.ceil(gaps / max_step * (1 - 1e-12)).astype(np.int64)  # sub-steps per gap
+    pieces = np.maximum(pieces, 1)
+    if np.any(pieces > 1):
+        starts = np.repeat(t[:-1], pieces - 1)
+        widths = np.repeat(gaps / pieces, pieces - 1)
+        offsets = np.concatenate([np.arange(1, p) for p in pieces if p > 1])
+        t = np.unique(np.concatenate([t, starts + widths * offsets]))
+    return t
+
+
+def _wrap_lo(iv: np.ndarray) -> np.ndarray:
+    """Intervals ``(..., 2)`` shifted by multiples of 2π so ``lo`` lies in ``(-π, π]``."""
+    shift = 2.0 * math.pi * np.ceil((iv[..., 0] - math.pi) / (2.0 * math.pi))
+    return iv - shift[..., None]
+
+
+def mrclam_steps(run: MrclamRun, options: ImportOptions, landmark_sigmas: float | None = None
+                 ) -> MrclamSteps:
+    """The steps of ``run`` (module docstring), as arrays: what an import writes."""
+    opt = options
+    t = _step_times(run, opt.max_step)
+    n = run.n
+    rng = np.random.default_rng(opt.seed)
+    dist = np.empty((len(t) - 1, n))
+    back = np.zeros((len(t) - 1, n), dtype=bool)
+    truth = np.empty((len(t), n, 2))
+    heading = np.empty((len(t), n))
+    ok = np.empty((len(t), n), dtype=bool)
+    for i, (odo, gt) in enumerate(zip(run.odometry, run.groundtruth, strict=True)):
+        absolute, signed = commanded_path(odo, t)
+        dist[:, i] = np.maximum(np.diff(absolute), 0.0)
+        back[:, i] = np.diff(signed) < 0
+        x, y, th, ok[:, i] = truth_at(gt, t, opt.max_gap)
+        truth[:, i, 0], truth[:, i, 1], heading[:, i] = x, y, th
+    compass = heading + rng.uniform(-opt.compass_error, opt.compass_error, size=heading.shape)
+    iv = np.stack([np.minimum(compass[:-1], compass[1:]),
+                   np.maximum(compass[:-1], compass[1:])], axis=-1)
+    iv = iv + np.where(back, math.pi, 0.0)[..., None]
+    iv = _wrap_lo(iv)
+    # detections -> (step, robot, column, range, bearing)
+    robot_col = {int(r): i for i, r in enumerate(run.robots)}
+    lm = run.landmarks
+    lm_col = {int(s): n + j for j, s in enumerate(lm[:, 0])}
+    rows, outside = [], 0
+    for i, meas in enumerate(run.measurements):
+        inside = (meas[:, 0] >= t[0]) & (meas[:, 0] <= t[-1])
+        outside += int(np.count_nonzero(~inside))
+        meas = meas[inside]
+        cols = np.array([robot_col.get(int(s), lm_col.get(int(s), -1)) for s in meas[:, 1]],
+                        dtype=np.int64)
+        keep = (cols >= 0) & (cols != i)
+        outside += int(np.count_nonzero(~keep))
+        k = np.searchsorted(t, meas[keep, 0])  # the step whose end is the detection time
+        rows.append(np.column_stack([k, np.full(len(k), i), cols[keep], meas[keep, 2],
+                                     meas[keep, 3]]))
+    det = np.concatenate(rows) if rows else np.zeros((0, 5))
+    det = det[det[:, 0] >= 1]  # a detection at step 0's time: no step holds it (counted)
+    outside += sum(len(r) for r in rows) - len(det)
+    sig = opt.landmark_sigmas if landmark_sigmas is None else landmark_sigmas
+    boxes = np.stack([np.stack([lm[:, 1] - sig * lm[:, 3], lm[:, 1] + sig * lm[:, 3]], -1),
+                      np.stack([lm[:, 2] - sig * lm[:, 4], lm[:, 2] + sig * lm[:, 4]], -1)],
+                     axis=1) if len(lm) else np.zeros((0, 2, 2))
+    return MrclamSteps(times=t, distances=dist, backward=back, compass=compass, headings=iv,
+                       truth=truth, true_heading=heading, truth_ok=ok, detections=det,
+                       outside=outside, landmark_boxes=boxes,
+                       names=[f"Robot{int(r)}" for r in run.robots],
+                       landmark_names=[f"L{int(s)}" for s in lm[:, 0]])
+
+
+def arena_map(run: MrclamRun, steps: MrclamSteps, margin: float) -> dict:
+    """The open area as a visloc map (no obstacles): the bounding box of the motion capture
+    (every sample) and the landmark boxes, grown by ``margin`` metres."""
+    xy = np.concatenate([g[:, 1:3] for g in run.groundtruth]
+                        + [steps.landmark_boxes[:, :, 0], steps.landmark_boxes[:, :, 1]])
+    lo, hi = xy.min(axis=0) - margin, xy.max(axis=0) + margin
+    return {"name": f"{Path(run.directory).name or 'mrclam'}-arena",
+            "bounds": [float(math.floor(lo[0])), float(math.floor(lo[1])),
+                       float(math.ceil(hi[0])), float(math.ceil(hi[1]))],
+            "obstacles": []}
+
+
+def emulated_lines(options: ImportOptions) -> list[str]:
+    """What an import emulates, one line each (the header's ``emulated``)."""
+    degrees = math.degrees(options.compass_error)
+    return [
+        f"compass: motion capture + seeded uniform noise within ±{degrees:g}° "
+        f"(seed {options.seed}); the truth comes from the same motion capture",
+        f"initial boxes: motion capture at step 0 ± {options.initial_error:g} m",
+        f"arena: the extent of the motion capture and the landmarks + "
+        f"{options.arena_margin:g} m",
+    ]
+
+
+def _interval(lo: float, hi: float) -> list[float]:
+    return [float(lo), float(hi)]
+
+
+def mrclam_log_lines(run: MrclamRun, steps: MrclamSteps, bounds: ImportBounds,
+                     options: ImportOptions, env: str | None, extra: dict | None = None):
+    """The lines of the version 2 log (each a JSON text without its newline): the header,
+    then one line per step (module docstring; the contract in docs/logs.md)."""
+    n, m = run.n, len(steps.landmark_boxes)
+    opt, b = options, bounds
+    h = opt.compass_error + b.heading_margin
+    if not h < math.pi:
+        raise UserError(f"heading_error: the compass bound plus the heading margin is {h!r} "
+                        "rad, expected less than pi")
+    fov = min(360.0, math.degrees(2.0 * b.camera_half_angle))
+    emulated = emulated_lines(opt)
+    t0 = steps.truth[0]
+    initial = np.stack([t0 - opt.initial_error, t0 + opt.initial_error], axis=-1)
+    header: dict[str, Any] = {
+        "format": "visloc-log", "version": 2, "robots": n,
+        "names": steps.names,
+        "distance_error": b.distance_error,
+        "distance_absolute_error": b.distance_absolute_error,
+        "heading_error": h,
+        "initial_boxes": initial.tolist(),
+        "landmarks": [{"name": name, "box": box.tolist()}
+                      for name, box in zip(steps.landmark_names, steps.landmark_boxes,
+                                           strict=True)],
+        "sensor": {"conditions": [{"kind": "max_range", "r": b.camera_range},
+                                  {"kind": "fov", "degrees": fov, "mount": 0.0}]},
+        "emulated": emulated,
+        "truth": t0.tolist(),
+        "time": float(steps.times[0]),
+    }
+    if env is not None:
+        header["env"] = env
+    header["source"] = {
+        "dataset": "UTIAS MRCLAM (Leung, Halpern, Barfoot, Liu, IJRR 2011)",
+        "directory": run.directory,
+        "robots": run.robots.tolist(),
+        "max_step": opt.max_step,
+        "compass_error": opt.compass_error,
+        "heading_margin": b.heading_margin,
+        "landmark_sigmas": opt.landmark_sigmas,
+        "bounds": asdict(b),
+        "detections": int(len(steps.detections)),
+        "detections_left_out": int(steps.outside),
+        "truth_across_gaps": int(np.count_nonzero(~steps.truth_ok)),
+        "truth_note": "truth: the motion capture interpolated at the step times (robots "
+                      "only); the compass is emulated from the same motion capture",
+        **(extra or {}),
+    }
+    yield json.dumps(header, allow_nan=False)
+    det = steps.detections
+    order = np.argsort(det[:, 0], kind="stable")
+    det = det[order]
+    k_of = det[:, 0].astype(np.int64)
+    starts = np.searchsorted(k_of, np.arange(1, steps.steps + 2))
+    d_, e_ = b.bearing_error, b.range_error
+    for k in range(1, steps.steps + 1):
+        vis = [["."] * (n + m) for _ in range(n)]
+        bear: list[list] = [[None] * (n + m) for _ in range(n)]
+        rng: list[list] = [[None] * (n + m) for _ in range(n)]
+        for _, i, j, rho, beta in det[starts[k - 1]:starts[k]]:
+            i, j = int(i), int(j)
+            vis[i][j] = "1"
+            blo, bhi = beta - d_, beta + d_
+            rlo, rhi = max(0.0, rho - e_), rho + e_
+            if bear[i][j] is not None:  # the same pair twice at one time: the hull (sound)
+                blo, bhi = min(blo, bear[i][j][0]), max(bhi, bear[i][j][1])
+                rlo, rhi = min(rlo, rng[i][j][0]), max(rhi, rng[i][j][1])
+            bear[i][j], rng[i][j] = _interval(blo, bhi), _interval(rlo, rhi)
+        line: dict[str, Any] = {
+            "step": k,
+            "distance": steps.distances[k - 1].tolist(),
+            "heading": steps.headings[k - 1].tolist(),
+            "visibility": ["".join(r) for r in vis],
+        }
+        if len(det) and starts[k] > starts[k - 1]:
+            line["bearing"] = bear
+            line["range"] = rng
+        line["truth"] = steps.truth[k].tolist()
+        line["time"] = float(steps.times[k])
+        yield json.dumps(line, allow_nan=False)
