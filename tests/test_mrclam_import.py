@@ -1,0 +1,183 @@
+"""visloc import mrclam and visloc calibrate DIR: the log's structure on the fixture (every
+figure known exactly), the direction check against a plain-Python oracle, the real run."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mrclam_fixture import pose1, pose2, write_fixture
+
+from visloc.cli import main
+from visloc.logs.calibrate import calibrate_import
+from visloc.logs.mrclam import MrclamRun, read_mrclam, window
+from visloc.logs.mrclam_import import ImportOptions, mrclam_steps
+
+ROOT = Path(__file__).resolve().parents[1]
+MRCLAM7 = ROOT / ".." / "shared" / "data" / "mrclam7"
+
+BOUNDS = ["--distance-error", "0.1", "--distance-absolute-error", "0.01",
+          "--heading-margin", "1", "--camera-half-angle", "35", "--camera-range", "8",
+          "--bearing-error", "2", "--range-error", "0.2"]
+
+
+def _lines(path: Path) -> tuple[dict, list[dict]]:
+    rows = [json.loads(t) for t in path.read_text().splitlines()]
+    return rows[0], rows[1:]
+
+
+@pytest.fixture
+def imported(tmp_path):
+    ex = write_fixture(tmp_path / "run")
+    log = tmp_path / "run.jsonl"
+    assert main(["import", "mrclam", str(tmp_path / "run"), "--out", str(log), *BOUNDS]) == 0
+    return ex, log, tmp_path
+
+
+def test_header_states_the_bounds_landmarks_and_what_was_emulated(imported):
+    ex, log, tmp = imported
+    head, steps = _lines(log)
+    assert head["version"] == 2 and head["robots"] == 2
+    assert head["names"] == ["Robot1", "Robot2"]
+    assert head["distance_error"] == 0.1 and head["distance_absolute_error"] == 0.01
+    assert head["heading_error"] == pytest.approx(math.radians(3 + 1))  # compass + margin
+    lm = ex["landmarks"]
+    assert [m["name"] for m in head["landmarks"]] == ["L3", "L4"]
+    for m, (_, x, y, sx, sy) in zip(head["landmarks"], lm, strict=True):  # ± 5 sigma
+        assert m["box"] == [[x - 5 * sx, x + 5 * sx], [y - 5 * sy, y + 5 * sy]]
+    assert head["sensor"] == {"conditions": [{"kind": "max_range", "r": 8.0},
+                                             {"kind": "fov", "degrees": pytest.approx(70.0),
+                                              "mount": 0.0}]}
+    assert any(e.startswith("compass: motion capture + seeded uniform noise within ±3°")
+               and "same motion capture" in e for e in head["emulated"])
+    assert head["truth"] == [[0.0, 0.0], pose2(0.0)[:2].tolist()]
+    assert head["initial_boxes"][0] == [[-0.1, 0.1], [-0.1, 0.1]]
+    arena = json.loads((tmp / head["env"]).read_text())
+    assert arena["obstacles"] == [] and head["env"] == "run.arena.json"
+
+
+def test_steps_odometry_truth_and_headings(imported):
+    ex, log, _ = imported
+    head, steps = _lines(log)
+    # odometry and truth from 0 to 4 s; detections at 1, 2, 3 s: all on the 0.25 s grid
+    assert [s["time"] for s in steps] == [0.25 * k for k in range(1, 17)]
+    for s in steps:
+        assert s["distance"] == [pytest.approx(0.05), 0.0]  # 0.2 m/s held for 0.25 s
+        t = s["time"]
+        assert s["truth"] == [pytest.approx(pose1(t)[:2].tolist()),
+                              pytest.approx(pose2(t)[:2].tolist())]
+    c = math.radians(3)
+    for k, s in enumerate(steps, start=1):  # [lo, hi] = hull of the compass at both ends
+        t0, t1 = 0.25 * (k - 1), 0.25 * k
+        for i, pose in enumerate((pose1, pose2)):
+            lo, hi = s["heading"][i]
+            true = sorted([pose(t0)[2], pose(t1)[2]])
+            assert lo <= hi and -math.pi < lo <= math.pi
+            assert lo - c - 1e-12 <= true[0] and true[1] <= hi + c + 1e-12  # holds the truth
+            assert hi - lo <= (true[1] - true[0]) + 2 * c + 1e-12
+
+
+def test_detections_are_seen_readings_with_intervals(imported):
+    ex, log, _ = imported
+    _, steps = _lines(log)
+    seen = {(k, i, j) for k, s in enumerate(steps, 1) for i, row in enumerate(s["visibility"])
+            for j, ch in enumerate(row) if ch == "1"}
+    # columns: robots 0, 1, then landmarks 3 (column 2) and 4 (column 3)
+    assert seen == {(4, 0, 2), (8, 1, 3), (12, 0, 1)}
+    assert all(set(row) <= {".", "1"} for s in steps for row in s["visibility"])  # never "0"
+    assert all(len(row) == 4 for s in steps for row in s["visibility"])
+    d, e = math.radians(2), 0.2
+    s = steps[3]
+    assert s["bearing"][0][2] == pytest.approx([0.05 - d, 0.05 + d])
+    assert s["range"][0][2] == pytest.approx([2.1 - e, 2.1 + e])
+    assert s["bearing"][1] == [None] * 4 and s["range"][0][0] is None
+    assert "bearing" not in steps[0]  # no detection at that step
+
+
+def test_backward_steps_are_split_and_turned(tmp_path):
+    """v > 0 until 0.6 s, then v < 0: a step ends at 0.6 s and the backward steps' heading
+    interval is the compass's plus pi."""
+    t = np.arange(9) * 0.2
+    odo = np.column_stack([t, np.where(t < 0.6, 0.1, -0.1), np.zeros(9)])
+    gt = np.column_stack([t, np.zeros(9), np.zeros(9), np.zeros(9)])
+    run = MrclamRun(str(tmp_path), np.array([1]), (odo,), (np.zeros((0, 4)),), (gt,),
+                    np.zeros((0, 5)), np.array([[1, 5]]), np.array([0]))
+    st = mrclam_steps(run, ImportOptions(compass_error=0.0))
+    assert t[3] in st.times.tolist() and np.all(np.diff(st.times) <= 0.25)  # 0.6 s
+    back = st.times[1:] > t[3]
+    assert st.backward[:, 0].tolist() == back.tolist()
+    assert np.allclose(st.headings[back, 0], math.pi) and np.allclose(st.headings[~back, 0], 0)
+    assert np.allclose(st.distances[:, 0], 0.1 * np.diff(st.times))
+
+
+def test_bounds_file_and_errors(imported, capsys):
+    ex, log, tmp = imported
+    out = tmp / "again.jsonl"
+    capsys.readouterr()
+    assert main(["import", "mrclam", str(tmp / "run"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "no --distance-error" in err and "--bounds" in err and len(err.splitlines()) == 1
+    assert main(["import", "mrclam", str(tmp / "run"), "--out", str(log), *BOUNDS]) == 2
+    assert "file exists" in capsys.readouterr().err
+    bounds = tmp / "bounds.json"
+    assert main(["calibrate", str(tmp / "run"), "--out", str(bounds)]) == 0
+    assert main(["import", "mrclam", str(tmp / "run"), "--out", str(out), "--bounds",
+                 str(bounds), "--range-error", "0.5"]) == 0
+    head, _ = _lines(out)
+    b = json.loads(bounds.read_text())["bounds"]
+    assert head["distance_absolute_error"] == b["distance_absolute_error"]
+    assert head["source"]["bounds"]["range_error"] == 0.5  # the option overrides the file
+
+
+def test_calibration_on_the_import_steps(tmp_path):
+    ex = write_fixture(tmp_path)
+    run = read_mrclam(tmp_path)
+    opt = ImportOptions(compass_error=0.0)
+    c = calibrate_import(run, opt, margin=0.5)
+    json.dumps(c)
+    e0 = next(r for r in c["odometry"]["by_e"] if r["e"] == 0.0)
+    assert e0["a"] == pytest.approx(0.005, abs=1e-12)  # robot 1: 0.055 true, 0.05 commanded
+    assert c["bearing_error"]["value"] == pytest.approx(0.05)
+    assert c["range_error"]["value"] == pytest.approx(0.1)
+    assert c["camera_half_angle"]["value"] == pytest.approx(max(np.abs(ex["true_bearings"])))
+    assert c["heading_margin"]["value"] == 0.0  # truth only at the step ends
+    assert c["bounds"]["range_error"] == pytest.approx(0.15)
+    # the direction: robot 2 creeps along +y while heading pi/2 + 0.04 t: from step 2 on the
+    # chord leaves [lo - h, hi + h] (h = 0); an independent plain-Python check
+    st = mrclam_steps(run, opt)
+    h = c["heading_error"]
+    outside = 0
+    for k in range(st.steps):
+        for i in range(run.n):
+            dx, dy = st.truth[k + 1, i] - st.truth[k, i]
+            if dx == dy == 0:
+                continue
+            lo, hi = st.headings[k, i]
+            a = math.atan2(dy, dx)
+            a += 2 * math.pi * math.ceil((lo - h - a) / (2 * math.pi))
+            outside += not a <= hi + h
+    assert outside == c["direction"]["outside_sector"] == 15
+
+
+def test_window_keeps_a_part(tmp_path):
+    write_fixture(tmp_path)
+    run = window(read_mrclam(tmp_path), 1.0, 3.0)
+    assert all(o[0, 0] >= 1.0 and o[-1, 0] <= 3.0 for o in run.odometry)
+    assert run.measurements[0][:, 0].tolist() == [1.0, 3.0]
+
+
+@pytest.mark.skipif(not MRCLAM7.is_dir(), reason="../shared/data/mrclam7 is not present")
+def test_mrclam7_import(tmp_path):
+    run = read_mrclam(MRCLAM7)
+    st = mrclam_steps(run, ImportOptions())
+    times = set(st.times.tolist())
+    for m in run.measurements:  # every detection inside the span is at a step time
+        inside = m[(m[:, 0] > st.times[0]) & (m[:, 0] <= st.times[-1]), 0]
+        assert times.issuperset(inside.tolist())
+    assert np.all(np.diff(st.times) > 0) and np.all(np.diff(st.times) <= 0.25 + 1e-9)
+    assert np.all(st.headings[..., 1] >= st.headings[..., 0])
+    err = np.abs(np.angle(np.exp(1j * (st.compass - st.true_heading))))
+    assert err.max() <= math.radians(3) + 1e-9
