@@ -268,6 +268,7 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
         **{name: detection[name]["with_margin"] for name in detection},
     }
     h = opt.compass_error + bounds["heading_margin"]
+    bounds["heading_error"] = h  # the compass bound of this calibration + the margin
     direction = _direction_check(steps, ok, length, chord, bounds["distance_error"],
                                  bounds["distance_absolute_error"], h)
     beyond = {name: detection[name]["beyond"] for name in detection}

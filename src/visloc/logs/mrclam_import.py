@@ -106,7 +106,7 @@ def read_bounds(path: str | os.PathLike) -> dict[str, float]:
                         "with a \"bounds\" object)")
     out = {}
     for key, v in b.items():
-        if key not in BOUND_FIELDS and key not in ("heading_error", "compass_error"):
+        if key not in BOUND_FIELDS and key != "heading_error":
             raise UserError(f"{p}: bounds.{key}: unknown bound (expected "
                             f"{', '.join(BOUND_FIELDS)})")
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
