@@ -11,7 +11,7 @@ import math
 import os
 from pathlib import Path
 
-from visloc.cli.checks import add_force_option, distinct_outputs, write_together
+from visloc.cli.checks import add_force_option, distinct_outputs
 from visloc.cli.options import nonnegative_float, nonnegative_int, positive_float
 from visloc.errors import UserError
 
@@ -115,10 +115,10 @@ def run_mrclam(args: argparse.Namespace) -> int:
         ImportOptions,
         arena_map,
         emulated_lines,
-        mrclam_log_lines,
         mrclam_steps,
+        write_mrclam_log,
     )
-    from visloc.outputs import check_output
+    from visloc.outputs import check_output, write_text
 
     bounds = import_bounds(args)
     inputs = [p for p in Path(args.directory).glob("*.dat")] if Path(args.directory).is_dir() \
@@ -141,8 +141,9 @@ def run_mrclam(args: argparse.Namespace) -> int:
     extra = {"bounds_file": args.bounds} if args.bounds is not None else {}
     if args.start is not None or args.end is not None:
         extra["window"] = [args.start, args.end]
-    text = "\n".join(mrclam_log_lines(run, steps, bounds, options, env, extra)) + "\n"
-    write_together([(out, text), (map_path, json.dumps(arena, indent=1) + "\n")])
+    write_mrclam_log(out, run, steps, bounds, options, env, extra, force=args.force)
+    write_text(map_path, json.dumps(arena, indent=1) + "\n", option="--map",
+               overwrite=args.force)
     m = len(steps.landmark_boxes)
     span = steps.times[-1] - steps.times[0]
     print(f"{out}: {run.n} robots, {m} landmarks, {steps.steps} steps over {span:.1f} s "

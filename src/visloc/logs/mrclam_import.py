@@ -38,14 +38,13 @@ import math
 import os
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from visloc.errors import UserError
 from visloc.logs.mrclam import MrclamRun, commanded_path, truth_at
 
-__all__ = ["ImportBounds", "ImportOptions", "MrclamSteps", "mrclam_steps", "mrclam_log_lines",
+__all__ = ["ImportBounds", "ImportOptions", "MrclamSteps", "mrclam_steps", "write_mrclam_log",
            "read_bounds", "arena_map", "emulated_lines", "BOUND_FIELDS"]
 
 #: The bounds an import needs, with what each means (the keys of a bounds file's "bounds").
@@ -285,14 +284,16 @@ def emulated_lines(options: ImportOptions) -> list[str]:
     ]
 
 
-def _interval(lo: float, hi: float) -> list[float]:
-    return [float(lo), float(hi)]
+def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps,
+                     bounds: ImportBounds, options: ImportOptions, env: str | None,
+                     extra: dict | None = None, force: bool = False,
+                     option: str | None = "--out") -> Path:
+    """Write the version 2 log of ``steps`` to ``path`` through
+    :class:`~visloc.logs.format.LogWriter` (every line checked by the reader's own checks;
+    atomic; an existing file replaced only with ``force``)."""
+    from visloc.core.conditions import SensorSpec
+    from visloc.logs.format import LogWriter
 
-
-def mrclam_log_lines(run: MrclamRun, steps: MrclamSteps, bounds: ImportBounds,
-                     options: ImportOptions, env: str | None, extra: dict | None = None):
-    """The lines of the version 2 log (each a JSON text without its newline): the header,
-    then one line per step (module docstring; the contract in docs/logs.md)."""
     n, m = run.n, len(steps.landmark_boxes)
     opt, b = options, bounds
     h = opt.compass_error + b.heading_margin
@@ -300,28 +301,10 @@ def mrclam_log_lines(run: MrclamRun, steps: MrclamSteps, bounds: ImportBounds,
         raise UserError(f"heading_error: the compass bound plus the heading margin is {h!r} "
                         "rad, expected less than pi")
     fov = min(360.0, math.degrees(2.0 * b.camera_half_angle))
-    emulated = emulated_lines(opt)
+    sensor = SensorSpec.from_limits(max_range=b.camera_range, fov=fov, occlusion=False)
     t0 = steps.truth[0]
     initial = np.stack([t0 - opt.initial_error, t0 + opt.initial_error], axis=-1)
-    header: dict[str, Any] = {
-        "format": "visloc-log", "version": 2, "robots": n,
-        "names": steps.names,
-        "distance_error": b.distance_error,
-        "distance_absolute_error": b.distance_absolute_error,
-        "heading_error": h,
-        "initial_boxes": initial.tolist(),
-        "landmarks": [{"name": name, "box": box.tolist()}
-                      for name, box in zip(steps.landmark_names, steps.landmark_boxes,
-                                           strict=True)],
-        "sensor": {"conditions": [{"kind": "max_range", "r": b.camera_range},
-                                  {"kind": "fov", "degrees": fov, "mount": 0.0}]},
-        "emulated": emulated,
-        "truth": t0.tolist(),
-        "time": float(steps.times[0]),
-    }
-    if env is not None:
-        header["env"] = env
-    header["source"] = {
+    source = {
         "dataset": "UTIAS MRCLAM (Leung, Halpern, Barfoot, Liu, IJRR 2011)",
         "directory": run.directory,
         "robots": run.robots.tolist(),
@@ -337,35 +320,41 @@ def mrclam_log_lines(run: MrclamRun, steps: MrclamSteps, bounds: ImportBounds,
                       "only); the compass is emulated from the same motion capture",
         **(extra or {}),
     }
-    yield json.dumps(header, allow_nan=False)
-    det = steps.detections
-    order = np.argsort(det[:, 0], kind="stable")
-    det = det[order]
-    k_of = det[:, 0].astype(np.int64)
-    starts = np.searchsorted(k_of, np.arange(1, steps.steps + 2))
-    d_, e_ = b.bearing_error, b.range_error
-    for k in range(1, steps.steps + 1):
-        vis = [["."] * (n + m) for _ in range(n)]
-        bear: list[list] = [[None] * (n + m) for _ in range(n)]
-        rng: list[list] = [[None] * (n + m) for _ in range(n)]
-        for _, i, j, rho, beta in det[starts[k - 1]:starts[k]]:
-            i, j = int(i), int(j)
-            vis[i][j] = "1"
-            blo, bhi = beta - d_, beta + d_
-            rlo, rhi = max(0.0, rho - e_), rho + e_
-            if bear[i][j] is not None:  # the same pair twice at one time: the hull (sound)
-                blo, bhi = min(blo, bear[i][j][0]), max(bhi, bear[i][j][1])
-                rlo, rhi = min(rlo, rng[i][j][0]), max(rhi, rng[i][j][1])
-            bear[i][j], rng[i][j] = _interval(blo, bhi), _interval(rlo, rhi)
-        line: dict[str, Any] = {
-            "step": k,
-            "distance": steps.distances[k - 1].tolist(),
-            "heading": steps.headings[k - 1].tolist(),
-            "visibility": ["".join(r) for r in vis],
-        }
-        if len(det) and starts[k] > starts[k - 1]:
-            line["bearing"] = bear
-            line["range"] = rng
-        line["truth"] = steps.truth[k].tolist()
-        line["time"] = float(steps.times[k])
-        yield json.dumps(line, allow_nan=False)
+    det = steps.detections[np.argsort(steps.detections[:, 0], kind="stable")]
+    starts = np.searchsorted(det[:, 0].astype(np.int64), np.arange(1, steps.steps + 2))
+    with LogWriter(path, distance_error=b.distance_error, heading_error=h,
+                   distance_absolute_error=b.distance_absolute_error,
+                   initial_boxes=initial, env=env, truth=t0, time=float(steps.times[0]),
+                   sensor=sensor, landmarks=steps.landmark_boxes,
+                   landmark_names=steps.landmark_names, names=steps.names,
+                   emulated=emulated_lines(opt), metadata={"source": source}, force=force,
+                   option=option, version=2) as w:
+        for k in range(1, steps.steps + 1):
+            vis, bear, rng = _readings(det[starts[k - 1]:starts[k]], n, n + m,
+                                       b.bearing_error, b.range_error)
+            w.write_step(steps.distances[k - 1], steps.headings[k - 1], vis,
+                         truth=steps.truth[k], time=float(steps.times[k]),
+                         bearings=bear, ranges=rng)
+    return Path(path)
+
+
+def _readings(rows: np.ndarray, n: int, columns: int, delta: float, eps: float):
+    """The readings of one step from its detection rows ``(step, robot, column, range,
+    bearing)``: visibility ``(n, columns)`` (1 seen, -1 no reading), and the bearing and
+    range intervals ``(n, columns, 2)`` (NaN where not measured), or None for a step
+    without detections. The same pair twice at one time: the hull of both (sound)."""
+    vis = np.full((n, columns), -1, dtype=np.int8)
+    if len(rows) == 0:
+        return vis, None, None
+    bear = np.full((n, columns, 2), np.nan)
+    rng = np.full((n, columns, 2), np.nan)
+    for _, i, j, rho, beta in rows:
+        i, j = int(i), int(j)
+        lo_b, hi_b, lo_r, hi_r = beta - delta, beta + delta, max(0.0, rho - eps), rho + eps
+        if vis[i, j] == 1:
+            lo_b, hi_b = min(lo_b, bear[i, j, 0]), max(hi_b, bear[i, j, 1])
+            lo_r, hi_r = min(lo_r, rng[i, j, 0]), max(hi_r, rng[i, j, 1])
+        vis[i, j] = 1
+        bear[i, j] = lo_b, hi_b
+        rng[i, j] = lo_r, hi_r
+    return vis, bear, rng
