@@ -41,7 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "1 + --margin into --out (the 'bounds' that import --bounds and track "
                     "--bounds read). Also checks the direction of every true chord against "
                     "the displacement the estimator predicts.")
-    p.add_argument("directory", metavar="DIR", help="the MRCLAM run's directory")
+    p.add_argument("directory", metavar="DIR|LOG",
+                   help="the MRCLAM run's directory; or a visloc log with truth (then only "
+                        "the odometry bounds and the direction check of its own bounds)")
     p.add_argument("--out", metavar="JSON", required=True, help="the bounds file to write")
     p.add_argument("--margin", type=nonnegative_float("--margin"), default=0.2,
                    help="the stated safety margin: every bound times 1 + this (default 0.2)")
@@ -110,6 +112,44 @@ def report_lines(c: dict) -> list[str]:
     return lines
 
 
+def log_report_lines(c: dict) -> list[str]:
+    """The lines ``visloc calibrate LOG`` prints (:func:`~visloc.logs.calibrate.calibrate_log`)."""
+    odo, ch, d = c["odometry"], c["odometry"]["chosen"], c["direction"]
+    lines = [f"{c['steps']} steps, {odo['samples']} robot-steps with truth at both ends"]
+    if ch is not None:
+        lines.append(f"odometry: e = {ch['e']:g}, a = {100 * ch['a']:.3g} cm per step covers "
+                     f"{ch['covered']:g} of {odo['samples']}; times {1 + c['margin']:g}: "
+                     f"e = {ch['with_margin']['e']:.3g}, a = "
+                     f"{100 * ch['with_margin']['a']:.3g} cm")
+    lines.append(f"the log's own bounds (e = {d['e']:g}, a = {100 * d['a']:.3g} cm, h = "
+                 f"{math.degrees(d['heading_error']):.3g} deg): {d['outside_length']} of "
+                 f"{d['samples']} true chords outside [d], {d['outside_sector']} outside the "
+                 f"sector, {d['outside_box']} outside the displacement box (largest "
+                 f"{1000 * d['largest_outside_box']:.3g} mm)")
+    lines.append("the camera bounds need the true headings, which a log does not hold: "
+                 "calibrate the dataset's directory for them")
+    return lines
+
+
+def _run_log(args: argparse.Namespace, out: Path) -> int:
+    """``visloc calibrate LOG``: the motion bounds a log with truth holds."""
+    import json
+
+    from visloc.logs.calibrate import calibrate_log
+    from visloc.logs.format import read_log
+    from visloc.outputs import write_text
+
+    log = read_log(args.directory)
+    if log.truth is None:
+        raise UserError(f"{args.directory}: the log has no truth to calibrate against")
+    c = calibrate_log(log, margin=args.margin)
+    for line in log_report_lines(c):
+        print(line)
+    write_text(out, json.dumps(c, indent=1) + "\n", option="--out", overwrite=args.force)
+    print(f"{out}: the odometry bounds times {1 + args.margin:g}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     import json
 
@@ -119,11 +159,10 @@ def run(args: argparse.Namespace) -> int:
     from visloc.outputs import check_output, write_text
 
     directory = Path(args.directory)
-    inputs = list(directory.glob("*.dat")) if directory.is_dir() else []
-    if directory.is_file():
-        raise UserError(f"{directory}: a file; calibrate reads an MRCLAM run's directory (a "
-                        "visloc log holds no true headings, which the camera bounds need)")
+    inputs = list(directory.glob("*.dat")) if directory.is_dir() else [directory]
     out = check_output(args.out, "--out", overwrite=args.force, inputs=inputs)
+    if directory.is_file():
+        return _run_log(args, out)
     run_ = read_mrclam(directory)
     run_ = window(run_, args.start, args.end)
     options = ImportOptions(max_step=args.max_step,

@@ -398,3 +398,43 @@ def _outside_box(headings: np.ndarray, d: np.ndarray, chord: np.ndarray, h: floa
     below = np.maximum(box[..., 0] - chord, 0.0)
     above = np.maximum(chord - box[..., 1], 0.0)
     return np.hypot(*np.moveaxis(np.maximum(below, above), -1, 0))
+
+
+def calibrate_log(log, margin: float = 0.2,
+                  relative_errors: tuple[float, ...] = RELATIVE_ERRORS) -> dict:
+    """What a visloc log with truth (:class:`~visloc.logs.format.Log`) can tell of its own
+    motion bounds: the smallest odometry pair ``(e, a)`` holding its true chords, and the
+    direction check of every chord against the log's own bounds (its ``distance_error``,
+    ``distance_absolute_error``, ``heading_error`` and heading readings: exactly what the
+    estimator assumes from it). The camera bounds need the true headings, which a log does
+    not hold (:func:`calibrate_import` measures them from the dataset)."""
+    if log.truth is None:
+        raise ValueError(f"{log.path or '<log>'}: the log has no truth to calibrate against")
+    truth = log.truth
+    ok = np.isfinite(truth[:-1]).all(-1) & np.isfinite(truth[1:]).all(-1)  # (K, n)
+    chord = np.diff(truth, axis=0)
+    length = np.hypot(chord[..., 0], chord[..., 1])
+    es = tuple(float(e) for e in relative_errors)
+    left_out = int(np.count_nonzero(~ok))
+    odometry = _odometry(log.distances[ok], np.where(ok, length, 0.0)[ok], es, margin,
+                         left_out, 0)
+    heads = log.headings if log.headings.ndim == 3 else np.stack([log.headings] * 2, -1)
+
+    class _Steps:  # the two arrays the direction check reads
+        headings, distances = heads, log.distances
+
+    chord = np.where(ok[..., None], chord, 0.0)
+    direction = _direction_check(_Steps, ok, np.where(ok, length, 0.0), chord,
+                                 log.distance_error, log.distance_absolute_error,
+                                 log.heading_error)
+    chosen = odometry["chosen"]
+    return {
+        "source": str(log.path) if log.path is not None else None,
+        "steps": log.steps,
+        "margin": float(margin),
+        "odometry": odometry,
+        "direction": direction,
+        "bounds": ({"distance_error": chosen["with_margin"]["e"],
+                    "distance_absolute_error": chosen["with_margin"]["a"]}
+                   if chosen is not None else {}),
+    }
