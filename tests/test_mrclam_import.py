@@ -47,14 +47,17 @@ def test_header_states_the_bounds_landmarks_and_what_was_emulated(imported):
     lm = ex["landmarks"]
     assert [m["name"] for m in head["landmarks"]] == ["L3", "L4"]
     for m, (_, x, y, sx, sy) in zip(head["landmarks"], lm, strict=True):  # ± 5 sigma
-        assert m["box"] == [[x - 5 * sx, x + 5 * sx], [y - 5 * sy, y + 5 * sy]]
+        want = np.array([[x - 5 * sx, x + 5 * sx], [y - 5 * sy, y + 5 * sy]])
+        box = np.array(m["box"])  # rounded outward
+        assert (box[:, 0] <= want[:, 0]).all() and (box[:, 1] >= want[:, 1]).all()
+        assert box == pytest.approx(want, abs=1e-15)
     assert head["sensor"] == {"conditions": [{"kind": "max_range", "r": 8.0},
                                              {"kind": "fov", "degrees": pytest.approx(70.0),
                                               "mount": 0.0}]}
     assert any(e.startswith("compass: motion capture + seeded uniform noise within ±3°")
                and "same motion capture" in e for e in head["emulated"])
     assert head["truth"] == [[0.0, 0.0], pose2(0.0)[:2].tolist()]
-    assert head["initial_boxes"][0] == [[-0.1, 0.1], [-0.1, 0.1]]
+    assert np.array(head["initial_boxes"][0]) == pytest.approx(np.array([[-0.1, 0.1]] * 2))
     arena = json.loads((tmp / head["env"]).read_text())
     assert arena["obstacles"] == [] and head["env"] == "run.arena.json"
 
@@ -181,3 +184,26 @@ def test_mrclam7_import(tmp_path):
     assert np.all(st.headings[..., 1] >= st.headings[..., 0])
     err = np.abs(np.angle(np.exp(1j * (st.compass - st.true_heading))))
     assert err.max() <= math.radians(3) + 1e-9
+
+
+def test_apply_bounds_rebuilds_the_log_around_its_readings(imported):
+    from visloc.errors import UserError
+    from visloc.logs.bounds import apply_bounds
+    from visloc.logs.format import read_log
+
+    _, path, _ = imported
+    log = read_log(path)
+    new, said = apply_bounds(log, {"distance_error": 0.2, "distance_absolute_error": 0.03,
+                                   "heading_margin": math.radians(2),
+                                   "camera_half_angle": math.radians(30), "camera_range": 5.0,
+                                   "bearing_error": 0.1, "range_error": 3.0})
+    assert new.distance_error == 0.2 and new.distance_absolute_error == 0.03
+    assert new.heading_error == pytest.approx(math.radians(3 + 2))  # the log's compass + 2
+    assert new.sensor.fov == pytest.approx(60.0) and new.sensor.max_range == 5.0
+    b, r = new.bearings[3, 0, 2], new.ranges[3, 0, 2]  # step 4: robot 1 sees landmark 3
+    assert b[0] <= 0.05 - 0.1 and b[1] >= 0.05 + 0.1 and b == pytest.approx([-0.05, 0.15])
+    assert r.tolist() == [0.0, pytest.approx(5.1)]  # 2.1 - 3 clipped at 0
+    assert np.isnan(new.bearings[3, 1]).all() and len(said) == 6  # camera bounds: one line
+    log.metadata["source"]["bounds"].pop("range_error")
+    with pytest.raises(UserError, match="range_error"):
+        apply_bounds(log, {"range_error": 1.0})

@@ -90,9 +90,11 @@ def add_window_options(p: argparse.ArgumentParser) -> None:
 def import_bounds(args: argparse.Namespace):
     """The :class:`~visloc.logs.mrclam_import.ImportBounds` of ``--bounds`` and the options
     (an option overrides the file); UserError naming what is missing."""
-    from visloc.logs.mrclam_import import ImportBounds, read_bounds
+    from visloc.logs.bounds import read_bounds
+    from visloc.logs.mrclam_import import ImportBounds
 
     values = read_bounds(args.bounds) if args.bounds is not None else {}
+    values.pop("heading_error", None)  # the log's is its compass bound + heading_margin
     for key, (_, _, scale, _) in BOUND_OPTIONS.items():
         given = getattr(args, key)
         if given is not None:

@@ -33,7 +33,6 @@ What the log says, and the assumptions each part needs (DESIGN section 10):
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import asdict, dataclass, fields
@@ -42,21 +41,15 @@ from pathlib import Path
 import numpy as np
 
 from visloc.errors import UserError
+from visloc.logs.bounds import BOUND_FIELDS as ALL_BOUNDS
+from visloc.logs.bounds import outward
 from visloc.logs.mrclam import MrclamRun, commanded_path, truth_at
 
 __all__ = ["ImportBounds", "ImportOptions", "MrclamSteps", "mrclam_steps", "write_mrclam_log",
-           "read_bounds", "arena_map", "emulated_lines", "BOUND_FIELDS"]
+           "arena_map", "emulated_lines", "BOUND_FIELDS"]
 
-#: The bounds an import needs, with what each means (the keys of a bounds file's "bounds").
-BOUND_FIELDS = {
-    "distance_error": "relative odometry bound e (0 <= e < 1)",
-    "distance_absolute_error": "absolute odometry bound a (metres per step)",
-    "heading_margin": "largest heading excursion beyond a step's end values (rad)",
-    "camera_half_angle": "camera half-angle alpha (rad), the camera facing the heading",
-    "camera_range": "camera range R (m)",
-    "bearing_error": "bearing error delta (rad)",
-    "range_error": "range error epsilon (m)",
-}
+#: The bounds an import needs (the keys of a bounds file's "bounds" it reads).
+BOUND_FIELDS = {k: v for k, v in ALL_BOUNDS.items() if k != "heading_error"}
 
 
 @dataclass(frozen=True)
@@ -85,34 +78,6 @@ class ImportBounds:
                              f"{self.camera_half_angle!r}")
         if not self.camera_range > 0:
             raise ValueError(f"camera_range: expected R > 0 metres, got {self.camera_range!r}")
-
-
-def read_bounds(path: str | os.PathLike) -> dict[str, float]:
-    """The ``"bounds"`` object of a bounds file (written by ``visloc calibrate``): a mapping
-    of some of :data:`BOUND_FIELDS` to numbers. UserError naming the file and field."""
-    p = Path(path)
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UserError(f"{p}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{p}: cannot read: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise UserError(f"{p}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
-    b = data.get("bounds") if isinstance(data, dict) else None
-    if not isinstance(b, dict):
-        raise UserError(f"{p}: bounds: missing (expected the object visloc calibrate writes, "
-                        "with a \"bounds\" object)")
-    out = {}
-    for key, v in b.items():
-        if key not in BOUND_FIELDS and key != "heading_error":
-            raise UserError(f"{p}: bounds.{key}: unknown bound (expected "
-                            f"{', '.join(BOUND_FIELDS)})")
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
-                or v < 0:
-            raise UserError(f"{p}: bounds.{key}: expected a finite number >= 0, got {v!r}")
-        out[key] = float(v)
-    return out
 
 
 @dataclass(frozen=True)
@@ -250,9 +215,10 @@ def mrclam_steps(run: MrclamRun, options: ImportOptions, landmark_sigmas: float 
     det = det[det[:, 0] >= 1]  # a detection at step 0's time: no step holds it (counted)
     outside += sum(len(r) for r in rows) - len(det)
     sig = opt.landmark_sigmas if landmark_sigmas is None else landmark_sigmas
-    boxes = np.stack([np.stack([lm[:, 1] - sig * lm[:, 3], lm[:, 1] + sig * lm[:, 3]], -1),
-                      np.stack([lm[:, 2] - sig * lm[:, 4], lm[:, 2] + sig * lm[:, 4]], -1)],
-                     axis=1) if len(lm) else np.zeros((0, 2, 2))
+    boxes = np.stack([np.stack(outward(lm[:, 1] - sig * lm[:, 3], lm[:, 1] + sig * lm[:, 3]),
+                               -1),
+                      np.stack(outward(lm[:, 2] - sig * lm[:, 4], lm[:, 2] + sig * lm[:, 4]),
+                               -1)], axis=1) if len(lm) else np.zeros((0, 2, 2))
     return MrclamSteps(times=t, distances=dist, backward=back, compass=compass, headings=iv,
                        truth=truth, true_heading=heading, truth_ok=ok, detections=det,
                        outside=outside, landmark_boxes=boxes,
@@ -303,7 +269,7 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
     fov = min(360.0, math.degrees(2.0 * b.camera_half_angle))
     sensor = SensorSpec.from_limits(max_range=b.camera_range, fov=fov, occlusion=False)
     t0 = steps.truth[0]
-    initial = np.stack([t0 - opt.initial_error, t0 + opt.initial_error], axis=-1)
+    initial = np.stack(outward(t0 - opt.initial_error, t0 + opt.initial_error), axis=-1)
     source = {
         "dataset": "UTIAS MRCLAM (Leung, Halpern, Barfoot, Liu, IJRR 2011)",
         "directory": run.directory,
@@ -350,7 +316,8 @@ def _readings(rows: np.ndarray, n: int, columns: int, delta: float, eps: float):
     rng = np.full((n, columns, 2), np.nan)
     for _, i, j, rho, beta in rows:
         i, j = int(i), int(j)
-        lo_b, hi_b, lo_r, hi_r = beta - delta, beta + delta, max(0.0, rho - eps), rho + eps
+        (lo_b, lo_r), (hi_b, hi_r) = outward(np.array([beta - delta, max(0.0, rho - eps)]),
+                                             np.array([beta + delta, rho + eps]))
         if vis[i, j] == 1:
             lo_b, hi_b = min(lo_b, bear[i, j, 0]), max(hi_b, bear[i, j, 1])
             lo_r, hi_r = min(lo_r, rng[i, j, 0]), max(hi_r, rng[i, j, 1])
