@@ -207,3 +207,22 @@ def test_apply_bounds_rebuilds_the_log_around_its_readings(imported):
     log.metadata["source"]["bounds"].pop("range_error")
     with pytest.raises(UserError, match="range_error"):
         apply_bounds(log, {"range_error": 1.0})
+
+
+def test_track_uses_bounds_learned_elsewhere(imported, capsys):
+    """visloc track LOG --bounds FILE: the file's bounds replace the log's (said on the
+    first line); containment against the fixture's truth stays 1.0."""
+    _, log, tmp = imported
+    bounds = tmp / "bounds.json"
+    assert main(["calibrate", str(tmp / "run"), "--out", str(bounds)]) == 0
+    capsys.readouterr()
+    summary = tmp / "s.json"
+    assert main(["track", str(log), "--bounds", str(bounds), "--use-bearing", "--use-range",
+                 "--json", str(summary)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"using the bounds of {bounds}: distance_error ")
+    s = json.loads(summary.read_text())
+    assert s["containment"] == 1.0 and s["empty_boxes"] == 0
+    assert any("emulated compass" in e or e.startswith("compass:") for e in s["emulated"])
+    assert main(["track", str(log), "--bounds", str(tmp / "none.json")]) == 2
+    assert "none.json: no such file" in capsys.readouterr().err

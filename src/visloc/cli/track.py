@@ -45,6 +45,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-visibility", action="store_true",
                    help="odometry and compass only, without priors unless --priors is given "
                         "(ignore the visibility readings)")
+    p.add_argument("--bounds", metavar="JSON", default=None,
+                   help="error bounds learned on another run (visloc calibrate --out): they "
+                        "replace the log's odometry, heading, sensor and measured-interval "
+                        "bounds (docs/real-data.md)")
     p.add_argument("--use-bearing", action="store_true",
                    help="also use the log's measured bearings (a version 2 log's 'bearing': "
                         "each detection's bearing interval from the camera axis)")
@@ -128,7 +132,8 @@ def _inputs(args: argparse.Namespace, log: Any = None) -> list[str]:
     maps = [args.env]
     if log is not None and log.env is not None and log.path is not None:
         maps.append(str(log.path.parent / log.env))
-    return [args.log, *map_inputs(*maps)]
+    return [args.log, *([args.bounds] if getattr(args, "bounds", None) else []),
+            *map_inputs(*maps)]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -178,6 +183,11 @@ def run(args: argparse.Namespace) -> int:
                         "metadata.yaml); a visloc log needs no topics file")
     else:
         log = read_log(args.log)
+    if args.bounds is not None:
+        from visloc.logs.bounds import apply_bounds, read_bounds
+
+        log, replaced = apply_bounds(log, read_bounds(args.bounds))
+        print(f"using the bounds of {args.bounds}: {', '.join(replaced) or 'none applies'}")
     for flag, values in (("--use-bearing", log.bearings), ("--use-range", log.ranges)):
         if getattr(args, flag[2:].replace("-", "_")):
             if args.no_visibility:
