@@ -226,3 +226,12 @@ def test_track_uses_bounds_learned_elsewhere(imported, capsys):
     assert any("emulated compass" in e or e.startswith("compass:") for e in s["emulated"])
     assert main(["track", str(log), "--bounds", str(tmp / "none.json")]) == 2
     assert "none.json: no such file" in capsys.readouterr().err
+
+
+def test_a_range_error_beyond_the_reading_clips_at_zero(tmp_path):
+    write_fixture(tmp_path / "run")
+    log = tmp_path / "run.jsonl"
+    bounds = [b if b != "0.2" else "5" for b in BOUNDS]  # range error 5 m > every reading
+    assert main(["import", "mrclam", str(tmp_path / "run"), "--out", str(log), *bounds]) == 0
+    _, steps = _lines(log)
+    assert steps[3]["range"][0][2] == [0.0, pytest.approx(7.1)]

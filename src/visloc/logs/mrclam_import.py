@@ -316,8 +316,9 @@ def _readings(rows: np.ndarray, n: int, columns: int, delta: float, eps: float):
     rng = np.full((n, columns, 2), np.nan)
     for _, i, j, rho, beta in rows:
         i, j = int(i), int(j)
-        (lo_b, lo_r), (hi_b, hi_r) = outward(np.array([beta - delta, max(0.0, rho - eps)]),
+        (lo_b, lo_r), (hi_b, hi_r) = outward(np.array([beta - delta, rho - eps]),
                                              np.array([beta + delta, rho + eps]))
+        lo_r = max(0.0, lo_r)  # a distance is >= 0
         if vis[i, j] == 1:
             lo_b, hi_b = min(lo_b, bear[i, j, 0]), max(hi_b, bear[i, j, 1])
             lo_r, hi_r = min(lo_r, rng[i, j, 0]), max(hi_r, rng[i, j, 1])
