@@ -235,3 +235,16 @@ def test_a_range_error_beyond_the_reading_clips_at_zero(tmp_path):
     assert main(["import", "mrclam", str(tmp_path / "run"), "--out", str(log), *bounds]) == 0
     _, steps = _lines(log)
     assert steps[3]["range"][0][2] == [0.0, pytest.approx(7.1)]
+
+
+@pytest.mark.skipif(not MRCLAM7.is_dir(), reason="../shared/data/mrclam7 is not present")
+def test_mrclam7_calibration_on_the_import_steps():
+    c = calibrate_import(read_mrclam(MRCLAM7), cover=0.999)
+    ch = c["odometry"]["chosen"]
+    assert ch["covered"] == 1.0 and c["direction"]["outside_length"] == 0  # [d] holds all
+    assert c["camera_half_angle"]["covered"] >= 0.999
+    # the direction fails for some chords, and growing a does not cover them
+    d = c["direction"]
+    assert d["outside_box"] > 0 and all(g["outside_box"] > 0 for g in d["grown_a"])
+    assert c["bounds"]["heading_error"] == pytest.approx(
+        c["compass_error"] + c["bounds"]["heading_margin"])
