@@ -467,6 +467,7 @@ def test_export_bag_refuses_what_a_bag_cannot_hold(e1_log, tmp_path, capsys):
     log = to_v2(e1_log, tmp_path / "v2.jsonl", E1_LANDMARKS, widen=0.02)
     assert main(["export-bag", str(log), "--out", str(tmp_path / "bag")]) == 2
     assert capsys.readouterr().err == (
-        f"visloc export-bag: error: {log}: a bag cannot hold this log's landmarks, heading "
-        "intervals (version 2); export-bag writes what version 1 says\n")
+        f"visloc export-bag: error: {log}: a bag cannot hold this log's heading intervals "
+        "(version 2): its topics carry one heading per step and no measured bearing or "
+        "range\n")
     assert not (tmp_path / "bag").exists()

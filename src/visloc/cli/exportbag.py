@@ -45,12 +45,12 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--out {out}: the directory {out.parent} does not exist")
     log = read_log(args.log)
     parts = [what for what, used in (
-        ("landmarks", log.landmark_count), ("heading intervals", log.heading_intervals),
+        ("heading intervals", log.heading_intervals),
         ("measured bearings", log.bearings is not None),
         ("measured ranges", log.ranges is not None)) if used]
     if parts:  # what the bag's topics cannot say yet
         raise UserError(f"{args.log}: a bag cannot hold this log's {', '.join(parts)} "
-                        "(version 2); export-bag writes what version 1 says")
+                        "(version 2): its topics carry one heading per step and no measured bearing or range")
     env = log.env
     if env is not None and env.upper() not in BUILTIN_NAMES:  # relative to the bag's directory
         env = Path(os.path.relpath(os.path.abspath(Path(args.log).parent / env),
