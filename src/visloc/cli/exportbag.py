@@ -50,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
         ("measured ranges", log.ranges is not None)) if used]
     if parts:  # what the bag's topics cannot say yet
         raise UserError(f"{args.log}: a bag cannot hold this log's {', '.join(parts)} "
-                        "(version 2): its topics carry one heading per step and no measured bearing or range")
+                        "(version 2): its topics carry one heading per step and no measured "
+                        "bearing or range")
     env = log.env
     if env is not None and env.upper() not in BUILTIN_NAMES:  # relative to the bag's directory
         env = Path(os.path.relpath(os.path.abspath(Path(args.log).parent / env),
