@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from fractions import Fraction
 
 import numpy as np
@@ -113,3 +114,20 @@ def crossing_matrix(P1, P2, segs):
     for a, b, s in zip(*np.nonzero(unsure), strict=True):
         cross[a, b, s] = crosses(P1[a], P2[b], segs[s, 0], segs[s, 1])
     return cross.any(axis=2)
+
+
+def sealed_oracle(occupied, free):
+    """Plain Python: flood the non-occupied cells 4-wise from every free cell; the rest of
+    them is sealed."""
+    h, w = occupied.shape
+    reached = np.zeros((h, w), dtype=bool)
+    todo = deque((i, j) for i in range(h) for j in range(w) if free[i, j] and not occupied[i, j])
+    for i, j in todo:
+        reached[i, j] = True
+    while todo:
+        i, j = todo.popleft()
+        for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+            if 0 <= a < h and 0 <= b < w and not occupied[a, b] and not reached[a, b]:
+                reached[a, b] = True
+                todo.append((a, b))
+    return occupied | ~reached

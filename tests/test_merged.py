@@ -9,6 +9,7 @@ import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from oracle import sealed_oracle
 
 from visloc import is_empty
 from visloc.core.priors import FreeSpace
@@ -144,19 +145,24 @@ def test_prior_on_merged_cells_is_exact_and_sound(cells, boxes, snap):
             assert np.all(out[:, 0] >= b[:, 0]) and np.all(out[:, 1] <= b[:, 1])
 
 
-def test_e_plus_holds_the_non_free_cells_and_e_minus_lies_in_the_occupied_ones():
+def test_e_plus_holds_the_non_free_cells_and_e_minus_lies_in_the_sealed_ones():
+    """E+ is the boundary of the non-free cells; E- lies in the sealed cells (the occupied
+    ones and the non-free groups no free cell reaches, tests/oracle.py), its boundary and
+    chords; without chords it is that boundary exactly."""
     rng = np.random.default_rng(3)
     v = rng.choice(np.array([0, 0, 0, 100, -1], dtype=np.int8), size=(30, 40))
     grid = OccupancyGrid(values=v, origin=(-1.0, 2.0), resolution=0.1, source="g.yaml")
     env = grid_environment(grid)
     xs, ys = grid.xs(), grid.ys()
     nonfree = cells_union(~grid.free[::-1], xs, ys)
-    occupied = cells_union(grid.occupied[::-1], xs, ys)
+    sealed = cells_union(sealed_oracle(grid.occupied[::-1], grid.free[::-1]), xs, ys)
     assert env.solid_region().equals(nonfree)
     e_plus = shapely.MultiLineString([s.tolist() for s in env.outer])
     assert shapely.union_all(e_plus).equals(shapely.union_all(nonfree.boundary))
-    for s in env.inner:
-        assert occupied.covers(shapely.LineString(s))
+    assert shapely.covers(sealed, shapely.linestrings(env.inner)).all()
+    plain = grid_environment(grid, inner_chords=0)
+    e_minus = shapely.MultiLineString([s.tolist() for s in plain.inner])
+    assert shapely.union_all(e_minus).equals(shapely.union_all(sealed.boundary))
 
 
 # ------------------------------------------------------------- robots_outside_outer false
@@ -268,21 +274,28 @@ def test_inner_chords_lie_inside_their_obstacle():
 
 
 def test_grid_chords_lie_inside_the_occupied_cells():
-    """``grid_environment(inner_chords=k)``: chords across each merged occupied polygon,
-    inside its cells (against the union of the cell boxes), none across a hole or a notch."""
+    """``grid_environment(inner_chords=k)``: E- is the boundary of the occupied cells and,
+    for k >= 1, chords between its vertices inside them (against the union of the cell
+    boxes), none across the free hole of the ring; a chord across the L is longer than any
+    of its edges; k = 2 keeps those of k = 1 and more."""
     v = np.zeros((12, 12), dtype=np.int8)
     v[2:10, 2:5] = 100  # an L: a vertical bar and a foot
     v[7:10, 5:10] = 100
     v[3:6, 7:10] = 100  # a ring with a free hole in it
     v[4, 8] = 0
     grid = OccupancyGrid(values=v, origin=(0.0, 0.0), resolution=0.25, source="c.yaml")
-    plain, more = grid_environment(grid), grid_environment(grid, inner_chords=3)
+    plain, one, two = (grid_environment(grid, inner_chords=k) for k in (0, 1, 2))
+    assert np.array_equal(one.inner[:len(plain.inner)], plain.inner)
+    assert np.array_equal(two.inner[:len(one.inner)][:len(plain.inner)], plain.inner)
+    chords1 = {tuple(s.ravel()) for s in one.inner[len(plain.inner):]}
+    chords2 = {tuple(s.ravel()) for s in two.inner[len(plain.inner):]}
+    assert chords1 and chords1 <= chords2 and len(chords2) > len(chords1)
     occupied = cells_union(grid.occupied[::-1], grid.xs(), grid.ys())
-    assert len(more.inner) == len(plain.inner) + 3  # the L's; the ring's 2 cross its hole
-    for s in more.inner:
-        assert occupied.covers(shapely.LineString(s))
+    assert shapely.covers(occupied, shapely.linestrings(two.inner)).all()
     hole = shapely.box(2.0, 1.5, 2.25, 1.75)  # the free cell (4, 8)
-    assert not any(shapely.LineString(s).intersects(hole.buffer(-1e-9)) for s in more.inner)
+    assert not shapely.intersects(hole.buffer(-1e-9), shapely.linestrings(two.inner)).any()
+    length = np.hypot(*(one.inner[:, 1] - one.inner[:, 0]).T)
+    assert length[len(plain.inner):].max() > length[:len(plain.inner)].max()
 
 
 def test_grid_chords_round_trip_and_validate(tmp_path):

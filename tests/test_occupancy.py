@@ -15,6 +15,7 @@ import pytest
 import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracle import sealed_oracle
 from PIL import Image
 from shapely.geometry import MultiLineString
 
@@ -84,15 +85,15 @@ def row_runs_union(mask_top_first: np.ndarray, x0: float, y0: float, r: float):
 
 
 def check_sandwich(env, image_nonfree=None):
-    """E- ⊆ E ⊆ E+: inner segments in one obstacle each, obstacles (interior-disjoint)
-    covering exactly the non-free cells, whose boundary is E+ (margin 0) or inside it."""
+    """E- ⊆ E ⊆ E+: inner segments in the union of the obstacles (a segment may cross
+    several cell rectangles), obstacles (interior-disjoint) covering exactly the non-free
+    cells, whose boundary is E+ (margin 0) or inside it."""
     obstacles = [shapely.Polygon(p) for p in env.obstacles]
     E = shapely.union_all(obstacles)
     assert abs(sum(o.area for o in obstacles) - E.area) <= 1e-9 * max(E.area, 1)  # disjoint
-    tree = shapely.STRtree(obstacles)
-    for s in env.inner:
-        line = shapely.LineString(s)
-        assert any(obstacles[k].covers(line) for k in tree.query(line)), s
+    if len(env.inner):
+        inside = shapely.covers(E, shapely.linestrings(env.inner))
+        assert inside.all(), env.inner[~inside][0]
     if len(env.outer):
         plus = lines(env.outer)
         region = shapely.union_all(shapely.get_parts(shapely.polygonize(
@@ -126,7 +127,8 @@ def test_square_block_exact_segments_and_coordinates(tmp_path):
     # bottom-up rows 1-2 -> y in [2.5, 3.5]; columns 1-2 -> x in [1.5, 2.5]; CCW, set on left
     square = {(1.5, 2.5, 2.5, 2.5), (2.5, 2.5, 2.5, 3.5), (2.5, 3.5, 1.5, 3.5),
               (1.5, 3.5, 1.5, 2.5)}
-    assert seg_set(env.inner) == square
+    diagonal = {(2.5, 2.5, 1.5, 3.5)}  # the chord across it (inner_chords = 1)
+    assert seg_set(env.inner) == square | diagonal
     assert seg_set(env.outer) == square
     assert len(env.obstacles) == 1
     assert env.obstacles[0].tolist() == [[1.5, 2.5], [2.5, 2.5], [2.5, 3.5], [1.5, 3.5]]
@@ -194,12 +196,19 @@ def test_random_grids_sandwich_against_shapely(values, kin, kout):
     if kout and not nonfree.is_empty:  # grown outward by kout cells (L-infinity)
         grown = cells_union(img != FREE, -0.3, 0.7, 0.1, grow=kout)
         assert lines(env.outer).equals(grown.boundary)
-    if kin == 0 and not occupied.is_empty:
-        assert lines(env.inner).equals(occupied.boundary)
+    # E- lies in the sealed cells (the eroded occupied cells and the non-free groups they
+    # close off from every free cell, tests/oracle.py); without chords, it is their boundary
+    eroded = erode((img == OCC)[::-1], kin)
+    sealed_mask = sealed_oracle(eroded, (img == FREE)[::-1])[::-1]
+    sealed = cells_union(sealed_mask, -0.3, 0.7, 0.1)
+    plain = grid_environment(grid, inner_margin=kin * 0.1, outer_margin=kout * 0.1,
+                             inner_chords=0)
+    if not sealed.is_empty:
+        assert lines(plain.inner).equals(sealed.boundary)
     if len(env.inner):
-        assert occupied.covers(lines(env.inner))
-        outside = shapely.box(-1, 0, 1, 2).difference(occupied)
-        assert lines(env.inner).distance(outside) >= kin * 0.1 - 1e-9  # shrunk inward
+        assert sealed.covers(lines(env.inner)) and nonfree.covers(lines(env.inner))
+        if kin == 0:
+            assert occupied.is_empty or sealed.covers(occupied)
     # maximal: no two segments on one line share an endpoint with the set on the same side
     for segs in (env.outer,):
         ends = {}
@@ -226,7 +235,8 @@ def test_unknown_region_is_in_e_plus_not_in_e_minus(tmp_path):
     img[1, 3:5] = UNK
     env = load_occupancy_map(write(tmp_path, img, resolution=1.0))
     # bottom-up row 1; occupied x 1..3, unknown x 3..5
-    assert seg_set(env.inner) == {(1, 1, 3, 1), (3, 1, 3, 2), (3, 2, 1, 2), (1, 2, 1, 1)}
+    assert seg_set(env.inner) == {(1, 1, 3, 1), (3, 1, 3, 2), (3, 2, 1, 2), (1, 2, 1, 1),
+                                  (3, 1, 1, 2)}  # the ring and a chord across it
     assert seg_set(env.outer) == {(1, 1, 5, 1), (5, 1, 5, 2), (5, 2, 1, 2), (1, 2, 1, 1)}
     assert [p.tolist() for p in env.obstacles] == [[[1, 1], [5, 1], [5, 2], [1, 2]]]
     validate_environment(env)
@@ -238,7 +248,8 @@ def test_margins_are_whole_cells_rounded_up_and_sound(tmp_path):
     y = write(tmp_path, img, resolution=0.5)
     env = load_occupancy_map(y, inner_margin=0.3, outer_margin=0.5)  # 1 cell each
     assert seg_set(env.inner) == {(1.5, 1.5, 2.5, 1.5), (2.5, 1.5, 2.5, 2.5),
-                                  (2.5, 2.5, 1.5, 2.5), (1.5, 2.5, 1.5, 1.5)}
+                                  (2.5, 2.5, 1.5, 2.5), (1.5, 2.5, 1.5, 1.5),
+                                  (2.5, 1.5, 1.5, 2.5)}  # and its diagonal
     assert seg_set(env.outer) == {(0.5, 0.5, 3.5, 0.5), (3.5, 0.5, 3.5, 3.5),
                                   (3.5, 3.5, 0.5, 3.5), (0.5, 3.5, 0.5, 0.5)}
     check_sandwich(env)
@@ -275,7 +286,8 @@ def test_scale_and_raw_modes(tmp_path):
     v = _values(tmp_path, [[0, 50, 100, 101, 255]], mode="raw", negate=1)
     assert v.tolist() == [[0, 50, 100, -1, -1]]
     env = grid_environment(_raw_grid(tmp_path))
-    assert len(env.inner) == 4 and len(env.outer) == 8  # 50 % cell: non-free, not occupied
+    # 50 % cell: non-free, not occupied; E-: the occupied cell and its diagonal
+    assert len(env.inner) == 4 + 1 and len(env.outer) == 8
 
 
 def _raw_grid(tmp_path):
@@ -492,7 +504,9 @@ def test_turtlebot3_world_import(capsys):
     env = load_occupancy_map(TB3)
     seconds = time.perf_counter() - t
     assert seconds < 2.0
-    assert (len(env.obstacles), len(env.inner), len(env.outer)) == (162, 791, 388)
+    # E-: 692 boundary segments of the sealed cells and 91 chords
+    assert (len(env.obstacles), len(env.inner), len(env.outer)) == (162, 692 + 91, 388)
+    assert len(grid_environment(env.grid, inner_chords=0).inner) == 692
     img = np.asarray(Image.open(TB3.with_name("map.pgm")))
     E = check_sandwich(env)
     assert E.equals(row_runs_union(img != FREE, -10.0, -10.0, 0.05))

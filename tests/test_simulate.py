@@ -250,3 +250,28 @@ def test_simulator_rejects_bad_arguments():
         Simulator(env, robots=0)
     with pytest.raises(ValueError):
         Simulator(env, errors="gaussian")
+
+
+def test_grid_obstacle_edges_are_the_merged_cells():
+    """A grid map's true obstacles for the simulator are the merged non-free cells (their
+    boundary, no seams): fewer edges than the rectangles', the same exact visibility for
+    free positions, and the edges are E+ (zero outer margin), the geometry "not seen" and
+    the prior assume."""
+    from visloc.core.crossings import pair_hits
+    from visloc.maps.occupancy import OccupancyGrid, grid_environment
+
+    rng = np.random.default_rng(7)
+    v = rng.choice(np.array([0, 0, 0, 0, 100, -1], dtype=np.int8), size=(40, 50))
+    grid = OccupancyGrid(values=v, origin=(1.0, -2.0), resolution=0.1, source="g.yaml")
+    env = grid_environment(grid)
+    rect_edges = np.concatenate([np.stack([p, np.roll(p, -1, axis=0)], axis=1)
+                                 for p in env.obstacles])
+    assert len(env.obstacle_edges) < len(rect_edges)
+    assert {tuple(s.ravel()) for s in env.obstacle_edges} == {tuple(s.ravel())
+                                                              for s in env.outer}
+    sim = Simulator(env, robots=40, seed=1, clearance=0.0)
+    for _ in range(5):
+        sim.step()
+        assert np.array_equal(sim.visibility(), true_visibility(sim.positions, rect_edges))
+        hit = pair_hits(sim.positions, rect_edges)
+        assert np.array_equal(hit, pair_hits(sim.positions, env.obstacle_edges))

@@ -88,7 +88,13 @@ class Environment:
 
     @property
     def obstacle_edges(self) -> np.ndarray:
-        """All edges of the true obstacle polygons, as segments ``(k, 2, 2)``."""
+        """All edges of the true obstacle polygons, as segments ``(k, 2, 2)``. For a map
+        built from a grid, the boundary of the union of its non-free cells (the
+        rectangles' edges merged, no seam between two cells,
+        :meth:`~visloc.maps.occupancy.OccupancyGrid.nonfree_edges`): a segment between two
+        points outside the obstacles meets one edge exactly when it meets one of these."""
+        if self.grid is not None:
+            return self._cached("edges", self.grid.nonfree_edges)
         if not self.obstacles:
             return np.zeros((0, 2, 2))
         verts = np.concatenate(self.obstacles)
@@ -193,12 +199,32 @@ def polygons_geometry(polygons, disjoint: bool = False):
     are, without computing a union."""
     import shapely
 
-    if not polygons:
+    if not len(polygons):
         return shapely.Polygon()
-    geoms = [shapely.Polygon(p[0], p[1:]) for p in polygons]
+    geoms = shapely_polygons(polygons)
     if len(geoms) == 1:
         return geoms[0]
-    return shapely.MultiPolygon(geoms) if disjoint else shapely.union_all(geoms)
+    return shapely.multipolygons(geoms) if disjoint else shapely.union_all(geoms)
+
+
+def shapely_polygons(polygons) -> np.ndarray:
+    """Polygons (each a ring ``(k, 2)``, or ``(exterior, *holes)``) as an array of shapely
+    Polygons, built in three vectorized calls (all rings' vertices, the rings, the
+    polygons) instead of one Python call per polygon."""
+    import shapely
+
+    rings = [r for p in polygons for r in (p if isinstance(p, tuple) else (p,))]
+    if not rings:
+        return np.zeros(0, dtype=object)
+    per_poly = np.fromiter((len(p) if isinstance(p, tuple) else 1 for p in polygons),
+                           np.int64, len(polygons))
+    sizes = np.fromiter((len(r) for r in rings), np.int64, len(rings))
+    coords = np.concatenate(rings).astype(np.float64, copy=False)
+    closing = np.cumsum(sizes) - sizes  # each ring closed by repeating its first vertex
+    xy = np.insert(coords, np.cumsum(sizes), coords[closing], axis=0)
+    ring_id = np.repeat(np.arange(len(rings)), sizes + 1)
+    lr = shapely.linearrings(xy, indices=ring_id)
+    return shapely.polygons(lr, indices=np.repeat(np.arange(len(polygons)), per_poly))
 
 
 def _shapely_polygons(geom) -> list[tuple[np.ndarray, ...]]:
@@ -230,7 +256,7 @@ def exact_union(pieces, vertices) -> tuple[list[tuple[np.ndarray, ...]], bool]:
     polys = [p if isinstance(p, tuple) else (p,) for p in pieces]
     if not polys:
         return [], True
-    union = shapely.union_all([shapely.Polygon(p[0], p[1:]) for p in polys])
+    union = shapely.union_all(shapely_polygons(polys))
     merged = _shapely_polygons(union)
     got = np.concatenate([r for p in merged for r in p]) if merged else np.zeros((0, 2))
     allowed = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
@@ -261,7 +287,7 @@ def inner_solid(inner: np.ndarray, obstacles) -> tuple[list[tuple[np.ndarray, ..
 
     if len(inner) == 0 or not obstacles:
         return [], True
-    solid = shapely.union_all([shapely.Polygon(p) for p in obstacles])
+    solid = shapely.union_all(shapely_polygons(list(obstacles)))
     shapely.prepare(solid)
     faces = [f for f in shapely.get_parts(outer_region(inner)) if solid.covers(f)]
     if not faces:
@@ -275,19 +301,14 @@ def inner_solid(inner: np.ndarray, obstacles) -> tuple[list[tuple[np.ndarray, ..
 
 
 def solid_union(rings):
-    """The union of the closed polygons ``rings`` (a sequence of ``(k, 2)``) as a shapely
-    geometry (empty for no rings)."""
+    """The union of the closed polygons ``rings`` (a sequence of ``(k, 2)`` rings, or
+    ``(exterior, *holes)``) as a shapely geometry (empty for no rings)."""
     import shapely
 
     rings = list(rings)
     if not rings:
         return shapely.Polygon()
-    if any(isinstance(r, tuple) for r in rings):  # polygons with holes
-        return shapely.union_all([shapely.Polygon(r[0], r[1:]) if isinstance(r, tuple)
-                                  else shapely.Polygon(r) for r in rings])
-    if len({len(r) for r in rings}) == 1:  # e.g. all rectangles: one vectorized call
-        return shapely.union_all(shapely.polygons(np.stack(rings)))
-    return shapely.union_all([shapely.Polygon(r) for r in rings])
+    return shapely.union_all(shapely_polygons(rings))
 
 
 def closed_rings(segments: np.ndarray) -> list[np.ndarray]:

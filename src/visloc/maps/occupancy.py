@@ -344,6 +344,12 @@ class OccupancyGrid:
         xs, ys = self._padded_xs_ys(k)
         return dilate(~self.free[::-1], k), xs, ys
 
+    def nonfree_edges(self) -> np.ndarray:
+        """The boundary of the union of the closed non-free cells (the true obstacles) as
+        maximal segments ``(m, 2, 2)`` (:func:`boundary_segments`): what the simulator's
+        lines of sight are tested against."""
+        return boundary_segments(~self.free[::-1], self.xs(), self.ys())
+
     def solid_rectangles(self, which: str = "outer") -> np.ndarray:
         """``(n, 4)`` ``[xmin, ymin, xmax, ymax]``: interior-disjoint rectangles whose union
         is the solid bounded by E+ (``"outer"``: robots never enter it) or by E-
@@ -365,7 +371,13 @@ class OccupancyGrid:
         if which == "outer":
             return self.outer_mask()
         if which == "inner":
-            return erode(self.occupied[::-1], self.inner_cells), self.xs(), self.ys()
+            from visloc.maps.chords import sealed_cells
+
+            cache = self.__dict__.setdefault("_polygons", {})
+            if "sealed" not in cache:
+                cache["sealed"] = sealed_cells(erode(self.occupied[::-1], self.inner_cells),
+                                               self.free[::-1])
+            return cache["sealed"], self.xs(), self.ys()
         raise ValueError(f"which: expected 'outer' or 'inner', got {which!r}")
 
     def solid_polygons(self, which: str = "outer") -> list[tuple[np.ndarray, ...]]:
@@ -425,10 +437,10 @@ def load_occupancy_grid(path: str | os.PathLike) -> OccupancyGrid:
 
 # ----------------------------------------------------------------------------- geometry
 
-#: Chords per merged occupied polygon added to a grid map's E- by default
-#: (:func:`cell_chords`; docs/occupancy.md has the measurements: small gains; off, so that
-#: E- stays the boundary of the occupied cells by default).
-GRID_CHORDS = 0
+#: A grid map's chords by default (``inner_chords``: each place of the sealed solid's
+#: boundary gets this many chords, :func:`visloc.maps.chords.ring_chords`; 0: none).
+#: docs/occupancy.md has the measurements.
+GRID_CHORDS = 1
 
 def _runs(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Maximal runs of equal non-zero values along each row of ``t`` ``(n, m)``.
@@ -564,30 +576,6 @@ def _cells(margin: float, resolution: float, field: str) -> int:
     return int(math.ceil(margin / resolution - 1e-9)) if margin > 0 else 0
 
 
-def cell_chords(polygons, count: int, max_vertices: int = 60) -> np.ndarray:
-    """The ``count`` longest vertex-to-vertex chords (not edges) of each polygon ``(exterior,
-    *holes)`` with at most ``max_vertices`` exterior vertices that lie inside it (shapely's
-    ``covers``: exact on these cell-corner coordinates), as segments ``(m, 2, 2)``."""
-    import shapely
-
-    out = []
-    for poly in polygons:
-        v = poly[0]
-        k = len(v)
-        if count <= 0 or k < 4 or k > max_vertices:
-            continue
-        g = shapely.Polygon(poly[0], poly[1:])
-        shapely.prepare(g)
-        i, j = np.triu_indices(k, 2)
-        keep = ~((i == 0) & (j == k - 1))
-        i, j = i[keep], j[keep]
-        order = np.argsort(-np.hypot(*(v[i] - v[j]).T), kind="stable")
-        segs = np.stack([v[i[order]], v[j[order]]], axis=1)
-        inside = shapely.covers(g, shapely.linestrings(segs))
-        out.append(segs[inside][:count])
-    return np.concatenate(out) if out else np.zeros((0, 2, 2))
-
-
 def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
                      inner_margin: float = 0.0, outer_margin: float = 0.0,
                      inner_chords: int | None = None) -> Environment:
@@ -603,24 +591,28 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
     kout = _cells(outer_margin, r, "outer_margin")
     # Work with row 0 = the bottom of the map.
     nonfree = ~grid.free[::-1]
-    occupied = grid.occupied[::-1]
     xs, ys = grid.xs(), grid.ys()
-    rects, labels = rectangles(nonfree)
+    rects, _ = rectangles(nonfree)
     x_lo, x_hi = xs[rects[:, 2]], xs[rects[:, 3]]
     y_lo, y_hi = ys[rects[:, 0]], ys[rects[:, 1]]
     corners = np.stack([np.stack([x_lo, y_lo], 1), np.stack([x_hi, y_lo], 1),
                         np.stack([x_hi, y_hi], 1), np.stack([x_lo, y_hi], 1)], axis=1)
     obstacles = tuple(corners)
-    inner = boundary_segments(erode(occupied, kin), xs, ys, labels=np.maximum(labels, 0))
     if inner_chords is None:
         inner_chords = GRID_CHORDS
     if not (isinstance(inner_chords, int) and 0 <= inner_chords <= 100):
         raise UserError(f"inner_chords: expected a whole number from 0 to 100, got "
                         f"{inner_chords!r}")
     grid = replace(grid, inner_cells=kin, outer_cells=kout, inner_chords=inner_chords)
-    if inner_chords > 0:  # chords across the occupied solid (docs/occupancy.md)
-        inner = np.concatenate([inner, cell_chords(grid.solid_polygons("inner"),
-                                                   inner_chords)])
+    # E-: the boundary of the sealed solid, and chords across it (visloc.maps.chords)
+    sealed, _, _ = grid._solid_mask("inner")
+    inner = boundary_segments(sealed, xs, ys)
+    if inner_chords > 0:
+        from visloc.maps.chords import ring_chords
+        from visloc.maps.trace import lattice_rings
+
+        rings, _, _ = lattice_rings(sealed)
+        inner = np.concatenate([inner, ring_chords(sealed, rings, xs, ys, times=inner_chords)])
     outer = boundary_segments(*grid.outer_mask())
     stem = Path(grid.source).stem if grid.source else "grid"
     env = Environment(name=name or stem, bounds=grid.bounds, obstacles=obstacles,

@@ -20,7 +20,7 @@ from numba import njit
 
 from visloc.core.rounding import JIT
 
-__all__ = ["cell_polygons", "cell_rings"]
+__all__ = ["cell_polygons", "cell_rings", "lattice_rings", "component_labels"]
 
 
 @njit(**JIT)
@@ -163,12 +163,23 @@ def _split_pinches(ring: np.ndarray) -> list[np.ndarray]:
     return [r for r in out if len(r) >= 3]
 
 
-def cell_rings(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[list, np.ndarray,
-                                                                          np.ndarray]:
-    """The rings of the union of ``mask``'s cells: a list of ``(k, 2)`` float arrays (set
-    on the left, vertices where the direction changes, each ring simple: one that passes a
-    saddle twice is split there into loops that touch), the 4-connected component of each
-    ring and the sign of its area (+1: counter-clockwise, an exterior; -1: a hole)."""
+def component_labels(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """The 4-connected components of ``mask`` ``(h, w)`` bool: labels ``(h, w)`` int (-1
+    outside the set; components numbered in row-major order of their first cell) and their
+    number."""
+    m = np.ascontiguousarray(mask, dtype=np.bool_)
+    if m.size == 0:
+        return np.full(m.shape, -1, np.int64), 0
+    lab, n = _label(m)
+    return lab, int(n)
+
+
+def lattice_rings(mask: np.ndarray) -> tuple[list, np.ndarray, np.ndarray]:
+    """The rings of the union of ``mask``'s cells in lattice coordinates: a list of
+    ``(k, 2)`` int arrays of grid vertices ``(row, column)`` (set on the left, vertices
+    where the direction changes, each ring simple: one that passes a saddle twice is split
+    there into loops that touch), the 4-connected component of each ring and the sign of its
+    area (+1: counter-clockwise, an exterior; -1: a hole)."""
     m = np.ascontiguousarray(mask, dtype=np.bool_)
     if m.size == 0 or not m.any():
         return [], np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -181,25 +192,39 @@ def cell_rings(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[list, 
     key = (ring_of * (m.shape[0] + 1) + verts[:, 0]) * (m.shape[1] + 1) + verts[:, 1]
     srt = np.sort(key)
     pinched = set(np.unique(ring_of[np.isin(key, srt[1:][srt[1:] == srt[:-1]])]).tolist())
-    xs = np.asarray(xs, dtype=np.float64)
-    ys = np.asarray(ys, dtype=np.float64)
-    xy = np.stack([xs[verts[:, 1]], ys[verts[:, 0]]], axis=1)
     signs = np.where(np.asarray(areas, dtype=np.int64) > 0, 1, -1)
-    rings = np.split(xy, starts[1:-1])
+    rings = np.split(verts, starts[1:-1])
     if not pinched:
         return rings, comp, signs
     out, comps, sgn = [], [], []
-    for r, part in enumerate(np.split(verts, starts[1:-1])):
+    for r, part in enumerate(rings):
         if r not in pinched:
-            out.append(rings[r])
+            out.append(part)
             comps.append(comp[r])
             sgn.append(signs[r])
             continue
         for loop in _split_pinches(part):
-            out.append(np.stack([xs[loop[:, 1]], ys[loop[:, 0]]], axis=1))
+            out.append(loop)
             comps.append(comp[r])
             sgn.append(1 if _area2_cells(loop) > 0 else -1)
     return out, np.array(comps, dtype=np.int64), np.array(sgn, dtype=np.int64)
+
+
+def cell_rings(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[list, np.ndarray,
+                                                                          np.ndarray]:
+    """The rings of the union of ``mask``'s cells (:func:`lattice_rings`) in map
+    coordinates: ``(k, 2)`` float arrays ``(xs[column], ys[row])``, with the component and
+    the sign of each ring."""
+    rings, comp, sign = lattice_rings(mask)
+    xs = np.asarray(xs, dtype=np.float64)
+    ys = np.asarray(ys, dtype=np.float64)
+    if rings and len(rings) > 1:
+        allv = np.concatenate(rings)
+        xy = np.stack([xs[allv[:, 1]], ys[allv[:, 0]]], axis=1)
+        out = np.split(xy, np.cumsum([len(r) for r in rings])[:-1])
+    else:
+        out = [np.stack([xs[r[:, 1]], ys[r[:, 0]]], axis=1) for r in rings]
+    return out, comp, sign
 
 
 def _area2_cells(r: np.ndarray) -> int:
