@@ -215,3 +215,32 @@ def test_json_floats_round_trip_exactly(tmp_path):
     p = save_environment(env, tmp_path / "e2.json")
     data = json.loads(p.read_text())
     assert np.array_equal(np.array(data["outer"]), env.outer)
+
+
+def test_rectangles_and_segments_read_in_one_pass_as_one_by_one():
+    """Many axis-aligned rectangles and segments are read in one vectorized pass (a grid
+    exported as polygons): the same arrays as the per-item reading, and a bool, a string
+    or a repeated vertex among them is still refused with the item named."""
+    from visloc.maps import files
+
+    rng = np.random.default_rng(0)
+    lo = rng.uniform(0, 9, (50, 2)).round(3)
+    hi = lo + rng.uniform(0.1, 1, (50, 2)).round(3)
+    rects = [[[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]]] for a, b in zip(lo, hi)]
+    segs = [[r[0], r[2]] for r in rects]
+    data = {"bounds": [0, 0, 10, 10], "obstacles": rects, "inner": segs,
+            "outer": [s for r in rects for s in ([r[0], r[1]], [r[1], r[2]], [r[2], r[3]],
+                                                  [r[3], r[0]])]}
+    env = environment_from_dict(data, "r.json")
+    assert all(np.array_equal(p, files._polygon(r, "x", ValueError))
+               for p, r in zip(env.obstacles, rects))
+    assert np.array_equal(env.inner, np.array(segs, dtype=np.float64))
+    bad = [r.copy() for r in rects]
+    bad[7] = [[True, 1.0], *rects[7][1:]]
+    with pytest.raises(UserError, match=r"obstacles\[7\]\[0\]: expected a point"):
+        environment_from_dict({**data, "obstacles": bad}, "r.json")
+    with pytest.raises(UserError, match=r"inner\[3\]\[1\]: expected a point"):
+        environment_from_dict({**data, "inner": segs[:3] + [[segs[3][0], ["1", 2]]]},
+                              "r.json")
+    with pytest.raises(UserError, match=r"inner\[2\]: zero-length"):
+        environment_from_dict({**data, "inner": segs[:2] + [[segs[2][0]] * 2]}, "r.json")

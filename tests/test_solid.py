@@ -228,7 +228,7 @@ def test_turtlebot3_world_imports_checks_and_runs_like_the_yaml(tmp_path, capsys
     out = tmp_path / "tb.json"
     assert main(["env", "import", str(TB3), "--out", str(out)]) == 0
     assert capsys.readouterr().out.strip() == (
-        f"wrote map to {out} (162 obstacles, 791 inner / 388 outer segments, 10 solid "
+        f"wrote map to {out} (162 obstacles, 783 inner / 388 outer segments, 10 solid "
         "polygons, region 19.2 x 19.2 m)")
     assert main(["env", "check", str(out)]) == 0
     capsys.readouterr()

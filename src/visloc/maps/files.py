@@ -209,11 +209,10 @@ def outer_region(outer: np.ndarray):
     segment: this is the region robots must avoid for the "not seen" lemma to hold.
     """
     import shapely
-    from shapely.geometry import MultiLineString
 
     if len(outer) == 0:
         return shapely.Polygon()
-    lines = shapely.union_all(MultiLineString([s.tolist() for s in outer]))
+    lines = shapely.union_all(shapely.multilinestrings(shapely.linestrings(outer)))
     faces = shapely.get_parts(shapely.polygonize(shapely.get_parts(lines)))
     return shapely.union_all(faces) if len(faces) else shapely.Polygon()
 
@@ -240,9 +239,38 @@ def _short(v: Any, n: int = 60) -> str:
     return s if len(s) <= n else s[: n - 3] + "..."
 
 
+_NUMBER_TYPES = (int, float)
+
+
+def _numbers(v: Any, tail: tuple[int, ...]) -> np.ndarray | None:
+    """``v`` as a float array of shape ``(len(v), *tail)`` when it is exactly that: nested
+    lists of JSON numbers (``int`` or ``float``, not ``bool``), all finite and within
+    :data:`MAX_COORD`; else ``None`` (the per-item checks then name the first bad item).
+    One vectorized pass instead of a Python call per coordinate."""
+    try:
+        obj = np.array(v, dtype=object)
+    except ValueError:  # ragged
+        return None
+    if obj.shape != (len(v), *tail):
+        return None
+    kinds = np.frompyfunc(type, 1, 1)(obj) if obj.size else obj
+    if not np.isin(kinds, _NUMBER_TYPES).all():
+        return None
+    try:
+        arr = obj.astype(np.float64)
+    except OverflowError:  # an integer beyond float range
+        return None
+    if not (np.isfinite(arr).all() and (np.abs(arr) <= MAX_COORD).all()):
+        return None
+    return arr
+
+
 def _segments(v: Any, field: str, err) -> np.ndarray:
     if not isinstance(v, list):
         raise err(f"{field}: expected a list of segments [[x1, y1], [x2, y2]], got {_short(v)}")
+    fast = _numbers(v, (2, 2))
+    if fast is not None and not (fast[:, 0] == fast[:, 1]).all(axis=1).any():
+        return fast.reshape(-1, 2, 2)
     out = []
     for k, s in enumerate(v):
         where = f"{field}[{k}]"
@@ -276,11 +304,32 @@ def _axis_rectangle(p: np.ndarray) -> bool:
     return False
 
 
+def _rectangles_fast(polys: Any) -> list[np.ndarray] | None:
+    """A list of polygons that are all axis-aligned rectangles (four corners in order,
+    :func:`_axis_rectangle`) given as JSON numbers, checked in one vectorized pass; else
+    ``None`` (then each is checked on its own)."""
+    if not (isinstance(polys, list) and polys):
+        return None
+    arr = _numbers(polys, (4, 2))
+    if arr is None:
+        return None
+    x, y = arr[:, :, 0], arr[:, :, 1]
+    ok = np.zeros(len(arr), dtype=bool)
+    for a, b in ((x, y), (y, x)):
+        ok |= ((a[:, 0] != a[:, 1]) & (a[:, 1] == a[:, 2]) & (a[:, 2] != a[:, 3])
+               & (a[:, 3] == a[:, 0]) & (b[:, 0] == b[:, 1]) & (b[:, 1] != b[:, 2])
+               & (b[:, 2] == b[:, 3]))
+    return list(arr) if ok.all() else None
+
+
 def _polygon(poly: Any, where: str, err) -> np.ndarray:
     """A simple polygon ``(k, 2)`` from JSON: >= 3 distinct vertices, not closed, positive
     area, no self-intersection (exact)."""
     if not isinstance(poly, list):
         raise err(f"{where}: expected a polygon (list of [x, y] vertices), got {_short(poly)}")
+    fast = _numbers(poly, (2,)) if len(poly) >= 3 else None
+    if fast is not None and _axis_rectangle(fast):  # four distinct corners: simple
+        return fast
     pts = [_point(v, f"{where}[{k}]", err) for k, v in enumerate(poly)]
     if len(pts) < 3:
         raise err(f"{where}: a polygon needs at least 3 vertices, got {len(pts)}")
@@ -466,9 +515,10 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
     if not isinstance(obs_raw, list):
         raise err(f"obstacles: expected a list of polygons, got {_short(obs_raw)}")
     obstacles = []
+    fast = _rectangles_fast(obs_raw)
     for i, poly in enumerate(obs_raw):
         where = f"obstacles[{i}]"
-        arr = _polygon(poly, where, err)
+        arr = fast[i] if fast is not None else _polygon(poly, where, err)
         outside = np.flatnonzero((arr[:, 0] < bounds[0]) | (arr[:, 0] > bounds[2])
                                  | (arr[:, 1] < bounds[1]) | (arr[:, 1] > bounds[3]))
         if outside.size:
@@ -502,8 +552,9 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
         if not outside:
             raise err("solid: given with robots_outside_outer false; the solid region is "
                       "where robots never are, so it needs robots_outside_outer true")
-        solid = tuple(_solid_piece(poly, f"solid[{i}]", err, version)
-                      for i, poly in enumerate(raw))
+        fast = _rectangles_fast(raw)
+        solid = tuple(fast) if fast is not None else tuple(
+            _solid_piece(poly, f"solid[{i}]", err, version) for i, poly in enumerate(raw))
     env = Environment(name=name, bounds=bounds, obstacles=tuple(obstacles), inner=inner,
                       outer=outer, robots_outside_outer=outside, solid=solid)
     validate_environment(env, source)
@@ -559,6 +610,30 @@ def _point_in_closed_polygon(p, pts) -> bool:
     return inside
 
 
+def _inner_in_rectangles(inner: np.ndarray, obstacles, boxes: np.ndarray) -> np.ndarray:
+    """``(m,)`` bool: inner segments that lie in an obstacle that is an axis-aligned
+    rectangle (then its bounding box), decided by exact float comparisons of the
+    endpoints (a rectangle is convex); candidate pairs from shapely's tree of the bounding
+    boxes, in one vectorized query. Other segments: ``False`` (the exact test decides)."""
+    import shapely
+
+    out = np.zeros(len(inner), dtype=bool)
+    if not len(inner) or not len(obstacles):
+        return out
+    rect = np.fromiter((_axis_rectangle(p) for p in obstacles), bool, len(obstacles))
+    if not rect.any():
+        return out
+    idx = np.flatnonzero(rect)
+    tree = shapely.STRtree(shapely.box(*boxes[idx].T))
+    lo, hi = inner.min(axis=1), inner.max(axis=1)
+    s, r = tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+    b = boxes[idx[r]]
+    ok = ((b[:, 0] <= lo[s, 0]) & (b[:, 1] <= lo[s, 1]) & (hi[s, 0] <= b[:, 2])
+          & (hi[s, 1] <= b[:, 3]))
+    out[s[ok]] = True
+    return out
+
+
 def _check_solid(env: Environment, src: str):
     """Check ``env.solid`` (its union ``R``): ``E ⊆ R`` and ``∂R ⊆ E+``; return ``R``.
 
@@ -568,21 +643,36 @@ def _check_solid(env: Environment, src: str):
     Decided by shapely (GEOS), like ``E ⊆ E+``; exact for axis-aligned cells.
     """
     import shapely
-    from shapely.geometry import MultiLineString, Polygon
 
     from visloc.maps.environment import solid_union
 
     solid = env.solid or ()
     region = solid_union(solid)
     shapely.prepare(region)
-    for i, p in enumerate(env.obstacles):
-        if not region.covers(Polygon(p)):
+    # an obstacle that is one of the solid pieces (the same vertices) lies in it; the
+    # others are tested with shapely, in one vectorized call
+    pieces = {p.tobytes() for p in solid if not isinstance(p, tuple)}
+    todo = [i for i, p in enumerate(env.obstacles) if p.tobytes() not in pieces]
+    if todo:
+        from visloc.maps.environment import shapely_polygons
+
+        obstacles = shapely_polygons([env.obstacles[i] for i in todo])
+        # first against single pieces (candidates from a tree), then the rest against R
+        parts = shapely_polygons(list(solid))
+        o, q = shapely.STRtree(parts).query(obstacles, predicate="covered_by")
+        covered = np.zeros(len(todo), dtype=bool)
+        covered[o] = True
+        rest = np.flatnonzero(~covered)
+        if len(rest):
+            covered[rest] = shapely.covers(region, obstacles[rest])
+        if not covered.all():
+            i = todo[int(np.argmin(covered))]
             raise UserError(f"{src}: obstacles[{i}] is not inside the solid region (robots "
                             "never enter the solid polygons, so they must cover every "
                             "obstacle)")
     if region.is_empty:
         return region
-    lines = (shapely.union_all(MultiLineString([s.tolist() for s in env.outer]))
+    lines = (shapely.union_all(shapely.multilinestrings(shapely.linestrings(env.outer)))
              if len(env.outer) else shapely.MultiLineString())
     gap = shapely.difference(region.boundary, lines)
     if gap.length > 0:
@@ -631,8 +721,10 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
         return
     boxes = np.array([(p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max())
                       for p in env.obstacles]).reshape(-1, 4)
+    inside = _inner_in_rectangles(env.inner, env.obstacles, boxes)
     union = None
-    for k, seg in enumerate(env.inner):
+    for k in np.flatnonzero(~inside):
+        seg = env.inner[k]
         lo, hi = seg.min(axis=0), seg.max(axis=0)
         # candidates: the obstacles whose bounding box holds the segment's (exact floats)
         cand = np.flatnonzero((boxes[:, 0] <= lo[0]) & (boxes[:, 1] <= lo[1])
@@ -640,18 +732,22 @@ def validate_environment(env: Environment, source: str | None = None) -> None:
         ok = any(_segment_in_polygon(seg, env.obstacles[c]) for c in cand)
         if not ok:  # across touching obstacles (a chord over a grid's cells): their union
             if union is None:
-                union = shapely.union_all([Polygon(p) for p in env.obstacles])
+                from visloc.maps.environment import shapely_polygons
+
+                union = shapely.union_all(shapely_polygons(list(env.obstacles)))
                 shapely.prepare(union)
             ok = bool(union.covers(shapely.LineString(seg)))
         if not ok:
             raise UserError(f"{src}: inner[{k}] {seg.tolist()} is not inside any obstacle "
                             "(inner segments must lie in the obstacles, E- ⊆ E)")
-    region = outer_region(env.outer)
-    shapely.prepare(region)
-    for i, p in enumerate(env.obstacles):
-        if not region.covers(Polygon(p)):
-            raise UserError(f"{src}: obstacles[{i}] is not enclosed by the outer segments "
-                            "(each obstacle must lie inside closed outer polygons, E ⊆ E+)")
+    if env.solid is None:  # with a solid, _check_solid below implies E ⊆ the faces of E+
+        region = outer_region(env.outer)
+        shapely.prepare(region)
+        for i, p in enumerate(env.obstacles):
+            if not region.covers(Polygon(p)):
+                raise UserError(f"{src}: obstacles[{i}] is not enclosed by the outer "
+                                "segments (each obstacle must lie inside closed outer "
+                                "polygons, E ⊆ E+)")
     b = env.bounds
     hint = "a smaller outer_margin, or larger bounds?"
     if env.solid is not None:
