@@ -226,7 +226,8 @@ def test_rectangles_and_segments_read_in_one_pass_as_one_by_one():
     rng = np.random.default_rng(0)
     lo = rng.uniform(0, 9, (50, 2)).round(3)
     hi = lo + rng.uniform(0.1, 1, (50, 2)).round(3)
-    rects = [[[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]]] for a, b in zip(lo, hi, strict=True)]
+    rects = [[[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]]]
+             for a, b in zip(lo, hi, strict=True)]
     segs = [[r[0], r[2]] for r in rects]
     data = {"bounds": [0, 0, 10, 10], "obstacles": rects, "inner": segs,
             "outer": [s for r in rects for s in ([r[0], r[1]], [r[1], r[2]], [r[2], r[3]],
