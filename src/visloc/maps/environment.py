@@ -117,7 +117,7 @@ class Environment:
 
         With :attr:`robots_outside_outer`: the solid region merged into polygons with holes
         (:meth:`solid_polygons`). Otherwise only what lies inside the true obstacles: a
-        grid's eroded occupied cells, or the faces of the arrangement of E- that the
+        grid's sealed eroded occupied cells, or the faces of the arrangement of E- that the
         obstacles cover (:func:`inner_solid`), so that inner segments of two obstacles that
         close a ring around free space do not make it solid."""
         if not self.robots_outside_outer:

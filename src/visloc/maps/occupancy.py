@@ -26,15 +26,18 @@ closed occupied cells; margins are applied in whole cells, rounded up):
   cells (only outward), as maximal segments: unit cell edges between a cell in the set and
   one outside it, merged when collinear, adjacent and with the set on the same side (two
   cells touching at a corner stay apart). No marching squares, no pixel-centre contours.
-- ``E-`` (inner) = the boundary of ``O`` eroded by ``ceil(inner_margin / resolution)``
-  cells (only inward), merged the same way but also cut where the true obstacle rectangle
-  beside it changes, so that each inner segment lies in one obstacle polygon. Assumption:
-  an occupied cell is solid over its whole square.
-- The true obstacles ``E`` (what the simulator uses for the real visibility) are the
-  non-free cells ``S``, as rectangles: runs of non-free cells in a row, merged with
-  identical runs of the rows above (interior-disjoint simple polygons). So robots are
-  placed and moved in free cells, ``E- ⊆ O ⊆ E = S ⊆ E+``, and ``bounds`` is the map's
-  extent.
+- ``E-`` (inner) = the boundary of the sealed solid ``O*``: ``O`` eroded by
+  ``ceil(inner_margin / resolution)`` cells (only inward), with every 4-connected group of
+  other cells that holds no free cell (:func:`visloc.maps.chords.sealed_cells`), merged the
+  same way; and ``inner_chords`` chords across ``O*`` per place of its boundary
+  (:func:`visloc.maps.chords.ring_chords`). Assumption: an occupied cell is solid over its
+  whole square (then a line of sight between robots in free cells that meets ``O*`` meets
+  ``O``).
+- The true obstacles ``E`` are the non-free cells ``S``, as rectangles: runs of non-free
+  cells in a row, merged with identical runs of the rows above (interior-disjoint simple
+  polygons); the simulator tests lines of sight against the boundary of their union
+  (:meth:`OccupancyGrid.nonfree_edges`). So robots are placed and moved in free cells,
+  ``E- ⊆ O* ⊆ E = S ⊆ E+``, and ``bounds`` is the map's extent.
 - ``solid`` (the region robots never enter) = ``S`` dilated like E+, merged exactly into
   polygons with holes (:mod:`visloc.maps.trace`): its boundary is E+, and free space that
   walls enclose (a bounded face of E+) is a hole, so it stays free. ``visloc env import``
@@ -353,7 +356,7 @@ class OccupancyGrid:
     def solid_rectangles(self, which: str = "outer") -> np.ndarray:
         """``(n, 4)`` ``[xmin, ymin, xmax, ymax]``: interior-disjoint rectangles whose union
         is the solid bounded by E+ (``"outer"``: robots never enter it) or by E-
-        (``"inner"``: the eroded occupied cells). Unlike the rings of E+, these pieces have
+        (``"inner"``: the sealed eroded occupied cells). Unlike the rings of E+, these pieces have
         no holes, so "a robot is never inside one of them" holds in free space that walls
         enclose."""
         mask, xs, ys = self._solid_mask(which)
@@ -580,8 +583,9 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
                      inner_margin: float = 0.0, outer_margin: float = 0.0,
                      inner_chords: int | None = None) -> Environment:
     """The :class:`Environment` of an occupancy grid (module docstring): obstacles = the
-    non-free cells as rectangles, ``E-`` = boundary of the occupied cells (shrunk by
-    ``inner_margin``), ``E+`` = boundary of the non-free cells (grown by ``outer_margin``);
+    non-free cells as rectangles, ``E-`` = boundary of the sealed occupied cells (shrunk by
+    ``inner_margin``) and ``inner_chords`` chords across them (default
+    :data:`GRID_CHORDS`), ``E+`` = boundary of the non-free cells (grown by ``outer_margin``);
     margins in metres, applied in whole cells (rounded up); ``solid`` = the grown non-free
     cells merged into polygons with holes (:meth:`OccupancyGrid.solid_polygons`), so that
     free space enclosed by walls stays free (a hole). The grid rides along as ``env.grid``
