@@ -26,15 +26,18 @@ closed occupied cells; margins are applied in whole cells, rounded up):
   cells (only outward), as maximal segments: unit cell edges between a cell in the set and
   one outside it, merged when collinear, adjacent and with the set on the same side (two
   cells touching at a corner stay apart). No marching squares, no pixel-centre contours.
-- ``E-`` (inner) = the boundary of ``O`` eroded by ``ceil(inner_margin / resolution)``
-  cells (only inward), merged the same way but also cut where the true obstacle rectangle
-  beside it changes, so that each inner segment lies in one obstacle polygon. Assumption:
-  an occupied cell is solid over its whole square.
-- The true obstacles ``E`` (what the simulator uses for the real visibility) are the
-  non-free cells ``S``, as rectangles: runs of non-free cells in a row, merged with
-  identical runs of the rows above (interior-disjoint simple polygons). So robots are
-  placed and moved in free cells, ``E- ⊆ O ⊆ E = S ⊆ E+``, and ``bounds`` is the map's
-  extent.
+- ``E-`` (inner) = the boundary of the sealed solid ``O*``: ``O`` eroded by
+  ``ceil(inner_margin / resolution)`` cells (only inward), with every 4-connected group of
+  other cells that holds no free cell (:func:`visloc.maps.chords.sealed_cells`), merged the
+  same way; and ``inner_chords`` chords across ``O*`` per place of its boundary
+  (:func:`visloc.maps.chords.ring_chords`). Assumption: an occupied cell is solid over its
+  whole square (then a line of sight between robots in free cells that meets ``O*`` meets
+  ``O``).
+- The true obstacles ``E`` are the non-free cells ``S``, as rectangles: runs of non-free
+  cells in a row, merged with identical runs of the rows above (interior-disjoint simple
+  polygons); the simulator tests lines of sight against the boundary of their union
+  (:meth:`OccupancyGrid.nonfree_edges`). So robots are placed and moved in free cells,
+  ``E- ⊆ O* ⊆ E = S ⊆ E+``, and ``bounds`` is the map's extent.
 - ``solid`` (the region robots never enter) = ``S`` dilated like E+, merged exactly into
   polygons with holes (:mod:`visloc.maps.trace`): its boundary is E+, and free space that
   walls enclose (a bounded face of E+) is a hole, so it stays free. ``visloc env import``
@@ -344,10 +347,16 @@ class OccupancyGrid:
         xs, ys = self._padded_xs_ys(k)
         return dilate(~self.free[::-1], k), xs, ys
 
+    def nonfree_edges(self) -> np.ndarray:
+        """The boundary of the union of the closed non-free cells (the true obstacles) as
+        maximal segments ``(m, 2, 2)`` (:func:`boundary_segments`): what the simulator's
+        lines of sight are tested against."""
+        return boundary_segments(~self.free[::-1], self.xs(), self.ys())
+
     def solid_rectangles(self, which: str = "outer") -> np.ndarray:
         """``(n, 4)`` ``[xmin, ymin, xmax, ymax]``: interior-disjoint rectangles whose union
         is the solid bounded by E+ (``"outer"``: robots never enter it) or by E-
-        (``"inner"``: the eroded occupied cells). Unlike the rings of E+, these pieces have
+        (``"inner"``: the sealed eroded occupied cells). Unlike the rings of E+, these pieces have
         no holes, so "a robot is never inside one of them" holds in free space that walls
         enclose."""
         mask, xs, ys = self._solid_mask(which)
@@ -365,7 +374,13 @@ class OccupancyGrid:
         if which == "outer":
             return self.outer_mask()
         if which == "inner":
-            return erode(self.occupied[::-1], self.inner_cells), self.xs(), self.ys()
+            from visloc.maps.chords import sealed_cells
+
+            cache = self.__dict__.setdefault("_polygons", {})
+            if "sealed" not in cache:
+                cache["sealed"] = sealed_cells(erode(self.occupied[::-1], self.inner_cells),
+                                               self.free[::-1])
+            return cache["sealed"], self.xs(), self.ys()
         raise ValueError(f"which: expected 'outer' or 'inner', got {which!r}")
 
     def solid_polygons(self, which: str = "outer") -> list[tuple[np.ndarray, ...]]:
@@ -425,10 +440,10 @@ def load_occupancy_grid(path: str | os.PathLike) -> OccupancyGrid:
 
 # ----------------------------------------------------------------------------- geometry
 
-#: Chords per merged occupied polygon added to a grid map's E- by default
-#: (:func:`cell_chords`; docs/occupancy.md has the measurements: small gains; off, so that
-#: E- stays the boundary of the occupied cells by default).
-GRID_CHORDS = 0
+#: A grid map's chords by default (``inner_chords``: each place of the sealed solid's
+#: boundary gets this many chords, :func:`visloc.maps.chords.ring_chords`; 0: none).
+#: docs/occupancy.md has the measurements.
+GRID_CHORDS = 1
 
 def _runs(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Maximal runs of equal non-zero values along each row of ``t`` ``(n, m)``.
@@ -564,36 +579,13 @@ def _cells(margin: float, resolution: float, field: str) -> int:
     return int(math.ceil(margin / resolution - 1e-9)) if margin > 0 else 0
 
 
-def cell_chords(polygons, count: int, max_vertices: int = 60) -> np.ndarray:
-    """The ``count`` longest vertex-to-vertex chords (not edges) of each polygon ``(exterior,
-    *holes)`` with at most ``max_vertices`` exterior vertices that lie inside it (shapely's
-    ``covers``: exact on these cell-corner coordinates), as segments ``(m, 2, 2)``."""
-    import shapely
-
-    out = []
-    for poly in polygons:
-        v = poly[0]
-        k = len(v)
-        if count <= 0 or k < 4 or k > max_vertices:
-            continue
-        g = shapely.Polygon(poly[0], poly[1:])
-        shapely.prepare(g)
-        i, j = np.triu_indices(k, 2)
-        keep = ~((i == 0) & (j == k - 1))
-        i, j = i[keep], j[keep]
-        order = np.argsort(-np.hypot(*(v[i] - v[j]).T), kind="stable")
-        segs = np.stack([v[i[order]], v[j[order]]], axis=1)
-        inside = shapely.covers(g, shapely.linestrings(segs))
-        out.append(segs[inside][:count])
-    return np.concatenate(out) if out else np.zeros((0, 2, 2))
-
-
 def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
                      inner_margin: float = 0.0, outer_margin: float = 0.0,
                      inner_chords: int | None = None) -> Environment:
     """The :class:`Environment` of an occupancy grid (module docstring): obstacles = the
-    non-free cells as rectangles, ``E-`` = boundary of the occupied cells (shrunk by
-    ``inner_margin``), ``E+`` = boundary of the non-free cells (grown by ``outer_margin``);
+    non-free cells as rectangles, ``E-`` = boundary of the sealed occupied cells (shrunk by
+    ``inner_margin``) and ``inner_chords`` chords across them (default
+    :data:`GRID_CHORDS`), ``E+`` = boundary of the non-free cells (grown by ``outer_margin``);
     margins in metres, applied in whole cells (rounded up); ``solid`` = the grown non-free
     cells merged into polygons with holes (:meth:`OccupancyGrid.solid_polygons`), so that
     free space enclosed by walls stays free (a hole). The grid rides along as ``env.grid``
@@ -603,24 +595,28 @@ def grid_environment(grid: OccupancyGrid, name: str | None = None, *,
     kout = _cells(outer_margin, r, "outer_margin")
     # Work with row 0 = the bottom of the map.
     nonfree = ~grid.free[::-1]
-    occupied = grid.occupied[::-1]
     xs, ys = grid.xs(), grid.ys()
-    rects, labels = rectangles(nonfree)
+    rects, _ = rectangles(nonfree)
     x_lo, x_hi = xs[rects[:, 2]], xs[rects[:, 3]]
     y_lo, y_hi = ys[rects[:, 0]], ys[rects[:, 1]]
     corners = np.stack([np.stack([x_lo, y_lo], 1), np.stack([x_hi, y_lo], 1),
                         np.stack([x_hi, y_hi], 1), np.stack([x_lo, y_hi], 1)], axis=1)
     obstacles = tuple(corners)
-    inner = boundary_segments(erode(occupied, kin), xs, ys, labels=np.maximum(labels, 0))
     if inner_chords is None:
         inner_chords = GRID_CHORDS
     if not (isinstance(inner_chords, int) and 0 <= inner_chords <= 100):
         raise UserError(f"inner_chords: expected a whole number from 0 to 100, got "
                         f"{inner_chords!r}")
     grid = replace(grid, inner_cells=kin, outer_cells=kout, inner_chords=inner_chords)
-    if inner_chords > 0:  # chords across the occupied solid (docs/occupancy.md)
-        inner = np.concatenate([inner, cell_chords(grid.solid_polygons("inner"),
-                                                   inner_chords)])
+    # E-: the boundary of the sealed solid, and chords across it (visloc.maps.chords)
+    sealed, _, _ = grid._solid_mask("inner")
+    inner = boundary_segments(sealed, xs, ys)
+    if inner_chords > 0:
+        from visloc.maps.chords import ring_chords
+        from visloc.maps.trace import lattice_rings
+
+        rings, _, _ = lattice_rings(sealed)
+        inner = np.concatenate([inner, ring_chords(sealed, rings, xs, ys, times=inner_chords)])
     outer = boundary_segments(*grid.outer_mask())
     stem = Path(grid.source).stem if grid.source else "grid"
     env = Environment(name=name or stem, bounds=grid.bounds, obstacles=obstacles,
