@@ -577,3 +577,17 @@ def test_docs_examples_run(tmp_path, monkeypatch, capsys):
     for cmd in commands:
         assert main(cmd.split()[1:]) == 0, cmd
     capsys.readouterr()
+
+
+@pytest.mark.parametrize("make", ["office_image", "lab_image"])
+def test_generated_floor_plans_are_deterministic_walled_grids(make, tmp_path):
+    from visloc.maps import occupancy
+
+    image = getattr(occupancy, make)
+    a, b, c = image(0), image(0), image(1)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert set(np.unique(a)) == {0, 205, 254}
+    assert (a[:10] == 205).all() and (a[10:14, 14:-14] == 0).all()  # unknown, then the wall
+    env = occupancy.grid_environment(occupancy.load_occupancy_grid(
+        occupancy.write_map(tmp_path / "m.yaml", a, 0.05)))
+    assert len(env.inner) and len(env.outer)

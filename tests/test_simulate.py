@@ -257,7 +257,7 @@ def test_grid_obstacle_edges_are_the_merged_cells():
     boundary, no seams): fewer edges than the rectangles', the same exact visibility for
     free positions, and the edges are E+ (zero outer margin), the geometry "not seen" and
     the prior assume."""
-    from visloc.core.crossings import pair_hits
+    from visloc.core.compiled.crossings import pair_hits
     from visloc.maps.occupancy import OccupancyGrid, grid_environment
 
     rng = np.random.default_rng(7)

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from visloc.core.rounding import JIT
+from visloc.core.compiled.rounding import JIT
 
 __all__ = ["COVER", "sealed_cells", "segment_in_cells", "ring_chords"]
 

@@ -65,7 +65,7 @@ __all__ = [
     "MapWarning", "MapInfo", "OccupancyGrid", "UNKNOWN_OCC", "read_map_yaml",
     "read_map_image", "cell_values", "load_occupancy_grid", "grid_environment",
     "load_occupancy_map", "boundary_segments", "rectangles", "dilate", "erode",
-    "warehouse_image", "write_map", "is_map_yaml",
+    "warehouse_image", "office_image", "lab_image", "write_map", "is_map_yaml",
 ]
 
 #: ``occ`` of the pixel value 205 that map savers write for unknown cells (non-negated).
@@ -684,10 +684,8 @@ def warehouse_image(width: int = 1000, height: int = 1700, seed: int = 0, *,
         raise ValueError(f"warehouse_image: needs at least 200 x 200 cells, got {width} x "
                          f"{height}")
     rng = np.random.default_rng(seed)
-    img = np.full((height, width), 205, dtype=np.uint8)
+    img = _walled(height, width, margin, wall)
     t, b, lft, rgt = margin, height - margin, margin, width - margin
-    img[t:b, lft:rgt] = 0
-    img[t + wall: b - wall, lft + wall: rgt - wall] = 254
     # interior walls: two horizontal, one vertical, with doors
     for frac in (0.35, 0.7):
         y0 = int(height * frac)
@@ -716,6 +714,83 @@ def warehouse_image(width: int = 1000, height: int = 1700, seed: int = 0, *,
                         img[y + depth: y + depth + 3, x + 5: x + length - 5] = 205
                 x += length + int(rng.integers(25, 45))
             y += int(rng.integers(45, 70))
+    return _ragged(img, rng, noise)
+
+
+def office_image(seed: int = 0, *, noise: float = 0.05) -> np.ndarray:
+    """A synthetic office floor grid image ``(300, 400)`` uint8 (20 x 15 m at 5 cm cells):
+    the outer wall of :func:`warehouse_image`, a corridor along the middle, four offices on
+    each side with a door each, two desks or cabinets in every office, ragged edges
+    (``noise`` as in :func:`warehouse_image`). Deterministic for a ``seed``."""
+    rng = np.random.default_rng(seed)
+    h, w, m, t = 300, 400, 14, 4
+    img = _walled(h, w, 10, 4)
+    cy0, cy1 = 130, 170  # the corridor's rows
+    img[cy0 - t:cy0, m:w - m] = 0
+    img[cy1:cy1 + t, m:w - m] = 0
+    xs = np.linspace(m, w - m, 5).astype(int)
+    for k in range(4):
+        a, b = xs[k], xs[k + 1]
+        if k:  # the wall between two offices, on both sides of the corridor
+            img[m:cy0, a - 2:a + 2] = 0
+            img[cy1:h - m, a - 2:a + 2] = 0
+        for wy0, wy1, side in ((cy0 - t, cy0, -1), (cy1, cy1 + t, 1)):
+            d = int(rng.integers(a + 10, b - 30))
+            img[wy0:wy1, d:d + 18] = 254  # the door
+            ry0, ry1 = (m + 10, cy0 - 20) if side < 0 else (cy1 + 20, h - m - 10)
+            for _ in range(2):  # a desk and a cabinet
+                dw, dh = int(rng.integers(15, 30)), int(rng.integers(8, 16))
+                x = int(rng.integers(a + 8, b - 8 - dw))
+                y = int(rng.integers(ry0, ry1 - dh))
+                img[y:y + dh, x:x + dw] = 0
+    return _ragged(img, rng, noise)
+
+
+def lab_image(seed: int = 0, *, furniture: int = 120, noise: float = 0.05) -> np.ndarray:
+    """A synthetic lab grid image ``(400, 400)`` uint8 (20 x 20 m at 5 cm cells): the outer
+    wall of :func:`warehouse_image`, 4 x 4 rooms with a door in each inner wall piece,
+    ``furniture`` solid blocks spread over the rooms, ragged edges (``noise`` as in
+    :func:`warehouse_image`). Deterministic for a ``seed``."""
+    rng = np.random.default_rng(seed)
+    h = w = 400
+    m = 14
+    img = _walled(h, w, 10, 4)
+    edges = np.linspace(m, w - m, 5).astype(int)
+    for e in edges[1:-1]:
+        img[m:h - m, e - 2:e + 2] = 0
+        img[e - 2:e + 2, m:w - m] = 0
+    rooms = [(edges[i], edges[i + 1], edges[j], edges[j + 1]) for i in range(4)
+             for j in range(4)]
+    for i in range(4):
+        for j in range(4):
+            x0, x1, y0, y1 = edges[i], edges[i + 1], edges[j], edges[j + 1]
+            if i < 3:  # a door in the east wall
+                d = int(rng.integers(y0 + 8, y1 - 28))
+                img[d:d + 18, x1 - 2:x1 + 2] = 254
+            if j < 3:  # a door in the south wall
+                d = int(rng.integers(x0 + 8, x1 - 28))
+                img[y1 - 2:y1 + 2, d:d + 18] = 254
+    for k in range(furniture):
+        x0, x1, y0, y1 = rooms[k % 16]
+        fw, fh = int(rng.integers(5, 20)), int(rng.integers(5, 20))
+        x = int(rng.integers(x0 + 6, x1 - 6 - fw))
+        y = int(rng.integers(y0 + 6, y1 - 6 - fh))
+        img[y:y + fh, x:x + fw] = 0
+    return _ragged(img, rng, noise)
+
+
+def _walled(height: int, width: int, margin: int, wall: int) -> np.ndarray:
+    """Unknown (205) around an outer wall (0) ``wall`` cells thick, ``margin`` cells in from
+    the image's edge, free (254) inside."""
+    img = np.full((height, width), 205, dtype=np.uint8)
+    img[margin:height - margin, margin:width - margin] = 0
+    img[margin + wall:height - margin - wall, margin + wall:width - margin - wall] = 254
+    return img
+
+
+def _ragged(img: np.ndarray, rng: np.random.Generator, noise: float) -> np.ndarray:
+    """Ragged edges, as in maps built from scans: a free cell beside an occupied one becomes
+    occupied with chance ``noise``, any other free cell with chance ``noise / 100``."""
     if noise > 0:
         occ = img == 0
         near = np.zeros_like(occ)
