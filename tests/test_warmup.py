@@ -291,3 +291,74 @@ def test_no_writable_cache_directory_compiles_without_the_cache(tmp_path):
     assert r.stdout == "False True\n"
     warnings = [line for line in r.stderr.splitlines() if "CacheWarning" in line]
     assert len(warnings) == 1 and "set NUMBA_CACHE_DIR to a writable directory" in warnings[0]
+
+
+# ----------------------------------------------------------------------------- literal flags
+
+def _literal(node) -> bool:
+    """A Python literal Numba would type as its own type (``True``, ``-1``, ``(-1, -1)``)."""
+    import ast
+
+    if isinstance(node, ast.UnaryOp) and isinstance(node.operand, ast.Constant):
+        node = node.operand
+    if isinstance(node, ast.Constant):
+        return isinstance(node.value, (bool, int))
+    if isinstance(node, ast.Tuple):
+        return any(_literal(e) for e in node.elts)
+    return False
+
+
+def _literal_calls(module, source: str | None = None) -> list[str]:
+    """Calls from a compiled function of ``module`` to another compiled function with a
+    literal bool or int argument (each distinct literal makes Numba compile the callee, and
+    its callees, once more)."""
+    import ast
+    import inspect
+
+    from numba.core.registry import CPUDispatcher
+
+    tree = ast.parse(inspect.getsource(module) if source is None else source)
+    found = []
+    for fn in tree.body:
+        if not (isinstance(fn, ast.FunctionDef)
+                and isinstance(getattr(module, fn.name, None), CPUDispatcher)):
+            continue
+        for node in ast.walk(fn):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                    and isinstance(getattr(module, node.func.id, None), CPUDispatcher)
+                    and any(_literal(a) for a in node.args)):
+                found.append(f"{module.__name__}:{node.lineno} {fn.name} calls "
+                             f"{node.func.id} with {ast.unparse(node)}")
+    return found
+
+
+def test_compiled_functions_pass_no_literal_flags():
+    """A compiled function passes flags and small ints to another one as typed values
+    (``visloc.core.rounding.TRUE``), not literals: ``f(x, True)`` and ``f(x, False)`` are two
+    compilations of ``f`` and of everything ``f`` passes the flag on to (a fresh install's
+    first run compiled the visibility model's kernels up to five times each)."""
+    import importlib
+    import pkgutil
+
+    from visloc.core.rounding import KERNEL_FOLDERS
+
+    found = []
+    for folder in KERNEL_FOLDERS:
+        package = importlib.import_module(f"visloc.{folder}")
+        for info in pkgutil.iter_modules(package.__path__):
+            found += _literal_calls(importlib.import_module(f"visloc.{folder}.{info.name}"))
+    assert found == []
+
+
+def test_the_literal_check_sees_a_literal_flag():
+    """The check above finds a literal flag where there is one, and only there."""
+    import types
+
+    from numba import njit
+
+    source = ("def f(x, flag):\n    return x + 1 if flag else x\n\n"
+              "def g(x):\n    return f(x, True) + f(x, (-1, 2)[0] > 0)\n")
+    module = types.ModuleType("visloc_probe")
+    exec(compile(source, "<probe>", "exec"), module.__dict__)
+    module.f, module.g = njit(module.f), njit(module.g)
+    assert _literal_calls(module, source) == ["visloc_probe:5 g calls f with f(x, True)"]

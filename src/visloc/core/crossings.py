@@ -65,7 +65,7 @@ def first_hit(ax, ay, bx, by, segs, geo, dims, start, items, stamp, gen, buf):
         r0 = cell(ylo - margin, y0, inv_h, ny)
         r1 = cell(yhi + margin, y0, inv_h, ny)
         for u in range(visit_column(cx, r0, r1, ay <= by, dims, start, items, stamp, gen, buf,
-                                    0)):
+                                    np.int64(0))):
             e = buf[u]
             r = meets_certified(ax, ay, bx, by, segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0],
                                 segs[e, 1, 1])
@@ -114,7 +114,7 @@ def _all_pairs_serial(pos, segs, geo, dims, start, items, out):
     n = pos.shape[0]
     stamp = np.zeros(segs.shape[0], np.int64)
     buf = np.empty(segs.shape[0], np.int64)
-    gen = 0
+    gen = np.int64(0)  # a value, not a literal (visloc.core.rounding.TRUE)
     for t in range((n + 1) // 2):
         gen = _rows(t, n, pos, segs, geo, dims, start, items, stamp, gen, buf, out)
 
@@ -126,7 +126,8 @@ def _all_pairs(pos, segs, geo, dims, start, items, out):
     for task in prange((n + 1) // 2):
         stamp = np.zeros(segs.shape[0], np.int64)
         buf = np.empty(segs.shape[0], np.int64)
-        _rows(np.int64(task), n, pos, segs, geo, dims, start, items, stamp, 0, buf, out)
+        _rows(np.int64(task), n, pos, segs, geo, dims, start, items, stamp, np.int64(0), buf,
+              out)
 
 
 #: Fewer queries (pairs) than this run on one thread.

@@ -27,7 +27,7 @@ from visloc.core import kernels
 from visloc.core.freespace import free_one
 from visloc.core.kernels import scatter
 from visloc.core.relaxed import exact_hull_one
-from visloc.core.rounding import INF, JIT
+from visloc.core.rounding import INF, JIT, NO
 
 __all__ = ["PriorForm", "fixpoint", "contract_prior", "NO_PRIOR"]
 
@@ -159,12 +159,12 @@ def _finish(boxes, predicted, I, J, sel, to_i, to_j, R1, R2, frozen, tol, region
     n = boxes.shape[0]
     new = scatter(boxes, I, J, sel, to_i, to_j, R1, R2)
     by_prior = _prior_moved(new, boxes, region, verts, starts, bbox, nearest)
-    nd = 0
+    nd = np.int64(0)  # int64 values, not literals (visloc.core.rounding.TRUE)
     for r in range(n):
         if not _is_empty(new[r]):
             continue
         # blame: the first applied result for r that is empty, else the first one
-        first, bad = -1, -1
+        first, bad = NO, NO
         for side in range(2):
             for q in range(sel.shape[0]):
                 k = sel[q]
@@ -245,11 +245,11 @@ def _finish_relaxed(boxes, predicted, I, J, sel, R1, R2, C1, C2, own_k, own_side
         if not frozen[r]:
             _relax_one(new[r], r, C1, C2, own_k, own_side, first, q[r], cut, live)
     by_prior = _prior_moved(new, boxes, region, verts, starts, bbox, nearest)
-    nd = 0
+    nd = np.int64(0)
     for r in range(n):
         if not _is_empty(new[r]):
             continue
-        fst, bad = -1, -1
+        fst, bad = NO, NO
         for t in range(first[r], first[r + 1]):
             k = own_k[t]
             if fst < 0:

@@ -29,16 +29,31 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from visloc.core.occlusion import halfplane as box_halfplane
 from visloc.core.occlusion import polygon as box_polygon
-from visloc.core.rounding import INF, JIT, TRIG_SLACK, add_dn, add_up, dn, mul_lo_hi, up
+from visloc.core.rounding import (
+    FALSE,
+    INF,
+    JIT,
+    TRIG_SLACK,
+    TRUE,
+    add_dn,
+    add_up,
+    dn,
+    mul_lo_hi,
+    up,
+)
 
 __all__ = ["cone_angles", "fov_pair"]
 
 _TWO_PI = 2.0 * math.pi
 _PI = math.pi
+#: The sides of :func:`_left_of` (int64 values, not literals: one compilation for both,
+#: :data:`visloc.core.rounding.TRUE`).
+_LEFT, _RIGHT = np.int64(1), np.int64(-1)
 #: Angular slack for the float constants: |fl(π) − π| < 1.3e-16 and |fl(2π) − 2π| < 2.5e-16.
 _PI_SLACK = 1e-15
 
@@ -134,11 +149,11 @@ def _in_cone(P, B, a, b, nearest, out):
     if lo0 > hi0 or lo1 > hi1:
         out[0, 0], out[0, 1], out[1, 0], out[1, 1] = INF, -INF, INF, -INF
         return
-    c0 = _left_of(a, 1, B, nearest)
-    c1 = _left_of(b, -1, B, nearest)
+    c0 = _left_of(a, _LEFT, B, nearest)
+    c1 = _left_of(b, _RIGHT, B, nearest)
     # the exact hull of the box cut by the two half-planes: hc4.polygon's floats (with its
     # third constraint absent), without allocations (visloc.core.occlusion.polygon)
-    r = box_polygon(lo0, hi0, lo1, hi1, c0, c1, c1, True, False, nearest)
+    r = box_polygon(lo0, hi0, lo1, hi1, c0, c1, c1, TRUE, FALSE, nearest)
     if r[0] > r[1] or r[2] > r[3] or r[0] != r[0] or r[2] != r[2]:
         out[0, 0], out[0, 1], out[1, 0], out[1, 1] = INF, -INF, INF, -INF
     else:
@@ -151,7 +166,7 @@ def _out_cone(P, B, a, b, nearest, out):
     the union of ``B ⊕`` (right of ray ``a``) and ``B ⊕`` (left of ray ``b``)."""
     acc0, acc1, acc2, acc3 = INF, -INF, INF, -INF
     for side in range(2):
-        c = _left_of(a, -1, B, nearest) if side == 0 else _left_of(b, 1, B, nearest)
+        c = _left_of(a, _RIGHT, B, nearest) if side == 0 else _left_of(b, _LEFT, B, nearest)
         r = box_halfplane(P[0, 0], P[0, 1], P[1, 0], P[1, 1], c[0], c[1], c[2], c[3], c[4],
                           nearest)
         if r[0] <= r[1] and r[2] <= r[3]:

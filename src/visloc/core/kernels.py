@@ -61,7 +61,7 @@ from visloc.core.index import grid_for
 from visloc.core.measured import bearing_cone, measured
 from visloc.core.occlusion import occlusion_pair, segment_scale, workspace
 from visloc.core.range import range_pair
-from visloc.core.rounding import INF, JIT, nan_max, nan_min
+from visloc.core.rounding import FALSE, INF, JIT, NO, TRUE, nan_max, nan_min
 from visloc.core.threads import use_threads
 
 __all__ = ["Model", "model_of", "OCCLUSION", "RANGE", "FOV", "RING", "BEARING", "ROW", "condition",
@@ -87,8 +87,9 @@ OCCLUSION, RANGE, FOV = 0, 1, 2
 RING, BEARING = 3, 4
 #: Columns of a table row: the kind, then up to three parameters.
 ROW = 4
-#: Which conditions of the table a call applies.
-_ALL, _SYMMETRIC, _DIRECTIONAL = 0, 1, 2
+#: Which conditions of the table a call applies (int64 values, not literals: one compilation
+#: of :func:`model_pair` for all three, :data:`visloc.core.rounding.TRUE`).
+_ALL, _SYMMETRIC, _DIRECTIONAL = np.int64(0), np.int64(1), np.int64(2)
 
 #: A compiled model: ``(table, inner, outer)`` (module docstring).
 Model = tuple
@@ -184,13 +185,13 @@ def _ring(X, Y, holds, lo, hi, nearest, scratch):
     """``lo <= |x_1 − x_2| <= hi`` (:mod:`visloc.core.measured`) by the range kernels: holds,
     ``<= hi`` then ``>= lo``; fails, the hull of ``<= lo`` and ``>= hi``."""
     if holds:
-        X1, Y1 = _range(X, Y, True, hi, nearest, scratch)
+        X1, Y1 = _range(X, Y, TRUE, hi, nearest, scratch)
         if lo > 0 and not _empty(X1):
-            X1, Y1 = _range(X1, Y1, False, lo, nearest, scratch)
+            X1, Y1 = _range(X1, Y1, FALSE, lo, nearest, scratch)
         return X1, Y1
-    X1, Y1 = _range(X, Y, False, hi, nearest, scratch)
+    X1, Y1 = _range(X, Y, FALSE, hi, nearest, scratch)
     if lo > 0:
-        A, B = _range(X, Y, True, lo, nearest, scratch)
+        A, B = _range(X, Y, TRUE, lo, nearest, scratch)
         X1, Y1 = _hull(X1, A), _hull(Y1, B)
     return X1, Y1
 
@@ -205,10 +206,10 @@ def condition(kind, holds, X, Y, ax, table, c, rd, occ, nearest, scratch, stats,
         prune = table[c, 1] != 0.0
         rounds = int(table[c, 2])
         if holds:
-            return occlusion_pair(X, Y, True, inner, inmax, gin[0], gin[1], gin[2], gin[3],
+            return occlusion_pair(X, Y, TRUE, inner, inmax, gin[0], gin[1], gin[2], gin[3],
                                   gin[4], use_index, ws_in[0], ws_in[1], ws_in[2], prune,
                                   rounds, nearest, stats, hints)
-        return occlusion_pair(X, Y, False, outer, outmax, gout[0], gout[1], gout[2], gout[3],
+        return occlusion_pair(X, Y, FALSE, outer, outmax, gout[0], gout[1], gout[2], gout[3],
                               gout[4], use_index, ws_out[0], ws_out[1], ws_out[2], prune,
                               rounds, nearest, stats, hints)
     if kind == RANGE:
@@ -270,7 +271,7 @@ def model_pair(X, Y, seen, which, table, cam, ax, rd, occ, nearest, scratch, sta
             kind = int(table[c, 0])
             if not _selected(kind, which, cam) or (kind != OCCLUSION and _empty(X1)):
                 continue
-            X1, Y1, _ = condition(kind, True, X1, Y1, ax, table, c, rd, occ, nearest, scratch,
+            X1, Y1, _ = condition(kind, TRUE, X1, Y1, ax, table, c, rd, occ, nearest, scratch,
                                   stats, hints)
         return X1, Y1, hints
     # not seen: hull of the union of the conditions' "fails"; the cheap conditions first (the
@@ -281,7 +282,7 @@ def model_pair(X, Y, seen, which, table, cam, ax, rd, occ, nearest, scratch, sta
         kind = int(table[c, 0])
         if not _selected(kind, which, cam):
             continue
-        R1, R2, hints = condition(kind, False, X, Y, ax, table, c, rd, occ, nearest, scratch,
+        R1, R2, hints = condition(kind, FALSE, X, Y, ax, table, c, rd, occ, nearest, scratch,
                                   stats, hints)
         if kind != OCCLUSION and R1 == X and R2 == Y:
             return X, Y, hints
@@ -309,20 +310,20 @@ def model_both(X, Y, seen, back, table, cam, ax, ay, rd, rdb, occ, nearest, scra
         return model_pair(X, Y, seen, _ALL, table, cam, ax, rd, occ, nearest, scratch, stats,
                           hints)
     if seen and back == 1:  # one pass of every condition, then the other's directional ones
-        X1, Y1, hints = model_pair(X, Y, True, _ALL, table, cam, ax, rd, occ, nearest,
+        X1, Y1, hints = model_pair(X, Y, TRUE, _ALL, table, cam, ax, rd, occ, nearest,
                                    scratch, stats, hints)
         if not _empty(X1):
-            Y1, X1, _ = model_pair(Y1, X1, True, _DIRECTIONAL, table, cam, ay, rdb, occ,
+            Y1, X1, _ = model_pair(Y1, X1, TRUE, _DIRECTIONAL, table, cam, ay, rdb, occ,
                                    nearest, scratch, stats, hints)
         return X1, Y1, hints
     if not seen and back == 0:  # F = the symmetric conditions' "fails", once
-        AX, AY, _ = model_pair(X, Y, False, _DIRECTIONAL, table, cam, ax, rd, occ, nearest,
+        AX, AY, _ = model_pair(X, Y, FALSE, _DIRECTIONAL, table, cam, ax, rd, occ, nearest,
                                scratch, stats, hints)
-        BY, BX, _ = model_pair(Y, X, False, _DIRECTIONAL, table, cam, ay, rdb, occ, nearest,
+        BY, BX, _ = model_pair(Y, X, FALSE, _DIRECTIONAL, table, cam, ay, rdb, occ, nearest,
                                scratch, stats, hints)
         if AX == X and AY == Y and BX == X and BY == Y:  # both cameras keep the boxes whole
             return X, Y, hints
-        FX, FY, hints = model_pair(X, Y, False, _SYMMETRIC, table, cam, ax, rd, occ, nearest,
+        FX, FY, hints = model_pair(X, Y, FALSE, _SYMMETRIC, table, cam, ax, rd, occ, nearest,
                                    scratch, stats, hints)
         X1 = _meet(_hull(FX, AX), _hull(FX, BX))
         Y1 = _meet(_hull(FY, AY), _hull(FY, BY))
@@ -333,18 +334,18 @@ def model_both(X, Y, seen, back, table, cam, ax, ay, rd, rdb, occ, nearest, scra
     # of sight, within range), so the other's "not seen" can only be its directional
     # conditions': the seen contraction, then those "fails" (a subset of its full "fails")
     if seen:
-        X1, Y1, hints = model_pair(X, Y, True, _ALL, table, cam, ax, rd, occ, nearest,
+        X1, Y1, hints = model_pair(X, Y, TRUE, _ALL, table, cam, ax, rd, occ, nearest,
                                    scratch, stats, hints)
         if _empty(X1):
             return X1, Y1, hints
-        Y2, X2, _ = model_pair(Y1, X1, False, _DIRECTIONAL, table, cam, ay, rdb, occ, nearest,
+        Y2, X2, _ = model_pair(Y1, X1, FALSE, _DIRECTIONAL, table, cam, ay, rdb, occ, nearest,
                                scratch, stats, hints)
     else:
-        Y1, X1, hints = model_pair(Y, X, True, _ALL, table, cam, ay, rdb, occ, nearest,
+        Y1, X1, hints = model_pair(Y, X, TRUE, _ALL, table, cam, ay, rdb, occ, nearest,
                                    scratch, stats, hints)
         if _empty(X1):
             return X1, Y1, hints
-        X2, Y2, _ = model_pair(X1, Y1, False, _DIRECTIONAL, table, cam, ax, rd, occ, nearest,
+        X2, Y2, _ = model_pair(X1, Y1, FALSE, _DIRECTIONAL, table, cam, ax, rd, occ, nearest,
                                scratch, stats, hints)
     if _empty(X2) or _empty(Y2):
         return _EMPTY, _EMPTY, hints
@@ -382,7 +383,7 @@ def _pairs_chunk(lo, hi, boxes, I, J, sel, seen, back, table, heads, params, inn
         i, j = I[k], J[k]
         X = (boxes[i, 0, 0], boxes[i, 0, 1], boxes[i, 1, 0], boxes[i, 1, 1])
         Y = (boxes[j, 0, 0], boxes[j, 0, 1], boxes[j, 1, 0], boxes[j, 1, 1])
-        rev = back[k] if has_back else -1
+        rev = back[k] if has_back else NO
         if cam:
             ax = (heads[i, 0], heads[i, 1])
             ay = (heads[j, 0], heads[j, 1])
@@ -392,7 +393,7 @@ def _pairs_chunk(lo, hi, boxes, I, J, sel, seen, back, table, heads, params, inn
                 rdb[c, 0], rdb[c, 1] = rd[c, 0], rd[c, 1]
             elif kp == 4:
                 rdb[c, 0], rdb[c, 1] = params[k, c, 2], params[k, c, 3]
-        h = (hints[k, 0], hints[k, 1]) if hints.shape[0] else (-1, -1)
+        h = (hints[k, 0], hints[k, 1]) if hints.shape[0] else (NO, NO)
         X1, Y1, h = model_both(X, Y, seen[k], rev, table, cam, ax, ay, rd, rdb, occ, nearest,
                                scratch, stats, h)
         if hints.shape[0]:
@@ -409,8 +410,8 @@ def _pairs_serial(boxes, I, J, sel, seen, back, table, heads, params, inner, out
     R1 = np.empty((p, 2, 2))
     R2 = np.empty((p, 2, 2))
     stats = np.zeros((1, 3), np.int64)
-    _pairs_chunk(0, p, boxes, I, J, sel, seen, back, table, heads, params, inner, outer, gin,
-                 gout, use_index, nearest, R1, R2, stats[0], hints)
+    _pairs_chunk(np.int64(0), p, boxes, I, J, sel, seen, back, table, heads, params, inner,
+                 outer, gin, gout, use_index, nearest, R1, R2, stats[0], hints)
     return R1, R2, stats
 
 
@@ -610,7 +611,7 @@ def _paper_pass(boxes, predicted, I, J, seen, table, heads, inner, outer, gin, g
         if cam:
             ax = (heads[i, 0], heads[i, 1])
         X1, Y1, _ = model_pair(X, Y, seen[k], _ALL, table, cam, ax, none, occ, nearest,
-                               scratch, stats, (-1, -1))
+                               scratch, stats, (NO, NO))
         stats[0] += 1
         if _empty(X1) or _empty(Y1):
             for r in (i, j):

@@ -25,7 +25,7 @@ from __future__ import annotations
 from numba import njit
 
 from visloc.core.fov import cone_angles
-from visloc.core.rounding import JIT, add_dn, add_up
+from visloc.core.rounding import FALSE, JIT, TRUE, add_dn, add_up
 
 __all__ = ["bearing_cone", "measured"]
 
@@ -43,7 +43,7 @@ def bearing_cone(axlo, axhi, lo, hi, holds, nearest):
     ``[axhi + lo, axlo + hi]`` (inward; ``a > b``: the axis is too uncertain to fail), by
     :func:`visloc.core.fov.cone_angles` with a zero half-angle."""
     if holds:
-        return cone_angles(add_dn(axlo, lo, nearest), add_up(axhi, hi, nearest), 0.0, True,
+        return cone_angles(add_dn(axlo, lo, nearest), add_up(axhi, hi, nearest), 0.0, TRUE,
                            nearest)
-    return cone_angles(add_dn(axlo, hi, nearest), add_up(axhi, lo, nearest), 0.0, False,
+    return cone_angles(add_dn(axlo, hi, nearest), add_up(axhi, lo, nearest), 0.0, FALSE,
                        nearest)

@@ -46,7 +46,7 @@ from numba import njit
 
 from visloc.core.geometry import orient_sign_scalar
 from visloc.core.index import cell, column_bounds, visit_column
-from visloc.core.rounding import INF, JIT, nan_max, nan_min
+from visloc.core.rounding import FALSE, INF, JIT, TRUE, nan_max, nan_min
 from visloc.core.ulp import (
     add_dn,
     add_up,
@@ -199,6 +199,9 @@ def polygon(x0, x1, y0, y1, c0, c1, c2, has1, has2, nearest):
 
 #: The empty box.
 _EMPTY = (INF, -INF, INF, -INF)
+#: No corner certified hidden (a corner mask), and the sign +1: int64 values, not literals
+#: (one compilation for every value, :data:`visloc.core.rounding.TRUE`).
+_NO_CORNERS, _PLUS = np.int64(0), np.int64(1)
 
 
 @njit(**JIT)
@@ -263,10 +266,10 @@ def _visible(A, B, ax, ay, bx, by, nearest):
     once the hull equals ``[A]`` the remaining pieces cannot change it (``min``/``max`` keep
     their first argument on ties, and an empty or NaN-low piece is skipped): the row stops
     there, with the same bits."""
-    z0 = orient_sign_scalar(ax, ay, bx, by, _vx(B, 0), _vy(B, 0))
-    z1 = orient_sign_scalar(ax, ay, bx, by, _vx(B, 1), _vy(B, 1))
-    z2 = orient_sign_scalar(ax, ay, bx, by, _vx(B, 2), _vy(B, 2))
-    z3 = orient_sign_scalar(ax, ay, bx, by, _vx(B, 3), _vy(B, 3))
+    z0 = orient_sign_scalar(ax, ay, bx, by, B[0], B[2])  # the vertices of _vx, _vy
+    z1 = orient_sign_scalar(ax, ay, bx, by, B[1], B[2])
+    z2 = orient_sign_scalar(ax, ay, bx, by, B[1], B[3])
+    z3 = orient_sign_scalar(ax, ay, bx, by, B[0], B[3])
     if z0 == 0 or z1 == 0 or z2 == 0 or z3 == 0:
         return A
     acc = _EMPTY
@@ -397,9 +400,9 @@ def _hidden(A, B, ax, ay, bx, by, nearest, cover):
         m1 = 0
         m2 = 0
         for a in range(4):
-            if not triv1 and _far_ok(B, ax, ay, a, sigma, sides, False):
+            if not triv1 and _far_ok(B, ax, ay, a, sigma, sides, FALSE):
                 m1 |= 1 << a
-            if not triv2 and _far_ok(B, bx, by, a, sigma, sides, True):
+            if not triv2 and _far_ok(B, bx, by, a, sigma, sides, TRUE):
                 m2 |= 1 << a
         if triv1:
             m1 |= 1 << 4
@@ -468,7 +471,7 @@ def _hidden(A, B, ax, ay, bx, by, nearest, cover):
         y0 = max(add_dn(ay, ml, nearest), A[2])
         y1 = min(add_up(ay, mh, nearest), A[3])
         acc = _join(acc, (x0, x1, y0, y1))
-    L = _orient_coef(ax, ay, bx, by, 1, nearest)
+    L = _orient_coef(ax, ay, bx, by, _PLUS, nearest)
     zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for si in range(2):
         sigma = 1 if si == 0 else -1
@@ -499,7 +502,7 @@ def _hidden(A, B, ax, ay, bx, by, nearest, cover):
 def hidden_one(Xr, Yr, ax, ay, bx, by, nearest, outr):
     """Hull of ``[Xr] ∩ P`` (``P`` the penumbra of ``[Yr]`` behind segment ``[a, b]``) into
     ``outr`` (boxes ``(2, 2)``)."""
-    _put(outr, _hidden(_box(Xr), _box(Yr), ax, ay, bx, by, nearest, False)[1])
+    _put(outr, _hidden(_box(Xr), _box(Yr), ax, ay, bx, by, nearest, FALSE)[1])
 
 
 # ----------------------------------------------------------------------------- candidates
@@ -559,7 +562,7 @@ def frame(X, Y, segmax):
     cy = 0.5 * (Y[3] + Y[2]) - 0.5 * (X[3] + X[2])
     same = (cx * cy) >= 0
     return (tol, (uxlo, uxhi, uylo, uyhi), (uxhi + tol, uxlo - tol, uyhi + tol, uylo - tol),
-            _axis(X, Y, tol, True, same), _axis(X, Y, tol, False, same))
+            _axis(X, Y, tol, TRUE, same), _axis(X, Y, tol, FALSE, same))
 
 
 @njit(**JIT)
@@ -642,7 +645,7 @@ def _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen, ids, from_y
                 n += 1
                 if hidden:
                     covered |= _hidden(A, B, segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0],
-                                       segs[k, 1, 1], nearest, True)[0]
+                                       segs[k, 1, 1], nearest, TRUE)[0]
                     if covered == 15:
                         return n, False, covered
         return n, True, covered
@@ -664,7 +667,7 @@ def _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen, ids, from_y
             ids[n] = k
             n += 1
             if hidden:
-                covered |= _hidden(A, B, ax, ay, bx, by, nearest, True)[0]
+                covered |= _hidden(A, B, ax, ay, bx, by, nearest, TRUE)[0]
                 if covered == 15:
                     return n, False, covered
     for t in range(tiny.shape[0]):
@@ -678,7 +681,7 @@ def _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen, ids, from_y
         ids[n] = k
         n += 1
         if hidden:
-            covered |= _hidden(A, B, ax, ay, bx, by, nearest, True)[0]
+            covered |= _hidden(A, B, ax, ay, bx, by, nearest, TRUE)[0]
             if covered == 15:
                 return n, False, covered
     return n, True, covered
@@ -714,8 +717,8 @@ def query(X, Y, segs, geo, dims, start, items, tiny, stamp, gen, out):
     """
     x, y = _box(X), _box(Y)
     fr = frame(x, y, segment_scale(segs))
-    return _walk(x, y, fr, segs, geo, dims, start, items, tiny, stamp, gen, out, False, False,
-                 x, y, True)[0]
+    return _walk(x, y, fr, segs, geo, dims, start, items, tiny, stamp, gen, out, FALSE, FALSE,
+                 x, y, TRUE)[0]
 
 
 @njit(**JIT)
@@ -761,7 +764,7 @@ def _phase_one(A, B, segs, ids, n, visible, reverse, nearest):
     result is reported as such); the order of the segments changes no value
     (intersection is min/max)."""
     if not visible:
-        return _hidden_phase(A, B, segs, ids, n, reverse, nearest, 0, False)
+        return _hidden_phase(A, B, segs, ids, n, reverse, nearest, _NO_CORNERS, FALSE)
     out = A
     for i in range(n):
         k = ids[n - 1 - i] if reverse else ids[i]
@@ -793,7 +796,7 @@ def _hidden_phase(A, B, segs, ids, n, reverse, nearest, covered, tested):
             return A, rows
         k = ids[n - 1 - i] if reverse else ids[i]
         covered |= _hidden(A, B, segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0], segs[k, 1, 1],
-                           nearest, True)[0]
+                           nearest, TRUE)[0]
         rows += 1
     if covered == 15:
         return A, rows
@@ -801,7 +804,7 @@ def _hidden_phase(A, B, segs, ids, n, reverse, nearest, covered, tested):
     for i in range(n):
         k = ids[n - 1 - i] if reverse else ids[i]
         acc = _join(acc, _hidden(A, B, segs[k, 0, 0], segs[k, 0, 1], segs[k, 1, 0],
-                                 segs[k, 1, 1], nearest, False)[1])
+                                 segs[k, 1, 1], nearest, FALSE)[1])
         rows += 1
         if _is_box(acc, A):
             break  # the union already covers [A]
@@ -824,7 +827,7 @@ def _hint_covers(A, B, X, Y, fr, segs, h, nearest):
     ax, ay, bx, by = segs[h, 0, 0], segs[h, 0, 1], segs[h, 1, 0], segs[h, 1, 1]
     if not _keep(X, Y, ax, ay, bx, by, fr):
         return False
-    return _hidden(A, B, ax, ay, bx, by, nearest, True)[0] == 15
+    return _hidden(A, B, ax, ay, bx, by, nearest, TRUE)[0] == 15
 
 
 @njit(**JIT)
@@ -864,13 +867,13 @@ def occlusion_pair(X, Y, visible, segs, smax, geo, dims, start, items, tiny, use
             h1 = -1
             gen[0] += 1
             n, complete, cov = _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp,
-                                     gen[0], ids, True, True, X, Y, nearest)
+                                     gen[0], ids, TRUE, TRUE, X, Y, nearest)
             stats[1] += n
             stats[2] += n
             if cov == 15:
                 h1 = ids[n - 1]
             else:  # the list is complete: the rows decide, from [Y]'s side
-                X1, r = _hidden_phase(X, Y, segs, ids, n, False, nearest, cov, True)
+                X1, r = _hidden_phase(X, Y, segs, ids, n, FALSE, nearest, cov, TRUE)
                 stats[2] += r
             if _is_empty(X1):
                 return _EMPTY, _EMPTY, (h1, h2)
@@ -879,19 +882,19 @@ def occlusion_pair(X, Y, visible, segs, smax, geo, dims, start, items, tiny, use
             return X1, Y, (h1, h2)
         h2 = -1
         if complete:  # listed from [Y]'s side: now from [X1]'s (the other end)
-            Y1, r = _hidden_phase(Y, X1, segs, ids, n, True, nearest, 0, False)
+            Y1, r = _hidden_phase(Y, X1, segs, ids, n, TRUE, nearest, _NO_CORNERS, FALSE)
             stats[2] += r
         else:
             gen[0] += 1
             n, complete, cov = _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp,
-                                     gen[0], ids, False, True, Y, X1, nearest)
+                                     gen[0], ids, FALSE, TRUE, Y, X1, nearest)
             stats[1] += n
             stats[2] += n
             Y1 = Y
             if cov == 15:
                 h2 = ids[n - 1]
             else:
-                Y1, r = _hidden_phase(Y, X1, segs, ids, n, False, nearest, cov, True)
+                Y1, r = _hidden_phase(Y, X1, segs, ids, n, FALSE, nearest, cov, TRUE)
                 stats[2] += r
         if _is_empty(Y1):
             return _EMPTY, _EMPTY, (h1, h2)
@@ -902,19 +905,19 @@ def occlusion_pair(X, Y, visible, segs, smax, geo, dims, start, items, tiny, use
             ids[k] = k
     elif use_index:
         gen[0] += 1
-        n = _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen[0], ids, False,
-                  False, X, Y, nearest)[0]
+        n = _walk(X, Y, fr, segs, geo, dims, start, items, tiny, stamp, gen[0], ids, FALSE,
+                  FALSE, X, Y, nearest)[0]
     else:
         n = _scan(X, Y, segs, fr, ids)
     stats[1] += n
     A, B = X, Y
     X1, Y1 = X, Y
     for _ in range(max(1, rounds)):
-        X1, r = _phase_one(A, B, segs, ids, n, visible, True, nearest)
+        X1, r = _phase_one(A, B, segs, ids, n, visible, TRUE, nearest)
         stats[2] += r
         if _is_empty(X1):
             break
-        Y1, r = _phase_one(B, X1, segs, ids, n, visible, False, nearest)
+        Y1, r = _phase_one(B, X1, segs, ids, n, visible, FALSE, nearest)
         stats[2] += r
         if _is_empty(Y1):
             break

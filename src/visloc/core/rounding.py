@@ -25,7 +25,8 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 __all__ = [
-    "INF", "ORIENT_ERRBOUND", "TINY", "JIT", "KERNEL_FOLDERS", "disk_cache_available",
+    "INF", "ORIENT_ERRBOUND", "TINY", "JIT", "TRUE", "FALSE", "NO", "KERNEL_FOLDERS",
+    "disk_cache_available",
     "rounds_to_nearest", "dn", "up", "next_dn",
     "next_up", "add_dn",
     "add_up", "mul_lo_hi", "min_product", "div_lo_hi", "cos_lo_hi", "sin_lo_hi", "TRIG_SLACK",
@@ -81,6 +82,15 @@ def disk_cache_available() -> bool:
 #: can be written: :func:`disk_cache_available`), no fast-math (see above), NumPy's error
 #: model (division by zero gives inf/nan rather than raising).
 JIT = dict(cache=disk_cache_available(), error_model="numpy", nogil=True, fastmath=False)
+
+#: ``True`` and ``False`` for the flags one compiled function passes to another. Numba types
+#: the literals ``True`` and ``False`` as two distinct types and compiles the callee, and
+#: every callee it passes the flag on to, once for each; NumPy booleans are values of one
+#: type, ``bool``: one compilation serves both (the same code, the same results). Likewise
+#: the kernels pass ints as ``numpy.int64`` values, not literals (:data:`NO`).
+TRUE, FALSE = np.bool_(True), np.bool_(False)
+#: ``-1`` ("none": no segment, no reading) as an int64 value, not a literal (see :data:`TRUE`).
+NO = np.int64(-1)
 
 _ONE = np.float64(1.0)
 _THREE = np.float64(3.0)
@@ -238,10 +248,10 @@ def div_lo_hi(alo, ahi, blo, bhi):
     """``[a] / [b]``, one ulp outward; the whole line where ``0 ∈ [b]``."""
     if blo <= 0 and bhi >= 0:
         return -INF, INF
-    lo = min(min(_quotient(alo, blo, True), _quotient(alo, bhi, True)),
-             min(_quotient(ahi, blo, True), _quotient(ahi, bhi, True)))
-    hi = max(max(_quotient(alo, blo, False), _quotient(alo, bhi, False)),
-             max(_quotient(ahi, blo, False), _quotient(ahi, bhi, False)))
+    lo = min(min(_quotient(alo, blo, TRUE), _quotient(alo, bhi, TRUE)),
+             min(_quotient(ahi, blo, TRUE), _quotient(ahi, bhi, TRUE)))
+    hi = max(max(_quotient(alo, blo, FALSE), _quotient(alo, bhi, FALSE)),
+             max(_quotient(ahi, blo, FALSE), _quotient(ahi, bhi, FALSE)))
     return dn(lo), up(hi)
 
 

@@ -55,7 +55,7 @@ from numba import njit
 from visloc.core.crossings import hits_any, pair_hits
 from visloc.core.geometry import orient_sign_scalar
 from visloc.core.index import cell, grid_for, visit_column
-from visloc.core.rounding import JIT
+from visloc.core.rounding import JIT, TRUE
 from visloc.maps.environment import Environment
 
 #: The sensor error models (``errors=``): see the module docstring.
@@ -136,7 +136,8 @@ def _point_free(px, py, c, segs, geo, dims, start, items, stamp, gen, buf):
     c0, c1, r0, r1 = _box_cells(px - c - mu, px + c + mu, py - c - mu, py + c + mu, geo, dims)
     gen += 1
     for cx in range(c0, c1 + 1):
-        for u in range(visit_column(cx, r0, r1, True, dims, start, items, stamp, gen, buf, 0)):
+        for u in range(visit_column(cx, r0, r1, TRUE, dims, start, items, stamp, gen, buf,
+                                    np.int64(0))):
             e = buf[u]
             if not (_point_segment_dist(px, py, segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0],
                                         segs[e, 1, 1]) >= c):
@@ -146,7 +147,8 @@ def _point_free(px, py, c, segs, geo, dims, start, items, stamp, gen, buf):
     cy = cell(py, geo[1], geo[3], dims[1])
     crossings = 0
     for cx in range(cell(px - mu, geo[0], geo[3], dims[0]), dims[0]):
-        for u in range(visit_column(cx, cy, cy, True, dims, start, items, stamp, gen, buf, 0)):
+        for u in range(visit_column(cx, cy, cy, TRUE, dims, start, items, stamp, gen, buf,
+                                    np.int64(0))):
             e = buf[u]
             x1, y1, x2, y2 = segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0], segs[e, 1, 1]
             if (y1 > py) != (y2 > py):
@@ -162,7 +164,7 @@ def _admissible(P, bounds, c, segs, geo, dims, start, items):
     ok = np.empty(P.shape[0], np.bool_)
     stamp = np.zeros(segs.shape[0], np.int64)
     buf = np.empty(segs.shape[0], np.int64)
-    gen = 0
+    gen = np.int64(0)  # a value, not a literal (visloc.core.rounding.TRUE)
     for k in range(P.shape[0]):
         px, py = P[k, 0], P[k, 1]
         ok[k] = (px >= bounds[0] + c and px <= bounds[2] - c and py >= bounds[1] + c
@@ -189,8 +191,8 @@ def _path_clear(A, B, c, segs, geo, dims, start, items):
                                     min(ay, by) - c - mu, max(ay, by) + c + mu, geo, dims)
         gen += 1
         for cx in range(c0, c1 + 1):
-            for u in range(visit_column(cx, r0, r1, True, dims, start, items, stamp, gen, buf,
-                                        0)):
+            for u in range(visit_column(cx, r0, r1, TRUE, dims, start, items, stamp, gen, buf,
+                                        np.int64(0))):
                 e = buf[u]
                 ex, ey, fx, fy = segs[e, 0, 0], segs[e, 0, 1], segs[e, 1, 0], segs[e, 1, 1]
                 cross = (orient_sign_scalar(ax, ay, bx, by, ex, ey)
