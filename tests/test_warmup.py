@@ -338,7 +338,8 @@ def test_compiled_functions_pass_no_literal_flags():
     """A compiled function passes flags and small ints to another one as typed values
     (``visloc.core.compiled.rounding.TRUE``), not literals: ``f(x, True)`` and
     ``f(x, False)`` are two compilations of ``f`` and of everything ``f`` passes the flag
-    on to (a fresh install's first run compiled the visibility model's kernels up to five times each)."""
+    on to (a fresh install's first run compiled the visibility model's kernels up to five
+    times each)."""
     import importlib
     import pkgutil
 
