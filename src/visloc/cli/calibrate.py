@@ -36,11 +36,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Measure, on a run of the MRCLAM dataset (its directory; a log holds no "
                     "true headings), the smallest bounds that hold on the steps 'visloc "
                     "import mrclam' makes of it: odometry (a, e), the heading excursion "
-                    "within a step, the camera's half-angle and range, the bearing and range "
-                    "errors; each printed with how much of the data it covers, then times "
-                    "1 + --margin into --out (the 'bounds' that import --bounds and track "
-                    "--bounds read). Also checks the direction of every true chord against "
-                    "the displacement the estimator predicts.")
+                    "within a step, the direction-free displacement error (how far a true "
+                    "chord leaves the displacement box of the others), the camera's "
+                    "half-angle and range, the bearing and range errors; each printed with "
+                    "how much of the data it covers, then times 1 + --margin into --out "
+                    "(the 'bounds' that import --bounds and track --bounds read). Also "
+                    "checks the direction of every true chord against the displacement the "
+                    "estimator predicts.")
     p.add_argument("directory", metavar="DIR|LOG",
                    help="the MRCLAM run's directory; or a visloc log with truth (then only "
                         "the odometry bounds and the direction check of its own bounds)")
@@ -78,6 +80,14 @@ def report_lines(c: dict) -> list[str]:
                  f"{math.degrees(hm['with_margin']):.3g} deg; heading error = compass "
                  f"{math.degrees(c['compass_error']):g} deg + it = "
                  f"{math.degrees(c['heading_error']):.3g} deg")
+    b = c["displacement_error"]
+    if b["value"] is not None:
+        q = b["quantiles"]
+        lines.append(f"displacement error (direction-free, the chord's L-infinity distance from "
+                     f"the box of e, a, h times {1 + m:g}): {1000 * b['value']:.3g} mm per step "
+                     f"covers {b['covered']:g} of {b['samples']}; 99%: "
+                     f"{1000 * q['0.99']:.3g}, 99.9%: {1000 * q['0.999']:.3g}; times "
+                     f"{1 + m:g}: {1000 * b['with_margin']:.3g} mm")
     for key, unit, scale in (("camera_half_angle", "deg", 180 / math.pi),
                              ("camera_range", "m", 1.0),
                              ("bearing_error", "deg", 180 / math.pi),
@@ -97,18 +107,20 @@ def report_lines(c: dict) -> list[str]:
             text += f"; {b['beyond']} detections beyond it (wrong readings)"
         lines.append(text)
     d = c["direction"]
-    lines.append(f"direction: {d['outside_box']} of {d['samples']} true chords outside the "
-                 f"displacement box the estimator adds (largest "
-                 f"{1000 * d['largest_outside_box']:.3g} mm), {d['outside_sector']} outside "
-                 f"the exact sector, {d['outside_length']} outside [d]")
+    lines.append(f"direction: {d['outside_model']} of {d['samples']} true chords outside the "
+                 f"displacement box the estimator adds (b = "
+                 f"{1000 * d['displacement_error']:.3g} mm); without b {d['outside_box']} "
+                 f"outside it (largest {1000 * d['largest_outside_box']:.3g} mm), "
+                 f"{d['outside_sector']} outside the exact sector, {d['outside_length']} "
+                 f"outside [d]")
     for row in d["by_chord_length"]:
         if row["samples"]:
             to = "" if row["chord_to"] is None else f"{1000 * row['chord_to']:g}"
             lines.append(f"  chords {1000 * row['chord_from']:g}-{to} mm: "
-                         f"{row['outside_box']} of {row['samples']} outside the box, "
-                         f"{row['outside_sector']} outside the sector")
+                         f"{row['outside_box']} of {row['samples']} outside the box without "
+                         f"b, {row['outside_sector']} outside the sector")
     grown = ", ".join(f"a = {100 * g['a']:.3g} cm: {g['outside_box']}" for g in d["grown_a"])
-    lines.append(f"  growing a: {grown} outside the box")
+    lines.append(f"  growing a instead (b = 0): {grown} outside the box")
     return lines
 
 
@@ -122,10 +134,13 @@ def log_report_lines(c: dict) -> list[str]:
                      f"e = {ch['with_margin']['e']:.3g}, a = "
                      f"{100 * ch['with_margin']['a']:.3g} cm")
     lines.append(f"the log's own bounds (e = {d['e']:g}, a = {100 * d['a']:.3g} cm, h = "
-                 f"{math.degrees(d['heading_error']):.3g} deg): {d['outside_length']} of "
+                 f"{math.degrees(d['heading_error']):.3g} deg, b = "
+                 f"{1000 * d['displacement_error']:.3g} mm): {d['outside_length']} of "
                  f"{d['samples']} true chords outside [d], {d['outside_sector']} outside the "
-                 f"sector, {d['outside_box']} outside the displacement box (largest "
-                 f"{1000 * d['largest_outside_box']:.3g} mm)")
+                 f"sector, {d['outside_model']} outside the displacement box (without b "
+                 f"{d['outside_box']}, largest {1000 * d['largest_outside_box']:.3g} mm: the "
+                 f"smallest b for these e, a, h is "
+                 f"{1000 * d['smallest_displacement_error']:.3g} mm)")
     lines.append("the camera bounds need the true headings, which a log does not hold: "
                  "calibrate the dataset's directory for them")
     return lines

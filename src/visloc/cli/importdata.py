@@ -20,6 +20,9 @@ BOUND_OPTIONS = {
     "distance_error": ("--distance-error", "E", 1.0, "relative odometry bound e"),
     "distance_absolute_error": ("--distance-absolute-error", "METRES", 1.0,
                                 "absolute odometry bound a per step"),
+    "displacement_error": ("--displacement-error", "METRES", 1.0,
+                           "direction-free displacement bound b per step and axis (default "
+                           "0 when --bounds does not give it)"),
     "heading_margin": ("--heading-margin", "DEGREES", math.pi / 180,
                        "heading excursion within a step, added to the compass bound"),
     "camera_half_angle": ("--camera-half-angle", "DEGREES", math.pi / 180,
@@ -99,6 +102,7 @@ def import_bounds(args: argparse.Namespace):
         given = getattr(args, key)
         if given is not None:
             values[key] = given * scale
+    values.setdefault("displacement_error", 0.0)  # a bounds file of before it: b = 0
     missing = [BOUND_OPTIONS[k][0] for k in BOUND_OPTIONS if k not in values]
     if missing:
         raise UserError(f"no {', '.join(missing)}: give --bounds (visloc calibrate --out) "

@@ -14,6 +14,13 @@ A heading may also be read as an interval ``[lo, hi]`` (``(n, 2)`` instead of ``
 chord of a step during which the robot turned has its direction in the hull of the headings
 read at its start and end (DESIGN section 10, "Turning within a step"), so ``θ ∈ [lo - h,
 hi + h]``; ``[θ~, θ~]`` gives the very bounds of the number ``θ~``.
+
+A direction-free part ``b`` (``displacement_error``, metres per step per axis, default 0: the
+paper's model) covers a displacement that is not along the heading at all: the true
+displacement is ``Δ = d (cos θ, sin θ) + ν``, ``|ν_x|, |ν_y| <= b``, so ``Δ ∈ [d] (cos [θ],
+sin [θ]) + [-b, b]²`` (e.g. a tracked point off the wheels' axis, which moves sideways when
+the robot turns in place, or the position noise of the truth the bounds were measured with).
+``b = 0`` leaves every box bit for bit as without it.
 """
 
 from __future__ import annotations
@@ -64,8 +71,9 @@ def check_headings(value, n: int) -> np.ndarray:
 
 class MotionModel:
     """Bounded odometry and compass errors: ``distance_error`` ``e`` (relative, default 1 %),
-    ``heading_error`` ``h`` (radians, default 1°) and ``distance_absolute_error`` ``a``
-    (metres per step, default 0).
+    ``heading_error`` ``h`` (radians, default 1°), ``distance_absolute_error`` ``a``
+    (metres per step, default 0) and ``displacement_error`` ``b`` (metres per step and axis,
+    direction-free, default 0).
 
     Examples
     --------
@@ -80,7 +88,7 @@ class MotionModel:
     """
 
     def __init__(self, distance_error: float = 0.01, heading_error: float = math.radians(1.0),
-                 distance_absolute_error: float = 0.0):
+                 distance_absolute_error: float = 0.0, displacement_error: float = 0.0):
         if not 0 <= distance_error < 1:
             raise ValueError(f"distance_error: expected 0 <= e < 1, got {distance_error}")
         if not 0 <= heading_error < math.pi:
@@ -88,9 +96,13 @@ class MotionModel:
         if not (0 <= distance_absolute_error and math.isfinite(distance_absolute_error)):
             raise ValueError(f"distance_absolute_error: expected a finite a >= 0 metres, got "
                              f"{distance_absolute_error}")
+        if not (0 <= displacement_error and math.isfinite(displacement_error)):
+            raise ValueError(f"displacement_error: expected a finite b >= 0 metres, got "
+                             f"{displacement_error}")
         self.distance_error = float(distance_error)
         self.heading_error = float(heading_error)
         self.distance_absolute_error = float(distance_absolute_error)
+        self.displacement_error = float(displacement_error)
 
     def headings(self, headings: np.ndarray) -> np.ndarray:
         """The heading intervals ``[θ~ - h, θ~ + h]`` ``(n, 2)`` of headings ``(n,)``, or
@@ -112,8 +124,8 @@ class MotionModel:
                           rounds_to_nearest()).reshape(d.shape + (2,))
 
     def displacement(self, distances: np.ndarray, headings: np.ndarray) -> np.ndarray:
-        """The displacement boxes ``[d] (cos [θ], sin [θ])`` ``(n, 2, 2)`` of one step;
-        ``headings`` ``(n,)`` (``[θ] = [θ~ - h, θ~ + h]``) or ``(n, 2)`` intervals
+        """The displacement boxes ``[d] (cos [θ], sin [θ]) + [-b, b]²`` ``(n, 2, 2)`` of one
+        step; ``headings`` ``(n,)`` (``[θ] = [θ~ - h, θ~ + h]``) or ``(n, 2)`` intervals
         (``[θ] = [lo - h, hi + h]``)."""
         d = np.ascontiguousarray(distances, dtype=np.float64)
         if np.any(d < 0):
@@ -122,9 +134,25 @@ class MotionModel:
         if th.ndim == 2:
             return _displacement_hulls(d, th, self.distance_error,
                                        self.distance_absolute_error, self.heading_error,
-                                       rounds_to_nearest())
+                                       self.displacement_error, rounds_to_nearest())
         return _displacement(d, th, self.distance_error, self.distance_absolute_error,
-                             self.heading_error, rounds_to_nearest())
+                             self.heading_error, self.displacement_error, rounds_to_nearest())
+
+    def excess(self, distances: np.ndarray, headings: np.ndarray,
+               displacements: np.ndarray) -> np.ndarray:
+        """How far each displacement ``(..., 2)`` lies outside its box :meth:`displacement`
+        (measured ``distances`` ``(...)``, ``headings`` ``(...)`` or ``(..., 2)``): the
+        L-infinity distance ``max over axes of max(lo - Δ, Δ - hi, 0)`` (0 inside; NaN where
+        ``Δ`` is NaN). Not rounded (a measurement): the smallest ``displacement_error`` for
+        which the grown box holds ``Δ`` is this distance plus the model's own ``b``, within
+        rounding."""
+        d = np.asarray(distances, dtype=np.float64)
+        th = np.asarray(headings, dtype=np.float64)
+        flat = th.reshape(-1, 2) if th.ndim == d.ndim + 1 else th.reshape(-1)
+        box = self.displacement(d.reshape(-1), flat).reshape(d.shape + (2, 2))
+        delta = np.asarray(displacements, dtype=np.float64)
+        out = np.maximum(np.maximum(box[..., 0] - delta, delta - box[..., 1]), 0.0)
+        return out.max(axis=-1)  # NaN propagates
 
 
 _warm = False
@@ -178,17 +206,28 @@ def _distances(d, e, a, nearest):
 
 
 @njit(**JIT)
-def _displacement(d, th, e, a, h, nearest):
-    """``[d] (cos [θ], sin [θ])`` per robot: ``[d]`` of :func:`_distance`,
+def _polar(dlo, dhi, tlo, thi, b, nearest, out):
+    """``out`` ``(2, 2)`` := ``[dlo, dhi] (cos, sin)([tlo, thi]) + [-b, b]²``, outward-rounded
+    (``b = 0``: the box without the direction-free part, bit for bit)."""
+    clo, chi = _r.cos_lo_hi(tlo, thi)
+    slo, shi = _r.sin_lo_hi(tlo, thi)
+    out[0, 0], out[0, 1] = _r.mul_lo_hi(dlo, dhi, clo, chi)
+    out[1, 0], out[1, 1] = _r.mul_lo_hi(dlo, dhi, slo, shi)
+    if b > 0.0:
+        for c in range(2):
+            out[c, 0] = _r.add_dn(out[c, 0], -b, nearest)
+            out[c, 1] = _r.add_up(out[c, 1], b, nearest)
+
+
+@njit(**JIT)
+def _displacement(d, th, e, a, h, b, nearest):
+    """``[d] (cos [θ], sin [θ]) + [-b, b]²`` per robot: ``[d]`` of :func:`_distance`,
     ``[θ] = [θ~ - h, θ~ + h]``, every bound outward-rounded."""
     out = np.empty((d.shape[0], 2, 2))
     for i in range(d.shape[0]):
         dlo, dhi = _distance(d[i], e, a, nearest)
         tlo, thi = _heading(th[i], h, nearest)
-        clo, chi = _r.cos_lo_hi(tlo, thi)
-        slo, shi = _r.sin_lo_hi(tlo, thi)
-        out[i, 0, 0], out[i, 0, 1] = _r.mul_lo_hi(dlo, dhi, clo, chi)
-        out[i, 1, 0], out[i, 1, 1] = _r.mul_lo_hi(dlo, dhi, slo, shi)
+        _polar(dlo, dhi, tlo, thi, b, nearest, out[i])
     return out
 
 
@@ -207,7 +246,7 @@ def _heading_hulls(th, h, nearest):
 
 
 @njit(**JIT)
-def _displacement_hulls(d, th, e, a, h, nearest):
+def _displacement_hulls(d, th, e, a, h, b, nearest):
     """:func:`_displacement` with heading intervals ``th`` ``(n, 2)``: ``[θ] = [lo - h,
     hi + h]`` (DESIGN section 10: the chord's direction is in the hull of the step's
     headings)."""
@@ -215,8 +254,5 @@ def _displacement_hulls(d, th, e, a, h, nearest):
     for i in range(d.shape[0]):
         dlo, dhi = _distance(d[i], e, a, nearest)
         tlo, thi = _heading_hull(th[i, 0], th[i, 1], h, nearest)
-        clo, chi = _r.cos_lo_hi(tlo, thi)
-        slo, shi = _r.sin_lo_hi(tlo, thi)
-        out[i, 0, 0], out[i, 0, 1] = _r.mul_lo_hi(dlo, dhi, clo, chi)
-        out[i, 1, 0], out[i, 1, 1] = _r.mul_lo_hi(dlo, dhi, slo, shi)
+        _polar(dlo, dhi, tlo, thi, b, nearest, out[i])
     return out

@@ -66,6 +66,9 @@ class Team:
     distance_error : relative odometry bound ``e`` (default 0.01, ±1 %).
     distance_absolute_error : absolute odometry bound ``a`` in metres per step (default 0;
         :class:`~visloc.estimate.motion.MotionModel`).
+    displacement_error : direction-free displacement bound ``b`` in metres per step and axis
+        (default 0): the true displacement is in ``[d] (cos [θ], sin [θ]) + [-b, b]²``
+        (:class:`~visloc.estimate.motion.MotionModel`).
     heading_error : compass bound ``h`` in radians (default 1°).
     max_sweeps, tol : fixpoint stopping rule (sweeps; bound change in metres).
     prior : a :class:`~visloc.core.priors.Prior` (e.g. ``Region(bounds) & FreeSpace(rings)``)
@@ -122,7 +125,8 @@ class Team:
                  tol: float = 1e-6, prior: Prior | None = None, window: int = 0,
                  outliers: int = 0, region=None, clear_after: int = 10,
                  paving_cells: int = 24, history: bool = True,
-                 distance_absolute_error: float = 0.0, landmarks=None) -> None:
+                 distance_absolute_error: float = 0.0, landmarks=None,
+                 displacement_error: float = 0.0) -> None:
         boxes = check_boxes(boxes, "boxes", finite=True)
         if boxes.ndim != 3:
             raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
@@ -145,7 +149,8 @@ class Team:
             model = All([model])
         self.model = model
         self.mode = mode
-        self.motion = MotionModel(distance_error, heading_error, distance_absolute_error)
+        self.motion = MotionModel(distance_error, heading_error, distance_absolute_error,
+                                  displacement_error)
         self.max_sweeps = int(max_sweeps)
         self.tol = float(tol)
         if prior is not None and not isinstance(prior, Prior):
@@ -247,6 +252,10 @@ class Team:
     @property
     def distance_absolute_error(self) -> float:
         return self.motion.distance_absolute_error
+
+    @property
+    def displacement_error(self) -> float:
+        return self.motion.displacement_error
 
     @property
     def heading_error(self) -> float:

@@ -5,6 +5,7 @@ A bounds file is the JSON ``visloc calibrate`` writes; its ``"bounds"`` object m
 gives a log those bounds in place of its header's (``visloc track LOG --bounds FILE``):
 
 - ``distance_error`` ``e``, ``distance_absolute_error`` ``a``: the odometry bounds;
+- ``displacement_error`` ``b``: the direction-free displacement bound;
 - ``heading_error`` ``h``: the log's compass bound (its ``source.compass_error``, as
   ``visloc import`` states it) plus ``heading_margin``; for a log that states no compass
   bound, the file's ``heading_error``;
@@ -36,6 +37,7 @@ __all__ = ["BOUND_FIELDS", "read_bounds", "apply_bounds", "outward"]
 BOUND_FIELDS = {
     "distance_error": "relative odometry bound e (0 <= e < 1)",
     "distance_absolute_error": "absolute odometry bound a (metres per step)",
+    "displacement_error": "direction-free displacement bound b (metres per step and axis)",
     "heading_margin": "largest heading excursion beyond a step's end values (rad)",
     "heading_error": "the compass bound of the calibration plus the heading margin (rad)",
     "camera_half_angle": "camera half-angle alpha (rad), the camera facing the heading",
@@ -106,6 +108,9 @@ def apply_bounds(log: Any, bounds: dict[str, float],
     if "distance_absolute_error" in bounds:
         changes["distance_absolute_error"] = bounds["distance_absolute_error"]
         said.append(f"distance_absolute_error {bounds['distance_absolute_error']:.4g} m")
+    if "displacement_error" in bounds:
+        changes["displacement_error"] = bounds["displacement_error"]
+        said.append(f"displacement_error {bounds['displacement_error']:.4g} m")
     compass = src.get("compass_error")
     if "heading_margin" in bounds and isinstance(compass, int | float):
         h = float(compass) + bounds["heading_margin"]

@@ -225,7 +225,10 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
     Measured exactly as the estimator assumes (DESIGN section 10): per robot and step, the
     true chord between the interpolated true positions at the step's ends against
     ``[max(0, d~/(1+e) - a), d~/(1-e) + a]`` (length) and the step's emulated-compass
-    interval ``[lo - h, hi + h]`` (direction); the heading margin is the largest excursion of
+    interval ``[lo - h, hi + h]`` (direction); the displacement error ``b``, the largest
+    L-infinity distance of a true chord from the motion model's box ``[d] (cos, sin)([lo - h,
+    hi + h])`` of the bounds with their margin (the direction-free part that box needs to
+    hold every chord); the heading margin is the largest excursion of
     the true heading beyond its values at the step's ends (so ``h`` = compass bound + it);
     per detection, the camera half-angle and range and the bearing and range errors.
     ``cover``: the detection bounds are the ``cover`` quantile (1: the largest value, a bound
@@ -269,8 +272,14 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
     }
     h = opt.compass_error + bounds["heading_margin"]
     bounds["heading_error"] = h  # the compass bound of this calibration + the margin
+    # the direction-free part: how far each chord is outside the box of e, a, h (with margin)
+    excess = MotionModel(bounds["distance_error"], h, bounds["distance_absolute_error"]
+                         ).excess(steps.distances, steps.headings, chord)
+    displacement = _smallest(excess[ok], margin, left_out, "m per step and axis")
+    bounds["displacement_error"] = displacement["with_margin"] or 0.0
     direction = _direction_check(steps, ok, length, chord, bounds["distance_error"],
-                                 bounds["distance_absolute_error"], h)
+                                 bounds["distance_absolute_error"], h,
+                                 bounds["displacement_error"])
     beyond = {name: detection[name]["beyond"] for name in detection}
     return {
         "source": run.directory,
@@ -284,6 +293,7 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
         "max_gap": opt.max_gap,
         "odometry": odometry,
         "heading_margin": turn,
+        "displacement_error": displacement,
         **detection,
         "direction": direction,
         "wrong_readings": beyond,
@@ -309,6 +319,16 @@ def _covering(values: np.ndarray, cover: float, margin: float, left_out: int, un
     return out
 
 
+def _smallest(excess: np.ndarray, margin: float, left_out: int, unit: str) -> dict:
+    """:func:`_bound` of ``excess`` >= 0 with the value one ulp above the largest (the
+    smallest bound ``b`` with every ``excess <= b`` held by the outward-rounded box)."""
+    out = _bound(excess, margin, left_out, unit)
+    if out["value"]:
+        out["value"] = math.nextafter(out["value"], math.inf)
+        out["with_margin"] = out["value"] * (1.0 + margin)
+    return out
+
+
 def _excursions(run: MrclamRun, steps) -> np.ndarray:
     """``(K, n)``: how far the true heading leaves the hull of its values at a step's ends,
     at the motion-capture samples strictly inside the step (rad, >= 0)."""
@@ -331,23 +351,12 @@ def _excursions(run: MrclamRun, steps) -> np.ndarray:
     return out
 
 
-def _cos_range(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The range of ``cos`` over ``[lo, hi]`` (elementwise; not rounded: a measurement)."""
-    def reaches(c: float) -> np.ndarray:  # some c + 2 pi k in [lo, hi]
-        return c + 2 * math.pi * np.ceil((lo - c) / (2 * math.pi)) <= hi
-
-    c_lo, c_hi = np.cos(lo), np.cos(hi)
-    return (np.where(reaches(math.pi), -1.0, np.minimum(c_lo, c_hi)),
-            np.where(reaches(0.0), 1.0, np.maximum(c_lo, c_hi)))
-
-
 def _direction_check(steps, ok: np.ndarray, length: np.ndarray, chord: np.ndarray,
-                     e: float, a: float, h: float) -> dict:
+                     e: float, a: float, h: float, b: float = 0.0) -> dict:
     """Where the true chord leaves the displacement the estimator predicts: the sector
-    ``[d] × [lo - h, hi + h]`` and its box ``[d] (cos, sin)([lo - h, hi + h])`` (the box the
-    motion model adds); counts, by chord length, and how far outside the box."""
-    from visloc.estimate.motion import MotionModel
-
+    ``[d] × [lo - h, hi + h]``, its box ``[d] (cos, sin)([lo - h, hi + h])`` and that box
+    grown by ``[-b, b]`` (the box the motion model adds, :class:`MotionModel`); counts, by
+    chord length, and how far outside the box without ``b`` (L-infinity)."""
     d = MotionModel(e, 0.0, a).distances(steps.distances)  # (K, n, 2)
     lo, hi = steps.headings[..., 0] - h, steps.headings[..., 1] + h
     angle = np.arctan2(chord[..., 1], chord[..., 0])
@@ -355,7 +364,12 @@ def _direction_check(steps, ok: np.ndarray, length: np.ndarray, chord: np.ndarra
     off = np.abs(_wrap(angle - mid)) - 0.5 * (hi - lo)  # > 0: the direction is outside
     in_length = (d[..., 0] <= length) & (length <= d[..., 1])
     in_sector = in_length & ((off <= 0) | (length == 0))
-    outside = _outside_box(steps.headings, d, chord, h)
+
+    def excess(a_: float, b_: float) -> np.ndarray:
+        return MotionModel(e, h, a_, b_).excess(steps.distances, steps.headings, chord)
+
+    bare = excess(a, 0.0)  # the box without b
+    model = bare if b == 0 else excess(a, b)
     samples = int(np.count_nonzero(ok))
     bins = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05, math.inf)
     by_length = []
@@ -364,40 +378,28 @@ def _direction_check(steps, ok: np.ndarray, length: np.ndarray, chord: np.ndarra
         by_length.append({"chord_from": b0, "chord_to": None if b1 == math.inf else b1,
                           "samples": int(np.count_nonzero(sel)),
                           "outside_sector": int(np.count_nonzero(sel & ~in_sector)),
-                          "outside_box": int(np.count_nonzero(sel & (outside > 0)))})
-    worst = outside[ok]
+                          "outside_box": int(np.count_nonzero(sel & (bare > 0))),
+                          "outside_model": int(np.count_nonzero(sel & (model > 0)))})
+    worst = bare[ok]
     return {
         "model": "chord in [d] x directions [lo - h, hi + h] (sector); the motion model adds "
-                 "its box [d] (cos, sin)([lo - h, hi + h])",
-        "e": e, "a": a, "heading_error": h,
+                 "its box [d] (cos, sin)([lo - h, hi + h]) grown by [-b, b] on each axis",
+        "e": e, "a": a, "heading_error": h, "displacement_error": b,
         "samples": samples,
         "outside_length": int(np.count_nonzero(ok & ~in_length)),
         "outside_sector": int(np.count_nonzero(ok & ~in_sector)),
         "outside_box": int(np.count_nonzero(worst > 0)),
+        "outside_model": int(np.count_nonzero(ok & (model > 0))),
         "largest_outside_box": float(worst.max()) if worst.size else 0.0,
+        "smallest_displacement_error": (math.nextafter(float(worst.max()), math.inf)
+                                        if worst.size and worst.max() > 0 else 0.0),
         "quantiles_outside_box": ({str(q): float(np.quantile(worst, q)) for q in QUANTILES}
                                   if worst.size else {}),
         "by_chord_length": by_length,
-        "grown_a": [{"a": a * f, "outside_box": int(np.count_nonzero(ok & (_outside_box(
-            steps.headings, MotionModel(e, 0.0, a * f).distances(steps.distances), chord, h)
-            > 0)))} for f in (1.5, 2.0, 3.0, 5.0, 10.0)],
+        "grown_a": [{"a": a * f, "outside_box": int(np.count_nonzero(ok & (excess(a * f, 0.0)
+                                                                         > 0)))}
+                    for f in (1.5, 2.0, 3.0, 5.0, 10.0)],
     }
-
-
-def _outside_box(headings: np.ndarray, d: np.ndarray, chord: np.ndarray, h: float
-                 ) -> np.ndarray:
-    """``(K, n)``: the distance of each true chord from the displacement box
-    ``[d] (cos, sin)([lo - h, hi + h])`` (0 inside)."""
-    lo, hi = headings[..., 0] - h, headings[..., 1] + h
-    c_lo, c_hi = _cos_range(lo, hi)
-    s_lo, s_hi = _cos_range(lo - math.pi / 2, hi - math.pi / 2)
-    box = np.stack([np.stack([np.minimum(d[..., 0] * c_lo, d[..., 1] * c_lo),
-                              np.maximum(d[..., 0] * c_hi, d[..., 1] * c_hi)], -1),
-                    np.stack([np.minimum(d[..., 0] * s_lo, d[..., 1] * s_lo),
-                              np.maximum(d[..., 0] * s_hi, d[..., 1] * s_hi)], -1)], axis=-2)
-    below = np.maximum(box[..., 0] - chord, 0.0)
-    above = np.maximum(chord - box[..., 1], 0.0)
-    return np.hypot(*np.moveaxis(np.maximum(below, above), -1, 0))
 
 
 def calibrate_log(log, margin: float = 0.2,
@@ -426,7 +428,7 @@ def calibrate_log(log, margin: float = 0.2,
     chord = np.where(ok[..., None], chord, 0.0)
     direction = _direction_check(_Steps, ok, np.where(ok, length, 0.0), chord,
                                  log.distance_error, log.distance_absolute_error,
-                                 log.heading_error)
+                                 log.heading_error, log.displacement_error)
     chosen = odometry["chosen"]
     return {
         "source": str(log.path) if log.path is not None else None,

@@ -13,7 +13,11 @@ these checks find where, with the truth when the log has it:
   move (with an absolute part ``a``, a version 2 log: ``d`` outside ``[d~ / (1 + e) - a,
   d~ / (1 - e) + a]``); **compass beyond its bound**: the heading of a true move ``d > 0``
   more than ``h`` away from the measured one, or from a measured interval ``[lo, hi]``
-  (angles compared modulo 2π);
+  (angles compared modulo 2π); with a direction-free part ``b`` (``displacement_error > 0``,
+  version 2) instead: **odometry** the true move outside the motion model's displacement
+  box grown by ``[-b, b]`` on each axis (what the estimator adds), **compass** no direction
+  of ``[θ]`` points into the square ``move + [-b, b]²`` (so no true heading in the compass's
+  bound explains the move);
 - **readings contradicting exact visibility**: a "seen" reading where the segment between
   the true positions meets an obstacle edge, or (for a sensor without range or field-of-view
   limits) a "not seen" reading where it meets none (the robots' readings of each other: a
@@ -152,9 +156,14 @@ def check_log(log: Log, env: Environment, log_env: Environment | None = None,
         move = t[1:] - t[:-1]  # (K, n, 2)
         both = known[1:] & known[:-1]
         d = np.hypot(move[..., 0], move[..., 1])
-        e, h = log.distance_error, log.heading_error
+        e, h, b = log.distance_error, log.heading_error, log.displacement_error
         with np.errstate(invalid="ignore"):
-            if a == 0:
+            if b > 0:  # the motion model's box grown by b (visloc.estimate.motion)
+                from visloc.estimate.motion import MotionModel
+
+                excess = MotionModel(e, h, a, b).excess(log.distances, log.headings, move)
+                odo = both & (excess > scale)
+            elif a == 0:
                 odo = both & (np.abs(log.distances - d) > e * d + scale)
             else:  # the motion model's [d] (visloc.estimate.motion)
                 dm = log.distances
@@ -166,12 +175,21 @@ def check_log(log: Log, env: Environment, log_env: Environment | None = None,
                 diff = np.abs((mid - theta + math.pi) % (2 * math.pi) - math.pi) - half
             else:
                 diff = np.abs((log.headings - theta + math.pi) % (2 * math.pi) - math.pi)
-            compass = both & (d > scale) & (diff > h + _TOL)
+            if b > 0:
+                compass = both & _square_misses_cone(move, b, log.headings, h)
+            else:
+                compass = both & (d > scale) & (diff > h + _TOL)
         bound = f"distance_error {e:g}" + (f", distance_absolute_error {a:g} m" if a else "")
-        _count(out, "odometry", odo, "robot-step",
-               f"odometry beyond its declared bound ({bound})", offset=1)
+        if b > 0:
+            _count(out, "odometry", odo, "robot-step",
+                   f"the true move outside the motion model's displacement box ({bound}, "
+                   f"heading_error {h:g} rad, displacement_error {b:g} m)", offset=1)
+        else:
+            _count(out, "odometry", odo, "robot-step",
+                   f"odometry beyond its declared bound ({bound})", offset=1)
+        grown = f", displacement_error {b:g} m" if b > 0 else ""
         _count(out, "compass", compass, "robot-step",
-               f"compass beyond its declared bound (heading_error {h:g} rad)", offset=1)
+               f"compass beyond its declared bound (heading_error {h:g} rad{grown})", offset=1)
     if not cheap and log.steps:
         edges = env.obstacle_edges
         n = log.robots
@@ -194,6 +212,27 @@ def check_log(log: Log, env: Environment, log_env: Environment | None = None,
     if log.steps and (log.ranges is not None or log.bearings is not None):
         _measured_findings(out, log, known, scale)
     return out
+
+
+def _square_misses_cone(move: np.ndarray, b: float, headings: np.ndarray, h: float
+                        ) -> np.ndarray:
+    """``(K, n)``: no direction of ``[θ]`` (``θ~ ± h``, or ``[lo - h, hi + h]`` of an
+    interval) points into the square ``move + [-b, b]²``: the directions of a square not
+    holding the origin form the interval between its corners' (angles modulo 2π). False
+    where the square holds the origin (any direction then) or ``move`` is NaN."""
+    lo, hi = (headings[..., 0], headings[..., 1]) if headings.ndim == move.ndim else \
+        (headings, headings)
+    lo, hi = lo - h, hi + h
+    phi = np.arctan2(move[..., 1], move[..., 0])
+    rel = [np.arctan2(move[..., 1] + sy * b, move[..., 0] + sx * b) - phi
+           for sx in (-1, 1) for sy in (-1, 1)]
+    rel = [(r + math.pi) % (2 * math.pi) - math.pi for r in rel]  # within (-π, π) of phi
+    r_lo, r_hi = np.minimum.reduce(rel), np.maximum.reduce(rel)
+    mid_q, half_q = phi + 0.5 * (r_lo + r_hi), 0.5 * (r_hi - r_lo)
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    gap = np.abs((mid_q - mid + math.pi) % (2 * math.pi) - math.pi) - half_q - half
+    holds_origin = np.max(np.abs(move), axis=-1) <= b
+    return ~holds_origin & (gap > _TOL)
 
 
 def _measured_findings(out: list, log: Log, known: np.ndarray, scale: float) -> None:

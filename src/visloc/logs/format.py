@@ -35,6 +35,7 @@ Version 2 is a strict superset (version 1 files read unchanged; their other head
 metadata). The header may also have::
 
      "distance_absolute_error": a,                        # |d - d~| <= a + ...: metres per step
+     "displacement_error": b,                             # direction-free: metres per step, axis
      "landmarks": [{"name": "L6", "box": [[x_lo, x_hi], [y_lo, y_hi]]}, ...],  # m fixed subjects
      "names": ["r1", ...],                                # n robot names
      "emulated": ["compass: motion capture + noise within ±3°", ...]   # what was not measured
@@ -76,7 +77,8 @@ VERSIONS = (1, 2)
 HEADER_FIELDS_V1 = ("format", "version", "robots", "distance_error", "heading_error",
                     "initial_boxes", "env", "truth", "time", "faults", "sensor")
 #: The header fields version 2 adds (in a version 1 log these keys are metadata).
-HEADER_FIELDS_V2 = ("distance_absolute_error", "landmarks", "names", "emulated")
+HEADER_FIELDS_V2 = ("distance_absolute_error", "landmarks", "names", "emulated",
+                    "displacement_error")
 #: Header fields with a meaning (in the newest version).
 HEADER_FIELDS = HEADER_FIELDS_V1 + HEADER_FIELDS_V2
 #: The fields of a step line of version 1 (no others are allowed).
@@ -351,6 +353,8 @@ class Log:
     names: tuple[str, ...] | None = None  #: n robot names, if the header gives them
     emulated: tuple[str, ...] = ()  #: what the log emulates (one line each), for every output
     distance_absolute_error: float = 0.0  #: ``a``, metres per step (MotionModel)
+    #: ``b``, metres per step and axis, direction-free (MotionModel)
+    displacement_error: float = 0.0
     bearings: np.ndarray | None = None  #: (K, n, n + m, 2) radians from the camera axis
     ranges: np.ndarray | None = None  #: (K, n, n + m, 2) metres
     version: int | None = None  #: the version read (None: the writer chooses)
@@ -386,6 +390,10 @@ class Log:
         if not (math.isfinite(a) and a >= 0):
             raise ValueError(f"distance_absolute_error: expected a finite a >= 0, got {a!r}")
         self.distance_absolute_error = a
+        b = float(self.displacement_error)
+        if not (math.isfinite(b) and b >= 0):
+            raise ValueError(f"displacement_error: expected a finite b >= 0, got {b!r}")
+        self.displacement_error = b
         self.distances = np.asarray(self.distances, dtype=np.float64)
         if self.distances.size == 0:
             self.distances = self.distances.reshape(0, n)
@@ -489,6 +497,7 @@ class _Header:
     sensor: SensorSpec | None
     version: int = 1
     distance_absolute_error: float = 0.0
+    displacement_error: float = 0.0
     landmarks: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
     landmark_names: tuple[str, ...] = ()
     names: tuple[str, ...] | None = None
@@ -641,6 +650,12 @@ def _header_v2(h: dict, hd: _Header) -> None:
             raise _Bad("distance_absolute_error", f"expected a bound 0 <= a (metres per step, "
                                                   f"at most {MAX_COORD:g}), got {a!r}")
         hd.distance_absolute_error = a
+    if "displacement_error" in h:
+        b = _number(h["displacement_error"], "displacement_error")
+        if not 0 <= b <= MAX_COORD:
+            raise _Bad("displacement_error", f"expected a bound 0 <= b (metres per step and "
+                                             f"axis, at most {MAX_COORD:g}), got {b!r}")
+        hd.displacement_error = b
     if "landmarks" in h:
         hd.landmarks, hd.landmark_names = _landmarks(h["landmarks"])
     if "names" in h:
@@ -794,6 +809,7 @@ def read_log(path: str | os.PathLike) -> Log:
                env=hd.env, metadata=hd.metadata, faults=hd.faults, path=p, sensor=hd.sensor,
                landmarks=hd.landmarks, landmark_names=hd.landmark_names, names=hd.names,
                emulated=hd.emulated, distance_absolute_error=hd.distance_absolute_error,
+               displacement_error=hd.displacement_error,
                bearings=_stack_measured(measured["bearing"], n, c),
                ranges=_stack_measured(measured["range"], n, c), version=hd.version)
 
@@ -841,10 +857,10 @@ class LogWriter:
     only with ``force``.
 
     ``version``: ``None`` (default) writes version 1 unless a version 2 feature is used: in
-    the header (``distance_absolute_error > 0``, ``landmarks``, ``names``, ``emulated``), or
-    on a step (interval headings, ``bearings``, ``ranges``: the header's version is then
-    changed to 2 in place, the other bytes unchanged). ``1`` refuses version 2 features,
-    ``2`` always writes version 2.
+    the header (``distance_absolute_error > 0``, ``displacement_error > 0``, ``landmarks``,
+    ``names``, ``emulated``), or on a step (interval headings, ``bearings``, ``ranges``: the
+    header's version is then changed to 2 in place, the other bytes unchanged). ``1``
+    refuses version 2 features, ``2`` always writes version 2.
     """
 
     def __init__(self, path: str | os.PathLike, *, distance_error: float,
@@ -854,7 +870,7 @@ class LogWriter:
                  option: str | None = None, sensor: SensorSpec | None = None,
                  distance_absolute_error: float = 0.0, landmarks=None,
                  landmark_names=None, names=None, emulated=None,
-                 version: int | None = None) -> None:
+                 version: int | None = None, displacement_error: float = 0.0) -> None:
         if version is not None and version not in VERSIONS:
             raise ValueError(f"version: expected one of {VERSIONS} or None, got {version!r}")
         boxes = np.asarray(initial_boxes, dtype=np.float64)
@@ -876,6 +892,8 @@ class LogWriter:
         v2: dict[str, Any] = {}
         if distance_absolute_error:
             v2["distance_absolute_error"] = float(distance_absolute_error)
+        if displacement_error:
+            v2["displacement_error"] = float(displacement_error)
         lm = np.zeros((0, 2, 2)) if landmarks is None else np.asarray(landmarks, np.float64)
         if lm.size or landmarks is not None and version == 2:
             lm = lm.reshape(-1, 2, 2)
@@ -1072,7 +1090,8 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
     truth, times = log.truth, log.times
     bearings, ranges = log.bearings, log.ranges
     version = log.version
-    if version == 1 and (log.distance_absolute_error or log.landmark_count or log.names
+    if version == 1 and (log.distance_absolute_error or log.displacement_error
+                         or log.landmark_count or log.names
                          or log.emulated or log.heading_intervals or bearings is not None
                          or ranges is not None):
         version = None  # a version 1 log given version 2 parts: the writer chooses
@@ -1082,6 +1101,7 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
                    time=None if times is None else times[0], faults=log.faults,
                    metadata=log.metadata, force=force, option=option,
                    sensor=log.sensor, distance_absolute_error=log.distance_absolute_error,
+                   displacement_error=log.displacement_error,
                    landmarks=log.landmarks if log.landmark_count else None,
                    landmark_names=log.landmark_names if log.landmark_count else None,
                    names=log.names, emulated=log.emulated or None,

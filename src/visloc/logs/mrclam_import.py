@@ -10,7 +10,10 @@ What the log says, and the assumptions each part needs (DESIGN section 10):
   of any robot to the earliest last one.
 - **Odometry.** Per robot and step, ``d~ = ∫ |v| dt`` of the commands, each held until the
   next. Assumed: the true chord ``d`` between the step's end positions satisfies
-  ``d ∈ [max(0, d~/(1+e) - a), d~/(1-e) + a]`` (``e``, ``a``: the bounds).
+  ``d ∈ [max(0, d~/(1+e) - a), d~/(1-e) + a]`` (``e``, ``a``: the bounds), and the chord
+  lies in the displacement box ``[d] (cos, sin)([lo - h, hi + h])`` grown by ``[-b, b]`` on
+  each axis (``b``: ``displacement_error``, covering the motion capture's marker off the
+  wheels' axis and its noise).
 - **Heading: a compass emulated from the motion capture.** At every step time the true
   heading (interpolated) plus seeded uniform noise within ``± compass_error``; per step the
   interval ``[lo, hi]`` is the hull of the emulated headings at its start and end; the
@@ -63,6 +66,7 @@ class ImportBounds:
     camera_range: float
     bearing_error: float
     range_error: float
+    displacement_error: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -290,7 +294,8 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
     starts = np.searchsorted(det[:, 0].astype(np.int64), np.arange(1, steps.steps + 2))
     with LogWriter(path, distance_error=b.distance_error, heading_error=h,
                    distance_absolute_error=b.distance_absolute_error,
-                   initial_boxes=initial, env=env, truth=t0, time=float(steps.times[0]),
+                   displacement_error=b.displacement_error, initial_boxes=initial,
+                   env=env, truth=t0, time=float(steps.times[0]),
                    sensor=sensor, landmarks=steps.landmark_boxes,
                    landmark_names=steps.landmark_names, names=steps.names,
                    emulated=emulated_lines(opt), metadata={"source": source}, force=force,

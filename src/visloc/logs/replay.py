@@ -9,10 +9,11 @@ boxes of :func:`visloc.sim.simulate` with the same settings. The result is a
 
 A version 2 log (:mod:`visloc.logs.format`) replays with what it adds: its landmarks are the
 team's fixed subjects (:class:`~visloc.estimate.team.Team`'s ``landmarks``), its
-``distance_absolute_error`` the motion model's ``a``, its heading intervals the prediction's
-``[θ]`` (and the cameras' axes), and, when asked for (``use_bearing``, ``use_range``), its measured
-bearings and ranges the per-reading conditions of :meth:`~visloc.estimate.team.Team.update`.
-Boxes, containment and widths are the robots' only.
+``distance_absolute_error`` and ``displacement_error`` the motion model's ``a`` and ``b``,
+its heading intervals the prediction's ``[θ]`` (and the cameras' axes), and, when asked for
+(``use_bearing``, ``use_range``), its measured bearings and ranges the per-reading
+conditions of :meth:`~visloc.estimate.team.Team.update`. Boxes, containment and widths
+are the robots' only.
 """
 
 from __future__ import annotations
@@ -95,6 +96,7 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
         team = est.team(env, log.initial_boxes, distance_error=log.distance_error,
                         heading_error=log.heading_error,
                         distance_absolute_error=log.distance_absolute_error,
+                        displacement_error=log.displacement_error,
                         landmarks=log.landmarks if visibility and log.landmark_count else None)
     except ValueError as exc:
         raise UserError(f"{where}: line 1: {exc}") from None

@@ -59,7 +59,8 @@ DETECTION_TYPES = {"vision_msgs": DETECTIONS, "detection3d": DETECTIONS_3D,
 TRUTH = "geometry_msgs/msg/PoseStamped"
 #: The keys of ``bounds`` (inline, or at the top level of a bounds JSON file): the log
 #: header's error bounds; the first two are required.
-BOUND_KEYS = ("distance_error", "heading_error", "distance_absolute_error")
+BOUND_KEYS = ("distance_error", "heading_error", "distance_absolute_error",
+              "displacement_error")
 #: What a subject a detections message does not list is: ``undetected`` of a robot.
 UNDETECTED = ("not_seen", "no_reading")
 TOPICS_FIELDS = ("robots", "landmarks", "bounds", "env", "sensor", "metadata", "undetected")
@@ -186,6 +187,8 @@ def topics_document(log: Log, names: list[str], env: str | None,
                               "heading_error": log.heading_error}
     if log.distance_absolute_error:
         bounds["distance_absolute_error"] = log.distance_absolute_error
+    if log.displacement_error:
+        bounds["displacement_error"] = log.displacement_error
     doc["bounds"] = bounds
     if log.sensor is not None:
         doc["sensor"] = log.sensor.to_dict()
@@ -417,10 +420,10 @@ def _load_yaml(path: Path) -> Any:
 
 
 def _bounds(value: Any, where: str, base: Path) -> tuple[dict, str]:
-    """``bounds``: inline ``{distance_error, heading_error[, distance_absolute_error]}``
-    (no other key), or the name of a JSON file (relative to the topics file) holding them at
-    its top level (other keys there are ignored). Returns the bounds and how to name their
-    fields in errors (``"bounds."`` or ``"bounds: FILE: "``)."""
+    """``bounds``: inline ``{distance_error, heading_error[, distance_absolute_error,
+    displacement_error]}`` (no other key), or the name of a JSON file (relative to the topics
+    file) holding them at its top level (other keys there are ignored). Returns the bounds
+    and how to name their fields in errors (``"bounds."`` or ``"bounds: FILE: "``)."""
     if isinstance(value, str):
         import json
 
@@ -824,4 +827,5 @@ def read_bag(bag: str | os.PathLike, topics: str | os.PathLike | None = None) ->
                truth=truth, times=np.array(times), env=hd.env, metadata=dict(hd.metadata),
                faults=hd.faults, path=p, sensor=hd.sensor, landmarks=hd.landmarks,
                landmark_names=hd.landmark_names, names=hd.names, emulated=hd.emulated,
-               distance_absolute_error=hd.distance_absolute_error, version=hd.version)
+               distance_absolute_error=hd.distance_absolute_error,
+               displacement_error=hd.displacement_error, version=hd.version)
