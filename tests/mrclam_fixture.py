@@ -11,6 +11,10 @@ reader and the calibration must find is known exactly:
   0.05), robot 2 sees landmark 4 at t = 2 (truth: range 3, bearing 0.3; measured 2.95 and
   0.28), robot 1 sees robot 2 at t = 3 (measured = truth), and robot 2 reports barcode 99,
   which is no subject's.
+
+``marker_offset`` ``r`` (default 0) writes the motion capture of a marker ``r`` metres ahead
+of the wheels' axis instead of the axis itself, as on the real robots: turning in place then
+moves the tracked point sideways (robot 2's chord leaves the direction of its heading).
 """
 
 from __future__ import annotations
@@ -42,7 +46,15 @@ def _polar(pose, point):
     return math.hypot(dx, dy), math.atan2(math.sin(bearing), math.cos(bearing))
 
 
-def expected() -> dict:
+def marker(pose: np.ndarray, offset: float) -> np.ndarray:
+    """Poses ``(..., 3)`` with the position moved ``offset`` metres along the heading."""
+    out = np.array(pose, dtype=float)
+    out[..., 0] += offset * np.cos(out[..., 2])
+    out[..., 1] += offset * np.sin(out[..., 2])
+    return out
+
+
+def expected(marker_offset: float = 0.0) -> dict:
     """The arrays :func:`write_fixture` writes (measurements with subjects, not barcodes)."""
     tg = np.arange(17) * 0.25  # groundtruth every 0.25 s, 0 .. 4 s
     to = np.arange(9) * 0.5    # odometry every 0.5 s
@@ -57,7 +69,8 @@ def expected() -> dict:
         "landmarks": landmarks,
         "odometry": (np.column_stack([to, np.full(9, 0.2), np.zeros(9)]),
                      np.column_stack([to, np.zeros(9), np.zeros(9)])),
-        "groundtruth": (np.column_stack([tg, pose1(tg)]), np.column_stack([tg, pose2(tg)])),
+        "groundtruth": (np.column_stack([tg, marker(pose1(tg), marker_offset)]),
+                        np.column_stack([tg, marker(pose2(tg), marker_offset)])),
         "measurements": (np.array([[1.0, 3, 2.1, 0.05], [3.0, 2, r12, b12]]),
                          np.array([[2.0, 4, 2.95, 0.28]])),
         # what a calibration must find
@@ -82,11 +95,11 @@ def _num(v) -> str:
     return str(int(v)) if v == int(v) and abs(v) < 1e6 else repr(v)
 
 
-def write_fixture(directory) -> dict:
+def write_fixture(directory, marker_offset: float = 0.0) -> dict:
     """Write the fixture's five kinds of files into ``directory``; return :func:`expected`."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    ex = expected()
+    ex = expected(marker_offset)
     _write(d / "Barcodes.dat", ex["barcodes"].tolist(), _num)
     _write(d / "Landmark_Groundtruth.dat", ex["landmarks"].tolist(), _num)
     code = dict(ex["barcodes"].tolist())

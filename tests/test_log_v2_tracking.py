@@ -84,6 +84,21 @@ def test_interval_heading_prediction_holds_every_chord(arc):
     assert Fraction(box[1, 0]) <= y_lo and y_hi <= Fraction(box[1, 1])
 
 
+@settings(max_examples=400, deadline=None)
+@given(arcs(), st.floats(0.0, 0.05))
+def test_displacement_error_holds_every_chord_within_b(arc, b):
+    """``[d] (cos [θ], sin [θ]) + [-b, b]²`` holds every displacement within ``b`` (on each
+    axis) of a chord of the exact sector: a path the odometry and compass allow plus any
+    direction-free ``ν``, ``|ν_x|, |ν_y| <= b`` (exact rational arithmetic: the chord's
+    enclosure widened by exactly ``b``, the extreme ``ν``, lies in the box)."""
+    (lo, hi), e, a, h, d_meas, pieces = arc
+    box = MotionModel(e, h, a, b).displacement(np.array([d_meas]), np.array([[lo, hi]]))[0]
+    (x_lo, x_hi), (y_lo, y_hi) = chord_enclosure(pieces)
+    nu = Fraction(b)
+    assert Fraction(box[0, 0]) <= x_lo - nu and x_hi + nu <= Fraction(box[0, 1])
+    assert Fraction(box[1, 0]) <= y_lo - nu and y_hi + nu <= Fraction(box[1, 1])
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.0, 5.0), st.floats(-1e3, 1e3)), min_size=1,
                 max_size=10), st.floats(0.0, 0.3), st.floats(0.0, 0.5), st.floats(0.0, 0.2))
@@ -400,6 +415,60 @@ def test_check_log_plot_animate_and_widths_read_a_version_2_log(e1_log, tmp_path
     assert {"L1", "L2", "L3", "L4"} <= texts
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert "landmark (fixed, its box)" in labels
+
+
+def test_displacement_error_reaches_the_motion_model(e1_log, tmp_path):
+    """The header's ``displacement_error`` is the motion model's ``b``: written (version 2)
+    and read back, the boxes are those of a team built with it, wider, and hold the truth."""
+    env = builtin_environment("E1")
+    lg = read_log(e1_log)
+    lg.displacement_error = 0.01
+    out = tmp_path / "b.jsonl"
+    from visloc.logs import write_log
+
+    write_log(out, lg)
+    assert json.loads(out.read_text().splitlines()[0])["displacement_error"] == 0.01
+    back = read_log(out)
+    assert back.version == 2 and back.displacement_error == 0.01
+    for est, visibility in ((Estimator(priors="none"), False), (Estimator(), True)):
+        got = track(back, env, est, visibility=visibility)
+        team = est.team(env, lg.initial_boxes, distance_error=lg.distance_error,
+                        heading_error=lg.heading_error, displacement_error=0.01)
+        for k in range(1, lg.steps + 1):
+            team.predict(lg.distances[k - 1], lg.headings[k - 1])
+            if visibility:
+                team.update(lg.visibility(k))
+            assert got.boxes[k].tobytes() == team.boxes.tobytes()
+        base = track(read_log(e1_log), env, est, visibility=visibility)
+        assert got.contained.all()
+        assert mean_width(got) > mean_width(base)
+
+
+def test_check_log_with_a_displacement_error(e1_log, tmp_path, capsys):
+    """A true position 5 cm sideways of the path: the compass check finds the two moves into
+    and out of it; with ``b`` = 6 cm the motion model covers them (no finding); with ``b`` =
+    1 cm the moves are outside the motion model's grown box."""
+    from visloc.logs import write_log
+
+    lg = read_log(e1_log)
+    lg.truth = lg.truth.copy()
+    th = lg.headings[3, 1]
+    lg.truth[4, 1] += 0.05 * np.array([-math.sin(th), math.cos(th)])
+    paths = {}
+    for b in (0.0, 0.06, 0.01):
+        lg.displacement_error = b
+        paths[b] = tmp_path / f"b{b}.jsonl"
+        write_log(paths[b], lg)
+    assert main(["check-log", str(paths[0.0])]) == 1
+    out = capsys.readouterr().out
+    assert "robot-steps: compass beyond its declared bound (heading_error" in out
+    assert main(["check-log", str(paths[0.06])]) == 0
+    capsys.readouterr()
+    assert main(["check-log", str(paths[0.01])]) == 1
+    out = capsys.readouterr().out
+    assert "2 robot-steps: the true move outside the motion model's displacement box " \
+           "(distance_error 0.01, heading_error" in out and "displacement_error 0.01 m)" in out
+    assert "(first: step 4, robot 1)" in out
 
 
 def test_check_log_odometry_with_an_absolute_part(e1_log, tmp_path, capsys):

@@ -922,6 +922,7 @@ def logs_v2(draw) -> Log:
                metadata=base.metadata, landmarks=landmarks,
                landmark_names=tuple(f"L{j + 6}" for j in range(m)), names=names,
                emulated=emulated, distance_absolute_error=draw(st.floats(0, 1)),
+               displacement_error=draw(st.sampled_from([0.0, 0.01]) | st.floats(0, 1)),
                version=2, **measured)
 
 
@@ -946,8 +947,9 @@ def test_version_2_writes_then_reads_the_same_log(tmp_path_factory, log):
             assert b is None, name
         else:
             assert np.array_equal(a, b, equal_nan=True), name
-    for name in ("distance_error", "heading_error", "distance_absolute_error", "env",
-                 "metadata", "landmark_names", "names", "emulated"):
+    for name in ("distance_error", "heading_error", "distance_absolute_error",
+                 "displacement_error", "env", "metadata", "landmark_names", "names",
+                 "emulated"):
         assert getattr(back, name) == getattr(log, name), name
     write_log(path.with_name("again.jsonl"), back)  # and it rewrites byte for byte
     assert path.with_name("again.jsonl").read_bytes() == path.read_bytes()
@@ -993,10 +995,12 @@ def test_version_1_keeps_its_meaning():
     headings are refused, ``Log``'s new attributes are empty."""
     header, s1, s2 = tiny_lines()
     header["names"] = ["x"]  # free metadata in version 1 (any length)
+    header["displacement_error"] = "9 mm"  # so is a version 2 bound
     path = Path(pytest.importorskip("tempfile").mkdtemp()) / "v1.jsonl"
     path.write_text(dump([header, s1, s2]))
     lg = read_log(path)
-    assert lg.version == 1 and lg.metadata == {"names": ["x"]} and lg.names is None
+    assert lg.version == 1 and lg.names is None and lg.displacement_error == 0.0
+    assert lg.metadata == {"names": ["x"], "displacement_error": "9 mm"}
     assert lg.landmarks.shape == (0, 2, 2) and lg.landmark_names == () and lg.emulated == ()
     assert lg.distance_absolute_error == 0.0 and lg.bearings is None and lg.ranges is None
     assert lg.headings.shape == (2, 3) and lg.readings.shape == (2, 3, 3)
@@ -1024,6 +1028,14 @@ def test_writer_chooses_the_version(tmp_path):
             w.write_step([0.1, 0.1], [[0.0, 0.2], 0.0], ones)
     with pytest.raises(ValueError, match="landmarks: needs version 2"):
         LogWriter(tmp_path / "x.jsonl", version=1, landmarks=np.zeros((1, 2, 2)), **kw)
+    with pytest.raises(ValueError, match="displacement_error: needs version 2"):
+        LogWriter(tmp_path / "x.jsonl", version=1, displacement_error=0.01, **kw)
+    with LogWriter(tmp_path / "b.jsonl", displacement_error=0.01, **kw) as w:  # version 2
+        w.write_step([0.1, 0.1], [0.0, 0.0], ones)
+        assert w.version == 2
+    assert json.loads((tmp_path / "b.jsonl").read_text().splitlines()[0])[
+        "displacement_error"] == 0.01
+    assert read_log(tmp_path / "b.jsonl").displacement_error == 0.01
     with pytest.raises(ValueError, match="metadata: 'names' is a header field"):
         LogWriter(tmp_path / "x.jsonl", metadata={"names": ["a", "b"]}, **kw)
     with LogWriter(tmp_path / "two.jsonl", version=2, **kw) as w:
@@ -1126,6 +1138,14 @@ MALFORMED_V2 = [
 MALFORMED_V2[9] = ("v2-landmark-box-nan",
                    lambda _ls: patch(1, "3.2", "NaN")(tiny_v2_lines()), 1,
                    "landmarks[0].box[0][1]: expected a finite number")
+MALFORMED_V2 += [
+    ("v2-disp-error-neg", _v2(1, displacement_error=-0.001), 1,
+     "displacement_error: expected a bound 0 <= b (metres per step and axis"),
+    ("v2-disp-error-inf", _v2(1, displacement_error=1e300), 1,
+     "displacement_error: expected a bound 0 <= b"),
+    ("v2-disp-error-str", _v2(1, displacement_error="9mm"), 1,
+     "displacement_error: expected a number"),
+]
 
 
 @pytest.mark.parametrize("mutation,line,expected", [m[1:] for m in MALFORMED_V2],

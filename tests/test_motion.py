@@ -62,11 +62,13 @@ def test_design_bound_inside(d_meas, e_design, a, frac):
 
 @given(st.lists(st.tuples(st.floats(0.0, 5.0), st.floats(-1e4, 1e4)), min_size=1,
                 max_size=20),
-       st.floats(0.0, 0.2), st.floats(0.0, 0.5), st.floats(0.0, 0.3))
+       st.floats(0.0, 0.2), st.floats(0.0, 0.5), st.floats(0.0, 0.3),
+       st.sampled_from([0.0]) | st.floats(0.0, 0.05))
 @settings(max_examples=150, deadline=None)
-def test_compiled_motion_is_the_interval_formula(readings, e, h, a):
-    """Compiled ``[d] (cos [θ], sin [θ])`` with ``a`` equals the array formula bit for bit
-    (``a = 0``: the relative model's formula, unchanged)."""
+def test_compiled_motion_is_the_interval_formula(readings, e, h, a, b):
+    """Compiled ``[d] (cos [θ], sin [θ]) + [-b, b]²`` with ``a`` equals the array formula bit
+    for bit (``a = 0``: the relative model's formula; ``b = 0``: the box without ``b``, the
+    very bytes of a model that never heard of it)."""
     d = np.array([u for u, _ in readings])
     th = np.array([v for _, v in readings])
     one_plus = interval(add_down(1.0, e), add_up(1.0, e))
@@ -77,9 +79,16 @@ def test_compiled_motion_is_the_interval_formula(readings, e, h, a):
     dist = np.stack([lo, hi], axis=-1)
     theta = np.stack([sub_down(th, h), add_up(th, h)], axis=-1)
     ref = np.stack([imul(dist, icos(theta)), imul(dist, isin(theta))], axis=-2)
-    mm = MotionModel(e, h, a)
+    if b > 0:
+        ref = np.stack([sub_down(ref[..., 0], b), add_up(ref[..., 1], b)], axis=-1)
+    mm = MotionModel(e, h, a, b)
     assert np.array_equal(mm.displacement(d, th), ref)
     assert np.array_equal(mm.distances(d), dist)
+    if b == 0:
+        plain = MotionModel(e, h, a)
+        assert mm.displacement(d, th).tobytes() == plain.displacement(d, th).tobytes()
+        both = np.stack([th, th], axis=-1)
+        assert mm.displacement(d, both).tobytes() == plain.displacement(d, both).tobytes()
 
 
 def test_exact_values():
@@ -113,3 +122,42 @@ def test_team_and_estimator_carry_a():
 def test_bad_a(a):
     with pytest.raises(ValueError, match="distance_absolute_error: expected a finite a >= 0"):
         MotionModel(0.01, 0.01, a)
+
+
+# -------------------------------------------- the direction-free displacement error ``b``
+
+def test_displacement_error_exact_values():
+    """``b = 0.25``: a robot commanded to stand (``d~ = 0``, ``e = a = h = 0``) may be anywhere
+    in ``[-0.25, 0.25]²``; a step of 1 m along ``x``: ``[0.75, 1.25] x [-0.25, 0.25]``;
+    :meth:`MotionModel.excess` is the L-infinity distance from that box."""
+    mm = MotionModel(0.0, 0.0, 0.0, 0.25)
+    assert mm.displacement(np.array([0.0]), np.array([0.0])).tolist() == \
+        [[[-0.25, 0.25], [-0.25, 0.25]]]
+    assert mm.displacement(np.array([1.0]), np.array([[0.0, 0.0]])).tolist() == \
+        [[[0.75, 1.25], [-0.25, 0.25]]]
+    got = mm.excess(np.array([1.0, 1.0, 1.0]), np.zeros(3),
+                    np.array([[1.0, 0.2], [1.5, 0.0], [0.5, -0.5]]))
+    assert got.tolist() == [0.0, 0.25, 0.25]
+    assert np.isnan(mm.excess(np.array([1.0]), np.zeros(1), np.array([[np.nan, 0.0]])))[0]
+
+
+@pytest.mark.parametrize("b", [-0.1, math.inf, math.nan])
+def test_bad_b(b):
+    with pytest.raises(ValueError, match="displacement_error: expected a finite b >= 0"):
+        MotionModel(0.01, 0.01, 0.0, b)
+
+
+def test_team_and_estimator_carry_b():
+    from visloc.estimate.config import Estimator
+    from visloc.maps.builtins import builtin_environment
+
+    team = Team.around([[1.0, 1.0]], 0.5, inner=np.zeros((0, 2, 2)), outer=np.zeros((0, 2, 2)),
+                       displacement_error=0.1, heading_error=0.0, distance_error=0.0)
+    assert team.displacement_error == 0.1 and team.distance_absolute_error == 0.0
+    boxes = team.predict([1.0], [0.0])  # 1 m along x, anywhere within 0.1 m of it
+    assert boxes[0].tolist() == pytest.approx([[1.4, 2.6], [0.4, 1.6]], abs=1e-15)
+    assert boxes[0, 0, 0] <= 1.4 and boxes[0, 0, 1] >= 2.6
+    assert boxes[0, 1, 0] <= 0.4 and boxes[0, 1, 1] >= 1.6
+    env = builtin_environment("E1")
+    assert Estimator().team(env, team.boxes, displacement_error=0.02).displacement_error == 0.02
+    assert Estimator().team(env, team.boxes).displacement_error == 0.0

@@ -165,6 +165,78 @@ def test_calibration_on_the_import_steps(tmp_path):
     assert outside == c["direction"]["outside_sector"] == 15
 
 
+def _excess_oracle(d_meas: float, e: float, a: float, lo: float, hi: float,
+                   chord: tuple[float, float]) -> float:
+    """Plain Python: the L-infinity distance of ``chord`` from the exact box of the sector
+    ``[max(0, d~/(1+e) - a), d~/(1-e) + a] x [lo, hi]`` (its corners and the axis
+    directions ``k pi/2`` inside ``[lo, hi]``)."""
+    dlo, dhi = max(0.0, d_meas / (1 + e) - a), d_meas / (1 - e) + a
+    q = math.pi / 2
+    angles = [lo, hi] + [k * q for k in range(math.ceil(lo / q), math.floor(hi / q) + 1)]
+    xs = [r * math.cos(t) for r in (dlo, dhi) for t in angles]
+    ys = [r * math.sin(t) for r in (dlo, dhi) for t in angles]
+    cx, cy = chord
+    return max(0.0, min(xs) - cx, cx - max(xs), min(ys) - cy, cy - max(ys))
+
+
+def test_calibration_finds_the_displacement_error_of_a_marker_off_the_axis(tmp_path, capsys):
+    """The motion capture of a marker 5 cm ahead of the axis: robot 2, turning while it
+    stands, moves it sideways, out of the box ``[d] (cos, sin)([lo - h, hi + h])``; the
+    calibration's ``b`` is the largest L-infinity distance from that box (a plain-Python
+    oracle), and with it no chord is outside the model. On the axis itself: ``b = 0``."""
+    write_fixture(tmp_path / "axis")
+    axis = calibrate_import(read_mrclam(tmp_path / "axis"), ImportOptions(compass_error=0.0),
+                            margin=0.5)
+    assert axis["displacement_error"]["value"] == 0.0
+    assert axis["bounds"]["displacement_error"] == 0.0
+    write_fixture(tmp_path / "run", marker_offset=0.05)
+    run = read_mrclam(tmp_path / "run")
+    opt = ImportOptions(compass_error=0.0)
+    c = calibrate_import(run, opt, margin=0.5)
+    json.dumps(c)
+    st = mrclam_steps(run, opt)
+    e, a, h = (c["bounds"]["distance_error"], c["bounds"]["distance_absolute_error"],
+               c["heading_error"])
+    worst = max(_excess_oracle(st.distances[k, i], e, a, st.headings[k, i, 0] - h,
+                               st.headings[k, i, 1] + h,
+                               tuple(st.truth[k + 1, i] - st.truth[k, i]))
+                for k in range(st.steps) for i in range(run.n))
+    b = c["displacement_error"]
+    assert worst > 1e-5  # (the model's box is rounded outward: equal up to ulps)
+    assert b["value"] == pytest.approx(worst, rel=1e-9) and b["covered"] == 1.0
+    assert c["bounds"]["displacement_error"] == pytest.approx(1.5 * b["value"])
+    d = c["direction"]
+    assert d["displacement_error"] == c["bounds"]["displacement_error"]
+    assert d["outside_box"] > 0 and d["outside_model"] == 0
+    assert d["largest_outside_box"] == pytest.approx(worst, rel=1e-9)
+    # the command line: calibrate, import with the bounds, check-log finds nothing; the same
+    # log with b = 0 has the sideways moves as compass findings
+    bounds = tmp_path / "bounds.json"
+    assert main(["calibrate", str(tmp_path / "run"), "--out", str(bounds)]) == 0
+    out = capsys.readouterr().out
+    assert "displacement error (direction-free" in out
+    assert "direction: 0 of 32 true chords outside the displacement box" in out
+    log, bare = tmp_path / "run.jsonl", tmp_path / "bare.jsonl"
+    assert main(["import", "mrclam", str(tmp_path / "run"), "--bounds", str(bounds),
+                 "--out", str(log)]) == 0
+    assert main(["import", "mrclam", str(tmp_path / "run"), "--bounds", str(bounds),
+                 "--displacement-error", "0", "--out", str(bare)]) == 0
+    head, _ = _lines(log)
+    assert head["displacement_error"] == json.loads(bounds.read_text())["bounds"][
+        "displacement_error"] > 0
+    assert "displacement_error" not in _lines(bare)[0]
+    capsys.readouterr()
+    assert main(["check-log", str(log)]) == 0
+    capsys.readouterr()
+    assert main(["check-log", str(bare)]) == 1
+    assert "compass beyond its declared bound" in capsys.readouterr().out
+    summary = tmp_path / "s.json"
+    assert main(["track", str(log), "--use-bearing", "--use-range", "--json",
+                 str(summary)]) == 0
+    s = json.loads(summary.read_text())
+    assert s["containment"] == 1.0 and s["empty_boxes"] == 0
+
+
 def test_window_keeps_a_part(tmp_path):
     write_fixture(tmp_path)
     run = window(read_mrclam(tmp_path), 1.0, 3.0)
@@ -243,8 +315,13 @@ def test_mrclam7_calibration_on_the_import_steps():
     ch = c["odometry"]["chosen"]
     assert ch["covered"] == 1.0 and c["direction"]["outside_length"] == 0  # [d] holds all
     assert c["camera_half_angle"]["covered"] >= 0.999
-    # the direction fails for some chords, and growing a does not cover them
+    # the direction fails for some chords, and growing a does not cover them; the
+    # direction-free b does: no chord outside the model
     d = c["direction"]
     assert d["outside_box"] > 0 and all(g["outside_box"] > 0 for g in d["grown_a"])
+    b = c["displacement_error"]
+    assert b["value"] > 0 and b["covered"] == 1.0 and b["samples"] == c["odometry"]["samples"]
+    assert d["displacement_error"] == c["bounds"]["displacement_error"] > b["value"]
+    assert d["outside_model"] == 0
     assert c["bounds"]["heading_error"] == pytest.approx(
         c["compass_error"] + c["bounds"]["heading_margin"])

@@ -527,14 +527,14 @@ def test_a_landmark_tag_shared_with_a_robot_is_refused(tmp_path):
     ({"distance_error": 0.01}, "bounds.heading_error: missing"),
     ({"distance_error": 0.01, "heading_error": 0.02, "turn": 1},
      "bounds.turn: unknown field (bounds are distance_error, heading_error, "
-     "distance_absolute_error)"),
+     "distance_absolute_error, displacement_error)"),
     ({"distance_error": 1.5, "heading_error": 0.02},
      "bounds.distance_error: expected a relative bound 0 <= e < 1, got 1.5"),
     ({"distance_error": 0.01, "heading_error": "x"},
      "bounds.heading_error: expected a number, got \"x\""),
     ("nofile.json", "bounds: {dir}/nofile.json: no such file"),
     ("list.json", "bounds: {dir}/list.json: expected a JSON object with distance_error, "
-                  "heading_error, distance_absolute_error"),
+                  "heading_error, distance_absolute_error, displacement_error"),
     ("short.json", "bounds: {dir}/short.json: heading_error: missing"),
     ("bad.json", "bounds: {dir}/bad.json: heading_error: expected a bound 0 <= h < pi "
                  "(radians), got 4.0"),
@@ -600,7 +600,7 @@ def landmark_log(readings=None, **extra):
                headings=base.headings, readings=readings, env="E1",
                landmarks=[[[0.99, 1.01], [1.99, 2.01]], [[4.5, 4.5], [3.0, 3.25]]],
                landmark_names=("L1", "L2"), names=("ada", "bob", "cy"),
-               distance_absolute_error=0.002,
+               distance_absolute_error=0.002, displacement_error=0.003,
                emulated=("compass: the logged heading",), **extra)
 
 
@@ -618,13 +618,13 @@ def test_landmarks_round_trip(tmp_path, storage, kind):
     assert doc["landmarks"] == [{"name": "L1", "box": [[0.99, 1.01], [1.99, 2.01]], **tags[0]},
                                 {"name": "L2", "box": [[4.5, 4.5], [3.0, 3.25]], **tags[1]}]
     assert doc["bounds"] == {"distance_error": 0.01, "heading_error": 0.02,
-                             "distance_absolute_error": 0.002}
+                             "distance_absolute_error": 0.002, "displacement_error": 0.003}
     back = rb.read_bag(bag)
     assert back.version == 2
     assert np.array_equal(back.readings, log.readings)
     assert np.array_equal(back.landmarks, log.landmarks)
     assert back.landmark_names == ("L1", "L2") and back.names == ("ada", "bob", "cy")
-    assert back.distance_absolute_error == 0.002
+    assert back.distance_absolute_error == 0.002 and back.displacement_error == 0.003
     assert back.emulated == ("compass: the logged heading",)
     write_log(tmp_path / "again.jsonl", back)
     again = read_log(tmp_path / "again.jsonl")
