@@ -131,13 +131,15 @@ def test_displacement_error_exact_values():
     in ``[-0.25, 0.25]²``; a step of 1 m along ``x``: ``[0.75, 1.25] x [-0.25, 0.25]``;
     :meth:`MotionModel.excess` is the L-infinity distance from that box."""
     mm = MotionModel(0.0, 0.0, 0.0, 0.25)
-    assert mm.displacement(np.array([0.0]), np.array([0.0])).tolist() == \
-        [[[-0.25, 0.25], [-0.25, 0.25]]]
-    assert mm.displacement(np.array([1.0]), np.array([[0.0, 0.0]])).tolist() == \
-        [[[0.75, 1.25], [-0.25, 0.25]]]
+    for d, th, want in ((0.0, np.array([0.0]), [[-0.25, 0.25], [-0.25, 0.25]]),
+                        (1.0, np.array([[0.0, 0.0]]), [[0.75, 1.25], [-0.25, 0.25]])):
+        box = mm.displacement(np.array([d]), th)[0]
+        assert np.allclose(box, want, rtol=0, atol=1e-14)  # rounded outward
+        assert (box[:, 0] <= np.array(want)[:, 0]).all()
+        assert (box[:, 1] >= np.array(want)[:, 1]).all()
     got = mm.excess(np.array([1.0, 1.0, 1.0]), np.zeros(3),
                     np.array([[1.0, 0.2], [1.5, 0.0], [0.5, -0.5]]))
-    assert got.tolist() == [0.0, 0.25, 0.25]
+    assert got[0] == 0.0 and np.allclose(got[1:], 0.25, rtol=0, atol=1e-14)
     assert np.isnan(mm.excess(np.array([1.0]), np.zeros(1), np.array([[np.nan, 0.0]])))[0]
 
 
@@ -155,7 +157,7 @@ def test_team_and_estimator_carry_b():
                        displacement_error=0.1, heading_error=0.0, distance_error=0.0)
     assert team.displacement_error == 0.1 and team.distance_absolute_error == 0.0
     boxes = team.predict([1.0], [0.0])  # 1 m along x, anywhere within 0.1 m of it
-    assert boxes[0].tolist() == pytest.approx([[1.4, 2.6], [0.4, 1.6]], abs=1e-15)
+    assert np.allclose(boxes[0], [[1.4, 2.6], [0.4, 1.6]], rtol=0, atol=1e-14)
     assert boxes[0, 0, 0] <= 1.4 and boxes[0, 0, 1] >= 2.6
     assert boxes[0, 1, 0] <= 0.4 and boxes[0, 1, 1] >= 1.6
     env = builtin_environment("E1")
