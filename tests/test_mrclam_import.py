@@ -276,6 +276,8 @@ def test_apply_bounds_rebuilds_the_log_around_its_readings(imported):
     assert b[0] <= 0.05 - 0.1 and b[1] >= 0.05 + 0.1 and b == pytest.approx([-0.05, 0.15])
     assert r.tolist() == [0.0, pytest.approx(5.1)]  # 2.1 - 3 clipped at 0
     assert np.isnan(new.bearings[3, 1]).all() and len(said) == 6  # camera bounds: one line
+    assert new.displacement_error == 0.0  # the log's own, the file gives none
+    assert apply_bounds(log, {"displacement_error": 0.009})[0].displacement_error == 0.009
     log.metadata["source"]["bounds"].pop("range_error")
     with pytest.raises(UserError, match="range_error"):
         apply_bounds(log, {"range_error": 1.0})

@@ -10,6 +10,9 @@ motion-capture truth), :func:`calibrate` measures, per step of ``step`` seconds:
   each relative bound ``e`` of a grid, the smallest absolute bound
   ``a(e) = max(0, max(d~ / (1 + e) - d), max(d - d~ / (1 - e)))``;
 - the largest turn within a step (the spread of the true heading over the step);
+- (:func:`calibrate_import`) the direction-free displacement error ``b``: the largest
+  L-infinity distance of a true chord from the motion model's displacement box of the other
+  bounds, so that the box grown by ``[-b, b]`` on each axis holds every chord;
 - per detection, against the truth interpolated at its time: the camera half-angle (largest
   ``|true bearing|``, the camera facing the heading) and range (largest true range), the
   largest measured ``|bearing|`` and range, and the errors of the measured bearing ``δ`` and
