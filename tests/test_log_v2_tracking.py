@@ -299,22 +299,25 @@ def test_heading_intervals_track_soundly_and_a_point_interval_changes_nothing(e1
     assert mean_width(wide) > mean_width(plain)  # a wider heading: wider boxes
 
 
-def test_absolute_odometry_error_reaches_the_motion_model(e1_log, tmp_path):
-    """The header's ``distance_absolute_error`` is the motion model's ``a``: the boxes are those
-    of a team built with it, wider than without it, and hold the truth."""
+@pytest.mark.parametrize("field", ["distance_absolute_error", "displacement_error"])
+def test_motion_bounds_of_the_header_reach_the_motion_model(e1_log, tmp_path, field):
+    """The header's ``distance_absolute_error`` (the motion model's ``a``) and
+    ``displacement_error`` (its ``b``): written (version 2) and read back, the boxes are
+    those of a team built with it, wider than without it, and hold the truth."""
     env = builtin_environment("E1")
     lg = read_log(e1_log)
-    lg.distance_absolute_error = 0.01
+    setattr(lg, field, 0.01)
     out = tmp_path / "a.jsonl"
     from visloc.logs import write_log
 
     write_log(out, lg)
+    assert json.loads(out.read_text().splitlines()[0])[field] == 0.01
     back = read_log(out)
-    assert back.version == 2 and back.distance_absolute_error == 0.01
+    assert back.version == 2 and getattr(back, field) == 0.01
     for est, visibility in ((Estimator(priors="none"), False), (Estimator(), True)):
         got = track(back, env, est, visibility=visibility)
         team = est.team(env, lg.initial_boxes, distance_error=lg.distance_error,
-                        heading_error=lg.heading_error, distance_absolute_error=0.01)
+                        heading_error=lg.heading_error, **{field: 0.01})
         for k in range(1, lg.steps + 1):
             team.predict(lg.distances[k - 1], lg.headings[k - 1])
             if visibility:
@@ -415,33 +418,6 @@ def test_check_log_plot_animate_and_widths_read_a_version_2_log(e1_log, tmp_path
     assert {"L1", "L2", "L3", "L4"} <= texts
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert "landmark (fixed, its box)" in labels
-
-
-def test_displacement_error_reaches_the_motion_model(e1_log, tmp_path):
-    """The header's ``displacement_error`` is the motion model's ``b``: written (version 2)
-    and read back, the boxes are those of a team built with it, wider, and hold the truth."""
-    env = builtin_environment("E1")
-    lg = read_log(e1_log)
-    lg.displacement_error = 0.01
-    out = tmp_path / "b.jsonl"
-    from visloc.logs import write_log
-
-    write_log(out, lg)
-    assert json.loads(out.read_text().splitlines()[0])["displacement_error"] == 0.01
-    back = read_log(out)
-    assert back.version == 2 and back.displacement_error == 0.01
-    for est, visibility in ((Estimator(priors="none"), False), (Estimator(), True)):
-        got = track(back, env, est, visibility=visibility)
-        team = est.team(env, lg.initial_boxes, distance_error=lg.distance_error,
-                        heading_error=lg.heading_error, displacement_error=0.01)
-        for k in range(1, lg.steps + 1):
-            team.predict(lg.distances[k - 1], lg.headings[k - 1])
-            if visibility:
-                team.update(lg.visibility(k))
-            assert got.boxes[k].tobytes() == team.boxes.tobytes()
-        base = track(read_log(e1_log), env, est, visibility=visibility)
-        assert got.contained.all()
-        assert mean_width(got) > mean_width(base)
 
 
 def test_check_log_with_a_displacement_error(e1_log, tmp_path, capsys):

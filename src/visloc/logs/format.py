@@ -644,18 +644,14 @@ def _parse_header(h: Any) -> _Header:
 
 def _header_v2(h: dict, hd: _Header) -> None:
     """The fields version 2 adds (module docstring), into ``hd``."""
-    if "distance_absolute_error" in h:
-        a = _number(h["distance_absolute_error"], "distance_absolute_error")
-        if not 0 <= a <= MAX_COORD:
-            raise _Bad("distance_absolute_error", f"expected a bound 0 <= a (metres per step, "
-                                                  f"at most {MAX_COORD:g}), got {a!r}")
-        hd.distance_absolute_error = a
-    if "displacement_error" in h:
-        b = _number(h["displacement_error"], "displacement_error")
-        if not 0 <= b <= MAX_COORD:
-            raise _Bad("displacement_error", f"expected a bound 0 <= b (metres per step and "
-                                             f"axis, at most {MAX_COORD:g}), got {b!r}")
-        hd.displacement_error = b
+    for key, what in (("distance_absolute_error", "a (metres per step"),
+                      ("displacement_error", "b (metres per step and axis")):
+        if key in h:
+            v = _number(h[key], key)
+            if not 0 <= v <= MAX_COORD:
+                raise _Bad(key, f"expected a bound 0 <= {what}, at most {MAX_COORD:g}), "
+                                f"got {v!r}")
+            setattr(hd, key, v)
     if "landmarks" in h:
         hd.landmarks, hd.landmark_names = _landmarks(h["landmarks"])
     if "names" in h:
