@@ -562,6 +562,24 @@ def test_bounds_from_a_json_file(tmp_path):
     assert "source" not in tp.header and "samples" not in tp.header
 
 
+def test_bounds_from_the_file_visloc_calibrate_writes(tmp_path):
+    """The file of ``visloc calibrate --out`` (its ``"bounds"`` object, the one
+    :func:`visloc.logs.bounds.read_bounds` reads) gives the topics file its bounds."""
+    from visloc.logs.bounds import read_bounds
+
+    cal = {"bounds": {"distance_error": 0.24, "distance_absolute_error": 0.0203,
+                      "displacement_error": 0.009, "heading_error": 0.11,
+                      "camera_half_angle": 0.6},
+           "margin": 0.2, "coverage": {"distance": 0.999}}
+    (tmp_path / "bounds.json").write_text(json.dumps(cal))
+    assert read_bounds(tmp_path / "bounds.json")["heading_error"] == 0.11
+    tp = rb.read_topics(topics_file(tmp_path, bounds="bounds.json"))
+    assert [tp.header[k] for k in ("distance_error", "heading_error",
+                                   "distance_absolute_error", "displacement_error")] == \
+        [0.24, 0.11, 0.0203, 0.009]
+    assert "camera_half_angle" not in tp.header
+
+
 @pytest.mark.parametrize("change, message", [
     ({"robots": []}, "robots: expected a list of robots (name, odometry, ...)"),
     ({"colour": 1}, "colour: unknown field (a topics file has robots, landmarks, bounds"),

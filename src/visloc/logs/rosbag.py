@@ -422,7 +422,8 @@ def _load_yaml(path: Path) -> Any:
 def _bounds(value: Any, where: str, base: Path) -> tuple[dict, str]:
     """``bounds``: inline ``{distance_error, heading_error[, distance_absolute_error,
     displacement_error]}`` (no other key), or the name of a JSON file (relative to the topics
-    file) holding them at its top level (other keys there are ignored). Returns the bounds
+    file) holding them at its top level or in its ``"bounds"`` object (the file of ``visloc
+    calibrate --out``); other keys there are ignored. Returns the bounds
     and how to name their fields in errors (``"bounds."`` or ``"bounds: FILE: "``)."""
     if isinstance(value, str):
         import json
@@ -440,6 +441,8 @@ def _bounds(value: Any, where: str, base: Path) -> tuple[dict, str]:
         if not isinstance(doc, dict):
             raise UserError(f"{where}: bounds: {p}: expected a JSON object with "
                             f"{', '.join(BOUND_KEYS)}")
+        if isinstance(doc.get("bounds"), dict):  # what visloc calibrate writes
+            doc = doc["bounds"]
         prefix = f"bounds: {p}: "
         found = {k: doc[k] for k in BOUND_KEYS if k in doc}
     elif isinstance(value, dict):
