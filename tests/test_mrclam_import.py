@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,9 @@ def test_header_states_the_bounds_landmarks_and_what_was_emulated(imported):
         want = np.array([[x - 5 * sx, x + 5 * sx], [y - 5 * sy, y + 5 * sy]])
         box = np.array(m["box"])  # rounded outward
         assert (box[:, 0] <= want[:, 0]).all() and (box[:, 1] >= want[:, 1]).all()
+        for (lo, hi), c, sd in zip(box, (x, y), (sx, sy), strict=True):  # exactly
+            assert Fraction(lo) <= Fraction(c) - 5 * Fraction(sd) <= Fraction(c)
+            assert Fraction(hi) >= Fraction(c) + 5 * Fraction(sd)
         assert box == pytest.approx(want, abs=1e-15)
     assert head["sensor"] == {"conditions": [{"kind": "max_range", "r": 8.0},
                                              {"kind": "fov", "degrees": pytest.approx(70.0),

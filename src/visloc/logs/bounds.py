@@ -31,7 +31,7 @@ import numpy as np
 
 from visloc.errors import UserError
 
-__all__ = ["BOUND_FIELDS", "read_bounds", "apply_bounds", "outward"]
+__all__ = ["BOUND_FIELDS", "read_bounds", "apply_bounds"]
 
 #: The bounds a file may give, with what each means (the keys of its "bounds").
 BOUND_FIELDS = {
@@ -45,11 +45,6 @@ BOUND_FIELDS = {
     "bearing_error": "bearing error delta (rad)",
     "range_error": "range error epsilon (m)",
 }
-
-
-def outward(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``[lo, hi]`` widened by one ulp each way (sums computed to nearest, made sound)."""
-    return np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
 
 
 def read_bounds(path: str | os.PathLike) -> dict[str, float]:

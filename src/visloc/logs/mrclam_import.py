@@ -43,9 +43,9 @@ from pathlib import Path
 
 import numpy as np
 
+from visloc.core.interval import add_up, sub_down, up
 from visloc.errors import UserError
 from visloc.logs.bounds import BOUND_FIELDS as ALL_BOUNDS
-from visloc.logs.bounds import outward
 from visloc.logs.mrclam import MrclamRun, commanded_path, truth_at
 
 __all__ = ["ImportBounds", "ImportOptions", "MrclamSteps", "mrclam_steps", "write_mrclam_log",
@@ -219,10 +219,10 @@ def mrclam_steps(run: MrclamRun, options: ImportOptions, landmark_sigmas: float 
     det = det[det[:, 0] >= 1]  # a detection at step 0's time: no step holds it (counted)
     outside += sum(len(r) for r in rows) - len(det)
     sig = opt.landmark_sigmas if landmark_sigmas is None else landmark_sigmas
-    boxes = np.stack([np.stack(outward(lm[:, 1] - sig * lm[:, 3], lm[:, 1] + sig * lm[:, 3]),
-                               -1),
-                      np.stack(outward(lm[:, 2] - sig * lm[:, 4], lm[:, 2] + sig * lm[:, 4]),
-                               -1)], axis=1) if len(lm) else np.zeros((0, 2, 2))
+    # x ± sig·sx with the product rounded up, then the sum and difference outward
+    boxes = np.stack([np.stack([sub_down(lm[:, c], up(sig * lm[:, c + 2])),
+                                add_up(lm[:, c], up(sig * lm[:, c + 2]))], -1)
+                      for c in (1, 2)], axis=1) if len(lm) else np.zeros((0, 2, 2))
     return MrclamSteps(times=t, distances=dist, backward=back, compass=compass, headings=iv,
                        truth=truth, true_heading=heading, truth_ok=ok, detections=det,
                        outside=outside, landmark_boxes=boxes,
@@ -273,7 +273,8 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
     fov = min(360.0, math.degrees(2.0 * b.camera_half_angle))
     sensor = SensorSpec.from_limits(max_range=b.camera_range, fov=fov, occlusion=False)
     t0 = steps.truth[0]
-    initial = np.stack(outward(t0 - opt.initial_error, t0 + opt.initial_error), axis=-1)
+    initial = np.stack([sub_down(t0, opt.initial_error), add_up(t0, opt.initial_error)],
+                       axis=-1)
     source = {
         "dataset": "UTIAS MRCLAM (Leung, Halpern, Barfoot, Liu, IJRR 2011)",
         "directory": run.directory,
@@ -321,8 +322,8 @@ def _readings(rows: np.ndarray, n: int, columns: int, delta: float, eps: float):
     rng = np.full((n, columns, 2), np.nan)
     for _, i, j, rho, beta in rows:
         i, j = int(i), int(j)
-        (lo_b, lo_r), (hi_b, hi_r) = outward(np.array([beta - delta, rho - eps]),
-                                             np.array([beta + delta, rho + eps]))
+        lo_b, lo_r = sub_down([beta, rho], [delta, eps])
+        hi_b, hi_r = add_up([beta, rho], [delta, eps])
         lo_r = max(0.0, lo_r)  # a distance is >= 0
         if vis[i, j] == 1:
             lo_b, hi_b = min(lo_b, bear[i, j, 0]), max(hi_b, bear[i, j, 1])
