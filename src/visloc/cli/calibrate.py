@@ -16,18 +16,8 @@ from pathlib import Path
 
 from visloc.cli.checks import add_force_option
 from visloc.cli.importdata import add_window_options
-from visloc.cli.options import nonnegative_float, nonnegative_int, positive_float
+from visloc.cli.options import fraction, nonnegative_float, nonnegative_int, positive_float
 from visloc.errors import UserError
-
-
-def _fraction(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0 < v <= 1:
-        raise argparse.ArgumentTypeError(f"expected a fraction 0 < q <= 1, got {text}")
-    return v
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -49,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="JSON", required=True, help="the bounds file to write")
     p.add_argument("--margin", type=nonnegative_float("--margin"), default=0.2,
                    help="the stated safety margin: every bound times 1 + this (default 0.2)")
-    p.add_argument("--cover", type=_fraction, default=1.0, metavar="Q",
+    p.add_argument("--cover", type=fraction("--cover"), default=1.0, metavar="Q",
                    help="the detection bounds cover this fraction of the detections (default "
                         "1: all; below 1 the others are wrong readings, counted)")
     p.add_argument("--max-step", type=positive_float("--max-step"), default=0.25,

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from visloc.errors import UserError
 from visloc.estimate.names import MODE_ALIASES, MODES, PRIORS
@@ -184,49 +185,45 @@ def sensor_from_args(args: argparse.Namespace):
     return Sensor(sensor_spec_from_args(args))
 
 
-def positive_float(option: str):
-    """An argparse type: a finite number > 0 (argparse's message names ``option`` once:
-    ``argument --max-range: expected a finite number > 0, got 0``)."""
+def number_type(option: str, accept, expected: str, *, name_option: bool = False):
+    """An argparse type: a number ``v`` with ``accept(v)`` true (``expected`` says which, in
+    the message; NaN is refused by every test below). argparse's message names ``option``
+    once (``argument --max-range: expected a finite number > 0, got 0``); with
+    ``name_option`` the message names it too."""
+    head = f"{option}: " if name_option else ""
+
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not (v > 0 and v < float("inf")):
-            raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
+            raise argparse.ArgumentTypeError(f"{head}expected a number, got {text!r}") \
+                from None
+        if not accept(v):
+            raise argparse.ArgumentTypeError(f"{head}expected {expected}, got {text}")
         return v
     parse.__name__ = option
     return parse
+
+
+def positive_float(option: str):
+    """An argparse type: a finite number > 0 (:func:`number_type`)."""
+    return number_type(option, lambda v: 0 < v < math.inf, "a finite number > 0")
 
 
 def nonnegative_float(option: str):
-    """An argparse type: a finite number >= 0 (the message as :func:`positive_float`'s)."""
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not (v >= 0 and v < float("inf")):
-            raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
-        return v
-    parse.__name__ = option
-    return parse
+    """An argparse type: a finite number >= 0 (:func:`number_type`)."""
+    return number_type(option, lambda v: 0 <= v < math.inf, "a finite number >= 0")
+
+
+def fraction(option: str):
+    """An argparse type: a fraction ``0 < q <= 1`` (:func:`number_type`)."""
+    return number_type(option, lambda v: 0 < v <= 1, "a fraction 0 < q <= 1")
 
 
 def _probability(option: str):
     """An argparse type: a probability in [0, 1], with an error naming ``option``."""
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{option}: expected a number, got {text!r}") \
-                from None
-        if not 0.0 <= v <= 1.0:
-            raise argparse.ArgumentTypeError(f"{option}: expected a probability in [0, 1], "
-                                             f"got {text}")
-        return v
-    parse.__name__ = option
-    return parse
+    return number_type(option, lambda v: 0.0 <= v <= 1.0, "a probability in [0, 1]",
+                       name_option=True)
 
 
 def add_fault_options(p: argparse.ArgumentParser) -> None:
