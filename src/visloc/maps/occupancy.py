@@ -59,6 +59,7 @@ from typing import Any
 import numpy as np
 
 from visloc.errors import UserError
+from visloc.inputs import read_user_text
 from visloc.maps.environment import Environment
 
 __all__ = [
@@ -124,14 +125,7 @@ def read_map_yaml(path: str | os.PathLike) -> MapInfo:
     import yaml
 
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise UserError(f"{p}: is a directory, expected a map YAML file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{p}: cannot read: {exc}") from None
+    text = read_user_text(p, "a map YAML file")
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
