@@ -7,7 +7,7 @@ import json
 import sys
 
 from visloc.cli.checks import add_force_option, map_inputs
-from visloc.cli.options import add_point_options, positive_float
+from visloc.cli.options import add_point_options, positive_float, whole_numbers
 from visloc.errors import UserError
 
 HEADER = (f"{'env':>5} {'robots':>6} {'pairs':>6} {'in/out':>8} {'fixpoint ms':>12} "
@@ -34,16 +34,6 @@ def _scaling_row(r: dict) -> str:
 
 def _note(message: str) -> None:
     print(f"  {message}", file=sys.stderr, flush=True)
-
-
-def _ints(text: str, option: str) -> list[int]:
-    try:
-        vals = [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise UserError(f"{option}: expected comma-separated integers, got {text!r}") from None
-    if not vals or any(v < 2 for v in vals):
-        raise UserError(f"{option}: every value must be >= 2, got {text!r}")
-    return vals
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -134,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     if args.particles < 1:
         raise UserError(f"--particles must be >= 1, got {args.particles}")
     only_scaling = args.segments is not None
-    robots = _ints(args.robots or "4,8,12,16,20,24", "--robots")
+    robots = whole_numbers(args.robots or "4,8,12,16,20,24", "--robots")
     envs = ([] if only_scaling else
             [resolve_environment(e.strip()) for e in args.envs.split(",") if e.strip()])
     json_path = (check_output(args.json, "--json", overwrite=args.force,
@@ -142,15 +132,15 @@ def run(args: argparse.Namespace) -> int:
                  if args.json is not None else None)
     if args.scaling or only_scaling:  # checked now, not after the first part of the benchmark
         if only_scaling:
-            seg_list = _ints(args.segments, "--segments")
+            seg_list = whole_numbers(args.segments, "--segments")
             if min(seg_list) < 4:
                 raise UserError(f"--segments: a generated map has at least 4 segments (one "
                                 f"square), got {args.segments!r}")
             team_list = (robots if args.robots is not None
-                         else _ints(args.scaling_robots, "--scaling-robots"))
+                         else whole_numbers(args.scaling_robots, "--scaling-robots"))
         else:
-            seg_list = _ints(args.scaling_segments, "--scaling-segments")
-            team_list = _ints(args.scaling_robots, "--scaling-robots")
+            seg_list = whole_numbers(args.scaling_segments, "--scaling-segments")
+            team_list = whole_numbers(args.scaling_robots, "--scaling-robots")
     methods = ("fixpoint", "paper", "default") + (() if args.no_reference else ("reference",))
     limits = None
     if args.max_range is not None or args.fov is not None:

@@ -205,6 +205,17 @@ def number_type(option: str, accept, expected: str, *, name_option: bool = False
     return parse
 
 
+def whole_numbers(text: str, option: str) -> list[int]:
+    """``option``'s comma-separated whole numbers, each >= 2 (UserError otherwise)."""
+    try:
+        vals = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UserError(f"{option}: expected comma-separated integers, got {text!r}") from None
+    if not vals or any(v < 2 for v in vals):
+        raise UserError(f"{option}: every value must be >= 2, got {text!r}")
+    return vals
+
+
 def positive_float(option: str):
     """An argparse type: a finite number > 0 (:func:`number_type`)."""
     return number_type(option, lambda v: 0 < v < math.inf, "a finite number > 0")
