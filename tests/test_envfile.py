@@ -55,7 +55,7 @@ def test_export_unknown_builtin(tmp_path, capsys):
 
 def test_derived_characterizations_nonconvex_and_thin():
     u_shape = [[1, 1], [4, 1], [4, 4], [3, 4], [3, 2], [2, 2], [2, 4], [1, 4]]
-    thin = [[6, 1], [6.06, 1], [6.06, 5], [6, 5]]  # 6 cm thick: too thin for a 5 cm inset
+    thin = [[6, 1], [6.016, 1], [6.016, 5], [6, 5]]  # 1.6 cm thick: too thin for a 1 cm inset
     env = environment_from_dict({"bounds": [0, 0, 10, 10], "obstacles": [u_shape, thin]},
                                 "u.json")
     assert env.name == "u"
@@ -64,6 +64,9 @@ def test_derived_characterizations_nonconvex_and_thin():
     for seg in env.inner:
         assert polys[0].covers(LineString(seg))
     assert len(env.inner) == 8 + 2  # the ring, and 2 chords along the U's arms (inner_chords)
+    # the ring (listed first) is 1 cm inside the obstacle: the default inner_margin
+    ring = polys[0].exterior
+    assert [LineString(s).distance(ring) for s in env.inner[:8]] == pytest.approx([0.01] * 8)
     assert len(env.outer) == 8 + 4
     # every outer segment is 5 cm (up to mitre corners) from its obstacle
     union = polys[0].union(polys[1])

@@ -269,7 +269,8 @@ def test_inner_chords_lie_inside_their_obstacle():
     notch = np.array([[3.05, 1.95], [4.95, 0.05]])
     assert not _segment_in_polygon(notch, ell)
     env = environment_from_dict({"bounds": [-1, -1, 8, 3], "obstacles": [
-        rect.tolist(), ell.tolist(), tri.tolist()], "inner_chords": 4}, "c.json")
+        rect.tolist(), ell.tolist(), tri.tolist()], "inner_chords": 4, "inner_margin": 0.05},
+        "c.json")
     assert np.array_equal(env.inner, more)
 
 

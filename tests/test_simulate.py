@@ -275,3 +275,44 @@ def test_grid_obstacle_edges_are_the_merged_cells():
         assert np.array_equal(sim.visibility(), true_visibility(sim.positions, rect_edges))
         hit = pair_hits(sim.positions, rect_edges)
         assert np.array_equal(hit, pair_hits(sim.positions, env.obstacle_edges))
+
+
+def _forest40() -> dict:
+    """The forest of docs/estimator.md: 40 rectangles (0.2-0.5 m sides) and triangles
+    (0.2-0.3 m radius) in 10 x 10 m, centres 1.1 m apart (the same generator)."""
+    rng = np.random.default_rng(24)
+    obstacles, centres = [], []
+    while len(obstacles) < 40:
+        c = rng.uniform(0.8, 9.2, 2)
+        if any(np.hypot(*(c - d)) < 1.1 for d in centres):
+            continue
+        centres.append(c)
+        if len(obstacles) % 4 == 3:
+            r, a0 = rng.uniform(0.2, 0.3), rng.uniform(0, 2 * math.pi)
+            pts = [[c[0] + r * math.cos(a0 + k * 2 * math.pi / 3),
+                    c[1] + r * math.sin(a0 + k * 2 * math.pi / 3)] for k in range(3)]
+        else:
+            w, h = rng.uniform(0.2, 0.5, 2)
+            pts = [[c[0] - w / 2, c[1] - h / 2], [c[0] + w / 2, c[1] - h / 2],
+                   [c[0] + w / 2, c[1] + h / 2], [c[0] - w / 2, c[1] + h / 2]]
+        obstacles.append([[round(x, 3), round(y, 3)] for x, y in pts])
+    return {"name": "forest40", "bounds": [0.0, 0.0, 10.0, 10.0], "obstacles": obstacles}
+
+
+@pytest.mark.parametrize("errors", ["uniform", "bounds"])
+def test_a_dense_forest_tracks_with_the_default_inner_margin(errors):
+    """Issue #22's forest target on seed 0 (docs/environments.md): with the derived inner
+    characterization 1 cm inside the small obstacles, 8 robots track (the paper's rule) and
+    every truth stays in its box, also with the sensor errors at their bounds; with a 5 cm
+    inset they do not track (boxes 1.5-1.9 m wide after 300 steps)."""
+    from visloc.maps.files import environment_from_dict
+
+    forest = _forest40()
+    env = environment_from_dict(forest, "forest40")
+    s = simulate(env, robots=8, steps=300, seed=0, record=False, errors=errors).summary()
+    assert s["containment"] == 1.0 and s["empty_boxes"] == 0
+    assert s["verdict"] == "tracked", s
+    if errors == "uniform":
+        coarse = environment_from_dict({**forest, "inner_margin": 0.05}, "forest40")
+        c = simulate(coarse, robots=8, steps=300, seed=0, record=False).summary()
+        assert c["containment"] == 1.0 and c["verdict"] == "not tracked"

@@ -8,7 +8,7 @@ Format (all coordinates in metres)::
       "obstacles": [[[1, 1], [3, 1], [3, 2], [1, 2]], ...],   # simple polygons, not closed
       "inner": [[[1.05, 1.05], [2.95, 1.05]], ...],           # optional segments (E-)
       "outer": [[[0.95, 0.95], [3.05, 0.95]], ...],           # optional segments (E+)
-      "inner_margin": 0.05,                  # optional, used only when "inner" is absent
+      "inner_margin": 0.01,                  # optional, used only when "inner" is absent
       "outer_margin": 0.05,                  # optional, used only when "outer" is absent
       "robots_outside_outer": true,          # optional (default true): the regions bounded
                                              # by E+ are solid (free-space prior); false: only
@@ -19,8 +19,9 @@ Format (all coordinates in metres)::
 Absent ``outer`` is derived from each obstacle by a mitre offset of ``outer_margin`` (shapely
 ``buffer(margin, join_style="mitre")``: exact edge offsets for convex polygons, robust for
 non-convex ones; every ring of the result becomes segments). Absent ``inner`` is derived by
-the inward offset ``buffer(-inner_margin)``; an obstacle too thin for it gets no inner
-segments (allowed: an obstacle may have an empty inner characterization).
+the inward offset ``buffer(-inner_margin)`` (default 1 cm, :data:`DEFAULT_INNER_MARGIN`;
+``outer_margin`` 5 cm); an obstacle too thin for it gets no inner segments (allowed: an
+obstacle may have an empty inner characterization).
 
 Validation (each failure is a :class:`visloc.errors.UserError` naming the file and item):
 JSON syntax (line/column), unknown or missing fields, wrong types or shapes, non-finite
@@ -61,16 +62,24 @@ from visloc.maps.builtins import BUILTIN_NAMES, builtin_environment
 from visloc.maps.environment import Environment
 
 __all__ = [
-    "DEFAULT_MARGIN", "load_environment", "environment_from_dict", "environment_to_dict",
-    "save_environment", "resolve_environment", "derive_inner", "derive_outer",
-    "outer_region", "validate_environment", "check_room", "grid_to_dict", "VERSIONS",
+    "DEFAULT_MARGIN", "DEFAULT_INNER_MARGIN", "load_environment", "environment_from_dict",
+    "environment_to_dict", "save_environment", "resolve_environment", "derive_inner",
+    "derive_outer", "outer_region", "validate_environment", "check_room", "grid_to_dict",
+    "VERSIONS",
 ]
 
-#: Default offset (m) for derived inner / outer characterizations.
+#: Default offset (m) for a derived outer characterization (``outer_margin``).
 DEFAULT_MARGIN = 0.05
+#: Default inward offset (m) for a derived inner characterization (``inner_margin``). A
+#: file's obstacles are the true obstacles ``E`` (the simulator's), so any inward offset
+#: keeps ``E- ⊆ E``; a larger one states that the obstacles may be smaller than drawn. On
+#: small obstacles it decides whether "seen" readings cut at all: on ``forest40.json``
+#: (docs/environments.md: 40 obstacles of 0.2-0.5 m in 10 x 10 m, 8 robots, 300 steps,
+#: seeds 0-2) 1 cm tracked in 3 of 3 seeds, 2 cm in 2, 5 cm in none.
+DEFAULT_INNER_MARGIN = 0.01
 #: Chords per obstacle added to a derived inner characterization (``inner_chords``): on a
 #: forest-like map (40 small obstacles, 8 robots, 300 steps, seeds 0-2) 2 chords tracked in
-#: 3 of 3 seeds, the rings alone in 1 (docs/environments.md).
+#: 3 of 3 seeds, the rings alone in 1, with a 5 cm inner margin (docs/environments.md).
 DEFAULT_CHORDS = 2
 
 #: Largest coordinate magnitude accepted (m): 1,000 km. Robots move 20 cm per step and
@@ -159,7 +168,8 @@ def derive_outer(obstacles, margin: float = DEFAULT_MARGIN) -> np.ndarray:
     return np.concatenate(segs) if segs else np.zeros((0, 2, 2))
 
 
-def derive_inner(obstacles, margin: float = DEFAULT_MARGIN, chords: int = 0) -> np.ndarray:
+def derive_inner(obstacles, margin: float = DEFAULT_INNER_MARGIN,
+                 chords: int = 0) -> np.ndarray:
     """Inner segments: each polygon shrunk inward by ``margin``; none when too thin. With
     ``chords > 0``, also the ``chords`` longest chords between vertices of each shrunk
     polygon that lie inside the obstacle (decided exactly, :func:`_segment_in_polygon`):
@@ -529,7 +539,7 @@ def environment_from_dict(data: Any, source: str = "<dict>", inner_margin: float
 
     im = inner_margin if inner_margin is not None else (
         _margin(data["inner_margin"], "inner_margin", err) if "inner_margin" in data
-        else DEFAULT_MARGIN)
+        else DEFAULT_INNER_MARGIN)
     om = outer_margin if outer_margin is not None else (
         _margin(data["outer_margin"], "outer_margin", err) if "outer_margin" in data
         else DEFAULT_MARGIN)
