@@ -14,7 +14,8 @@ from visloc.progress import ProgressBar, progress
 
 KEYS = ["env", "robots", "steps", "seed", "mode", "avg_width_x_cm", "avg_width_y_cm",
         "final_width_x_cm", "final_width_y_cm", "verdict", "success", "widths_rule",
-        "iteration_ms", "containment", "empty_boxes", "flagged_robot_steps", "lost_robot_steps",
+        "iteration_ms", "containment", "empty_boxes", "flagged_robot_steps",
+        "centre_error_mean_cm", "centre_error_median_cm", "lost_robot_steps",
         "unflagged_lost_robot_steps", "events", "suspected",
         "estimator", "version"]
 
@@ -386,3 +387,15 @@ def test_run_records_boxes_only_for_out_and_tum(monkeypatch, tmp_path):
     assert calls[-1] is False and memory[-1] is False
     assert main(["run", *RUN, "--no-baseline", "--out", str(tmp_path / "b.csv")]) == 0
     assert calls[-1] is True and memory[-1] is True
+
+
+def test_the_box_centre_error_is_the_mean_distance_from_centre_to_truth():
+    from visloc.maps import builtin_environment
+    from visloc.sim import simulate
+
+    r = simulate(builtin_environment("E1"), robots=3, steps=12, seed=2)
+    s = r.summary()
+    err = np.linalg.norm(r.boxes[1:].mean(axis=-1) - r.truth[1:], axis=-1) * 100
+    assert s["centre_error_mean_cm"] == pytest.approx(err.mean(), rel=1e-12)
+    assert s["centre_error_median_cm"] == pytest.approx(np.median(err), rel=1e-12)
+    assert 0 < s["centre_error_mean_cm"] < 100

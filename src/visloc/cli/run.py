@@ -147,6 +147,13 @@ def _width_lines(s: dict, ctx: dict) -> list[str]:
     return lines
 
 
+def _centre_lines(s: dict, ctx: dict) -> list[str]:
+    if "centre_error_mean_cm" not in s:
+        return []
+    return [f"  box centre      {s['centre_error_mean_cm']:.1f} cm from the truth on average, "
+            f"median {s['centre_error_median_cm']:.1f} cm (robot-steps 1..K)"]
+
+
 def _time_lines(s: dict, ctx: dict) -> list[str]:
     line = f"  iteration time  {s['iteration_ms']:.2f} ms (prediction + contractions)"
     if ctx.get("seconds") is not None:
@@ -170,6 +177,7 @@ def _guarantee_lines(s: dict, ctx: dict) -> list[str]:
 #: summary, or None) and ``seconds`` (the run's wall time, kernel compilation excluded).
 SUMMARY_SECTIONS: list[Callable[[dict, dict], list[str]]] = [
     _width_lines,
+    _centre_lines,
     _time_lines,
     _guarantee_lines,
     lambda s, ctx: _fault_lines(s),

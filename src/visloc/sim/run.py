@@ -201,6 +201,17 @@ class RunResult:
     covariances: np.ndarray | None = None  #: (steps+1, n, 2, 2) their covariances
     point_seconds: np.ndarray | None = None  #: (steps,) wall time of the point estimator
     point_inside: np.ndarray | None = None  #: (steps+1, n) bool, point inside its box
+    centres: np.ndarray | None = None  #: (steps+1, n, 2) the boxes' centres
+
+    def centre_summary(self, known: np.ndarray) -> dict[str, Any]:
+        """The boxes' centres against the truth (empty without them or the truth):
+        the mean and median distance (cm) over the robot-steps ``1..K`` with a known truth
+        (step 0's boxes are centred on it when made from the truth)."""
+        if self.centres is None or not self.steps or not known[1:].any():
+            return {}
+        err = np.linalg.norm(self.centres[1:] - self.truth[1:], axis=-1)[known[1:]] * 100.0
+        return {"centre_error_mean_cm": float(err.mean()),
+                "centre_error_median_cm": float(np.median(err))}
 
     def point_summary(self) -> dict[str, Any]:
         """The point estimate's keys of :meth:`summary` (empty without one): the RMSE and
@@ -261,6 +272,7 @@ class RunResult:
             "containment": float(contained[known].mean()) if known.any() else None,
             "empty_boxes": empty,
             "flagged_robot_steps": flagged,
+            **self.centre_summary(known),
             **self.point_summary(),
             **faults,
             **({"faults": self.faults} if self.faults else {}),
@@ -294,6 +306,7 @@ def simulate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | N
     truth = np.zeros((steps + 1, n, 2))
     widths = np.zeros((steps + 1, n, 2))
     contained = np.zeros((steps + 1, n), dtype=bool)
+    centres = np.zeros((steps + 1, n, 2))
     secs = np.zeros(steps)
     boxes = np.zeros((steps + 1, n, 2, 2)) if record else None
     vis = np.zeros((steps + 1, n, n), dtype=bool) if record else None
@@ -313,6 +326,7 @@ def simulate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | N
         truth[k] = f.truth
         widths[k] = f.boxes[:, :, 1] - f.boxes[:, :, 0]
         contained[k] = _contains(f.boxes, f.truth)
+        centres[k] = f.boxes.mean(axis=-1)
         if k:
             secs[k - 1] = f.seconds
         if record:
@@ -334,4 +348,4 @@ def simulate(env: Environment, robots: int = 8, steps: int = 1500, seed: int | N
                      visibility=vis, estimator=est.to_dict(), flagged=flagged,
                      faults={} if counts is None else {**faults.to_dict(), "counts": counts},
                      points=points, covariances=covs, point_seconds=point_secs,
-                     point_inside=point_inside)
+                     point_inside=point_inside, centres=centres)
