@@ -79,6 +79,21 @@ def exact_visible_hull(X, Y, e1, e2):
     return bounds_of(Xp.difference(U))
 
 
+def polygon_visible_hulls(X, Y, q, far=200.0):
+    """For a convex polygon ``q`` ``(k, 2)`` and the vertices ``v`` of ``Y`` outside it: the
+    hull of ``X`` minus the exact umbra ``∩_v NV_Q(v)`` (``NV_Q(v)`` cut at ``far``: the
+    hull of ``Q`` and of ``Q`` scaled by ``far`` about ``v``), and the hull of that set
+    together with ``X ∩ Q``. ``None`` for an empty set."""
+    Xp = box(X[0, 0], X[1, 0], X[0, 1], X[1, 1])
+    Q = Polygon(q)
+    U = None
+    for v in [np.array([Y[0, i], Y[1, j]]) for i in (0, 1) for j in (0, 1)]:
+        nv = shapely.MultiPoint(np.concatenate([q, v + far * (q - v)])).convex_hull
+        U = nv if U is None else U.intersection(nv)
+    keep = Xp.difference(U)
+    return bounds_of(keep), bounds_of(keep.union(Xp.intersection(Q)))
+
+
 def inner_hidden_hull(X, Y, e1, e2, k=60):
     """Hull of ``X ∩ ∪_{b ∈ ∂Y} NV(b)`` over ``k`` samples per edge of Y: inside the exact C_notV
     result, converging to it (the penumbra is the union over the boundary of the source)."""

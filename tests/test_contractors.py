@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from oracle import crossing_matrix, exact_visible_hull, inner_hidden_hull, sample_box
+from oracle import (
+    crossing_matrix,
+    exact_visible_hull,
+    inner_hidden_hull,
+    polygon_visible_hulls,
+    sample_box,
+)
 from reference import ref_contract_hidden, ref_contract_visible
 
 from visloc import candidates, contract_hidden, contract_visible, is_empty
@@ -190,6 +197,43 @@ def test_tightness_against_polygon_clipping():
     assert vis.min() > 1 - 1e-6          # C_V is exact for one segment
     assert np.median(hid) > 0.999        # C_notV: the sampled oracle is an inner bound
     assert hid.min() > 0.98
+
+
+def test_all_chords_of_a_convex_obstacle_give_its_exact_umbra():
+    """C_V over the segments between all pairs of vertices of a convex obstacle ``Q`` is the
+    exact C_V of the whole obstacle, up to points of ``Q`` (where no robot is): ``[x1]``
+    minus the umbra of ``[x2]`` behind ``Q`` (polygon clipping) lies in the result, and the
+    result lies in the hull of that set and ``[x1] ∩ Q``. (The umbra is bounded by the two
+    outer common tangents of ``[x2]`` and ``Q``; they touch ``Q`` at two vertices, and the
+    chord between them casts it.) So a rectangle's ring and two diagonals, or a triangle's
+    ring, already give its exact umbra."""
+    rng = np.random.default_rng(3)
+    tested = cut = 0
+    for _ in range(300):
+        c = rng.uniform(-1, 1, 2)
+        t = np.sort(rng.uniform(0, 2 * np.pi, rng.integers(3, 7)))
+        pts = c + rng.uniform(0.1, 0.5) * np.stack([np.cos(t), np.sin(t)], 1)
+        q = np.asarray(shapely.MultiPoint(pts).convex_hull.exterior.coords)[:-1]
+        i, j = np.triu_indices(len(q), 1)
+        chords = np.stack([q[i], q[j]], axis=1)
+        lo1 = c + rng.uniform(-2.5, 0.5, 2)
+        b1 = np.stack([lo1, lo1 + rng.uniform(0.2, 1.5, 2)], axis=1)
+        d = rng.normal(size=2)
+        lo2 = c + 3.0 * d / np.linalg.norm(d)
+        b2 = np.stack([lo2, lo2 + rng.uniform(0.1, 1.0, 2)], axis=1)
+        if shapely.box(b2[0, 0], b2[1, 0], b2[0, 1], b2[1, 1]).intersects(shapely.Polygon(q)):
+            continue
+        exact, loose = polygon_visible_hulls(b1, b2, q)
+        ours = contract_visible(b1, b2, chords, rounds=1)[0]
+        tested += 1
+        if exact is None:  # all of [x1] outside Q is hidden: emptied, or cut to a part of Q
+            assert is_empty(ours) or (loose is not None and np.all(ours[:, 0] >= loose[:, 0] - 1e-9)
+                                      and np.all(ours[:, 1] <= loose[:, 1] + 1e-9))
+            continue
+        assert np.all(ours[:, 0] <= exact[:, 0] + 1e-9) and np.all(ours[:, 1] >= exact[:, 1] - 1e-9)
+        assert np.all(ours[:, 0] >= loose[:, 0] - 1e-9) and np.all(ours[:, 1] <= loose[:, 1] + 1e-9)
+        cut += not np.array_equal(ours, b1)
+    assert tested > 150 and cut >= 10, (tested, cut)  # (300 and 16 when written)
 
 
 # ------------------------------------------------------------------ reference, pruning

@@ -513,6 +513,15 @@ def test_export_bag_refuses_what_a_bag_cannot_hold(e1_log, tmp_path, capsys):
     assert main(["export-bag", str(log), "--out", str(tmp_path / "bag")]) == 2
     assert capsys.readouterr().err == (
         f"visloc export-bag: error: {log}: a bag cannot hold this log's heading intervals "
-        "(version 2): its topics carry one heading per step and no measured bearing or "
-        "range\n")
+        "(version 2): its topics carry one heading per step, no measured bearing or range, "
+        "no camera axis and no horizon\n")
     assert not (tmp_path / "bag").exists()
+    from visloc.estimate.horizons import Horizon
+    from visloc.logs import write_log
+
+    lg = read_log(e1_log)
+    lg.horizons = (Horizon(4),)
+    with_h = write_log(tmp_path / "h.jsonl", lg)
+    assert main(["export-bag", str(with_h), "--out", str(tmp_path / "bag2")]) == 2
+    assert "a bag cannot hold this log's horizons (version 2)" in capsys.readouterr().err
+    assert not (tmp_path / "bag2").exists()

@@ -13,6 +13,7 @@ import pytest
 from mrclam_fixture import pose1, pose2, write_fixture
 
 from visloc.cli import main
+from visloc.logs import read_log
 from visloc.logs.calibrate import calibrate_import
 from visloc.logs.mrclam import MrclamRun, read_mrclam, window
 from visloc.logs.mrclam_import import ImportOptions, mrclam_steps
@@ -151,7 +152,11 @@ def test_calibration_on_the_import_steps(tmp_path):
     assert c["range_error"]["value"] == pytest.approx(0.1)
     assert c["camera_half_angle"]["value"] == pytest.approx(max(np.abs(ex["true_bearings"])))
     assert c["heading_margin"]["value"] == 0.0  # truth only at the step ends
-    assert c["bounds"]["range_error"] == pytest.approx(0.15)
+    # the range model chosen: eps = 0 and relative parts (test_range_model.py)
+    rm = c["range_model"]["chosen"]
+    assert rm["range_error"] == 0.0 and rm["below"] == pytest.approx(0.1 / 2.1)
+    assert c["bounds"]["range_error"] == 0.0
+    assert c["bounds"]["range_relative_below"] == pytest.approx(0.15 / 2.1)
     # the direction: robot 2 creeps along +y while heading pi/2 + 0.04 t: from step 2 on the
     # chord leaves [lo - h, hi + h] (h = 0); an independent plain-Python check
     st = mrclam_steps(run, opt)
@@ -331,3 +336,22 @@ def test_mrclam7_calibration_on_the_import_steps():
     assert d["outside_model"] == 0
     assert c["bounds"]["heading_error"] == pytest.approx(
         c["compass_error"] + c["bounds"]["heading_margin"])
+
+
+def test_each_step_states_the_cameras_axes_at_its_end(imported):
+    """A step's ``axis``: the emulated compass at the step's end ± its bound, so it holds
+    the true heading at the detections' time (the truth the compass is made from), and it
+    is the compass's interval there, not the hull of the step's two ends grown by h."""
+    _, log, tmp = imported
+    run = read_mrclam(tmp / "run")
+    steps = mrclam_steps(run, ImportOptions())
+    c = ImportOptions().compass_error
+    lg = read_log(log)
+    assert lg.axes.shape == (lg.steps, lg.robots, 2)
+    assert lg.axes.tobytes() == steps.axes.tobytes()
+    true = steps.true_heading[1:]  # (K, n), unwrapped
+    lo, hi = lg.axes[..., 0], lg.axes[..., 1]
+    turn = 2 * math.pi * np.round((0.5 * (lo + hi) - true) / (2 * math.pi))
+    assert ((lo <= true + turn) & (true + turn <= hi)).all()
+    assert (hi - lo) == pytest.approx(2 * c)
+    assert (hi - lo <= lg.headings[..., 1] - lg.headings[..., 0] + 2 * lg.heading_error).all()

@@ -16,7 +16,13 @@ from pathlib import Path
 
 from visloc.cli.checks import add_force_option
 from visloc.cli.importdata import add_window_options
-from visloc.cli.options import fraction, nonnegative_float, nonnegative_int, positive_float
+from visloc.cli.options import (
+    fraction,
+    nonnegative_float,
+    nonnegative_int,
+    positive_float,
+    whole_numbers,
+)
 from visloc.errors import UserError
 
 
@@ -48,6 +54,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    metavar="DEGREES", help="as for visloc import mrclam (default 3 deg)")
     p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
                    help="as for visloc import mrclam (default 0)")
+    p.add_argument("--horizons", metavar="H,H,...", default=None,
+                   help="the horizons to measure, in steps (default: 2, 4, 8, ..., 256; "
+                        "'none': no horizons)")
     add_window_options(p)
     add_force_option(p)
     p.set_defaults(func=run)
@@ -96,6 +105,29 @@ def report_lines(c: dict) -> list[str]:
         if b.get("beyond"):
             text += f"; {b['beyond']} detections beyond it (wrong readings)"
         lines.append(text)
+    rm = c.get("range_model", {}).get("chosen")
+    if rm is not None:
+        alone = c["range_model"]["by_range_error"][-1]
+        wm = rm["with_margin"]
+        lines.append(f"range model [rho (1 - u) - eps, rho (1 + o) + eps]: eps = "
+                     f"{100 * rm['range_error']:.3g} cm, u = {rm['below']:.3g}, o = "
+                     f"{rm['above']:.3g} (the grid's narrowest mean interval, "
+                     f"{rm['mean_width']:.3g} m with the margin; eps alone: "
+                     f"{alone['mean_width']:.3g} m); times {1 + m:g}: eps = "
+                     f"{100 * wm['range_error']:.3g} cm, u = {wm['below']:.3g}, o = "
+                     f"{wm['above']:.3g}; {rm['beyond']} detections beyond it")
+    for hz in c.get("horizons", []):
+        ch = hz["chosen"]
+        if ch is None:
+            continue
+        wm = hz["with_margin"]
+        lines.append(f"horizon of {hz['steps']} steps ({hz['samples']} windows): e = "
+                     f"{ch['e']:g}, a = {100 * ch['a']:.3g} cm, b = {1000 * ch['b']:.3g} mm "
+                     f"(the per-step bounds would add up to a = "
+                     f"{100 * hz['steps'] * c['odometry']['chosen']['a']:.3g} cm); times "
+                     f"{1 + m:g}: e = {wm['distance_error']:.3g}, a = "
+                     f"{100 * wm['distance_absolute_error']:.3g} cm, b = "
+                     f"{1000 * wm['displacement_error']:.3g} mm")
     d = c["direction"]
     lines.append(f"direction: {d['outside_model']} of {d['samples']} true chords outside the "
                  f"displacement box the estimator adds (b = "
@@ -158,7 +190,7 @@ def _run_log(args: argparse.Namespace, out: Path) -> int:
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from visloc.logs.calibrate import calibrate_import
+    from visloc.logs.calibrate import HORIZON_STEPS, calibrate_import
     from visloc.logs.mrclam import read_mrclam, window
     from visloc.logs.mrclam_import import ImportOptions
     from visloc.outputs import check_output, write_text
@@ -172,7 +204,10 @@ def run(args: argparse.Namespace) -> int:
     run_ = window(run_, args.start, args.end)
     options = ImportOptions(max_step=args.max_step,
                             compass_error=math.radians(args.compass_error), seed=args.seed)
-    c = calibrate_import(run_, options, margin=args.margin, cover=args.cover)
+    horizons = (HORIZON_STEPS if args.horizons is None else () if args.horizons == "none"
+                else tuple(whole_numbers(args.horizons, "--horizons")))
+    c = calibrate_import(run_, options, margin=args.margin, cover=args.cover,
+                         horizon_steps=horizons)
     c["window"] = [args.start, args.end]
     for line in report_lines(c):
         print(line)

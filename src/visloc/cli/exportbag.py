@@ -47,11 +47,13 @@ def run(args: argparse.Namespace) -> int:
     parts = [what for what, used in (
         ("heading intervals", log.heading_intervals),
         ("measured bearings", log.bearings is not None),
-        ("measured ranges", log.ranges is not None)) if used]
+        ("measured ranges", log.ranges is not None),
+        ("camera axes", log.axes is not None),
+        ("horizons", bool(log.horizons))) if used]
     if parts:  # what the bag's topics cannot say yet
         raise UserError(f"{args.log}: a bag cannot hold this log's {', '.join(parts)} "
-                        "(version 2): its topics carry one heading per step and no measured "
-                        "bearing or range")
+                        "(version 2): its topics carry one heading per step, no measured "
+                        "bearing or range, no camera axis and no horizon")
     env = log.env
     if env is not None and env.upper() not in BUILTIN_NAMES:  # relative to the bag's directory
         env = Path(os.path.relpath(os.path.abspath(Path(args.log).parent / env),

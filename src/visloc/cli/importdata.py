@@ -29,7 +29,14 @@ BOUND_OPTIONS = {
                           "camera half-angle (the camera facing the heading)"),
     "camera_range": ("--camera-range", "METRES", 1.0, "camera range"),
     "bearing_error": ("--bearing-error", "DEGREES", math.pi / 180, "bearing error"),
-    "range_error": ("--range-error", "METRES", 1.0, "range error"),
+    "range_error": ("--range-error", "METRES", 1.0, "range error (its absolute part)"),
+    "range_relative_below": ("--range-relative-below", "U", 1.0,
+                             "relative range error below the reading: the true range is at "
+                             "least rho (1 - U) - the range error (0 <= U < 1)"),
+    "range_relative_above": ("--range-relative-above", "O", 1.0,
+                             "relative range error above the reading: the true range is at "
+                             "most rho (1 + O) + the range error (default 0 for both when "
+                             "--bounds does not give them)"),
 }
 
 
@@ -102,13 +109,15 @@ def import_bounds(args: argparse.Namespace):
         given = getattr(args, key)
         if given is not None:
             values[key] = given * scale
-    values.setdefault("displacement_error", 0.0)  # a bounds file of before it: b = 0
+    for key in ("displacement_error", "range_relative_below", "range_relative_above"):
+        values.setdefault(key, 0.0)  # a bounds file of before them: 0
     missing = [BOUND_OPTIONS[k][0] for k in BOUND_OPTIONS if k not in values]
     if missing:
         raise UserError(f"no {', '.join(missing)}: give --bounds (visloc calibrate --out) "
                         f"or the option{'s' if len(missing) > 1 else ''}")
     try:
-        return ImportBounds(**{k: values[k] for k in BOUND_OPTIONS})
+        return ImportBounds(**{k: values[k] for k in BOUND_OPTIONS},
+                            horizons=values.get("horizons", ()))
     except ValueError as exc:
         raise UserError(f"{args.bounds or 'bounds'}: {exc}") from None
 

@@ -49,8 +49,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "(ignore the visibility readings)")
     p.add_argument("--bounds", metavar="JSON", default=None,
                    help="error bounds learned on another run (visloc calibrate --out): they "
-                        "replace the log's odometry, heading, sensor and measured-interval "
-                        "bounds (docs/real-data.md)")
+                        "replace the log's odometry, horizon, heading, sensor and "
+                        "measured-interval bounds (docs/real-data.md)")
     p.add_argument("--use-bearing", action="store_true",
                    help="also use the log's measured bearings (a version 2 log's 'bearing': "
                         "each detection's bearing interval from the camera axis)")

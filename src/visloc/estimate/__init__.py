@@ -5,7 +5,8 @@ from visloc._lazy import lazy_exports
 
 #: Where each public name lives (loaded on first use: :mod:`visloc._lazy`).
 _EXPORTS = {"Team": "visloc.estimate.team", "MODES": "visloc.estimate.team",
-            "Inconsistency": "visloc.estimate.events", "MotionModel": "visloc.estimate.motion"}
+            "Inconsistency": "visloc.estimate.events", "MotionModel": "visloc.estimate.motion",
+            "Horizon": "visloc.estimate.horizons"}
 
 __all__ = list(_EXPORTS)
 

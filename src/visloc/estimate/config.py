@@ -129,10 +129,11 @@ class Estimator:
 
     def team(self, env: Environment, boxes, *, distance_error: float = 0.01,
              heading_error: float = math.radians(1.0), distance_absolute_error: float = 0.0,
-             landmarks=None, displacement_error: float = 0.0):
+             landmarks=None, displacement_error: float = 0.0, horizons=()):
         """A :class:`~visloc.estimate.team.Team` for ``env`` with these settings (the motion
         bounds ``e``, ``h``, ``a``, ``b``: :class:`~visloc.estimate.motion.MotionModel`;
-        ``landmarks`` ``(m, 2, 2)``: fixed subjects after the robots, ``Team``'s)."""
+        ``landmarks`` ``(m, 2, 2)``: fixed subjects after the robots, ``Team``'s;
+        ``horizons``: :class:`~visloc.estimate.horizons.Horizon` bounds, ``Team``'s)."""
         from visloc.estimate.team import Team
 
         return Team(boxes, model=self.model(env), mode=self.mode,
@@ -141,7 +142,7 @@ class Estimator:
                     displacement_error=displacement_error, max_sweeps=self.max_sweeps,
                     tol=self.tol, prior=self.prior(env),
                     window=self.window, outliers=self.outliers, region=env.bounds,
-                    history=self.history, landmarks=landmarks)
+                    history=self.history, landmarks=landmarks, horizons=horizons)
 
     def point_estimator(self, env: Environment, boxes, *, seed: int | None = 0,
                         distance_error: float = 0.01, heading_error: float = math.radians(1.0),

@@ -46,7 +46,8 @@ class Event:
     seen: bool
     #: ``"reading"`` (a pair contraction emptied the box) or ``"prior"`` (the priors did: the
     #: robot cannot be anywhere the map allows; ``pair`` is then ``(robot, robot)``), or
-    #: ``"window"`` (the smoothing window was inconsistent; ``robot`` is then ``-1``).
+    #: ``"window"`` (the smoothing window was inconsistent; ``robot`` is then ``-1``), or
+    #: ``"horizon"`` (a horizon's bound and the prediction have no common point).
     cause: str = "reading"
     #: one of :data:`KINDS`
     kind: str = "inconsistent"
@@ -68,6 +69,10 @@ class Event:
         if self.cause == "window":
             return (f"step {s}: the smoothing window's constraints are inconsistent; its work "
                     f"for this step was discarded")
+        if self.cause == "horizon":
+            return (f"step {s}: robot {r}'s predicted box and its box of a horizon ago plus "
+                    f"the horizon's move have no common point (the motion bounds do not "
+                    f"hold); robot flagged")
         if self.cause == "prior":
             return (f"step {s}: robot {r}'s box became empty under the priors "
                     f"(region / free space); robot flagged")

@@ -51,20 +51,20 @@ def check_vector(name: str, value, n: int) -> np.ndarray:
     return arr
 
 
-def check_headings(value, n: int) -> np.ndarray:
+def check_headings(value, n: int, name: str = "headings") -> np.ndarray:
     """Measured headings: ``(n,)`` numbers (:func:`check_vector`) or ``(n, 2)`` finite
-    intervals ``[lo, hi]``, ``lo <= hi``, else ``ValueError``."""
+    intervals ``[lo, hi]``, ``lo <= hi``, else ``ValueError`` naming ``name``."""
     arr = np.asarray(value, dtype=np.float64) if np.ndim(value) == 2 else None
     if arr is None:
-        return check_vector("headings", value, n)
+        return check_vector(name, value, n)
     if arr.shape != (n, 2):
-        raise ValueError(f"headings: expected shape ({n},) or ({n}, 2) (one heading or "
+        raise ValueError(f"{name}: expected shape ({n},) or ({n}, 2) (one heading or "
                          f"interval [lo, hi] per robot), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"headings: values must be finite, got {arr.tolist()}")
+        raise ValueError(f"{name}: values must be finite, got {arr.tolist()}")
     if not np.all(arr[:, 0] <= arr[:, 1]):
         i = int(np.argmax(arr[:, 0] > arr[:, 1]))
-        raise ValueError(f"headings[{i}]: expected an interval [lo, hi] with lo <= hi, got "
+        raise ValueError(f"{name}[{i}]: expected an interval [lo, hi] with lo <= hi, got "
                          f"{arr[i].tolist()}")
     return arr
 
@@ -256,3 +256,4 @@ def _displacement_hulls(d, th, e, a, h, b, nearest):
         tlo, thi = _heading_hull(th[i, 0], th[i, 1], h, nearest)
         _polar(dlo, dhi, tlo, thi, b, nearest, out[i])
     return out
+

@@ -45,6 +45,8 @@ from visloc.core.priors import AllPriors, Prior, Region
 from visloc.core.separators import All, MeasuredBearing, MeasuredRange, Separator
 from visloc.estimate import motion, robust, update
 from visloc.estimate.events import Event, Inconsistency
+from visloc.estimate.horizons import Horizon, HorizonMemory
+from visloc.estimate.horizons import warm_up as warm_up_horizons
 from visloc.estimate.motion import MotionModel, check_headings, check_vector
 from visloc.estimate.names import MODES, mode_name
 from visloc.estimate.relocalize import Paving
@@ -94,6 +96,10 @@ class Team:
     landmarks : ``(m, 2, 2)`` boxes of fixed subjects (module docstring; default none).
         The readings of :meth:`update` are then ``(n, n + m)``; fixpoint mode without a
         window only.
+    horizons : :class:`~visloc.estimate.horizons.Horizon` bounds on the chord of ``H``
+        consecutive steps (default none): each prediction is also intersected with the
+        robot's box of ``H`` steps ago plus the move of those steps
+        (:mod:`visloc.estimate.horizons`).
 
     Examples
     --------
@@ -126,7 +132,7 @@ class Team:
                  outliers: int = 0, region=None, clear_after: int = 10,
                  paving_cells: int = 24, history: bool = True,
                  distance_absolute_error: float = 0.0, landmarks=None,
-                 displacement_error: float = 0.0) -> None:
+                 displacement_error: float = 0.0, horizons=()) -> None:
         boxes = check_boxes(boxes, "boxes", finite=True)
         if boxes.ndim != 3:
             raise ValueError(f"boxes: expected shape (n, 2, 2), got {boxes.shape}")
@@ -151,6 +157,12 @@ class Team:
         self.mode = mode
         self.motion = MotionModel(distance_error, heading_error, distance_absolute_error,
                                   displacement_error)
+        self.horizons = tuple(horizons)
+        if not all(isinstance(h, Horizon) for h in self.horizons):
+            raise ValueError(f"horizons: expected visloc.estimate.horizons.Horizon objects, got "
+                             f"{horizons!r}")
+        self._memory = (HorizonMemory(self.horizons, heading_error, self._robots)
+                        if self.horizons else None)
         self.max_sweeps = int(max_sweeps)
         self.tol = float(tol)
         if prior is not None and not isinstance(prior, Prior):
@@ -181,6 +193,8 @@ class Team:
 
             warm_up(groups_for(mode, self.outliers, prior is not None, N * (N - 1) // 2))
         motion.warm_up()
+        if self._memory is not None:
+            warm_up_horizons()
         if self.outliers:
             robust.warm_up()
         self.step = 0
@@ -262,13 +276,15 @@ class Team:
         return self.motion.heading_error
 
     # ----------------------------------------------------------------------- prediction
-    def predict(self, distances, headings) -> np.ndarray:
+    def predict(self, distances, headings, axes=None) -> np.ndarray:
         """Interval motion step ``[x] + [d] (cos [θ], sin [θ])`` (Algorithm 2, line 2).
 
         ``distances`` ``(n,)``: measured distances ``d~ >= 0``; ``headings`` ``(n,)``: measured
         headings ``θ~`` (radians), or ``(n, 2)`` intervals ``[lo, hi]`` holding the direction
         of each step's chord up to the compass error (``[θ] = [lo - h, hi + h]``, DESIGN
-        section 10; the cameras' axes of the step are the same intervals). Landmarks do not
+        section 10). ``axes`` ``(n, 2)`` (optional): intervals holding each robot's heading
+        when the next :meth:`update`'s readings are taken (its camera axis, before the
+        field of view's mount), compass error included; default: ``[θ]``. Landmarks do not
         move. Returns the predicted boxes. Its events (a box the
         priors or a paving's prediction empty, the re-initialisation that follows) go to
         :attr:`events` only: a step's events are ``events[len_before_predict:]``, not just
@@ -282,21 +298,24 @@ class Team:
                                                                         self._delta)
         # the cameras face the headings of this step's move (a field of view's, a measured
         # bearing's axes)
-        axes = self.model.axes(self.motion.headings(th))
+        axes = self.model.axes(self.motion.headings(th) if axes is None else
+                               _intervals(check_headings(axes, self.n, "axes")))
+        n = self.n
+        before = self._boxes[:n].copy() if self._memory is not None else None
         if self._fixed is None:
             self._axes = axes
             self._boxes = iadd(self._boxes, self._delta)
             if self._shadow is not None:
                 self._shadow = iadd(self._shadow, self._delta)
         else:  # the robots move, the landmarks do not (their boxes are left as they are)
-            n = self.n
             self._axes = np.concatenate([axes, self._axes[n:]])
             self._boxes[:n] = iadd(self._boxes[:n], self._delta)
             if self._shadow is not None:
                 self._shadow[:n] = iadd(self._shadow[:n], self._delta)
         self.step += 1
         self._fresh = np.zeros(self.subjects, dtype=bool)  # re-initialised in this step
-        events = self._move_pavings()
+        events = self._bound_by_horizons(before, d, th)
+        events += self._move_pavings()
         if self.prior is not None:  # the map's priors hold for robots, not for landmarks
             self._boxes, found = update.apply_prior(
                 self._boxes, self.prior, self.step,
@@ -306,6 +325,18 @@ class Team:
             events += self._flag([e.robot for e in events])
         self.events.extend(events)
         return self.boxes
+
+    def _bound_by_horizons(self, before, d, th) -> list[Event]:
+        """The robots' predicted boxes intersected with their horizons' bounds
+        (:mod:`visloc.estimate.horizons`); an empty intersection is an ``"inconsistent"``
+        event (cause ``"horizon"``: the box is left as predicted)."""
+        if self._memory is None:
+            return []
+        n = self.n
+        self._boxes[:n], dead = self._memory.predict(before, self._boxes[:n], d,
+                                                     _intervals(th))
+        return [Event(self.step, int(r), (int(r), int(r)), False, "horizon")
+                for r in np.flatnonzero(dead)]
 
     # ----------------------------------------------------------------------- update
     def update(self, visibility, bearings=None, ranges=None) -> list[Event]:
@@ -499,6 +530,8 @@ class Team:
         for r in sorted(set(robots)):
             self._flagged[r] = True
             self._streak[r] = 0
+            if self._memory is not None and r < self.n:  # its past boxes may be wrong
+                self._memory.forget(r, self.step)
             if self._reset is not None:
                 self._boxes[r] = self._reset
                 self._restart(r)
@@ -605,6 +638,11 @@ def _landmark_boxes(landmarks) -> np.ndarray:
     if b.ndim != 3:
         raise ValueError(f"landmarks: expected shape (m, 2, 2), got {b.shape}")
     return b.copy()
+
+
+def _intervals(headings: np.ndarray) -> np.ndarray:
+    """Headings ``(n,)`` as intervals ``[θ, θ]`` ``(n, 2)``; intervals as they are."""
+    return headings if headings.ndim == 2 else np.stack([headings, headings], axis=-1)
 
 
 def _with_landmark_rows(a: np.ndarray, subjects: int, fill) -> np.ndarray:

@@ -11,9 +11,15 @@ gives a log those bounds in place of its header's (``visloc track LOG --bounds F
   bound, the file's ``heading_error``;
 - ``camera_half_angle`` ``α``, ``camera_range`` ``R``: the sensor's field of view ``2 α``
   and range;
-- ``bearing_error`` ``δ``, ``range_error`` ``ε``: each measured interval is rebuilt around
-  its reading, ``[β - δ, β + δ]`` and ``[max(0, ρ - ε), ρ + ε]``, with ``β`` and ``ρ`` recovered
-  from the log's own ``[β - δ0, β + δ0]`` and ``[.., ρ + ε0]`` (``source.bounds`` of the log).
+- ``bearing_error`` ``δ``, ``range_error`` ``ε``, ``range_relative_below`` ``u`` and
+  ``range_relative_above`` ``o``: each measured interval is rebuilt around its reading,
+  ``[β - δ, β + δ]`` and :func:`range_interval` ``[max(0, ρ (1 - u) - ε), ρ (1 + o) + ε]``,
+  with ``β`` and ``ρ`` recovered from the log's own ``[β - δ0, β + δ0]`` and
+  ``[.., ρ (1 + o0) + ε0]`` (``source.bounds`` of the log).
+
+- ``horizons``: a list of objects ``{"steps": H, "distance_error": e, "distance_absolute_error":
+  a, "displacement_error": b}``, bounds on the chord of ``H`` consecutive steps
+  (:mod:`visloc.estimate.horizons`), in place of the log's.
 
 These bounds are assumptions for the other run, not guarantees (DESIGN section 10).
 """
@@ -30,8 +36,9 @@ from typing import Any
 import numpy as np
 
 from visloc.errors import UserError
+from visloc.inputs import read_user_text
 
-__all__ = ["BOUND_FIELDS", "read_bounds", "apply_bounds"]
+__all__ = ["BOUND_FIELDS", "read_bounds", "apply_bounds", "range_interval"]
 
 #: The bounds a file may give, with what each means (the keys of its "bounds").
 BOUND_FIELDS = {
@@ -43,33 +50,55 @@ BOUND_FIELDS = {
     "camera_half_angle": "camera half-angle alpha (rad), the camera facing the heading",
     "camera_range": "camera range R (m)",
     "bearing_error": "bearing error delta (rad)",
-    "range_error": "range error epsilon (m)",
+    "range_error": "range error epsilon (m), the absolute part",
+    "range_relative_below": "relative range error u below the reading (0 <= u < 1)",
+    "range_relative_above": "relative range error o above the reading",
 }
 
+#: The range bounds: (absolute, below, above), each 0 when a file or log does not give it.
+RANGE_BOUNDS = ("range_error", "range_relative_below", "range_relative_above")
 
-def read_bounds(path: str | os.PathLike) -> dict[str, float]:
+
+def range_interval(rho, eps: float, below: float = 0.0, above: float = 0.0):
+    """``[max(0, ρ (1 - u) - ε), ρ (1 + o) + ε]`` for measured ranges ``ρ`` (arrays or
+    numbers), every operation rounded outward: the true distance when the camera's range
+    is off by at most ``ε`` plus ``u`` (short) or ``o`` (long) of the reading (a range from a
+    barcode's apparent size errs in proportion). Returns ``(lo, hi)``."""
+    from visloc.core.interval import add_up, down, sub_down, up
+
+    rho = np.asarray(rho, dtype=np.float64)
+    lo = sub_down(down(rho * down(1.0 - below)), eps) if below else sub_down(rho, eps)
+    hi = add_up(up(rho * up(1.0 + above)), eps) if above else add_up(rho, eps)
+    return np.maximum(lo, 0.0), hi
+
+
+def read_bounds(path: str | os.PathLike) -> dict[str, Any]:
     """The ``"bounds"`` object of a bounds file (``visloc calibrate --out``): some of
-    :data:`BOUND_FIELDS`, each a finite number >= 0. UserError naming the file and field."""
+    :data:`BOUND_FIELDS`, each a finite number >= 0, and ``"horizons"`` (a tuple of
+    :class:`~visloc.estimate.horizons.Horizon`). UserError naming the file and field."""
+    from visloc.estimate.horizons import horizons_from_data
+
     p = Path(path)
+    text = read_user_text(p, "a bounds file (JSON)")
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UserError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise UserError(f"{p}: is a directory, expected a bounds file (JSON)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{p}: cannot read: {exc}") from None
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise UserError(f"{p}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
     b = data.get("bounds") if isinstance(data, dict) else None
     if not isinstance(b, dict):
         raise UserError(f"{p}: bounds: missing (expected the object visloc calibrate writes, "
                         "with a \"bounds\" object)")
-    out = {}
+    out: dict[str, Any] = {}
     for key, v in b.items():
+        if key == "horizons":
+            try:
+                out[key] = horizons_from_data(v, "bounds.horizons")
+            except ValueError as exc:
+                raise UserError(f"{p}: {exc}") from None
+            continue
         if key not in BOUND_FIELDS:
             raise UserError(f"{p}: bounds.{key}: unknown bound (expected "
-                            f"{', '.join(BOUND_FIELDS)})")
+                            f"{', '.join(BOUND_FIELDS)} or horizons)")
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
                 or v < 0:
             raise UserError(f"{p}: bounds.{key}: expected a finite number >= 0, got {v!r}")
@@ -82,7 +111,7 @@ def _source(log: Any) -> dict:
     return src if isinstance(src, dict) else {}
 
 
-def apply_bounds(log: Any, bounds: dict[str, float],
+def apply_bounds(log: Any, bounds: dict[str, Any],
                  where: str = "--bounds") -> tuple[Any, list[str]]:
     """``log`` (a :class:`~visloc.logs.format.Log`) with ``bounds`` in place of its own
     (module docstring), and one line per bound replaced (what ``visloc track`` prints).
@@ -106,6 +135,10 @@ def apply_bounds(log: Any, bounds: dict[str, float],
     if "displacement_error" in bounds:
         changes["displacement_error"] = bounds["displacement_error"]
         said.append(f"displacement_error {bounds['displacement_error']:.4g} m")
+    if "horizons" in bounds:
+        changes["horizons"] = tuple(bounds["horizons"])
+        said.append("horizons " + (", ".join(str(h.steps) for h in bounds["horizons"])
+                                   or "none") + " steps")
     compass = src.get("compass_error")
     if "heading_margin" in bounds and isinstance(compass, int | float):
         h = float(compass) + bounds["heading_margin"]
@@ -129,21 +162,41 @@ def apply_bounds(log: Any, bounds: dict[str, float],
         except ValueError as exc:
             raise UserError(f"{where}: {exc}") from None
         said.append(f"sensor {changes['sensor'].text()}")
-    for key, attr, clip in (("bearing_error", "bearings", False), ("range_error", "ranges",
-                                                                      True)):
-        if key not in bounds or getattr(log, attr) is None:
-            continue
-        if not isinstance(own.get(key), int | float):
-            raise UserError(f"{where}: bounds.{key}: the log does not state the {key} of its "
-                            f"intervals (source.bounds.{key}), so they cannot be rebuilt")
-        iv = getattr(log, attr)
-        reading = iv[..., 1] - float(own[key])  # hi = reading + own bound (exact up to ulps)
-        lo, hi = reading - bounds[key], reading + bounds[key]
+    if "bearing_error" in bounds and log.bearings is not None:
+        delta0 = _own(own, "bearing_error", where)
+        iv = log.bearings
+        reading = iv[..., 1] - delta0  # hi = reading + own bound (exact up to ulps)
         # the reading is known to the rounding of the sums: widen by a few ulps of them
-        slack = 4.0 * np.spacing(np.abs(iv[..., 1]) + float(own[key]) + bounds[key])
-        lo, hi = lo - slack, hi + slack
-        if clip:
-            lo = np.maximum(lo, 0.0)
-        changes[attr] = np.stack([lo, hi], axis=-1)
-        said.append(f"{key} {bounds[key]:.4g}")
+        slack = 4.0 * np.spacing(np.abs(iv[..., 1]) + delta0 + bounds["bearing_error"])
+        changes["bearings"] = np.stack([reading - bounds["bearing_error"] - slack,
+                                        reading + bounds["bearing_error"] + slack], axis=-1)
+        said.append(f"bearing_error {bounds['bearing_error']:.4g}")
+    if any(k in bounds for k in RANGE_BOUNDS) and log.ranges is not None:
+        eps0, below0, above0 = (_own(own, k, where, k != "range_error") for k in RANGE_BOUNDS)
+        new = [bounds.get(k, 0.0) for k in RANGE_BOUNDS]
+        if not new[1] < 1:
+            raise UserError(f"{where}: bounds.range_relative_below: expected 0 <= u < 1, got "
+                            f"{new[1]!r}")
+        hi0 = log.ranges[..., 1]
+        # hi0 = ρ (1 + o0) + ε0, each step rounded up: ρ to a few ulps of the sums
+        slack = 8.0 * np.spacing(np.abs(hi0) + eps0)
+        rho_lo = (hi0 - eps0 - slack) / (1.0 + above0) * (1.0 - 4 * np.finfo(float).eps)
+        rho_hi = (hi0 - eps0 + slack) / (1.0 + above0) * (1.0 + 4 * np.finfo(float).eps)
+        lo, _ = range_interval(np.maximum(rho_lo, 0.0), *new)
+        _, hi = range_interval(rho_hi, *new)
+        changes["ranges"] = np.stack([lo, hi], axis=-1)
+        said.append("range " + ", ".join(f"{k} {v:.4g}" for k, v in zip(RANGE_BOUNDS, new,
+                                                                        strict=True)))
     return dataclasses.replace(log, **changes), said
+
+
+def _own(own: dict, key: str, where: str, optional: bool = False) -> float:
+    """The log's own bound ``key`` of its measured intervals (``source.bounds``): a
+    relative range bound a log does not state is 0 (the import before it existed)."""
+    v = own.get(key)
+    if isinstance(v, int | float) and not isinstance(v, bool):
+        return float(v)
+    if optional and v is None:
+        return 0.0
+    raise UserError(f"{where}: bounds.{key}: the log does not state the {key} of its "
+                    f"intervals (source.bounds.{key}), so they cannot be rebuilt")

@@ -16,7 +16,9 @@ motion-capture truth), :func:`calibrate` measures, per step of ``step`` seconds:
 - per detection, against the truth interpolated at its time: the camera half-angle (largest
   ``|true bearing|``, the camera facing the heading) and range (largest true range), the
   largest measured ``|bearing|`` and range, and the errors of the measured bearing ``δ`` and
-  range ``ε``.
+  range ``ε``; (:func:`calibrate_import`) the range model ``[ρ (1 - u) - ε, ρ (1 + o) + ε]``:
+  for each ``ε`` of a grid the smallest ``u`` and ``o``, and the triple with the narrowest
+  mean interval.
 
 Each bound is the largest value on the run (so it covers every sample used), reported with
 the number of samples, the samples left out (ground truth missing around them), quantiles
@@ -35,6 +37,10 @@ from visloc.logs.mrclam import MrclamRun, commanded_path, truth_at
 
 __all__ = ["calibrate", "RELATIVE_ERRORS"]
 
+#: The absolute range bounds ``ε`` (m) for which the smallest relative ones are measured.
+RANGE_ABSOLUTE_ERRORS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
+#: The horizons (steps) measured by default (:mod:`visloc.estimate.horizons`).
+HORIZON_STEPS = (2, 4, 8, 16, 32, 64, 128, 256)
 #: The relative odometry bounds ``e`` for which the smallest ``a`` is measured.
 RELATIVE_ERRORS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3)
 QUANTILES = (0.5, 0.9, 0.99, 0.999)
@@ -221,7 +227,8 @@ def _odometry(d_cmd: np.ndarray, d_true: np.ndarray, es: tuple[float, ...], marg
 # ------------------------------------------------- calibration on the steps of an import
 
 def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: float = 1.0,
-                     relative_errors: tuple[float, ...] = RELATIVE_ERRORS) -> dict:
+                     relative_errors: tuple[float, ...] = RELATIVE_ERRORS,
+                     horizon_steps: tuple[int, ...] = HORIZON_STEPS) -> dict:
     """The smallest bounds that hold on the steps ``visloc import mrclam`` makes of ``run``
     (:func:`visloc.logs.mrclam_import.mrclam_steps` with ``options``), as plain data.
 
@@ -236,8 +243,9 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
     per detection, the camera half-angle and range and the bearing and range errors.
     ``cover``: the detection bounds are the ``cover`` quantile (1: the largest value, a bound
     holding on every detection); the readings beyond are counted (wrong readings for an
-    estimator that tolerates them). ``"bounds"``: every bound times ``1 + margin``, what
-    ``visloc import mrclam --bounds`` reads.
+    estimator that tolerates them). ``horizon_steps``: the horizons measured (:func:`_horizons`;
+    ``()``: none). ``"bounds"``: every bound times ``1 + margin``, what ``visloc import
+    mrclam --bounds`` reads (``"horizons"``: a list of objects).
     """
     from visloc.logs.mrclam_import import ImportOptions, mrclam_steps
 
@@ -266,6 +274,7 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
                      ("camera_range", det["range"], "m", math.inf),
                      ("bearing_error", bearing_error, "rad", math.pi),
                      ("range_error", range_error, "m", math.inf))}
+    ranges = _range_model(det["measured_range"], det["range"], cover, margin)
     chosen = odometry["chosen"]
     bounds = {
         "distance_error": chosen["with_margin"]["e"],
@@ -273,6 +282,10 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
         "heading_margin": turn["with_margin"] or 0.0,
         **{name: detection[name]["with_margin"] for name in detection},
     }
+    if ranges["chosen"] is not None:
+        rm = ranges["chosen"]["with_margin"]
+        bounds.update(range_error=rm["range_error"], range_relative_below=rm["below"],
+                      range_relative_above=rm["above"])
     h = opt.compass_error + bounds["heading_margin"]
     bounds["heading_error"] = h  # the compass bound of this calibration + the margin
     # the direction-free part: how far each chord is outside the box of e, a, h (with margin)
@@ -280,6 +293,8 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
                          ).excess(steps.distances, steps.headings, chord)
     displacement = _smallest(excess[ok], margin, left_out, "m per step and axis")
     bounds["displacement_error"] = displacement["with_margin"] or 0.0
+    horizons = _horizons(steps, h, margin, es, tuple(horizon_steps))
+    bounds["horizons"] = [x["with_margin"] for x in horizons if x["with_margin"] is not None]
     direction = _direction_check(steps, ok, length, chord, bounds["distance_error"],
                                  bounds["distance_absolute_error"], h,
                                  bounds["displacement_error"])
@@ -298,12 +313,104 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
         "heading_margin": turn,
         "displacement_error": displacement,
         **detection,
+        "range_model": ranges,
+        "horizons": horizons,
         "direction": direction,
         "wrong_readings": beyond,
         "unknown_barcodes": int(run.unknown_barcodes.sum()),
         "bounds": bounds,
         "heading_error": h,
     }
+
+
+#: Multiples of the smallest upper ``a_H`` tried for a horizon (a larger ``a_H`` lowers the
+#: bound on the window's path, so it needs a smaller ``b_H``).
+HORIZON_A_MULTIPLES = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)
+
+
+def _horizons(steps, heading_error: float, margin: float, es: tuple[float, ...],
+              horizon_steps: tuple[int, ...]) -> list[dict]:
+    """For each ``H`` of ``horizon_steps`` (at most the number of steps), the bounds on the
+    chord of ``H`` consecutive import steps (:mod:`visloc.estimate.horizons`): for each ``e``
+    of ``es``, ``a_H`` from the smallest with ``|chord| <= D~ / (1 - e) + a_H`` (``D~`` the
+    window's commanded path) times :data:`HORIZON_A_MULTIPLES` and the one that also holds
+    ``|chord| >= D~ / (1 + e) - a_H``; then ``b_H``, the largest L-infinity distance of a chord
+    from the window's box of ``e``, ``a_H`` (times ``1 + margin``) and the heading bound. The
+    triple whose grown box is narrowest on average (summed over the axes) is chosen. Windows
+    with a truth gap at an end are left out."""
+    from visloc.estimate.horizons import windows
+
+    K = steps.distances.shape[0]
+    out = []
+    for H in horizon_steps:
+        if H > K:
+            continue
+        D, hull = windows(steps.distances, steps.headings, H)
+        chord = steps.truth[H:] - steps.truth[:-H]
+        ok = steps.truth_ok[H:] & steps.truth_ok[:-H]
+        length = np.hypot(chord[..., 0], chord[..., 1])[ok]
+        D, hull, chord = D[ok], hull[ok], chord[ok]
+        rows = []
+        for e in es:
+            e_m = e * (1.0 + margin)
+            if not e_m < 1 or not len(D):
+                continue
+            upper = float(np.max(length - D / (1.0 - e), initial=0.0))
+            lower = float(np.max(D / (1.0 + e) - length, initial=0.0))
+            for a in sorted({upper * m for m in HORIZON_A_MULTIPLES} | {max(upper, lower)}):
+                a = math.nextafter(a, math.inf) if a > 0 else 0.0
+                box = MotionModel(e_m, heading_error, a * (1.0 + margin)).displacement(D, hull)
+                excess = np.maximum(np.maximum(box[..., 0] - chord, chord - box[..., 1]), 0.0)
+                b = float(np.max(excess, initial=0.0))
+                b = math.nextafter(b, math.inf) if b > 0 else 0.0
+                width = float(np.mean(box[..., 1] - box[..., 0], axis=0).sum()) \
+                    + 4 * b * (1.0 + margin)
+                rows.append({"e": e, "a": a, "b": b, "mean_width": width})
+        chosen = min(rows, key=lambda r: r["mean_width"], default=None)
+        out.append({"steps": H, "samples": int(len(D)), "left_out": int(np.count_nonzero(~ok)),
+                    "by_e": rows, "chosen": chosen,
+                    "with_margin": None if chosen is None else {
+                        "steps": H, "distance_error": chosen["e"] * (1.0 + margin),
+                        "distance_absolute_error": chosen["a"] * (1.0 + margin),
+                        "displacement_error": chosen["b"] * (1.0 + margin)}})
+    return out
+
+
+def _range_model(measured: np.ndarray, true: np.ndarray, cover: float, margin: float,
+                 epsilons: tuple[float, ...] = RANGE_ABSOLUTE_ERRORS) -> dict:
+    """The range model ``r ∈ [ρ (1 - u) - ε, ρ (1 + o) + ε]`` (``ρ`` measured, ``r`` true):
+    for each ``ε`` of ``epsilons`` and for ``ε`` alone (``u = o = 0``, the largest
+    ``|ρ - r|``), the smallest ``u`` and ``o`` holding on the ``cover`` quantile of the
+    detections (``u`` below 1), and the triple whose interval, times ``1 + margin``, is
+    narrowest on average. ``beyond``: the detections outside that interval."""
+    from visloc.logs.bounds import range_interval
+
+    rows = []
+    if len(measured):
+        rho = np.maximum(measured, np.finfo(float).tiny)
+        absolute = _covering(np.abs(measured - true), cover, 0.0, 0, "m", math.inf)["value"]
+        for eps in (*epsilons, absolute):
+            alone = eps == absolute
+            need_u = np.zeros(len(rho)) if alone else np.maximum(0, (rho - eps - true) / rho)
+            need_o = np.zeros(len(rho)) if alone else np.maximum(0, (true - rho - eps) / rho)
+            u = float(np.quantile(need_u, cover, method="higher"))
+            o = float(np.quantile(need_o, cover, method="higher"))
+            if not u * (1 + margin) < 1:
+                continue
+            u, o = (math.nextafter(x, math.inf) if x > 0 else 0.0 for x in (u, o))
+            lo, hi = range_interval(measured, eps * (1 + margin), u * (1 + margin),
+                                    o * (1 + margin))
+            rows.append({"range_error": eps, "below": u, "above": o,
+                         "mean_width": float(np.mean(hi - lo)),
+                         "beyond": int(np.count_nonzero((true < lo) | (true > hi)))})
+    chosen = min(rows, key=lambda r: r["mean_width"], default=None)
+    out = {"model": "r in [max(0, rho (1 - u) - eps), rho (1 + o) + eps]; rho the measured "
+                    "range, r the true distance", "samples": int(len(measured)),
+           "cover": float(cover), "by_range_error": rows, "chosen": chosen}
+    if chosen is not None:
+        out["chosen"] = dict(chosen, with_margin={k: chosen[k] * (1 + margin)
+                                                  for k in ("range_error", "below", "above")})
+    return out
 
 
 def _covering(values: np.ndarray, cover: float, margin: float, left_out: int, unit: str,
@@ -423,10 +530,8 @@ def calibrate_log(log, margin: float = 0.2,
     left_out = int(np.count_nonzero(~ok))
     odometry = _odometry(log.distances[ok], np.where(ok, length, 0.0)[ok], es, margin,
                          left_out, 0)
-    heads = log.headings if log.headings.ndim == 3 else np.stack([log.headings] * 2, -1)
-
     class _Steps:  # the two arrays the direction check reads
-        headings, distances = heads, log.distances
+        headings, distances = log.heading_bounds, log.distances
 
     chord = np.where(ok[..., None], chord, 0.0)
     direction = _direction_check(_Steps, ok, np.where(ok, length, 0.0), chord,

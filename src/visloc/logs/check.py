@@ -17,7 +17,8 @@ these checks find where, with the truth when the log has it:
   version 2) instead: **odometry** the true move outside the motion model's displacement
   box grown by ``[-b, b]`` on each axis (what the estimator adds), **compass** no direction
   of ``[θ]`` points into the square ``move + [-b, b]²`` (so no true heading in the compass's
-  bound explains the move);
+  bound explains the move); **horizon** (a version 2 log's ``horizons``): the true chord of
+  ``H`` consecutive steps outside the horizon's box;
 - **readings contradicting exact visibility**: a "seen" reading where the segment between
   the true positions meets an obstacle edge, or (for a sensor without range or field-of-view
   limits) a "not seen" reading where it meets none (the robots' readings of each other: a
@@ -27,8 +28,8 @@ these checks find where, with the truth when the log has it:
 - **measured ranges and bearings** (a version 2 log): a range ``[lo, hi]`` the true distance
   is outside of (to a landmark: the distances from the robot's truth to the landmark's box),
   a bearing ``[lo, hi]`` whose cone ``[θ~ - h + lo, θ~ + h + hi]`` (plus the camera's mount;
-  a heading interval's ``[lo - h, hi + h]``) misses the true direction to a robot (a
-  landmark's bearing is not checked);
+  a heading interval's ``[lo - h, hi + h]``; the step's camera ``axis`` when the log states
+  one) misses the true direction to a robot (a landmark's bearing is not checked);
 
 and, truth or not: **distances longer than the map's diagonal** (no move inside the map is
 that long), **initial boxes outside the region**, and a **map that differs from the log's
@@ -53,7 +54,7 @@ __all__ = ["Finding", "check_log", "KINDS"]
 
 #: The kinds of finding, in the order they are reported.
 KINDS = ("map", "initial boxes", "distance", "truth region", "truth solid", "odometry",
-         "compass", "seen", "not seen", "range", "bearing")
+         "compass", "horizon", "seen", "not seen", "range", "bearing")
 
 #: Relative slack of the comparisons (floats written with ~17 digits, recomputed moves).
 _TOL = 1e-9
@@ -111,6 +112,27 @@ def _inside_solid(env: Environment, points: np.ndarray) -> np.ndarray:
         return np.zeros(points.shape[:-1], dtype=bool)
     inside = shapely.contains_xy(region, flat[:, 0], flat[:, 1])
     return np.asarray(inside, dtype=bool).reshape(points.shape[:-1])
+
+
+def _horizon_finding(out: list, log: Log, hz, known: np.ndarray, scale: float) -> None:
+    """The windows of ``hz.steps`` steps whose true chord ``x_k - x_{k-H}`` lies outside the
+    horizon's box (what the estimator adds to the box of H steps ago;
+    visloc.estimate.horizons)."""
+    from visloc.estimate.horizons import windows
+    from visloc.estimate.motion import MotionModel
+
+    H = hz.steps
+    if H > log.steps:
+        return
+    D, hull = windows(log.distances, log.heading_bounds, H)
+    excess = MotionModel(hz.distance_error, log.heading_error, hz.distance_absolute_error,
+                         hz.displacement_error).excess(D, hull, log.truth[H:] - log.truth[:-H])
+    with np.errstate(invalid="ignore"):
+        bad = known[H:] & known[:-H] & (excess > scale)
+    _count(out, "horizon", bad, "window",
+           f"the true chord of {H} steps outside its horizon's box (distance_error "
+           f"{hz.distance_error:g}, distance_absolute_error {hz.distance_absolute_error:g} m, "
+           f"displacement_error {hz.displacement_error:g} m)", offset=H)
 
 
 def check_log(log: Log, env: Environment, log_env: Environment | None = None,
@@ -190,6 +212,8 @@ def check_log(log: Log, env: Environment, log_env: Environment | None = None,
         grown = f", displacement_error {b:g} m" if b > 0 else ""
         _count(out, "compass", compass, "robot-step",
                f"compass beyond its declared bound (heading_error {h:g} rad{grown})", offset=1)
+        for hz in log.horizons:
+            _horizon_finding(out, log, hz, known, scale)
     if not cheap and log.steps:
         edges = env.obstacle_edges
         n = log.robots
@@ -261,9 +285,11 @@ def _measured_findings(out: list, log: Log, known: np.ndarray, scale: float) -> 
                offset=1)
     if log.bearings is not None:
         b = log.bearings[:, :, :n]
-        h = log.heading_error
         mount = math.radians(log.sensor.mount) if log.sensor is not None else 0.0
-        th = log.headings if log.heading_intervals else np.stack([log.headings] * 2, axis=-1)
+        if log.axes is not None:  # the cameras' axes as stated
+            th, h = log.axes, 0.0
+        else:  # the headings' intervals ± h
+            th, h = log.heading_bounds, log.heading_error
         lo = th[..., 0][:, :, None] - h + mount + b[..., 0]  # (K, n, n)
         hi = th[..., 1][:, :, None] + h + mount + b[..., 1]
         phi = np.arctan2(rel[..., 1], rel[..., 0])

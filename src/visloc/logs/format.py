@@ -38,14 +38,20 @@ metadata). The header may also have::
      "displacement_error": b,                             # direction-free: metres per step, axis
      "landmarks": [{"name": "L6", "box": [[x_lo, x_hi], [y_lo, y_hi]]}, ...],  # m fixed subjects
      "names": ["r1", ...],                                # n robot names
-     "emulated": ["compass: motion capture + noise within ±3°", ...]   # what was not measured
+     "emulated": ["compass: motion capture + noise within ±3°", ...],  # what was not measured
+     "horizons": [{"steps": H, "distance_error": e, "distance_absolute_error": a,
+                   "displacement_error": b}, ...]     # bounds on the chord of H steps
 
 landmarks (DESIGN section 10) are subjects ``n .. n + m - 1``: they move by zero, are seen, see
 nothing. A step line's ``heading`` entries may be intervals ``[lo, hi]`` (the chord's direction
 is in ``[lo - h, hi + h]``), its ``visibility`` has ``n`` strings of ``n + m`` characters, and
 ``"bearing"`` / ``"range"`` (optional) are ``n`` lists of ``n + m`` entries, ``null`` or
 ``[lo, hi]`` (radians from the observer's camera axis; metres), given only where the reading
-is ``"1"``. :class:`LogWriter` writes version 1 unless a version 2 feature is used.
+is ``"1"``. ``"axis"`` (optional, on every step line or on none) is ``n`` intervals
+``[lo, hi]``: each robot's camera axis (its heading) at the step's end, when the step's
+readings are taken; without it the cameras face the step's heading intervals ``± h`` (which
+hold the chord's direction, a wider set). :class:`LogWriter` writes version 1 unless a
+version 2 feature is used.
 """
 
 from __future__ import annotations
@@ -78,13 +84,13 @@ HEADER_FIELDS_V1 = ("format", "version", "robots", "distance_error", "heading_er
                     "initial_boxes", "env", "truth", "time", "faults", "sensor")
 #: The header fields version 2 adds (in a version 1 log these keys are metadata).
 HEADER_FIELDS_V2 = ("distance_absolute_error", "landmarks", "names", "emulated",
-                    "displacement_error")
+                    "displacement_error", "horizons")
 #: Header fields with a meaning (in the newest version).
 HEADER_FIELDS = HEADER_FIELDS_V1 + HEADER_FIELDS_V2
 #: The fields of a step line of version 1 (no others are allowed).
 STEP_FIELDS_V1 = ("step", "distance", "heading", "visibility", "truth", "time")
 #: The fields of a step line (version 2 adds the measured bearing and range).
-STEP_FIELDS = STEP_FIELDS_V1 + ("bearing", "range")
+STEP_FIELDS = STEP_FIELDS_V1 + ("bearing", "range", "axis")
 
 #: Reading codes: 1 seen, 0 not seen, -1 no reading.
 SEEN, NOT_SEEN, NO_READING = 1, 0, -1
@@ -357,6 +363,11 @@ class Log:
     displacement_error: float = 0.0
     bearings: np.ndarray | None = None  #: (K, n, n + m, 2) radians from the camera axis
     ranges: np.ndarray | None = None  #: (K, n, n + m, 2) metres
+    #: (K, n, 2) the cameras' axes at each step's end, ``[lo, hi]`` radians (None: the
+    #: heading intervals ``± h``)
+    axes: np.ndarray | None = None
+    #: bounds on the chord of H consecutive steps (:mod:`visloc.estimate.horizons`)
+    horizons: tuple = ()
     version: int | None = None  #: the version read (None: the writer chooses)
 
     def __post_init__(self) -> None:
@@ -408,6 +419,9 @@ class Log:
             if getattr(self, name) is not None:
                 setattr(self, name, np.asarray(getattr(self, name), dtype=np.float64))
                 shapes.append((name, (k, n, n + m, 2)))
+        if self.axes is not None:
+            self.axes = np.asarray(self.axes, dtype=np.float64)
+            shapes.append(("axes", (k, n, 2)))
         for name, shape in shapes:
             arr = getattr(self, name)
             if k == 0 and arr.size == 0:
@@ -416,6 +430,8 @@ class Log:
                 raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
         if self.headings.ndim == 3 and not (self.headings[..., 0] <= self.headings[..., 1]).all():
             raise ValueError("headings: expected intervals [lo, hi] with lo <= hi")
+        if self.axes is not None and not (self.axes[..., 0] <= self.axes[..., 1]).all():
+            raise ValueError("axes: expected intervals [lo, hi] with lo <= hi")
         if self.readings.dtype != np.int8:
             if self.readings.dtype != bool and not np.isin(self.readings, (-1, 0, 1)).all():
                 raise ValueError("readings: entries must be 1 (seen), 0 (not seen) or -1 "
@@ -452,6 +468,12 @@ class Log:
     def heading_intervals(self) -> bool:
         """Whether :attr:`headings` holds intervals ``(K, n, 2)``."""
         return self.headings.ndim == 3
+
+    @property
+    def heading_bounds(self) -> np.ndarray:
+        """:attr:`headings` as intervals ``(K, n, 2)`` (a number ``θ~`` as ``[θ~, θ~]``)."""
+        return self.headings if self.heading_intervals else \
+            np.stack([self.headings] * 2, axis=-1)
 
     @property
     def missing(self) -> np.ndarray:
@@ -502,6 +524,7 @@ class _Header:
     landmark_names: tuple[str, ...] = ()
     names: tuple[str, ...] | None = None
     emulated: tuple[str, ...] = ()
+    horizons: tuple = ()
 
     @property
     def subjects(self) -> int:
@@ -658,6 +681,14 @@ def _header_v2(h: dict, hd: _Header) -> None:
         hd.names = _texts(h["names"], "names", "robot names", hd.robots)
     if "emulated" in h:
         hd.emulated = _texts(h["emulated"], "emulated", "lines saying what is emulated")
+    if "horizons" in h:
+        from visloc.estimate.horizons import horizons_from_data
+
+        try:
+            hd.horizons = horizons_from_data(h["horizons"])
+        except ValueError as exc:
+            field_, _, message = str(exc).partition(": ")
+            raise _Bad(field_, message) from None
     robot_names = hd.names or ()
     if robot_names:
         _distinct(robot_names, lambda k: f"names[{k}]")
@@ -675,6 +706,7 @@ class _Step:
     time: float | None
     bearing: np.ndarray | None = None  #: (n, n + m, 2), NaN: none
     range: np.ndarray | None = None
+    axis: np.ndarray | None = None  #: (n, 2) the cameras' axes at the step's end
 
 
 def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
@@ -708,6 +740,11 @@ def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
     m = _visibility(s["visibility"], n, m=hd.subjects - n)
     measured = {key: _measured(s[key], n, hd.subjects, key, m) if key in s else None
                 for key in ("bearing", "range")}
+    axis = None
+    if "axis" in s:
+        axis = _heading_entries(s["axis"], n, "axis")
+        if axis.ndim == 1:
+            axis = np.stack([axis, axis], axis=-1)
     truth = None
     if "truth" in s:
         if hd.truth is None and step_truth is False:
@@ -730,7 +767,7 @@ def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
                                f"{prev_time!r}")
     elif hd.time is not None:
         raise _Bad("time", "missing: the header has 'time', so every step line needs it")
-    return _Step(d, th, m, truth, t, measured["bearing"], measured["range"])
+    return _Step(d, th, m, truth, t, measured["bearing"], measured["range"], axis)
 
 
 def _user_error(path: Path | str, line: int, bad: _Bad) -> UserError:
@@ -757,6 +794,7 @@ def read_log(path: str | os.PathLike) -> Log:
     truth: list[np.ndarray] = []
     times: list[float] = []
     measured: dict[str, list] = {"bearing": [], "range": []}
+    axes: list[np.ndarray] = []
     line = 0
     with f:
         try:
@@ -783,6 +821,13 @@ def read_log(path: str | os.PathLike) -> Log:
                 reads.append(st.readings)
                 measured["bearing"].append(st.bearing)
                 measured["range"].append(st.range)
+                if (st.axis is not None) != (len(axes) == len(dist) - 1) and line > 2:
+                    raise _Bad("axis", "missing: the earlier step lines have 'axis', so "
+                                       "every step line needs it" if st.axis is None else
+                               "unexpected: the earlier step lines have no 'axis'; give it "
+                               "on every step line or on none")
+                if st.axis is not None:
+                    axes.append(st.axis)
                 if st.truth is not None:
                     truth.append(st.truth)
                 if st.time is not None:
@@ -807,7 +852,9 @@ def read_log(path: str | os.PathLike) -> Log:
                emulated=hd.emulated, distance_absolute_error=hd.distance_absolute_error,
                displacement_error=hd.displacement_error,
                bearings=_stack_measured(measured["bearing"], n, c),
-               ranges=_stack_measured(measured["range"], n, c), version=hd.version)
+               ranges=_stack_measured(measured["range"], n, c),
+               axes=np.array(axes) if axes else None, horizons=hd.horizons,
+               version=hd.version)
 
 
 def _stack_headings(head: list[np.ndarray], n: int) -> np.ndarray:
@@ -866,7 +913,8 @@ class LogWriter:
                  option: str | None = None, sensor: SensorSpec | None = None,
                  distance_absolute_error: float = 0.0, landmarks=None,
                  landmark_names=None, names=None, emulated=None,
-                 version: int | None = None, displacement_error: float = 0.0) -> None:
+                 version: int | None = None, displacement_error: float = 0.0,
+                 horizons=()) -> None:
         if version is not None and version not in VERSIONS:
             raise ValueError(f"version: expected one of {VERSIONS} or None, got {version!r}")
         boxes = np.asarray(initial_boxes, dtype=np.float64)
@@ -904,6 +952,8 @@ class LogWriter:
             raise ValueError("landmark_names: given without landmarks")
         if names is not None:
             v2["names"] = list(names)
+        if horizons:
+            v2["horizons"] = [h.to_dict() for h in horizons]
         if emulated is not None and (len(emulated) or version == 2):
             v2["emulated"] = list(emulated)
         if v2 and version == 1:
@@ -922,6 +972,7 @@ class LogWriter:
         self.path = check_output(path, option or "log", overwrite=force)
         self.steps = 0
         self._step_truth: bool | None = None
+        self._step_axis = False
         self._time = self._header.time
         self._where = f"{option} {self.path}" if option else str(self.path)
         self._cm = atomic_path(self.path, overwrite=force)
@@ -978,12 +1029,14 @@ class LogWriter:
             raise ValueError(f"log line is not plain JSON: {exc}") from None
 
     def write_step(self, distances, headings, visibility, truth=None,
-                   time: float | None = None, bearings=None, ranges=None) -> None:
+                   time: float | None = None, bearings=None, ranges=None,
+                   axes=None) -> None:
         """Append step ``self.steps + 1``: the motion readings, then the visibility readings
         (an ``(n, n + m)`` bool matrix, or int with -1 = no reading). ``headings``: ``(n,)``
         numbers or ``(n, 2)`` intervals (an interval ``[θ, θ]`` is written as the number
         ``θ``); ``bearings``, ``ranges``: ``(n, n + m, 2)`` ``[lo, hi]``, NaN where not
-        measured (version 2)."""
+        measured (version 2); ``axes``: ``(n, 2)`` the cameras' axes at the step's end
+        (version 2; on every step or on none)."""
         k = self.steps + 1
         step: dict[str, Any] = {"step": k, "distance": _as_list(distances),
                                 "heading": _heading_list(headings),
@@ -995,12 +1048,17 @@ class LogWriter:
         for key, value in (("bearing", bearings), ("range", ranges)):
             if value is not None:
                 step[key] = _measured_list(value, key)
+        if axes is not None:
+            step["axis"] = _heading_list(axes)
+        if k > 1 and (axes is not None) != self._step_axis:
+            raise ValueError(f"step {k}: axis: give it on every step or on none")
         needs_v2 = (any(isinstance(x, list) for x in step["heading"])
-                    or "bearing" in step or "range" in step)
+                    or "bearing" in step or "range" in step or "axis" in step)
         if needs_v2 and self._header.version < 2:
             if not self._auto:
                 what = "an interval heading" if "bearing" not in step and \
-                    "range" not in step else "a measured bearing or range"
+                    "range" not in step and "axis" not in step else \
+                    "a measured bearing, range or camera axis"
                 raise ValueError(f"step {k}: {what} needs version 2 (version=1 was asked for)")
             self._upgrade()
         st = self._check(_parse_step, step, k, self._header, self._time,
@@ -1008,6 +1066,7 @@ class LogWriter:
         self._write(self._dumps(step))
         self._time = st.time
         self._step_truth = st.truth is not None
+        self._step_axis = axes is not None
         self.steps = k
 
     def close(self) -> Path:
@@ -1089,7 +1148,7 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
     if version == 1 and (log.distance_absolute_error or log.displacement_error
                          or log.landmark_count or log.names
                          or log.emulated or log.heading_intervals or bearings is not None
-                         or ranges is not None):
+                         or ranges is not None or log.axes is not None or log.horizons):
         version = None  # a version 1 log given version 2 parts: the writer chooses
     with LogWriter(path, distance_error=log.distance_error, heading_error=log.heading_error,
                    initial_boxes=log.initial_boxes, env=log.env,
@@ -1101,10 +1160,11 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
                    landmarks=log.landmarks if log.landmark_count else None,
                    landmark_names=log.landmark_names if log.landmark_count else None,
                    names=log.names, emulated=log.emulated or None,
-                   version=version) as w:
+                   horizons=log.horizons, version=version) as w:
         for k in range(1, log.steps + 1):
             w.write_step(log.distances[k - 1], log.headings[k - 1], log.readings[k - 1],
                          truth=None if truth is None else truth[k],
                          time=None if times is None else times[k],
-                         bearings=_measured_step(bearings, k), ranges=_measured_step(ranges, k))
+                         bearings=_measured_step(bearings, k), ranges=_measured_step(ranges, k),
+                         axes=None if log.axes is None else log.axes[k - 1])
     return Path(path)

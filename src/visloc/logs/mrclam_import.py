@@ -21,14 +21,17 @@ What the log says, and the assumptions each part needs (DESIGN section 10):
   excursion of the heading beyond its end values within a step, measured by calibration).
   Assumed: the chord's direction lies in ``[lo - h, hi + h]``. A step commanded backward
   (``∫ v dt < 0``) moves against the heading: its interval is the heading's plus π. The
-  truth and the compass come from the same motion capture.
+  camera axis at a step's end, when its detections were taken, is the step line's
+  ``axis``: the emulated heading there ``± compass_error`` (the camera faces the heading,
+  forward or backward). The truth and the compass come from the same motion capture.
 - **Landmarks.** Fixed subjects, each a box of ``± landmark_sigmas`` standard deviations of
   its survey (Landmark_Groundtruth.dat) around its surveyed position.
 - **Camera.** A detection is a "seen" reading (``"1"``) of that subject by that robot at
   that step; no detection is no reading (``"."``, never ``"0"``: a camera misses subjects in
   its cone). The header's ``sensor``: field of view ``2 α`` (camera facing the heading) and
   range ``R``. Each detection's measured bearing ``β`` and range ``ρ`` become
-  ``[β - δ, β + δ]`` and ``[max(0, ρ - ε), ρ + ε]``.
+  ``[β - δ, β + δ]`` and ``[max(0, ρ (1 - u) - ε), ρ (1 + o) + ε]`` (``u``, ``o``: the
+  relative range bounds, 0 unless given).
 - **Start and arena.** The initial boxes are the motion capture at step 0 ``± initial_error``
   (emulated: a team whose start is known that well); the open area's map is the bounding
   box of the motion capture and the landmarks grown by ``arena_margin`` metres.
@@ -46,6 +49,7 @@ import numpy as np
 from visloc.core.interval import add_up, sub_down, up
 from visloc.errors import UserError
 from visloc.logs.bounds import BOUND_FIELDS as ALL_BOUNDS
+from visloc.logs.bounds import range_interval
 from visloc.logs.mrclam import MrclamRun, commanded_path, truth_at
 
 __all__ = ["ImportBounds", "ImportOptions", "MrclamSteps", "mrclam_steps", "write_mrclam_log",
@@ -67,14 +71,27 @@ class ImportBounds:
     bearing_error: float
     range_error: float
     displacement_error: float = 0.0
+    range_relative_below: float = 0.0
+    range_relative_above: float = 0.0
+    #: bounds on the chord of H consecutive steps (:class:`~visloc.estimate.horizons.Horizon`)
+    horizons: tuple = ()
 
     def __post_init__(self) -> None:
+        from visloc.estimate.horizons import Horizon
+
+        if not all(isinstance(h, Horizon) for h in self.horizons):
+            raise ValueError(f"horizons: expected Horizon objects, got {self.horizons!r}")
         for f in fields(self):
+            if f.name == "horizons":
+                continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
                     or v < 0:
                 raise ValueError(f"{f.name}: expected a finite number >= 0 "
                                  f"({BOUND_FIELDS[f.name]}), got {v!r}")
+        if not self.range_relative_below < 1:
+            raise ValueError(f"range_relative_below: expected 0 <= u < 1, got "
+                             f"{self.range_relative_below!r}")
         if not self.distance_error < 1:
             raise ValueError(f"distance_error: expected 0 <= e < 1, got {self.distance_error!r}")
         if not 0 < self.camera_half_angle <= math.pi:
@@ -117,10 +134,12 @@ class MrclamSteps:
     times ``(K + 1,)``; distances ``(K, n)`` the commanded ``d~``; backward ``(K, n)`` bool;
     compass ``(K + 1, n)`` the emulated headings (unwrapped); headings ``(K, n, 2)`` the
     intervals (backward steps turned by π, each shifted by a multiple of 2π so ``lo`` is in
-    ``(-π, π]``); truth ``(K + 1, n, 2)`` and true_heading ``(K + 1, n)`` (unwrapped) of the
-    motion capture; truth_ok ``(K + 1, n)``: the truth there interpolates samples at most
-    ``max_gap`` apart; detections: ``(step, robot, column, range, bearing)`` rows (column:
-    robots then landmarks), and the counts of detections outside the steps' time span.
+    ``(-π, π]``); axes ``(K, n, 2)`` the cameras' axes at each step's end (the compass
+    there ± its bound, shifted the same way); truth ``(K + 1, n, 2)`` and true_heading
+    ``(K + 1, n)`` (unwrapped) of the motion capture; truth_ok ``(K + 1, n)``: the truth
+    there interpolates samples at most ``max_gap`` apart; detections: ``(step, robot,
+    column, range, bearing)`` rows (column: robots then landmarks), and the counts of
+    detections outside the steps' time span.
     """
 
     times: np.ndarray
@@ -128,6 +147,7 @@ class MrclamSteps:
     backward: np.ndarray
     compass: np.ndarray
     headings: np.ndarray
+    axes: np.ndarray
     truth: np.ndarray
     true_heading: np.ndarray
     truth_ok: np.ndarray
@@ -199,6 +219,9 @@ def mrclam_steps(run: MrclamRun, options: ImportOptions, landmark_sigmas: float 
                    np.maximum(compass[:-1], compass[1:])], axis=-1)
     iv = iv + np.where(back, math.pi, 0.0)[..., None]
     iv = _wrap_lo(iv)
+    # the cameras at each step's end (the readings' time): the compass there ± its bound
+    axes = _wrap_lo(np.stack([sub_down(compass[1:], opt.compass_error),
+                              add_up(compass[1:], opt.compass_error)], axis=-1))
     # detections -> (step, robot, column, range, bearing)
     robot_col = {int(r): i for i, r in enumerate(run.robots)}
     lm = run.landmarks
@@ -224,6 +247,7 @@ def mrclam_steps(run: MrclamRun, options: ImportOptions, landmark_sigmas: float 
                                 add_up(lm[:, c], up(sig * lm[:, c + 2]))], -1)
                       for c in (1, 2)], axis=1) if len(lm) else np.zeros((0, 2, 2))
     return MrclamSteps(times=t, distances=dist, backward=back, compass=compass, headings=iv,
+                       axes=axes,
                        truth=truth, true_heading=heading, truth_ok=ok, detections=det,
                        outside=outside, landmark_boxes=boxes,
                        names=[f"Robot{int(r)}" for r in run.robots],
@@ -283,7 +307,7 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
         "compass_error": opt.compass_error,
         "heading_margin": b.heading_margin,
         "landmark_sigmas": opt.landmark_sigmas,
-        "bounds": asdict(b),
+        "bounds": {**asdict(b), "horizons": [h.to_dict() for h in b.horizons]},
         "detections": int(len(steps.detections)),
         "detections_left_out": int(steps.outside),
         "truth_across_gaps": int(np.count_nonzero(~steps.truth_ok)),
@@ -295,40 +319,43 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
     starts = np.searchsorted(det[:, 0].astype(np.int64), np.arange(1, steps.steps + 2))
     with LogWriter(path, distance_error=b.distance_error, heading_error=h,
                    distance_absolute_error=b.distance_absolute_error,
-                   displacement_error=b.displacement_error, initial_boxes=initial,
+                   displacement_error=b.displacement_error, horizons=b.horizons,
+                   initial_boxes=initial,
                    env=env, truth=t0, time=float(steps.times[0]),
                    sensor=sensor, landmarks=steps.landmark_boxes,
                    landmark_names=steps.landmark_names, names=steps.names,
                    emulated=emulated_lines(opt), metadata={"source": source}, force=force,
                    option=option, version=2) as w:
         for k in range(1, steps.steps + 1):
-            vis, bear, rng = _readings(det[starts[k - 1]:starts[k]], n, n + m,
-                                       b.bearing_error, b.range_error)
+            vis, bear, rng = _readings(det[starts[k - 1]:starts[k]], n, n + m, b)
             w.write_step(steps.distances[k - 1], steps.headings[k - 1], vis,
                          truth=steps.truth[k], time=float(steps.times[k]),
-                         bearings=bear, ranges=rng)
+                         bearings=bear, ranges=rng, axes=steps.axes[k - 1])
     return Path(path)
 
 
-def _readings(rows: np.ndarray, n: int, columns: int, delta: float, eps: float):
+def _readings(rows: np.ndarray, n: int, columns: int, b: ImportBounds):
     """The readings of one step from its detection rows ``(step, robot, column, range,
     bearing)``: visibility ``(n, columns)`` (1 seen, -1 no reading), and the bearing and
-    range intervals ``(n, columns, 2)`` (NaN where not measured), or None for a step
-    without detections. The same pair twice at one time: the hull of both (sound)."""
+    range intervals ``(n, columns, 2)`` (NaN where not measured; ``[β - δ, β + δ]`` and
+    :func:`~visloc.logs.bounds.range_interval`), or None for a step without detections.
+    The same pair twice at one time: the hull of both (sound)."""
     vis = np.full((n, columns), -1, dtype=np.int8)
     if len(rows) == 0:
         return vis, None, None
     bear = np.full((n, columns, 2), np.nan)
     rng = np.full((n, columns, 2), np.nan)
-    for _, i, j, rho, beta in rows:
-        i, j = int(i), int(j)
-        lo_b, lo_r = sub_down([beta, rho], [delta, eps])
-        hi_b, hi_r = add_up([beta, rho], [delta, eps])
-        lo_r = max(0.0, lo_r)  # a distance is >= 0
-        if vis[i, j] == 1:
-            lo_b, hi_b = min(lo_b, bear[i, j, 0]), max(hi_b, bear[i, j, 1])
-            lo_r, hi_r = min(lo_r, rng[i, j, 0]), max(hi_r, rng[i, j, 1])
-        vis[i, j] = 1
-        bear[i, j] = lo_b, hi_b
-        rng[i, j] = lo_r, hi_r
+    i, j = rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64)
+    lo_b, hi_b = sub_down(rows[:, 4], b.bearing_error), add_up(rows[:, 4], b.bearing_error)
+    lo_r, hi_r = range_interval(rows[:, 3], b.range_error, b.range_relative_below,
+                                b.range_relative_above)
+    for r in range(len(rows)):
+        if vis[i[r], j[r]] == 1:  # the hull with the pair's earlier detection
+            bear[i[r], j[r]] = min(lo_b[r], bear[i[r], j[r], 0]), max(hi_b[r],
+                                                                    bear[i[r], j[r], 1])
+            rng[i[r], j[r]] = min(lo_r[r], rng[i[r], j[r], 0]), max(hi_r[r], rng[i[r], j[r], 1])
+        else:
+            vis[i[r], j[r]] = 1
+            bear[i[r], j[r]] = lo_b[r], hi_b[r]
+            rng[i[r], j[r]] = lo_r[r], hi_r[r]
     return vis, bear, rng

@@ -10,7 +10,8 @@ boxes of :func:`visloc.sim.simulate` with the same settings. The result is a
 A version 2 log (:mod:`visloc.logs.format`) replays with what it adds: its landmarks are the
 team's fixed subjects (:class:`~visloc.estimate.team.Team`'s ``landmarks``), its
 ``distance_absolute_error`` and ``displacement_error`` the motion model's ``a`` and ``b``,
-its heading intervals the prediction's ``[θ]`` (and the cameras' axes), and, when asked for
+its heading intervals the prediction's ``[θ]`` (and the cameras' axes, unless its
+step lines state them: ``axis``), and, when asked for
 (``use_bearing``, ``use_range``), its measured bearings and ranges the per-reading
 conditions of :meth:`~visloc.estimate.team.Team.update`. Boxes, containment and widths
 are the robots' only.
@@ -97,7 +98,8 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
                         heading_error=log.heading_error,
                         distance_absolute_error=log.distance_absolute_error,
                         displacement_error=log.displacement_error,
-                        landmarks=log.landmarks if visibility and log.landmark_count else None)
+                        landmarks=log.landmarks if visibility and log.landmark_count else None,
+                        horizons=log.horizons)
     except ValueError as exc:
         raise UserError(f"{where}: line 1: {exc}") from None
     boxes = np.empty((steps + 1, n, 2, 2))
@@ -112,7 +114,8 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
         vis = log.visibility(k)
         t0 = time.perf_counter()
         before = len(team.events)
-        team.predict(log.distances[k - 1], log.headings[k - 1])
+        team.predict(log.distances[k - 1], log.headings[k - 1],
+                     None if log.axes is None else log.axes[k - 1])
         if visibility:
             try:
                 team.update(vis, **{key: v[k - 1] for key, v in measured.items()})
@@ -136,7 +139,8 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
                      errors=errors if isinstance(errors, str) else "as recorded", truth=truth,
                      widths=boxes[..., 1] - boxes[..., 0], contained=contained,
                      iteration_seconds=secs, events=events, boxes=boxes,
-                     estimator=est.to_dict(), flagged=flagged, faults=dict(log.faults or {}))
+                     estimator=est.to_dict(), flagged=flagged, faults=dict(log.faults or {}),
+                     centres=boxes.mean(axis=-1))
 
 
 def _flagged(team, n: int) -> np.ndarray:
