@@ -52,6 +52,15 @@ def _fov(p, q, heading, prm):
     return abs(rel) <= half, abs(abs(rel) - half) > MARGIN
 
 
+def _zone(p, q, heading, prm):
+    """Inside the cone of ``degrees`` about the axis and within ``r`` (a guaranteed detection
+    zone: its "not seen" contraction must keep every pair outside it)."""
+    cone, ok = _fov(p, q, heading, prm)
+    near, _ = _max_range(p, q, heading, prm)
+    d = math.hypot(*(q - p))
+    return cone and near, (ok or not near) and abs(d - prm["r"]) > 1e-9
+
+
 def _bearing(p, q, heading, prm):
     """The bearing of ``q − p`` within ``[lo, hi]`` of the axis (heading + mount), modulo 2π."""
     d = q - p
@@ -77,6 +86,8 @@ ORACLES = {
     "occlusion": ([{}], _occlusion),
     "max_range": ([{"r": 0.7}, {"r": 2.5}], _max_range),
     "fov": ([{"degrees": 60}, {"degrees": 250}, {"degrees": 90, "mount": 40}], _fov),
+    "detection_zone": ([{"degrees": 40, "r": 1.5}, {"degrees": 360, "r": 0.8},
+                        {"degrees": 200, "r": 3.0, "mount": -30}], _zone),
     "bearing": ([{"lo": -0.3, "hi": 0.2}, {"lo": 2.5, "hi": 3.6}, {"lo": -2.0, "hi": 2.1},
                  {"lo": 0.4, "hi": 0.5, "mount": 40}], _bearing),
     "range": ([{"lo": 0.5, "hi": 1.5}, {"lo": 0.0, "hi": 2.0}, {"lo": 2.0, "hi": 2.2}], _ring),

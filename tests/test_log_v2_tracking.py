@@ -514,7 +514,7 @@ def test_export_bag_refuses_what_a_bag_cannot_hold(e1_log, tmp_path, capsys):
     assert capsys.readouterr().err == (
         f"visloc export-bag: error: {log}: a bag cannot hold this log's heading intervals "
         "(version 2): its topics carry one heading per step, no measured bearing or range, "
-        "no camera axis and no horizon\n")
+        "no camera axis, no horizon and no detection zone\n")
     assert not (tmp_path / "bag").exists()
     from visloc.estimate.horizons import Horizon
     from visloc.logs import write_log
@@ -525,3 +525,13 @@ def test_export_bag_refuses_what_a_bag_cannot_hold(e1_log, tmp_path, capsys):
     assert main(["export-bag", str(with_h), "--out", str(tmp_path / "bag2")]) == 2
     assert "a bag cannot hold this log's horizons (version 2)" in capsys.readouterr().err
     assert not (tmp_path / "bag2").exists()
+    # a bag's "not seen" knows no detection zone: it would read as the camera's own
+    from visloc.core.conditions import ConditionSpec, SensorSpec
+
+    lg = read_log(e1_log)
+    lg.sensor = SensorSpec(SensorSpec.from_limits(max_range=4.0, fov=120.0).conditions + (
+        ConditionSpec.make("detection_zone", degrees=60, r=2),))
+    zoned = write_log(tmp_path / "z.jsonl", lg)
+    assert main(["export-bag", str(zoned), "--out", str(tmp_path / "bag3")]) == 2
+    assert "a bag cannot hold this log's detection zone (version 2)" in capsys.readouterr().err
+    assert not (tmp_path / "bag3").exists()

@@ -116,6 +116,14 @@ def report_lines(c: dict) -> list[str]:
                      f"{alone['mean_width']:.3g} m); times {1 + m:g}: eps = "
                      f"{100 * wm['range_error']:.3g} cm, u = {wm['below']:.3g}, o = "
                      f"{wm['above']:.3g}; {rm['beyond']} detections beyond it")
+    dz = c.get("detection_zones")
+    if dz is not None:
+        shown = "; ".join(f"{z['degrees']:g} deg {z['r']:g} m: {z['missed']} of {z['inside']}"
+                          for z in dz["zones"] if z["inside"])
+        held = ", ".join(f"{d:g} deg {r:g} m" for d, r in dz["guaranteed"]) or "none"
+        lines.append(f"detection zones (subjects inside the cone and range in a frame, missed "
+                     f"of inside, over {dz['frames']} frames): {shown or 'no subject inside'}; "
+                     f"with none missed: {held}")
     for hz in c.get("horizons", []):
         ch = hz["chosen"]
         if ch is None:

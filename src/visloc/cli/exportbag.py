@@ -49,11 +49,13 @@ def run(args: argparse.Namespace) -> int:
         ("measured bearings", log.bearings is not None),
         ("measured ranges", log.ranges is not None),
         ("camera axes", log.axes is not None),
-        ("horizons", bool(log.horizons))) if used]
+        ("horizons", bool(log.horizons)),
+        ("detection zone", log.sensor is not None
+         and log.sensor.get("detection_zone") is not None)) if used]
     if parts:  # what the bag's topics cannot say yet
         raise UserError(f"{args.log}: a bag cannot hold this log's {', '.join(parts)} "
                         "(version 2): its topics carry one heading per step, no measured "
-                        "bearing or range, no camera axis and no horizon")
+                        "bearing or range, no camera axis, no horizon and no detection zone")
     env = log.env
     if env is not None and env.upper() not in BUILTIN_NAMES:  # relative to the bag's directory
         env = Path(os.path.relpath(os.path.abspath(Path(args.log).parent / env),

@@ -84,9 +84,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                           "this (default 0.1 m)")
     p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
                    help="the seed of the emulated compass's noise (default 0)")
+    p.add_argument("--detection-zone", type=detection_zone, default=None,
+                   metavar="DEGREES,METRES",
+                   help="state that the cameras detect every subject within this cone "
+                        "(full angle about the axis) and range in every frame: each other "
+                        "subject of a frame is then a 'not seen' reading (default: none, no "
+                        "detection is no reading; visloc calibrate prints how often MRCLAM's "
+                        "cameras missed subjects in such zones)")
     add_window_options(p)
     add_force_option(p)
     p.set_defaults(func=run_mrclam)
+
+
+def detection_zone(text: str) -> tuple[float, float]:
+    """``--detection-zone DEGREES,METRES`` as ``(degrees, r)``."""
+    parts = text.split(",")
+    try:
+        degrees, r = (float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected DEGREES,METRES (e.g. 40,3), got {text!r}") from None
+    if not (0 < degrees <= 360):
+        raise argparse.ArgumentTypeError(f"the cone must be in (0, 360] degrees, got {text!r}")
+    if not (0 < r < math.inf):
+        raise argparse.ArgumentTypeError(f"the range must be a finite number > 0 metres, "
+                                         f"got {text!r}")
+    return degrees, r
 
 
 def add_window_options(p: argparse.ArgumentParser) -> None:
@@ -148,7 +171,8 @@ def run_mrclam(args: argparse.Namespace) -> int:
     options = ImportOptions(max_step=args.max_step,
                             compass_error=math.radians(args.compass_error),
                             landmark_sigmas=args.landmark_sigmas,
-                            initial_error=args.initial_error, seed=args.seed)
+                            initial_error=args.initial_error, seed=args.seed,
+                            detection_zone=args.detection_zone)
     run = window(read_mrclam(args.directory), args.start, args.end)
     steps = mrclam_steps(run, options)
     arena = arena_map(run, steps, options.arena_margin)
@@ -169,4 +193,9 @@ def run_mrclam(args: argparse.Namespace) -> int:
     print(f"{map_path}: the open area {arena['bounds']} (no obstacles)")
     for line in emulated_lines(options):
         print(f"emulated: {line}")
+    if options.detection_zone is not None:
+        degrees, r = options.detection_zone
+        print(f"assumed: the cameras detect every subject within ±{degrees / 2:g} deg "
+              f"of their axis and {r:g} m in every frame (each other subject of a frame is "
+              "'not seen')")
     return 0

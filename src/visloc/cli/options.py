@@ -168,9 +168,10 @@ def sensor_spec_from_args(args: argparse.Namespace, base=None):
     from visloc.core.conditions import SensorSpec
 
     try:
+        if base is not None:  # its occlusion and other conditions (a detection zone) kept
+            return base.with_limits(values["max_range"], values["fov"], values["mount"] or 0.0)
         return SensorSpec.from_limits(values["max_range"], values["fov"],
-                                      values["mount"] or 0.0,
-                                      occlusion=base is None or base.occlusion)
+                                      values["mount"] or 0.0)
     except ValueError as exc:  # "fov: expected ..." -> "--fov: expected ..."
         name, reason = str(exc).split(": ", 1)
         flag = {limit: flag for flag, (limit, _) in SENSOR_FLAGS.items()}.get(name, name)

@@ -13,7 +13,8 @@ Nothing here knows about robots, maps or files: plain arrays in, plain arrays ou
 - :mod:`~visloc.core.conditions`: the condition table and :class:`SensorSpec` (a sensor's
   conditions by kind, as data); :mod:`~visloc.core.compiled.measured`: the per-reading conditions;
 - :mod:`~visloc.core.separators`: :class:`Separator`, :class:`Occlusion`, :class:`MaxRange`,
-  :class:`FieldOfView`, :class:`MeasuredBearing`, :class:`MeasuredRange` and the algebra
+  :class:`FieldOfView`, :class:`DetectionZone`, :class:`MeasuredBearing`,
+  :class:`MeasuredRange` and the algebra
   :class:`All` (``&``), :class:`Any` (``|``), :class:`Not` (``~``);
   :mod:`~visloc.core.contractors`: C_V and C_notV as functions.
 """
@@ -27,8 +28,8 @@ _EXPORTS = {
     **dict.fromkeys(["is_empty", "width", "hull", "intersect", "contains"],
                     "visloc.core.interval"),
     **dict.fromkeys(["Separator", "Condition", "Occlusion", "MaxRange", "FieldOfView", "All",
-                     "Any", "Not", "MeasuredBearing", "MeasuredRange", "VisibilityModel",
-                     "Compiled"], "visloc.core.separators"),
+                     "Any", "Not", "DetectionZone", "MeasuredBearing", "MeasuredRange",
+                     "VisibilityModel", "Compiled"], "visloc.core.separators"),
     "SensorSpec": "visloc.core.conditions",
 }
 

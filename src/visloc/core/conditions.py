@@ -82,6 +82,18 @@ def _fov(p, env):
     return FieldOfView(math.radians(p["degrees"]) / 2.0, math.radians(p["mount"]))
 
 
+def _zone(p, env):
+    from visloc.core.separators import DetectionZone
+
+    return DetectionZone(math.radians(p["degrees"]) / 2.0, p["r"], math.radians(p["mount"]))
+
+
+def _in_zone(d, headings, clear, p) -> np.ndarray:
+    """Inside the zone's cone and within its range (the simulated camera then detects in
+    the zone exactly: it keeps the guarantee)."""
+    return _in_cone(d, headings, clear, p) & within(d, p["r"])
+
+
 def _bearing(p, env):
     from visloc.core.separators import MeasuredBearing
 
@@ -154,6 +166,16 @@ register(Kind("fov", (Param("degrees", None, lambda v: 0 < v <= 360,
                             "a field of view in (0, 360] degrees"),
                       Param("mount", 0.0, math.isfinite, "a finite angle in degrees")),
               False, _fov, _fov_text, _in_cone, vacuous=lambda p: p["degrees"] == 360))
+#: A guaranteed detection zone (DESIGN.md §10): the camera detects every subject within
+#: ``degrees`` / 2 of its axis (heading + ``mount``) and ``r`` metres when the line of sight
+#: is clear; the sensor's inner characterization: "not seen" proves the subject outside it,
+#: "seen" nothing more than the other conditions (it lies within the field of view and range).
+register(Kind("detection_zone", (
+    Param("degrees", None, lambda v: 0 < v <= 360, "a cone in (0, 360] degrees"),
+    Param("r", None, lambda v: v > 0 and math.isfinite(v), "a finite range > 0 metres"),
+    Param("mount", 0.0, math.isfinite, "a finite angle in degrees")),
+    False, _zone, lambda p: f"detection guaranteed within {p['degrees']:g} deg and "
+                            f"{p['r']:g} m", _in_zone))
 #: Per-reading conditions (DESIGN.md §10): a detection's measured bearing ``[lo, hi]``
 #: (radians from the camera axis, heading + ``mount`` degrees) and range ``[lo, hi]`` (metres).
 register(Kind("bearing", (Param("mount", 0.0, math.isfinite, "a finite angle in degrees"),),
@@ -244,6 +266,31 @@ def _as_condition(c: Any, where: str) -> ConditionSpec:
 
 
 _OCCLUSION = ConditionSpec("occlusion")
+#: The kinds :meth:`SensorSpec.from_limits` builds.
+_LIMITS = ("occlusion", "max_range", "fov")
+
+
+def _zone_inside(conditions: list[ConditionSpec], where: str) -> None:
+    """A detection zone lies inside the field of view and range (a subject detected for
+    sure is one the camera can see): ValueError naming ``where`` otherwise."""
+    got = {c.kind: c.values for c in conditions}
+    zone = got.get("detection_zone")
+    if zone is None:
+        return
+    fov, rng = got.get("fov"), got.get("max_range")
+    if fov is not None and fov["degrees"] < 360:
+        if zone["degrees"] > fov["degrees"]:
+            raise ValueError(f"{where}: the detection zone's {zone['degrees']:g} deg exceed "
+                             f"the field of view's {fov['degrees']:g} deg (a subject detected "
+                             "for sure is one the camera can see)")
+        if zone["mount"] != fov["mount"]:
+            raise ValueError(f"{where}: the detection zone's mount {zone['mount']:g} deg "
+                             f"differs from the field of view's {fov['mount']:g} deg (one "
+                             "camera)")
+    if rng is not None and zone["r"] > rng["r"]:
+        raise ValueError(f"{where}: the detection zone's {zone['r']:g} m exceed the range "
+                         f"{rng['r']:g} m (a subject detected for sure is one the camera can "
+                         "see)")
 
 
 @dataclass(frozen=True)
@@ -278,6 +325,7 @@ class SensorSpec:
                 raise ValueError(f"{where}[{k}].kind: {cond.kind} appears twice (a sensor has "
                                  "at most one condition of each kind)")
             out.append(cond)
+        _zone_inside(out, where)
         object.__setattr__(self, "conditions",
                            tuple(c for c in out if not c.row.vacuous(c.values)))
 
@@ -345,6 +393,15 @@ class SensorSpec:
             name = {"r": "max_range", "degrees": "fov", "mount": "mount"}.get(
                 field[0].rsplit(".", 1)[-1], field[0])
             raise ValueError(f"{name}: {field[1]}") from None
+
+    def with_limits(self, max_range: float | None, fov: float | None,
+                    mount: float = 0.0) -> SensorSpec:
+        """This spec with its range and field of view replaced (:meth:`from_limits`'s
+        arguments), its occlusion and every other condition (a detection zone) kept and
+        checked against the new limits (ValueError)."""
+        new = SensorSpec.from_limits(max_range, fov, mount, occlusion=self.occlusion)
+        rest = tuple(c for c in self.conditions if c.kind not in _LIMITS)
+        return SensorSpec(new.conditions + rest)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (JSON), read back by :meth:`from_dict`."""

@@ -47,20 +47,21 @@ from visloc.core.compiled.rounding import rounds_to_nearest
 from visloc.core.interval import add_down, add_up, empty_boxes, hull
 
 __all__ = ["Separator", "Condition", "Compiled", "Occlusion", "MaxRange", "FieldOfView",
-           "MeasuredBearing", "MeasuredRange", "All", "Any", "Not", "VisibilityModel",
-           "COMPILED"]
+           "DetectionZone", "MeasuredBearing", "MeasuredRange", "All", "Any", "Not",
+           "VisibilityModel", "COMPILED"]
 
 #: How often the compiled path ran: ``calls`` (batches) and ``pairs`` (pairs contracted).
 COMPILED = {"calls": 0, "pairs": 0}
 
 _NO_SEGMENTS = np.zeros((0, 2, 2))
 _NAMES = {0: "occlusion", 1: "range", 2: "field of view", 3: "measured range",
-          4: "measured bearing"}
+          4: "measured bearing", 5: "detection zone"}
 
 
 #: The order of the kinds in a compiled model's condition table: "seen" applies them in
 #: this order, "not seen" in the reverse one (the cheap conditions first).
-_KIND_ORDER = (kernels.OCCLUSION, kernels.RANGE, kernels.FOV, kernels.BEARING, kernels.RING)
+_KIND_ORDER = (kernels.OCCLUSION, kernels.RANGE, kernels.FOV, kernels.ZONE, kernels.BEARING,
+               kernels.RING)
 #: The per-reading kinds by the name their parameters are given under (``params=``).
 _READING = {kernels.RING: "range", kernels.BEARING: "bearing"}
 
@@ -105,7 +106,7 @@ class Compiled:
                 if a is not None or b is not None:
                     rows.append(a if b is None else b)
                 continue
-            if kind == kernels.FOV or kind in _READING:
+            if kind in (kernels.FOV, kernels.ZONE) or kind in _READING:
                 raise ValueError(f"a model has at most one {_NAMES[kind]}")
             if kind == kernels.OCCLUSION:
                 rows.append((kind, float(a[1] and b[1]), max(a[2], b[2]), 0.0))
@@ -135,7 +136,8 @@ class Compiled:
     @property
     def directional(self) -> bool:
         """Whether the readings depend on who observes whom (a field of view, a bearing)."""
-        return self.row(kernels.FOV) is not None or self.row(kernels.BEARING) is not None
+        return any(self.row(k) is not None for k in (kernels.FOV, kernels.BEARING,
+                                                     kernels.ZONE))
 
     @property
     def per_reading(self) -> tuple[str, ...]:
@@ -529,6 +531,52 @@ class FieldOfView(Separator):
 
     def __repr__(self) -> str:
         return f"FieldOfView({self.half_angle!r})"
+
+
+class DetectionZone(Separator):
+    """A guaranteed detection zone (DESIGN.md §10): the camera detects every subject within
+    ``half_angle`` (radians; at least π: all around) of its axis (the heading interval plus
+    ``mount``) and within ``r`` metres, when the line of sight is clear. It is the sensor's
+    inner characterization, as E- is the map's: a detection may come from outside it, so
+    ``holds`` (seen) removes nothing; ``fails`` (not seen) leaves the subject outside the
+    zone: the hull of outside the cone (:class:`FieldOfView`'s ``fails``) and beyond ``r``
+    (:class:`MaxRange`'s ``fails``). With the other conditions, ``MaxRange(R) &
+    FieldOfView(α) & DetectionZone(β, r)`` (``β <= α``, ``r <= R``): seen proves the outer
+    cone and range, not seen only that the subject is out of the zone (or hidden).
+    Directional.
+
+    Examples
+    --------
+    Not seen by a camera facing +x (axis ``[0, 0]``) that detects everything within 30° and
+    2 m: the subject's box, 1-3 m ahead on the axis, keeps only its part beyond 2 m.
+
+    >>> b1, b2 = np.array([[0.0, 0.0], [0.0, 0.0]]), np.array([[1.0, 3.0], [-0.1, 0.1]])
+    >>> zone = DetectionZone(math.radians(30), 2.0)
+    >>> zone.contract(b1, b2, False, axes=[0.0, 0.0])[1].round(4)
+    array([[ 1.9975,  3.    ],
+           [-0.1   ,  0.1   ]])
+    >>> zone.contract(b1, b2, True, axes=[0.0, 0.0])[1]  # seen: nothing removed
+    array([[ 1. ,  3. ],
+           [-0.1,  0.1]])
+    """
+
+    def __init__(self, half_angle: float, r: float, mount=0.0) -> None:
+        half, r = float(half_angle), float(r)
+        if not (0 < half <= math.pi):
+            raise ValueError(f"half_angle: expected 0 < half_angle <= pi radians, got {half}")
+        if not (0 < r < math.inf):
+            raise ValueError(f"r: expected a finite range > 0 metres, got {r}")
+        self.half_angle = math.pi if half >= math.pi else half
+        self.r = r
+        self.mount = _mount(mount)
+        self.program = Compiled(rows=((kernels.ZONE, math.inf if half >= math.pi else half,
+                                       r, 0.0),))
+
+    def axes(self, headings: np.ndarray) -> np.ndarray:
+        return _turned(headings, self.mount)
+
+    def __repr__(self) -> str:
+        return f"DetectionZone({self.half_angle!r}, {self.r!r})"
 
 
 def _turned(headings, mount) -> np.ndarray:

@@ -154,11 +154,10 @@ def apply_bounds(log: Any, bounds: dict[str, Any],
         fov = (min(360.0, math.degrees(2 * bounds["camera_half_angle"]))
                if "camera_half_angle" in bounds else (old.fov if old is not None else None))
         rng = bounds.get("camera_range", old.max_range if old is not None else None)
-        occlusion = old.occlusion if old is not None else False
         mount = 0.0 if old is None or old.fov is None else (old.mount or 0.0)
-        try:
-            changes["sensor"] = SensorSpec.from_limits(max_range=rng, fov=fov, mount=mount,
-                                                       occlusion=occlusion)
+        try:  # the log's occlusion and other conditions (a detection zone) kept
+            base = old if old is not None else SensorSpec(())
+            changes["sensor"] = base.with_limits(rng, fov, mount)
         except ValueError as exc:
             raise UserError(f"{where}: {exc}") from None
         said.append(f"sensor {changes['sensor'].text()}")

@@ -43,6 +43,10 @@ RANGE_ABSOLUTE_ERRORS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 HORIZON_STEPS = (2, 4, 8, 16, 32, 64, 128, 256)
 #: The relative odometry bounds ``e`` for which the smallest ``a`` is measured.
 RELATIVE_ERRORS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3)
+#: The detection zones tried (full cone in degrees, range in metres): how often a subject
+#: inside one was missed in a frame (:func:`_detection_zones`).
+ZONE_DEGREES = (10.0, 20.0, 30.0, 40.0, 60.0)
+ZONE_RANGES = (1.0, 2.0, 3.0, 4.0, 6.0)
 QUANTILES = (0.5, 0.9, 0.99, 0.999)
 
 
@@ -299,6 +303,7 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
                                  bounds["distance_absolute_error"], h,
                                  bounds["displacement_error"])
     beyond = {name: detection[name]["beyond"] for name in detection}
+    zones = _detection_zones(run, steps)
     return {
         "source": run.directory,
         "robots": run.robots.tolist(),
@@ -317,10 +322,46 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
         "horizons": horizons,
         "direction": direction,
         "wrong_readings": beyond,
+        "detection_zones": zones,
         "unknown_barcodes": int(run.unknown_barcodes.sum()),
         "bounds": bounds,
         "heading_error": h,
     }
+
+
+def _detection_zones(run: MrclamRun, steps) -> dict:
+    """Whether a detection zone (``visloc import mrclam --detection-zone``) holds on the
+    run: in every frame (a step where a robot has a detection), each other subject whose
+    truth (a landmark's surveyed position) lies within ``± degrees / 2`` of the robot's true
+    heading and ``r`` metres, for the zones of :data:`ZONE_DEGREES` x :data:`ZONE_RANGES`:
+    ``inside`` such subjects, ``missed`` those the frame did not detect; ``guaranteed``
+    the zones with none missed (a zone is only an assumption for another run)."""
+    n, det = len(run.robots), steps.detections
+    k, i, col = (det[:, c].astype(np.int64) for c in range(3))
+    frames = np.unique(np.column_stack([k, i]), axis=0)  # (F, 2)
+    fk, fi = frames[:, 0], frames[:, 1]
+    where = np.concatenate([steps.truth[fk], np.broadcast_to(
+        run.landmarks[:, 1:3], (len(frames), len(run.landmarks), 2))], axis=1)  # (F, S, 2)
+    known = np.concatenate([steps.truth_ok[fk], np.ones((len(frames), len(run.landmarks)),
+                                                        dtype=bool)], axis=1)
+    rel = where - steps.truth[fk, fi][:, None, :]
+    dist = np.hypot(rel[..., 0], rel[..., 1])
+    bearing = np.abs(_wrap(np.arctan2(rel[..., 1], rel[..., 0])
+                           - steps.true_heading[fk, fi][:, None]))
+    seen = np.zeros(dist.shape, dtype=bool)
+    row = np.searchsorted(fk * n + fi, k * n + i)  # each detection's frame
+    seen[row, col] = True
+    other = known & steps.truth_ok[fk, fi][:, None]
+    other[np.arange(len(frames)), fi] = False
+    rows = []
+    for degrees in ZONE_DEGREES:
+        for r in ZONE_RANGES:
+            inside = other & (bearing <= math.radians(degrees) / 2) & (dist <= r)
+            rows.append({"degrees": degrees, "r": r, "inside": int(inside.sum()),
+                         "missed": int((inside & ~seen).sum())})
+    return {"frames": int(len(frames)), "zones": rows,
+            "guaranteed": [(z["degrees"], z["r"]) for z in rows
+                           if z["inside"] and not z["missed"]]}
 
 
 #: Multiples of the smallest upper ``a_H`` tried for a horizon (a larger ``a_H`` lowers the

@@ -24,6 +24,11 @@ these checks find where, with the truth when the log has it:
   limits) a "not seen" reading where it meets none (the robots' readings of each other: a
   landmark's true position is only known to be in its box, so its readings are not
   checked);
+- **'not seen' inside the detection zone** (a sensor with a ``detection_zone``): a "not
+  seen" reading whose subject the truth puts inside the zone for every camera axis of the
+  step (the step's ``axis``, else its heading interval ``± h``), within its range: the
+  stated guarantee fails there (a landmark: every corner of its box inside, for a zone of
+  at most 180°);
 
 - **measured ranges and bearings** (a version 2 log): a range ``[lo, hi]`` the true distance
   is outside of (to a landmark: the distances from the robot's truth to the landmark's box),
@@ -54,7 +59,7 @@ __all__ = ["Finding", "check_log", "KINDS"]
 
 #: The kinds of finding, in the order they are reported.
 KINDS = ("map", "initial boxes", "distance", "truth region", "truth solid", "odometry",
-         "compass", "horizon", "seen", "not seen", "range", "bearing")
+         "compass", "horizon", "seen", "not seen", "zone", "range", "bearing")
 
 #: Relative slack of the comparisons (floats written with ~17 digits, recomputed moves).
 _TOL = 1e-9
@@ -233,9 +238,47 @@ def check_log(log: Log, env: Environment, log_env: Environment | None = None,
         if not sensor_limited:
             _count(out, "not seen", hidden_bad, "reading",
                    "'not seen' where nothing is between the true positions", offset=1)
+    if log.steps and log.sensor is not None and log.sensor.get("detection_zone") is not None:
+        _zone_findings(out, log, known, scale)
     if log.steps and (log.ranges is not None or log.bearings is not None):
         _measured_findings(out, log, known, scale)
     return out
+
+
+def _zone_findings(out: list, log: Log, known: np.ndarray, scale: float) -> None:
+    """The "not seen" readings the truth puts inside the detection zone (module docstring):
+    the subject within ``r`` of the observer's truth and in the cone ``[hi - β, lo + β]``
+    that every axis ``[lo, hi]`` of the step covers (``β`` half the zone's angle)."""
+    z = log.sensor.get("detection_zone").values
+    n, t = log.robots, log.truth
+    half, r = math.radians(z["degrees"]) / 2.0, z["r"]
+    th, h = (log.axes, 0.0) if log.axes is not None else (log.heading_bounds,
+                                                           log.heading_error)
+    mount = math.radians(z["mount"])
+    lo, hi = th[..., 0] - h + mount, th[..., 1] + h + mount  # (K, n)
+    centre, width = 0.5 * (lo + hi), half - 0.5 * (hi - lo)  # the sure cone
+
+    def inside(rel: np.ndarray) -> np.ndarray:  # rel (K, n, s, 2), from each observer
+        phi = np.arctan2(rel[..., 1], rel[..., 0])
+        off = np.abs((phi - centre[:, :, None] + math.pi) % (2 * math.pi) - math.pi)
+        near = np.hypot(rel[..., 0], rel[..., 1]) < r - scale
+        return near & ((off < width[:, :, None] - _TOL) | (half >= math.pi))
+
+    ok = known[1:]
+    rel = t[1:, None, :, :] - t[1:, :, None, :]  # (K, n, n, 2): from i to j
+    bad = np.zeros(log.readings.shape, dtype=bool)
+    bad[:, :, :n] = inside(rel) & ok[:, :, None] & ok[:, None, :] & ~np.eye(n, dtype=bool)
+    if log.landmark_count and half <= math.pi / 2:  # a convex zone: the box's corners
+        lm = log.landmarks  # (m, 2, 2)
+        every = np.ones(bad[:, :, n:].shape, dtype=bool)
+        for cx in (0, 1):
+            for cy in (0, 1):
+                corner = np.stack([lm[:, 0, cx], lm[:, 1, cy]], axis=-1)  # (m, 2)
+                every &= inside(corner[None, None] - t[1:, :, None, :])
+        bad[:, :, n:] = every & ok[:, :, None]
+    bad &= log.readings == NOT_SEEN
+    _count(out, "zone", bad, "reading", "'not seen' where the truth is inside the detection "
+           "zone (the stated guarantee fails)", offset=1)
 
 
 def _square_misses_cone(move: np.ndarray, b: float, headings: np.ndarray, h: float

@@ -29,7 +29,14 @@ What the log says, and the assumptions each part needs (DESIGN section 10):
 - **Camera.** A detection is a "seen" reading (``"1"``) of that subject by that robot at
   that step; no detection is no reading (``"."``, never ``"0"``: a camera misses subjects in
   its cone). The header's ``sensor``: field of view ``2 α`` (camera facing the heading) and
-  range ``R``. Each detection's measured bearing ``β`` and range ``ρ`` become
+  range ``R``. Unless the user states a guaranteed detection zone (``detection_zone``:
+  every subject within ``± β`` of the camera axis and ``r`` metres is detected in every
+  frame): then at each step where a robot has a detection (a frame it took), every other
+  subject it did not detect gets a "not seen" reading (``"0"``), and the sensor a
+  ``detection_zone`` condition (the subject is outside the zone; frames without any
+  detection are not in the dataset, so they give no reading). The robots are not obstacles
+  of the map: the statement includes "no robot hides another inside the zone". Each
+  detection's measured bearing ``β`` and range ``ρ`` become
   ``[β - δ, β + δ]`` and ``[max(0, ρ (1 - u) - ε), ρ (1 + o) + ε]`` (``u``, ``o``: the
   relative range bounds, 0 unless given).
 - **Start and arena.** The initial boxes are the motion capture at step 0 ``± initial_error``
@@ -112,8 +119,16 @@ class ImportOptions:
     arena_margin: float = 1.0
     seed: int = 0
     max_gap: float = 0.1
+    #: ``(degrees, r)``: the guaranteed detection zone (its full angle about the camera
+    #: axis, its range in metres), or None
+    detection_zone: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
+        if self.detection_zone is not None:
+            degrees, r = self.detection_zone
+            if not (0 < degrees <= 360 and 0 < r < math.inf):
+                raise ValueError(f"detection_zone: expected a cone in (0, 360] degrees and a "
+                                 f"finite range > 0 metres, got {self.detection_zone!r}")
         for name in ("max_step", "max_gap"):
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
@@ -285,7 +300,7 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
     """Write the version 2 log of ``steps`` to ``path`` through
     :class:`~visloc.logs.format.LogWriter` (every line checked by the reader's own checks;
     atomic; an existing file replaced only with ``force``)."""
-    from visloc.core.conditions import SensorSpec
+    from visloc.core.conditions import ConditionSpec, SensorSpec
     from visloc.logs.format import LogWriter
 
     n, m = run.n, len(steps.landmark_boxes)
@@ -296,6 +311,14 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
                         "rad, expected less than pi")
     fov = min(360.0, math.degrees(2.0 * b.camera_half_angle))
     sensor = SensorSpec.from_limits(max_range=b.camera_range, fov=fov, occlusion=False)
+    zone = opt.detection_zone
+    if zone is not None:
+        try:
+            sensor = SensorSpec(sensor.conditions + (ConditionSpec.make(
+                "detection_zone", degrees=zone[0], r=zone[1]),))
+        except ValueError as exc:
+            raise UserError(f"detection zone {zone[0]:g} deg, {zone[1]:g} m: "
+                            f"{str(exc).split(': ', 1)[-1]}") from None
     t0 = steps.truth[0]
     initial = np.stack([sub_down(t0, opt.initial_error), add_up(t0, opt.initial_error)],
                        axis=-1)
@@ -308,6 +331,7 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
         "heading_margin": b.heading_margin,
         "landmark_sigmas": opt.landmark_sigmas,
         "bounds": {**asdict(b), "horizons": [h.to_dict() for h in b.horizons]},
+        "detection_zone": None if zone is None else {"degrees": zone[0], "r": zone[1]},
         "detections": int(len(steps.detections)),
         "detections_left_out": int(steps.outside),
         "truth_across_gaps": int(np.count_nonzero(~steps.truth_ok)),
@@ -327,22 +351,28 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
                    emulated=emulated_lines(opt), metadata={"source": source}, force=force,
                    option=option, version=2) as w:
         for k in range(1, steps.steps + 1):
-            vis, bear, rng = _readings(det[starts[k - 1]:starts[k]], n, n + m, b)
+            vis, bear, rng = _readings(det[starts[k - 1]:starts[k]], n, n + m, b,
+                                       zone is not None)
             w.write_step(steps.distances[k - 1], steps.headings[k - 1], vis,
                          truth=steps.truth[k], time=float(steps.times[k]),
                          bearings=bear, ranges=rng, axes=steps.axes[k - 1])
     return Path(path)
 
 
-def _readings(rows: np.ndarray, n: int, columns: int, b: ImportBounds):
+def _readings(rows: np.ndarray, n: int, columns: int, b: ImportBounds, zone: bool = False):
     """The readings of one step from its detection rows ``(step, robot, column, range,
-    bearing)``: visibility ``(n, columns)`` (1 seen, -1 no reading), and the bearing and
+    bearing)``: visibility ``(n, columns)`` (1 seen, -1 no reading; with ``zone``, 0 for
+    every other subject of a robot that has a detection: its frame), and the bearing and
     range intervals ``(n, columns, 2)`` (NaN where not measured; ``[β - δ, β + δ]`` and
     :func:`~visloc.logs.bounds.range_interval`), or None for a step without detections.
     The same pair twice at one time: the hull of both (sound)."""
     vis = np.full((n, columns), -1, dtype=np.int8)
     if len(rows) == 0:
         return vis, None, None
+    if zone:
+        frames = np.unique(rows[:, 1].astype(np.int64))
+        vis[frames] = 0
+        vis[frames, frames] = -1
     bear = np.full((n, columns, 2), np.nan)
     rng = np.full((n, columns, 2), np.nan)
     i, j = rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64)

@@ -3,8 +3,8 @@
 A *model* is the compiled form of a conjunction of conditions for seeing
 (:class:`visloc.core.separators.Compiled`): :data:`Model` ``(table, inner, outer)``, the
 condition table ``table`` ``(c, ROW)`` float64, one row per condition (column 0 its kind,
-:data:`OCCLUSION`, :data:`RANGE`, :data:`FOV`, :data:`BEARING` or :data:`RING`, then its
-parameters), and the map's inner
+:data:`OCCLUSION`, :data:`RANGE`, :data:`FOV`, :data:`ZONE`, :data:`BEARING` or
+:data:`RING`, then its parameters), and the map's inner
 and outer segments (for the occlusion condition). Every condition is one kernel pair on one
 signature, :func:`condition`, the one dispatch point::
 
@@ -65,7 +65,8 @@ from visloc.core.compiled.range import range_pair
 from visloc.core.compiled.rounding import FALSE, INF, JIT, NO, TRUE, nan_max, nan_min
 from visloc.core.compiled.threads import use_threads
 
-__all__ = ["Model", "model_of", "OCCLUSION", "RANGE", "FOV", "RING", "BEARING", "ROW", "condition",
+__all__ = ["Model", "model_of", "OCCLUSION", "RANGE", "FOV", "RING", "BEARING", "ZONE", "ROW",
+           "condition",
            "directional", "model_pair", "model_both", "contract_pairs", "paper_pass",
            "pair_results", "sweep", "scatter", "intersect_at", "STATS", "PARALLEL_MIN",
            "warm_parallel"]
@@ -86,6 +87,13 @@ OCCLUSION, RANGE, FOV = 0, 1, 2
 #: in the per-reading parameters ``rd[c]``): a measured range ring ``lo <= |x_j − x_i| <= hi``
 #: (symmetric) and a measured bearing (directional: the observer's camera axis + ``[lo, hi]``).
 RING, BEARING = 3, 4
+#: A guaranteed detection zone (DESIGN.md §10: the sensor's inner characterization): the
+#: cone of half-angle ``half`` (radians, ``inf``: all around) about the observer's camera
+#: axis, out to ``r`` metres; the observer detects every subject in it with a clear line of
+#: sight. Directional. *holds* (seen) removes nothing: a detection may come from outside the
+#: zone; *fails* (not seen): the subject outside the zone, the hull of outside the cone (the
+#: field of view's "fails" of ``half``) and beyond ``r`` (the range's "fails" of ``r``).
+ZONE = 5
 #: Columns of a table row: the kind, then up to three parameters.
 ROW = 4
 #: Which conditions of the table a call applies (int64 values, not literals: one compilation
@@ -135,7 +143,8 @@ def _check_model(model) -> Model:
 
 
 def _is_directional(table) -> bool:
-    return bool(np.any((table[:, 0] == FOV) | (table[:, 0] == BEARING)))
+    return bool(np.any((table[:, 0] == FOV) | (table[:, 0] == BEARING)
+                       | (table[:, 0] == ZONE)))
 
 
 @njit(**JIT)
@@ -179,7 +188,22 @@ def _fov(X, Y, holds, a, b, nearest, scratch):
 def directional(kind):
     """Whether a condition of ``kind`` depends on who observes whom (it takes the
     observer's camera axis)."""
-    return kind == FOV or kind == BEARING
+    return kind == FOV or kind == BEARING or kind == ZONE
+
+
+@njit(**JIT)
+def _zone(X, Y, holds, ax, half, r, nearest, scratch):
+    """:data:`ZONE`: holds, the boxes unchanged; fails, the hull of the field of view's
+    "fails" of ``half`` about the axis ``ax`` (none when ``half >= π``: the zone is all
+    around) and the range's "fails" of ``r``."""
+    if holds:
+        return X, Y
+    X1, Y1 = _range(X, Y, FALSE, r, nearest, scratch)
+    if half < math.pi:
+        a, b = cone_angles(ax[0], ax[1], half, FALSE, nearest)
+        A, B = _fov(X, Y, FALSE, a, b, nearest, scratch)
+        X1, Y1 = _hull(X1, A), _hull(Y1, B)
+    return X1, Y1
 
 
 @njit(**JIT)
@@ -217,6 +241,9 @@ def condition(kind, holds, X, Y, ax, table, c, rd, occ, nearest, scratch, stats,
                               rounds, nearest, stats, hints)
     if kind == RANGE:
         X1, Y1 = _range(X, Y, holds, table[c, 1], nearest, scratch)
+        return X1, Y1, hints
+    if kind == ZONE:
+        X1, Y1 = _zone(X, Y, holds, ax, table[c, 1], table[c, 2], nearest, scratch)
         return X1, Y1, hints
     if kind == FOV:  # the observer's cone
         a, b = cone_angles(ax[0], ax[1], table[c, 1], holds, nearest)
