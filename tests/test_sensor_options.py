@@ -337,8 +337,8 @@ def test_track_merges_explicit_options_with_the_logs(tmp_path, capsys):
     ('{"conditions": [{"kind": "max_range"}]}',
      "sensor.conditions[0].r: missing (max_range needs a finite range > 0 metres)"),
     ('{"conditions": [{"kind": "sonar"}]}',
-     "sensor.conditions[0].kind: expected one of occlusion, max_range, fov, bearing, range, "
-     "got 'sonar'"),
+     "sensor.conditions[0].kind: expected one of occlusion, max_range, fov, detection_zone, "
+     "bearing, range, got 'sonar'"),
 ])
 def test_track_names_a_bad_sensor_field(tmp_path, capsys, sensor, message):
     log = _simulate_log(tmp_path, "--fov", "100")

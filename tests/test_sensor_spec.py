@@ -44,10 +44,10 @@ def test_round_trip_and_normal_form():
                                   "'occlusion'"),
     ({"conditions": [3]}, "sensor.conditions[0]: expected an object {\"kind\": ...}, got 3"),
     ({"conditions": [{"r": 3}]}, "sensor.conditions[0].kind: missing (expected one of "
-                                 "occlusion, max_range, fov, bearing, range)"),
+                                 "occlusion, max_range, fov, detection_zone, bearing, range)"),
     ({"conditions": [{"kind": "lidar"}]}, "sensor.conditions[0].kind: expected one of "
-                                          "occlusion, max_range, fov, bearing, range, "
-                                          "got 'lidar'"),
+                                          "occlusion, max_range, fov, detection_zone, "
+                                          "bearing, range, got 'lidar'"),
     ({"conditions": [{"kind": "max_range", "r": 0}]},
      "sensor.conditions[0].r: expected a finite range > 0 metres, got 0"),
     ({"conditions": [{"kind": "max_range", "r": "3"}]},
