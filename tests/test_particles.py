@@ -101,7 +101,8 @@ def test_weights_are_the_reading_likelihoods(seen):
     X[1] = [2.0, 0.0]
     W = np.ones((2, 500))
     vis = np.full((2, 2), int(seen), dtype=np.int8)
-    K.weigh(X, W, X.copy(), vis, np.ones((2, 2), bool), wall, 0.1, np.inf, np.pi, np.zeros(2))
+    K.weigh(X, W, X.copy(), vis, np.ones((2, 2), bool), wall, 0.1, np.inf, np.pi, np.zeros(2),
+            np.inf, np.pi)
     consistent = (np.abs(X[0, :, 1]) > 2.0 - X[0, :, 0]) == seen
     np.testing.assert_allclose(W[0], np.where(consistent, 0.9, 0.1), rtol=1e-15)
     # robot 1 (one point) is consistent with the particles it is paired with, the same way
@@ -109,15 +110,46 @@ def test_weights_are_the_reading_likelihoods(seen):
     # with a field of view (here 360°, given as just under pi) both readings count
     W2 = np.ones((2, 500))
     K.weigh(X, W2, X.copy(), vis, np.ones((2, 2), bool), wall, 0.1, np.inf, np.pi - 1e-9,
-            np.array([0.0, np.pi]))
+            np.array([0.0, np.pi]), np.inf, np.pi - 1e-9)
     np.testing.assert_allclose(W2[0], np.where(consistent, 0.81, 0.01), rtol=1e-14)
     # a reading set aside (use False) or missing (-1) changes nothing
     W3 = np.ones((2, 500))
     K.weigh(X, W3, X.copy(), -np.ones((2, 2), np.int8), np.ones((2, 2), bool), wall, 0.1,
-            np.inf, np.pi, np.zeros(2))
+            np.inf, np.pi, np.zeros(2), np.inf, np.pi)
     K.weigh(X, W3, X.copy(), vis, np.zeros((2, 2), bool), wall, 0.1, np.inf, np.pi,
-            np.zeros(2))
+            np.zeros(2), np.inf, np.pi)
     np.testing.assert_array_equal(W3, 1.0)
+
+
+@pytest.mark.parametrize("seen", [True, False])
+def test_a_detection_zone_weighs_not_seen_against_the_zone(seen):
+    """A camera of 180° and 4 m that detects for sure within ±20° and 1.5 m: "seen" is
+    consistent inside the camera's cone and range, "not seen" outside the zone (a subject
+    between the zone and the cone may be missed); without the zone "not seen" is judged by
+    the camera's own cone and range."""
+    rng = np.random.default_rng(4)
+    X = np.empty((2, 400, 2))
+    X[0] = rng.uniform([-2.5, -2.0], [2.6, 2.0], (400, 2))
+    X[1] = [2.0, 0.0]
+    vis = np.array([[-1, int(seen)], [-1, -1]], dtype=np.int8)
+    d = X[1] - X[0]
+    dist, bearing = np.hypot(d[:, 0], d[:, 1]), np.abs(np.arctan2(d[:, 1], d[:, 0]))
+    in_camera = (dist <= 4.0) & (bearing <= np.pi / 2)
+    in_zone = (dist <= 1.5) & (bearing <= np.radians(20))
+    none = np.zeros((0, 2, 2))
+    W = np.ones((2, 400))
+    K.weigh(X, W, X.copy(), vis, np.ones((2, 2), bool), none, 0.1, 4.0, np.pi / 2,
+            np.zeros(2), 1.5, np.radians(20))
+    consistent = in_camera if seen else ~in_zone
+    np.testing.assert_allclose(W[0], np.where(consistent, 0.9, 0.1), rtol=1e-15)
+    assert 0 < consistent.sum() < 400
+    W = np.ones((2, 400))
+    K.weigh(X, W, X.copy(), vis, np.ones((2, 2), bool), none, 0.1, 4.0, np.pi / 2,
+            np.zeros(2), 4.0, np.pi / 2)
+    np.testing.assert_allclose(W[0], np.where(in_camera == seen, 0.9, 0.1), rtol=1e-15)
+    pe = PointEstimator(np.zeros((2, 2, 2)), none, particles=3, max_range=4.0, fov=180.0,
+                        zone=(40.0, 1.5))
+    assert (pe.zone_range, pe.zone_half) == (1.5, pytest.approx(np.radians(20)))
 
 
 def test_consistent_mass_after_an_update():

@@ -438,6 +438,12 @@ class SensorSpec:
         return 0.0 if c is None else c.values["mount"]
 
     @property
+    def zone(self) -> tuple[float, float] | None:
+        """The guaranteed detection zone ``(degrees, r)``, or None."""
+        c = self.get("detection_zone")
+        return None if c is None else (c.values["degrees"], c.values["r"])
+
+    @property
     def limited(self) -> bool:
         """Whether the sensor is not the paper's (occlusion alone)."""
         return self.conditions != (_OCCLUSION,)

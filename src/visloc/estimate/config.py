@@ -156,6 +156,7 @@ class Estimator:
         return PointEstimator(boxes, env.obstacle_edges, particles=self.particles,
                               distance_error=distance_error, heading_error=heading_error,
                               max_range=self.max_range, fov=self.fov, mount=self.mount,
+                              zone=self.sensor.zone,
                               seed=seed, confine=confine)
 
 

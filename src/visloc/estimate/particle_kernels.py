@@ -163,14 +163,18 @@ def _in_cone(fx, fy, tx, ty, heading, half):
 
 
 @njit(**JIT)
-def weigh(X, W, partner, readings, use, edges, alpha, max_range, half_fov, headings):
+def weigh(X, W, partner, readings, use, edges, alpha, max_range, half_fov, headings,
+          zone_range, zone_half):
     """Multiply every weight by the likelihood of the readings about its robot:
     for each robot ``i``, other robot ``j`` and particle ``p``, the pair is the particle
     ``X[i, p]`` and ``partner[j, p]`` (robot j's stand-in: its mean, or a paired particle);
     ``v`` = the segment between them meets no edge of ``edges`` (and, for ``i`` seeing
     ``j``, is within ``max_range`` and in ``i``'s cone ``headings[i] ± half_fov``; for ``j``
     seeing ``i``, in ``j``'s cone). A reading (``readings[i, j]`` and ``readings[j, i]``, 1 seen,
-    0 not, -1 none) equal to ``v`` has likelihood ``1 - alpha``, else ``alpha``; without a
+    0 not, -1 none) equal to ``v`` has likelihood ``1 - alpha``, else ``alpha``; a "not
+    seen" is compared with the detection zone's ``v`` instead (within ``zone_range`` and
+    ``zone_half`` of the camera axis: the camera's own range and cone without a zone, so
+    that a subject between the zone and the cone may go undetected); without a
     field of view the two readings of a pair are about one event, so when they agree only
     one counts. Pairs with
     ``use[i, j]`` False are skipped. The candidate edges of a pair are those that may meet
@@ -193,6 +197,7 @@ def weigh(X, W, partner, readings, use, edges, alpha, max_range, half_fov, headi
     once = half_fov >= math.pi  # a symmetric sensor: two equal readings are one event
     good, bad = 1.0 - alpha, alpha
     r2 = max_range * max_range
+    z2 = zone_range * zone_range
     for i in range(n):
         for j in range(n):
             if i == j or not use[i, j]:
@@ -211,14 +216,24 @@ def weigh(X, W, partner, readings, use, edges, alpha, max_range, half_fov, headi
                               edges[e, 1, 1]):
                         clear = False
                         break
-                near = (ax - bx) * (ax - bx) + (ay - by) * (ay - by) <= r2
+                sq = (ax - bx) * (ax - bx) + (ay - by) * (ay - by)
                 like = 1.0
                 if rij >= 0:
-                    v = clear and near and _in_cone(ax, ay, bx, by, headings[i], half_fov)
-                    like *= good if v == (rij == 1) else bad
+                    if rij == 1:
+                        v = clear and sq <= r2 and _in_cone(ax, ay, bx, by, headings[i],
+                                                            half_fov)
+                    else:
+                        v = not (clear and sq <= z2 and _in_cone(ax, ay, bx, by, headings[i],
+                                                                 zone_half))
+                    like *= good if v else bad
                 if rji >= 0 and not (once and rij == rji):
-                    v = clear and near and _in_cone(bx, by, ax, ay, headings[j], half_fov)
-                    like *= good if v == (rji == 1) else bad
+                    if rji == 1:
+                        v = clear and sq <= r2 and _in_cone(bx, by, ax, ay, headings[j],
+                                                            half_fov)
+                    else:
+                        v = not (clear and sq <= z2 and _in_cone(bx, by, ax, ay, headings[j],
+                                                                 zone_half))
+                    like *= good if v else bad
                 W[i, p] *= like
 
 

@@ -107,6 +107,8 @@ class PointEstimator:
     particles : ``P`` per robot. alpha : the false-reading rate, in (0, 0.5).
     distance_error, heading_error : the motion model's bounds (relative; radians).
     max_range, fov, mount : the sensor (metres; full field of view and mount in degrees).
+    zone : ``(degrees, r)``, the sensor's guaranteed detection zone (a "not seen" reading
+    is then "outside the zone"), or None (outside the field of view and range).
     seed : the random seed. confine : keep the particles in the boxes (False: the peer
     baseline). partner : :data:`PARTNERS`. threshold : resample below ``threshold · P``.
     """
@@ -114,7 +116,8 @@ class PointEstimator:
     def __init__(self, boxes, obstacle_edges, *, particles: int = 500, alpha: float = ALPHA,
                  distance_error: float = 0.01, heading_error: float = math.radians(1.0),
                  max_range: float | None = None, fov: float | None = None, mount: float = 0.0,
-                 seed: int | None = 0, confine: bool = True, partner: str = "particles",
+                 zone: tuple[float, float] | None = None, seed: int | None = 0,
+                 confine: bool = True, partner: str = "particles",
                  threshold: float = 0.5):
         boxes = np.asarray(boxes, dtype=np.float64)
         if boxes.ndim != 3 or boxes.shape[1:] != (2, 2):
@@ -131,6 +134,11 @@ class PointEstimator:
         self.max_range = math.inf if max_range is None else float(max_range)
         self.half_fov = math.pi if fov is None or fov >= 360 else math.radians(fov) / 2.0
         self.mount = math.radians(mount)
+        if zone is None:
+            self.zone_range, self.zone_half = self.max_range, self.half_fov
+        else:
+            self.zone_range = float(zone[1])
+            self.zone_half = math.pi if zone[0] >= 360 else math.radians(zone[0]) / 2.0
         self.confine, self.partner, self.threshold = bool(confine), partner, float(threshold)
         self.edges = np.ascontiguousarray(obstacle_edges, dtype=np.float64).reshape(-1, 2, 2)
         self._rng = np.random.default_rng(np.random.SeedSequence(seed))
@@ -176,7 +184,7 @@ class PointEstimator:
         else:
             stand_in = _k.paired(self.X, self._rng.random((self.n, self.P)))
         _k.weigh(self.X, self.W, stand_in, vis, use, self.edges, self.alpha, self.max_range,
-                 self.half_fov, self._headings + self.mount)
+                 self.half_fov, self._headings + self.mount, self.zone_range, self.zone_half)
         if self.confine:
             if boxes is None:
                 raise ValueError("boxes: a confined point estimator needs the boxes")
