@@ -9,6 +9,11 @@ already in the file are skipped, so an interrupted sweep keeps what it finished 
 on from there. Then prints a table: final widths per seed (``*``: tracked by the paper's
 rule), the smallest containment and the largest ratio of a final width to odometry-only's,
 and how many maps track in every seed.
+
+``--split`` instead measures what a per-robot union of boxes (a subpaving) could gain: each
+box of the same runs at every 10th step, minus the map's solid polygons, its free part's
+share of the box, how often that free part falls into several pieces, and there the area of
+the pieces' boxes against the hull's.
 """
 
 from __future__ import annotations
@@ -49,7 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--robots", type=int, default=8)
+    p.add_argument("--split", action="store_true",
+                   help="measure the free part of the boxes instead (module docstring)")
     args = p.parse_args(argv)
+    if args.split:
+        return split(args)
 
     from visloc.maps.occupancy import grid_environment, load_occupancy_grid
     from visloc.sim.run import simulate
@@ -91,6 +100,38 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:18s} {cells:36s} tracked {tracked}/{len(seeds)}  containment "
               f"{min(v['containment'] for v, _ in runs):.4f}  width/odometry <= {ratio:.2f}")
     print(f"maps tracked in every seed: {every} of {len(names)}")
+    return 0
+
+
+def split(args: argparse.Namespace) -> int:
+    """The ``--split`` measurement (module docstring), one line per map."""
+    import numpy as np
+    import shapely
+
+    from visloc.maps.environment import solid_union
+    from visloc.maps.occupancy import grid_environment, load_occupancy_grid
+    from visloc.sim.run import simulate
+
+    seeds = [int(s) for s in args.seeds.split(",")]
+    for name, path in maps(Path(args.maps)).items():
+        env = grid_environment(load_occupancy_grid(path), name=name)
+        solid = solid_union(env.free_space_polygons()[0])
+        share, kept, n = [], [], 0
+        for seed in seeds:
+            r = simulate(env, robots=args.robots, steps=args.steps, seed=seed, record=True)
+            for b in r.boxes[10::10].reshape(-1, 2, 2):
+                box = shapely.box(b[0, 0], b[1, 0], b[0, 1], b[1, 1])
+                free = box.difference(solid)
+                n += 1
+                share.append(free.area / box.area)
+                parts = [g for g in getattr(free, "geoms", [free]) if g.area > 1e-6]
+                if len(parts) > 1:
+                    kept.append(sum(shapely.box(*g.bounds).area for g in parts)
+                                / shapely.box(*free.bounds).area)
+        gain = f"{np.median(kept):.2f}" if kept else "-"
+        print(f"{name:18s} {n} boxes: free part median {np.median(share):.2f} (10 %: "
+              f"{np.quantile(share, 0.1):.2f}); in pieces {len(kept)} ({100 * len(kept) / n:.1f} "
+              f"%), there the pieces' boxes / the hull, median {gain}", flush=True)
     return 0
 
 
