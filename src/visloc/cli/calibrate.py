@@ -79,6 +79,13 @@ def report_lines(c: dict) -> list[str]:
                  f"{math.degrees(hm['with_margin']):.3g} deg; heading error = compass "
                  f"{math.degrees(c['compass_error']):g} deg + it = "
                  f"{math.degrees(c['heading_error']):.3g} deg")
+    tc = c.get("turns", {}).get("chosen")
+    if tc is not None:
+        lines.append(f"turn (heading as state, against the integrated angular velocity): "
+                     f"e = {tc['e']:g}, a = {math.degrees(tc['a']):.3g} deg per step (the "
+                     f"grid's narrowest mean interval, {math.degrees(tc['mean_width']):.3g} "
+                     f"deg); times {1 + m:g}: e = {tc['with_margin']['e']:.3g}, a = "
+                     f"{math.degrees(tc['with_margin']['a']):.3g} deg")
     b = c["displacement_error"]
     if b["value"] is not None:
         q = b["quantiles"]

@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         ("measured ranges", log.ranges is not None),
         ("camera axes", log.axes is not None),
         ("horizons", bool(log.horizons)),
+        ("headings kept as state", log.turns is not None),
         ("detection zone", log.sensor is not None
          and log.sensor.get("detection_zone") is not None)) if used]
     if parts:  # what the bag's topics cannot say yet

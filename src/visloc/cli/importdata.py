@@ -37,6 +37,11 @@ BOUND_OPTIONS = {
                              "relative range error above the reading: the true range is at "
                              "most rho (1 + O) + the range error (default 0 for both when "
                              "--bounds does not give them)"),
+    "turn_error": ("--turn-error", "DEGREES", math.pi / 180,
+                   "absolute bound on a step's turn against the integrated angular velocity "
+                   "(--heading dead-reckoned; default 0 when --bounds does not give it)"),
+    "turn_relative_error": ("--turn-relative-error", "E", 1.0,
+                            "relative bound on a step's turn (default 0)"),
 }
 
 
@@ -84,6 +89,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                           "this (default 0.1 m)")
     p.add_argument("--seed", type=nonnegative_int("--seed"), default=0,
                    help="the seed of the emulated compass's noise (default 0)")
+    p.add_argument("--heading", choices=("compass", "dead-reckoned"), default="compass",
+                   help="compass (default): a compass emulated from the motion capture "
+                        "(--compass-error); dead-reckoned: no compass, each robot's heading "
+                        "kept as state, turned by its integrated angular velocity "
+                        "(--turn-error) and contracted by what its camera sees")
+    p.add_argument("--initial-heading-error", type=nonnegative_float("--initial-heading-error"),
+                   default=5.0, metavar="DEGREES",
+                   help="with --heading dead-reckoned: the headings at step 0, the motion "
+                        "capture there ± this (default 5 deg)")
     p.add_argument("--detection-zone", type=detection_zone, default=None,
                    metavar="DEGREES,METRES",
                    help="state that the cameras detect every subject within this cone "
@@ -132,7 +146,8 @@ def import_bounds(args: argparse.Namespace):
         given = getattr(args, key)
         if given is not None:
             values[key] = given * scale
-    for key in ("displacement_error", "range_relative_below", "range_relative_above"):
+    for key in ("displacement_error", "range_relative_below", "range_relative_above",
+                "turn_error", "turn_relative_error"):
         values.setdefault(key, 0.0)  # a bounds file of before them: 0
     missing = [BOUND_OPTIONS[k][0] for k in BOUND_OPTIONS if k not in values]
     if missing:
@@ -172,7 +187,8 @@ def run_mrclam(args: argparse.Namespace) -> int:
                             compass_error=math.radians(args.compass_error),
                             landmark_sigmas=args.landmark_sigmas,
                             initial_error=args.initial_error, seed=args.seed,
-                            detection_zone=args.detection_zone)
+                            detection_zone=args.detection_zone, heading=args.heading,
+                            initial_heading_error=math.radians(args.initial_heading_error))
     run = window(read_mrclam(args.directory), args.start, args.end)
     steps = mrclam_steps(run, options)
     arena = arena_map(run, steps, options.arena_margin)

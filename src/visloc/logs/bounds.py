@@ -53,6 +53,9 @@ BOUND_FIELDS = {
     "range_error": "range error epsilon (m), the absolute part",
     "range_relative_below": "relative range error u below the reading (0 <= u < 1)",
     "range_relative_above": "relative range error o above the reading",
+    "turn_error": "absolute turn bound (rad per step): |true turn - measured| <= it + "
+                  "turn_relative_error |measured|",
+    "turn_relative_error": "relative turn bound (0 <= it < 1)",
 }
 
 #: The range bounds: (absolute, below, above), each 0 when a file or log does not give it.
@@ -186,6 +189,21 @@ def apply_bounds(log: Any, bounds: dict[str, Any],
         changes["ranges"] = np.stack([lo, hi], axis=-1)
         said.append("range " + ", ".join(f"{k} {v:.4g}" for k, v in zip(RANGE_BOUNDS, new,
                                                                         strict=True)))
+    turn_keys = ("turn_error", "turn_relative_error")
+    if any(k in bounds for k in turn_keys) and log.turns is not None:
+        a0, e0 = (_own(own, k, where, True) for k in turn_keys)
+        a, e = (bounds.get(k, 0.0) for k in turn_keys)
+        if not e < 1:
+            raise UserError(f"{where}: bounds.turn_relative_error: expected 0 <= e < 1, got "
+                            f"{e!r}")
+        t0 = log.turns
+        # each turn is [w - s0, w + s0], s0 = a0 + e0 |w|: w its middle, to the rounding of
+        # the sums; the new spread a + e |w| is taken over that small range of w
+        mid = 0.5 * (t0[..., 0] + t0[..., 1])
+        slack = 8.0 * np.spacing(np.abs(t0).max(axis=-1) + a0 + 1.0)
+        spread = a + e * (np.abs(mid) + slack) + slack
+        changes["turns"] = np.stack([mid - spread, mid + spread], axis=-1)
+        said.append(f"turn_error {math.degrees(a):.4g} deg, turn_relative_error {e:.4g}")
     return dataclasses.replace(log, **changes), said
 
 

@@ -228,6 +228,29 @@ def _odometry(d_cmd: np.ndarray, d_true: np.ndarray, es: tuple[float, ...], marg
     return out
 
 
+def _turns(t_cmd: np.ndarray, t_true: np.ndarray, es: tuple[float, ...],
+           margin: float) -> dict:
+    """The turn bound of heading as state: for each relative ``e`` the smallest absolute
+    ``a`` with ``|Δθ - Δθ~| <= a + e |Δθ~|`` on every step (``Δθ~`` the integrated angular
+    velocity, ``Δθ`` the true change of heading); the pair with the narrowest mean interval,
+    and it times ``1 + margin``."""
+    by_e = []
+    for e in es:
+        if not len(t_cmd) or e >= 1:
+            continue
+        need = float(np.max(np.abs(t_true - t_cmd) - e * np.abs(t_cmd)))
+        a = math.nextafter(max(need, 0.0), math.inf) if need > 0 else 0.0
+        by_e.append({"e": e, "a": a, "mean_width": float(np.mean(2 * (a + e * np.abs(t_cmd))))})
+    chosen = min(by_e, key=lambda b: b["mean_width"], default=None)
+    out = {"model": "|true turn - integrated w| <= a + e |integrated w| per step",
+           "samples": int(len(t_cmd)), "by_e": by_e, "chosen": None}
+    if chosen is not None:
+        e_m = chosen["e"] * (1.0 + margin)
+        out["chosen"] = dict(chosen, with_margin={"e": e_m if e_m < 1 else chosen["e"],
+                                                  "a": chosen["a"] * (1.0 + margin)})
+    return out
+
+
 # ------------------------------------------------- calibration on the steps of an import
 
 def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: float = 1.0,
@@ -268,6 +291,7 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
     odometry = _odometry(steps.distances[ok], length[ok], es, margin, left_out, reverse)
     excursion = _excursions(run, steps)[ok]
     turn = _bound(excursion, margin, left_out, "rad per step")
+    turns = _turns(steps.turns[ok], np.diff(steps.true_heading, axis=0)[ok], es, margin)
     det = _detections(run, opt.max_gap)
     half = np.abs(det["bearing"])
     bearing_error = np.abs(_wrap(det["measured_bearing"] - det["bearing"]))
@@ -286,6 +310,9 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
         "heading_margin": turn["with_margin"] or 0.0,
         **{name: detection[name]["with_margin"] for name in detection},
     }
+    if turns["chosen"] is not None:
+        bounds.update(turn_error=turns["chosen"]["with_margin"]["a"],
+                      turn_relative_error=turns["chosen"]["with_margin"]["e"])
     if ranges["chosen"] is not None:
         rm = ranges["chosen"]["with_margin"]
         bounds.update(range_error=rm["range_error"], range_relative_below=rm["below"],
@@ -316,6 +343,7 @@ def calibrate_import(run: MrclamRun, options=None, margin: float = 0.2, cover: f
         "max_gap": opt.max_gap,
         "odometry": odometry,
         "heading_margin": turn,
+        "turns": turns,
         "displacement_error": displacement,
         **detection,
         "range_model": ranges,

@@ -40,7 +40,8 @@ metadata). The header may also have::
      "names": ["r1", ...],                                # n robot names
      "emulated": ["compass: motion capture + noise within ±3°", ...],  # what was not measured
      "horizons": [{"steps": H, "distance_error": e, "distance_absolute_error": a,
-                   "displacement_error": b}, ...]     # bounds on the chord of H steps
+                   "displacement_error": b}, ...],    # bounds on the chord of H steps
+     "initial_headings": [[lo, hi], ...]                  # heading as state: at step 0
 
 landmarks (DESIGN section 10) are subjects ``n .. n + m - 1``: they move by zero, are seen, see
 nothing. A step line's ``heading`` entries may be intervals ``[lo, hi]`` (the chord's direction
@@ -50,8 +51,13 @@ is in ``[lo - h, hi + h]``), its ``visibility`` has ``n`` strings of ``n + m`` c
 is ``"1"``. ``"axis"`` (optional, on every step line or on none) is ``n`` intervals
 ``[lo, hi]``: each robot's camera axis (its heading) at the step's end, when the step's
 readings are taken; without it the cameras face the step's heading intervals ``± h`` (which
-hold the chord's direction, a wider set). :class:`LogWriter` writes version 1 unless a
-version 2 feature is used.
+hold the chord's direction, a wider set). With ``"initial_headings"`` in the header, every
+step line has ``"turn"``: ``n`` intervals ``[lo, hi]`` holding each robot's change of heading
+over the step, and the replay keeps the headings as state (:mod:`visloc.estimate.heading`):
+turned by ``turn``, contracted by the robots' detections, facing the cameras; the step's
+``heading`` is then a dead-reckoned interval that holds without that state (``initial
++ turns``), for a reader that does not keep it. :class:`LogWriter` writes version 1 unless
+a version 2 feature is used.
 """
 
 from __future__ import annotations
@@ -84,13 +90,13 @@ HEADER_FIELDS_V1 = ("format", "version", "robots", "distance_error", "heading_er
                     "initial_boxes", "env", "truth", "time", "faults", "sensor")
 #: The header fields version 2 adds (in a version 1 log these keys are metadata).
 HEADER_FIELDS_V2 = ("distance_absolute_error", "landmarks", "names", "emulated",
-                    "displacement_error", "horizons")
+                    "displacement_error", "horizons", "initial_headings")
 #: Header fields with a meaning (in the newest version).
 HEADER_FIELDS = HEADER_FIELDS_V1 + HEADER_FIELDS_V2
 #: The fields of a step line of version 1 (no others are allowed).
 STEP_FIELDS_V1 = ("step", "distance", "heading", "visibility", "truth", "time")
 #: The fields of a step line (version 2 adds the measured bearing and range).
-STEP_FIELDS = STEP_FIELDS_V1 + ("bearing", "range", "axis")
+STEP_FIELDS = STEP_FIELDS_V1 + ("bearing", "range", "axis", "turn")
 
 #: Reading codes: 1 seen, 0 not seen, -1 no reading.
 SEEN, NOT_SEEN, NO_READING = 1, 0, -1
@@ -278,7 +284,7 @@ def _heading_entries(v: Any, n: int, name: str = "heading") -> np.ndarray:
             out[i] = _numbers(x, 2, where, "bounds")
             if not out[i, 0] <= out[i, 1]:
                 raise _Bad(where, f"lower bound above upper bound: {_short(x)}")
-            if out[i, 1] - out[i, 0] > 2 * math.pi:
+            if out[i, 1] - out[i, 0] > 2 * math.pi * (1 + 1e-12):  # all around: 2 pi
                 raise _Bad(where, f"an interval wider than 2 pi says nothing: {_short(x)}")
         else:
             out[i] = _number(x, where)
@@ -369,6 +375,10 @@ class Log:
     #: bounds on the chord of H consecutive steps (:mod:`visloc.estimate.horizons`)
     horizons: tuple = ()
     version: int | None = None  #: the version read (None: the writer chooses)
+    #: (n, 2) the headings at step 0 when they are state (:mod:`visloc.estimate.heading`)
+    initial_headings: np.ndarray | None = None
+    #: (K, n, 2) each step's change of heading ``[lo, hi]`` (with ``initial_headings``)
+    turns: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         b = np.asarray(self.initial_boxes, dtype=np.float64)
@@ -422,6 +432,12 @@ class Log:
         if self.axes is not None:
             self.axes = np.asarray(self.axes, dtype=np.float64)
             shapes.append(("axes", (k, n, 2)))
+        if (self.initial_headings is None) != (self.turns is None):
+            raise ValueError("initial_headings, turns: give both (heading as state) or neither")
+        if self.turns is not None:
+            self.initial_headings = np.asarray(self.initial_headings, dtype=np.float64)
+            self.turns = np.asarray(self.turns, dtype=np.float64)
+            shapes += [("initial_headings", (n, 2)), ("turns", (k, n, 2))]
         for name, shape in shapes:
             arr = getattr(self, name)
             if k == 0 and arr.size == 0:
@@ -430,8 +446,10 @@ class Log:
                 raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
         if self.headings.ndim == 3 and not (self.headings[..., 0] <= self.headings[..., 1]).all():
             raise ValueError("headings: expected intervals [lo, hi] with lo <= hi")
-        if self.axes is not None and not (self.axes[..., 0] <= self.axes[..., 1]).all():
-            raise ValueError("axes: expected intervals [lo, hi] with lo <= hi")
+        for name in ("axes", "initial_headings", "turns"):
+            iv = getattr(self, name)
+            if iv is not None and not (np.isfinite(iv).all() and (iv[..., 0] <= iv[..., 1]).all()):
+                raise ValueError(f"{name}: expected finite intervals [lo, hi] with lo <= hi")
         if self.readings.dtype != np.int8:
             if self.readings.dtype != bool and not np.isin(self.readings, (-1, 0, 1)).all():
                 raise ValueError("readings: entries must be 1 (seen), 0 (not seen) or -1 "
@@ -525,6 +543,7 @@ class _Header:
     names: tuple[str, ...] | None = None
     emulated: tuple[str, ...] = ()
     horizons: tuple = ()
+    initial_headings: np.ndarray | None = None
 
     @property
     def subjects(self) -> int:
@@ -689,6 +708,9 @@ def _header_v2(h: dict, hd: _Header) -> None:
         except ValueError as exc:
             field_, _, message = str(exc).partition(": ")
             raise _Bad(field_, message) from None
+    if "initial_headings" in h:
+        iv = _heading_entries(h["initial_headings"], hd.robots, "initial_headings")
+        hd.initial_headings = iv if iv.ndim == 2 else np.stack([iv, iv], axis=-1)
     robot_names = hd.names or ()
     if robot_names:
         _distinct(robot_names, lambda k: f"names[{k}]")
@@ -707,6 +729,7 @@ class _Step:
     bearing: np.ndarray | None = None  #: (n, n + m, 2), NaN: none
     range: np.ndarray | None = None
     axis: np.ndarray | None = None  #: (n, 2) the cameras' axes at the step's end
+    turn: np.ndarray | None = None  #: (n, 2) the change of heading over the step
 
 
 def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
@@ -740,11 +763,21 @@ def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
     m = _visibility(s["visibility"], n, m=hd.subjects - n)
     measured = {key: _measured(s[key], n, hd.subjects, key, m) if key in s else None
                 for key in ("bearing", "range")}
-    axis = None
+    axis = turn = None
     if "axis" in s:
         axis = _heading_entries(s["axis"], n, "axis")
         if axis.ndim == 1:
             axis = np.stack([axis, axis], axis=-1)
+    if "turn" in s:
+        if hd.initial_headings is None:
+            raise _Bad("turn", "unexpected: the header has no 'initial_headings' (turns are "
+                               "for headings kept as state)")
+        turn = _heading_entries(s["turn"], n, "turn")
+        if turn.ndim == 1:
+            turn = np.stack([turn, turn], axis=-1)
+    elif hd.initial_headings is not None:
+        raise _Bad("turn", "missing: the header has 'initial_headings', so every step line "
+                           "needs it")
     truth = None
     if "truth" in s:
         if hd.truth is None and step_truth is False:
@@ -767,7 +800,7 @@ def _parse_step(s: Any, k: int, hd: _Header, prev_time: float | None,
                                f"{prev_time!r}")
     elif hd.time is not None:
         raise _Bad("time", "missing: the header has 'time', so every step line needs it")
-    return _Step(d, th, m, truth, t, measured["bearing"], measured["range"], axis)
+    return _Step(d, th, m, truth, t, measured["bearing"], measured["range"], axis, turn)
 
 
 def _user_error(path: Path | str, line: int, bad: _Bad) -> UserError:
@@ -795,6 +828,7 @@ def read_log(path: str | os.PathLike) -> Log:
     times: list[float] = []
     measured: dict[str, list] = {"bearing": [], "range": []}
     axes: list[np.ndarray] = []
+    turns: list[np.ndarray] = []
     line = 0
     with f:
         try:
@@ -828,6 +862,8 @@ def read_log(path: str | os.PathLike) -> Log:
                                "on every step line or on none")
                 if st.axis is not None:
                     axes.append(st.axis)
+                if st.turn is not None:
+                    turns.append(st.turn)
                 if st.truth is not None:
                     truth.append(st.truth)
                 if st.time is not None:
@@ -854,7 +890,9 @@ def read_log(path: str | os.PathLike) -> Log:
                bearings=_stack_measured(measured["bearing"], n, c),
                ranges=_stack_measured(measured["range"], n, c),
                axes=np.array(axes) if axes else None, horizons=hd.horizons,
-               version=hd.version)
+               version=hd.version, initial_headings=hd.initial_headings,
+               turns=(None if hd.initial_headings is None else
+                      np.array(turns).reshape(-1, n, 2)))
 
 
 def _stack_headings(head: list[np.ndarray], n: int) -> np.ndarray:
@@ -914,7 +952,7 @@ class LogWriter:
                  distance_absolute_error: float = 0.0, landmarks=None,
                  landmark_names=None, names=None, emulated=None,
                  version: int | None = None, displacement_error: float = 0.0,
-                 horizons=()) -> None:
+                 horizons=(), initial_headings=None) -> None:
         if version is not None and version not in VERSIONS:
             raise ValueError(f"version: expected one of {VERSIONS} or None, got {version!r}")
         boxes = np.asarray(initial_boxes, dtype=np.float64)
@@ -954,6 +992,8 @@ class LogWriter:
             v2["names"] = list(names)
         if horizons:
             v2["horizons"] = [h.to_dict() for h in horizons]
+        if initial_headings is not None:
+            v2["initial_headings"] = np.asarray(initial_headings, dtype=np.float64).tolist()
         if emulated is not None and (len(emulated) or version == 2):
             v2["emulated"] = list(emulated)
         if v2 and version == 1:
@@ -1030,13 +1070,14 @@ class LogWriter:
 
     def write_step(self, distances, headings, visibility, truth=None,
                    time: float | None = None, bearings=None, ranges=None,
-                   axes=None) -> None:
+                   axes=None, turns=None) -> None:
         """Append step ``self.steps + 1``: the motion readings, then the visibility readings
         (an ``(n, n + m)`` bool matrix, or int with -1 = no reading). ``headings``: ``(n,)``
         numbers or ``(n, 2)`` intervals (an interval ``[θ, θ]`` is written as the number
         ``θ``); ``bearings``, ``ranges``: ``(n, n + m, 2)`` ``[lo, hi]``, NaN where not
         measured (version 2); ``axes``: ``(n, 2)`` the cameras' axes at the step's end
-        (version 2; on every step or on none)."""
+        (version 2; on every step or on none); ``turns``: ``(n, 2)`` the change of heading
+        over the step (required when the header has ``initial_headings``)."""
         k = self.steps + 1
         step: dict[str, Any] = {"step": k, "distance": _as_list(distances),
                                 "heading": _heading_list(headings),
@@ -1050,6 +1091,8 @@ class LogWriter:
                 step[key] = _measured_list(value, key)
         if axes is not None:
             step["axis"] = _heading_list(axes)
+        if turns is not None:
+            step["turn"] = np.asarray(turns, dtype=np.float64).tolist()
         if k > 1 and (axes is not None) != self._step_axis:
             raise ValueError(f"step {k}: axis: give it on every step or on none")
         needs_v2 = (any(isinstance(x, list) for x in step["heading"])
@@ -1148,7 +1191,8 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
     if version == 1 and (log.distance_absolute_error or log.displacement_error
                          or log.landmark_count or log.names
                          or log.emulated or log.heading_intervals or bearings is not None
-                         or ranges is not None or log.axes is not None or log.horizons):
+                         or ranges is not None or log.axes is not None or log.horizons
+                         or log.turns is not None):
         version = None  # a version 1 log given version 2 parts: the writer chooses
     with LogWriter(path, distance_error=log.distance_error, heading_error=log.heading_error,
                    initial_boxes=log.initial_boxes, env=log.env,
@@ -1160,11 +1204,13 @@ def write_log(path: str | os.PathLike, log: Log, force: bool = False,
                    landmarks=log.landmarks if log.landmark_count else None,
                    landmark_names=log.landmark_names if log.landmark_count else None,
                    names=log.names, emulated=log.emulated or None,
-                   horizons=log.horizons, version=version) as w:
+                   horizons=log.horizons, version=version,
+                   initial_headings=log.initial_headings) as w:
         for k in range(1, log.steps + 1):
             w.write_step(log.distances[k - 1], log.headings[k - 1], log.readings[k - 1],
                          truth=None if truth is None else truth[k],
                          time=None if times is None else times[k],
                          bearings=_measured_step(bearings, k), ranges=_measured_step(ranges, k),
-                         axes=None if log.axes is None else log.axes[k - 1])
+                         axes=None if log.axes is None else log.axes[k - 1],
+                         turns=None if log.turns is None else log.turns[k - 1])
     return Path(path)

@@ -27,7 +27,8 @@ import numpy as np
 
 from visloc.errors import UserError
 
-__all__ = ["MrclamRun", "MrclamError", "read_mrclam", "commanded_path", "truth_at", "window",
+__all__ = ["MrclamRun", "MrclamError", "read_mrclam", "commanded_path", "commanded_turn",
+           "truth_at", "window",
            "ODOMETRY", "MEASUREMENT", "GROUNDTRUTH", "LANDMARKS", "BARCODES"]
 
 #: The columns of each kind of file, in order.
@@ -157,18 +158,28 @@ def window(run: MrclamRun, start: float | None = None, end: float | None = None)
                    measurements=cut(run.measurements, ""))
 
 
+def _held(to: np.ndarray, rate: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``∫ rate dt`` from the first command to each time ``t``, each ``rate[j]`` held from
+    ``to[j]`` until the next command (zero-order hold; before the first command, 0; after
+    the last, the last held)."""
+    t = np.asarray(t, dtype=np.float64)
+    total = np.concatenate([[0.0], np.cumsum(rate[:-1] * np.diff(to))])
+    i = np.clip(np.searchsorted(to, t, side="right") - 1, 0, len(to) - 1)
+    return total[i] + rate[i] * np.maximum(t - to[i], 0.0)
+
+
 def commanded_path(odo: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The commanded path from the first command to each time ``t``: ``(∫ |v| dt, ∫ v dt)``,
-    each command ``(t_j, v_j, w_j)`` held until the next (zero-order hold; before the first
-    command, 0; after the last, the last held). Differences of it are the ``d~`` of steps."""
+    each command ``(t_j, v_j, w_j)`` held until the next (:func:`_held`). Differences of it
+    are the ``d~`` of steps."""
     to, v = odo[:, 0], odo[:, 1]
-    t = np.asarray(t, dtype=np.float64)
-    dt = np.diff(to)
-    absolute = np.concatenate([[0.0], np.cumsum(np.abs(v[:-1]) * dt)])
-    signed = np.concatenate([[0.0], np.cumsum(v[:-1] * dt)])
-    i = np.clip(np.searchsorted(to, t, side="right") - 1, 0, len(to) - 1)
-    held = np.maximum(t - to[i], 0.0)
-    return absolute[i] + np.abs(v[i]) * held, signed[i] + v[i] * held
+    return _held(to, np.abs(v), t), _held(to, v, t)
+
+
+def commanded_turn(odo: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The commanded turn ``∫ w dt`` from the first command to each time ``t`` (radians;
+    :func:`_held`). Differences of it are the measured turns of steps."""
+    return _held(odo[:, 0], odo[:, 2], t)
 
 
 def truth_at(gt: np.ndarray, t: np.ndarray, gap: float):

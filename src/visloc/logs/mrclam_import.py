@@ -57,7 +57,7 @@ from visloc.core.interval import add_up, sub_down, up
 from visloc.errors import UserError
 from visloc.logs.bounds import BOUND_FIELDS as ALL_BOUNDS
 from visloc.logs.bounds import range_interval
-from visloc.logs.mrclam import MrclamRun, commanded_path, truth_at
+from visloc.logs.mrclam import MrclamRun, commanded_path, commanded_turn, truth_at
 
 __all__ = ["ImportBounds", "ImportOptions", "MrclamSteps", "mrclam_steps", "write_mrclam_log",
            "arena_map", "emulated_lines", "BOUND_FIELDS"]
@@ -80,6 +80,9 @@ class ImportBounds:
     displacement_error: float = 0.0
     range_relative_below: float = 0.0
     range_relative_above: float = 0.0
+    #: the turn of a step: ``|Δθ - Δθ~| <= turn_error + turn_relative_error |Δθ~|``
+    turn_error: float = 0.0
+    turn_relative_error: float = 0.0
     #: bounds on the chord of H consecutive steps (:class:`~visloc.estimate.horizons.Horizon`)
     horizons: tuple = ()
 
@@ -99,6 +102,9 @@ class ImportBounds:
         if not self.range_relative_below < 1:
             raise ValueError(f"range_relative_below: expected 0 <= u < 1, got "
                              f"{self.range_relative_below!r}")
+        if not self.turn_relative_error < 1:
+            raise ValueError(f"turn_relative_error: expected 0 <= e < 1, got "
+                             f"{self.turn_relative_error!r}")
         if not self.distance_error < 1:
             raise ValueError(f"distance_error: expected 0 <= e < 1, got {self.distance_error!r}")
         if not 0 < self.camera_half_angle <= math.pi:
@@ -122,8 +128,18 @@ class ImportOptions:
     #: ``(degrees, r)``: the guaranteed detection zone (its full angle about the camera
     #: axis, its range in metres), or None
     detection_zone: tuple[float, float] | None = None
+    #: "compass" (emulated) or "dead-reckoned" (heading as state, no compass)
+    heading: str = "compass"
+    #: with "dead-reckoned": the headings at step 0, the motion capture ± this (radians)
+    initial_heading_error: float = math.radians(5.0)
 
     def __post_init__(self) -> None:
+        if self.heading not in ("compass", "dead-reckoned"):
+            raise ValueError(f"heading: expected 'compass' or 'dead-reckoned', got "
+                             f"{self.heading!r}")
+        if not (0 <= self.initial_heading_error < math.pi):
+            raise ValueError(f"initial_heading_error: expected 0 <= it < pi radians, got "
+                             f"{self.initial_heading_error!r}")
         if self.detection_zone is not None:
             degrees, r = self.detection_zone
             if not (0 < degrees <= 360 and 0 < r < math.inf):
@@ -171,6 +187,7 @@ class MrclamSteps:
     landmark_boxes: np.ndarray
     names: list[str]
     landmark_names: list[str]
+    turns: np.ndarray | None = None  #: (K, n) the commanded turns ``∫ w dt`` (radians)
 
     @property
     def steps(self) -> int:
@@ -223,7 +240,9 @@ def mrclam_steps(run: MrclamRun, options: ImportOptions, landmark_sigmas: float 
     truth = np.empty((len(t), n, 2))
     heading = np.empty((len(t), n))
     ok = np.empty((len(t), n), dtype=bool)
+    turns = np.empty((len(t) - 1, n))
     for i, (odo, gt) in enumerate(zip(run.odometry, run.groundtruth, strict=True)):
+        turns[:, i] = np.diff(commanded_turn(odo, t))
         absolute, signed = commanded_path(odo, t)
         dist[:, i] = np.maximum(np.diff(absolute), 0.0)
         back[:, i] = np.diff(signed) < 0
@@ -266,7 +285,7 @@ def mrclam_steps(run: MrclamRun, options: ImportOptions, landmark_sigmas: float 
                        truth=truth, true_heading=heading, truth_ok=ok, detections=det,
                        outside=outside, landmark_boxes=boxes,
                        names=[f"Robot{int(r)}" for r in run.robots],
-                       landmark_names=[f"L{int(s)}" for s in lm[:, 0]])
+                       landmark_names=[f"L{int(s)}" for s in lm[:, 0]], turns=turns)
 
 
 def arena_map(run: MrclamRun, steps: MrclamSteps, margin: float) -> dict:
@@ -284,9 +303,15 @@ def arena_map(run: MrclamRun, steps: MrclamSteps, margin: float) -> dict:
 def emulated_lines(options: ImportOptions) -> list[str]:
     """What an import emulates, one line each (the header's ``emulated``)."""
     degrees = math.degrees(options.compass_error)
-    return [
+    heading = (
         f"compass: motion capture + seeded uniform noise within ±{degrees:g}° "
-        f"(seed {options.seed}); the truth comes from the same motion capture",
+        f"(seed {options.seed}); the truth comes from the same motion capture"
+        if options.heading == "compass" else
+        f"initial headings: motion capture at step 0 ± "
+        f"{math.degrees(options.initial_heading_error):g}° (no compass: the headings are "
+        "dead-reckoned from the angular velocity and kept as state)")
+    return [
+        heading,
         f"initial boxes: motion capture at step 0 ± {options.initial_error:g} m",
         f"arena: the extent of the motion capture and the landmarks + "
         f"{options.arena_margin:g} m",
@@ -305,7 +330,8 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
 
     n, m = run.n, len(steps.landmark_boxes)
     opt, b = options, bounds
-    h = opt.compass_error + b.heading_margin
+    reckoned = opt.heading == "dead-reckoned"
+    h = b.heading_margin if reckoned else opt.compass_error + b.heading_margin
     if not h < math.pi:
         raise UserError(f"heading_error: the compass bound plus the heading margin is {h!r} "
                         "rad, expected less than pi")
@@ -341,6 +367,15 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
     }
     det = steps.detections[np.argsort(steps.detections[:, 0], kind="stable")]
     starts = np.searchsorted(det[:, 0].astype(np.int64), np.arange(1, steps.steps + 2))
+    headings, axes, turns, initial_headings = steps.headings, steps.axes, None, None
+    if reckoned:
+        if steps.backward.any():
+            k, i = np.argwhere(steps.backward)[0]
+            raise UserError(f"{run.directory}: --heading dead-reckoned: robot "
+                            f"{steps.names[i]} is commanded backward (first at step {k + 1}); "
+                            "headings kept as state are for forward motion only")
+        initial_headings, turns, headings = reckoned_headings(steps, b, opt)
+        axes = None  # the replay's heading state faces the cameras
     with LogWriter(path, distance_error=b.distance_error, heading_error=h,
                    distance_absolute_error=b.distance_absolute_error,
                    displacement_error=b.displacement_error, horizons=b.horizons,
@@ -349,14 +384,39 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
                    sensor=sensor, landmarks=steps.landmark_boxes,
                    landmark_names=steps.landmark_names, names=steps.names,
                    emulated=emulated_lines(opt), metadata={"source": source}, force=force,
-                   option=option, version=2) as w:
+                   option=option, version=2, initial_headings=initial_headings) as w:
         for k in range(1, steps.steps + 1):
             vis, bear, rng = _readings(det[starts[k - 1]:starts[k]], n, n + m, b,
                                        zone is not None)
-            w.write_step(steps.distances[k - 1], steps.headings[k - 1], vis,
+            w.write_step(steps.distances[k - 1], headings[k - 1], vis,
                          truth=steps.truth[k], time=float(steps.times[k]),
-                         bearings=bear, ranges=rng, axes=steps.axes[k - 1])
+                         bearings=bear, ranges=rng,
+                         axes=None if axes is None else axes[k - 1],
+                         turns=None if turns is None else turns[k - 1])
     return Path(path)
+
+
+def reckoned_headings(steps: MrclamSteps, b: ImportBounds, opt: ImportOptions):
+    """Headings without a compass: the initial intervals (the motion capture at step 0 ±
+    ``initial_heading_error``), each step's turn ``Δθ~ ± (turn_error + turn_relative_error
+    |Δθ~|)`` and the dead-reckoned step intervals, the hull of the sums of the turns at the
+    step's start and end (at most one turn wide), each ``lo`` in ``(-π, π]``."""
+    err = opt.initial_heading_error
+    initial = _wrap_lo(np.stack([sub_down(steps.true_heading[0], err),
+                                 add_up(steps.true_heading[0], err)], axis=-1))
+    spread = add_up(b.turn_error, up(b.turn_relative_error * np.abs(steps.turns)))
+    turns = np.stack([sub_down(steps.turns, spread), add_up(steps.turns, spread)], axis=-1)
+    lo = np.concatenate([initial[None, :, 0], initial[:, 0] + np.cumsum(turns[..., 0], 0)])
+    hi = np.concatenate([initial[None, :, 1], initial[:, 1] + np.cumsum(turns[..., 1], 0)])
+    # the sums' rounding: half an ulp of the largest partial sum so far per term added
+    big = np.maximum.accumulate(np.abs(lo) + np.abs(hi) + 1.0, axis=0)
+    slack = np.spacing(big) * np.arange(len(lo))[:, None]
+    lo, hi = lo - slack, hi + slack
+    step = _wrap_lo(np.stack([np.minimum(lo[:-1], lo[1:]), np.maximum(hi[:-1], hi[1:])],
+                             axis=-1))
+    # all around, not wider (fl(2π) falls 2.4e-16 short: the log's h > 0 covers it)
+    step[..., 1] = np.minimum(step[..., 1], step[..., 0] + 2.0 * math.pi)
+    return initial, turns, step
 
 
 def _readings(rows: np.ndarray, n: int, columns: int, b: ImportBounds, zone: bool = False):

@@ -19,6 +19,7 @@ are the robots' only.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -102,6 +103,7 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
                         horizons=log.horizons)
     except ValueError as exc:
         raise UserError(f"{where}: line 1: {exc}") from None
+    state = _heading_state(log, est, visibility)
     boxes = np.empty((steps + 1, n, 2, 2))
     boxes[0] = team.boxes
     flagged = np.zeros((steps + 1, n), dtype=bool)
@@ -114,13 +116,19 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
         vis = log.visibility(k)
         t0 = time.perf_counter()
         before = len(team.events)
-        team.predict(log.distances[k - 1], log.headings[k - 1],
-                     None if log.axes is None else log.axes[k - 1])
+        if state is None:
+            team.predict(log.distances[k - 1], log.headings[k - 1],
+                         None if log.axes is None else log.axes[k - 1])
+        else:  # the headings are state: turned, facing the cameras, then contracted
+            team.predict(log.distances[k - 1], *state.predict(log.turns[k - 1]))
         if visibility:
             try:
                 team.update(vis, **{key: v[k - 1] for key, v in measured.items()})
             except ValueError as exc:  # readings this estimator cannot use
                 raise UserError(f"{where}: line {k + 1}: visibility: {exc}") from None
+            if state is not None:
+                state.contract(team, vis, None if "bearings" not in measured
+                               else measured["bearings"][k - 1])
         secs[k - 1] = time.perf_counter() - t0
         events.extend(team.events[before:])  # the prediction's (priors) and the update's
         boxes[k] = team.boxes
@@ -141,6 +149,51 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
                      iteration_seconds=secs, events=events, boxes=boxes,
                      estimator=est.to_dict(), flagged=flagged, faults=dict(log.faults or {}),
                      centres=boxes.mean(axis=-1))
+
+
+class _Headings:
+    """A log's headings kept as state (:mod:`visloc.estimate.heading`): the replay's
+    :class:`~visloc.estimate.heading.HeadingState`, contracted after each update by the
+    robots' "seen" readings, each with its measured bearing when the replay uses them, else
+    the camera's cone (no contraction without one)."""
+
+    def __init__(self, log: Log, half_angle: float | None, mount: float, outliers: int):
+        from visloc.estimate.heading import HeadingState
+
+        self.state = HeadingState(log.initial_headings)
+        self.half, self.mount, self.outliers = half_angle, mount, outliers
+        self.n = log.robots
+
+    def predict(self, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.state.predict(turns)
+
+    def contract(self, team, vis: np.ndarray, bearings: np.ndarray | None) -> None:
+        seen = vis[:, :] == 1
+        seen[np.arange(self.n), np.arange(self.n)] = False
+        i, s = np.nonzero(seen)
+        cones = np.empty((len(i), 2))
+        if bearings is not None:
+            cones[:] = bearings[i, s]
+        else:
+            cones[:] = np.nan
+        if self.half is not None:  # unmeasured: the camera's cone
+            free = np.isnan(cones).any(axis=1)
+            cones[free] = (-self.half, self.half)
+        keep = ~np.isnan(cones).any(axis=1)
+        if not keep.any():
+            return
+        subjects = np.concatenate([team.boxes, team.landmarks])
+        self.state.contract(subjects, i[keep], s[keep], cones[keep], self.mount,
+                            self.outliers)
+
+
+def _heading_state(log: Log, est: Estimator, visibility: bool) -> _Headings | None:
+    """The replay's heading state of a log whose headings are state (``turns``), or None."""
+    if log.turns is None:
+        return None
+    fov = est.sensor.fov
+    half = None if fov is None or fov >= 360 else math.radians(fov) / 2.0
+    return _Headings(log, half, math.radians(est.sensor.mount), est.outliers)
 
 
 def _flagged(team, n: int) -> np.ndarray:
