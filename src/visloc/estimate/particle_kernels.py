@@ -219,22 +219,23 @@ def weigh(X, W, partner, readings, use, edges, alpha, max_range, half_fov, headi
                 sq = (ax - bx) * (ax - bx) + (ay - by) * (ay - by)
                 like = 1.0
                 if rij >= 0:
-                    if rij == 1:
-                        v = clear and sq <= r2 and _in_cone(ax, ay, bx, by, headings[i],
-                                                            half_fov)
-                    else:
-                        v = not (clear and sq <= z2 and _in_cone(ax, ay, bx, by, headings[i],
-                                                                 zone_half))
-                    like *= good if v else bad
+                    like *= good if _consistent(rij, clear, sq, r2, z2, ax, ay, bx, by,
+                                                headings[i], half_fov, zone_half) else bad
                 if rji >= 0 and not (once and rij == rji):
-                    if rji == 1:
-                        v = clear and sq <= r2 and _in_cone(bx, by, ax, ay, headings[j],
-                                                            half_fov)
-                    else:
-                        v = not (clear and sq <= z2 and _in_cone(bx, by, ax, ay, headings[j],
-                                                                 zone_half))
-                    like *= good if v else bad
+                    like *= good if _consistent(rji, clear, sq, r2, z2, bx, by, ax, ay,
+                                                headings[j], half_fov, zone_half) else bad
                 W[i, p] *= like
+
+
+@njit(**JIT)
+def _consistent(reading, clear, sq, r2, z2, ax, ay, bx, by, heading, half_fov, zone_half):
+    """Whether the observer at ``(ax, ay)`` facing ``heading`` may give ``reading`` (1 or 0)
+    about ``(bx, by)`` at squared distance ``sq``: seen, inside the camera's range and cone
+    with a clear line; not seen, outside the detection zone (``z2``, ``zone_half``; the
+    camera's own without a zone) or hidden."""
+    if reading == 1:
+        return clear and sq <= r2 and _in_cone(ax, ay, bx, by, heading, half_fov)
+    return not (clear and sq <= z2 and _in_cone(ax, ay, bx, by, heading, zone_half))
 
 
 @njit(**JIT)
