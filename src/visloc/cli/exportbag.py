@@ -51,8 +51,7 @@ def run(args: argparse.Namespace) -> int:
         ("camera axes", log.axes is not None),
         ("horizons", bool(log.horizons)),
         ("headings kept as state", log.turns is not None),
-        ("detection zone", log.sensor is not None
-         and log.sensor.get("detection_zone") is not None)) if used]
+        ("detection zone", log.sensor is not None and log.sensor.zone is not None)) if used]
     if parts:  # what the bag's topics cannot say yet
         raise UserError(f"{args.log}: a bag cannot hold this log's {', '.join(parts)} "
                         "(version 2): its topics carry one heading per step, no measured "

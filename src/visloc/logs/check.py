@@ -238,11 +238,21 @@ def check_log(log: Log, env: Environment, log_env: Environment | None = None,
         if not sensor_limited:
             _count(out, "not seen", hidden_bad, "reading",
                    "'not seen' where nothing is between the true positions", offset=1)
-    if log.steps and log.sensor is not None and log.sensor.get("detection_zone") is not None:
+    if log.steps and log.sensor is not None and log.sensor.zone is not None:
         _zone_findings(out, log, known, scale)
     if log.steps and (log.ranges is not None or log.bearings is not None):
         _measured_findings(out, log, known, scale)
     return out
+
+
+def _camera_axes(log: Log, mount: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)`` ``(K, n)``: every camera axis a step allows, the step's ``axis`` when the
+    log states them, else its heading interval ``± h``, turned by ``mount`` (radians)."""
+    if log.axes is not None:
+        th, h = log.axes, 0.0
+    else:
+        th, h = log.heading_bounds, log.heading_error
+    return th[..., 0] - h + mount, th[..., 1] + h + mount
 
 
 def _zone_findings(out: list, log: Log, known: np.ndarray, scale: float) -> None:
@@ -252,10 +262,7 @@ def _zone_findings(out: list, log: Log, known: np.ndarray, scale: float) -> None
     z = log.sensor.get("detection_zone").values
     n, t = log.robots, log.truth
     half, r = math.radians(z["degrees"]) / 2.0, z["r"]
-    th, h = (log.axes, 0.0) if log.axes is not None else (log.heading_bounds,
-                                                           log.heading_error)
-    mount = math.radians(z["mount"])
-    lo, hi = th[..., 0] - h + mount, th[..., 1] + h + mount  # (K, n)
+    lo, hi = _camera_axes(log, math.radians(z["mount"]))
     centre, width = 0.5 * (lo + hi), half - 0.5 * (hi - lo)  # the sure cone
 
     def inside(rel: np.ndarray) -> np.ndarray:  # rel (K, n, s, 2), from each observer
@@ -329,12 +336,9 @@ def _measured_findings(out: list, log: Log, known: np.ndarray, scale: float) -> 
     if log.bearings is not None:
         b = log.bearings[:, :, :n]
         mount = math.radians(log.sensor.mount) if log.sensor is not None else 0.0
-        if log.axes is not None:  # the cameras' axes as stated
-            th, h = log.axes, 0.0
-        else:  # the headings' intervals ± h
-            th, h = log.heading_bounds, log.heading_error
-        lo = th[..., 0][:, :, None] - h + mount + b[..., 0]  # (K, n, n)
-        hi = th[..., 1][:, :, None] + h + mount + b[..., 1]
+        axlo, axhi = _camera_axes(log, mount)
+        lo = axlo[:, :, None] + b[..., 0]  # (K, n, n)
+        hi = axhi[:, :, None] + b[..., 1]
         phi = np.arctan2(rel[..., 1], rel[..., 0])
         with np.errstate(invalid="ignore"):
             off = np.abs((0.5 * (lo + hi) - phi + math.pi) % (2 * math.pi) - math.pi)
