@@ -111,18 +111,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def detection_zone(text: str) -> tuple[float, float]:
-    """``--detection-zone DEGREES,METRES`` as ``(degrees, r)``."""
-    parts = text.split(",")
+    """``--detection-zone DEGREES,METRES`` as ``(degrees, r)``, checked by the condition
+    kind's own parameter checks."""
+    from visloc.core.conditions import ConditionSpec
+
     try:
-        degrees, r = (float(v) for v in parts)
+        degrees, r = (float(v) for v in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"expected DEGREES,METRES (e.g. 40,3), got {text!r}") from None
-    if not (0 < degrees <= 360):
-        raise argparse.ArgumentTypeError(f"the cone must be in (0, 360] degrees, got {text!r}")
-    if not (0 < r < math.inf):
-        raise argparse.ArgumentTypeError(f"the range must be a finite number > 0 metres, "
-                                         f"got {text!r}")
+    try:
+        ConditionSpec.make("detection_zone", "detection_zone", degrees=degrees, r=r)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {str(exc).split(': ', 1)[-1]}") from None
     return degrees, r
 
 

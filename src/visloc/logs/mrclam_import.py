@@ -133,6 +133,14 @@ class ImportOptions:
     #: with "dead-reckoned": the headings at step 0, the motion capture ± this (radians)
     initial_heading_error: float = math.radians(5.0)
 
+    def zone_condition(self):
+        """The ``detection_zone`` condition of :attr:`detection_zone` (ValueError
+        ``"detection_zone.<field>: ..."`` for a bad one)."""
+        from visloc.core.conditions import ConditionSpec
+
+        degrees, r = self.detection_zone
+        return ConditionSpec.make("detection_zone", "detection_zone", degrees=degrees, r=r)
+
     def __post_init__(self) -> None:
         if self.heading not in ("compass", "dead-reckoned"):
             raise ValueError(f"heading: expected 'compass' or 'dead-reckoned', got "
@@ -140,11 +148,8 @@ class ImportOptions:
         if not (0 <= self.initial_heading_error < math.pi):
             raise ValueError(f"initial_heading_error: expected 0 <= it < pi radians, got "
                              f"{self.initial_heading_error!r}")
-        if self.detection_zone is not None:
-            degrees, r = self.detection_zone
-            if not (0 < degrees <= 360 and 0 < r < math.inf):
-                raise ValueError(f"detection_zone: expected a cone in (0, 360] degrees and a "
-                                 f"finite range > 0 metres, got {self.detection_zone!r}")
+        if self.detection_zone is not None:  # the condition kind's own checks
+            self.zone_condition()
         for name in ("max_step", "max_gap"):
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
@@ -325,7 +330,7 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
     """Write the version 2 log of ``steps`` to ``path`` through
     :class:`~visloc.logs.format.LogWriter` (every line checked by the reader's own checks;
     atomic; an existing file replaced only with ``force``)."""
-    from visloc.core.conditions import ConditionSpec, SensorSpec
+    from visloc.core.conditions import SensorSpec
     from visloc.logs.format import LogWriter
 
     n, m = run.n, len(steps.landmark_boxes)
@@ -340,8 +345,7 @@ def write_mrclam_log(path: str | os.PathLike, run: MrclamRun, steps: MrclamSteps
     zone = opt.detection_zone
     if zone is not None:
         try:
-            sensor = SensorSpec(sensor.conditions + (ConditionSpec.make(
-                "detection_zone", degrees=zone[0], r=zone[1]),))
+            sensor = SensorSpec(sensor.conditions + (opt.zone_condition(),))
         except ValueError as exc:
             raise UserError(f"detection zone {zone[0]:g} deg, {zone[1]:g} m: "
                             f"{str(exc).split(': ', 1)[-1]}") from None
