@@ -103,7 +103,7 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
                         horizons=log.horizons)
     except ValueError as exc:
         raise UserError(f"{where}: line 1: {exc}") from None
-    state = _heading_state(log, est, visibility)
+    state = _heading_state(log)
     boxes = np.empty((steps + 1, n, 2, 2))
     boxes[0] = team.boxes
     flagged = np.zeros((steps + 1, n), dtype=bool)
@@ -127,8 +127,8 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
             except ValueError as exc:  # readings this estimator cannot use
                 raise UserError(f"{where}: line {k + 1}: visibility: {exc}") from None
             if state is not None:
-                state.contract(team, vis, None if "bearings" not in measured
-                               else measured["bearings"][k - 1])
+                _contract_seen(state, team, vis, None if "bearings" not in measured
+                               else measured["bearings"][k - 1], est)
         secs[k - 1] = time.perf_counter() - t0
         events.extend(team.events[before:])  # the prediction's (priors) and the update's
         boxes[k] = team.boxes
@@ -151,49 +151,32 @@ def track(log: Log, env: Environment, estimator: Estimator | None = None, *,
                      centres=boxes.mean(axis=-1))
 
 
-class _Headings:
-    """A log's headings kept as state (:mod:`visloc.estimate.heading`): the replay's
-    :class:`~visloc.estimate.heading.HeadingState`, contracted after each update by the
-    robots' "seen" readings, each with its measured bearing when the replay uses them, else
-    the camera's cone (no contraction without one)."""
-
-    def __init__(self, log: Log, half_angle: float | None, mount: float, outliers: int):
-        from visloc.estimate.heading import HeadingState
-
-        self.state = HeadingState(log.initial_headings)
-        self.half, self.mount, self.outliers = half_angle, mount, outliers
-        self.n = log.robots
-
-    def predict(self, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.state.predict(turns)
-
-    def contract(self, team, vis: np.ndarray, bearings: np.ndarray | None) -> None:
-        seen = vis[:, :] == 1
-        seen[np.arange(self.n), np.arange(self.n)] = False
-        i, s = np.nonzero(seen)
-        cones = np.empty((len(i), 2))
-        if bearings is not None:
-            cones[:] = bearings[i, s]
-        else:
-            cones[:] = np.nan
-        if self.half is not None:  # unmeasured: the camera's cone
-            free = np.isnan(cones).any(axis=1)
-            cones[free] = (-self.half, self.half)
-        keep = ~np.isnan(cones).any(axis=1)
-        if not keep.any():
-            return
-        subjects = np.concatenate([team.boxes, team.landmarks])
-        self.state.contract(subjects, i[keep], s[keep], cones[keep], self.mount,
-                            self.outliers)
-
-
-def _heading_state(log: Log, est: Estimator, visibility: bool) -> _Headings | None:
-    """The replay's heading state of a log whose headings are state (``turns``), or None."""
+def _heading_state(log: Log):
+    """The replay's :class:`~visloc.estimate.heading.HeadingState` of a log whose headings
+    are state (``turns``), or None."""
     if log.turns is None:
         return None
-    fov = est.sensor.fov
-    half = None if fov is None or fov >= 360 else math.radians(fov) / 2.0
-    return _Headings(log, half, math.radians(est.sensor.mount), est.outliers)
+    from visloc.estimate.heading import HeadingState
+
+    return HeadingState(log.initial_headings)
+
+
+def _contract_seen(state, team, vis: np.ndarray, bearings: np.ndarray | None,
+                   est: Estimator) -> None:
+    """Contract the heading ``state`` by the step's "seen" readings ``vis`` ``(n, n + m)``,
+    each with its measured bearing when the replay uses them (``bearings``), else the
+    camera's cone (none without one); ``q`` wrong readings tolerated, the estimator's."""
+    n, fov = len(vis), est.sensor.fov
+    seen = vis == 1
+    seen[np.arange(n), np.arange(n)] = False
+    i, s = np.nonzero(seen)
+    cones = bearings[i, s] if bearings is not None else np.full((len(i), 2), np.nan)
+    if fov is not None and fov < 360:
+        cones[np.isnan(cones).any(axis=1)] = (-math.radians(fov) / 2.0, math.radians(fov) / 2.0)
+    keep = ~np.isnan(cones).any(axis=1)
+    if keep.any():
+        state.contract(np.concatenate([team.boxes, team.landmarks]), i[keep], s[keep],
+                       cones[keep], math.radians(est.sensor.mount), est.outliers)
 
 
 def _flagged(team, n: int) -> np.ndarray:
