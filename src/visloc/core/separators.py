@@ -136,8 +136,7 @@ class Compiled:
     @property
     def directional(self) -> bool:
         """Whether the readings depend on who observes whom (a field of view, a bearing)."""
-        return any(self.row(k) is not None for k in (kernels.FOV, kernels.BEARING,
-                                                     kernels.ZONE))
+        return any(self.row(k) is not None for k in kernels.DIRECTIONAL)
 
     @property
     def per_reading(self) -> tuple[str, ...]:

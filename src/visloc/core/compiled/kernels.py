@@ -65,7 +65,8 @@ from visloc.core.compiled.range import range_pair
 from visloc.core.compiled.rounding import FALSE, INF, JIT, NO, TRUE, nan_max, nan_min
 from visloc.core.compiled.threads import use_threads
 
-__all__ = ["Model", "model_of", "OCCLUSION", "RANGE", "FOV", "RING", "BEARING", "ZONE", "ROW",
+__all__ = ["Model", "model_of", "OCCLUSION", "RANGE", "FOV", "RING", "BEARING", "ZONE",
+           "DIRECTIONAL", "ROW",
            "condition",
            "directional", "model_pair", "model_both", "contract_pairs", "paper_pass",
            "pair_results", "sweep", "scatter", "intersect_at", "STATS", "PARALLEL_MIN",
@@ -94,6 +95,8 @@ RING, BEARING = 3, 4
 #: zone; *fails* (not seen): the subject outside the zone, the hull of outside the cone (the
 #: field of view's "fails" of ``half``) and beyond ``r`` (the range's "fails" of ``r``).
 ZONE = 5
+#: The directional kinds: they take the observer's camera axis.
+DIRECTIONAL = (FOV, BEARING, ZONE)
 #: Columns of a table row: the kind, then up to three parameters.
 ROW = 4
 #: Which conditions of the table a call applies (int64 values, not literals: one compilation
@@ -143,8 +146,7 @@ def _check_model(model) -> Model:
 
 
 def _is_directional(table) -> bool:
-    return bool(np.any((table[:, 0] == FOV) | (table[:, 0] == BEARING)
-                       | (table[:, 0] == ZONE)))
+    return bool(np.isin(table[:, 0], DIRECTIONAL).any())
 
 
 @njit(**JIT)
@@ -188,7 +190,7 @@ def _fov(X, Y, holds, a, b, nearest, scratch):
 def directional(kind):
     """Whether a condition of ``kind`` depends on who observes whom (it takes the
     observer's camera axis)."""
-    return kind == FOV or kind == BEARING or kind == ZONE
+    return kind in DIRECTIONAL
 
 
 @njit(**JIT)
