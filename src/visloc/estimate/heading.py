@@ -71,6 +71,13 @@ def angular_hull(d: np.ndarray) -> np.ndarray:
 
 
 @njit(**JIT)
+def _turns_of(k):
+    """``k`` turns, ``k fl(2π)``, and how far that may be from ``2πk``: ``fl(2π)`` is
+    2.4e-16 from 2π and the product rounds (plus :data:`_PAD`)."""
+    return k * _TWO_PI, _PAD + abs(k) * 4.5e-16
+
+
+@njit(**JIT)
 def _in_frame(lo, hi, clo, chi):
     """``[clo, chi]`` shifted by a multiple of 2π to lie nearest ``[lo, hi]`` (their centres
     within π), intersected with it: ``(a, b)``, ``a > b`` when they do not meet; the whole
@@ -78,8 +85,7 @@ def _in_frame(lo, hi, clo, chi):
     if (hi - lo) + (chi - clo) >= _TWO_PI:
         return lo, hi
     k = math.floor(((0.5 * (lo + hi)) - (0.5 * (clo + chi))) / _TWO_PI + 0.5)
-    shift = k * _TWO_PI
-    pad = _PAD + abs(k) * 4.5e-16  # fl(2π) is 2.4e-16 from 2π, and the product's rounding
+    shift, pad = _turns_of(k)
     a = max(lo, clo + shift - pad)
     b = min(hi, chi + shift + pad)
     return a, b
@@ -242,7 +248,6 @@ def _turn(H, T, nearest, out):
             hi = lo + _TWO_PI
         k = math.floor(lo / _TWO_PI + 0.5)
         if k != 0:
-            shift = k * _TWO_PI
-            pad = _PAD + abs(k) * 4.5e-16
+            shift, pad = _turns_of(k)
             lo, hi = lo - shift - pad, hi - shift + pad
         out[i, 0], out[i, 1] = lo, hi
